@@ -1,0 +1,10 @@
+# the single omla binary: flag parsing and dispatch only; every verb calls into a stage library
+file(GLOB OMLA_VERB_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/verb_*.cpp)
+add_executable(omla omla.cpp cli.cpp ${OMLA_VERB_SOURCES})
+target_link_libraries(omla PRIVATE CLI11::CLI11 omla_core)
+foreach(stage ${OMLA_STAGES})
+  if(TARGET omla_${stage})
+    target_link_libraries(omla PRIVATE omla_${stage})
+  endif()
+endforeach()
+set_target_properties(omla PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})

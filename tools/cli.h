@@ -1,0 +1,41 @@
+// The omla command line: verbs register themselves; shared flags, config files and resolved-config output.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <functional>
+#include <string>
+
+namespace omla::cli {
+
+// A verb adds its subcommand (flags and callback) to the top-level app.
+using VerbSetup = std::function<void(CLI::App& app)>;
+
+// Registers a verb; `order` sorts verbs in --help (pipeline order).
+struct VerbRegistrar {
+  VerbRegistrar(const char* name, int order, VerbSetup setup);
+};
+
+// Adds every registered verb to `app`, in order.
+void add_verbs(CLI::App& app);
+
+// Adds `--config FILE` (TOML or JSON, keys = long flag names) to a verb.
+void add_config_flag(CLI::App* verb);
+
+// The resolved settings of a verb as TOML (every flag, defaults included).
+std::string resolved_config(const CLI::App* verb);
+// Prints the resolved settings to stderr (unless --quiet).
+void print_resolved_config(const CLI::App* verb);
+// Writes the resolved settings atomically to <dir>/<name> beside a run's outputs.
+void save_resolved_config(const CLI::App* verb, const std::string& dir, const std::string& name = "config.toml");
+
+// True when --quiet was given (no progress, no resolved-config print).
+bool quiet();
+void set_quiet(bool q);
+
+}  // namespace omla::cli
+
+// OMLA_VERB(name, order) { ... }: defines and registers the setup function of a verb.
+#define OMLA_VERB(name, order)                                                                      \
+  static void omla_verb_setup_##name(CLI::App& app);                                               \
+  static const ::omla::cli::VerbRegistrar omla_verb_registrar_##name(#name, order, omla_verb_setup_##name); \
+  static void omla_verb_setup_##name(CLI::App& app)

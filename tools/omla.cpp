@@ -1,0 +1,35 @@
+// omla: the command line of the OMLA pipeline. Verbs live in tools/verb_*.cpp; this file only dispatches.
+#include <cstdlib>
+#include <iostream>
+
+#include "core/check.h"
+#include "core/version.h"
+#include "tools/cli.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"omla: continual adaptation of pretrained robot policies with online meta-learned adapters"};
+  app.name("omla");
+  app.require_subcommand(1);
+  app.fallthrough();
+  app.option_defaults()->always_capture_default();
+  bool verbose = false;
+  bool quiet = false;
+  app.add_flag("-v,--verbose", verbose, "on errors, also print the failed check and its source location");
+  app.add_flag("-q,--quiet", quiet, "no progress bars and no resolved-config print");
+  app.set_version_flag("--version", std::string(omla::version()) + " (" + omla::git_version() + ")");
+  app.parse_complete_callback([&] { omla::cli::set_quiet(quiet); });
+  omla::cli::add_verbs(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const omla::Error& e) {
+    std::cerr << "omla: error: " << e.message() << "\n";
+    if (verbose && !e.condition().empty()) std::cerr << "  check: " << e.condition() << " at " << e.location() << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "omla: error: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}
