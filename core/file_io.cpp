@@ -57,7 +57,7 @@ std::string read_text_file(const std::string& path) {
   return std::string(bytes.begin(), bytes.end());
 }
 
-void write_file_atomic(const std::string& path, const void* data, size_t size) {
+void write_file_atomic(const std::string& path, const void* data, size_t size, bool sync) {
   static std::atomic<uint64_t> counter{0};
   std::string tmp = path + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(counter++);
   int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
@@ -77,7 +77,7 @@ void write_file_atomic(const std::string& path, const void* data, size_t size) {
     left -= size_t(n);
   }
   // fsync so a crash after the rename never exposes an empty file
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
+  if ((sync && ::fsync(fd) != 0) || ::close(fd) != 0) {
     int e = errno;
     ::unlink(tmp.c_str());
     OMLA_FAIL(path, "cannot flush file: " << std::strerror(e));
@@ -89,8 +89,17 @@ void write_file_atomic(const std::string& path, const void* data, size_t size) {
   }
 }
 
-void write_file_atomic(const std::string& path, const std::string& text) {
-  write_file_atomic(path, text.data(), text.size());
+void write_file_atomic(const std::string& path, const std::string& text, bool sync) {
+  write_file_atomic(path, text.data(), text.size(), sync);
+}
+
+void sync_filesystem(const std::string& path) {
+  int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  OMLA_CHECK(fd >= 0, path, "cannot open for sync: " << std::strerror(errno));
+  int rc = ::syncfs(fd);
+  int e = errno;
+  ::close(fd);
+  OMLA_CHECK(rc == 0, path, "cannot flush file system: " << std::strerror(e));
 }
 
 void make_dirs(const std::string& path) {

@@ -16,9 +16,12 @@ std::string read_text_file(const std::string& path);
 bool read_file_if_exists(const std::string& path, std::vector<uint8_t>& out);
 
 // Writes `size` bytes to `path` atomically: a temporary name in the same folder, fsync, rename.
-// A reader sees either the old file or the whole new one, never a part.
-void write_file_atomic(const std::string& path, const void* data, size_t size);
-void write_file_atomic(const std::string& path, const std::string& text);
+// A reader sees either the old file or the whole new one, never a part. `sync = false` skips the
+// fsync (still atomic against a killed process); call sync_filesystem before a commit point instead.
+void write_file_atomic(const std::string& path, const void* data, size_t size, bool sync = true);
+void write_file_atomic(const std::string& path, const std::string& text, bool sync = true);
+// Flushes every pending write of the file system holding `path` to disk (syncfs).
+void sync_filesystem(const std::string& path);
 
 // Creates a folder and its parents; no error if it exists.
 void make_dirs(const std::string& path);

@@ -1,0 +1,457 @@
+#include "formats/episode_writer.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cstring>
+#include <ctime>
+#include <filesystem>
+
+#include "core/check.h"
+#include "core/file_io.h"
+#include "core/version.h"
+#include "formats/zarr_group.h"
+
+namespace omla::formats {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr int64_t kMetaChunkRows = 4096;
+
+bool is_auto_column(const std::string& key) {
+  for (const char* k : kAutoColumns)
+    if (key == k) return true;
+  return false;
+}
+
+std::vector<FeatureSpec> auto_features() {
+  std::vector<FeatureSpec> out;
+  for (const char* k : kAutoColumns) {
+    FeatureSpec f;
+    f.key = k;
+    f.dtype = std::string(k) == "timestamp" ? dtype_f64() : dtype_i64();
+    f.shape = {};
+    f.compressor = Compressor::zstd(3);
+    out.push_back(f);
+  }
+  return out;
+}
+
+std::string now_iso8601() {
+  std::time_t t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
+  return buf;
+}
+
+}  // namespace
+
+// One appendable array: rows are buffered in the chunk they fall in and written chunk by chunk.
+struct EpisodeWriter::Column {
+  std::string rel;           // path relative to the store root: "data/action"
+  ZarrArray array;
+  size_t row_bytes = 0;      // bytes per first-axis row
+  int64_t chunk_rows = 1;    // rows per chunk
+  int64_t rows = 0;          // rows written, committed and pending
+  int64_t committed = 0;     // rows visible to readers
+  int64_t tail_index = 0;    // chunk holding row `rows`
+  std::vector<uint8_t> tail; // (chunk_rows, row) contents of chunk tail_index
+  bool dirty = false;
+
+  void load_tail() {
+    tail_index = rows / chunk_rows;
+    tail.assign(array.meta().chunk_bytes(), 0);
+    if (rows % chunk_rows != 0)
+      array.read_chunk({tail_index_vec()}, tail.data());
+    else
+      array.meta().fill(tail.data(), size_t(array.meta().chunk_elements()));
+    dirty = false;
+  }
+  std::vector<int64_t> tail_index_vec() const {
+    std::vector<int64_t> idx(array.meta().ndim(), 0);
+    idx[0] = tail_index;
+    return idx;
+  }
+  void append(const uint8_t* src, int64_t n) {
+    while (n > 0) {
+      int64_t offset = rows - tail_index * chunk_rows;
+      int64_t take = std::min(n, chunk_rows - offset);
+      std::memcpy(tail.data() + size_t(offset) * row_bytes, src, size_t(take) * row_bytes);
+      rows += take;
+      src += size_t(take) * row_bytes;
+      n -= take;
+      dirty = true;
+      if (offset + take == chunk_rows) {
+        array.write_chunk(tail_index_vec(), tail.data(), false);
+        ++tail_index;
+        array.meta().fill(tail.data(), size_t(array.meta().chunk_elements()));
+        dirty = false;
+      }
+    }
+  }
+  void flush_chunks() {
+    if (dirty) array.write_chunk(tail_index_vec(), tail.data(), false);
+    dirty = false;
+  }
+  void write_shape(bool sync) {
+    auto shape = array.meta().shape;
+    if (shape[0] == rows) return;
+    shape[0] = rows;
+    array.set_shape(shape, sync);
+  }
+  void rollback() {
+    rows = committed;
+    load_tail();
+  }
+};
+
+void EpisodeData::set(const std::string& key, const void* data, size_t bytes) {
+  columns_[key] = Column{data, bytes, {}};
+}
+
+void EpisodeData::set_ragged(const std::string& key, const void* values, size_t bytes, std::vector<int64_t> counts) {
+  columns_[key] = Column{values, bytes, std::move(counts)};
+}
+
+std::unique_ptr<EpisodeWriter> EpisodeWriter::create(const std::string& path, const StoreSpec& spec, bool overwrite) {
+  OMLA_CHECK(spec.fps > 0, "fps", "fps must be positive");
+  for (auto& f : spec.features) {
+    OMLA_CHECK(!f.key.empty() && f.key[0] != '.' && f.key.find('/') == std::string::npos, f.key,
+               "feature keys must be non-empty names without '/' that do not start with '.'");
+    OMLA_CHECK(!is_auto_column(f.key), f.key, "this column is filled by the store itself; do not declare it");
+    int same = int(std::count_if(spec.features.begin(), spec.features.end(), [&](const FeatureSpec& g) { return g.key == f.key; }));
+    OMLA_CHECK(same == 1, f.key, "feature declared twice");
+  }
+  if (path_exists(path)) {
+    bool is_store = path_exists(path + "/.zgroup") && read_attrs(path).contains("omla");
+    bool empty = fs::is_directory(path) && fs::is_empty(path);
+    OMLA_CHECK(empty || (is_store && overwrite), path,
+               (is_store ? "a store already exists here; pass --overwrite to replace it"
+                         : "path exists and is not an omla store; choose another output path"));
+    if (!empty) fs::remove_all(path);
+  }
+  create_group(path);
+  create_group(path + "/data");
+  create_group(path + "/meta");
+  auto w = std::unique_ptr<EpisodeWriter>(new EpisodeWriter());
+  w->path_ = path;
+  w->spec_ = spec;
+  w->lock_ = std::make_unique<FileLock>(path + "/.omla-writer.lock");
+  w->created_ = {{"by", std::string("omla ") + version() + " (" + git_version() + ")"}, {"time", now_iso8601()}};
+  auto make = [&](const std::string& rel, const FeatureSpec& f, int64_t chunk_rows) {
+    ArrayMeta m;
+    m.shape = {0};
+    m.chunks = {chunk_rows};
+    for (auto s : f.shape) {
+      m.shape.push_back(s);
+      m.chunks.push_back(std::max<int64_t>(1, s));
+    }
+    m.dtype = f.dtype;
+    m.compressor = f.compressor;
+    m.fill_value = 0;
+    ZarrArray::create(path + "/" + rel, m);
+  };
+  std::vector<FeatureSpec> all = spec.features;
+  for (auto& f : auto_features()) all.push_back(f);
+  for (auto& f : all) {
+    if (f.ragged) {
+      create_group(path + "/ragged");
+      create_group(path + "/ragged/" + f.key);
+      FeatureSpec ends;
+      ends.dtype = dtype_i64();
+      make(ragged_values_path(f.key), f, f.resolved_chunk_steps());
+      make(ragged_ends_path(f.key), ends, ends.resolved_chunk_steps());
+    } else {
+      make(data_array_path(f.key), f, f.resolved_chunk_steps());
+    }
+  }
+  FeatureSpec meta_column;
+  meta_column.dtype = dtype_i64();
+  for (const char* name : {"episode_ends", "episode_task", "episode_source"}) make(std::string("meta/") + name, meta_column, kMetaChunkRows);
+  write_attrs(path, w->root_attrs());
+  w->load_state();
+  return w;
+}
+
+std::unique_ptr<EpisodeWriter> EpisodeWriter::open(const std::string& path) {
+  auto w = std::unique_ptr<EpisodeWriter>(new EpisodeWriter());
+  w->open_existing(path);
+  return w;
+}
+
+std::unique_ptr<EpisodeWriter> EpisodeWriter::open_or_create(const std::string& path, const StoreSpec& spec) {
+  if (!path_exists(path + "/.zgroup")) return create(path, spec, false);
+  auto w = open(path);
+  for (auto& f : spec.features) {
+    const FeatureSpec* have = w->spec().find(f.key);
+    OMLA_CHECK(have != nullptr, path, "the store has no feature '" << f.key << "'; write to a new store");
+    OMLA_CHECK(have->dtype == f.dtype && have->shape == f.shape && have->ragged == f.ragged, path,
+               "feature '" << f.key << "' is " << have->dtype.name() << " " << nlohmann::json(have->shape).dump()
+                           << " in the store but " << f.dtype.name() << " " << nlohmann::json(f.shape).dump() << " here");
+  }
+  for (auto& f : w->spec().features)
+    OMLA_CHECK(spec.find(f.key) != nullptr, path, "the store has feature '" << f.key << "' that this writer does not fill");
+  return w;
+}
+
+void EpisodeWriter::open_existing(const std::string& path) {
+  path_ = path;
+  OMLA_CHECK(path_exists(path + "/.zgroup"), path, "not an episode store (no .zgroup)");
+  auto attrs = read_attrs(path);
+  OMLA_CHECK(attrs.contains("omla") && attrs["omla"].is_object(), path + "/.zattrs", "not an omla episode store (no \"omla\" attributes)");
+  auto& o = attrs["omla"];
+  int version = o.value("format_version", 0);
+  OMLA_CHECK(version == kStoreFormatVersion, path + "/.zattrs",
+             "store format version " << version << " is not supported (this omla reads version " << kStoreFormatVersion << ")");
+  lock_ = std::make_unique<FileLock>(path + "/.omla-writer.lock");
+  spec_.fps = o.value("fps", 20.0);
+  OMLA_CHECK(o.contains("features") && o["features"].is_object(), path + "/.zattrs", "omla.features is missing");
+  for (auto it = o["features"].begin(); it != o["features"].end(); ++it)
+    if (!is_auto_column(it.key())) spec_.features.push_back(FeatureSpec::from_json(it.key(), it.value(), path + "/.zattrs"));
+  for (auto& t : o.value("tasks", nlohmann::json::array())) tasks_.push_back(t.value("instruction", std::string()));
+  sources_ = o.value("sources", nlohmann::json::array());
+  episode_sets_ = o.value("episode_sets", nlohmann::json::object());
+  metadata_ = o.value("metadata", nlohmann::json::object());
+  created_ = o.value("created", nlohmann::json::object());
+  load_state();
+}
+
+void EpisodeWriter::load_state() {
+  columns_.clear();
+  by_key_.clear();
+  auto add = [&](const std::string& key, const std::string& rel) {
+    auto c = std::make_unique<Column>();
+    c->rel = rel;
+    c->array = ZarrArray::open(path_ + "/" + rel);
+    c->row_bytes = size_t(c->array.meta().row_elements()) * size_t(c->array.meta().dtype.size);
+    c->chunk_rows = c->array.meta().chunks[0];
+    OMLA_CHECK(c->array.meta().ndim() >= 1, path_ + "/" + rel, "store arrays need a first (step) axis");
+    for (int d = 1; d < c->array.meta().ndim(); ++d)
+      OMLA_CHECK(c->array.meta().chunks[d] == std::max<int64_t>(1, c->array.meta().shape[d]), path_ + "/" + rel,
+                 "store arrays must be chunked along the first axis only");
+    by_key_[key] = c.get();
+    columns_.push_back(std::move(c));
+    return columns_.back().get();
+  };
+  std::vector<FeatureSpec> all = spec_.features;
+  for (auto& f : auto_features()) all.push_back(f);
+  for (auto& f : all) {
+    if (f.ragged) {
+      add(f.key + "#values", ragged_values_path(f.key));
+      add(f.key + "#ends", ragged_ends_path(f.key));
+    } else {
+      add(f.key, data_array_path(f.key));
+    }
+  }
+  ends_ = add("#episode_ends", "meta/episode_ends");
+  episode_task_ = add("#episode_task", "meta/episode_task");
+  episode_source_ = add("#episode_source", "meta/episode_source");
+
+  // the committed state is what meta/episode_ends says; anything beyond it is an interrupted append
+  int64_t episodes = ends_->array.meta().shape[0];
+  episode_ends_.assign(size_t(episodes), 0);
+  if (episodes > 0) ends_->array.read({0}, {episodes}, episode_ends_.data());
+  for (int64_t e = 0; e < episodes; ++e)
+    OMLA_CHECK(episode_ends_[e] > (e ? episode_ends_[e - 1] : 0), path_ + "/meta/episode_ends",
+               "episode_ends is not strictly increasing at episode " << e);
+  committed_episodes_ = episodes;
+  int64_t steps = episodes ? episode_ends_.back() : 0;
+  for (auto& [key, c] : by_key_) {
+    int64_t want = steps;
+    if (c == ends_ || c == episode_task_ || c == episode_source_) want = episodes;
+    if (key.size() > 7 && key.compare(key.size() - 7, 7, "#values") == 0) {
+      Column* ends = by_key_[key.substr(0, key.size() - 7) + "#ends"];
+      want = 0;
+      if (steps > 0) {
+        OMLA_CHECK(ends->array.meta().shape[0] >= steps, path_ + "/" + ends->rel, "shorter than the store's steps");
+        ends->array.read({steps - 1}, {1}, &want);
+      }
+    }
+    OMLA_CHECK(c->array.meta().shape[0] >= want, path_ + "/" + c->rel,
+               "array has " << c->array.meta().shape[0] << " rows but the committed episodes need " << want);
+    c->rows = c->committed = want;
+    if (c->array.meta().shape[0] != want) c->write_shape(true);  // repair an interrupted append
+    c->load_tail();
+  }
+  committed_tasks_ = tasks_.size();
+  // sources of episodes that were never committed are dropped
+  nlohmann::json kept = nlohmann::json::array();
+  for (auto& s : sources_)
+    if (!s.contains("episodes") || s["episodes"][1].get<int64_t>() <= episodes) kept.push_back(s);
+  sources_ = kept;
+  committed_sources_ = sources_.size();
+  committed_sets_ = episode_sets_;
+  committed_metadata_ = metadata_;
+}
+
+EpisodeWriter::~EpisodeWriter() = default;
+
+int64_t EpisodeWriter::add_task(const std::string& instruction) {
+  OMLA_CHECK(!instruction.empty(), "task", "a task needs a non-empty language instruction");
+  auto it = std::find(tasks_.begin(), tasks_.end(), instruction);
+  if (it != tasks_.end()) return int64_t(it - tasks_.begin());
+  tasks_.push_back(instruction);
+  return int64_t(tasks_.size()) - 1;
+}
+
+int64_t EpisodeWriter::add_source(const nlohmann::json& provenance) {
+  OMLA_CHECK(provenance.is_object(), "source", "source provenance must be a JSON object");
+  nlohmann::json s = provenance;
+  s["index"] = sources_.size();
+  s.erase("episodes");
+  sources_.push_back(s);
+  return int64_t(sources_.size()) - 1;
+}
+
+std::optional<int64_t> EpisodeWriter::find_source(const std::string& sha256) const {
+  for (size_t i = 0; i < sources_.size(); ++i)
+    if (sources_[i].value("sha256", std::string()) == sha256) return int64_t(i);
+  return std::nullopt;
+}
+
+void EpisodeWriter::add_to_episode_set(const std::string& name, int64_t episode) {
+  OMLA_CHECK(episode >= 0 && episode < int64_t(episode_ends_.size()), name, "episode " << episode << " does not exist");
+  episode_sets_[name].push_back(episode);
+}
+
+void EpisodeWriter::set_metadata(const std::string& section, const nlohmann::json& value) { metadata_[section] = value; }
+
+nlohmann::json EpisodeWriter::metadata(const std::string& section) const {
+  return metadata_.contains(section) ? metadata_[section] : nlohmann::json();
+}
+
+int64_t EpisodeWriter::committed_steps() const {
+  return committed_episodes_ > 0 ? episode_ends_[size_t(committed_episodes_ - 1)] : 0;
+}
+
+int64_t EpisodeWriter::append(const EpisodeData& ep) {
+  const int64_t T = ep.steps();
+  const int64_t e = int64_t(episode_ends_.size());
+  std::string where = "episode " + std::to_string(e);
+  OMLA_CHECK(T > 0, where, "an episode needs at least one step");
+  OMLA_CHECK(ep.task >= 0 && ep.task < int64_t(tasks_.size()), where, "episode has no valid task index (add_task first)");
+  OMLA_CHECK(ep.source >= -1 && ep.source < int64_t(sources_.size()), where, "episode has an unknown source index");
+  // validate everything before writing anything
+  for (auto& [key, col] : ep.columns()) {
+    if (key == "timestamp") {
+      OMLA_CHECK(col.bytes == size_t(T) * 8 && col.counts.empty(), key, where << ": timestamp must be (steps,) float64");
+      continue;
+    }
+    const FeatureSpec* f = spec_.find(key);
+    OMLA_CHECK(f != nullptr, key, where << ": the store has no such feature");
+    if (f->ragged) {
+      OMLA_CHECK(int64_t(col.counts.size()) == T, key, where << ": ragged column needs one count per step");
+      int64_t total = 0;
+      for (auto c : col.counts) {
+        OMLA_CHECK(c >= 0, key, where << ": negative ragged count");
+        total += c;
+      }
+      OMLA_CHECK(col.bytes == size_t(total) * f->row_bytes(), key,
+                 where << ": ragged column has " << col.bytes << " bytes, counts say " << size_t(total) * f->row_bytes());
+    } else {
+      OMLA_CHECK(col.counts.empty(), key, where << ": not a ragged feature");
+      OMLA_CHECK(col.bytes == size_t(T) * f->row_bytes(), key,
+                 where << ": column has " << col.bytes << " bytes, expected " << T << " steps x " << f->row_bytes() << " bytes");
+    }
+  }
+  for (auto& f : spec_.features) OMLA_CHECK(ep.columns().count(f.key) == 1, f.key, where << ": column is missing");
+
+  for (auto& f : spec_.features) {
+    auto& col = ep.columns().at(f.key);
+    if (f.ragged) {
+      Column* values = by_key_[f.key + "#values"];
+      Column* ends = by_key_[f.key + "#ends"];
+      std::vector<int64_t> step_ends(static_cast<size_t>(T));
+      int64_t acc = values->rows;
+      for (int64_t t = 0; t < T; ++t) step_ends[t] = acc += col.counts[t];
+      values->append(static_cast<const uint8_t*>(col.data), acc - values->rows);
+      ends->append(reinterpret_cast<const uint8_t*>(step_ends.data()), T);
+    } else {
+      by_key_[f.key]->append(static_cast<const uint8_t*>(col.data), T);
+    }
+  }
+  std::vector<int64_t> column(static_cast<size_t>(T));
+  std::fill(column.begin(), column.end(), e);
+  by_key_["episode_index"]->append(reinterpret_cast<const uint8_t*>(column.data()), T);
+  for (int64_t t = 0; t < T; ++t) column[t] = t;
+  by_key_["frame_index"]->append(reinterpret_cast<const uint8_t*>(column.data()), T);
+  std::fill(column.begin(), column.end(), ep.task);
+  by_key_["task_index"]->append(reinterpret_cast<const uint8_t*>(column.data()), T);
+  std::vector<double> stamps(static_cast<size_t>(T));
+  auto ts = ep.columns().find("timestamp");
+  if (ts != ep.columns().end())
+    std::memcpy(stamps.data(), ts->second.data, size_t(T) * 8);
+  else
+    for (int64_t t = 0; t < T; ++t) stamps[t] = double(t) / spec_.fps;
+  by_key_["timestamp"]->append(reinterpret_cast<const uint8_t*>(stamps.data()), T);
+
+  int64_t end = (e > 0 ? episode_ends_.back() : 0) + T;
+  episode_ends_.push_back(end);
+  ends_->append(reinterpret_cast<const uint8_t*>(&end), 1);
+  episode_task_->append(reinterpret_cast<const uint8_t*>(&ep.task), 1);
+  episode_source_->append(reinterpret_cast<const uint8_t*>(&ep.source), 1);
+  if (ep.source >= 0) {
+    auto& s = sources_[size_t(ep.source)];
+    if (!s.contains("episodes"))
+      s["episodes"] = {e, e + 1};
+    else
+      s["episodes"][1] = e + 1;
+  }
+  return e;
+}
+
+nlohmann::json EpisodeWriter::root_attrs() const {
+  nlohmann::json features = nlohmann::json::object();
+  for (auto& f : spec_.features) features[f.key] = f.to_json();
+  for (auto& f : auto_features()) features[f.key] = f.to_json();
+  nlohmann::json tasks = nlohmann::json::array();
+  for (size_t i = 0; i < tasks_.size(); ++i) tasks.push_back({{"index", i}, {"instruction", tasks_[i]}});
+  nlohmann::json o = {{"format", "omla.episode_store"},
+                      {"format_version", kStoreFormatVersion},
+                      {"layout", "data/<key>: (steps, ...) all episodes concatenated; meta/episode_ends: exclusive end row of each episode"},
+                      {"fps", spec_.fps},
+                      {"features", features},
+                      {"tasks", tasks},
+                      {"sources", sources_},
+                      {"episode_sets", episode_sets_},
+                      {"metadata", metadata_},
+                      {"created", created_}};
+  return {{"omla", o}};
+}
+
+void EpisodeWriter::commit() {
+  // order matters: everything readers need is on disk before episode_ends grows (the commit point)
+  for (auto& c : columns_) {
+    if (c.get() == ends_) continue;
+    c->flush_chunks();
+    c->write_shape(false);
+  }
+  write_attrs(path_, root_attrs(), false);
+  ends_->flush_chunks();
+  sync_filesystem(path_);
+  ends_->write_shape(true);
+  for (auto& c : columns_) c->committed = c->rows;
+  committed_episodes_ = int64_t(episode_ends_.size());
+  committed_tasks_ = tasks_.size();
+  committed_sources_ = sources_.size();
+  committed_sets_ = episode_sets_;
+  committed_metadata_ = metadata_;
+}
+
+void EpisodeWriter::rollback() {
+  for (auto& c : columns_) c->rollback();
+  episode_ends_.resize(size_t(committed_episodes_));
+  tasks_.resize(committed_tasks_);
+  nlohmann::json kept = nlohmann::json::array();
+  for (size_t i = 0; i < committed_sources_; ++i) {
+    auto s = sources_[i];
+    if (s.contains("episodes") && s["episodes"][1].get<int64_t>() > committed_episodes_) s["episodes"][1] = committed_episodes_;
+    kept.push_back(s);
+  }
+  sources_ = kept;
+  episode_sets_ = committed_sets_;
+  metadata_ = committed_metadata_;
+}
+
+}  // namespace omla::formats
