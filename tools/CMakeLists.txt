@@ -1,5 +1,11 @@
 # the single omla binary: flag parsing and dispatch only; every verb calls into a stage library
+# a verb file verb_<stage>.cpp (or verb_<stage>_*.cpp) is built when its stage is
 file(GLOB OMLA_VERB_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/verb_*.cpp)
+foreach(stage ${OMLA_ALL_STAGES})
+  if(NOT stage IN_LIST OMLA_STAGES)
+    list(FILTER OMLA_VERB_SOURCES EXCLUDE REGEX "/verb_${stage}(_[a-z_]*)?\\.cpp$")
+  endif()
+endforeach()
 add_executable(omla omla.cpp cli.cpp ${OMLA_VERB_SOURCES})
 target_link_libraries(omla PRIVATE CLI11::CLI11 omla_core)
 foreach(stage ${OMLA_STAGES})
