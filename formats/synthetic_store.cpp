@@ -1,5 +1,6 @@
 #include "formats/synthetic_store.h"
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -8,6 +9,22 @@
 #include "formats/episode_writer.h"
 
 namespace omla::formats {
+
+void synthetic_frame(uint8_t* dst, int S, int camera, double phase, int64_t t, Rng& rng) {
+  // a shaded table, a moving block and a little sensor noise: compresses like a render, not like noise
+  int bx = int(S / 4 + (S / 2) * (0.5 + 0.5 * std::sin(phase + 0.03 * double(t)))), by = camera ? S / 3 : S / 2;
+  int half = camera ? S / 6 : S / 12;
+  for (int y = 0; y < S; ++y)
+    for (int x = 0; x < S; ++x) {
+      uint8_t* p = dst + size_t((y * S + x) * 3);
+      bool block = std::abs(x - bx) < half && std::abs(y - by) < half;
+      int shade = 110 + (y * 70) / S + ((x / 16 + y / 16) % 2) * 6;
+      int noise = int(rng.next() & 7) - 3;
+      p[0] = uint8_t(std::clamp((block ? 205 : shade) + noise, 0, 255));
+      p[1] = uint8_t(std::clamp((block ? 45 : shade - 18) + noise, 0, 255));
+      p[2] = uint8_t(std::clamp((block ? 40 : shade - 40 + camera * 30) + noise, 0, 255));
+    }
+}
 
 void write_synthetic_store(const std::string& path, const SyntheticStoreOptions& o, bool overwrite) {
   StoreSpec spec;
@@ -30,20 +47,8 @@ void write_synthetic_store(const std::string& path, const SyntheticStoreOptions&
     std::vector<float> joint(size_t(T * 7)), grip(size_t(T * 2)), action(size_t(T * 7));
     double phase = rng.uniform() * 6.28;
     for (int64_t t = 0; t < T; ++t) {
-      // a flat table, a moving block and some shading: compresses like a render, not like noise
-      int bx = int(S / 4 + (S / 2) * (0.5 + 0.5 * std::sin(phase + 0.03 * t))), by = S / 2;
-      for (int y = 0; y < S; ++y)
-        for (int x = 0; x < S; ++x) {
-          size_t p = size_t(((t * S + y) * S + x) * 3);
-          bool block = std::abs(x - bx) < S / 12 && std::abs(y - by) < S / 12;
-          uint8_t shade = uint8_t(120 + (y * 60) / S);
-          agent[p] = block ? 200 : shade;
-          agent[p + 1] = block ? 40 : uint8_t(shade - 20);
-          agent[p + 2] = block ? 40 : uint8_t(shade - 40);
-          wrist[p] = uint8_t(shade / 2 + (block ? 100 : 0));
-          wrist[p + 1] = uint8_t(shade / 2);
-          wrist[p + 2] = uint8_t(shade / 3);
-        }
+      synthetic_frame(agent.data() + size_t(t * S * S * 3), S, 0, phase, t, rng);
+      synthetic_frame(wrist.data() + size_t(t * S * S * 3), S, 1, phase, t, rng);
       for (int j = 0; j < 7; ++j) {
         joint[size_t(t * 7 + j)] = float(std::sin(phase + 0.05 * t + j));
         action[size_t(t * 7 + j)] = float(0.5 * std::cos(phase + 0.05 * t + j));

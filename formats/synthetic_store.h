@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <string>
 
+#include "core/random.h"
 #include "formats/codec.h"
 
 namespace omla::formats {
@@ -18,6 +19,9 @@ struct SyntheticStoreOptions {
   std::string lowdim_codec = "zstd:3";
   uint64_t seed = 0;
 };
+
+// One render-like frame (size, size, 3) uint8: shaded table, a moving block, sensor noise.
+void synthetic_frame(uint8_t* dst, int size, int camera, double phase, int64_t t, Rng& rng);
 
 // Writes the store at `path` (replacing an omla store there when `overwrite`).
 void write_synthetic_store(const std::string& path, const SyntheticStoreOptions& options, bool overwrite);
