@@ -7,6 +7,7 @@ add_library(omla_formats
   dtype.cpp
   episode_store.cpp
   episode_writer.cpp
+  row_appender.cpp
   store_info.cpp
   store_spec.cpp
   synthetic_store.cpp

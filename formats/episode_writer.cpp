@@ -6,9 +6,12 @@
 #include <ctime>
 #include <filesystem>
 
+#include <unistd.h>
+
 #include "core/check.h"
 #include "core/file_io.h"
 #include "core/version.h"
+#include "formats/row_appender.h"
 #include "formats/zarr_group.h"
 
 namespace omla::formats {
@@ -47,63 +50,10 @@ std::string now_iso8601() {
 
 }  // namespace
 
-// One appendable array: rows are buffered in the chunk they fall in and written chunk by chunk.
+// One array of the store, appended row by row.
 struct EpisodeWriter::Column {
-  std::string rel;           // path relative to the store root: "data/action"
-  ZarrArray array;
-  size_t row_bytes = 0;      // bytes per first-axis row
-  int64_t chunk_rows = 1;    // rows per chunk
-  int64_t rows = 0;          // rows written, committed and pending
-  int64_t committed = 0;     // rows visible to readers
-  int64_t tail_index = 0;    // chunk holding row `rows`
-  std::vector<uint8_t> tail; // (chunk_rows, row) contents of chunk tail_index
-  bool dirty = false;
-
-  void load_tail() {
-    tail_index = rows / chunk_rows;
-    tail.assign(array.meta().chunk_bytes(), 0);
-    if (rows % chunk_rows != 0)
-      array.read_chunk({tail_index_vec()}, tail.data());
-    else
-      array.meta().fill(tail.data(), size_t(array.meta().chunk_elements()));
-    dirty = false;
-  }
-  std::vector<int64_t> tail_index_vec() const {
-    std::vector<int64_t> idx(array.meta().ndim(), 0);
-    idx[0] = tail_index;
-    return idx;
-  }
-  void append(const uint8_t* src, int64_t n) {
-    while (n > 0) {
-      int64_t offset = rows - tail_index * chunk_rows;
-      int64_t take = std::min(n, chunk_rows - offset);
-      std::memcpy(tail.data() + size_t(offset) * row_bytes, src, size_t(take) * row_bytes);
-      rows += take;
-      src += size_t(take) * row_bytes;
-      n -= take;
-      dirty = true;
-      if (offset + take == chunk_rows) {
-        array.write_chunk(tail_index_vec(), tail.data(), false);
-        ++tail_index;
-        array.meta().fill(tail.data(), size_t(array.meta().chunk_elements()));
-        dirty = false;
-      }
-    }
-  }
-  void flush_chunks() {
-    if (dirty) array.write_chunk(tail_index_vec(), tail.data(), false);
-    dirty = false;
-  }
-  void write_shape(bool sync) {
-    auto shape = array.meta().shape;
-    if (shape[0] == rows) return;
-    shape[0] = rows;
-    array.set_shape(shape, sync);
-  }
-  void rollback() {
-    rows = committed;
-    load_tail();
-  }
+  std::string rel;  // path relative to the store root: "data/action"
+  RowAppender rows;
 };
 
 void EpisodeData::set(const std::string& key, const void* data, size_t bytes) {
@@ -129,15 +79,16 @@ std::unique_ptr<EpisodeWriter> EpisodeWriter::create(const std::string& path, co
     OMLA_CHECK(empty || (is_store && overwrite), path,
                (is_store ? "a store already exists here; pass --overwrite to replace it"
                          : "path exists and is not an omla store; choose another output path"));
-    if (!empty) fs::remove_all(path);
   }
-  create_group(path);
-  create_group(path + "/data");
-  create_group(path + "/meta");
+  // built under a temporary name and renamed into place: a killed create leaves no half store
+  std::string tmp = path + ".creating." + std::to_string(::getpid());
+  fs::remove_all(tmp);
+  create_group(tmp);
+  create_group(tmp + "/data");
+  create_group(tmp + "/meta");
   auto w = std::unique_ptr<EpisodeWriter>(new EpisodeWriter());
   w->path_ = path;
   w->spec_ = spec;
-  w->lock_ = std::make_unique<FileLock>(path + "/.omla-writer.lock");
   w->created_ = {{"by", std::string("omla ") + version() + " (" + git_version() + ")"}, {"time", now_iso8601()}};
   auto make = [&](const std::string& rel, const FeatureSpec& f, int64_t chunk_rows) {
     ArrayMeta m;
@@ -150,14 +101,14 @@ std::unique_ptr<EpisodeWriter> EpisodeWriter::create(const std::string& path, co
     m.dtype = f.dtype;
     m.compressor = f.compressor;
     m.fill_value = 0;
-    ZarrArray::create(path + "/" + rel, m);
+    ZarrArray::create(tmp + "/" + rel, m);
   };
   std::vector<FeatureSpec> all = spec.features;
   for (auto& f : auto_features()) all.push_back(f);
   for (auto& f : all) {
     if (f.ragged) {
-      create_group(path + "/ragged");
-      create_group(path + "/ragged/" + f.key);
+      create_group(tmp + "/ragged");
+      create_group(tmp + "/ragged/" + f.key);
       FeatureSpec ends;
       ends.dtype = dtype_i64();
       make(ragged_values_path(f.key), f, f.resolved_chunk_steps());
@@ -169,7 +120,18 @@ std::unique_ptr<EpisodeWriter> EpisodeWriter::create(const std::string& path, co
   FeatureSpec meta_column;
   meta_column.dtype = dtype_i64();
   for (const char* name : {"episode_ends", "episode_task", "episode_source"}) make(std::string("meta/") + name, meta_column, kMetaChunkRows);
-  write_attrs(path, w->root_attrs());
+  write_attrs(tmp, w->root_attrs());
+  sync_filesystem(tmp);
+  // an old store being replaced is moved aside first and removed only once the new one is in place
+  std::string replaced = path + ".replaced." + std::to_string(::getpid());
+  bool had_old = path_exists(path) && !(fs::is_directory(path) && fs::is_empty(path));
+  std::error_code ec;
+  if (had_old) fs::rename(path, replaced, ec);
+  OMLA_CHECK(!ec, path, "cannot move the old store aside: " << ec.message());
+  fs::rename(tmp, path, ec);
+  OMLA_CHECK(!ec, path, "cannot move the new store into place: " << ec.message());
+  if (had_old) fs::remove_all(replaced);
+  w->lock_ = std::make_unique<FileLock>(path + "/.omla-writer.lock");
   w->load_state();
   return w;
 }
@@ -220,60 +182,39 @@ void EpisodeWriter::open_existing(const std::string& path) {
 void EpisodeWriter::load_state() {
   columns_.clear();
   by_key_.clear();
-  auto add = [&](const std::string& key, const std::string& rel) {
-    auto c = std::make_unique<Column>();
-    c->rel = rel;
-    c->array = ZarrArray::open(path_ + "/" + rel);
-    c->row_bytes = size_t(c->array.meta().row_elements()) * size_t(c->array.meta().dtype.size);
-    c->chunk_rows = c->array.meta().chunks[0];
-    OMLA_CHECK(c->array.meta().ndim() >= 1, path_ + "/" + rel, "store arrays need a first (step) axis");
-    for (int d = 1; d < c->array.meta().ndim(); ++d)
-      OMLA_CHECK(c->array.meta().chunks[d] == std::max<int64_t>(1, c->array.meta().shape[d]), path_ + "/" + rel,
-                 "store arrays must be chunked along the first axis only");
-    by_key_[key] = c.get();
-    columns_.push_back(std::move(c));
-    return columns_.back().get();
+  // the committed state is what meta/episode_ends says; anything beyond it is an interrupted append
+  auto ends_array = ZarrArray::open(path_ + "/meta/episode_ends");
+  int64_t episodes = ends_array.meta().shape[0];
+  episode_ends_.assign(size_t(episodes), 0);
+  if (episodes > 0) ends_array.read({0}, {episodes}, episode_ends_.data());
+  for (int64_t e = 0; e < episodes; ++e)
+    OMLA_CHECK(episode_ends_[e] > (e ? episode_ends_[e - 1] : 0), ends_array.dir(),
+               "episode_ends is not strictly increasing at episode " << e);
+  committed_episodes_ = episodes;
+  const int64_t steps = episodes ? episode_ends_.back() : 0;
+  auto add = [&](const std::string& key, const std::string& rel, int64_t committed) {
+    auto array = ZarrArray::open(path_ + "/" + rel);
+    columns_.push_back(std::unique_ptr<Column>(new Column{rel, RowAppender(std::move(array), committed)}));
+    Column* c = columns_.back().get();
+    if (c->rows.array().meta().shape[0] != committed) c->rows.write_shape(true);  // repair an interrupted append
+    by_key_[key] = c;
+    return c;
   };
   std::vector<FeatureSpec> all = spec_.features;
   for (auto& f : auto_features()) all.push_back(f);
   for (auto& f : all) {
     if (f.ragged) {
-      add(f.key + "#values", ragged_values_path(f.key));
-      add(f.key + "#ends", ragged_ends_path(f.key));
+      Column* ends = add(f.key + "#ends", ragged_ends_path(f.key), steps);
+      int64_t values = 0;
+      if (steps > 0) ends->rows.array().read({steps - 1}, {1}, &values);
+      add(f.key + "#values", ragged_values_path(f.key), values);
     } else {
-      add(f.key, data_array_path(f.key));
+      add(f.key, data_array_path(f.key), steps);
     }
   }
-  ends_ = add("#episode_ends", "meta/episode_ends");
-  episode_task_ = add("#episode_task", "meta/episode_task");
-  episode_source_ = add("#episode_source", "meta/episode_source");
-
-  // the committed state is what meta/episode_ends says; anything beyond it is an interrupted append
-  int64_t episodes = ends_->array.meta().shape[0];
-  episode_ends_.assign(size_t(episodes), 0);
-  if (episodes > 0) ends_->array.read({0}, {episodes}, episode_ends_.data());
-  for (int64_t e = 0; e < episodes; ++e)
-    OMLA_CHECK(episode_ends_[e] > (e ? episode_ends_[e - 1] : 0), path_ + "/meta/episode_ends",
-               "episode_ends is not strictly increasing at episode " << e);
-  committed_episodes_ = episodes;
-  int64_t steps = episodes ? episode_ends_.back() : 0;
-  for (auto& [key, c] : by_key_) {
-    int64_t want = steps;
-    if (c == ends_ || c == episode_task_ || c == episode_source_) want = episodes;
-    if (key.size() > 7 && key.compare(key.size() - 7, 7, "#values") == 0) {
-      Column* ends = by_key_[key.substr(0, key.size() - 7) + "#ends"];
-      want = 0;
-      if (steps > 0) {
-        OMLA_CHECK(ends->array.meta().shape[0] >= steps, path_ + "/" + ends->rel, "shorter than the store's steps");
-        ends->array.read({steps - 1}, {1}, &want);
-      }
-    }
-    OMLA_CHECK(c->array.meta().shape[0] >= want, path_ + "/" + c->rel,
-               "array has " << c->array.meta().shape[0] << " rows but the committed episodes need " << want);
-    c->rows = c->committed = want;
-    if (c->array.meta().shape[0] != want) c->write_shape(true);  // repair an interrupted append
-    c->load_tail();
-  }
+  ends_ = add("#episode_ends", "meta/episode_ends", episodes);
+  episode_task_ = add("#episode_task", "meta/episode_task", episodes);
+  episode_source_ = add("#episode_source", "meta/episode_source", episodes);
   committed_tasks_ = tasks_.size();
   // sources of episodes that were never committed are dropped
   nlohmann::json kept = nlohmann::json::array();
@@ -363,34 +304,34 @@ int64_t EpisodeWriter::append(const EpisodeData& ep) {
       Column* values = by_key_[f.key + "#values"];
       Column* ends = by_key_[f.key + "#ends"];
       std::vector<int64_t> step_ends(static_cast<size_t>(T));
-      int64_t acc = values->rows;
+      int64_t acc = values->rows.rows();
       for (int64_t t = 0; t < T; ++t) step_ends[t] = acc += col.counts[t];
-      values->append(static_cast<const uint8_t*>(col.data), acc - values->rows);
-      ends->append(reinterpret_cast<const uint8_t*>(step_ends.data()), T);
+      values->rows.append(col.data, acc - values->rows.rows());
+      ends->rows.append(step_ends.data(), T);
     } else {
-      by_key_[f.key]->append(static_cast<const uint8_t*>(col.data), T);
+      by_key_[f.key]->rows.append(col.data, T);
     }
   }
   std::vector<int64_t> column(static_cast<size_t>(T));
   std::fill(column.begin(), column.end(), e);
-  by_key_["episode_index"]->append(reinterpret_cast<const uint8_t*>(column.data()), T);
+  by_key_["episode_index"]->rows.append(column.data(), T);
   for (int64_t t = 0; t < T; ++t) column[t] = t;
-  by_key_["frame_index"]->append(reinterpret_cast<const uint8_t*>(column.data()), T);
+  by_key_["frame_index"]->rows.append(column.data(), T);
   std::fill(column.begin(), column.end(), ep.task);
-  by_key_["task_index"]->append(reinterpret_cast<const uint8_t*>(column.data()), T);
+  by_key_["task_index"]->rows.append(column.data(), T);
   std::vector<double> stamps(static_cast<size_t>(T));
   auto ts = ep.columns().find("timestamp");
   if (ts != ep.columns().end())
     std::memcpy(stamps.data(), ts->second.data, size_t(T) * 8);
   else
     for (int64_t t = 0; t < T; ++t) stamps[t] = double(t) / spec_.fps;
-  by_key_["timestamp"]->append(reinterpret_cast<const uint8_t*>(stamps.data()), T);
+  by_key_["timestamp"]->rows.append(stamps.data(), T);
 
   int64_t end = (e > 0 ? episode_ends_.back() : 0) + T;
   episode_ends_.push_back(end);
-  ends_->append(reinterpret_cast<const uint8_t*>(&end), 1);
-  episode_task_->append(reinterpret_cast<const uint8_t*>(&ep.task), 1);
-  episode_source_->append(reinterpret_cast<const uint8_t*>(&ep.source), 1);
+  ends_->rows.append(&end, 1);
+  episode_task_->rows.append(&ep.task, 1);
+  episode_source_->rows.append(&ep.source, 1);
   if (ep.source >= 0) {
     auto& s = sources_[size_t(ep.source)];
     if (!s.contains("episodes"))
@@ -422,16 +363,13 @@ nlohmann::json EpisodeWriter::root_attrs() const {
 
 void EpisodeWriter::commit() {
   // order matters: everything readers need is on disk before episode_ends grows (the commit point)
-  for (auto& c : columns_) {
-    if (c.get() == ends_) continue;
-    c->flush_chunks();
-    c->write_shape(false);
-  }
+  for (auto& c : columns_)
+    if (c.get() != ends_) c->rows.publish(false);
   write_attrs(path_, root_attrs(), false);
-  ends_->flush_chunks();
+  ends_->rows.flush_chunks();
   sync_filesystem(path_);
-  ends_->write_shape(true);
-  for (auto& c : columns_) c->committed = c->rows;
+  ends_->rows.write_shape(true);
+  for (auto& c : columns_) c->rows.mark_committed();
   committed_episodes_ = int64_t(episode_ends_.size());
   committed_tasks_ = tasks_.size();
   committed_sources_ = sources_.size();
@@ -440,7 +378,7 @@ void EpisodeWriter::commit() {
 }
 
 void EpisodeWriter::rollback() {
-  for (auto& c : columns_) c->rollback();
+  for (auto& c : columns_) c->rows.rollback();
   episode_ends_.resize(size_t(committed_episodes_));
   tasks_.resize(committed_tasks_);
   nlohmann::json kept = nlohmann::json::array();

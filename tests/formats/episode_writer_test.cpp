@@ -250,13 +250,18 @@ TEST(EpisodeWriter, KillNineLeavesTheLastCommitIntact) {
         _exit(3);
       }
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(150 + 70 * attempt));
+    std::this_thread::sleep_for(std::chrono::milliseconds(5 + 90 * attempt));
     kill(pid, SIGKILL);
     int status = 0;
     waitpid(pid, &status, 0);
     ASSERT_TRUE(WIFSIGNALED(status)) << "child ended on its own";
     std::vector<uint8_t> text;
     int64_t at_least = read_file_if_exists(progress, text) ? std::stoll(std::string(text.begin(), text.end())) : 0;
+    // killed while creating: no store at all, never half of one
+    if (!path_exists(path)) {
+      EXPECT_EQ(at_least, 0);
+      continue;
+    }
     // the store opens, holds every commit the child reported (maybe one more), and all data matches
     auto r = EpisodeStore::open(path);
     ASSERT_GE(r->num_episodes(), at_least);
@@ -267,7 +272,7 @@ TEST(EpisodeWriter, KillNineLeavesTheLastCommitIntact) {
     // a new writer repairs what the killed one left and appends after the last commit
     auto w = EpisodeWriter::open(path);
     int64_t e = w->committed_episodes();
-    append_episode(*w, e, 20 + (e * 13) % 50, 0);
+    append_episode(*w, e, 20 + (e * 13) % 50, w->add_task("t"));  // the task is new if killed before the first commit
     w->commit();
     lengths.push_back(20 + (e * 13) % 50);
     auto r2 = EpisodeStore::open(path);
