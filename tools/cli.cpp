@@ -85,7 +85,9 @@ void add_config_flag(CLI::App* verb) {
 }
 
 std::string resolved_config(const CLI::App* verb) {
-  return "# omla " + verb->get_name() + ": resolved settings\n" + verb->config_to_str(true, false);
+  std::string name = verb->get_name();
+  for (const CLI::App* p = verb->get_parent(); p && p->get_parent(); p = p->get_parent()) name = p->get_name() + " " + name;
+  return "# omla " + name + ": resolved settings\n" + verb->config_to_str(true, false);
 }
 
 void print_resolved_config(const CLI::App* verb) {

@@ -1,0 +1,5 @@
+add_executable(model_bench model_bench.cpp)
+target_link_libraries(model_bench PRIVATE omla_model ${CMAKE_DL_LIBS})
+target_precompile_headers(model_bench REUSE_FROM omla_model)
+target_compile_options(model_bench PRIVATE -fPIC)  # match the PCH (built for the -fPIC library)
+set_target_properties(model_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)

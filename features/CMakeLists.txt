@@ -1,0 +1,3 @@
+add_library(omla_features feature_cache.cpp)
+target_link_libraries(omla_features PUBLIC omla_formats omla_model)
+target_precompile_headers(omla_features REUSE_FROM omla_model)

@@ -1,0 +1,296 @@
+#include "features/feature_cache.h"
+
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+
+#include "core/check.h"
+#include "core/file_io.h"
+#include "core/progress.h"
+#include "core/sha256.h"
+#include "core/thread_pool.h"
+#include "core/version.h"
+#include "formats/row_appender.h"
+#include "formats/zarr_group.h"
+#include "model/policy.h"
+
+namespace omla::features {
+
+namespace fs = std::filesystem;
+using formats::ArrayMeta;
+using formats::Compressor;
+using formats::EpisodeStore;
+using formats::RowAppender;
+using formats::ZarrArray;
+
+namespace {
+
+constexpr int kCacheFormatVersion = 1;
+
+}  // namespace
+
+std::string store_fingerprint(const EpisodeStore& store, int64_t episodes) {
+  Sha256 h;
+  h.update(store.attrs().value("created", nlohmann::json::object()).dump());
+  for (int64_t e = 0; e < episodes; ++e) {
+    int64_t v[2] = {store.episode_ends()[size_t(e)], store.episode_task(e)};
+    h.update(v, sizeof v);
+  }
+  for (int64_t e = 0; e < episodes; ++e) h.update(store.tasks()[size_t(store.episode_task(e))]);
+  return h.hex_digest();
+}
+
+namespace {
+
+ZarrArray create_rows_array(const std::string& dir, std::vector<int64_t> row_shape, formats::DType dtype) {
+  ArrayMeta m;
+  m.shape = {0};
+  int64_t row_bytes = dtype.size;
+  for (auto s : row_shape) row_bytes *= s;
+  m.chunks = {std::clamp<int64_t>((256 << 10) / std::max<int64_t>(1, row_bytes), 1, 8192)};
+  for (auto s : row_shape) {
+    m.shape.push_back(s);
+    m.chunks.push_back(s);
+  }
+  m.dtype = dtype;
+  m.compressor = Compressor::zstd(1);
+  return ZarrArray::create(dir, m);
+}
+
+}  // namespace
+
+nlohmann::json FeatureCacheOptions::to_json() const {
+  return {{"checkpoint", checkpoint}, {"cameras", cameras},     {"proprio", proprio},   {"text_encoder", text.to_json()},
+          {"tokens_dtype", tokens_dtype}, {"batch", batch}, {"threads", threads}, {"device", device}};
+}
+
+std::string encoder_id(const std::string& checkpoint_checksum, const nlohmann::json& preprocessing) {
+  return sha256_hex(checkpoint_checksum + "\n" + preprocessing.dump()).substr(0, 16);
+}
+
+std::vector<std::string> list_caches(const EpisodeStore& store) {
+  std::vector<std::string> ids;
+  std::string root = store.path() + "/features";
+  if (!fs::is_directory(root)) return ids;
+  for (auto& d : fs::directory_iterator(root))
+    if (d.is_directory() && formats::is_group(d.path().string())) ids.push_back(d.path().filename().string());
+  std::sort(ids.begin(), ids.end());
+  return ids;
+}
+
+FeatureCacheReport cache_features(const std::string& store_path, const FeatureCacheOptions& o) {
+  auto t_start = std::chrono::steady_clock::now();
+  OMLA_CHECK(!o.checkpoint.empty(), "--checkpoint", "a base checkpoint is needed to compute features");
+  OMLA_CHECK(o.batch > 0, "--batch", "batch must be positive");
+  OMLA_CHECK(o.tokens_dtype == "float16" || o.tokens_dtype == "float32", "--dtype", "tokens are stored as float16 or float32");
+  auto store = EpisodeStore::open(store_path);
+  torch::Device device = model::parse_device(o.device);
+  if (o.threads > 0) torch::set_num_threads(o.threads);
+  auto policy = model::Policy::load(o.checkpoint, device);
+  policy.eval();
+  const auto& cfg = policy.config();
+
+  // inputs must be what the encoder expects
+  OMLA_CHECK(int(o.cameras.size()) == cfg.cameras, "--cameras",
+             "the policy reads " << cfg.cameras << " cameras but " << o.cameras.size() << " are given");
+  for (auto& cam : o.cameras) {
+    const auto* f = store->spec().find(cam);
+    OMLA_CHECK(f != nullptr, store_path, "the store has no camera column '" << cam << "'");
+    OMLA_CHECK(f->dtype == formats::dtype_u8() && f->shape.size() == 3 && f->shape[2] == 3, cam, "a camera column must be uint8 (H, W, 3)");
+    OMLA_CHECK(f->shape[0] == cfg.image_size && f->shape[1] == cfg.image_size, cam,
+               "images are " << f->shape[0] << "x" << f->shape[1] << " but the encoder expects " << cfg.image_size << "x"
+                             << cfg.image_size << " (re-ingest with --image-size " << cfg.image_size << ")");
+  }
+  int64_t proprio_dim = 0;
+  for (auto& key : o.proprio) {
+    const auto* f = store->spec().find(key);
+    OMLA_CHECK(f != nullptr, store_path, "the store has no proprio column '" << key << "'");
+    OMLA_CHECK(f->dtype == formats::dtype_f32() && f->shape.size() == 1, key, "a proprio column must be float32 (n,)");
+    proprio_dim += f->shape[0];
+  }
+  OMLA_CHECK(proprio_dim == cfg.proprio_dim, "--proprio",
+             "the proprio columns give " << proprio_dim << " values per step but the policy expects " << cfg.proprio_dim);
+  model::TextEncoderOptions text = o.text;
+  text.dim = cfg.text_dim;
+  model::TaskEmbeddings embeddings(model::make_text_encoder(text));
+
+  nlohmann::json preprocessing = {{"cameras", o.cameras},
+                                  {"proprio", o.proprio},
+                                  {"image_size", cfg.image_size},
+                                  {"image_convention", store->attrs().value("metadata", nlohmann::json::object()).value("images", nlohmann::json())},
+                                  {"text_encoder", text.to_json()},
+                                  {"tokens_dtype", o.tokens_dtype}};
+  FeatureCacheReport report;
+  report.encoder_id = encoder_id(policy.checksum(), preprocessing);
+  report.group = "features/" + report.encoder_id;
+  const std::string group = store_path + "/" + report.group;
+  for (auto& other : list_caches(*store))
+    if (other != report.encoder_id) report.notes.push_back("another encoder's cache is present and left alone: features/" + other);
+
+  // an existing cache of this encoder is resumed, unless the store's episodes changed under it
+  int64_t done = 0;
+  nlohmann::json attrs;
+  if (formats::is_group(group)) {
+    attrs = formats::read_attrs(group);
+    int64_t had = attrs.value("episodes_done", int64_t(0));
+    bool same = attrs.value("format_version", 0) == kCacheFormatVersion && had <= store->num_episodes() &&
+                attrs.value("store_fingerprint", std::string()) == store_fingerprint(*store, had);
+    if (same) {
+      done = had;
+    } else {
+      report.notes.push_back("stale cache " + report.group + " (the store's episodes changed since it was made): rebuilt");
+      fs::remove_all(group);
+    }
+  }
+  const int64_t T_tok = cfg.frame_tokens(), D = cfg.embed, F = cfg.visual_dim();
+  auto tokens_dtype = o.tokens_dtype == "float16" ? formats::dtype_f16() : formats::dtype_f32();
+  if (!formats::is_group(group)) {
+    formats::create_group(store_path + "/features");
+    formats::create_group(group);
+    create_rows_array(group + "/tokens", {T_tok, D}, tokens_dtype);
+    create_rows_array(group + "/f_ve", {F}, formats::dtype_f32());
+    done = 0;
+  }
+  const int64_t rows_done = done ? store->episode_ends()[size_t(done - 1)] : 0;
+  RowAppender tokens_out(ZarrArray::open(group + "/tokens"), rows_done);
+  RowAppender fve_out(ZarrArray::open(group + "/f_ve"), rows_done);
+  OMLA_CHECK(tokens_out.row_bytes() == size_t(T_tok * D * tokens_dtype.size) && fve_out.row_bytes() == size_t(F * 4), group,
+             "the cache's arrays have another size than this encoder's output");
+  report.episodes_reused = done;
+
+  auto write_attrs = [&](int64_t episodes_done) {
+    nlohmann::json a = {{"format", "omla.feature_cache"},
+                        {"format_version", kCacheFormatVersion},
+                        {"encoder_id", report.encoder_id},
+                        {"checkpoint", o.checkpoint},
+                        {"checkpoint_checksum", policy.checksum()},
+                        {"policy_config", cfg.to_json()},
+                        {"preprocessing", preprocessing},
+                        {"settings", o.to_json()},
+                        {"arrays", {{"tokens", "(steps, frame_tokens, D): the sequence part's per-frame input"},
+                                    {"f_ve", "(steps, F): the frozen visual feature used for anchors"}}},
+                        {"frame_tokens", T_tok},
+                        {"embed", D},
+                        {"visual_dim", F},
+                        {"episodes_done", episodes_done},
+                        {"steps_done", episodes_done ? store->episode_ends()[size_t(episodes_done - 1)] : 0},
+                        {"store_fingerprint", store_fingerprint(*store, episodes_done)},
+                        {"omla_version", std::string(version()) + " (" + git_version() + ")"}};
+    formats::write_attrs(group, a, true);
+  };
+  if (done == 0) write_attrs(0);
+
+  const int64_t total_frames = store->num_steps() - rows_done;
+  Progress progress("features", total_frames, "frames");
+  torch::NoGradGuard no_grad;
+  const int H = cfg.image_size;
+  std::vector<std::vector<uint8_t>> images(o.cameras.size());
+  std::vector<float> proprio;
+  std::vector<float> row_buffer;
+  for (int64_t e = done; e < store->num_episodes(); ++e) {
+    const int64_t start = store->episode_start(e), T = store->episode_length(e);
+    torch::Tensor task = embeddings.get(store->tasks()[size_t(store->episode_task(e))]);
+    for (int64_t b0 = 0; b0 < T; b0 += o.batch) {
+      const int64_t n = std::min<int64_t>(o.batch, T - b0);
+      std::vector<torch::Tensor> cams;
+      for (size_t c = 0; c < o.cameras.size(); ++c) {
+        images[c].resize(size_t(n * H * H * 3));
+        store->array(o.cameras[c]).read_rows(start + b0, n, images[c].data());
+        cams.push_back(torch::from_blob(images[c].data(), {n, H, H, 3}, torch::kUInt8));
+      }
+      proprio.assign(size_t(n * proprio_dim), 0.f);
+      int64_t offset = 0;
+      for (auto& key : o.proprio) {
+        const auto& a = store->array(key);
+        int64_t d = a.meta().row_elements();
+        row_buffer.resize(size_t(n * d));
+        a.read_rows(start + b0, n, row_buffer.data());
+        for (int64_t i = 0; i < n; ++i)
+          std::copy_n(row_buffer.data() + i * d, d, proprio.data() + i * proprio_dim + offset);
+        offset += d;
+      }
+      auto out = policy.encode_frames(cams, torch::from_blob(proprio.data(), {n, proprio_dim}, torch::kFloat32), task);
+      auto tok = out.tokens.to(torch::kCPU, torch::kFloat32).contiguous();
+      auto vis = out.visual.to(torch::kCPU, torch::kFloat32).contiguous();
+      OMLA_CHECK(tok.sizes() == torch::IntArrayRef({n, T_tok, D}) && vis.sizes() == torch::IntArrayRef({n, F}), o.checkpoint,
+                 "the encoder returned tokens " << tok.sizes() << " and f_ve " << vis.sizes() << ", expected (" << n << ", "
+                                                << T_tok << ", " << D << ") and (" << n << ", " << F << ")");
+      OMLA_CHECK(torch::isfinite(tok).all().item<bool>() && torch::isfinite(vis).all().item<bool>(), group,
+                 "the encoder produced NaN or infinite features for episode " << e << " steps " << b0 << ".." << b0 + n - 1
+                                                                              << " (a broken checkpoint?)");
+      if (o.tokens_dtype == "float16") {
+        auto half = tok.to(torch::kFloat16).contiguous();
+        tokens_out.append(half.data_ptr(), n);
+      } else {
+        tokens_out.append(tok.data_ptr(), n);
+      }
+      fve_out.append(vis.data_ptr(), n);
+      report.frames += n;
+      progress.advance(n);
+    }
+    report.episodes_cached++;
+    // commit point: the group attributes name the episodes whose rows are complete
+    if ((e + 1 - done) % o.commit_every == 0 || e + 1 == store->num_episodes()) {
+      tokens_out.publish(false);
+      fve_out.publish(false);
+      sync_filesystem(group);
+      tokens_out.mark_committed();
+      fve_out.mark_committed();
+      write_attrs(e + 1);
+    }
+  }
+  progress.finish();
+  report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  return report;
+}
+
+FeatureCache load_feature_cache(const EpisodeStore& store, const std::string& id_in, int64_t expect_embed, int64_t expect_visual_dim) {
+  std::string id = id_in;
+  if (id.empty()) {
+    auto ids = list_caches(store);
+    OMLA_CHECK(!ids.empty(), store.path() + "/features", "the store has no feature cache; run `omla features --store "
+                                                              << store.path() << " --checkpoint <base>` first");
+    OMLA_CHECK(ids.size() == 1, store.path() + "/features", "the store has " << ids.size() << " feature caches; name one with --encoder");
+    id = ids[0];
+  }
+  std::string group = store.path() + "/features/" + id;
+  OMLA_CHECK(formats::is_group(group), group, "no feature cache of this encoder in the store");
+  FeatureCache c;
+  c.encoder_id = id;
+  c.attrs = formats::read_attrs(group);
+  OMLA_CHECK(c.attrs.value("format_version", 0) == kCacheFormatVersion, group + "/.zattrs", "not a feature cache of this omla version");
+  int64_t done = c.attrs.value("episodes_done", int64_t(0));
+  OMLA_CHECK(done == store.num_episodes() && c.attrs.value("store_fingerprint", std::string()) == store_fingerprint(store, done), group,
+             "the cache covers " << done << " of the store's " << store.num_episodes()
+                                 << " episodes (or the store changed); run `omla features` again to update it");
+  c.frame_tokens = c.attrs.value("frame_tokens", int64_t(0));
+  c.embed = c.attrs.value("embed", int64_t(0));
+  c.visual_dim = c.attrs.value("visual_dim", int64_t(0));
+  OMLA_CHECK(expect_embed <= 0 || c.embed == expect_embed, group, "the cache's token size is " << c.embed << " but the policy's is " << expect_embed);
+  OMLA_CHECK(expect_visual_dim <= 0 || c.visual_dim == expect_visual_dim, group,
+             "the cache's f_ve size is " << c.visual_dim << " but " << expect_visual_dim << " is expected");
+  const int64_t steps = store.num_steps();
+  auto read_f32 = [&](const std::string& name, int64_t per_row, std::vector<float>& out) {
+    const auto& a = store.array("features/" + id + "/" + name);
+    OMLA_CHECK(a.meta().row_elements() == per_row && a.meta().shape[0] >= steps, a.dir(),
+               "array shape " << nlohmann::json(a.meta().shape).dump() << " does not match the cache's attributes");
+    out.resize(size_t(steps * per_row));
+    if (a.meta().dtype == formats::dtype_f32()) {
+      a.read_rows(0, steps, out.data(), 2);
+    } else {
+      OMLA_CHECK(a.meta().dtype == formats::dtype_f16(), a.dir(), "features must be float16 or float32");
+      std::vector<uint16_t> half(out.size());
+      a.read_rows(0, steps, half.data(), 2);
+      for (size_t i = 0; i < half.size(); ++i) out[i] = formats::half_to_float(half[i]);
+    }
+    for (size_t i = 0; i < out.size(); ++i)
+      OMLA_CHECK(std::isfinite(out[i]), a.dir(), "row " << int64_t(i) / per_row << " is not finite (NaN or infinite features)");
+  };
+  read_f32("tokens", c.frame_tokens * c.embed, c.tokens);
+  read_f32("f_ve", c.visual_dim, c.f_ve);
+  return c;
+}
+
+}  // namespace omla::features

@@ -1,0 +1,72 @@
+// The frozen-encoder feature cache: per-frame tokens and f_ve for every frame of a store, kept in the
+// store under features/<encoder-id>/, computed once per (store, encoder), incrementally.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "formats/episode_store.h"
+#include "model/config.h"
+
+namespace omla::features {
+
+// Settings of `omla features`.
+struct FeatureCacheOptions {
+  std::string checkpoint;  // base policy checkpoint (model::Policy::save)
+  std::vector<std::string> cameras = {"observation.images.agentview", "observation.images.eye_in_hand"};
+  std::vector<std::string> proprio = {"observation.state.joint", "observation.state.gripper"};  // concatenated
+  model::TextEncoderOptions text;  // how instructions become task embeddings (dim = the policy's text_dim)
+  std::string tokens_dtype = "float16";  // storage of the tokens: float16 or float32 (f_ve is float32)
+  int batch = 64;            // frames per forward pass
+  int threads = 0;           // torch intra-op threads (0 = all cores)
+  std::string device = "cpu";
+  int64_t commit_every = 8;  // episodes per commit (the resume granularity)
+
+  nlohmann::json to_json() const;
+};
+
+// What a run did.
+struct FeatureCacheReport {
+  std::string encoder_id;
+  std::string group;             // "features/<encoder-id>"
+  int64_t episodes_cached = 0;   // computed in this run
+  int64_t episodes_reused = 0;   // already in the cache
+  int64_t frames = 0;            // computed in this run
+  double seconds = 0;
+  std::vector<std::string> notes;  // stale caches found, other encoders present
+};
+
+// The encoder id: derived from the checkpoint's content checksum and the preprocessing (cameras,
+// proprio keys, image size, text encoder), so a different encoder never shares a cache.
+std::string encoder_id(const std::string& checkpoint_checksum, const nlohmann::json& preprocessing);
+
+// Identifies the first `episodes` episodes of a store (its creation record, their ends and tasks): a
+// cache made for other episodes is stale.
+std::string store_fingerprint(const formats::EpisodeStore& store, int64_t episodes);
+
+// Computes the features of every episode not yet cached; resumes an interrupted run; rebuilds a cache
+// whose store episodes changed since it was made. Throws omla::Error naming the array or file.
+FeatureCacheReport cache_features(const std::string& store_path, const FeatureCacheOptions& options);
+
+// A complete feature cache, loaded for training and anchor search.
+struct FeatureCache {
+  std::string encoder_id;
+  nlohmann::json attrs;          // the group's attributes (config, preprocessing, ...)
+  int64_t frame_tokens = 0;      // tokens per frame
+  int64_t embed = 0;             // D
+  int64_t visual_dim = 0;        // F
+  std::vector<float> tokens;     // (steps, frame_tokens, D) float32
+  std::vector<float> f_ve;       // (steps, F)
+};
+
+// Ids of the caches present in a store (features/<id> groups).
+std::vector<std::string> list_caches(const formats::EpisodeStore& store);
+// Loads features/<id> (id empty = the only cache present); throws naming the array when the cache is
+// missing, incomplete for the store's episodes, of another size than `expect_*` (when > 0), or not finite.
+FeatureCache load_feature_cache(const formats::EpisodeStore& store, const std::string& id = "", int64_t expect_embed = 0,
+                                int64_t expect_visual_dim = 0);
+
+}  // namespace omla::features

@@ -1,0 +1,163 @@
+// PolicyConfig presets, validation and JSON; LoraOptions and TextEncoderOptions JSON.
+#include "model/config.h"
+
+#include "core/check.h"
+
+namespace omla::model {
+
+std::string encoder_name(Encoder e) { return e == Encoder::A0 ? "A0" : "A1"; }
+
+Encoder parse_encoder(const std::string& name) {
+  if (name == "A0" || name == "a0" || name == "vit") return Encoder::A0;
+  if (name == "A1" || name == "a1" || name == "resnet") return Encoder::A1;
+  OMLA_FAIL("encoder", "unknown encoder '" << name << "'; use A0 (ViT) or A1 (ResNet-18)");
+}
+
+PolicyConfig PolicyConfig::make(const std::string& preset, Encoder encoder) {
+  PolicyConfig c;
+  c.encoder = encoder;
+  c.preset = preset;
+  if (preset == "paper") return c;
+  OMLA_CHECK(preset == "small", "preset", "unknown preset '" << preset << "'; use paper or small");
+  c.image_size = 64;
+  c.text_dim = 128;
+  c.embed = 32;
+  c.temporal_layers = 2;
+  c.temporal_heads = 2;
+  c.temporal_head_dim = 16;
+  c.temporal_mlp = 64;
+  c.proprio_hidden = 64;
+  c.patch_stem_channels = 16;
+  c.patch_size = 8;
+  c.spatial_embed = 32;
+  c.spatial_layers = 2;
+  c.spatial_heads = 2;
+  c.spatial_head_dim = 16;
+  c.spatial_mlp = 64;
+  c.resnet_width = 16;
+  c.head_hidden = 128;
+  return c;
+}
+
+void PolicyConfig::validate() const {
+  auto positive = [](int v, const char* field) { OMLA_CHECK(v > 0, field, field << " must be positive, got " << v); };
+  positive(image_size, "image_size");
+  positive(cameras, "cameras");
+  positive(proprio_dim, "proprio_dim");
+  positive(action_dim, "action_dim");
+  positive(text_dim, "text_dim");
+  positive(embed, "embed");
+  positive(history, "history");
+  positive(temporal_layers, "temporal_layers");
+  positive(temporal_heads, "temporal_heads");
+  positive(temporal_head_dim, "temporal_head_dim");
+  positive(temporal_mlp, "temporal_mlp");
+  positive(proprio_hidden, "proprio_hidden");
+  positive(gmm_modes, "gmm_modes");
+  positive(head_hidden, "head_hidden");
+  positive(head_layers, "head_layers");
+  OMLA_CHECK(dropout >= 0 && dropout < 1, "dropout", "dropout must be in [0, 1), got " << dropout);
+  OMLA_CHECK(min_std > 0, "min_std", "min_std must be positive, got " << min_std);
+  OMLA_CHECK(embed % 2 == 0, "embed", "embed must be even (sinusoidal position encoding), got " << embed);
+  if (encoder == Encoder::A0) {
+    positive(patch_stem_channels, "patch_stem_channels");
+    positive(patch_size, "patch_size");
+    positive(spatial_embed, "spatial_embed");
+    positive(spatial_layers, "spatial_layers");
+    positive(spatial_heads, "spatial_heads");
+    positive(spatial_head_dim, "spatial_head_dim");
+    positive(spatial_mlp, "spatial_mlp");
+    OMLA_CHECK(image_size % (2 * patch_size) == 0, "image_size",
+               "A0 needs image_size divisible by 2 * patch_size = " << 2 * patch_size << ", got " << image_size);
+  } else {
+    positive(resnet_width, "resnet_width");
+    OMLA_CHECK(image_size >= 16 && image_size % 8 == 0, "image_size",
+               "A1 needs image_size >= 16 and divisible by 8, got " << image_size);
+  }
+}
+
+int PolicyConfig::patches_per_camera() const {
+  int side = image_size / 2 / patch_size;
+  return side * side;
+}
+int PolicyConfig::image_tokens() const { return encoder == Encoder::A0 ? 1 : cameras; }
+int PolicyConfig::frame_tokens() const { return image_tokens() + 1; }
+int PolicyConfig::step_tokens() const { return 2 + frame_tokens(); }
+int PolicyConfig::visual_dim() const { return image_tokens() * embed; }
+
+#define OMLA_CONFIG_FIELDS(X)                                                                             \
+  X(image_size) X(cameras) X(proprio_dim) X(action_dim) X(text_dim) X(embed) X(history) X(temporal_layers) \
+  X(temporal_heads) X(temporal_head_dim) X(temporal_mlp) X(dropout) X(proprio_hidden) X(patch_stem_channels) \
+  X(patch_size) X(spatial_embed) X(spatial_layers) X(spatial_heads) X(spatial_head_dim) X(spatial_mlp)       \
+  X(resnet_width) X(gmm_modes) X(head_hidden) X(head_layers) X(min_std)
+
+nlohmann::json PolicyConfig::to_json() const {
+  nlohmann::json j;
+  j["preset"] = preset;
+  j["encoder"] = encoder_name(encoder);
+#define X(f) j[#f] = f;
+  OMLA_CONFIG_FIELDS(X)
+#undef X
+  return j;
+}
+
+PolicyConfig PolicyConfig::from_json(const nlohmann::json& j) {
+  OMLA_CHECK(j.is_object(), "policy config", "policy config must be a JSON object");
+  PolicyConfig c;
+  try {
+    if (j.contains("preset")) c.preset = j.at("preset").get<std::string>();
+    if (j.contains("encoder")) c.encoder = parse_encoder(j.at("encoder").get<std::string>());
+#define X(f) \
+  if (j.contains(#f)) j.at(#f).get_to(c.f);
+    OMLA_CONFIG_FIELDS(X)
+#undef X
+  } catch (const nlohmann::json::exception& e) {
+    OMLA_FAIL("policy config", "bad policy config: " << e.what());
+  }
+  c.validate();
+  return c;
+}
+
+void LoraOptions::validate() const {
+  OMLA_CHECK(rank_ > 0, "rank", "LoRA rank must be positive, got " << rank_);
+  OMLA_CHECK(alpha_ > 0, "alpha", "LoRA alpha must be positive, got " << alpha_);
+  OMLA_CHECK(dropout_ >= 0 && dropout_ < 1, "dropout", "LoRA dropout must be in [0, 1), got " << dropout_);
+  OMLA_CHECK(!targets_.empty(), "targets", "LoRA needs at least one target");
+}
+
+nlohmann::json LoraOptions::to_json() const {
+  return {{"rank", rank_}, {"alpha", alpha_}, {"dropout", dropout_}, {"targets", targets_}};
+}
+
+LoraOptions LoraOptions::from_json(const nlohmann::json& j) {
+  LoraOptions o;
+  try {
+    if (j.contains("rank")) o.rank(j.at("rank").get<int>());
+    if (j.contains("alpha")) o.alpha(j.at("alpha").get<double>());
+    if (j.contains("dropout")) o.dropout(j.at("dropout").get<double>());
+    if (j.contains("targets")) o.targets(j.at("targets").get<std::vector<std::string>>());
+  } catch (const nlohmann::json::exception& e) {
+    OMLA_FAIL("lora options", "bad LoRA options: " << e.what());
+  }
+  o.validate();
+  return o;
+}
+
+nlohmann::json TextEncoderOptions::to_json() const {
+  return {{"kind", kind}, {"path", path}, {"dim", dim}, {"seed", seed}};
+}
+
+TextEncoderOptions TextEncoderOptions::from_json(const nlohmann::json& j) {
+  TextEncoderOptions o;
+  try {
+    if (j.contains("kind")) o.kind = j.at("kind").get<std::string>();
+    if (j.contains("path")) o.path = j.at("path").get<std::string>();
+    if (j.contains("dim")) o.dim = j.at("dim").get<int>();
+    if (j.contains("seed")) o.seed = j.at("seed").get<uint64_t>();
+  } catch (const nlohmann::json::exception& e) {
+    OMLA_FAIL("text encoder options", "bad text encoder options: " << e.what());
+  }
+  return o;
+}
+
+}  // namespace omla::model

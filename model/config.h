@@ -1,0 +1,104 @@
+// The policy's configuration (sizes of every part) and the LoRA adapter options; torch-free, JSON serialisable.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+namespace omla::model {
+
+// The visual encoder family: A0 = ViLT-style patch encoder + spatial transformer (the paper's main
+// architecture), A1 = ResNet-18-style stem + two stages with FiLM, spatial softmax, linear.
+enum class Encoder { A0, A1 };
+std::string encoder_name(Encoder e);             // "A0" / "A1"
+Encoder parse_encoder(const std::string& name);  // throws omla::Error on anything else
+
+// Every size of the policy. `PolicyConfig::preset("paper")` is the paper's (reference.md sections 1-2),
+// `preset("small")` the CPU-friendly one with the same structure. Fields are plain; validate() checks them.
+struct PolicyConfig {
+  std::string preset = "paper";  // name it was made from (informative)
+  Encoder encoder = Encoder::A0;
+  // inputs
+  int image_size = 128;   // H = W of every camera image
+  int cameras = 2;        // agent view, eye in hand
+  int proprio_dim = 9;    // joint 7 + gripper 2
+  int action_dim = 7;
+  int text_dim = 768;     // task embedding size E (BERT pooled = 768)
+  // temporal (sequence) part
+  int embed = 64;         // D: token size of the temporal transformer
+  int history = 10;       // C: steps per window
+  int temporal_layers = 4;
+  int temporal_heads = 6;
+  int temporal_head_dim = 64;
+  int temporal_mlp = 256;
+  double dropout = 0.1;   // attention, residual and FF dropout of both transformers
+  int proprio_hidden = 512;
+  // A0: patch encoder + spatial transformer
+  int patch_stem_channels = 64;  // Conv7x7 s2 output channels
+  int patch_size = 8;            // second conv kernel = stride (patches = (image_size/2/patch_size)^2)
+  int spatial_embed = 128;
+  int spatial_layers = 7;
+  int spatial_heads = 8;
+  int spatial_head_dim = 120;
+  int spatial_mlp = 256;
+  // A1: ResNet-18 stem + layer1 (width) + layer2 (2*width), FiLM, spatial softmax (width keypoints)
+  int resnet_width = 64;
+  // GMM head
+  int gmm_modes = 5;
+  int head_hidden = 1024;
+  int head_layers = 2;     // hidden layers of the trunk: Linear(D,h)-ReLU-[Linear(h,h)-ReLU]x(layers-1)-Linear(h,h)
+  double min_std = 1e-4;   // std = softplus(.) + min_std
+
+  // "paper" or "small" with the given encoder; throws omla::Error for another name.
+  static PolicyConfig make(const std::string& preset, Encoder encoder = Encoder::A0);
+  void validate() const;  // throws omla::Error naming the bad field
+
+  int patches_per_camera() const;  // A0: (image_size / 2 / patch_size)^2
+  int image_tokens() const;        // image tokens per frame: A0 1 (the spatial token), A1 one per camera
+  int frame_tokens() const;        // per-frame tokens cached for the sequence part: image tokens + 1 proprio
+  int step_tokens() const;         // tokens per step in the temporal transformer: [ACT, task] + frame tokens
+  int visual_dim() const;          // F, size of f_ve = image_tokens() * embed
+
+  nlohmann::json to_json() const;
+  static PolicyConfig from_json(const nlohmann::json& j);  // missing keys keep the paper defaults
+};
+
+// LoRA adapter options: LoraOptions().rank(32).alpha(32).dropout(0).targets({"q", "v", "ff1", "ff2"}).
+// A target is a kind ("q", "k", "v", "out", "ff1", "ff2" of every temporal layer; "head" = every trunk
+// linear of the GMM head) or one slot's full name ("temporal.2.q", "head.trunk.0").
+struct LoraOptions {
+  LoraOptions& rank(int r) { rank_ = r; return *this; }
+  LoraOptions& alpha(double a) { alpha_ = a; return *this; }
+  LoraOptions& dropout(double p) { dropout_ = p; return *this; }
+  LoraOptions& targets(std::vector<std::string> t) { targets_ = std::move(t); return *this; }
+  int rank() const { return rank_; }
+  double alpha() const { return alpha_; }
+  double dropout() const { return dropout_; }
+  const std::vector<std::string>& targets() const { return targets_; }
+  double scaling() const { return alpha_ / rank_; }  // applied to B A x
+
+  void validate() const;  // throws omla::Error naming the bad field
+  nlohmann::json to_json() const;
+  static LoraOptions from_json(const nlohmann::json& j);
+
+ private:
+  int rank_ = 32;
+  double alpha_ = 32;
+  double dropout_ = 0;
+  std::vector<std::string> targets_ = {"q", "v", "ff1", "ff2"};
+};
+
+// Where the task embedding comes from: "hashed" (built-in, deterministic, no weights) or "torchscript"
+// (a TorchScript module file whose forward(List[str]) -> Tensor (N, E), e.g. an exported BERT wrapper).
+struct TextEncoderOptions {
+  std::string kind = "hashed";
+  std::string path;    // the TorchScript file for kind "torchscript"
+  int dim = 768;       // E; must equal PolicyConfig::text_dim
+  uint64_t seed = 0;   // hashed: the projection's seed
+
+  nlohmann::json to_json() const;
+  static TextEncoderOptions from_json(const nlohmann::json& j);
+};
+
+}  // namespace omla::model

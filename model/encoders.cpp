@@ -1,0 +1,197 @@
+// A0 (patch encoder + spatial transformer) and A1 (ResNet-18 + FiLM + spatial softmax) visual encoders.
+#include "model/encoders.h"
+
+#include "core/check.h"
+
+namespace omla::model {
+
+namespace {
+torch::Tensor conv(torch::nn::Conv2d& c, const torch::Tensor& x) {
+  auto y = c(x);
+  const auto& w = c->weight;  // (out, in, kh, kw)
+  flops_add(2 * y.numel() * w.size(1) * w.size(2) * w.size(3));
+  return y;
+}
+torch::nn::Conv2dOptions conv_opts(int64_t in, int64_t out, int64_t k, int64_t s, int64_t p) {
+  return torch::nn::Conv2dOptions(in, out, k).stride(s).padding(p).bias(false);
+}
+}  // namespace
+
+torch::Tensor prepare_images(const torch::Tensor& images, int size, const torch::TensorOptions& options,
+                             const std::string& what) {
+  OMLA_CHECK(images.defined(), what, "missing images");
+  if (images.scalar_type() == torch::kUInt8) {
+    OMLA_CHECK(images.dim() == 4 && images.size(3) == 3 && images.size(1) == size && images.size(2) == size, what,
+               "uint8 images must be (N, " << size << ", " << size << ", 3) RGB, got " << shape_str(images));
+    return images.to(options.device()).permute({0, 3, 1, 2}).to(options.dtype()).div(255.0).contiguous();
+  }
+  OMLA_CHECK(images.is_floating_point(), what, "images must be uint8 (N,H,W,3) or floating (N,3,H,W)");
+  OMLA_CHECK(images.dim() == 4 && images.size(1) == 3 && images.size(2) == size && images.size(3) == size, what,
+             "float images must be (N, 3, " << size << ", " << size << ") in [0, 1], got " << shape_str(images));
+  return images.to(options);
+}
+
+// ---- A0 -----------------------------------------------------------------------------------------
+
+PatchEncoderImpl::PatchEncoderImpl(const PolicyConfig& c) : config(c) { reset(); }
+void PatchEncoderImpl::reset() {
+  const int64_t s = config.patch_stem_channels, e = config.spatial_embed, p = config.patch_size;
+  conv1 = register_module("conv1", torch::nn::Conv2d(conv_opts(3, s, 7, 2, 3)));
+  bn1 = register_module("bn1", torch::nn::BatchNorm2d(s));
+  conv2 = register_module("conv2", torch::nn::Conv2d(torch::nn::Conv2dOptions(s, e, p).stride(p)));
+  bn2 = register_module("bn2", torch::nn::BatchNorm2d(e));
+}
+torch::Tensor PatchEncoderImpl::forward(const torch::Tensor& x) {
+  auto h = torch::relu(bn1(conv(conv1, x)));
+  h = bn2(conv(conv2, h));                // (N, E, s, s)
+  return h.flatten(2).transpose(1, 2);  // (N, P, E)
+}
+
+ViltEncoderImpl::ViltEncoderImpl(const PolicyConfig& c) : config(c) { reset(); }
+void ViltEncoderImpl::reset() {
+  const int64_t e = config.spatial_embed, cams = config.cameras, p = config.patches_per_camera();
+  patches = register_module("patches", torch::nn::ModuleList());
+  for (int64_t i = 0; i < cams; ++i) patches->push_back(PatchEncoder(config));
+  text_proj = register_module("text_proj", torch::nn::Linear(config.text_dim, e));
+  spatial_token = register_parameter("spatial_token", torch::randn({e}) * 0.02);
+  patch_pos = register_parameter("patch_pos", torch::randn({cams, p, e}) * 0.02);
+  modality = register_parameter("modality", torch::randn({cams + 2, e}) * 0.02);
+  layers = register_module("layers", torch::nn::ModuleList());
+  for (int i = 0; i < config.spatial_layers; ++i)
+    layers->push_back(TransformerLayer(
+        TransformerLayerOptions(e, config.spatial_heads, config.spatial_head_dim, config.spatial_mlp).dropout(config.dropout)));
+  ln = register_module("ln", torch::nn::LayerNorm(torch::nn::LayerNormOptions({e})));
+  out = register_module("out", torch::nn::Linear(e, config.embed));
+}
+torch::Tensor ViltEncoderImpl::forward(const std::vector<torch::Tensor>& images, const torch::Tensor& task) {
+  const int64_t n = task.size(0), e = config.spatial_embed, cams = config.cameras;
+  std::vector<torch::Tensor> seq;
+  seq.push_back((spatial_token + modality[0]).expand({n, 1, e}));
+  for (int64_t c = 0; c < cams; ++c)
+    seq.push_back(patches[c]->as<PatchEncoderImpl>()->forward(images[c]) + patch_pos[c] + modality[1 + c]);
+  seq.push_back((lora_linear(task, text_proj, -1, nullptr) + modality[cams + 1]).unsqueeze(1));
+  auto x = torch::cat(seq, 1);  // (N, 2 + cams * P, E)
+  torch::Tensor none;
+  for (size_t i = 0; i < layers->size(); ++i) x = layers[i]->as<TransformerLayerImpl>()->forward(x, none);
+  auto s = ln(x.select(1, 0));                            // (N, E)
+  return lora_linear(s, out, -1, nullptr).unsqueeze(1);  // (N, 1, D)
+}
+
+// ---- A1 -----------------------------------------------------------------------------------------
+
+BasicBlockImpl::BasicBlockImpl(int64_t in, int64_t out, int64_t stride) : in_(in), out_(out), stride_(stride) { reset(); }
+void BasicBlockImpl::reset() {
+  conv1 = register_module("conv1", torch::nn::Conv2d(conv_opts(in_, out_, 3, stride_, 1)));
+  bn1 = register_module("bn1", torch::nn::BatchNorm2d(out_));
+  conv2 = register_module("conv2", torch::nn::Conv2d(conv_opts(out_, out_, 3, 1, 1)));
+  bn2 = register_module("bn2", torch::nn::BatchNorm2d(out_));
+  if (stride_ != 1 || in_ != out_) {
+    down = register_module("down", torch::nn::Conv2d(conv_opts(in_, out_, 1, stride_, 0)));
+    down_bn = register_module("down_bn", torch::nn::BatchNorm2d(out_));
+  } else {
+    down = nullptr;
+    down_bn = nullptr;
+  }
+}
+torch::Tensor BasicBlockImpl::forward(const torch::Tensor& x) {
+  auto h = torch::relu(bn1(conv(conv1, x)));
+  h = bn2(conv(conv2, h));
+  auto s = down ? down_bn(conv(down, x)) : x;
+  return torch::relu(h + s);
+}
+
+ResNetFilmEncoderImpl::ResNetFilmEncoderImpl(const PolicyConfig& c) : config(c) { reset(); }
+void ResNetFilmEncoderImpl::reset() {
+  const int64_t w = config.resnet_width;
+  conv1 = register_module("conv1", torch::nn::Conv2d(conv_opts(3, w, 7, 2, 3)));
+  bn1 = register_module("bn1", torch::nn::BatchNorm2d(w));
+  blocks = register_module("blocks", torch::nn::ModuleList());
+  blocks->push_back(BasicBlock(w, w, 1));
+  blocks->push_back(BasicBlock(w, w, 1));
+  blocks->push_back(BasicBlock(w, 2 * w, 2));
+  blocks->push_back(BasicBlock(2 * w, 2 * w, 1));
+  film = register_module("film", torch::nn::ModuleList());
+  for (int64_t ch : {w, w, 2 * w, 2 * w}) film->push_back(torch::nn::Linear(config.text_dim, 2 * ch));
+  keypoints = register_module("keypoints", torch::nn::Conv2d(torch::nn::Conv2dOptions(2 * w, w, 1)));
+  out = register_module("out", torch::nn::Linear(2 * w, config.embed));
+}
+torch::Tensor ResNetFilmEncoderImpl::forward(const torch::Tensor& image, const torch::Tensor& task) {
+  auto h = torch::relu(bn1(conv(conv1, image)));
+  h = torch::max_pool2d(h, 3, 2, 1);
+  for (size_t i = 0; i < blocks->size(); ++i) {
+    h = blocks[i]->as<BasicBlockImpl>()->forward(h);
+    auto gb = lora_linear(task, torch::nn::Linear(film->ptr<torch::nn::LinearImpl>(i)), -1, nullptr);  // (N, 2 ch)
+    auto parts = gb.chunk(2, 1);
+    h = (1 + parts[0].unsqueeze(-1).unsqueeze(-1)) * h + parts[1].unsqueeze(-1).unsqueeze(-1);
+  }
+  auto f = conv(keypoints, h);  // (N, K, h, w)
+  const int64_t n = f.size(0), k = f.size(1), hh = f.size(2), ww = f.size(3);
+  auto attn = torch::softmax(f.flatten(2), -1).view({n, k, hh, ww});
+  auto ys = torch::linspace(-1, 1, hh, f.options()).view({1, 1, hh, 1});
+  auto xs = torch::linspace(-1, 1, ww, f.options()).view({1, 1, 1, ww});
+  auto ex = (attn * xs).sum({2, 3}), ey = (attn * ys).sum({2, 3});  // (N, K)
+  auto kp = torch::stack({ex, ey}, -1).view({n, 2 * k});             // (N, 2K)
+  return lora_linear(kp, out, -1, nullptr);                          // (N, D)
+}
+
+// ---- the per-frame part -------------------------------------------------------------------------
+
+PerFrameEncoderImpl::PerFrameEncoderImpl(const PolicyConfig& c) : config(c) {
+  config.validate();
+  reset();
+}
+void PerFrameEncoderImpl::reset() {
+  if (config.encoder == Encoder::A0) {
+    vilt = register_module("vilt", ViltEncoder(config));
+    resnets = nullptr;
+  } else {
+    vilt = nullptr;
+    resnets = register_module("resnets", torch::nn::ModuleList());
+    for (int c = 0; c < config.cameras; ++c) resnets->push_back(ResNetFilmEncoder(config));
+  }
+  proprio = register_module("proprio", Mlp(config.proprio_dim, config.proprio_hidden, config.embed));
+}
+
+torch::TensorOptions PerFrameEncoderImpl::tensor_options() const {
+  const auto& p = proprio->fc1->weight;
+  return torch::TensorOptions().dtype(p.dtype()).device(p.device());
+}
+
+FrameFeatures PerFrameEncoderImpl::forward(const std::vector<torch::Tensor>& images, const torch::Tensor& proprio_in,
+                                           const torch::Tensor& task_in) {
+  const auto opts = tensor_options();
+  OMLA_CHECK(static_cast<int>(images.size()) == config.cameras, "images",
+             "expected " << config.cameras << " camera image tensors, got " << images.size());
+  OMLA_CHECK(proprio_in.defined() && proprio_in.dim() == 2 && proprio_in.size(1) == config.proprio_dim, "proprio",
+             "proprio must be (N, " << config.proprio_dim << "), got " << shape_str(proprio_in));
+  const int64_t n = proprio_in.size(0);
+  OMLA_CHECK(n > 0, "proprio", "no frames");
+  std::vector<torch::Tensor> imgs;
+  for (int c = 0; c < config.cameras; ++c) {
+    imgs.push_back(prepare_images(images[c], config.image_size, opts, "images[" + std::to_string(c) + "]"));
+    OMLA_CHECK(imgs.back().size(0) == n, "images", "camera " << c << " has " << imgs.back().size(0)
+                                                          << " frames, proprio has " << n);
+  }
+  OMLA_CHECK(task_in.defined() && ((task_in.dim() == 1 && task_in.size(0) == config.text_dim) ||
+                                   (task_in.dim() == 2 && task_in.size(0) == n && task_in.size(1) == config.text_dim)),
+             "task", "task embedding must be (" << config.text_dim << ") or (N=" << n << ", " << config.text_dim
+                                                << "), got " << shape_str(task_in));
+  auto task = task_in.to(opts);
+  if (task.dim() == 1) task = task.unsqueeze(0).expand({n, config.text_dim});
+  auto prop = proprio_in.to(opts);
+
+  torch::Tensor img_tokens;  // (N, image_tokens, D)
+  if (config.encoder == Encoder::A0) {
+    img_tokens = vilt->forward(imgs, task);
+  } else {
+    std::vector<torch::Tensor> per_cam;
+    for (int c = 0; c < config.cameras; ++c) per_cam.push_back(resnets[c]->as<ResNetFilmEncoderImpl>()->forward(imgs[c], task));
+    img_tokens = torch::stack(per_cam, 1);
+  }
+  FrameFeatures f;
+  f.tokens = torch::cat({img_tokens, proprio->forward(prop).unsqueeze(1)}, 1);
+  f.visual = img_tokens.flatten(1);
+  return f;
+}
+
+}  // namespace omla::model

@@ -1,0 +1,104 @@
+// The frozen per-frame part: visual encoders (A0 ViLT-style, A1 ResNet-18-style) and the proprio MLP.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <string>
+#include <vector>
+
+#include "model/config.h"
+#include "model/modules.h"
+
+namespace omla::model {
+
+// What the per-frame part gives for N frames; everything depends only on one frame and its task.
+struct FrameFeatures {
+  torch::Tensor tokens;  // (N, frame_tokens, D): image tokens, then the proprio token (the sequence part's input)
+  torch::Tensor visual;  // (N, F = visual_dim): f_ve, the image tokens flattened (nearest-neighbour anchors)
+};
+
+// One camera's images as the network's input: uint8 (N, H, W, 3) RGB 0..255 (the store's layout) becomes
+// float (N, 3, H, W) / 255; floating (N, 3, H, W) in [0, 1] is taken as is. Cast to `options` (dtype,
+// device). H = W = image_size, else omla::Error naming `what`.
+torch::Tensor prepare_images(const torch::Tensor& images, int image_size, const torch::TensorOptions& options,
+                             const std::string& what);
+
+// A0 patch encoder: Conv7x7 s2 + BN + ReLU, Conv k=p s=p + BN. (N, 3, H, W) -> (N, P, spatial_embed).
+class PatchEncoderImpl : public torch::nn::Cloneable<PatchEncoderImpl> {
+ public:
+  explicit PatchEncoderImpl(const PolicyConfig& c);
+  void reset() override;
+  torch::Tensor forward(const torch::Tensor& x);
+  PolicyConfig config;
+  torch::nn::Conv2d conv1{nullptr}, conv2{nullptr};
+  torch::nn::BatchNorm2d bn1{nullptr}, bn2{nullptr};
+};
+TORCH_MODULE(PatchEncoder);
+
+// A0: patch encoders (one per camera) and a spatial transformer over [SPATIAL, patches of every camera,
+// text], with learned patch positions and modality embeddings; the SPATIAL output -> Linear to D.
+class ViltEncoderImpl : public torch::nn::Cloneable<ViltEncoderImpl> {
+ public:
+  explicit ViltEncoderImpl(const PolicyConfig& c);
+  void reset() override;
+  // images: one (N, 3, H, W) float per camera; task (N, E). Returns image tokens (N, 1, D).
+  torch::Tensor forward(const std::vector<torch::Tensor>& images, const torch::Tensor& task);
+  PolicyConfig config;
+  torch::nn::ModuleList patches{nullptr};  // of PatchEncoder, one per camera
+  torch::nn::Linear text_proj{nullptr};    // E -> spatial_embed
+  torch::Tensor spatial_token;             // (spatial_embed)
+  torch::Tensor patch_pos;                 // (cameras, P, spatial_embed)
+  torch::Tensor modality;                  // (cameras + 2, spatial_embed): spatial, cameras..., text
+  torch::nn::ModuleList layers{nullptr};   // of TransformerLayer
+  torch::nn::LayerNorm ln{nullptr};
+  torch::nn::Linear out{nullptr};          // spatial_embed -> D
+};
+TORCH_MODULE(ViltEncoder);
+
+// A ResNet basic block (two 3x3 convs with BN, identity or 1x1 s2 shortcut).
+class BasicBlockImpl : public torch::nn::Cloneable<BasicBlockImpl> {
+ public:
+  BasicBlockImpl(int64_t in, int64_t out, int64_t stride);
+  void reset() override;
+  torch::Tensor forward(const torch::Tensor& x);  // (N, in, H, W) -> (N, out, H/stride, W/stride)
+  int64_t in_, out_, stride_;
+  torch::nn::Conv2d conv1{nullptr}, conv2{nullptr}, down{nullptr};
+  torch::nn::BatchNorm2d bn1{nullptr}, bn2{nullptr}, down_bn{nullptr};
+};
+TORCH_MODULE(BasicBlock);
+
+// A1, one camera: ResNet-18 stem + layer1 (width) + layer2 (2 width), FiLM h = (1 + gamma) h + beta from the
+// task embedding after each of the 4 blocks, 1x1 conv to `width` keypoints, spatial softmax, Linear to D.
+class ResNetFilmEncoderImpl : public torch::nn::Cloneable<ResNetFilmEncoderImpl> {
+ public:
+  explicit ResNetFilmEncoderImpl(const PolicyConfig& c);
+  void reset() override;
+  torch::Tensor forward(const torch::Tensor& image, const torch::Tensor& task);  // (N,3,H,W), (N,E) -> (N, D)
+  PolicyConfig config;
+  torch::nn::Conv2d conv1{nullptr}, keypoints{nullptr};
+  torch::nn::BatchNorm2d bn1{nullptr};
+  torch::nn::ModuleList blocks{nullptr};  // of BasicBlock (4)
+  torch::nn::ModuleList film{nullptr};    // of Linear E -> 2 * channels (4)
+  torch::nn::Linear out{nullptr};         // 2 * keypoints -> D
+};
+TORCH_MODULE(ResNetFilmEncoder);
+
+// The per-frame part: the visual encoder chosen by config.encoder and the proprio MLP (hidden proprio_hidden).
+class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
+ public:
+  explicit PerFrameEncoderImpl(const PolicyConfig& c);
+  void reset() override;
+  // images: one per camera (see prepare_images; uint8 (N,H,W,3) or float (N,3,H,W)); proprio (N, proprio_dim);
+  // task (N, E) or (E) for all frames. Inputs are moved to this module's device. Returns FrameFeatures.
+  FrameFeatures forward(const std::vector<torch::Tensor>& images, const torch::Tensor& proprio,
+                        const torch::Tensor& task);
+  torch::TensorOptions tensor_options() const;  // the dtype and device of this module's parameters
+
+  PolicyConfig config;
+  ViltEncoder vilt{nullptr};               // A0
+  torch::nn::ModuleList resnets{nullptr};  // A1: of ResNetFilmEncoder, one per camera
+  Mlp proprio{nullptr};                    // proprio_dim -> proprio_hidden -> D
+};
+TORCH_MODULE(PerFrameEncoder);
+
+}  // namespace omla::model

@@ -1,0 +1,221 @@
+// LoRA-aware linears, the transformer layer, the GMM head and its distribution functions.
+#include "model/modules.h"
+
+#include <atomic>
+#include <cmath>
+#include <sstream>
+
+#include "core/check.h"
+
+namespace omla::model {
+
+namespace {
+std::atomic<bool> g_flops_on{false};
+std::atomic<int64_t> g_flops{0};
+}  // namespace
+
+void flops_enable(bool on) { g_flops_on = on; }
+int64_t flops_take() { return g_flops.exchange(0); }
+void flops_add(int64_t n) {
+  if (g_flops_on.load(std::memory_order_relaxed)) g_flops += n;
+}
+
+std::string shape_str(const torch::Tensor& t) {
+  if (!t.defined()) return "(undefined)";
+  std::ostringstream s;
+  s << "(";
+  for (int64_t i = 0; i < t.dim(); ++i) s << (i ? ", " : "") << t.size(i);
+  s << ")";
+  return s.str();
+}
+
+torch::Tensor lora_linear(const torch::Tensor& x, const torch::nn::Linear& base, int slot, const LoraView* lora) {
+  const auto& w = base->weight;  // (out, in)
+  const int64_t rows = x.numel() / std::max<int64_t>(1, x.size(-1));
+  flops_add(2 * rows * w.size(0) * w.size(1));
+  auto y = torch::linear(x, w, base->bias);
+  if (lora && slot >= 0 && slot < static_cast<int>(lora->slot_to_param.size())) {
+    int i = lora->slot_to_param[slot];
+    if (i >= 0) {
+      const auto& a = (*lora->params)[i];      // (r, in)
+      const auto& b = (*lora->params)[i + 1];  // (out, r)
+      auto xa = (lora->training && lora->dropout > 0) ? torch::dropout(x, lora->dropout, true) : x;
+      flops_add(2 * rows * a.size(0) * (a.size(1) + b.size(0)));
+      y = y + torch::linear(torch::linear(xa, a), b) * lora->scaling;
+    }
+  }
+  return y;
+}
+
+// ---- transformer layer --------------------------------------------------------------------------
+
+TransformerLayerImpl::TransformerLayerImpl(const TransformerLayerOptions& o) : options(o) { reset(); }
+
+void TransformerLayerImpl::reset() {
+  const int64_t e = options.embed(), inner = options.heads() * options.head_dim();
+  ln1 = register_module("ln1", torch::nn::LayerNorm(torch::nn::LayerNormOptions({e})));
+  q = register_module("q", torch::nn::Linear(torch::nn::LinearOptions(e, inner).bias(false)));
+  k = register_module("k", torch::nn::Linear(torch::nn::LinearOptions(e, inner).bias(false)));
+  v = register_module("v", torch::nn::Linear(torch::nn::LinearOptions(e, inner).bias(false)));
+  out = register_module("out", torch::nn::Linear(inner, e));
+  ln2 = register_module("ln2", torch::nn::LayerNorm(torch::nn::LayerNormOptions({e})));
+  ff1 = register_module("ff1", torch::nn::Linear(e, options.mlp()));
+  ff2 = register_module("ff2", torch::nn::Linear(options.mlp(), e));
+}
+
+torch::nn::Linear& TransformerLayerImpl::slot_linear(int which) {
+  switch (which) {
+    case 0: return q;
+    case 1: return k;
+    case 2: return v;
+    case 3: return out;
+    case 4: return ff1;
+    default: return ff2;
+  }
+}
+
+torch::Tensor TransformerLayerImpl::forward(const torch::Tensor& x, const torch::Tensor& allowed, const LoraView* lora) {
+  const int64_t b = x.size(0), l = x.size(1), h = options.heads(), dh = options.head_dim();
+  const int sb = options.slot_base();
+  auto slot = [&](int i) { return sb < 0 ? -1 : sb + i; };
+  const double p = options.dropout();
+  const bool train = is_training() && p > 0;
+
+  auto hn = ln1(x);
+  auto qh = lora_linear(hn, q, slot(0), lora).view({b, l, h, dh}).transpose(1, 2);  // (B, H, L, dh)
+  auto kh = lora_linear(hn, k, slot(1), lora).view({b, l, h, dh}).transpose(1, 2);
+  auto vh = lora_linear(hn, v, slot(2), lora).view({b, l, h, dh}).transpose(1, 2);
+  auto scores = torch::matmul(qh, kh.transpose(-2, -1)) * (1.0 / std::sqrt(static_cast<double>(dh)));  // (B, H, L, L)
+  flops_add(2 * 2 * b * h * l * l * dh);
+  if (allowed.defined()) scores = scores.masked_fill(allowed.logical_not(), -std::numeric_limits<double>::infinity());
+  auto attn = torch::softmax(scores, -1);
+  if (train) attn = torch::dropout(attn, p, true);
+  auto ctx = torch::matmul(attn, vh).transpose(1, 2).reshape({b, l, h * dh});  // (B, L, H*dh)
+  auto y = lora_linear(ctx, out, slot(3), lora);
+  if (train) y = torch::dropout(y, p, true);
+  auto xr = x + y;
+
+  auto f = torch::gelu(lora_linear(ln2(xr), ff1, slot(4), lora));
+  if (train) f = torch::dropout(f, p, true);
+  f = lora_linear(f, ff2, slot(5), lora);
+  if (train) f = torch::dropout(f, p, true);
+  return xr + f;
+}
+
+// ---- GMM head -----------------------------------------------------------------------------------
+
+GmmHeadImpl::GmmHeadImpl(const GmmHeadOptions& o) : options(o) { reset(); }
+
+void GmmHeadImpl::reset() {
+  trunk = register_module("trunk", torch::nn::ModuleList());
+  int64_t in = options.in(), hd = options.hidden();
+  for (int64_t j = 0; j < options.layers(); ++j) trunk->push_back(torch::nn::Linear(j == 0 ? in : hd, hd));
+  trunk->push_back(torch::nn::Linear(hd, hd));
+  const int64_t ka = options.modes() * options.action_dim();
+  mean = register_module("mean", torch::nn::Linear(hd, ka));
+  logstd = register_module("logstd", torch::nn::Linear(hd, ka));
+  logits = register_module("logits", torch::nn::Linear(hd, options.modes()));
+}
+
+torch::nn::Linear GmmHeadImpl::trunk_linear(int j) { return torch::nn::Linear(trunk->ptr<torch::nn::LinearImpl>(j)); }
+
+GmmParams GmmHeadImpl::forward(const torch::Tensor& x, const LoraView* lora) {
+  const int sb = options.slot_base();
+  auto h = x;
+  const int n = trunk_size();
+  for (int j = 0; j < n; ++j) {
+    h = lora_linear(h, trunk_linear(j), sb < 0 ? -1 : sb + j, lora);
+    if (j + 1 < n) h = torch::relu(h);
+  }
+  auto lead = x.sizes().vec();
+  lead.pop_back();
+  auto ka = lead, k = lead;
+  ka.push_back(options.modes());
+  ka.push_back(options.action_dim());
+  k.push_back(options.modes());
+  GmmParams p;
+  p.means = torch::tanh(lora_linear(h, mean, -1, nullptr)).view(ka);
+  p.stds = (torch::softplus(lora_linear(h, logstd, -1, nullptr)) + options.min_std()).view(ka);
+  p.logits = lora_linear(h, logits, -1, nullptr).view(k);
+  return p;
+}
+
+GmmParams GmmParams::last_step() const {
+  return {means.select(1, means.size(1) - 1), stds.select(1, stds.size(1) - 1), logits.select(1, logits.size(1) - 1)};
+}
+
+torch::Tensor gmm_log_prob(const GmmParams& p, const torch::Tensor& actions) {
+  OMLA_CHECK(actions.dim() == p.means.dim() - 1 && actions.size(-1) == p.means.size(-1), "actions",
+             "actions " << shape_str(actions) << " do not match the distribution's means " << shape_str(p.means)
+                        << " (want the means' shape without the mode axis)");
+  auto a = actions.unsqueeze(-2).to(p.means.dtype());  // (..., 1, A)
+  auto z = (a - p.means) / p.stds;
+  const double half_log_2pi = 0.5 * std::log(2.0 * M_PI);
+  auto comp = (-0.5 * z * z - torch::log(p.stds) - half_log_2pi).sum(-1);  // (..., K)
+  return torch::logsumexp(torch::log_softmax(p.logits, -1) + comp, -1);
+}
+
+torch::Tensor gmm_mode(const GmmParams& p) {
+  auto k = p.logits.argmax(-1, true);  // (..., 1)
+  auto idx = k.unsqueeze(-1);           // (..., 1, 1)
+  auto shape = p.means.sizes().vec();
+  shape[shape.size() - 2] = 1;
+  return p.means.gather(-2, idx.expand(shape)).squeeze(-2);
+}
+
+torch::Tensor gmm_sample(const GmmParams& p, Rng& rng) {
+  torch::NoGradGuard ng;
+  auto means = p.means.detach().to(torch::kCPU, torch::kFloat64).contiguous();
+  auto stds = p.stds.detach().to(torch::kCPU, torch::kFloat64).contiguous();
+  auto probs = torch::softmax(p.logits.detach().to(torch::kCPU, torch::kFloat64), -1).contiguous();
+  const int64_t kmodes = means.size(-2), adim = means.size(-1), n = probs.numel() / kmodes;
+  auto outshape = means.sizes().vec();
+  outshape.erase(outshape.end() - 2);
+  auto out = torch::empty({n, adim}, torch::kFloat64);
+  const double* pm = means.data_ptr<double>();
+  const double* ps = stds.data_ptr<double>();
+  const double* pp = probs.data_ptr<double>();
+  double* po = out.data_ptr<double>();
+  for (int64_t i = 0; i < n; ++i) {
+    double u = rng.uniform(), acc = 0;
+    int64_t k = kmodes - 1;
+    for (int64_t j = 0; j < kmodes; ++j) {
+      acc += pp[i * kmodes + j];
+      if (u < acc) { k = j; break; }
+    }
+    for (int64_t d = 0; d < adim; ++d) {
+      double u1 = 1.0 - rng.uniform(), u2 = rng.uniform();
+      double g = std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
+      int64_t o = (i * kmodes + k) * adim + d;
+      po[i * adim + d] = pm[o] + ps[o] * g;
+    }
+  }
+  return out.view(outshape).to(p.means.options());
+}
+
+// ---- MLP, positions, counts ---------------------------------------------------------------------
+
+MlpImpl::MlpImpl(int64_t in, int64_t hidden, int64_t out) : in_(in), hidden_(hidden), out_(out) { reset(); }
+void MlpImpl::reset() {
+  fc1 = register_module("fc1", torch::nn::Linear(in_, hidden_));
+  fc2 = register_module("fc2", torch::nn::Linear(hidden_, out_));
+}
+torch::Tensor MlpImpl::forward(const torch::Tensor& x) {
+  return lora_linear(torch::relu(lora_linear(x, fc1, -1, nullptr)), fc2, -1, nullptr);
+}
+
+torch::Tensor sinusoidal_positions(int64_t length, int64_t dim, const torch::TensorOptions& options) {
+  auto pos = torch::arange(length, options).unsqueeze(1);                                     // (L, 1)
+  auto i = torch::arange(0, dim, 2, options);                                                  // (dim/2)
+  auto freq = torch::exp(i * (-std::log(10000.0) / static_cast<double>(dim))).unsqueeze(0);  // (1, dim/2)
+  auto ang = pos * freq;                                                                       // (L, dim/2)
+  return torch::stack({torch::sin(ang), torch::cos(ang)}, -1).reshape({length, dim});         // interleaved
+}
+
+int64_t count_parameters(const torch::nn::Module& m) {
+  int64_t n = 0;
+  for (const auto& p : m.parameters()) n += p.numel();
+  return n;
+}
+
+}  // namespace omla::model

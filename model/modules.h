@@ -1,0 +1,127 @@
+// Building blocks shared by both parts: LoRA-aware linears, the pre-LN transformer layer, the GMM head.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/random.h"
+
+namespace omla::model {
+
+// Adapter tensors bound to the adaptable linears ("slots") of a sequence part for one forward call.
+// Slot s is adapted when slot_to_param[s] >= 0: then A = (*params)[i] (r, in), B = (*params)[i + 1] (out, r).
+// Built by Adapter::bind; the tensors may be any differentiable expressions (functional forward).
+struct LoraView {
+  std::vector<int> slot_to_param;                    // one entry per slot of the sequence part
+  const std::vector<torch::Tensor>* params = nullptr;  // not owned
+  double scaling = 1.0;                              // alpha / rank
+  double dropout = 0.0;                              // on the LoRA branch's input, training only
+  bool training = false;
+};
+
+// y = x W^T + b (+ scaling * B A dropout(x) when `lora` adapts `slot`). x (..., in) -> (..., out).
+torch::Tensor lora_linear(const torch::Tensor& x, const torch::nn::Linear& base, int slot, const LoraView* lora);
+
+// FLOP counting for the benchmark: while enabled, lora_linear, attention and the convolutions add
+// 2*m*n*k per matrix product of the forward pass (backward is about twice that, not counted).
+void flops_enable(bool on);
+int64_t flops_take();                 // returns the count since the last take and resets it
+void flops_add(int64_t n);            // no-op unless enabled
+
+// A pre-LayerNorm transformer layer: x + Drop(Out(Attn(LN x))), then x + Drop(FF2(Drop(GELU(FF1(LN x))))).
+// q, k, v have no bias (LIBERO); out, ff1, ff2 have biases. slot_base >= 0 makes its six linears LoRA
+// slots slot_base + {0 q, 1 k, 2 v, 3 out, 4 ff1, 5 ff2}; -1 = not adaptable.
+struct TransformerLayerOptions {
+  TransformerLayerOptions(int64_t embed, int64_t heads, int64_t head_dim, int64_t mlp)
+      : embed_(embed), heads_(heads), head_dim_(head_dim), mlp_(mlp) {}
+  TORCH_ARG(int64_t, embed);
+  TORCH_ARG(int64_t, heads);
+  TORCH_ARG(int64_t, head_dim);
+  TORCH_ARG(int64_t, mlp);
+  TORCH_ARG(double, dropout) = 0.1;
+  TORCH_ARG(int, slot_base) = -1;
+};
+
+class TransformerLayerImpl : public torch::nn::Cloneable<TransformerLayerImpl> {
+ public:
+  explicit TransformerLayerImpl(const TransformerLayerOptions& options);
+  void reset() override;
+  // x (B, L, embed); allowed: bool (B or 1, 1, L, L), true where a query may attend a key, or undefined
+  // (full attention). Returns (B, L, embed).
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& allowed, const LoraView* lora = nullptr);
+  torch::nn::Linear& slot_linear(int which);  // 0 q, 1 k, 2 v, 3 out, 4 ff1, 5 ff2
+
+  TransformerLayerOptions options;
+  torch::nn::LayerNorm ln1{nullptr}, ln2{nullptr};
+  torch::nn::Linear q{nullptr}, k{nullptr}, v{nullptr}, out{nullptr}, ff1{nullptr}, ff2{nullptr};
+};
+TORCH_MODULE(TransformerLayer);
+
+// The per-step distribution of a Gaussian mixture over actions.
+struct GmmParams {
+  torch::Tensor means;   // (..., K, A), tanh-squashed
+  torch::Tensor stds;    // (..., K, A), softplus + min_std
+  torch::Tensor logits;  // (..., K), mixture logits
+  GmmParams last_step() const;  // (B, C, ...) -> (B, ...): the last step, what control samples
+};
+
+// log p(actions) under the mixture: actions (..., A) -> (...).
+torch::Tensor gmm_log_prob(const GmmParams& p, const torch::Tensor& actions);
+// The mean of the most probable component: (..., A).
+torch::Tensor gmm_mode(const GmmParams& p);
+// One sample per distribution, drawn with `rng` on the CPU (device independent, reproducible): (..., A).
+torch::Tensor gmm_sample(const GmmParams& p, Rng& rng);
+
+// GMM head: trunk Linear(in,h)-ReLU-[Linear(h,h)-ReLU]x(layers-1)-Linear(h,h), then three linears to
+// means (K*A), log-std (K*A) and logits (K). Trunk linears are LoRA slots slot_base + j when slot_base >= 0.
+struct GmmHeadOptions {
+  GmmHeadOptions(int64_t in, int64_t hidden, int64_t action_dim, int64_t modes)
+      : in_(in), hidden_(hidden), action_dim_(action_dim), modes_(modes) {}
+  TORCH_ARG(int64_t, in);
+  TORCH_ARG(int64_t, hidden);
+  TORCH_ARG(int64_t, action_dim);
+  TORCH_ARG(int64_t, modes);
+  TORCH_ARG(int64_t, layers) = 2;
+  TORCH_ARG(double, min_std) = 1e-4;
+  TORCH_ARG(int, slot_base) = -1;
+};
+
+class GmmHeadImpl : public torch::nn::Cloneable<GmmHeadImpl> {
+ public:
+  explicit GmmHeadImpl(const GmmHeadOptions& options);
+  void reset() override;
+  // x (..., in) -> distribution params (..., K, A).
+  GmmParams forward(const torch::Tensor& x, const LoraView* lora = nullptr);
+  int trunk_size() const { return static_cast<int>(trunk->size()); }
+  torch::nn::Linear trunk_linear(int j);
+
+  GmmHeadOptions options;
+  torch::nn::ModuleList trunk{nullptr};  // of Linear
+  torch::nn::Linear mean{nullptr}, logstd{nullptr}, logits{nullptr};
+};
+TORCH_MODULE(GmmHead);
+
+// A two-layer MLP: Linear(in, hidden)-ReLU-Linear(hidden, out). x (..., in) -> (..., out).
+class MlpImpl : public torch::nn::Cloneable<MlpImpl> {
+ public:
+  MlpImpl(int64_t in, int64_t hidden, int64_t out);
+  void reset() override;
+  torch::Tensor forward(const torch::Tensor& x);
+  int64_t in_, hidden_, out_;
+  torch::nn::Linear fc1{nullptr}, fc2{nullptr};
+};
+TORCH_MODULE(Mlp);
+
+// Sinusoidal position encoding: (length, dim) with `options`' dtype and device.
+torch::Tensor sinusoidal_positions(int64_t length, int64_t dim, const torch::TensorOptions& options);
+
+// Number of elements of all parameters of a module (buffers excluded).
+int64_t count_parameters(const torch::nn::Module& m);
+
+// "(2, 10, 3, 64)": a shape for messages.
+std::string shape_str(const torch::Tensor& t);
+
+}  // namespace omla::model

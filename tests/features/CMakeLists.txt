@@ -1,0 +1,2 @@
+omla_add_test(features_test SOURCES feature_cache_test.cpp LIBS omla_features)
+target_precompile_headers(features_test REUSE_FROM omla_model)

@@ -1,0 +1,324 @@
+// The policy: split == whole, masks, GMM, checkpoints, text encoders, parameter counts, bad inputs.
+#include <gtest/gtest.h>
+#include <torch/script.h>
+#include <torch/torch.h>
+
+#include <iostream>
+
+#include "core/check.h"
+#include "core/file_io.h"
+#include "model/augment.h"
+#include "model/info.h"
+#include "model/policy.h"
+#include "model_test_util.h"
+
+namespace omla::model {
+namespace {
+
+using testing::random_batch;
+using testing::random_tokens;
+using testing::temp_path;
+using testing::tiny_config;
+
+TEST(Config, JsonRoundTripAndValidation) {
+  auto c = PolicyConfig::make("small", Encoder::A1);
+  c.proprio_dim = 11;
+  auto d = PolicyConfig::from_json(c.to_json());
+  EXPECT_EQ(d.to_json(), c.to_json());
+  EXPECT_EQ(d.encoder, Encoder::A1);
+  EXPECT_EQ(d.frame_tokens(), 3);
+  EXPECT_EQ(PolicyConfig::make("paper").frame_tokens(), 2);
+  EXPECT_THROW(PolicyConfig::make("huge"), Error);
+  EXPECT_THROW(parse_encoder("A2"), Error);
+  auto bad = c.to_json();
+  bad["embed"] = -3;
+  EXPECT_THROW(PolicyConfig::from_json(bad), Error);
+  bad = c.to_json();
+  bad["embed"] = "wide";
+  EXPECT_THROW(PolicyConfig::from_json(bad), Error);
+  auto l = LoraOptions::from_json(LoraOptions().rank(8).alpha(16).targets({"q", "k"}).to_json());
+  EXPECT_EQ(l.rank(), 8);
+  EXPECT_EQ(l.targets().size(), 2u);
+}
+
+// The per-frame part on each frame, then the sequence part on the cached tokens, equals the whole model
+// on images, for actions (params, mode) and loss.
+TEST(Policy, SplitOnCachedTokensEqualsWholeModel) {
+  for (auto enc : {Encoder::A0, Encoder::A1}) {
+    auto c = PolicyConfig::make("small", enc);
+    Policy p(c, torch::kCPU, torch::kFloat32, 3);
+    p.eval();
+    const int64_t b = 3;
+    auto x = random_batch(c, b, 4);
+    auto pad = torch::ones({b, c.history}, torch::kBool);
+    pad.index_put_({0, torch::indexing::Slice(0, 4)}, false);  // a window at an episode start
+    torch::NoGradGuard ng;
+    auto whole = p.forward(x.images, x.proprio, x.task, pad);
+    auto whole_loss = p.loss(x.images, x.proprio, x.task, x.actions, pad);
+
+    // cache frame by frame (as features/ would: one frame at a time, in any batch size)
+    std::vector<torch::Tensor> cached;
+    for (int64_t i = 0; i < b; ++i)
+      for (int64_t t = 0; t < c.history; ++t) {
+        std::vector<torch::Tensor> imgs;
+        for (auto& im : x.images) imgs.push_back(im[i][t].unsqueeze(0));
+        auto f = p.encode_frames(imgs, x.proprio[i][t].unsqueeze(0), x.task[i]);
+        ASSERT_EQ(f.tokens.sizes(), (std::vector<int64_t>{1, c.frame_tokens(), c.embed}));
+        ASSERT_EQ(f.visual.sizes(), (std::vector<int64_t>{1, c.visual_dim()}));
+        cached.push_back(f.tokens[0]);
+      }
+    auto tokens = torch::stack(cached).view({b, c.history, c.frame_tokens(), c.embed});
+    auto split = p.forward_tokens(tokens, x.task, pad);
+    auto split_loss = bc_loss(split, x.actions, pad);
+    EXPECT_TRUE(torch::allclose(whole.means, split.means, 1e-5, 1e-5)) << encoder_name(enc);
+    EXPECT_TRUE(torch::allclose(whole.logits, split.logits, 1e-5, 1e-5)) << encoder_name(enc);
+    EXPECT_TRUE(torch::allclose(gmm_mode(whole.last_step()), gmm_mode(split.last_step()), 1e-5, 1e-5));
+    EXPECT_NEAR(whole_loss.item<double>(), split_loss.item<double>(), 1e-5 * std::abs(whole_loss.item<double>()));
+  }
+}
+
+TEST(Policy, BlockCausalAndPadMask) {
+  auto c = PolicyConfig::make("small");
+  Policy p(c, torch::kCPU, torch::kFloat64, 5);
+  p.eval();
+  auto tokens = random_tokens(c, 2, 6, torch::kFloat64);
+  auto task = torch::randn({c.text_dim}, torch::kFloat64);
+  auto pad = torch::ones({2, c.history}, torch::kBool);
+  pad.index_put_({torch::indexing::Slice(), torch::indexing::Slice(0, 3)}, false);
+  auto out = p.forward_tokens(tokens, task, pad);
+  // future steps do not change earlier outputs
+  auto t2 = tokens.clone();
+  t2.index_put_({torch::indexing::Slice(), torch::indexing::Slice(6)}, 5.0);
+  auto o2 = p.forward_tokens(t2, task, pad);
+  using torch::indexing::Slice;
+  EXPECT_TRUE(torch::allclose(out.means.index({Slice(), Slice(0, 6)}), o2.means.index({Slice(), Slice(0, 6)})));
+  EXPECT_FALSE(torch::allclose(out.means.index({Slice(), Slice(6)}), o2.means.index({Slice(), Slice(6)})));
+  // padded steps do not change real steps' outputs
+  auto t3 = tokens.clone();
+  t3.index_put_({Slice(), Slice(0, 3)}, -7.0);
+  auto o3 = p.forward_tokens(t3, task, pad);
+  EXPECT_TRUE(torch::allclose(out.means.index({Slice(), Slice(3)}), o3.means.index({Slice(), Slice(3)})));
+  EXPECT_TRUE(torch::isfinite(o3.means).all().item<bool>());
+  // the loss ignores padded steps
+  auto actions = torch::rand({2, c.history, c.action_dim}, torch::kFloat64) - 0.5;
+  auto a2 = actions.clone();
+  a2.index_put_({Slice(), Slice(0, 3)}, 0.9);
+  EXPECT_DOUBLE_EQ(bc_loss(out, actions, pad).item<double>(), bc_loss(out, a2, pad).item<double>());
+}
+
+TEST(Gmm, LogProbSampleMode) {
+  // one mode: the log-density of a diagonal Normal
+  GmmParams g;
+  g.means = torch::tensor({0.1, -0.2}, torch::kFloat64).view({1, 1, 1, 2});
+  g.stds = torch::tensor({0.5, 2.0}, torch::kFloat64).view({1, 1, 1, 2});
+  g.logits = torch::zeros({1, 1, 1}, torch::kFloat64);
+  auto a = torch::tensor({0.3, 0.4}, torch::kFloat64).view({1, 1, 2});
+  double want = 0;
+  for (auto [x, m, s] : {std::tuple{0.3, 0.1, 0.5}, std::tuple{0.4, -0.2, 2.0}})
+    want += -0.5 * std::pow((x - m) / s, 2) - std::log(s) - 0.5 * std::log(2 * M_PI);
+  EXPECT_NEAR(gmm_log_prob(g, a).item<double>(), want, 1e-12);
+  // two modes, one dominant: mode picks it, samples cluster around it
+  GmmParams h;
+  h.means = torch::tensor({-0.5, 0.5}, torch::kFloat64).view({1, 2, 1});
+  h.stds = torch::full({1, 2, 1}, 0.01, torch::kFloat64);
+  h.logits = torch::tensor({0.0, 5.0}, torch::kFloat64).view({1, 2});
+  EXPECT_NEAR(gmm_mode(h).item<double>(), 0.5, 1e-12);
+  Rng rng(1);
+  int near = 0;
+  for (int i = 0; i < 200; ++i) near += std::abs(gmm_sample(h, rng).item<double>() - 0.5) < 0.05;
+  EXPECT_GT(near, 180);
+  Rng r1(7), r2(7);
+  EXPECT_TRUE(torch::equal(gmm_sample(h, r1), gmm_sample(h, r2)));
+}
+
+TEST(Policy, ControlStepShapes) {
+  auto c = PolicyConfig::make("small", Encoder::A1);
+  Policy p(c);
+  p.eval();
+  auto x = random_batch(c, 1, 7);
+  torch::NoGradGuard ng;
+  auto last = p.forward(x.images, x.proprio, x.task).last_step();
+  EXPECT_EQ(last.means.sizes(), (std::vector<int64_t>{1, c.gmm_modes, c.action_dim}));
+  Rng rng(3);
+  auto a = gmm_sample(last, rng);
+  EXPECT_EQ(a.sizes(), (std::vector<int64_t>{1, c.action_dim}));
+  EXPECT_LE(gmm_mode(last).abs().max().item<double>(), 1.0);
+  // float (N, 3, H, W) images in [0, 1] give the same as uint8 (N, H, W, 3)
+  auto u8 = x.images[0][0];  // (C, H, W, 3)
+  auto f = u8.permute({0, 3, 1, 2}).to(torch::kFloat32) / 255.0;
+  auto opts = torch::TensorOptions().dtype(torch::kFloat32);
+  EXPECT_TRUE(torch::allclose(prepare_images(u8, c.image_size, opts, "x"), prepare_images(f, c.image_size, opts, "x")));
+}
+
+TEST(Policy, CheckpointRoundTripCorruptAndMismatched) {
+  auto c = PolicyConfig::make("small", Encoder::A1);
+  Policy p(c, torch::kCPU, torch::kFloat32, 8);
+  // give BatchNorm non-default statistics
+  p.train();
+  auto x = random_batch(c, 2, 9);
+  { torch::NoGradGuard ng; p.forward(x.images, x.proprio, x.task); }
+  p.eval();
+  auto path = temp_path("base.safetensors");
+  p.save(path);
+  auto q = Policy::load(path);
+  q.eval();
+  EXPECT_EQ(q.checksum(), p.checksum());
+  EXPECT_EQ(q.config().to_json(), c.to_json());
+  torch::NoGradGuard ng;
+  EXPECT_TRUE(torch::equal(p.forward(x.images, x.proprio, x.task).means, q.forward(x.images, x.proprio, x.task).means));
+  // another seed: another checksum
+  EXPECT_NE(Policy(c, torch::kCPU, torch::kFloat32, 9).checksum(), p.checksum());
+  // a double copy has the same checksum (adapters stay valid)
+  auto d = Policy::load(path, torch::kCPU, torch::kFloat64);
+  EXPECT_EQ(d.checksum(), p.checksum());
+
+  auto bytes = read_file(path);
+  auto corrupt = bytes;
+  corrupt[corrupt.size() / 2] ^= 0x01;
+  write_file_atomic(temp_path("corrupt.safetensors"), corrupt.data(), corrupt.size());
+  EXPECT_THROW(Policy::load(temp_path("corrupt.safetensors")), Error);
+  auto cut = std::vector<uint8_t>(bytes.begin(), bytes.begin() + bytes.size() / 3);
+  write_file_atomic(temp_path("cut.safetensors"), cut.data(), cut.size());
+  EXPECT_THROW(Policy::load(temp_path("cut.safetensors")), Error);
+  write_file_atomic(temp_path("junk.safetensors"), std::string("hello"));
+  EXPECT_THROW(Policy::load(temp_path("junk.safetensors")), Error);
+  EXPECT_THROW(Policy::load(temp_path("missing.safetensors")), Error);
+  // an adapter file is not a policy checkpoint
+  p.save_adapter(p.new_adapter(LoraOptions().rank(2)), temp_path("a.safetensors"));
+  EXPECT_THROW(Policy::load(temp_path("a.safetensors")), Error);
+  // describe (the CLI's) reads it back
+  EXPECT_NE(describe_checkpoint(path).find(p.checksum()), std::string::npos);
+}
+
+TEST(Text, HashedEncoderIsDeterministicAndDiscriminative) {
+  auto e = make_hashed_text_encoder(64, 0);
+  auto v = e->encode({"put the bowl on the plate", "put the bowl on the plate", "open the top drawer", "Put the BOWL on the plate!"});
+  EXPECT_EQ(v.sizes(), (std::vector<int64_t>{4, 64}));
+  EXPECT_TRUE(torch::equal(v[0], v[1]));
+  EXPECT_TRUE(torch::equal(v[0], v[3]));  // case and punctuation do not matter
+  EXPECT_NEAR(v[0].norm().item<double>(), 8.0, 1e-4);
+  auto cos = [&](int i, int j) { return (v[i] * v[j]).sum().item<double>() / 64.0; };
+  EXPECT_LT(cos(0, 2), 0.9);
+  EXPECT_FALSE(torch::equal(make_hashed_text_encoder(64, 1)->encode({"open the top drawer"})[0], v[2]));
+  TaskEmbeddings cache(std::shared_ptr<TextEncoder>(make_hashed_text_encoder(64)));
+  auto b = cache.batch({"a", "b", "a"});
+  EXPECT_EQ(cache.size(), 2u);
+  EXPECT_TRUE(torch::equal(b[0], b[2]));
+}
+
+// A small TorchScript text encoder made here with torch::jit (no Python), saved, loaded by path.
+TEST(Text, TorchScriptEncoderLoadsFromFile) {
+  torch::jit::Module m("TinyText");
+  m.register_parameter("w", torch::arange(1, 5, torch::kFloat32), false);
+  m.define(R"JIT(
+def forward(self, texts: List[str]) -> Tensor:
+    out = torch.zeros([len(texts), 4])
+    for i in range(len(texts)):
+        out[i] = self.w * float(len(texts[i]))
+    return out
+)JIT");
+  auto path = temp_path("text_encoder.pt");
+  m.save(path);
+  TextEncoderOptions o;
+  o.kind = "torchscript";
+  o.path = path;
+  o.dim = 4;
+  auto e = make_text_encoder(o);
+  auto v = e->encode({"abc", "hello"});
+  EXPECT_TRUE(torch::allclose(v, torch::tensor({{3.f, 6.f, 9.f, 12.f}, {5.f, 10.f, 15.f, 20.f}})));
+  o.dim = 5;  // wrong size
+  EXPECT_THROW(make_text_encoder(o)->encode({"x"}), Error);
+  o.path = temp_path("no_such_encoder.pt");
+  EXPECT_THROW(make_text_encoder(o), Error);
+}
+
+TEST(Policy, PaperParameterCounts) {
+  LoraOptions lora = LoraOptions().rank(32).alpha(32);
+  for (auto enc : {Encoder::A0, Encoder::A1}) {
+    auto c = PolicyConfig::make("paper", enc);
+    auto n = count_policy_parameters(c, lora);
+    auto with_head = count_policy_parameters(c, LoraOptions().rank(32).targets({"q", "v", "ff1", "ff2", "head.trunk.0"}));
+    std::cout << "[ counts ] paper " << encoder_name(enc) << ": policy " << n.total << " (paper 16.5M), adapter rank 32 q,v,ff1,ff2 "
+              << n.adapter << ", + head.trunk.0 " << with_head.adapter << " (paper 0.23M)\n";
+    for (const auto& [part, k] : n.parts) std::cout << "[ counts ]   " << part << ": " << k << "\n";
+    RecordProperty("params_" + encoder_name(enc), std::to_string(n.total));
+    // the adapter of the paper: 4 layers x (q 14336 + v 14336 + ff1 10240 + ff2 10240) = 196608,
+    // plus the head's first trunk linear (64 -> 1024: 34816) = 231424 = 0.23M
+    EXPECT_EQ(n.adapter, 196608);
+    EXPECT_EQ(with_head.adapter, 231424);
+    // the architecture of reference.md gives fewer parameters than the paper's 16.5M (see docs/model.md)
+    EXPECT_GT(n.total, 4'000'000);
+    EXPECT_LT(n.total, 16'500'000);
+  }
+  auto small = count_policy_parameters(PolicyConfig::make("small"), LoraOptions().rank(8));
+  EXPECT_LT(small.total, 300'000);
+}
+
+TEST(Policy, BadInputsThrowOmlaError) {
+  auto c = PolicyConfig::make("small");
+  Policy p(c);
+  p.eval();
+  auto x = random_batch(c, 2, 10);
+  auto tokens = random_tokens(c, 2, 11, torch::kFloat32);
+  EXPECT_THROW(p.forward_tokens(tokens.flatten(2), x.task), Error);                      // 3-d tokens
+  EXPECT_THROW(p.forward_tokens(tokens.narrow(3, 0, 5), x.task), Error);                 // wrong D
+  EXPECT_THROW(p.forward_tokens(tokens, torch::randn({2, 5})), Error);                   // wrong E
+  EXPECT_THROW(p.forward_tokens(tokens, torch::randn({3, c.text_dim})), Error);          // wrong B
+  EXPECT_THROW(p.forward_tokens(tokens, x.task, torch::ones({2, 4}, torch::kBool)), Error);  // wrong pad
+  auto params = p.forward_tokens(tokens, x.task);
+  EXPECT_THROW(bc_loss(params, torch::zeros({2, c.history, 6})), Error);
+  EXPECT_THROW(bc_loss(params, torch::zeros({2, c.history})), Error);
+  EXPECT_THROW(p.forward({x.images[0]}, x.proprio, x.task), Error);                      // one camera
+  EXPECT_THROW(p.forward(x.images, x.proprio.narrow(2, 0, 7), x.task), Error);           // proprio 7
+  auto small_img = torch::zeros({2, c.history, 32, 32, 3}, torch::kUInt8);
+  EXPECT_THROW(p.forward({small_img, small_img}, x.proprio, x.task), Error);             // 32x32 images
+  EXPECT_THROW(p.encode_frames({x.images[0][0], x.images[1][0]}, x.proprio[0].narrow(0, 0, 4), x.task[0]), Error);
+  auto a = p.new_adapter(LoraOptions().rank(2));
+  std::vector<torch::Tensor> few(a.params().begin(), a.params().begin() + 2);
+  EXPECT_THROW(p.forward_tokens(tokens, x.task, {}, a, few), Error);
+  Policy other(PolicyConfig::make("small", Encoder::A1));
+  auto wrong = std::make_shared<Adapter>(Policy(tiny_config()).new_adapter(LoraOptions().rank(2)));
+  EXPECT_THROW(other.set_adapter(wrong), Error);  // shapes of another model
+  EXPECT_THROW(parse_device("tpu"), Error);
+  if (!torch::cuda::is_available()) {
+    EXPECT_THROW(parse_device("cuda"), Error);
+  }
+}
+
+TEST(Augment, ShapeRangeDeterminism) {
+  auto img = torch::rand({4, 3, 16, 16});
+  Rng r1(5), r2(5), r3(6);
+  auto a = augment_images(img, AugmentOptions(), r1);
+  auto b = augment_images(img, AugmentOptions(), r2);
+  auto d = augment_images(img, AugmentOptions(), r3);
+  EXPECT_EQ(a.sizes(), img.sizes());
+  EXPECT_TRUE(torch::equal(a, b));
+  EXPECT_FALSE(torch::equal(a, d));
+  EXPECT_GE(a.min().item<double>(), 0.0);
+  EXPECT_LE(a.max().item<double>(), 1.0);
+  Rng r4(5);
+  EXPECT_TRUE(torch::allclose(augment_images(img, AugmentOptions().jitter(0).shift(0), r4), img));
+}
+
+TEST(Device, ModulesAndAdaptersFollowTheDevice) {
+  // runs on CUDA where available; on the CPU it checks dtype handling the same way
+  auto dev = torch::cuda::is_available() ? torch::Device(torch::kCUDA) : torch::Device(torch::kCPU);
+  auto c = PolicyConfig::make("small");
+  Policy p(c, dev, torch::kFloat32, 12);
+  p.eval();
+  Policy cpu(c, torch::kCPU, torch::kFloat32, 12);
+  cpu.eval();
+  EXPECT_EQ(p.checksum(), cpu.checksum());  // same seed, same weights on any device
+  auto a = std::make_shared<Adapter>(p.new_adapter(LoraOptions().rank(4)));
+  EXPECT_EQ(a->params()[0].device(), dev);
+  p.set_adapter(a);
+  auto x = random_batch(c, 2, 13);  // CPU inputs are moved to the device
+  torch::NoGradGuard ng;
+  auto out = p.forward(x.images, x.proprio, x.task);
+  EXPECT_EQ(out.means.device(), dev);
+  auto ref = cpu.forward(x.images, x.proprio, x.task);
+  EXPECT_TRUE(torch::allclose(out.means.cpu(), ref.means, 1e-4, 1e-4));
+}
+
+}  // namespace
+}  // namespace omla::model

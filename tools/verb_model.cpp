@@ -1,0 +1,64 @@
+// omla model: parameter counts of the policy and its adapters; random base checkpoints for later stages.
+#include <iostream>
+
+#include "model/config.h"
+#include "model/info.h"
+#include "tools/cli.h"
+
+namespace {
+
+struct ModelArgs {
+  std::string preset = "paper";
+  std::string encoder = "A0";
+  int rank = 32;
+  double alpha = 32;
+  std::vector<std::string> targets = {"q", "v", "ff1", "ff2"};
+  uint64_t seed = 0;
+  std::string out;
+  std::string checkpoint;
+};
+
+omla::model::PolicyConfig make_config(const ModelArgs& a) {
+  return omla::model::PolicyConfig::make(a.preset, omla::model::parse_encoder(a.encoder));
+}
+
+void add_common(CLI::App* v, ModelArgs& a) {
+  v->add_option("--preset", a.preset, "policy sizes: paper (the paper's, ~8M here) or small (CPU-friendly)")
+      ->check(CLI::IsMember({"paper", "small"}));
+  v->add_option("--encoder", a.encoder, "visual encoder: A0 (ViT-style patches + spatial transformer) or A1 (ResNet-18 + FiLM)")
+      ->check(CLI::IsMember({"A0", "A1"}));
+}
+
+}  // namespace
+
+OMLA_VERB(model, 40) {
+  auto* model = app.add_subcommand("model", "the vision-language policy: parameter counts, random base checkpoints");
+  model->require_subcommand(1);
+  static ModelArgs args;
+
+  auto* info = model->add_subcommand("info", "print the parameters per part of the policy and per adapter (markdown)");
+  add_common(info, args);
+  info->add_option("--rank", args.rank, "LoRA rank of the adapter to count")->check(CLI::PositiveNumber);
+  info->add_option("--alpha", args.alpha, "LoRA alpha (scaling alpha / rank; does not change the count)");
+  info->add_option("--targets", args.targets,
+                   "LoRA targets: q k v out ff1 ff2 head, or slot names like head.trunk.0 (paper's 0.23M: q v ff1 ff2 head.trunk.0)");
+  info->add_option("--checkpoint", args.checkpoint, "also verify and describe this base checkpoint");
+  omla::cli::add_config_flag(info);
+  info->callback([info] {
+    omla::cli::print_resolved_config(info);
+    auto lora = omla::model::LoraOptions().rank(args.rank).alpha(args.alpha).targets(args.targets);
+    std::cout << omla::model::parameter_report(make_config(args), lora);
+    if (!args.checkpoint.empty()) std::cout << "\n" << omla::model::describe_checkpoint(args.checkpoint) << "\n";
+  });
+
+  auto* init = model->add_subcommand("init", "write a randomly initialised base checkpoint (safetensors layout)");
+  add_common(init, args);
+  init->add_option("--seed", args.seed, "initialisation seed");
+  init->add_option("--out", args.out, "checkpoint file to write (atomically)")->required();
+  omla::cli::add_config_flag(init);
+  init->callback([init] {
+    omla::cli::print_resolved_config(init);
+    auto sum = omla::model::write_random_checkpoint(make_config(args), args.seed, args.out);
+    std::cout << args.out << ": base checksum " << sum << "\n";
+  });
+}
