@@ -1,0 +1,247 @@
+#include "ingest/hdf5_file.h"
+
+#include <hdf5.h>
+
+#include <cstring>
+#include <nlohmann/json.hpp>
+
+#include "core/check.h"
+#include "core/file_io.h"
+
+namespace omla::ingest {
+
+namespace {
+
+// Closes an HDF5 handle at scope exit.
+struct Handle {
+  hid_t id;
+  herr_t (*close)(hid_t);
+  Handle(hid_t i, herr_t (*c)(hid_t)) : id(i), close(c) {}
+  ~Handle() {
+    if (id >= 0) close(id);
+  }
+  Handle(const Handle&) = delete;
+  Handle& operator=(const Handle&) = delete;
+  operator hid_t() const { return id; }
+};
+
+void silence_hdf5() {
+  static bool done = [] {
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+    return true;
+  }();
+  (void)done;
+}
+
+// True if every component of `path` exists as a link (H5Lexists needs the parents to exist).
+bool link_exists(hid_t file, const std::string& path) {
+  if (path.empty() || path == "/") return true;
+  size_t pos = 0;
+  while (true) {
+    size_t next = path.find('/', pos);
+    std::string prefix = path.substr(0, next);
+    if (!prefix.empty() && prefix != "/" && H5Lexists(file, prefix.c_str(), H5P_DEFAULT) <= 0) return false;
+    if (next == std::string::npos) return true;
+    pos = next + 1;
+  }
+}
+
+std::string read_string_attr(hid_t attr) {
+  Handle type(H5Aget_type(attr), H5Tclose);
+  if (H5Tget_class(type) != H5T_STRING) return {};
+  Handle space(H5Aget_space(attr), H5Sclose);
+  if (H5Tis_variable_str(type) > 0) {
+    Handle mem(H5Tcopy(H5T_C_S1), H5Tclose);
+    H5Tset_size(mem, H5T_VARIABLE);
+    H5Tset_cset(mem, H5Tget_cset(type));
+    char* s = nullptr;
+    if (H5Aread(attr, mem, &s) < 0) return {};
+    std::string out = s ? s : "";
+    H5free_memory(s);
+    return out;
+  }
+  size_t n = H5Tget_size(type);
+  std::vector<char> buf(n + 1, 0);
+  Handle mem(H5Tcopy(H5T_C_S1), H5Tclose);
+  H5Tset_size(mem, n);
+  if (H5Aread(attr, mem, buf.data()) < 0) return {};
+  return std::string(buf.data(), strnlen(buf.data(), n));
+}
+
+}  // namespace
+
+H5File::H5File(const std::string& path) : path_(path) {
+  silence_hdf5();
+  OMLA_CHECK(path_exists(path), path, "no such HDF5 file");
+  htri_t is = H5Fis_hdf5(path.c_str());
+  OMLA_CHECK(is > 0, path, "not an HDF5 file (or its superblock is corrupt)");
+  id_ = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  OMLA_CHECK(id_ >= 0, path, "cannot open the HDF5 file: truncated or corrupt");
+}
+
+H5File::~H5File() {
+  if (id_ >= 0) H5Fclose(hid_t(id_));
+}
+
+bool H5File::exists(const std::string& object) const { return link_exists(hid_t(id_), object); }
+
+bool H5File::is_group(const std::string& object) const {
+  if (!exists(object)) return false;
+  H5O_info_t info;
+  if (H5Oget_info_by_name(hid_t(id_), object.c_str(), &info, H5P_DEFAULT) < 0) return false;
+  return info.type == H5O_TYPE_GROUP;
+}
+
+std::vector<std::string> H5File::children(const std::string& group) const {
+  OMLA_CHECK(is_group(group), path_, "group " << group << " is missing");
+  Handle g(H5Gopen2(hid_t(id_), group.c_str(), H5P_DEFAULT), H5Gclose);
+  OMLA_CHECK(g >= 0, path_, "cannot open group " << group << " (corrupt file?)");
+  H5G_info_t info;
+  OMLA_CHECK(H5Gget_info(g, &info) >= 0, path_, "cannot list group " << group << " (corrupt file?)");
+  std::vector<std::string> names;
+  for (hsize_t i = 0; i < info.nlinks; ++i) {
+    ssize_t n = H5Lget_name_by_idx(g, ".", H5_INDEX_NAME, H5_ITER_INC, i, nullptr, 0, H5P_DEFAULT);
+    OMLA_CHECK(n >= 0, path_, "cannot list group " << group << " (corrupt file?)");
+    std::string s(size_t(n), '\0');
+    H5Lget_name_by_idx(g, ".", H5_INDEX_NAME, H5_ITER_INC, i, s.data(), size_t(n) + 1, H5P_DEFAULT);
+    names.push_back(s);
+  }
+  return names;
+}
+
+std::vector<int64_t> H5File::shape(const std::string& dataset) const {
+  OMLA_CHECK(exists(dataset), path_, "dataset " << dataset << " is missing");
+  Handle d(H5Dopen2(hid_t(id_), dataset.c_str(), H5P_DEFAULT), H5Dclose);
+  OMLA_CHECK(d >= 0, path_, "cannot open dataset " << dataset << " (corrupt file?)");
+  Handle space(H5Dget_space(d), H5Sclose);
+  int nd = H5Sget_simple_extent_ndims(space);
+  OMLA_CHECK(nd >= 0, path_, "dataset " << dataset << " has a bad dataspace");
+  std::vector<hsize_t> dims(static_cast<size_t>(nd));
+  H5Sget_simple_extent_dims(space, dims.data(), nullptr);
+  return std::vector<int64_t>(dims.begin(), dims.end());
+}
+
+H5Type H5File::type(const std::string& dataset) const {
+  OMLA_CHECK(exists(dataset), path_, "dataset " << dataset << " is missing");
+  Handle d(H5Dopen2(hid_t(id_), dataset.c_str(), H5P_DEFAULT), H5Dclose);
+  OMLA_CHECK(d >= 0, path_, "cannot open dataset " << dataset << " (corrupt file?)");
+  Handle t(H5Dget_type(d), H5Tclose);
+  H5Type out;
+  out.size = int(H5Tget_size(t));
+  switch (H5Tget_class(t)) {
+    case H5T_INTEGER: out.kind = H5Tget_sign(t) == H5T_SGN_NONE ? 'u' : 'i'; break;
+    case H5T_FLOAT: out.kind = 'f'; break;
+    case H5T_STRING: out.kind = 's'; break;
+    case H5T_ENUM: out.kind = 'u'; break;  // h5py bools
+    default: out.kind = '?';
+  }
+  return out;
+}
+
+void H5File::read_raw(const std::string& dataset, int64_t mem_type, void* dst, size_t bytes) const {
+  Handle d(H5Dopen2(hid_t(id_), dataset.c_str(), H5P_DEFAULT), H5Dclose);
+  OMLA_CHECK(d >= 0, path_, "cannot open dataset " << dataset << " (corrupt file?)");
+  herr_t rc = H5Dread(d, hid_t(mem_type), H5S_ALL, H5S_ALL, H5P_DEFAULT, dst);
+  OMLA_CHECK(rc >= 0, path_, "cannot read dataset " << dataset << ": truncated or corrupt data, or a type that does not convert");
+  (void)bytes;
+}
+
+template <typename T>
+std::vector<T> H5File::read(const std::string& dataset) const {
+  auto dims = shape(dataset);
+  size_t n = 1;
+  for (auto d : dims) n *= size_t(d);
+  std::vector<T> out(n);
+  hid_t mt;
+  if constexpr (std::is_same_v<T, uint8_t>) mt = H5T_NATIVE_UINT8;
+  else if constexpr (std::is_same_v<T, uint16_t>) mt = H5T_NATIVE_UINT16;
+  else if constexpr (std::is_same_v<T, float>) mt = H5T_NATIVE_FLOAT;
+  else if constexpr (std::is_same_v<T, double>) mt = H5T_NATIVE_DOUBLE;
+  else if constexpr (std::is_same_v<T, int64_t>) mt = H5T_NATIVE_INT64;
+  else static_assert(sizeof(T) == 0, "unsupported type");
+  if (n > 0) {
+    H5Type t = type(dataset);
+    OMLA_CHECK(t.kind == 'u' || t.kind == 'i' || t.kind == 'f', path_, "dataset " << dataset << " is not numeric");
+    read_raw(dataset, mt, out.data(), n * sizeof(T));
+  }
+  return out;
+}
+
+template std::vector<uint8_t> H5File::read<uint8_t>(const std::string&) const;
+template std::vector<uint16_t> H5File::read<uint16_t>(const std::string&) const;
+template std::vector<float> H5File::read<float>(const std::string&) const;
+template std::vector<double> H5File::read<double>(const std::string&) const;
+template std::vector<int64_t> H5File::read<int64_t>(const std::string&) const;
+
+std::optional<std::string> H5File::string_attr(const std::string& object, const std::string& name) const {
+  if (!exists(object)) return std::nullopt;
+  if (H5Aexists_by_name(hid_t(id_), object.c_str(), name.c_str(), H5P_DEFAULT) <= 0) return std::nullopt;
+  Handle a(H5Aopen_by_name(hid_t(id_), object.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+  if (a < 0) return std::nullopt;
+  Handle type(H5Aget_type(a), H5Tclose);
+  if (H5Tget_class(type) != H5T_STRING) return std::nullopt;
+  return read_string_attr(a);
+}
+
+std::string H5File::attrs_json(const std::string& object) const {
+  nlohmann::json j = nlohmann::json::object();
+  Handle o(H5Oopen(hid_t(id_), object.c_str(), H5P_DEFAULT), H5Oclose);
+  if (o < 0) return j.dump();
+  H5O_info_t info;
+  if (H5Oget_info(o, &info) < 0) return j.dump();
+  for (hsize_t i = 0; i < info.num_attrs; ++i) {
+    Handle a(H5Aopen_by_idx(o, ".", H5_INDEX_NAME, H5_ITER_INC, i, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
+    if (a < 0) continue;
+    ssize_t n = H5Aget_name(a, 0, nullptr);
+    std::string name(size_t(std::max<ssize_t>(n, 0)), '\0');
+    H5Aget_name(a, size_t(n) + 1, name.data());
+    Handle type(H5Aget_type(a), H5Tclose);
+    Handle space(H5Aget_space(a), H5Sclose);
+    hssize_t count = H5Sget_simple_extent_npoints(space);
+    H5T_class_t cls = H5Tget_class(type);
+    if (cls == H5T_STRING) {
+      j[name] = read_string_attr(a);
+    } else if ((cls == H5T_INTEGER || cls == H5T_FLOAT) && count >= 1 && count <= 4096) {
+      std::vector<double> v(static_cast<size_t>(count));
+      if (H5Aread(a, H5T_NATIVE_DOUBLE, v.data()) < 0) continue;
+      bool integral = cls == H5T_INTEGER;
+      if (count == 1) {
+        if (integral) j[name] = int64_t(v[0]);
+        else j[name] = v[0];
+      } else {
+        j[name] = v;
+      }
+    }
+  }
+  return j.dump();
+}
+
+std::vector<std::string> H5File::read_strings(const std::string& dataset) const {
+  OMLA_CHECK(exists(dataset), path_, "dataset " << dataset << " is missing");
+  Handle d(H5Dopen2(hid_t(id_), dataset.c_str(), H5P_DEFAULT), H5Dclose);
+  OMLA_CHECK(d >= 0, path_, "cannot open dataset " << dataset);
+  Handle t(H5Dget_type(d), H5Tclose);
+  OMLA_CHECK(H5Tget_class(t) == H5T_STRING, path_, "dataset " << dataset << " is not a list of strings");
+  Handle space(H5Dget_space(d), H5Sclose);
+  hssize_t n = H5Sget_simple_extent_npoints(space);
+  std::vector<std::string> out;
+  if (n <= 0) return out;
+  if (H5Tis_variable_str(t) > 0) {
+    std::vector<char*> ptrs(size_t(n), nullptr);
+    Handle mem(H5Tcopy(H5T_C_S1), H5Tclose);
+    H5Tset_size(mem, H5T_VARIABLE);
+    OMLA_CHECK(H5Dread(d, mem, H5S_ALL, H5S_ALL, H5P_DEFAULT, ptrs.data()) >= 0, path_, "cannot read " << dataset);
+    for (char* p : ptrs) out.push_back(p ? p : "");
+    H5Dvlen_reclaim(mem, space, H5P_DEFAULT, ptrs.data());
+  } else {
+    size_t sz = H5Tget_size(t);
+    std::vector<char> buf(size_t(n) * sz);
+    Handle mem(H5Tcopy(H5T_C_S1), H5Tclose);
+    H5Tset_size(mem, sz);
+    OMLA_CHECK(H5Dread(d, mem, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf.data()) >= 0, path_, "cannot read " << dataset);
+    for (hssize_t i = 0; i < n; ++i) out.emplace_back(buf.data() + size_t(i) * sz, strnlen(buf.data() + size_t(i) * sz, sz));
+  }
+  return out;
+}
+
+}  // namespace omla::ingest

@@ -1,0 +1,547 @@
+#include "ingest/libero_ingest.h"
+
+#include <algorithm>
+#include <chrono>
+#include <condition_variable>
+#include <cstring>
+#include <deque>
+#include <exception>
+#include <filesystem>
+#include <map>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgproc.hpp>
+#include <optional>
+#include <set>
+#include <thread>
+
+#include "core/check.h"
+#include "core/file_io.h"
+#include "core/progress.h"
+#include "core/sha256.h"
+#include "core/version.h"
+#include "formats/episode_writer.h"
+#include "ingest/hdf5_file.h"
+
+namespace fs = std::filesystem;
+
+namespace omla::ingest {
+
+namespace {
+
+enum class Kind { image, depth, lowdim, reward, done };
+
+// One store column and where it comes from in a demo group.
+struct Column {
+  std::string key;       // store key
+  std::string dataset;   // relative to data/demo_i: "obs/agentview_rgb", "actions"
+  Kind kind;
+  std::vector<int64_t> file_shape;  // per-step shape in the file
+};
+
+std::string base_name(const std::string& obs, const std::string& suffix) {
+  std::string b = obs.substr(0, obs.size() - suffix.size());
+  if (b.rfind("robot0_", 0) == 0) b = b.substr(7);
+  return b;
+}
+
+bool ends_with(const std::string& s, const std::string& e) {
+  return s.size() >= e.size() && s.compare(s.size() - e.size(), e.size(), e) == 0;
+}
+
+// Store key of an obs dataset name, or "" when it is not one we know.
+std::pair<std::string, Kind> obs_key(const std::string& name) {
+  static const std::map<std::string, std::string> lowdim = {
+      {"joint_states", "observation.state.joint"},   {"robot0_joint_pos", "observation.state.joint"},
+      {"gripper_states", "observation.state.gripper"}, {"robot0_gripper_qpos", "observation.state.gripper"},
+      {"ee_states", "observation.state.ee"},         {"ee_pos", "observation.state.ee_pos"},
+      {"robot0_eef_pos", "observation.state.ee_pos"}, {"ee_ori", "observation.state.ee_ori"},
+      {"robot0_eef_quat", "observation.state.ee_quat"}, {"robot0_joint_vel", "observation.state.joint_vel"},
+      {"object", "observation.state.object"}};
+  auto it = lowdim.find(name);
+  if (it != lowdim.end()) return {it->second, Kind::lowdim};
+  if (ends_with(name, "_depth")) return {"observation.depth." + base_name(name, "_depth"), Kind::depth};
+  if (ends_with(name, "_rgb")) return {"observation.images." + base_name(name, "_rgb"), Kind::image};
+  if (ends_with(name, "_image")) return {"observation.images." + base_name(name, "_image"), Kind::image};
+  return {"", Kind::lowdim};
+}
+
+int demo_number(const std::string& name) {
+  auto p = name.rfind('_');
+  try {
+    return p == std::string::npos ? -1 : std::stoi(name.substr(p + 1));
+  } catch (...) {
+    return -1;
+  }
+}
+
+// Demo names of a file in numeric order.
+std::vector<std::string> list_demos(const H5File& f) {
+  OMLA_CHECK(f.is_group("data"), f.path(), "group data is missing: not a LIBERO/robomimic demo file");
+  std::vector<std::string> demos;
+  for (auto& n : f.children("data"))
+    if (n.rfind("demo", 0) == 0 && f.is_group("data/" + n)) demos.push_back(n);
+  std::sort(demos.begin(), demos.end(), [](const std::string& a, const std::string& b) {
+    int x = demo_number(a), y = demo_number(b);
+    return x != y ? x < y : a < b;
+  });
+  return demos;
+}
+
+std::vector<std::string> select_demos(const std::vector<std::string>& all, const std::string& sel, const std::string& path) {
+  if (sel.empty()) return all;
+  std::set<std::string> want;
+  size_t pos = 0;
+  while (pos <= sel.size()) {
+    size_t c = sel.find(',', pos);
+    std::string item = sel.substr(pos, c == std::string::npos ? std::string::npos : c - pos);
+    pos = c == std::string::npos ? sel.size() + 1 : c + 1;
+    if (item.empty()) continue;
+    if (item.rfind("demo", 0) == 0) {
+      want.insert(item);
+      continue;
+    }
+    auto dash = item.find('-');
+    try {
+      int a = std::stoi(item.substr(0, dash)), b = dash == std::string::npos ? a : std::stoi(item.substr(dash + 1));
+      for (int i = a; i <= b; ++i) want.insert("demo_" + std::to_string(i));
+    } catch (...) {
+      OMLA_FAIL("--demos", "cannot parse demo selection '" << item << "' (use 0-9,12 or demo_3,demo_7)");
+    }
+  }
+  std::vector<std::string> out;
+  for (auto& d : all)
+    if (want.count(d)) out.push_back(d);
+  return out;
+}
+
+// The columns a file offers (from its first demo), filtered by the key selection.
+std::vector<Column> discover_columns(const H5File& f, const std::string& demo, const LiberoOptions& o) {
+  std::vector<Column> cols;
+  std::string g = "data/" + demo;
+  auto add = [&](const std::string& key, const std::string& ds, Kind kind) {
+    if (!o.keys.empty() && std::find(o.keys.begin(), o.keys.end(), key) == o.keys.end()) return;
+    if (kind == Kind::depth && !o.depth) return;
+    for (auto& c : cols)
+      if (c.key == key) return;  // first name wins (LIBERO and robomimic names of the same thing)
+    auto s = f.shape(g + "/" + ds);
+    OMLA_CHECK(!s.empty(), f.path(), "dataset " << g << "/" << ds << " has no step axis");
+    cols.push_back({key, ds, kind, std::vector<int64_t>(s.begin() + 1, s.end())});
+  };
+  if (f.is_group(g + "/obs"))
+    for (auto& n : f.children(g + "/obs")) {
+      auto [key, kind] = obs_key(n);
+      if (!key.empty()) add(key, "obs/" + n, kind);
+    }
+  if (f.exists(g + "/actions")) add("action", "actions", Kind::lowdim);
+  if (f.exists(g + "/rewards")) add("reward", "rewards", Kind::reward);
+  if (f.exists(g + "/dones")) add("done", "dones", Kind::done);
+  if (f.exists(g + "/robot_states")) add("observation.state.robot", "robot_states", Kind::lowdim);
+  // the flattened simulator state differs in size between tasks: only when asked for by name
+  if (f.exists(g + "/states") && std::find(o.keys.begin(), o.keys.end(), "sim_state") != o.keys.end())
+    add("sim_state", "states", Kind::lowdim);
+  for (auto& k : o.keys) {
+    bool found = false;
+    for (auto& c : cols) found |= c.key == k;
+    OMLA_CHECK(found, f.path(), "selected key '" << k << "' is not in " << g << " (keys: "
+                                                 << [&] {
+                                                      std::string s;
+                                                      for (auto& c : cols) s += (s.empty() ? "" : ", ") + c.key;
+                                                      return s;
+                                                    }() << ")");
+  }
+  return cols;
+}
+
+formats::FeatureSpec feature_of(const Column& c, const LiberoOptions& o) {
+  formats::FeatureSpec f;
+  f.key = c.key;
+  auto img = formats::Compressor::parse(o.image_codec, "--image-codec");
+  auto low = formats::Compressor::parse(o.lowdim_codec, "--lowdim-codec");
+  switch (c.kind) {
+    case Kind::image:
+      f.dtype = formats::dtype_u8();
+      f.shape = c.file_shape;
+      if (o.image_size > 0 && f.shape.size() >= 2) f.shape[0] = f.shape[1] = o.image_size;
+      f.names = {"height", "width", "channel"};
+      f.compressor = img;
+      break;
+    case Kind::depth:
+      f.dtype = formats::dtype_f32();
+      f.shape = c.file_shape;
+      if (o.image_size > 0 && f.shape.size() >= 2) f.shape[0] = f.shape[1] = o.image_size;
+      f.compressor = img;
+      break;
+    case Kind::lowdim:
+      f.dtype = formats::dtype_f32();
+      f.shape = c.file_shape;
+      f.compressor = low;
+      break;
+    case Kind::reward:
+      f.dtype = formats::dtype_f32();
+      f.shape = c.file_shape;
+      f.compressor = low;
+      break;
+    case Kind::done:
+      f.dtype = formats::dtype_u8();
+      f.shape = c.file_shape;
+      f.compressor = low;
+      break;
+  }
+  return f;
+}
+
+// One demo read and converted, ready to append.
+struct Demo {
+  std::string name;
+  int64_t steps = 0;
+  std::map<std::string, std::vector<uint8_t>> bytes;  // key -> (steps, *shape) of the feature dtype
+};
+
+template <typename T>
+std::vector<uint8_t> as_bytes(const std::vector<T>& v) {
+  std::vector<uint8_t> b(v.size() * sizeof(T));
+  if (!v.empty()) std::memcpy(b.data(), v.data(), b.size());
+  return b;
+}
+
+// Flips (vertical) and resizes (area) T frames of (H, W, C) elements of type T.
+template <typename T>
+std::vector<uint8_t> convert_frames(const std::vector<T>& src, int64_t steps, const std::vector<int64_t>& shape, bool flip,
+                                    int out_size) {
+  int H = int(shape[0]), W = int(shape[1]), C = shape.size() > 2 ? int(shape[2]) : 1;
+  int oh = out_size > 0 ? out_size : H, ow = out_size > 0 ? out_size : W;
+  int type = CV_MAKETYPE(cv::DataType<T>::depth, C);
+  std::vector<uint8_t> out(size_t(steps) * size_t(oh) * size_t(ow) * size_t(C) * sizeof(T));
+  size_t in_frame = size_t(H) * size_t(W) * size_t(C), out_frame = size_t(oh) * size_t(ow) * size_t(C);
+  for (int64_t t = 0; t < steps; ++t) {
+    cv::Mat in(H, W, type, const_cast<T*>(src.data() + size_t(t) * in_frame));
+    cv::Mat dst(oh, ow, type, out.data() + size_t(t) * out_frame * sizeof(T));
+    if (oh == H && ow == W) {
+      if (flip) cv::flip(in, dst, 0);
+      else in.copyTo(dst);
+    } else if (flip) {
+      cv::Mat tmp;
+      cv::resize(in, tmp, cv::Size(ow, oh), 0, 0, cv::INTER_AREA);
+      cv::flip(tmp, dst, 0);
+    } else {
+      cv::resize(in, dst, cv::Size(ow, oh), 0, 0, cv::INTER_AREA);
+    }
+  }
+  return out;
+}
+
+Demo read_demo(const H5File& f, const std::string& demo, const std::vector<Column>& cols, bool flip, int image_size) {
+  Demo d;
+  d.name = demo;
+  const std::string g = "data/" + demo;
+  // the step count: the obs (first obs column), else the actions
+  std::string ref_ds;
+  for (auto& c : cols)
+    if (c.dataset.rfind("obs/", 0) == 0) {
+      ref_ds = c.dataset;
+      break;
+    }
+  if (ref_ds.empty()) ref_ds = cols.front().dataset;
+  auto ref_shape = f.shape(g + "/" + ref_ds);
+  OMLA_CHECK(!ref_shape.empty() && ref_shape[0] > 0, f.path(), "dataset " << g << "/" << ref_ds << " has no steps");
+  d.steps = ref_shape[0];
+  for (auto& c : cols) {
+    std::string ds = g + "/" + c.dataset;
+    OMLA_CHECK(f.exists(ds), f.path(), "dataset " << ds << " is missing (the first demo has it)");
+    auto s = f.shape(ds);
+    OMLA_CHECK(!s.empty() && s[0] == d.steps, f.path(),
+               "dataset " << ds << " has " << (s.empty() ? 0 : s[0]) << " rows but obs has " << d.steps);
+    std::vector<int64_t> row(s.begin() + 1, s.end());
+    OMLA_CHECK(row == c.file_shape, f.path(), "dataset " << ds << " has another per-step shape than in the first demo");
+    H5Type type = f.type(ds);
+    OMLA_CHECK(type.kind == 'u' || type.kind == 'i' || type.kind == 'f', f.path(), "dataset " << ds << " is not numeric");
+    switch (c.kind) {
+      case Kind::image: {
+        OMLA_CHECK(type.kind == 'u' && type.size == 1 && c.file_shape.size() == 3, f.path(),
+                   "dataset " << ds << " is not a (T, H, W, C) uint8 image array");
+        d.bytes[c.key] = convert_frames(f.read<uint8_t>(ds), d.steps, c.file_shape, flip, image_size);
+        break;
+      }
+      case Kind::depth: {
+        OMLA_CHECK(c.file_shape.size() >= 2, f.path(), "dataset " << ds << " is not a (T, H, W[, 1]) depth array");
+        d.bytes[c.key] = convert_frames(f.read<float>(ds), d.steps, c.file_shape, flip, image_size);
+        break;
+      }
+      case Kind::lowdim:
+      case Kind::reward: d.bytes[c.key] = as_bytes(f.read<float>(ds)); break;
+      case Kind::done: d.bytes[c.key] = as_bytes(f.read<uint8_t>(ds)); break;
+    }
+  }
+  return d;
+}
+
+nlohmann::json parse_json_or_string(const std::optional<std::string>& s) {
+  if (!s) return nullptr;
+  try {
+    return nlohmann::json::parse(*s);
+  } catch (...) {
+    return *s;
+  }
+}
+
+// Reads demos on a second thread while the caller appends: a bounded queue of converted demos.
+class DemoPipeline {
+ public:
+  DemoPipeline(const H5File& f, std::vector<std::string> demos, std::vector<Column> cols, bool flip, int size, bool threaded)
+      : f_(f), demos_(std::move(demos)), cols_(std::move(cols)), flip_(flip), size_(size), threaded_(threaded) {
+    if (threaded_) worker_ = std::thread([this] { run(); });
+  }
+  ~DemoPipeline() {
+    {
+      std::lock_guard<std::mutex> l(m_);
+      stop_ = true;
+    }
+    cv_.notify_all();
+    if (worker_.joinable()) worker_.join();
+  }
+  // The next demo, or nullopt at the end; rethrows a reader error.
+  std::optional<Demo> next() {
+    if (!threaded_) {
+      if (next_ >= demos_.size()) return std::nullopt;
+      return read_demo(f_, demos_[next_++], cols_, flip_, size_);
+    }
+    std::unique_lock<std::mutex> l(m_);
+    cv_.wait(l, [&] { return !queue_.empty() || done_ || error_; });
+    if (error_) std::rethrow_exception(error_);
+    if (queue_.empty()) return std::nullopt;
+    Demo d = std::move(queue_.front());
+    queue_.pop_front();
+    cv_.notify_all();
+    return d;
+  }
+
+ private:
+  void run() {
+    try {
+      for (auto& name : demos_) {
+        Demo d = read_demo(f_, name, cols_, flip_, size_);
+        std::unique_lock<std::mutex> l(m_);
+        cv_.wait(l, [&] { return queue_.size() < 2 || stop_; });
+        if (stop_) return;
+        queue_.push_back(std::move(d));
+        cv_.notify_all();
+      }
+    } catch (...) {
+      std::lock_guard<std::mutex> l(m_);
+      error_ = std::current_exception();
+    }
+    std::lock_guard<std::mutex> l(m_);
+    done_ = true;
+    cv_.notify_all();
+  }
+
+  const H5File& f_;
+  std::vector<std::string> demos_;
+  std::vector<Column> cols_;
+  bool flip_;
+  int size_;
+  bool threaded_;
+  size_t next_ = 0;
+  std::thread worker_;
+  std::mutex m_;
+  std::condition_variable cv_;
+  std::deque<Demo> queue_;
+  bool done_ = false, stop_ = false;
+  std::exception_ptr error_;
+};
+
+std::string stem_of(const std::string& path) {
+  std::string n = fs::path(path).filename().string();
+  for (const char* suf : {"_demo.hdf5", ".hdf5", ".h5"})
+    if (ends_with(n, suf)) return n.substr(0, n.size() - std::strlen(suf));
+  return n;
+}
+
+}  // namespace
+
+std::vector<std::string> expand_libero_inputs(const std::vector<std::string>& inputs, const std::vector<std::string>& order) {
+  std::vector<std::string> files;
+  for (auto& in : inputs) {
+    OMLA_CHECK(fs::exists(in), in, "no such file or folder");
+    if (fs::is_directory(in)) {
+      std::vector<std::string> found;
+      for (auto& e : fs::directory_iterator(in))
+        if (e.is_regular_file() && (ends_with(e.path().string(), ".hdf5") || ends_with(e.path().string(), ".h5")))
+          found.push_back(e.path().string());
+      OMLA_CHECK(!found.empty(), in, "folder holds no .hdf5 demo files");
+      std::sort(found.begin(), found.end());
+      files.insert(files.end(), found.begin(), found.end());
+    } else {
+      files.push_back(in);
+    }
+  }
+  if (order.empty()) return files;
+  std::vector<std::string> out;
+  std::vector<bool> used(files.size(), false);
+  for (auto& name : order) {
+    bool found = false;
+    for (size_t i = 0; i < files.size(); ++i) {
+      if (used[i]) continue;
+      std::string fn = fs::path(files[i]).filename().string();
+      if (fn == name || stem_of(files[i]) == name || files[i] == name) {
+        out.push_back(files[i]);
+        used[i] = true;
+        found = true;
+      }
+    }
+    OMLA_CHECK(found, "--order", "task '" << name << "' of the order matches no input file");
+  }
+  for (size_t i = 0; i < files.size(); ++i)
+    if (!used[i]) out.push_back(files[i]);
+  return out;
+}
+
+std::string libero_instruction_fallback(const std::string& path) {
+  std::string s = stem_of(path);
+  auto scene = s.find("SCENE");
+  if (scene != std::string::npos) {
+    auto us = s.find('_', scene);
+    if (us != std::string::npos) s = s.substr(us + 1);
+  }
+  std::replace(s.begin(), s.end(), '_', ' ');
+  return s;
+}
+
+IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::string& out, const LiberoOptions& o) {
+  auto t0 = std::chrono::steady_clock::now();
+  IngestReport report;
+  auto files = expand_libero_inputs(inputs, o.order);
+  formats::Compressor::parse(o.image_codec, "--image-codec");
+  formats::Compressor::parse(o.lowdim_codec, "--lowdim-codec");
+  OMLA_CHECK(o.image_size >= 0 && o.image_size <= 4096, "--image-size", "image size must be 0 (keep) or 1..4096");
+  std::unique_ptr<formats::EpisodeWriter> writer;
+  if (path_exists(out + "/.zgroup")) writer = formats::EpisodeWriter::open(out);
+
+  for (auto& path : files) {
+    IngestFileReport fr;
+    fr.path = path;
+    std::string sha = sha256_file(path);
+    if (writer && writer->find_source(sha)) {
+      fr.skipped = true;
+      fr.task = writer->tasks()[size_t(writer->sources()[size_t(*writer->find_source(sha))].value("task", int64_t(0)))];
+      report.files.push_back(fr);
+      continue;
+    }
+    H5File f(path);
+    auto demos = select_demos(list_demos(f), o.demos, path);
+    OMLA_CHECK(!demos.empty(), path, "no demos to ingest (group data has no demo_<i>, or --demos selects none)");
+    auto cols = discover_columns(f, demos.front(), o);
+    OMLA_CHECK(!cols.empty(), path, "data/" << demos.front() << " has no dataset this converter knows");
+    // the image convention: LIBERO renders with OpenGL (upside down); robomimic/opencv files are upright
+    auto conv_attr = f.string_attr("data", "macros_image_convention");
+    std::string source_conv = conv_attr ? *conv_attr : "opengl";
+    bool flip = !o.keep_convention && source_conv == "opengl";
+    nlohmann::json images = {{"convention", o.keep_convention ? source_conv : std::string("upright")},
+                             {"row_order", (flip || source_conv != "opengl") ? "first row is the top of the scene"
+                                                                              : "first row is the bottom of the scene (OpenGL)"},
+                             {"source_convention", source_conv},
+                             {"flipped_on_ingest", flip},
+                             {"flip", flip ? "vertical" : "none"},
+                             {"interpolation", o.image_size > 0 ? "area" : "none"}};
+    if (!writer) {
+      formats::StoreSpec spec;
+      spec.fps = o.fps;
+      for (auto& c : cols) spec.features.push_back(feature_of(c, o));
+      writer = formats::EpisodeWriter::open_or_create(out, spec);
+    } else {
+      for (auto& feat : writer->spec().features) {
+        bool have = false;
+        for (auto& c : cols) have |= c.key == feat.key;
+        OMLA_CHECK(have, path, "the store has feature '" << feat.key << "' that data/" << demos.front()
+                                                         << " does not provide (field " << feat.key << ")");
+      }
+      std::vector<Column> kept;
+      for (auto& c : cols)
+        if (writer->spec().find(c.key)) kept.push_back(c);
+      cols = kept;
+      for (auto& c : cols) {
+        auto want = feature_of(c, o);
+        const auto* have = writer->spec().find(c.key);
+        OMLA_CHECK(have->shape == want.shape, path,
+                   "field " << c.key << " of data/" << demos.front() << " has another shape than the store's (use the same --image-size)");
+      }
+    }
+    auto prev_images = writer->metadata("images");
+    if (!prev_images.is_null() && prev_images.contains("convention") && writer->committed_episodes() > 0)
+      OMLA_CHECK(prev_images["convention"] == images["convention"], path,
+                 "the store holds images in the '" << prev_images["convention"].get<std::string>() << "' convention; this file would be '"
+                                                   << images["convention"].get<std::string>() << "' (use the same --keep-convention)");
+    try {
+      // the task and the raw attributes
+      auto problem = parse_json_or_string(f.string_attr("data", "problem_info"));
+      std::string instruction;
+      if (problem.is_object() && problem.contains("language_instruction") && problem["language_instruction"].is_string())
+        instruction = problem["language_instruction"].get<std::string>();
+      if (instruction.empty()) instruction = libero_instruction_fallback(path);
+      int64_t task = writer->add_task(instruction);
+      nlohmann::json prov = {{"path", fs::absolute(path).string()},
+                             {"size", file_size(path)},
+                             {"sha256", sha},
+                             {"converter", "omla ingest libero"},
+                             {"converter_version", omla::version()},
+                             {"task", task},
+                             {"demos", demos},
+                             {"image_convention", images}};
+      nlohmann::json raw = nlohmann::json::object();
+      for (const char* a : {"env_name", "env_args", "bddl_file_name", "bddl_file_content", "problem_info", "macros_image_convention"}) {
+        auto v = f.string_attr("data", a);
+        if (v) raw[a] = (std::string(a) == "env_args" || std::string(a) == "problem_info") ? parse_json_or_string(v) : nlohmann::json(*v);
+      }
+      try {
+        raw["data_attrs"] = nlohmann::json::parse(f.attrs_json("data"));
+      } catch (...) {
+      }
+      prov["attrs"] = raw;
+      int64_t source = writer->add_source(prov);
+      // robomimic filter keys: mask/<key> lists demo names
+      std::map<std::string, std::set<std::string>> masks;
+      if (f.is_group("mask"))
+        for (auto& k : f.children("mask")) {
+          if (!o.filter_keys.empty() && std::find(o.filter_keys.begin(), o.filter_keys.end(), k) == o.filter_keys.end()) continue;
+          auto names = f.read_strings("mask/" + k);
+          masks[k] = std::set<std::string>(names.begin(), names.end());
+        }
+      for (auto& k : o.filter_keys) OMLA_CHECK(masks.count(k), path, "filter key mask/" << k << " is missing");
+
+      Progress progress(fs::path(path).filename().string(), int64_t(demos.size()), "demos");
+      DemoPipeline pipe(f, demos, cols, flip, o.image_size, o.threads > 1);
+      while (auto d = pipe.next()) {
+        formats::EpisodeData ep(d->steps);
+        ep.task = task;
+        ep.source = source;
+        for (auto& [k, b] : d->bytes) ep.set(k, b.data(), b.size());
+        int64_t e = writer->append(ep);
+        for (auto& [k, names] : masks)
+          if (names.count(d->name)) writer->add_to_episode_set(k, e);
+        fr.episodes++;
+        fr.steps += d->steps;
+        progress.advance();
+      }
+      progress.finish();
+      // metadata: image convention, raw attributes per task file
+      writer->set_metadata("images", images);
+      auto lib = writer->metadata("libero");
+      if (!lib.is_object()) lib = nlohmann::json::object();
+      lib["files"][sha] = {{"path", prov["path"]}, {"task", task}, {"instruction", instruction}, {"attrs", raw}};
+      writer->set_metadata("libero", lib);
+      writer->commit();
+    } catch (...) {
+      writer->rollback();
+      throw;
+    }
+    fr.task = writer->tasks()[size_t(writer->sources().back().value("task", int64_t(0)))];
+    report.episodes += fr.episodes;
+    report.steps += fr.steps;
+    report.files.push_back(fr);
+  }
+  report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return report;
+}
+
+}  // namespace omla::ingest

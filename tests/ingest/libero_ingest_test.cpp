@@ -1,0 +1,155 @@
+#include "ingest/libero_ingest.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "core/file_io.h"
+#include "formats/episode_store.h"
+#include "ingest/libero_synth.h"
+#include "test_util.h"
+
+namespace omla::ingest {
+namespace {
+
+using test::expect_error;
+using test::TempDir;
+
+SynthLiberoOptions small(const std::string& instruction, uint64_t seed = 1) {
+  SynthLiberoOptions o;
+  o.demos = 3;
+  o.steps = 20;
+  o.image_size = 32;
+  o.instruction = instruction;
+  o.seed = seed;
+  return o;
+}
+
+TEST(LiberoIngest, SuiteFolderBecomesEpisodesTasksAndMetadata) {
+  TempDir dir("libero");
+  std::filesystem::create_directories(dir / "suite");
+  write_synthetic_libero_file(dir / "suite/b_task_demo.hdf5", small("put the bowl on the plate"));
+  write_synthetic_libero_file(dir / "suite/a_task_demo.hdf5", small("open the drawer", 2));
+  LiberoOptions o;
+  o.order = {"b_task"};  // a user-given order: b first, then the rest by name
+  IngestReport r = ingest_libero({dir / "suite"}, dir / "store", o);
+  EXPECT_EQ(r.episodes, 6);
+  EXPECT_EQ(r.steps, 120);
+  auto s = formats::EpisodeStore::open(dir / "store");
+  ASSERT_EQ(s->num_episodes(), 6);
+  ASSERT_EQ(s->tasks().size(), 2u);
+  EXPECT_EQ(s->tasks()[0], "put the bowl on the plate");
+  EXPECT_EQ(s->tasks()[1], "open the drawer");
+  EXPECT_EQ(s->episode_task(4), 1);
+  for (const char* k : {"observation.images.agentview", "observation.images.eye_in_hand", "observation.state.joint",
+                        "observation.state.gripper", "observation.state.ee", "observation.state.ee_pos", "action", "reward", "done"})
+    EXPECT_NE(s->spec().find(k), nullptr) << k;
+  EXPECT_EQ(s->spec().find("sim_state"), nullptr);
+  EXPECT_EQ(s->spec().find("observation.images.agentview")->shape, (std::vector<int64_t>{32, 32, 3}));
+  // flipped upright: the marker of the scene's top-left corner is in the first rows
+  auto img = s->array("observation.images.agentview").read_all_as<uint8_t>();
+  EXPECT_EQ(img[0], 255);
+  EXPECT_NE(img[size_t(31 * 32 * 3)], 255);  // last row, first pixel
+  auto done = s->array("done").read_all_as<uint8_t>();
+  EXPECT_EQ(done[19], 1);
+  EXPECT_EQ(done[18], 0);
+  auto joint = s->array("observation.state.joint").read_all_as<float>();
+  EXPECT_EQ(joint.size(), 120u * 7);
+  auto& meta = s->attrs()["metadata"];
+  EXPECT_EQ(meta["images"]["flipped_on_ingest"], true);
+  EXPECT_EQ(meta["images"]["convention"], "upright");
+  EXPECT_EQ(meta["images"]["source_convention"], "opengl");
+  ASSERT_EQ(meta["libero"]["files"].size(), 2u);
+  auto& src = s->attrs()["sources"];
+  ASSERT_EQ(src.size(), 2u);
+  EXPECT_EQ(src[0]["converter"], "omla ingest libero");
+  EXPECT_EQ(src[0]["attrs"]["problem_info"]["language_instruction"], "put the bowl on the plate");
+  EXPECT_EQ(src[0]["attrs"]["env_args"]["env_kwargs"]["control_freq"], 20);
+  EXPECT_NE(src[0]["attrs"]["bddl_file_content"].get<std::string>().find("define"), std::string::npos);
+  EXPECT_EQ(src[0]["sha256"].get<std::string>().size(), 64u);
+}
+
+TEST(LiberoIngest, RerunAddsNothingAndANewFileAppendsOnlyItsEpisodes) {
+  TempDir dir("libero-rerun");
+  write_synthetic_libero_file(dir / "t1_demo.hdf5", small("task one"));
+  LiberoOptions o;
+  ingest_libero({dir / "t1_demo.hdf5"}, dir / "store", o);
+  IngestReport again = ingest_libero({dir / "t1_demo.hdf5"}, dir / "store", o);
+  EXPECT_EQ(again.episodes, 0);
+  ASSERT_EQ(again.files.size(), 1u);
+  EXPECT_TRUE(again.files[0].skipped);
+  write_synthetic_libero_file(dir / "t2_demo.hdf5", small("task two", 5));
+  IngestReport more = ingest_libero({dir / "t1_demo.hdf5", dir / "t2_demo.hdf5"}, dir / "store", o);
+  EXPECT_EQ(more.episodes, 3);
+  auto s = formats::EpisodeStore::open(dir / "store");
+  EXPECT_EQ(s->num_episodes(), 6);
+  EXPECT_EQ(s->tasks().size(), 2u);
+}
+
+TEST(LiberoIngest, KeepConventionResizeSelectAndFallbackInstruction) {
+  TempDir dir("libero-opts");
+  auto so = small("");
+  so.depth = true;
+  write_synthetic_libero_file(dir / "KITCHEN_SCENE3_turn_on_the_stove_demo.hdf5", so);
+  LiberoOptions o;
+  o.keep_convention = true;
+  o.image_size = 16;
+  o.demos = "0,2";
+  o.keys = {"observation.images.agentview", "observation.depth.agentview", "action"};
+  ingest_libero({dir / "KITCHEN_SCENE3_turn_on_the_stove_demo.hdf5"}, dir / "store", o);
+  auto s = formats::EpisodeStore::open(dir / "store");
+  EXPECT_EQ(s->num_episodes(), 2);
+  EXPECT_EQ(s->tasks()[0], "turn on the stove");
+  EXPECT_EQ(s->spec().features.size(), 3u);
+  EXPECT_EQ(s->spec().find("observation.images.agentview")->shape, (std::vector<int64_t>{16, 16, 3}));
+  EXPECT_EQ(s->spec().find("observation.depth.agentview")->shape, (std::vector<int64_t>{16, 16, 1}));
+  auto img = s->array("observation.images.agentview").read_all_as<uint8_t>();
+  EXPECT_NE(img[0], 255);                    // kept upside down: the marker is at the bottom
+  EXPECT_EQ(img[size_t(15 * 16 * 3)], 255);  // area-resized 4x4 white block stays white
+  EXPECT_EQ(s->attrs()["metadata"]["images"]["flipped_on_ingest"], false);
+  EXPECT_EQ(s->attrs()["sources"][0]["demos"], (nlohmann::json{"demo_0", "demo_2"}));
+}
+
+TEST(LiberoIngest, RobomimicMasksBecomeEpisodeSets) {
+  TempDir dir("libero-mask");
+  auto so = small("lift the cube");
+  so.demos = 10;
+  so.steps = 5;
+  so.robomimic_masks = true;
+  write_synthetic_libero_file(dir / "lift.hdf5", so);
+  ingest_libero({dir / "lift.hdf5"}, dir / "store", {});
+  auto s = formats::EpisodeStore::open(dir / "store");
+  EXPECT_EQ(s->episode_set("train").size(), 8u);
+  EXPECT_EQ(s->episode_set("valid"), (std::vector<int64_t>{4, 9}));
+}
+
+TEST(LiberoIngest, BadFilesLeaveTheStoreAsItWas) {
+  TempDir dir("libero-bad");
+  write_synthetic_libero_file(dir / "good_demo.hdf5", small("good"));
+  ingest_libero({dir / "good_demo.hdf5"}, dir / "store", {});
+  auto so = small("bad");
+  so.short_actions_demo = 1;
+  write_synthetic_libero_file(dir / "libero_task_demo.hdf5", so);
+  expect_error([&] { ingest_libero({dir / "libero_task_demo.hdf5"}, dir / "store", {}); },
+               {"dataset data/demo_1/actions has 19 rows but obs has 20", "libero_task_demo.hdf5"});
+  // truncated and junk files
+  auto bytes = read_file(dir / "good_demo.hdf5");
+  write_synthetic_libero_file(dir / "other_demo.hdf5", small("other", 9));
+  auto other = read_file(dir / "other_demo.hdf5");
+  write_file_atomic(dir / "cut_demo.hdf5", other.data(), other.size() / 2);
+  expect_error([&] { ingest_libero({dir / "cut_demo.hdf5"}, dir / "store", {}); }, {"cut_demo.hdf5"});
+  write_file_atomic(dir / "junk_demo.hdf5", std::string(4096, 'x'));
+  expect_error([&] { ingest_libero({dir / "junk_demo.hdf5"}, dir / "store", {}); }, {"junk_demo.hdf5", "HDF5"});
+  LiberoOptions o;
+  o.keys = {"observation.images.frontview"};
+  expect_error([&] { ingest_libero({dir / "other_demo.hdf5"}, dir / "store", o); }, {"other_demo.hdf5", "observation.images.frontview"});
+  auto s = formats::EpisodeStore::open(dir / "store");
+  EXPECT_EQ(s->num_episodes(), 3);
+  EXPECT_EQ(s->tasks().size(), 1u);
+  EXPECT_EQ(s->attrs()["sources"].size(), 1u);
+  // and the store still accepts good files afterwards
+  EXPECT_EQ(ingest_libero({dir / "other_demo.hdf5"}, dir / "store", {}).episodes, 3);
+}
+
+}  // namespace
+}  // namespace omla::ingest
