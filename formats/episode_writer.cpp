@@ -10,6 +10,7 @@
 
 #include "core/check.h"
 #include "core/file_io.h"
+#include "core/thread_pool.h"
 #include "core/version.h"
 #include "formats/row_appender.h"
 #include "formats/zarr_group.h"
@@ -298,34 +299,46 @@ int64_t EpisodeWriter::append(const EpisodeData& ep) {
   }
   for (auto& f : spec_.features) OMLA_CHECK(ep.columns().count(f.key) == 1, f.key, where << ": column is missing");
 
+  // columns are independent: their chunks are encoded and written in parallel, largest first
+  struct Job {
+    Column* column;
+    const void* data;
+    int64_t rows;
+  };
+  std::vector<Job> jobs;
+  std::vector<std::vector<int64_t>> ragged_ends;
+  ragged_ends.reserve(spec_.features.size());
   for (auto& f : spec_.features) {
     auto& col = ep.columns().at(f.key);
     if (f.ragged) {
       Column* values = by_key_[f.key + "#values"];
-      Column* ends = by_key_[f.key + "#ends"];
       std::vector<int64_t> step_ends(static_cast<size_t>(T));
       int64_t acc = values->rows.rows();
       for (int64_t t = 0; t < T; ++t) step_ends[t] = acc += col.counts[t];
-      values->rows.append(col.data, acc - values->rows.rows());
-      ends->rows.append(step_ends.data(), T);
+      jobs.push_back({values, col.data, acc - values->rows.rows()});
+      ragged_ends.push_back(std::move(step_ends));
+      jobs.push_back({by_key_[f.key + "#ends"], ragged_ends.back().data(), T});
     } else {
-      by_key_[f.key]->rows.append(col.data, T);
+      jobs.push_back({by_key_[f.key], col.data, T});
     }
   }
-  std::vector<int64_t> column(static_cast<size_t>(T));
-  std::fill(column.begin(), column.end(), e);
-  by_key_["episode_index"]->rows.append(column.data(), T);
-  for (int64_t t = 0; t < T; ++t) column[t] = t;
-  by_key_["frame_index"]->rows.append(column.data(), T);
-  std::fill(column.begin(), column.end(), ep.task);
-  by_key_["task_index"]->rows.append(column.data(), T);
+  std::vector<int64_t> episode_index(static_cast<size_t>(T), e), frame_index(static_cast<size_t>(T)),
+      task_index(static_cast<size_t>(T), ep.task);
+  for (int64_t t = 0; t < T; ++t) frame_index[t] = t;
   std::vector<double> stamps(static_cast<size_t>(T));
   auto ts = ep.columns().find("timestamp");
   if (ts != ep.columns().end())
     std::memcpy(stamps.data(), ts->second.data, size_t(T) * 8);
   else
     for (int64_t t = 0; t < T; ++t) stamps[t] = double(t) / spec_.fps;
-  by_key_["timestamp"]->rows.append(stamps.data(), T);
+  jobs.push_back({by_key_["episode_index"], episode_index.data(), T});
+  jobs.push_back({by_key_["frame_index"], frame_index.data(), T});
+  jobs.push_back({by_key_["task_index"], task_index.data(), T});
+  jobs.push_back({by_key_["timestamp"], stamps.data(), T});
+  std::stable_sort(jobs.begin(), jobs.end(), [](const Job& a, const Job& b) {
+    return a.rows * int64_t(a.column->rows.row_bytes()) > b.rows * int64_t(b.column->rows.row_bytes());
+  });
+  parallel_for(0, int64_t(jobs.size()), threads_, [&](int64_t i) { jobs[size_t(i)].column->rows.append(jobs[size_t(i)].data, jobs[size_t(i)].rows); });
 
   int64_t end = (e > 0 ? episode_ends_.back() : 0) + T;
   episode_ends_.push_back(end);
@@ -363,8 +376,9 @@ nlohmann::json EpisodeWriter::root_attrs() const {
 
 void EpisodeWriter::commit() {
   // order matters: everything readers need is on disk before episode_ends grows (the commit point)
-  for (auto& c : columns_)
-    if (c.get() != ends_) c->rows.publish(false);
+  parallel_for(0, int64_t(columns_.size()), threads_, [&](int64_t i) {
+    if (columns_[size_t(i)].get() != ends_) columns_[size_t(i)]->rows.publish(false);
+  });
   write_attrs(path_, root_attrs(), false);
   ends_->rows.flush_chunks();
   sync_filesystem(path_);

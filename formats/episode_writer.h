@@ -89,6 +89,9 @@ class EpisodeWriter {
   // Forgets every episode, task and source added since the last commit.
   void rollback();
 
+  // Threads that encode and write an episode's columns in parallel (0 = all cores; the default).
+  void set_threads(int threads) { threads_ = threads; }
+
   int64_t committed_episodes() const { return committed_episodes_; }
   int64_t pending_episodes() const { return int64_t(episode_ends_.size()) - committed_episodes_; }
   int64_t committed_steps() const;
@@ -119,6 +122,7 @@ class EpisodeWriter {
   nlohmann::json metadata_ = nlohmann::json::object();
   nlohmann::json committed_metadata_ = nlohmann::json::object();
   nlohmann::json created_;                         // creation record kept in the attrs
+  int threads_ = 0;
 };
 
 }  // namespace omla::formats

@@ -22,6 +22,7 @@
 #include "core/version.h"
 #include "formats/episode_writer.h"
 #include "ingest/hdf5_file.h"
+#include "ingest/new_store_guard.h"
 
 namespace fs = std::filesystem;
 
@@ -416,6 +417,7 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
   formats::Compressor::parse(o.lowdim_codec, "--lowdim-codec");
   OMLA_CHECK(o.image_size >= 0 && o.image_size <= 4096, "--image-size", "image size must be 0 (keep) or 1..4096");
   std::unique_ptr<formats::EpisodeWriter> writer;
+  NewStoreGuard guard(out, writer);
   if (path_exists(out + "/.zgroup")) writer = formats::EpisodeWriter::open(out);
 
   for (auto& path : files) {

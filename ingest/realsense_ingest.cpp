@@ -1,4 +1,5 @@
 #include "ingest/realsense_ingest.h"
+#include "ingest/new_store_guard.h"
 
 #include <pcl/filters/crop_box.h>
 #include <pcl/filters/voxel_grid.h>
@@ -204,6 +205,7 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
     groups.push_back(bags);
 
   std::unique_ptr<formats::EpisodeWriter> writer;
+  NewStoreGuard guard(out, writer);
   if (path_exists(out + "/.zgroup")) writer = formats::EpisodeWriter::open(out);
   Progress progress("realsense", int64_t(groups.size()), "episodes");
   for (size_t g = 0; g < groups.size(); ++g) {

@@ -149,6 +149,9 @@ TEST(LiberoIngest, BadFilesLeaveTheStoreAsItWas) {
   EXPECT_EQ(s->attrs()["sources"].size(), 1u);
   // and the store still accepts good files afterwards
   EXPECT_EQ(ingest_libero({dir / "other_demo.hdf5"}, dir / "store", {}).episodes, 3);
+  // a bad first file into a new store leaves no store behind
+  expect_error([&] { ingest_libero({dir / "libero_task_demo.hdf5"}, dir / "fresh", {}); }, {"libero_task_demo.hdf5"});
+  EXPECT_FALSE(std::filesystem::exists(dir / "fresh"));
 }
 
 }  // namespace
