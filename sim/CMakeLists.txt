@@ -17,10 +17,11 @@ add_library(omla_sim
   libero_writer.cpp
   recorder.cpp
   contact_sheet.cpp
+  bag_export.cpp
 )
 target_include_directories(omla_sim PUBLIC ${MUJOCO_INCLUDE_DIR})
 target_include_directories(omla_sim PRIVATE ${HDF5_C_INCLUDE_DIRS} ${HDF5_INCLUDE_DIRS} ${OpenCV_INCLUDE_DIRS})
 target_compile_definitions(omla_sim PRIVATE ${HDF5_C_DEFINITIONS} ${HDF5_DEFINITIONS})
 target_link_libraries(omla_sim
   PUBLIC omla_core ${MUJOCO_LIB}
-  PRIVATE PkgConfig::OSMESA ${HDF5_C_LIBRARIES} ${HDF5_LIBRARIES} opencv_core opencv_imgproc opencv_imgcodecs)
+  PRIVATE omla_ingest PkgConfig::OSMESA ${HDF5_C_LIBRARIES} ${HDF5_LIBRARIES} opencv_core opencv_imgproc opencv_imgcodecs)

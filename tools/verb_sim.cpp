@@ -3,12 +3,14 @@
 #include <atomic>
 #include <cstdio>
 #include <iostream>
+#include <map>
 #include <memory>
 
 #include "core/check.h"
 #include "core/file_io.h"
 #include "core/progress.h"
 #include "core/thread_pool.h"
+#include "sim/bag_export.h"
 #include "sim/contact_sheet.h"
 #include "sim/recorder.h"
 #include "tools/cli.h"
@@ -24,6 +26,7 @@ struct SimFlags {
   sim::RecordOptions record;
   sim::ContactSheetOptions sheet;
   int episodes = 20;
+  std::string bag_dir;
 };
 
 void add_env_flags(CLI::App* cmd, sim::EnvOptions& env) {
@@ -66,6 +69,7 @@ OMLA_VERB(sim, 30) {
   rec->add_option("--gzip", flags->record.gzip, "gzip level 0-9 of the image datasets");
   rec->add_option("--max-failures", flags->record.max_failures, "give up after this many expert failures (0 = demos/2 + 10)");
   rec->add_flag("--depth", flags->record.env.depth, "also store agentview_depth and eye_in_hand_depth (metres)");
+  rec->add_option("--bag", flags->bag_dir, "also export each demo as a RealSense-layout .bag + robot-log .csv here (implies --depth)");
   add_env_flags(rec, flags->record.env);
   rec->callback([flags, rec] {
     const auto& suite = sim::get_suite(flags->suite);
@@ -75,8 +79,18 @@ OMLA_VERB(sim, 30) {
     cli::save_resolved_config(rec, flags->out, "sim_record.toml");
     int64_t demos = 0, steps = 0;
     double seconds = 0;
+    sim::EpisodeSink sink;
+    if (!flags->bag_dir.empty()) {
+      flags->record.env.depth = true;
+      make_dirs(flags->bag_dir);
+      auto counter = std::make_shared<std::map<int, int>>();
+      sink = [flags, counter](const sim::TaskSpec& task, const sim::Episode& episode) {
+        int i = (*counter)[task.index]++;
+        sim::export_realsense_episode(episode, flags->bag_dir + "/" + task.name + "_" + std::to_string(i));
+      };
+    }
     for (int t : tasks) {
-      auto s = sim::record_task(suite, t, flags->record, flags->out);
+      auto s = sim::record_task(suite, t, flags->record, flags->out, sink);
       demos += s.demos;
       steps += s.steps;
       seconds += s.seconds;
