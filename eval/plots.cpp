@@ -1,0 +1,155 @@
+#include "eval/plots.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <sstream>
+
+namespace omla::eval {
+
+namespace {
+
+const char* kColours[] = {"#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"};
+const char* colour(size_t i) { return kColours[i % 10]; }
+
+std::string esc(const std::string& s) {
+  std::string o;
+  for (char c : s) {
+    if (c == '<') o += "&lt;";
+    else if (c == '>') o += "&gt;";
+    else if (c == '&') o += "&amp;";
+    else o += c;
+  }
+  return o;
+}
+
+std::string num(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.4g", v);
+  return b;
+}
+
+// the frame shared by every chart: title, axes, y grid; returns the plot box
+struct Frame {
+  double W = 720, H = 380, left = 60, right = 170, top = 40, bottom = 60;
+  double x0() const { return left; }
+  double x1() const { return W - right; }
+  double y0() const { return H - bottom; }
+  double y1() const { return top; }
+};
+
+void open(std::ostringstream& s, const Frame& f, const std::string& title) {
+  s << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << f.W << "\" height=\"" << f.H << "\" viewBox=\"0 0 " << f.W << " "
+    << f.H << "\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
+    << "<text x=\"" << f.W / 2 << "\" y=\"22\" text-anchor=\"middle\" font-size=\"15\">" << esc(title) << "</text>\n";
+}
+
+void y_axis(std::ostringstream& s, const Frame& f, double y_max, const std::string& label) {
+  for (int i = 0; i <= 5; ++i) {
+    double v = y_max * i / 5, y = f.y0() - (f.y0() - f.y1()) * i / 5;
+    s << "<line x1=\"" << f.x0() << "\" x2=\"" << f.x1() << "\" y1=\"" << y << "\" y2=\"" << y << "\" stroke=\"#ddd\"/>\n"
+      << "<text x=\"" << f.x0() - 6 << "\" y=\"" << y + 4 << "\" text-anchor=\"end\">" << num(v) << "</text>\n";
+  }
+  s << "<line x1=\"" << f.x0() << "\" x2=\"" << f.x0() << "\" y1=\"" << f.y0() << "\" y2=\"" << f.y1() << "\" stroke=\"black\"/>\n"
+    << "<line x1=\"" << f.x0() << "\" x2=\"" << f.x1() << "\" y1=\"" << f.y0() << "\" y2=\"" << f.y0() << "\" stroke=\"black\"/>\n"
+    << "<text transform=\"translate(16," << (f.y0() + f.y1()) / 2 << ") rotate(-90)\" text-anchor=\"middle\">" << esc(label) << "</text>\n";
+}
+
+void legend(std::ostringstream& s, const Frame& f, const std::vector<std::string>& names) {
+  for (size_t i = 0; i < names.size(); ++i) {
+    double y = f.y1() + 10 + 20 * double(i);
+    s << "<rect x=\"" << f.x1() + 15 << "\" y=\"" << y - 9 << "\" width=\"12\" height=\"12\" fill=\"" << colour(i) << "\"/>\n"
+      << "<text x=\"" << f.x1() + 32 << "\" y=\"" << y + 1 << "\">" << esc(names[i]) << "</text>\n";
+  }
+}
+
+}  // namespace
+
+std::string svg_grouped_bars(const std::string& title, const std::vector<std::string>& groups, const std::vector<std::string>& series,
+                             const std::vector<std::vector<double>>& values, const std::string& y_label, double y_max) {
+  Frame f;
+  std::ostringstream s;
+  open(s, f, title);
+  y_axis(s, f, y_max, y_label);
+  const double gw = (f.x1() - f.x0()) / double(std::max<size_t>(1, groups.size()));
+  const double bw = gw * 0.8 / double(std::max<size_t>(1, series.size()));
+  for (size_t g = 0; g < groups.size(); ++g) {
+    double gx = f.x0() + gw * double(g) + gw * 0.1;
+    for (size_t k = 0; k < series.size(); ++k) {
+      double v = g < values[k].size() ? values[k][g] : 0.0;
+      if (!std::isfinite(v)) continue;
+      double h = (f.y0() - f.y1()) * std::clamp(v / y_max, 0.0, 1.0);
+      s << "<rect x=\"" << gx + bw * double(k) << "\" y=\"" << f.y0() - h << "\" width=\"" << bw * 0.92 << "\" height=\"" << h
+        << "\" fill=\"" << colour(k) << "\"><title>" << esc(series[k]) << ", " << esc(groups[g]) << ": " << num(v) << "</title></rect>\n";
+      s << "<text x=\"" << gx + bw * (double(k) + 0.46) << "\" y=\"" << f.y0() - h - 3 << "\" text-anchor=\"middle\" font-size=\"9\">"
+        << num(std::round(v * 100) / 100) << "</text>\n";
+    }
+    s << "<text x=\"" << f.x0() + gw * (double(g) + 0.5) << "\" y=\"" << f.y0() + 18 << "\" text-anchor=\"middle\">" << esc(groups[g]) << "</text>\n";
+  }
+  legend(s, f, series);
+  s << "</svg>\n";
+  return s.str();
+}
+
+std::string svg_lines(const std::string& title, const std::string& x_label, const std::string& y_label, const std::vector<Series>& series,
+                      double y_max) {
+  Frame f;
+  std::ostringstream s;
+  open(s, f, title);
+  y_axis(s, f, y_max, y_label);
+  double xmin = std::numeric_limits<double>::infinity(), xmax = -xmin;
+  for (auto& l : series)
+    for (double x : l.x) xmin = std::min(xmin, x), xmax = std::max(xmax, x);
+  if (!std::isfinite(xmin)) xmin = 0, xmax = 1;
+  if (xmax <= xmin) xmax = xmin + 1;
+  auto X = [&](double x) { return f.x0() + (f.x1() - f.x0()) * (x - xmin) / (xmax - xmin); };
+  auto Y = [&](double y) { return f.y0() - (f.y0() - f.y1()) * std::clamp(y / y_max, 0.0, 1.0); };
+  for (int i = 0; i <= 5; ++i) {
+    double x = xmin + (xmax - xmin) * i / 5;
+    s << "<text x=\"" << X(x) << "\" y=\"" << f.y0() + 18 << "\" text-anchor=\"middle\">" << num(x) << "</text>\n";
+  }
+  s << "<text x=\"" << (f.x0() + f.x1()) / 2 << "\" y=\"" << f.H - 14 << "\" text-anchor=\"middle\">" << esc(x_label) << "</text>\n";
+  std::vector<std::string> names;
+  for (size_t k = 0; k < series.size(); ++k) {
+    names.push_back(series[k].name);
+    s << "<polyline fill=\"none\" stroke=\"" << colour(k) << "\" stroke-width=\"2\" points=\"";
+    for (size_t i = 0; i < series[k].x.size(); ++i) s << X(series[k].x[i]) << "," << Y(series[k].y[i]) << " ";
+    s << "\"/>\n";
+    for (size_t i = 0; i < series[k].x.size(); ++i)
+      s << "<circle cx=\"" << X(series[k].x[i]) << "\" cy=\"" << Y(series[k].y[i]) << "\" r=\"3\" fill=\"" << colour(k) << "\"/>\n";
+  }
+  legend(s, f, names);
+  s << "</svg>\n";
+  return s.str();
+}
+
+std::string svg_scatter(const std::string& title, const std::vector<double>& xy, const std::vector<int>& labels,
+                        const std::vector<std::string>& label_names) {
+  Frame f;
+  f.W = 520;
+  f.H = 420;
+  f.left = 20;
+  f.bottom = 20;
+  std::ostringstream s;
+  open(s, f, title);
+  double xmin = std::numeric_limits<double>::infinity(), xmax = -xmin, ymin = xmin, ymax = -xmin;
+  for (size_t i = 0; i < labels.size(); ++i) {
+    xmin = std::min(xmin, xy[2 * i]), xmax = std::max(xmax, xy[2 * i]);
+    ymin = std::min(ymin, xy[2 * i + 1]), ymax = std::max(ymax, xy[2 * i + 1]);
+  }
+  if (!(xmax > xmin)) xmax = xmin + 1;
+  if (!(ymax > ymin)) ymax = ymin + 1;
+  s << "<rect x=\"" << f.x0() << "\" y=\"" << f.y1() << "\" width=\"" << f.x1() - f.x0() << "\" height=\"" << f.y0() - f.y1()
+    << "\" fill=\"none\" stroke=\"#999\"/>\n";
+  for (size_t i = 0; i < labels.size(); ++i) {
+    double x = f.x0() + 8 + (f.x1() - f.x0() - 16) * (xy[2 * i] - xmin) / (xmax - xmin);
+    double y = f.y0() - 8 - (f.y0() - f.y1() - 16) * (xy[2 * i + 1] - ymin) / (ymax - ymin);
+    s << "<circle cx=\"" << x << "\" cy=\"" << y << "\" r=\"3\" fill=\"" << colour(size_t(labels[i])) << "\" fill-opacity=\"0.8\"/>\n";
+  }
+  legend(s, f, label_names);
+  s << "</svg>\n";
+  return s.str();
+}
+
+}  // namespace omla::eval

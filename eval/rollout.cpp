@@ -1,0 +1,189 @@
+#include "eval/rollout.h"
+
+#include <torch/torch.h>
+
+#include <atomic>
+#include <chrono>
+#include <deque>
+#include <exception>
+#include <mutex>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <thread>
+
+#include "core/check.h"
+#include "core/file_io.h"
+#include "core/progress.h"
+#include "core/random.h"
+#include "core/thread_pool.h"
+#include "model/policy.h"
+#include "sim/env.h"
+
+namespace omla::eval {
+
+namespace {
+std::atomic<double> g_steps_per_second{0.0};
+
+// the policy's camera input from a rendered frame: (S, S, 3) uint8, resized with area interpolation
+// exactly as `omla ingest` resizes recorded frames
+torch::Tensor camera_input(const std::vector<uint8_t>& rgb, int h, int w, int size) {
+  cv::Mat src(h, w, CV_8UC3, const_cast<uint8_t*>(rgb.data()));
+  auto out = torch::empty({1, size, size, 3}, torch::kUInt8);
+  cv::Mat dst(size, size, CV_8UC3, out.data_ptr<uint8_t>());
+  if (h == size && w == size)
+    src.copyTo(dst);
+  else
+    cv::resize(src, dst, cv::Size(size, size), 0, 0, cv::INTER_AREA);
+  return out;
+}
+
+struct EpisodeOutcome {
+  bool success = false;
+  int steps = 0;
+};
+
+// one episode; `strip` (if not null) collects agent-view frames for a frame strip
+EpisodeOutcome run_episode(model::Policy& policy, sim::Env& env, const torch::Tensor& task_embedding, int task,
+                           uint64_t seed, int scene, const RolloutOptions& o, std::vector<cv::Mat>* strip) {
+  const auto& cfg = policy.config();
+  sim::Observation obs = env.reset(task, scene_seed(seed, scene));
+  Rng rng(seed, uint64_t(scene) * 1000003u + uint64_t(task));
+  std::deque<torch::Tensor> history;  // (frame_tokens, D) per step, at most C
+  EpisodeOutcome out;
+  for (int t = 0; t < o.max_steps; ++t) {
+    std::vector<torch::Tensor> cams = {camera_input(obs.agentview_rgb, obs.height, obs.width, cfg.image_size),
+                                       camera_input(obs.eye_in_hand_rgb, obs.height, obs.width, cfg.image_size)};
+    auto proprio = torch::empty({1, 9}, torch::kFloat32);
+    for (int k = 0; k < 7; ++k) proprio[0][k] = float(obs.joint_states[size_t(k)]);
+    for (int k = 0; k < 2; ++k) proprio[0][7 + k] = float(obs.gripper_qpos[size_t(k)]);
+    auto frame = policy.encode_frames(cams, proprio.narrow(1, 0, cfg.proprio_dim), task_embedding);
+    history.push_back(frame.tokens[0]);
+    if (int(history.size()) > cfg.history) history.pop_front();
+    auto tokens = torch::stack(std::vector<torch::Tensor>(history.begin(), history.end())).unsqueeze(0);
+    auto last = policy.forward_tokens(tokens, task_embedding).last_step();
+    auto action = (o.sample ? model::gmm_sample(last, rng) : model::gmm_mode(last)).to(torch::kCPU, torch::kFloat64).contiguous();
+    if (strip && t % 15 == 0) strip->push_back(cv::Mat(obs.height, obs.width, CV_8UC3, obs.agentview_rgb.data()).clone());
+    sim::StepResult r = env.step(action.data_ptr<double>(), size_t(action.numel()));
+    out.steps = t + 1;
+    obs = std::move(r.obs);
+    if (r.done) {
+      out.success = r.success;
+      break;
+    }
+  }
+  if (strip) strip->push_back(cv::Mat(obs.height, obs.width, CV_8UC3, obs.agentview_rgb.data()).clone());
+  return out;
+}
+
+void write_strip(const std::vector<cv::Mat>& frames, const std::string& path, bool success) {
+  if (frames.empty()) return;
+  cv::Mat strip;
+  cv::hconcat(frames, strip);
+  cv::Mat bgr;
+  cv::cvtColor(strip, bgr, cv::COLOR_RGB2BGR);
+  // a green or red bar under the strip says how the episode ended
+  cv::Mat bar(6, bgr.cols, CV_8UC3, success ? cv::Scalar(60, 180, 60) : cv::Scalar(40, 40, 200));
+  cv::vconcat(bgr, bar, bgr);
+  std::vector<uint8_t> png;
+  cv::imencode(".png", bgr, png);
+  write_file_atomic(path, png.data(), png.size());
+}
+
+}  // namespace
+
+nlohmann::json RolloutOptions::to_json() const {
+  return {{"suite", suite},   {"scenes", scenes}, {"seeds", seeds},           {"max_steps", max_steps},
+          {"sample", sample}, {"sim_image_size", sim_image_size}, {"text_encoder", text.to_json()}};
+}
+
+double TaskResult::success_rate() const {
+  if (successes.empty()) return 0.0;
+  double s = 0;
+  for (auto v : successes) s += v;
+  return s / double(successes.size());
+}
+
+nlohmann::json TaskResult::to_json() const {
+  return {{"task", task}, {"instruction", instruction}, {"seeds", seeds}, {"successes", successes},
+          {"steps", steps}, {"success_rate", success_rate()}};
+}
+
+uint64_t scene_seed(uint64_t seed, int scene) { return sim::eval_seed(seed * 100000 + uint64_t(scene)); }
+
+double last_steps_per_second() { return g_steps_per_second.load(); }
+
+TaskResult evaluate_task(const model::Policy& base, int task, const RolloutOptions& o) {
+  OMLA_CHECK(o.scenes > 0 && !o.seeds.empty(), "--scenes", "evaluation needs at least one scene and one seed");
+  OMLA_CHECK(o.max_steps > 0, "--max-steps", "the step limit must be positive");
+  const sim::SuiteSpec& suite = sim::get_suite(o.suite);
+  OMLA_CHECK(task >= 0 && task < int(suite.tasks.size()), "--tasks", "task " << task + 1 << " is not in " << o.suite);
+  OMLA_CHECK(base.config().cameras == 2, "policy", "closed-loop evaluation drives the two sim cameras");
+  TaskResult result;
+  result.task = task;
+  result.instruction = suite.tasks[size_t(task)].instruction;
+  result.seeds = o.seeds;
+  const int n = o.scenes * int(o.seeds.size());
+  result.successes.assign(size_t(n), 0);
+  result.steps.assign(size_t(n), 0);
+  model::TextEncoderOptions text = o.text;
+  text.dim = base.config().text_dim;
+  model::TaskEmbeddings embeddings(model::make_text_encoder(text));
+  torch::Tensor task_embedding = embeddings.get(result.instruction).to(base.device(), base.dtype());
+
+  // one environment and one policy copy per worker; torch runs single-threaded inside each
+  const int workers = std::max(1, std::min(resolve_threads(o.threads), n));
+  const int torch_threads = torch::get_num_threads();
+  torch::set_num_threads(1);
+  std::atomic<int> next{0};
+  std::atomic<int64_t> total_steps{0};
+  std::exception_ptr error;
+  std::mutex error_mutex;
+  Progress progress("eval task " + std::to_string(task + 1), n, "episodes");
+  auto t0 = std::chrono::steady_clock::now();
+  auto work = [&] {
+    try {
+      torch::NoGradGuard no_grad;
+      model::Policy policy = base.clone();
+      if (base.adapter()) policy.set_adapter(std::make_shared<model::Adapter>(base.adapter()->clone()));
+      policy.eval();
+      sim::EnvOptions eo;
+      eo.width = eo.height = o.sim_image_size;
+      eo.max_steps = o.max_steps;
+      sim::Env env(suite, eo);
+      while (true) {
+        int i = next.fetch_add(1);
+        if (i >= n || error) break;
+        uint64_t seed = o.seeds[size_t(i / o.scenes)];
+        int scene = i % o.scenes;
+        std::vector<cv::Mat> strip;
+        bool video = i < o.videos && !o.video_dir.empty();
+        auto r = run_episode(policy, env, task_embedding, task, seed, scene, o, video ? &strip : nullptr);
+        result.successes[size_t(i)] = r.success ? 1 : 0;
+        result.steps[size_t(i)] = r.steps;
+        total_steps += r.steps;
+        if (video) {
+          make_dirs(o.video_dir);
+          write_strip(strip, o.video_dir + "/task" + std::to_string(task + 1) + "_seed" + std::to_string(seed) + "_scene" +
+                                 std::to_string(scene) + (r.success ? "_success" : "_failure") + ".png",
+                      r.success);
+        }
+        progress.advance();
+      }
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(error_mutex);
+      if (!error) error = std::current_exception();
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int w = 1; w < workers; ++w) pool.emplace_back(work);
+  work();
+  for (auto& t : pool) t.join();
+  torch::set_num_threads(torch_threads);
+  progress.finish();
+  if (error) std::rethrow_exception(error);
+  double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  g_steps_per_second = seconds > 0 ? double(total_steps.load()) / seconds : 0.0;
+  return result;
+}
+
+}  // namespace omla::eval

@@ -1,0 +1,56 @@
+// Closed-loop evaluation: a policy (a base, optionally with an adapter) controls the simulator from
+// unseen initial scenes, with the 10-step history it was trained on; success rates per task.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "model/config.h"
+
+namespace omla::model {
+class Policy;
+}
+
+namespace omla::eval {
+
+// Settings of one closed-loop evaluation (every field is a flag of `omla eval`).
+struct RolloutOptions {
+  std::string suite = "tabletop-object";
+  int scenes = 20;                        // unseen initial scenes per seed
+  std::vector<uint64_t> seeds = {0, 1, 2};  // evaluation seeds: scenes and action sampling differ per seed
+  int max_steps = 300;                    // step limit of an episode
+  int threads = 0;                        // parallel episodes (0 = all cores); torch runs 1 thread each
+  bool sample = true;                     // sample the GMM (LIBERO) or take its most likely mode's mean
+  int sim_image_size = 128;               // render size; images are resized (area) to the policy's size
+  model::TextEncoderOptions text;         // task embeddings (dim = the policy's text_dim)
+  int videos = 0;                         // episodes per task written as frame strips (PNG) for inspection
+  std::string video_dir;                  // where frame strips go
+
+  nlohmann::json to_json() const;
+};
+
+// The outcome of every episode of one task.
+struct TaskResult {
+  int task = 0;                      // 0-based suite task
+  std::string instruction;
+  std::vector<uint64_t> seeds;       // (seeds,)
+  std::vector<uint8_t> successes;    // (seeds, scenes) 1 = success
+  std::vector<int> steps;            // (seeds, scenes) steps taken
+  double success_rate() const;
+  nlohmann::json to_json() const;    // every raw success, so tables can be recomputed
+};
+
+// The scene seed of scene i under evaluation seed s: never a training seed (sim::eval_seed).
+uint64_t scene_seed(uint64_t seed, int scene);
+
+// Runs scenes x seeds episodes of `task` with `policy` (its active adapter, if any; use a merged
+// policy for speed), in parallel. Deterministic for the options (results do not depend on threads).
+TaskResult evaluate_task(const model::Policy& policy, int task, const RolloutOptions& options);
+
+// Environment steps per second of the last evaluate_task calls in this process (policy included).
+double last_steps_per_second();
+
+}  // namespace omla::eval

@@ -1,0 +1,102 @@
+// omla eval: closed-loop success of a base (+ adapter) in the simulator, or offline metrics on a store.
+#include <iostream>
+
+#include "core/check.h"
+#include "core/file_io.h"
+#include "eval/offline.h"
+#include "eval/rollout.h"
+#include "features/feature_cache.h"
+#include "formats/episode_store.h"
+#include "model/policy.h"
+#include "tools/cli.h"
+
+namespace {
+
+// "6" or "6-10" or "6,8": 1-based task numbers -> 0-based
+std::vector<int> parse_tasks(const std::vector<std::string>& items) {
+  std::vector<int> out;
+  for (auto& item : items) {
+    auto dash = item.find('-');
+    try {
+      int a = std::stoi(item.substr(0, dash)), b = dash == std::string::npos ? a : std::stoi(item.substr(dash + 1));
+      OMLA_CHECK(a >= 1 && b >= a, "--tasks", "'" << item << "' is not a task number or range (1-based)");
+      for (int t = a; t <= b; ++t) out.push_back(t - 1);
+    } catch (const std::logic_error&) {
+      OMLA_FAIL("--tasks", "'" << item << "' is not a task number or range (1-based)");
+    }
+  }
+  return out;
+}
+
+omla::model::Policy load_policy(const std::string& base, const std::string& adapter, const std::string& device) {
+  auto policy = omla::model::Policy::load(base, omla::model::parse_device(device));
+  if (adapter.empty()) return policy;
+  // merged: the adapted outputs at the base's cost
+  return policy.merged(policy.load_adapter(adapter));
+}
+
+}  // namespace
+
+OMLA_VERB(eval, 70) {
+  auto* cmd = app.add_subcommand("eval", "closed-loop success in the simulator, or offline metrics on a store");
+  struct Args {
+    std::string base, adapter, out, device = "cpu";
+    std::vector<std::string> tasks = {"1"};
+    omla::eval::RolloutOptions rollout;
+    // offline
+    std::string store, encoder;
+    omla::eval::OfflineOptions offline;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("--base", a->base, "base policy checkpoint")->required();
+  cmd->add_option("--adapter", a->adapter, "adapter file (merged into the base for speed)");
+  cmd->add_option("--tasks", a->tasks, "tasks to evaluate, 1-based: 6 7 or 6-10");
+  cmd->add_option("--out", a->out, "results JSON (every raw success)");
+  cmd->add_option("--device", a->device, "cpu or cuda[:n]");
+  cmd->add_option("--suite", a->rollout.suite, "simulator suite");
+  cmd->add_option("--scenes", a->rollout.scenes, "unseen initial scenes per seed")->check(CLI::PositiveNumber);
+  cmd->add_option("--seeds", a->rollout.seeds, "evaluation seeds");
+  cmd->add_option("--max-steps", a->rollout.max_steps, "step limit per episode")->check(CLI::PositiveNumber);
+  cmd->add_option("--threads", a->rollout.threads, "parallel episodes (0 = all cores)")->check(CLI::NonNegativeNumber);
+  cmd->add_flag("!--mode", a->rollout.sample, "act with the most likely mode's mean instead of sampling the GMM");
+  cmd->add_option("--sim-image-size", a->rollout.sim_image_size, "render size before resizing to the policy's")->check(CLI::Range(16, 1024));
+  cmd->add_option("--videos", a->rollout.videos, "episodes per task written as frame strips")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--video-dir", a->rollout.video_dir, "folder of the frame strips");
+  cmd->add_option("--text-encoder", a->rollout.text.kind, "task embeddings: hashed or torchscript");
+  cmd->add_option("--text-encoder-path", a->rollout.text.path, "TorchScript text encoder file");
+  cmd->add_option("--text-seed", a->rollout.text.seed, "seed of the hashed text encoder");
+  cmd->add_option("--store", a->store, "offline: evaluate on this store's held-out episodes instead of the simulator");
+  cmd->add_option("--encoder", a->encoder, "offline: feature cache id (default: the only one)");
+  cmd->add_option("--split", a->offline.split, "offline: episode set of held-out episodes");
+  cmd->add_option("--holdout", a->offline.holdout_fraction, "offline: held-out fraction of each task without a split")->check(CLI::Range(0.0, 1.0));
+  omla::cli::add_config_flag(cmd);
+  cmd->callback([a, cmd] {
+    omla::cli::print_resolved_config(cmd);
+    auto policy = load_policy(a->base, a->adapter, a->device);
+    auto tasks = parse_tasks(a->tasks);
+    nlohmann::json out = {{"base", a->base}, {"adapter", a->adapter}, {"tasks", nlohmann::json::array()}};
+    if (!a->store.empty()) {
+      auto store = omla::formats::EpisodeStore::open(a->store);
+      auto cache = omla::features::load_feature_cache(*store, a->encoder, policy.config().embed);
+      a->offline.text = a->rollout.text;
+      std::vector<int64_t> t64(tasks.begin(), tasks.end());
+      for (auto& r : omla::eval::evaluate_offline(policy, *store, cache, t64, a->offline)) {
+        std::cout << "task " << r.task + 1 << "  nll " << r.nll << "  action mse " << r.action_mse << "  mae " << r.action_mae
+                  << "  (" << r.windows << " windows, " << r.episodes << " episodes)  " << r.instruction << "\n";
+        out["tasks"].push_back(r.to_json());
+      }
+    } else {
+      for (int task : tasks) {
+        auto r = omla::eval::evaluate_task(policy, task, a->rollout);
+        std::cout << "task " << task + 1 << "  success " << r.success_rate() << "  (" << r.successes.size() << " episodes, "
+                  << omla::eval::last_steps_per_second() << " steps/s)  " << r.instruction << "\n";
+        out["tasks"].push_back(r.to_json());
+      }
+      out["rollout"] = a->rollout.to_json();
+    }
+    if (!a->out.empty()) {
+      omla::write_file_atomic(a->out, out.dump(2));
+      std::cout << "results: " << a->out << "\n";
+    }
+  });
+}
