@@ -1,0 +1,3 @@
+add_executable(omla_bench_index index_bench.cpp)
+target_link_libraries(omla_bench_index PRIVATE omla_index)
+set_target_properties(omla_bench_index PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
