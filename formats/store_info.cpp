@@ -40,9 +40,11 @@ StoreSummary summarize_store(const std::string& path) {
       a.chunk_files++;
     }
     a.bytes_decoded = uint64_t(a.meta.elements()) * uint64_t(a.meta.dtype.size);
-    s.bytes_on_disk += a.bytes_on_disk;
     s.arrays.push_back(a);
   }
+  // the size on disk counts every file: arrays, metadata and non-array files such as faiss indexes
+  for (auto& f : fs::recursive_directory_iterator(path))
+    if (f.is_regular_file()) s.bytes_on_disk += f.file_size();
   std::sort(s.arrays.begin(), s.arrays.end(), [](const ArraySummary& a, const ArraySummary& b) { return a.path < b.path; });
   return s;
 }
