@@ -8,4 +8,4 @@ add_library(omla_core
   thread_pool.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/version.cpp
 )
-target_link_libraries(omla_core PUBLIC Threads::Threads nlohmann_json::nlohmann_json)
+target_link_libraries(omla_core PUBLIC Threads::Threads nlohmann_json::nlohmann_json ${CMAKE_DL_LIBS})

@@ -1,5 +1,7 @@
 #include "core/thread_pool.h"
 
+#include <dlfcn.h>
+
 #include <algorithm>
 #include <atomic>
 #include <exception>
@@ -8,6 +10,20 @@
 #include <vector>
 
 namespace omla {
+
+bool set_blas_threads(int threads) {
+  using Set = void (*)(int);
+  auto fn = reinterpret_cast<Set>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
+  if (!fn || threads <= 0) return false;
+  fn(threads);
+  return true;
+}
+
+int blas_threads() {
+  using Get = int (*)();
+  auto fn = reinterpret_cast<Get>(dlsym(RTLD_DEFAULT, "openblas_get_num_threads"));
+  return fn ? fn() : -1;
+}
 
 int resolve_threads(int requested) {
   if (requested > 0) return requested;

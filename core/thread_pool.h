@@ -9,6 +9,12 @@ namespace omla {
 // Number of worker threads to use when the user asks for `requested` (0 = all cores).
 int resolve_threads(int requested);
 
+// Sets OpenBLAS's own thread count (found at run time; returns false with another BLAS). Torch's
+// intra-op threads do not bound it, and results of a BLAS call depend on its thread count.
+bool set_blas_threads(int threads);
+// OpenBLAS's thread count, or -1 when the BLAS is not OpenBLAS.
+int blas_threads();
+
 // Runs fn(i) for i in [begin, end) on `threads` threads (dynamic scheduling, chunks of `grain`).
 // The first exception thrown by any fn is rethrown in the caller after all workers stop.
 void parallel_for(int64_t begin, int64_t end, int threads, const std::function<void(int64_t)>& fn,

@@ -68,8 +68,13 @@ torch::Tensor block_causal_mask(int64_t steps, int64_t s, const torch::Tensor& p
   return (causal.unsqueeze(0) & (valid_k.unsqueeze(1) | same.unsqueeze(0))).unsqueeze(1);  // (B, 1, L, L)
 }
 
-GmmParams SequencePolicyImpl::forward(const torch::Tensor& tokens_in, const torch::Tensor& task_in,
-                                      const torch::Tensor& pad_in, const LoraView* lora) {
+GmmParams SequencePolicyImpl::forward(const torch::Tensor& tokens, const torch::Tensor& task, const torch::Tensor& pad,
+                                      const LoraView* lora) {
+  return head->forward(readout(tokens, task, pad, lora), lora);
+}
+
+torch::Tensor SequencePolicyImpl::readout(const torch::Tensor& tokens_in, const torch::Tensor& task_in,
+                                          const torch::Tensor& pad_in, const LoraView* lora) {
   const int64_t d = config.embed, nt = config.frame_tokens();
   OMLA_CHECK(tokens_in.defined() && tokens_in.dim() == 4 && tokens_in.size(2) == nt && tokens_in.size(3) == d &&
                  tokens_in.size(0) > 0 && tokens_in.size(1) > 0,
@@ -97,8 +102,7 @@ GmmParams SequencePolicyImpl::forward(const torch::Tensor& tokens_in, const torc
   x = x.reshape({b, c * s, d});
   auto allowed = block_causal_mask(c, s, pad_in, opts.device());
   for (size_t i = 0; i < layers->size(); ++i) x = layers[i]->as<TransformerLayerImpl>()->forward(x, allowed, lora);
-  auto readout = ln(x.view({b, c, s, d}).select(2, 0));  // (B, C, D) at the ACT tokens
-  return head->forward(readout, lora);
+  return ln(x.view({b, c, s, d}).select(2, 0));  // (B, C, D) at the ACT tokens
 }
 
 torch::Tensor bc_loss(const GmmParams& params, const torch::Tensor& actions, const torch::Tensor& pad) {

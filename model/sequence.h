@@ -32,6 +32,10 @@ class SequencePolicyImpl : public torch::nn::Cloneable<SequencePolicyImpl> {
   // Adapter::bind (null = the base). Inputs are moved to this module's device. Returns params (B, C, K, A).
   GmmParams forward(const torch::Tensor& tokens, const torch::Tensor& task, const torch::Tensor& pad = {},
                     const LoraView* lora = nullptr);
+  // The temporal transformer's final-LN output at each step's ACT token, what the GMM head reads:
+  // (B, C, D). The policy's representation of a window (the report's t-SNE maps).
+  torch::Tensor readout(const torch::Tensor& tokens, const torch::Tensor& task, const torch::Tensor& pad = {},
+                        const LoraView* lora = nullptr);
 
   const std::vector<LoraSlot>& slots() const { return slots_; }
   int slot_index(const std::string& name) const;  // -1 when there is no such slot

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "core/thread_pool.h"
 #include "core/version.h"
 #include "model/policy.h"
 
@@ -26,14 +27,6 @@ std::vector<std::string> split(const std::string& s) {
   std::stringstream ss(s);
   for (std::string x; std::getline(ss, x, ',');) v.push_back(x);
   return v;
-}
-
-// Keeps OpenBLAS's own pool at the same size as torch's (else 2 torch threads x N BLAS threads oversubscribe).
-bool set_blas_threads(int n) {
-  using Fn = void (*)(int);
-  auto fn = reinterpret_cast<Fn>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
-  if (fn) fn(n);
-  return fn != nullptr;
 }
 
 double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
@@ -86,7 +79,7 @@ int main(int argc, char** argv) {
     else { std::cerr << "unknown option " << k << "\n"; return 2; }
   }
   const char* omp = std::getenv("OMP_NUM_THREADS");
-  bool blas = set_blas_threads(1);
+  bool blas = omla::set_blas_threads(1);
   std::cout << "# omla model benchmark (" << omla::git_version() << ")\n\n"
             << "libtorch " << TORCH_VERSION << ", CPU, OMP_NUM_THREADS=" << (omp ? omp : "unset")
             << ", openblas_set_num_threads " << (blas ? "found (set to the thread count)" : "not found") << "\n"
@@ -100,7 +93,7 @@ int main(int argc, char** argv) {
         const int t = threads[ti];
         (void)ti;
         torch::set_num_threads(t);
-        set_blas_threads(blas_threads > 0 ? blas_threads : t);
+        omla::set_blas_threads(blas_threads > 0 ? blas_threads : t);
         // the peak is measured right before each configuration, so a busy machine affects both alike
         peaks.emplace_back(t, sgemm_peak(0.5));
         const double peak = peaks.back().second;

@@ -1,0 +1,6 @@
+add_executable(train_bench train_bench.cpp)
+target_link_libraries(train_bench PRIVATE omla_train ${CMAKE_DL_LIBS})
+target_precompile_headers(train_bench REUSE_FROM omla_model)
+target_compile_options(train_bench PRIVATE -fPIC)  # match the PCH (built for the -fPIC library)
+target_compile_definitions(train_bench PRIVATE OMLA_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+set_target_properties(train_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)

@@ -1,0 +1,370 @@
+#include "eval/experiment.h"
+
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <iostream>
+#include <map>
+
+#include "core/check.h"
+#include "core/file_io.h"
+#include "core/sha256.h"
+#include "core/version.h"
+#include "eval/continual.h"
+#include "eval/report.h"
+#include "eval/representations.h"
+#include "features/feature_cache.h"
+#include "formats/episode_store.h"
+#include "ingest/libero_ingest.h"
+#include "model/policy.h"
+#include "sim/recorder.h"
+#include "train/train.h"
+
+namespace omla::eval {
+
+namespace fs = std::filesystem;
+
+nlohmann::json ExperimentConfig::to_json() const {
+  return {{"name", name},
+          {"out", out},
+          {"suite", suite},
+          {"preset", preset},
+          {"encoders", encoders},
+          {"methods", methods},
+          {"demo_counts", demo_counts},
+          {"seeds", seeds},
+          {"scenario", scenario},
+          {"other_suite", other_suite},
+          {"pretrain_demos", pretrain_demos},
+          {"pretrain_steps", pretrain_steps},
+          {"epochs", epochs},
+          {"save_every", save_every},
+          {"meta_iterations", meta_iterations},
+          {"lora_rank", lora_rank},
+          {"scenes", scenes},
+          {"eval_seeds", eval_seeds},
+          {"max_steps", max_steps},
+          {"threads", threads},
+          {"maps", maps}};
+}
+
+ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
+  ExperimentConfig c;
+  nlohmann::json merged = c.to_json();
+  OMLA_CHECK(j.is_object(), "config", "an experiment config is an object of settings");
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    OMLA_CHECK(merged.contains(it.key()), it.key(), "unknown experiment setting (known: " << [&] {
+      std::string names;
+      for (auto k = merged.begin(); k != merged.end(); ++k) names += (names.empty() ? "" : ", ") + k.key();
+      return names;
+    }() << ")");
+    merged[it.key()] = it.value();
+  }
+  try {
+    c.name = merged["name"];
+    c.out = merged["out"];
+    c.suite = merged["suite"];
+    c.preset = merged["preset"];
+    c.encoders = merged["encoders"].get<std::vector<std::string>>();
+    c.methods = merged["methods"].get<std::vector<std::string>>();
+    c.demo_counts = merged["demo_counts"].get<std::vector<int64_t>>();
+    c.seeds = merged["seeds"].get<std::vector<uint64_t>>();
+    c.scenario = merged["scenario"];
+    c.other_suite = merged["other_suite"];
+    c.pretrain_demos = merged["pretrain_demos"];
+    c.pretrain_steps = merged["pretrain_steps"];
+    c.epochs = merged["epochs"];
+    c.save_every = merged["save_every"];
+    c.meta_iterations = merged["meta_iterations"];
+    c.lora_rank = merged["lora_rank"];
+    c.scenes = merged["scenes"];
+    c.eval_seeds = merged["eval_seeds"].get<std::vector<uint64_t>>();
+    c.max_steps = merged["max_steps"];
+    c.threads = merged["threads"];
+    c.maps = merged["maps"];
+  } catch (const nlohmann::json::exception& e) {
+    OMLA_FAIL("config", "a setting has the wrong type: " << e.what());
+  }
+  OMLA_CHECK(!c.methods.empty() && !c.encoders.empty() && !c.demo_counts.empty() && !c.seeds.empty(), "config",
+             "methods, encoders, demo_counts and seeds need at least one value each");
+  for (auto& m : c.methods)
+    OMLA_CHECK(m == "omla" || m == "lora" || m == "er" || m == "seqft", "methods", "unknown method '" << m << "'");
+  OMLA_CHECK(c.scenario == "default" || c.scenario == "S1" || c.scenario == "S2", "scenario", "scenario is default, S1 or S2");
+  return c;
+}
+
+ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
+  ExperimentConfig c;
+  c.name = name;
+  c.out = "out/" + name;
+  if (name == "quickstart") {
+    // small and fast: a few minutes on 2 cores
+    c.pretrain_demos = 10;
+    c.demo_counts = {10};
+    c.pretrain_steps = 150;
+    c.epochs = 6;
+    c.save_every = 3;
+    c.meta_iterations = 60;
+    c.lora_rank = 8;
+    c.scenes = 4;
+    c.eval_seeds = {0};
+    c.max_steps = 150;
+  } else if (name == "paper") {
+    c.encoders = {"A0", "A1"};
+    c.demo_counts = {20, 10, 5};
+    c.pretrain_demos = 50;
+    c.pretrain_steps = 20000;
+    c.epochs = 50;
+    c.save_every = 5;
+    c.meta_iterations = 2000;
+  } else {
+    OMLA_FAIL(name, "unknown built-in experiment (quickstart or paper), and no such config file");
+  }
+  return c;
+}
+
+namespace {
+
+// a stage's record: done with these settings (key) -> skipped next time
+struct Stages {
+  std::string dir;
+  std::vector<std::pair<std::string, double>> seconds;
+
+  std::string path(const std::string& stage) const { return dir + "/" + stage + ".json"; }
+  bool done(const std::string& stage, const nlohmann::json& key) const {
+    std::vector<uint8_t> bytes;
+    if (!read_file_if_exists(path(stage), bytes)) return false;
+    auto j = nlohmann::json::parse(bytes.begin(), bytes.end(), nullptr, false);
+    return j.is_object() && j.value("key", nlohmann::json()) == key;
+  }
+  template <typename Fn>
+  void run(const std::string& stage, const nlohmann::json& key, Fn&& fn) {
+    if (done(stage, key)) {
+      std::cerr << "omla experiment: " << stage << ": done before with the same settings, reused\n";
+      seconds.push_back({stage, 0.0});
+      return;
+    }
+    std::cerr << "omla experiment: " << stage << "\n";
+    auto t0 = std::chrono::steady_clock::now();
+    fn();
+    double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    seconds.push_back({stage, s});
+    write_file_atomic(path(stage), nlohmann::json({{"key", key}, {"seconds", s}, {"omla", git_version()}}).dump(2));
+  }
+};
+
+std::string fmt2(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.2f", v);
+  return b;
+}
+
+// the mean over training seeds of a method's success record (same tasks and epochs)
+MethodResults mean_over_seeds(const std::vector<MethodResults>& runs) {
+  MethodResults m = runs[0];
+  for (size_t s = 1; s < runs.size(); ++s)
+    for (size_t k = 0; k < m.record.curve.size(); ++k) {
+      for (size_t e = 0; e < m.record.curve[k].size(); ++e) m.record.curve[k][e] += runs[s].record.curve[k][e];
+      for (size_t j = 0; j < m.record.kept[k].size(); ++j) m.record.kept[k][j] += runs[s].record.kept[k][j];
+    }
+  for (auto& c : m.record.curve)
+    for (auto& v : c) v /= double(runs.size());
+  for (auto& c : m.record.kept)
+    for (auto& v : c) v /= double(runs.size());
+  m.metrics = compute_metrics(m.record);
+  return m;
+}
+
+}  // namespace
+
+ExperimentReport run_experiment(const ExperimentConfig& c) {
+  const auto& suite = sim::get_suite(c.suite);
+  make_dirs(c.out + "/stages");
+  write_file_atomic(c.out + "/experiment.json", c.to_json().dump(2));
+  Stages stages{c.out + "/stages", {}};
+  const int image_size = model::PolicyConfig::make(c.preset).image_size;
+  const int64_t adapt_demos = *std::max_element(c.demo_counts.begin(), c.demo_counts.end());
+  // held-out demos beyond the training ones keep offline checks possible
+  const int64_t recorded = std::max(c.pretrain_demos, adapt_demos);
+
+  // 1. demos from the simulator (one LIBERO-layout file per task)
+  std::vector<std::string> demo_files;
+  auto record_suite = [&](const sim::SuiteSpec& s, const std::vector<int>& tasks, const std::string& dir) {
+    for (int t : tasks) demo_files.push_back(dir + "/" + s.tasks[size_t(t)].name + "_demo.hdf5");
+    nlohmann::json key = {{"suite", s.name}, {"tasks", tasks}, {"demos", recorded}, {"size", 128}};
+    stages.run("demos-" + s.name, key, [&] {
+      sim::RecordOptions ro;
+      ro.demos = int(recorded);
+      ro.threads = c.threads;
+      for (int t : tasks) sim::record_task(s, t, ro, dir);
+    });
+  };
+  std::vector<int> all_tasks;
+  for (auto& t : suite.tasks) all_tasks.push_back(t.index);
+  std::vector<int64_t> pretrain_tasks = {0, 1, 2, 3, 4}, adapt_tasks = {5, 6, 7, 8, 9};
+  if (c.scenario == "S1") {
+    // pretraining on the other suite's first five tasks: they become store tasks 10-14
+    const auto& other = sim::get_suite(c.other_suite);
+    record_suite(suite, all_tasks, c.out + "/demos/" + suite.name);
+    record_suite(other, {0, 1, 2, 3, 4}, c.out + "/demos/" + other.name);
+    pretrain_tasks = {10, 11, 12, 13, 14};
+  } else {
+    record_suite(suite, all_tasks, c.out + "/demos/" + suite.name);
+  }
+
+  // 2. the episode store (tasks in suite order, images at the policy's size)
+  const std::string store = c.out + "/store.zarr";
+  stages.run("ingest", {{"files", demo_files}, {"image_size", image_size}, {"demos", recorded}}, [&] {
+    ingest::LiberoOptions lo;
+    lo.image_size = image_size;
+    lo.order = demo_files;
+    ingest::ingest_libero(demo_files, store, lo);
+  });
+
+  struct Run {
+    std::string encoder, method;
+    int64_t demos;
+    uint64_t seed;
+    std::string dir;
+    MethodResults results;
+  };
+  std::vector<Run> runs;
+  std::map<std::string, std::string> bases;
+  for (auto& enc : c.encoders) {
+    // 3. pretraining and 4. the feature cache, per encoder
+    std::string base = c.out + "/base_" + enc + ".safetensors";
+    bases[enc] = base;
+    nlohmann::json pkey = {{"store", store}, {"preset", c.preset}, {"encoder", enc}, {"tasks", pretrain_tasks},
+                           {"demos", c.pretrain_demos}, {"steps", c.pretrain_steps}};
+    stages.run("pretrain-" + enc, pkey, [&] {
+      train::PretrainOptions po;
+      po.store = store;
+      po.out = base;
+      po.preset = c.preset;
+      po.encoder = enc;
+      po.tasks = pretrain_tasks;
+      po.demos = c.pretrain_demos;
+      po.steps = c.pretrain_steps;
+      train::pretrain(po);
+    });
+    stages.run("features-" + enc, {{"base", pkey}}, [&] {
+      features::FeatureCacheOptions fo;
+      fo.checkpoint = base;
+      features::cache_features(store, fo);
+    });
+    // 5. continual adaptation and 6. its evaluation, per method, demo count and seed
+    for (auto demos : c.demo_counts)
+      for (auto seed : c.seeds)
+        for (auto& method : c.methods) {
+          Run r{enc, method, demos, seed, c.out + "/runs/" + enc + "_" + method + "_d" + std::to_string(demos) + "_s" + std::to_string(seed), {}};
+          nlohmann::json akey = {{"base", pkey}, {"method", method}, {"demos", demos}, {"seed", seed}, {"epochs", c.epochs},
+                                 {"save_every", c.save_every}, {"meta_iterations", c.meta_iterations}, {"rank", c.lora_rank},
+                                 {"scenario", c.scenario}, {"tasks", adapt_tasks}, {"pretrain_tasks", pretrain_tasks}};
+          std::string tag = enc + "-" + method + "-d" + std::to_string(demos) + "-s" + std::to_string(seed);
+          stages.run("adapt-" + tag, akey, [&] {
+            train::AdaptOptions ao;
+            ao.method = method;
+            ao.store = store;
+            ao.base = base;
+            ao.out = r.dir;
+            ao.tasks = adapt_tasks;
+            ao.pretrain_tasks = pretrain_tasks;
+            ao.demos = demos;
+            ao.pretrain_demos = c.pretrain_demos;
+            ao.epochs = c.epochs;
+            ao.save_every = c.save_every;
+            ao.meta.iterations = c.meta_iterations;
+            ao.lora.rank(c.lora_rank).alpha(c.lora_rank);
+            ao.meta_tasks = c.scenario == "S2" ? "pretrain" : "all";
+            ao.run.seed = seed;
+            train::adapt(ao);
+          });
+          nlohmann::json ekey = {{"adapt", akey}, {"scenes", c.scenes}, {"eval_seeds", c.eval_seeds}, {"max_steps", c.max_steps}};
+          std::string eval_file = r.dir + "/eval.json";
+          stages.run("eval-" + tag, ekey, [&] {
+            ContinualEvalOptions eo;
+            eo.rollout.suite = c.suite;
+            eo.rollout.scenes = c.scenes;
+            eo.rollout.seeds = c.eval_seeds;
+            eo.rollout.max_steps = c.max_steps;
+            eo.rollout.threads = c.threads;
+            eo.rollout.videos = 2;
+            eo.rollout.video_dir = r.dir + "/videos";
+            write_file_atomic(eval_file, evaluate_run(r.dir, eo).to_json().dump(2));
+          });
+          r.results = MethodResults::from_json(nlohmann::json::parse(read_text_file(eval_file)));
+          runs.push_back(r);
+        }
+  }
+
+  // 7. the report: Table I from the first encoder and demo count, averaged over training seeds
+  auto select = [&](const std::string& enc, int64_t demos, const std::string& method) {
+    std::vector<MethodResults> rs;
+    for (auto& r : runs)
+      if (r.encoder == enc && r.demos == demos && r.method == method) rs.push_back(r.results);
+    return mean_over_seeds(rs);
+  };
+  ReportInputs in;
+  in.title = "OMLA on " + c.suite + " (" + c.name + ")";
+  in.suite = c.suite;
+  in.preset = c.preset;
+  in.config = c.to_json();
+  for (auto& m : c.methods) in.methods.push_back(select(c.encoders[0], c.demo_counts[0], m));
+  if (c.demo_counts.size() > 1) {
+    ReportTable t{"Average FWT against demos per adaptation task (" + c.encoders[0] + ")", {"Method"}, {}};
+    for (auto d : c.demo_counts) t.columns.push_back(std::to_string(d) + " demos");
+    for (auto& m : c.methods) {
+      std::vector<std::string> row = {m};
+      for (auto d : c.demo_counts) row.push_back(fmt2(select(c.encoders[0], d, m).metrics.fwt_mean));
+      t.rows.push_back(row);
+    }
+    in.extra_tables.push_back(t);
+  }
+  if (c.encoders.size() > 1) {
+    ReportTable t{"Average FWT per visual encoder (" + std::to_string(c.demo_counts[0]) + " demos)", {"Method"}, {}};
+    for (auto& e : c.encoders) t.columns.push_back(e);
+    for (auto& m : c.methods) {
+      std::vector<std::string> row = {m};
+      for (auto& e : c.encoders) row.push_back(fmt2(select(e, c.demo_counts[0], m).metrics.fwt_mean));
+      t.rows.push_back(row);
+    }
+    in.extra_tables.push_back(t);
+  }
+  // the representation maps: the base before, the base + the meta-learned adapter of the last task after
+  bool has_omla = std::find(c.methods.begin(), c.methods.end(), "omla") != c.methods.end();
+  if (c.maps && has_omla) {
+    std::string omla_dir = c.out + "/runs/" + c.encoders[0] + "_omla_d" + std::to_string(c.demo_counts[0]) + "_s" + std::to_string(c.seeds[0]);
+    std::string meta_init = train::RunLayout(omla_dir).meta_init_file(adapt_tasks.back());
+    if (path_exists(meta_init)) {
+      auto st = formats::EpisodeStore::open(store);
+      auto cache = features::load_feature_cache(*st);
+      auto base = model::Policy::load(bases[c.encoders[0]]);
+      std::vector<int64_t> shown(all_tasks.begin(), all_tasks.end());
+      model::TextEncoderOptions text;
+      in.before = representation_map(base, *st, cache, shown, text, 40);
+      base.set_adapter(std::make_shared<model::Adapter>(base.load_adapter(meta_init)));
+      in.after = representation_map(base, *st, cache, shown, text, 40);
+      in.has_maps = true;
+    }
+  }
+  ReportTable times{"Wall time per stage (s; 0 = reused from an earlier run)", {"Stage", "Seconds"}, {}};
+  double total = 0;
+  for (auto& [s, sec] : stages.seconds) {
+    times.rows.push_back({s, fmt2(sec)});
+    total += sec;
+  }
+  times.rows.push_back({"**total**", fmt2(total)});
+  in.extra_tables.push_back(times);
+  std::string report_dir = c.out + "/report";
+  write_report(in, report_dir);
+
+  ExperimentReport rep;
+  rep.report_md = report_dir + "/report.md";
+  rep.report_html = report_dir + "/report.html";
+  rep.table = markdown_table(transfer_table(in.methods));
+  rep.verdict = verdict(in.methods);
+  rep.stage_seconds = stages.seconds;
+  return rep;
+}
+
+}  // namespace omla::eval

@@ -1,0 +1,54 @@
+// `omla experiment`: the whole pipeline as one reproducible job — simulator demos, ingest, pretraining,
+// feature cache, continual adaptation with every method, closed-loop evaluation, the report. Each stage
+// records what it was run with; a stage whose inputs and settings are unchanged is skipped, so an
+// interrupted experiment continues where it stopped.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+namespace omla::eval {
+
+struct ExperimentConfig {
+  std::string name = "experiment";
+  std::string out = "out/experiment";       // everything goes below this folder
+  std::string suite = "tabletop-object";
+  std::string preset = "small";             // model preset
+  std::vector<std::string> encoders = {"A0"};  // A0 and/or A1: more than one adds the encoder table
+  std::vector<std::string> methods = {"er", "lora", "omla"};
+  std::vector<int64_t> demo_counts = {20};  // demos per adaptation task; more than one adds the demo-count table
+  std::vector<uint64_t> seeds = {0};        // training seeds (each a full continual run per method)
+  std::string scenario = "default";         // default, S1 (pretrain on other_suite), S2 (meta-learn on pretraining data only)
+  std::string other_suite = "tabletop-spatial";  // S1's pretraining suite
+  int64_t pretrain_demos = 20;              // demos per pretraining task
+  int64_t pretrain_steps = 1500;
+  int64_t epochs = 10;                      // fine-tuning epochs per adaptation task
+  int64_t save_every = 5;                   // epochs between evaluated checkpoints
+  int64_t meta_iterations = 200;
+  int lora_rank = 32;
+  // evaluation
+  int scenes = 20;
+  std::vector<uint64_t> eval_seeds = {0, 1, 2};
+  int max_steps = 300;
+  int threads = 0;
+  bool maps = true;                         // the t-SNE figure (needs an omla run)
+
+  nlohmann::json to_json() const;
+  static ExperimentConfig from_json(const nlohmann::json& j);  // missing keys keep the defaults
+  // Built-in configurations: "quickstart" (small, fast) and "paper" (the paper's protocol on our suite).
+  static ExperimentConfig builtin(const std::string& name);
+};
+
+struct ExperimentReport {
+  std::string report_md, report_html;
+  std::string table;                          // Table I as markdown
+  std::string verdict;
+  std::vector<std::pair<std::string, double>> stage_seconds;  // (stage, wall seconds; 0 when reused)
+};
+
+// Runs (or continues) the experiment; throws omla::Error naming the stage and file on failure.
+ExperimentReport run_experiment(const ExperimentConfig& config);
+
+}  // namespace omla::eval

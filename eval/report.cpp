@@ -1,0 +1,190 @@
+#include "eval/report.h"
+
+#include <cstdio>
+#include <sstream>
+
+#include "core/check.h"
+#include "core/file_io.h"
+#include "core/version.h"
+#include "eval/plots.h"
+
+namespace omla::eval {
+
+namespace {
+
+std::string fmt2(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.2f", v);
+  return b;
+}
+
+std::string label(const std::string& method) {
+  if (method == "omla") return "OMLA";
+  if (method == "lora") return "LoRA";
+  if (method == "er") return "ER";
+  if (method == "seqft") return "SeqFT";
+  return method;
+}
+
+const MethodResults* find(const std::vector<MethodResults>& ms, const std::string& name) {
+  for (auto& m : ms)
+    if (m.method == name) return &m;
+  return nullptr;
+}
+
+std::string html_table(const ReportTable& t) {
+  std::ostringstream s;
+  s << "<h3>" << t.title << "</h3>\n<table>\n<tr>";
+  for (auto& c : t.columns) s << "<th>" << c << "</th>";
+  s << "</tr>\n";
+  for (auto& r : t.rows) {
+    s << "<tr>";
+    for (auto& c : r) s << "<td>" << c << "</td>";
+    s << "</tr>\n";
+  }
+  s << "</table>\n";
+  return s.str();
+}
+
+}  // namespace
+
+std::string markdown_table(const ReportTable& t) {
+  std::ostringstream s;
+  s << "| " ;
+  for (size_t i = 0; i < t.columns.size(); ++i) s << t.columns[i] << " | ";
+  s << "\n|";
+  for (size_t i = 0; i < t.columns.size(); ++i) s << (i ? "---:|" : "---|");
+  s << "\n";
+  for (auto& r : t.rows) {
+    s << "| ";
+    for (auto& c : r) s << c << " | ";
+    s << "\n";
+  }
+  return s.str();
+}
+
+ReportTable transfer_table(const std::vector<MethodResults>& methods) {
+  OMLA_CHECK(!methods.empty(), "report", "no method results to tabulate");
+  ReportTable t;
+  t.title = "Continual adaptation (FWT: best success while adapting; BWT: change on earlier tasks)";
+  t.columns = {"Task"};
+  for (auto& m : methods) {
+    t.columns.push_back(label(m.method) + " FWT");
+    if (m.method == "er" || m.method == "seqft") t.columns.push_back(label(m.method) + " BWT");
+  }
+  const auto& tasks = methods[0].record.tasks;
+  for (size_t k = 0; k < tasks.size(); ++k) {
+    std::vector<std::string> row = {"Task " + std::to_string(tasks[k] + 1)};
+    for (auto& m : methods) {
+      OMLA_CHECK(m.record.tasks == tasks, m.run_dir, "methods were run on different task sequences");
+      row.push_back(fmt2(m.metrics.fwt[k]));
+      if (m.method == "er" || m.method == "seqft") row.push_back(k == 0 ? "-" : fmt2(m.metrics.bwt[k]));
+    }
+    t.rows.push_back(row);
+  }
+  std::vector<std::string> avg = {"**Average**"};
+  for (auto& m : methods) {
+    avg.push_back("**" + fmt2(m.metrics.fwt_mean) + "**");
+    if (m.method == "er" || m.method == "seqft") avg.push_back(fmt2(m.metrics.bwt_mean));
+  }
+  t.rows.push_back(avg);
+  // BWT of the adapter methods, measured
+  std::vector<std::string> bwt = {"BWT (measured)"};
+  for (auto& m : methods) {
+    bwt.push_back(fmt2(m.metrics.bwt_mean));
+    if (m.method == "er" || m.method == "seqft") bwt.push_back("");
+  }
+  t.rows.push_back(bwt);
+  return t;
+}
+
+std::string verdict(const std::vector<MethodResults>& methods) {
+  const auto* omla = find(methods, "omla");
+  const auto* lora = find(methods, "lora");
+  std::ostringstream s;
+  if (!omla || !lora) return "OMLA and LoRA were not both run, so they cannot be compared.";
+  double d = omla->metrics.fwt_mean - lora->metrics.fwt_mean;
+  int wins = 0, ties = 0;
+  for (size_t k = 0; k < omla->metrics.fwt.size(); ++k) {
+    wins += omla->metrics.fwt[k] > lora->metrics.fwt[k];
+    ties += omla->metrics.fwt[k] == lora->metrics.fwt[k];
+  }
+  size_t K = omla->metrics.fwt.size();
+  if (d > 0)
+    s << "OMLA's average FWT is " << fmt2(omla->metrics.fwt_mean) << " against LoRA's " << fmt2(lora->metrics.fwt_mean) << " (+"
+      << fmt2(d) << "); it is higher on " << wins << " of " << K << " tasks.";
+  else if (d < 0)
+    s << "OMLA does not beat LoRA on this run: average FWT " << fmt2(omla->metrics.fwt_mean) << " against " << fmt2(lora->metrics.fwt_mean)
+      << " (" << fmt2(d) << "); it is higher on " << wins << " of " << K << " tasks.";
+  else
+    s << "OMLA and LoRA reach the same average FWT (" << fmt2(d) << " apart); OMLA is higher on " << wins << " of " << K
+      << " tasks and equal on " << ties << ".";
+  if (const auto* er = find(methods, "er"))
+    s << " ER reaches " << fmt2(er->metrics.fwt_mean) << " FWT with BWT " << fmt2(er->metrics.bwt_mean)
+      << (er->metrics.bwt_mean < 0 ? " (it forgets earlier tasks)." : ".");
+  s << " Adapter methods measure BWT " << fmt2(omla->metrics.bwt_mean) << " (OMLA) and " << fmt2(lora->metrics.bwt_mean) << " (LoRA) by re-evaluation.";
+  return s.str();
+}
+
+void write_report(const ReportInputs& in, const std::string& dir) {
+  make_dirs(dir + "/figures");
+  auto table = transfer_table(in.methods);
+  std::vector<std::string> groups, series;
+  std::vector<std::vector<double>> values;
+  for (int t : in.methods[0].record.tasks) groups.push_back("Task " + std::to_string(t + 1));
+  for (auto& m : in.methods) {
+    series.push_back(label(m.method));
+    values.push_back(m.metrics.fwt);
+  }
+  std::vector<std::pair<std::string, std::string>> figures;
+  figures.push_back({"fwt.svg", svg_grouped_bars("FWT per adaptation task", groups, series, values, "best success rate")});
+  // success against epochs: one chart per task, a line per method
+  for (size_t k = 0; k < groups.size(); ++k) {
+    std::vector<Series> lines;
+    for (auto& m : in.methods) {
+      Series s{label(m.method), {}, {}};
+      for (size_t e = 0; e < m.record.epochs[k].size(); ++e) {
+        s.x.push_back(m.record.epochs[k][e]);
+        s.y.push_back(m.record.curve[k][e]);
+      }
+      lines.push_back(s);
+    }
+    figures.push_back({"curve_task" + std::to_string(in.methods[0].record.tasks[k] + 1) + ".svg",
+                       svg_lines("Success while adapting to " + groups[k], "fine-tuning epoch", "success rate", lines)});
+  }
+  if (in.has_maps) {
+    figures.push_back({"tsne_before.svg", svg_scatter("Before meta-learning (agreement " + fmt2(in.before.agreement) + ")", in.before.xy,
+                                                      in.before.labels, in.before.task_names)});
+    figures.push_back({"tsne_after.svg", svg_scatter("After meta-learning (agreement " + fmt2(in.after.agreement) + ")", in.after.xy,
+                                                     in.after.labels, in.after.task_names)});
+  }
+  for (auto& [name, svg] : figures) write_file_atomic(dir + "/figures/" + name, svg);
+
+  std::string v = verdict(in.methods);
+  std::ostringstream md, html;
+  md << "# " << in.title << "\n\n" << "Suite `" << in.suite << "`, preset `" << in.preset << "`; omla " << version() << " (" << git_version()
+     << ").\n\n" << "**What the runs show.** " << v << "\n\n## " << table.title << "\n\n" << markdown_table(table) << "\n";
+  md << "![FWT per task](figures/fwt.svg)\n\n## Success against adaptation epochs\n\n";
+  for (auto& [name, svg] : figures)
+    if (name.rfind("curve_", 0) == 0) md << "![" << name << "](figures/" << name << ")\n";
+  if (in.has_maps)
+    md << "\n## Representations before and after meta-learning\n\nt-SNE of the temporal transformer's readout for windows of "
+       << in.after.task_names.size() << " tasks (nearest-neighbour label agreement: " << fmt2(in.before.agreement) << " before, "
+       << fmt2(in.after.agreement) << " after).\n\n![before](figures/tsne_before.svg) ![after](figures/tsne_after.svg)\n";
+  for (auto& t : in.extra_tables) md << "\n## " << t.title << "\n\n" << markdown_table(t);
+  html << "<!doctype html><html><head><meta charset=\"utf-8\"><title>" << in.title << "</title><style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}"
+       << "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}td:first-child{text-align:left}"
+       << "</style></head><body>\n<h1>" << in.title << "</h1>\n<p>Suite <code>" << in.suite << "</code>, preset <code>" << in.preset
+       << "</code>; omla " << version() << " (" << git_version() << ").</p>\n<p><b>What the runs show.</b> " << v << "</p>\n" << html_table(table);
+  for (auto& [name, svg] : figures) html << "<div>" << svg << "</div>\n";
+  for (auto& t : in.extra_tables) html << html_table(t);
+  html << "</body></html>\n";
+  write_file_atomic(dir + "/report.md", md.str());
+  write_file_atomic(dir + "/report.html", html.str());
+  nlohmann::json results = {{"suite", in.suite}, {"preset", in.preset}, {"verdict", v}, {"config", in.config}, {"methods", nlohmann::json::array()}};
+  for (auto& m : in.methods) results["methods"].push_back(m.to_json());
+  if (in.has_maps) results["representation_agreement"] = {{"before", in.before.agreement}, {"after", in.after.agreement}};
+  write_file_atomic(dir + "/results.json", results.dump(2));
+}
+
+}  // namespace omla::eval

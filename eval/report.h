@@ -1,0 +1,40 @@
+// The experiment report: Markdown and an HTML page with figures (FWT per task and method, success
+// against adaptation epochs, t-SNE maps before and after meta-learning), and the numbers as JSON.
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "eval/continual.h"
+#include "eval/representations.h"
+
+namespace omla::eval {
+
+// A small table of the report: a title, column names and rows of cells.
+struct ReportTable {
+  std::string title;
+  std::vector<std::string> columns;
+  std::vector<std::vector<std::string>> rows;
+};
+
+struct ReportInputs {
+  std::string title = "OMLA continual adaptation";
+  std::string suite, preset;
+  std::vector<MethodResults> methods;  // Table I: er, lora, omla (and seqft) on the same tasks
+  std::vector<ReportTable> extra_tables;  // the demo-count table, the A0/A1 table, stage times ...
+  bool has_maps = false;
+  RepresentationMap before, after;     // t-SNE of the policy's representations before / after meta-learning
+  nlohmann::json config;               // the experiment's resolved settings
+};
+
+// Table I for our suite: FWT per task and its average for every method, BWT for the others.
+ReportTable transfer_table(const std::vector<MethodResults>& methods);
+// What the runs show about OMLA against LoRA, in words, with the figures (no spin).
+std::string verdict(const std::vector<MethodResults>& methods);
+// Writes <dir>/report.md, <dir>/report.html, <dir>/figures/*.svg and <dir>/results.json.
+void write_report(const ReportInputs& inputs, const std::string& dir);
+// The markdown of a table.
+std::string markdown_table(const ReportTable& t);
+
+}  // namespace omla::eval

@@ -1,0 +1,6 @@
+omla_add_test(train_test
+  SOURCES meta_test.cpp adapt_test.cpp pretrain_test.cpp
+  LIBS omla_train
+  TIMEOUT 600)
+target_precompile_headers(train_test REUSE_FROM omla_model)
+target_compile_options(train_test PRIVATE -fPIC)

@@ -1,0 +1,65 @@
+#include <gtest/gtest.h>
+
+#include "core/check.h"
+#include "tests/train/train_test_util.h"
+#include "train/data.h"
+
+namespace omla::train {
+
+using namespace testing;
+
+namespace {
+PretrainOptions quick(const TinyRun& run, const std::string& out) {
+  PretrainOptions o;
+  o.store = run.store;
+  o.out = run.dir.path(out);
+  o.tasks = {0, 1};
+  o.steps = 6;
+  o.optim.batch = 4;
+  o.run.threads = 1;
+  o.run.log_every = 2;
+  o.run.checkpoint_every = 2;
+  return o;
+}
+}  // namespace
+
+TEST(Pretrain, WritesABaseAndResumesExactly) {
+  TinyRun run("pretrain");
+  auto o = quick(run, "base_a.safetensors");
+  auto r = pretrain(o);
+  EXPECT_EQ(r.steps, 6);
+  EXPECT_LT(r.frames, r.window_steps);  // each distinct frame of overlapping windows encoded once
+  auto p = model::Policy::load(o.out);
+  EXPECT_EQ(p.checksum(), r.checksum);
+  EXPECT_NE(p.checksum(), model::Policy(p.config(), torch::kCPU, torch::kFloat32, 0).checksum());
+  EXPECT_TRUE(path_exists(pretrain_layout(o.out).metrics()));
+  EXPECT_TRUE(pretrain(o).already_done);
+  // stopped after 3 steps (between checkpoints) and resumed: the same base
+  auto b = quick(run, "base_b.safetensors");
+  b.run.stop_after_steps = 3;
+  EXPECT_TRUE(pretrain(b).stopped);
+  EXPECT_FALSE(path_exists(b.out));
+  b.run.stop_after_steps = -1;
+  EXPECT_EQ(pretrain(b).checksum, r.checksum);
+}
+
+TEST(Pretrain, ImageBatchesHoldEachDistinctFrameOnce) {
+  TinyRun run("frames");
+  auto store = formats::EpisodeStore::open(run.store);
+  auto emb = store_task_embeddings(*store, model::TextEncoderOptions{"hashed", "", 128, 0});
+  ImageData data(*store, {"observation.images.agentview", "observation.images.eye_in_hand"},
+                 {"observation.state.joint", "observation.state.gripper"}, emb, 10, 64, 9);
+  std::vector<formats::Window> w = {{0, 0}, {0, 3}, {1, 10}};
+  auto b = data.batch(w.data(), 3);
+  // episode 0 steps 0..12, episode 1 steps 10..T-1 (the rest repeats the last frame)
+  int64_t T1 = store->episode_length(1);
+  EXPECT_EQ(b.frames(), 13 + (T1 - 10));
+  // window step -> frame: the image of the frame is the store's row
+  std::vector<uint8_t> row(64 * 64 * 3);
+  store->array("observation.images.agentview").read_rows(store->row(1, T1 - 1), 1, row.data());
+  auto last = b.images[0][b.frame_index[2 * 10 + 9].item<int64_t>()];
+  EXPECT_EQ(0, std::memcmp(last.data_ptr<uint8_t>(), row.data(), row.size()));
+  EXPECT_FALSE(b.pad[2][9].item<bool>() && T1 - 10 < 10);
+}
+
+}  // namespace omla::train

@@ -1,0 +1,136 @@
+// omla pretrain --store S --out BASE and omla adapt --method M --store S --base BASE --out DIR.
+#include <iostream>
+
+#include "core/progress.h"
+#include "tools/cli.h"
+#include "train/train.h"
+
+namespace {
+
+void add_run_flags(CLI::App* v, omla::train::RunOptions& r) {
+  v->add_option("--seed", r.seed, "seed of every random draw (same seed, same run on CPU with --threads 1)");
+  v->add_option("--threads", r.threads, "torch intra-op threads (0 = all cores; measured default, docs/train.md)")
+      ->check(CLI::NonNegativeNumber);
+  v->add_option("--device", r.device, "cpu or cuda[:n]");
+  v->add_option("--log-every", r.log_every, "optimizer steps between metrics lines")->check(CLI::PositiveNumber);
+  v->add_option("--checkpoint-every", r.checkpoint_every, "optimizer steps between resume checkpoints (also every epoch)")
+      ->check(CLI::PositiveNumber);
+  v->add_option("--explode-grad-norm", r.explode_grad_norm, "stop when the gradient norm exceeds this");
+}
+
+void add_optim_flags(CLI::App* v, omla::train::OptimOptions& o, const char* lr_help) {
+  v->add_option("--lr", o.lr, lr_help);
+  v->add_option("--lr-min", o.lr_min, "end of the cosine schedule");
+  v->add_flag("--cosine,!--no-cosine", o.cosine, "cosine learning-rate schedule");
+  v->add_option("--weight-decay", o.weight_decay, "AdamW weight decay");
+  v->add_option("--batch", o.batch, "windows per step (global over ranks)")->check(CLI::PositiveNumber);
+  v->add_option("--grad-clip", o.grad_clip, "max gradient norm (0 = none)");
+}
+
+}  // namespace
+
+OMLA_VERB(pretrain, 60) {
+  auto* cmd = app.add_subcommand("pretrain", "multitask behaviour cloning of the whole policy from images -> base checkpoint");
+  auto o = std::make_shared<omla::train::PretrainOptions>();
+  cmd->add_option("--store", o->store, "episode store")->required();
+  cmd->add_option("--out", o->out, "base checkpoint to write (run files in <out>.run/)")->required();
+  cmd->add_option("--preset", o->preset, "policy sizes")->check(CLI::IsMember({"small", "paper"}));
+  cmd->add_option("--encoder", o->encoder, "visual encoder")->check(CLI::IsMember({"A0", "A1"}));
+  cmd->add_option("--tasks", o->tasks, "pretraining tasks (store task indices)");
+  cmd->add_option("--demos", o->demos, "episodes per task (0 = all)")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--steps", o->steps, "optimizer steps")->check(CLI::PositiveNumber);
+  add_optim_flags(cmd, o->optim, "AdamW learning rate");
+  cmd->add_option("--jitter", o->jitter, "colour jitter (brightness, contrast, saturation)");
+  cmd->add_option("--shift", o->shift, "random shift in pixels (pad + crop)");
+  cmd->add_option("--cameras", o->cameras, "camera columns, in the policy's camera order");
+  cmd->add_option("--proprio", o->proprio, "proprio columns, concatenated");
+  cmd->add_option("--text-encoder", o->text.kind, "task embeddings: hashed or torchscript");
+  cmd->add_option("--text-encoder-path", o->text.path, "TorchScript text encoder");
+  cmd->add_option("--text-seed", o->text.seed, "seed of the hashed text encoder");
+  cmd->add_option("--save-every", o->save_every, "also write <out>.step_<n>.safetensors every n steps (0 = no)");
+  add_run_flags(cmd, o->run);
+  omla::cli::add_config_flag(cmd);
+  cmd->callback([o, cmd] {
+    omla::cli::print_resolved_config(cmd);
+    auto layout = omla::train::pretrain_layout(o->out);
+    omla::cli::save_resolved_config(cmd, layout.dir());
+    auto r = omla::train::pretrain(*o);
+    if (r.already_done) {
+      std::cout << "pretrain : " << o->out << " is already complete (" << r.checksum.substr(0, 12) << ")\n";
+      return;
+    }
+    std::cout << "base     : " << o->out << " (" << r.checksum.substr(0, 12) << ")\n"
+              << "steps    : " << r.steps << " in " << omla::humanize_seconds(r.seconds) << ", final loss " << r.final_loss << "\n"
+              << "frames   : " << r.frames << " distinct frames encoded (" << (r.seconds > 0 ? r.frames / r.seconds : 0)
+              << " frames/s), " << r.window_steps << " window steps\n";
+  });
+}
+
+OMLA_VERB(adapt, 61) {
+  auto* cmd = app.add_subcommand("adapt", "continual adaptation over a task sequence: omla, lora, er or seqft");
+  auto o = std::make_shared<omla::train::AdaptOptions>();
+  struct Lora {
+    int rank = 32;
+    double alpha = 32, dropout = 0;
+    std::vector<std::string> targets = {"q", "v", "ff1", "ff2"};
+    bool paper = false;
+  };
+  auto l = std::make_shared<Lora>();
+  cmd->add_option("--method", o->method, "omla | lora | er | seqft")->check(CLI::IsMember({"omla", "lora", "er", "seqft"}));
+  cmd->add_option("--store", o->store, "episode store (with the base's feature cache)")->required();
+  cmd->add_option("--base", o->base, "base checkpoint")->required();
+  cmd->add_option("--out", o->out, "run folder (docs/train.md: layout)")->required();
+  cmd->add_option("--encoder", o->encoder, "feature cache id (default: the cache made by --base)");
+  cmd->add_option("--tasks", o->tasks, "adaptation order (store task indices)");
+  cmd->add_option("--pretrain-tasks", o->pretrain_tasks, "pretraining tasks: the first D of meta-learning and replay");
+  cmd->add_option("--demos", o->demos, "episodes per adaptation task (5, 10, 20)")->check(CLI::PositiveNumber);
+  cmd->add_option("--pretrain-demos", o->pretrain_demos, "episodes per pretraining task in D (0 = all)");
+  cmd->add_option("--meta-tasks", o->meta_tasks, "all (D grows with each task) or pretrain (S2)")
+      ->check(CLI::IsMember({"all", "pretrain"}));
+  cmd->add_option("--scope", o->scope, "er/seqft: sequence (from the cache) or all (visual encoders too, from images)")
+      ->check(CLI::IsMember({"sequence", "all"}));
+  cmd->add_option("--rank", l->rank, "LoRA rank")->check(CLI::PositiveNumber);
+  cmd->add_option("--alpha", l->alpha, "LoRA alpha (scaling alpha / rank)");
+  cmd->add_option("--lora-dropout", l->dropout, "dropout on the LoRA branch input");
+  cmd->add_option("--targets", l->targets, "LoRA targets: q k v out ff1 ff2 head or slot names");
+  cmd->add_option("--epochs", o->epochs, "fine-tuning epochs per task")->check(CLI::PositiveNumber);
+  cmd->add_option("--save-every", o->save_every, "epochs between epoch files (the last is always written)");
+  add_optim_flags(cmd, o->optim, "fine-tune AdamW learning rate (0 = 3e-4 for adapters, 1e-4 for the whole model)");
+  cmd->add_option("--meta-iters", o->meta.iterations, "omla: meta iterations per task");
+  cmd->add_option("--meta-batch", o->meta.meta_batch, "omla: meta tasks per iteration")->check(CLI::PositiveNumber);
+  cmd->add_option("--meta-support", o->meta.support, "omla: b, meta-train windows per meta task")->check(CLI::PositiveNumber);
+  cmd->add_option("--meta-half-window", o->meta.half_window, "omla: s, meta-train windows start in [m - s, m + s]");
+  cmd->add_option("--inner-steps", o->meta.inner_steps, "omla: inner SGD steps")->check(CLI::PositiveNumber);
+  cmd->add_option("--inner-lr", o->meta.inner_lr, "omla: inner learning rate alpha (initial value)");
+  cmd->add_flag("--learn-inner-lr,!--fixed-inner-lr", o->meta.learn_inner_lr, "omla: one learnable alpha per adapter tensor");
+  cmd->add_flag("--first-order", o->meta.first_order, "omla: first-order meta-gradient (no gradient through the inner step)");
+  cmd->add_option("--meta-anchor", o->meta.anchor, "omla: feature (nearest f_ve frame, the paper) or index (same step)")
+      ->check(CLI::IsMember({"feature", "index"}));
+  cmd->add_option("--meta-train-data", o->meta.train_data, "omla: anchor (b windows around m) or trajectory (all of episode i)")
+      ->check(CLI::IsMember({"anchor", "trajectory"}));
+  cmd->add_option("--outer-lr", o->meta.outer_lr, "omla: outer AdamW learning rate");
+  cmd->add_option("--meta-threads", o->meta.threads, "omla: threads running one iteration's meta tasks in parallel")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--replay-windows", o->replay_windows, "er: first windows kept per earlier task");
+  cmd->add_option("--replay-batch", o->replay_batch, "er: replay windows per step");
+  cmd->add_option("--cameras", o->cameras, "--scope all: camera columns");
+  cmd->add_option("--proprio", o->proprio, "--scope all: proprio columns");
+  cmd->add_flag("--paper", l->paper, "the paper's values: 50 epochs, 10,000 meta iterations, 20 demos (unless given)");
+  add_run_flags(cmd, o->run);
+  omla::cli::add_config_flag(cmd);
+  cmd->callback([o, l, cmd] {
+    if (l->paper) {
+      if (cmd->count("--epochs") == 0) o->epochs = 50;
+      if (cmd->count("--meta-iters") == 0) o->meta.iterations = 10000;
+      if (cmd->count("--demos") == 0) o->demos = 20;
+    }
+    o->lora = omla::model::LoraOptions().rank(l->rank).alpha(l->alpha).dropout(l->dropout).targets(l->targets);
+    omla::cli::print_resolved_config(cmd);
+    omla::cli::save_resolved_config(cmd, o->out);
+    auto r = omla::train::adapt(*o);
+    std::cout << "run      : " << o->out << " (" << o->method << ")\n"
+              << "tasks    : " << r.tasks_done.size() << " of " << o->tasks.size() << " done\n"
+              << "steps    : " << r.steps << " in " << omla::humanize_seconds(r.seconds) << " (meta "
+              << omla::humanize_seconds(r.meta_seconds) << ", fine-tune " << omla::humanize_seconds(r.finetune_seconds) << ")\n";
+  });
+}

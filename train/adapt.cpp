@@ -1,0 +1,440 @@
+// omla adapt: continual adaptation with per-task adapters (lora, omla) or the whole trainable policy
+// (er, seqft), from the feature cache; resumable, data-parallel, deterministic for a seed.
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+
+#include "core/check.h"
+#include "core/file_io.h"
+#include "core/progress.h"
+#include "core/sha256.h"
+#include "core/version.h"
+#include "formats/zarr_group.h"
+#include "model/augment.h"
+#include "model/policy.h"
+#include "train/data.h"
+#include "train/loop.h"
+#include "train/meta.h"
+#include "train/train.h"
+
+namespace omla::train {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+std::string find_cache(const formats::EpisodeStore& store, const std::string& base_checksum, const std::string& base,
+                       const std::string& requested, bool required = true) {
+  if (!requested.empty()) return requested;
+  for (auto& id : features::list_caches(store)) {
+    auto a = formats::read_attrs(store.path() + "/features/" + id);
+    if (a.value("checkpoint_checksum", std::string()) == base_checksum) return id;
+  }
+  if (!required) return "";
+  OMLA_FAIL(store.path() + "/features", "the store has no feature cache made by this base; run `omla features --store "
+                                            << store.path() << " --checkpoint " << base << "` first (or name one with --encoder)");
+}
+
+// What a resumed run must share with the run that wrote the state.
+std::string fingerprint(const AdaptOptions& o) {
+  nlohmann::json j = o.to_json();
+  j.erase("out");
+  j["run"].erase("threads");
+  j["run"].erase("log_every");
+  j["run"].erase("checkpoint_every");
+  j["meta"].erase("threads");
+  return sha256_hex(j.dump()).substr(0, 16);
+}
+
+class AdaptRun {
+ public:
+  explicit AdaptRun(const AdaptOptions& o) : o_(o), layout_(o.out) {}
+  AdaptReport run();
+
+ private:
+  bool uses_cache() const { return adapters_ || o_.scope == "sequence"; }
+  std::string where(const char* phase, int64_t task, int64_t step) const {
+    return "task " + std::to_string(task) + " " + phase + " step " + std::to_string(step);
+  }
+  void save(const nlohmann::json& counters, const std::vector<torch::optim::Optimizer*>& opts, bool with_adapter = true);
+  nlohmann::json counters(int64_t ki, const std::string& phase, int64_t step) const;
+  void write_run_json() const;
+  bool stop_now() const { return o_.run.stop_after_steps > 0 && report_.steps >= o_.run.stop_after_steps; }
+  bool run_meta(int64_t ki, int64_t task, int64_t start, bool load_opt);
+  bool run_finetune(int64_t ki, int64_t task, int64_t start, bool load_opt);
+  std::vector<torch::Tensor> trainable_model_params();
+  void write_epoch_file(int64_t task, const std::string& path);
+
+  const AdaptOptions& o_;
+  RunLayout layout_;
+  bool adapters_ = false;
+  std::unique_ptr<Distributed> dist_;
+  int rank_ = 0, world_ = 1;
+  bool lead_ = true;
+  torch::Device device_ = torch::kCPU;
+  std::shared_ptr<formats::EpisodeStore> store_;
+  std::unique_ptr<model::Policy> base_;   // frozen base (lora, omla); the working model (er, seqft)
+  std::string base_checksum_;
+  std::string encoder_id_;
+  std::unique_ptr<CachedData> cached_;
+  std::unique_ptr<ImageData> images_;
+  std::shared_ptr<index::FeatureMatrix> f_ve_;
+  std::unique_ptr<MetaSampler> meta_sampler_;
+  std::map<int64_t, std::vector<int64_t>> D_;  // earlier tasks -> episodes (meta-learning and replay data)
+  std::vector<int64_t> tasks_done_;
+  model::Adapter adapter_;
+  std::vector<torch::Tensor> inner_lrs_;
+  std::unique_ptr<MetricsLog> metrics_;
+  ResumeState resume_;
+  std::string fingerprint_;
+  AdaptReport report_;
+  int64_t global_step_ = 0;
+};
+
+nlohmann::json AdaptRun::counters(int64_t ki, const std::string& phase, int64_t step) const {
+  return {{"kind", "adapt"}, {"fingerprint", fingerprint_}, {"task_index", ki}, {"phase", phase}, {"step", step},
+          {"global_step", global_step_}, {"metrics_bytes", metrics_->bytes()}, {"tasks_done", tasks_done_}};
+}
+
+void AdaptRun::save(const nlohmann::json& c, const std::vector<torch::optim::Optimizer*>& opts, bool with_adapter) {
+  if (!lead_) return;
+  ResumeState s;
+  s.counters = c;
+  s.counters["optimizers"] = opts.size();
+  if (adapters_ && with_adapter) {
+    s.counters["has_adapter"] = true;
+    for (size_t i = 0; i < adapter_.params().size(); ++i) s.tensors.emplace_back("adapter." + std::to_string(i), adapter_.params()[i]);
+    for (size_t i = 0; i < inner_lrs_.size(); ++i) s.tensors.emplace_back("inner_lr." + std::to_string(i), inner_lrs_[i]);
+  } else {
+    s.tensors = base_->state();
+  }
+  save_state(layout_.state_file(), s, opts);
+}
+
+void AdaptRun::write_run_json() const {
+  if (!lead_) return;
+  nlohmann::json run = {{"omla_version", version()}, {"git", git_version()}, {"kind", "adapt"}, {"method", o_.method},
+                        {"seed", o_.run.seed}, {"tasks", o_.tasks}, {"pretrain_tasks", o_.pretrain_tasks},
+                        {"store", o_.store}, {"base", o_.base}, {"base_checksum", base_checksum_},
+                        {"encoder", encoder_id_}, {"demos", o_.demos}, {"world_size", world_},
+                        {"writes_adapters", adapters_}, {"tasks_done", tasks_done_}, {"options", o_.to_json()}};
+  write_file_atomic(layout_.run_json(), run.dump(2) + "\n");
+}
+
+std::vector<torch::Tensor> AdaptRun::trainable_model_params() {
+  std::vector<torch::Tensor> p = base_->sequence()->parameters();
+  if (o_.scope == "all")
+    for (auto& t : base_->frame()->parameters()) p.push_back(t);
+  return p;
+}
+
+void AdaptRun::write_epoch_file(int64_t task, const std::string& path) {
+  if (!lead_) return;
+  make_dirs(layout_.task_dir(task));
+  if (adapters_) {
+    adapter_.note = store_->tasks()[size_t(task)];
+    adapter_.save(path, base_->config().to_json(), adapter_.note);
+  } else {
+    base_->save(path);
+  }
+}
+
+bool AdaptRun::run_meta(int64_t ki, int64_t task, int64_t start, bool load_opt) {
+  const auto& m = o_.meta;
+  const auto t0 = Clock::now();
+  auto& phi = adapter_.params();
+  std::vector<torch::optim::OptimizerParamGroup> groups;
+  groups.emplace_back(phi, std::make_unique<torch::optim::AdamWOptions>(
+                               torch::optim::AdamWOptions(m.outer_lr).weight_decay(m.outer_weight_decay)));
+  if (m.learn_inner_lr)
+    groups.emplace_back(inner_lrs_, std::make_unique<torch::optim::AdamWOptions>(torch::optim::AdamWOptions(m.outer_lr).weight_decay(0)));
+  torch::optim::AdamW opt(std::move(groups), torch::optim::AdamWOptions(m.outer_lr));
+  if (load_opt) load_optimizers(layout_.state_file(), {&opt});
+  std::vector<torch::Tensor> reduced = phi;
+  if (m.learn_inner_lr) reduced.insert(reduced.end(), inner_lrs_.begin(), inner_lrs_.end());
+  meta_sampler_->set_tasks(D_);
+  base_->train();
+  Progress progress("task " + std::to_string(task) + " meta", m.iterations - start, "it");
+  auto t_log = Clock::now();
+  int64_t log_n = 0;
+  for (int64_t s = start; s < m.iterations; ++s) {
+    if (stop_now()) {
+      report_.meta_seconds += since(t0);
+      return false;
+    }
+    Rng rng(o_.run.seed, stream_id({4, uint64_t(task), uint64_t(s)}));
+    std::vector<MetaDraw> draws;
+    for (int k = 0; k < m.meta_batch; ++k) draws.push_back(meta_sampler_->draw(rng));
+    auto [k0, k1] = rank_slice(m.meta_batch, rank_, world_);
+    std::vector<MetaTask> tasks;
+    for (int64_t k = k0; k < k1; ++k) tasks.push_back(MetaTask{cached_->batch(draws[size_t(k)].train), cached_->batch({draws[size_t(k)].val})});
+    seed_torch_for_step(o_.run.seed, stream_id({5, uint64_t(task), uint64_t(rank_)}), s);
+    opt.zero_grad();
+    auto mg = meta_gradient(*base_, adapter_, phi, inner_lrs_, tasks, m, 1.0 / m.meta_batch, m.threads);
+    {
+      torch::NoGradGuard ng;
+      for (size_t i = 0; i < phi.size(); ++i) phi[i].mutable_grad() = mg.d_params[i];
+      for (size_t i = 0; i < mg.d_lrs.size(); ++i) inner_lrs_[i].mutable_grad() = mg.d_lrs[i];
+    }
+    double ml = global_step_ == o_.run.inject_nan_at_step ? std::nan("") : mg.meta_loss;
+    auto r = reduce_clip_check(reduced, torch::tensor(ml, torch::kFloat64), m.grad_clip, o_.run.explode_grad_norm, dist_.get(),
+                               where("meta", task, s));
+    opt.step();
+    ++global_step_;
+    ++report_.steps;
+    log_n += m.meta_batch;
+    progress.advance();
+    if ((s + 1) % o_.run.log_every == 0 || s + 1 == m.iterations) {
+      double dt = since(t_log), lr_mean = 0;
+      for (auto& l : inner_lrs_) lr_mean += l.item<double>() / double(inner_lrs_.size());
+      metrics_->write({{"task", task}, {"phase", "meta"}, {"step", s + 1}, {"global_step", global_step_},
+                       {"meta_loss", r.loss}, {"inner_loss", mg.inner_loss}, {"grad_norm", r.grad_norm}, {"lr", m.outer_lr},
+                       {"inner_lr", lr_mean}, {"samples_per_s", dt > 0 ? log_n / dt : 0.0}});
+      char note[160];
+      std::snprintf(note, sizeof note, "it:%s meta-loss:%.3f grdn:%.2f alpha:%.3f tasks/s:%.1f", humanize(double(s + 1)).c_str(),
+                    r.loss, r.grad_norm, lr_mean, dt > 0 ? log_n / dt : 0.0);
+      progress.set_note(note);
+      t_log = Clock::now();
+      log_n = 0;
+    }
+    if (s + 1 == m.iterations) {
+      write_epoch_file(task, layout_.meta_init_file(task));
+      save(counters(ki, "finetune", 0), {});
+    } else if ((s + 1) % o_.run.checkpoint_every == 0) {
+      save(counters(ki, "meta", s + 1), {&opt});
+    }
+  }
+  progress.finish();
+  report_.meta_seconds += since(t0);
+  return true;
+}
+
+bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_opt) {
+  const auto t0 = Clock::now();
+  const int C = base_->config().history;
+  auto eps = task_episodes(*store_, task, o_.demos);
+  formats::WindowSampler sampler(training_window_spec(C), store_->episode_ends(), eps);
+  const int64_t N = sampler.num_windows(), B = o_.optim.batch;
+  OMLA_CHECK(N > 0, "--tasks", "task " << task << " has no windows");
+  const int64_t spe = (N + B - 1) / B, total = o_.epochs * spe;
+  const double lr0 = o_.optim.lr > 0 ? o_.optim.lr : (adapters_ ? 3e-4 : 1e-4);
+  std::vector<torch::Tensor> params = adapters_ ? adapter_.params() : trainable_model_params();
+  torch::optim::AdamW opt(params, torch::optim::AdamWOptions(lr0).weight_decay(o_.optim.weight_decay));
+  if (load_opt) load_optimizers(layout_.state_file(), {&opt});
+  // ER: the first replay_windows windows of every earlier task
+  std::vector<formats::Window> replay;
+  if (o_.method == "er") replay = replay_buffer(*store_, D_, C, o_.replay_windows);
+  base_->train();
+  if (!adapters_ && o_.scope == "sequence") base_->frame()->eval();
+  model::AugmentOptions aug;
+  std::vector<int64_t> order;
+  int64_t order_epoch = -1;
+  Progress progress("task " + std::to_string(task) + " fine-tune", total - start, "step");
+  auto t_log = Clock::now();
+  int64_t log_n = 0;
+  for (int64_t s = start; s < total; ++s) {
+    if (stop_now()) {
+      report_.finetune_seconds += since(t0);
+      return false;
+    }
+    const int64_t epoch = s / spe, pos = s % spe;
+    if (epoch != order_epoch) order = sampler.epoch_order(mix64(o_.run.seed ^ mix64(uint64_t(task))), order_epoch = epoch);
+    std::vector<formats::Window> global;
+    for (int64_t i = pos * B; i < std::min(N, (pos + 1) * B); ++i) global.push_back(sampler.window(order[size_t(i)]));
+    if (!replay.empty()) {
+      Rng rr(o_.run.seed, stream_id({3, uint64_t(task), uint64_t(s)}));
+      for (int i = 0; i < o_.replay_batch; ++i) global.push_back(replay[rr.below(replay.size())]);
+    }
+    const int64_t G = int64_t(global.size());
+    std::vector<uint8_t> mask(size_t(G * C));
+    sampler.pad_mask(global.data(), G, mask.data());
+    int64_t global_real = 0;
+    for (auto v : mask) global_real += v;
+    auto [b0, b1] = rank_slice(G, rank_, world_);
+    double lr = o_.optim.cosine ? cosine_lr(lr0, o_.optim.lr_min, s, total) : lr0;
+    set_lr(opt, lr);
+    seed_torch_for_step(o_.run.seed, stream_id({6, uint64_t(task), uint64_t(rank_)}), s);
+    opt.zero_grad();
+    torch::Tensor loss;
+    if (b1 > b0) {
+      if (uses_cache()) {
+        auto b = cached_->batch(global.data() + b0, b1 - b0);
+        auto g = adapters_ ? base_->forward_tokens(b.tokens, b.task, b.pad, adapter_, adapter_.params())
+                           : base_->sequence()->forward(b.tokens, b.task, b.pad, nullptr);
+        loss = model::bc_loss(g, b.actions, b.pad) * (double(b.real_steps()) / double(global_real));
+      } else {
+        auto b = images_->batch(global.data() + b0, b1 - b0);
+        Rng rng(o_.run.seed, stream_id({7, uint64_t(task), uint64_t(s), uint64_t(rank_)}));
+        auto g = forward_images(*base_, b, &aug, rng);
+        loss = model::bc_loss(g, b.actions.to(device_), b.pad.to(device_)) *
+               (double(b.pad.sum().item<int64_t>()) / double(global_real));
+      }
+      if (global_step_ == o_.run.inject_nan_at_step) loss = loss * std::nan("");
+      loss.backward();
+    } else {
+      loss = torch::zeros({}, torch::kFloat64);
+    }
+    auto r = reduce_clip_check(params, loss, o_.optim.grad_clip, o_.run.explode_grad_norm, dist_.get(),
+                               where("fine-tune", task, s) + " (epoch " + std::to_string(epoch + 1) + ")");
+    opt.step();
+    ++global_step_;
+    ++report_.steps;
+    report_.windows += b1 - b0;
+    log_n += G;
+    progress.advance();
+    if ((s + 1) % o_.run.log_every == 0 || s + 1 == total) {
+      double dt = since(t_log);
+      metrics_->write({{"task", task}, {"phase", "finetune"}, {"step", s + 1}, {"global_step", global_step_},
+                       {"epoch", epoch + 1}, {"loss", r.loss}, {"grad_norm", r.grad_norm}, {"lr", lr},
+                       {"samples_per_s", dt > 0 ? log_n / dt : 0.0}});
+      char note[160];
+      std::snprintf(note, sizeof note, "ep:%lld loss:%.3f grdn:%.2f lr:%.1e smpl/s:%.0f", (long long)(epoch + 1), r.loss,
+                    r.grad_norm, lr, dt > 0 ? log_n / dt : 0.0);
+      progress.set_note(note);
+      t_log = Clock::now();
+      log_n = 0;
+    }
+    const bool epoch_end = pos + 1 == spe;
+    if (epoch_end && ((epoch + 1) % std::max<int64_t>(1, o_.save_every) == 0 || epoch + 1 == o_.epochs))
+      write_epoch_file(task, layout_.epoch_file(task, epoch + 1, adapters_));
+    if (s + 1 == total) {
+      // the task is done: its final file, then the state of the next task
+      write_epoch_file(task, layout_.final_file(task));
+      tasks_done_.push_back(task);
+      if (o_.meta_tasks != "pretrain") D_[task] = eps;
+      write_run_json();
+      save(counters(ki + 1, o_.method == "omla" ? "meta" : "finetune", 0), {}, /*with_adapter*/ false);
+    } else if (epoch_end || (s + 1) % o_.run.checkpoint_every == 0) {
+      save(counters(ki, "finetune", s + 1), {&opt});
+    }
+  }
+  progress.finish();
+  report_.finetune_seconds += since(t0);
+  return true;
+}
+
+AdaptReport AdaptRun::run() {
+  const auto t0 = Clock::now();
+  const auto& o = o_;
+  OMLA_CHECK(o.method == "omla" || o.method == "lora" || o.method == "er" || o.method == "seqft", "--method",
+             "unknown method '" << o.method << "'; use omla, lora, er or seqft");
+  OMLA_CHECK(o.scope == "sequence" || o.scope == "all", "--scope", "use sequence or all");
+  OMLA_CHECK(o.meta_tasks == "all" || o.meta_tasks == "pretrain", "--meta-tasks", "use all or pretrain");
+  OMLA_CHECK(!o.out.empty(), "--out", "name the run folder");
+  OMLA_CHECK(!o.tasks.empty(), "--tasks", "no adaptation task");
+  OMLA_CHECK(o.optim.batch > 0 && o.epochs > 0, "--batch", "batch and epochs must be > 0");
+  OMLA_CHECK(o.meta.meta_batch > 0 && o.meta.iterations >= 0, "--meta-batch", "meta batch must be > 0");
+  adapters_ = method_writes_adapters(o.method);
+  fingerprint_ = fingerprint(o);
+  set_torch_threads(o.run.threads);
+  dist_ = Distributed::from_env();
+  rank_ = dist_ ? dist_->rank() : 0;
+  world_ = dist_ ? dist_->world() : 1;
+  lead_ = rank_ == 0;
+  device_ = model::parse_device(o.run.device);
+  store_ = formats::EpisodeStore::open(o.store);
+  base_ = std::make_unique<model::Policy>(model::Policy::load(o.base, device_));
+  base_checksum_ = base_->checksum();
+  const auto& cfg = base_->config();
+
+  // data: the feature cache (tokens, f_ve) and the task embeddings its text encoder gives
+  model::TextEncoderOptions text;
+  text.dim = cfg.text_dim;
+  const bool need_cache = adapters_ || o.scope == "sequence";
+  encoder_id_ = find_cache(*store_, base_checksum_, o.base, o.encoder, need_cache);
+  if (!encoder_id_.empty()) {
+    auto cache = features::load_feature_cache(*store_, encoder_id_, cfg.embed, cfg.visual_dim());
+    text = cache_text_encoder(cache);
+    f_ve_ = std::make_shared<index::FeatureMatrix>();
+    f_ve_->d = cache.visual_dim;
+    f_ve_->n = store_->num_steps();
+    f_ve_->data = std::move(cache.f_ve);
+    f_ve_->source = o.store + "/features/" + encoder_id_ + "/f_ve";
+    if (need_cache)
+      cached_ = std::make_unique<CachedData>(*store_, std::move(cache), store_task_embeddings(*store_, text), cfg.history,
+                                             base_->dtype(), device_);
+  }
+  if (!need_cache)
+    images_ = std::make_unique<ImageData>(*store_, o.cameras, o.proprio, store_task_embeddings(*store_, text), cfg.history,
+                                          cfg.image_size, cfg.proprio_dim);
+  if (o.method == "omla") meta_sampler_ = std::make_unique<MetaSampler>(*store_, f_ve_, o.meta);
+  for (auto t : o.pretrain_tasks) D_[t] = task_episodes(*store_, t, o.pretrain_demos);
+  for (auto t : o.tasks) task_episodes(*store_, t, o.demos);  // checks every task has enough demos now
+  if (adapters_) {
+    for (auto& p : base_->frame()->parameters()) p.set_requires_grad(false);
+    for (auto& p : base_->sequence()->parameters()) p.set_requires_grad(false);
+  } else if (o.scope == "sequence") {
+    for (auto& p : base_->frame()->parameters()) p.set_requires_grad(false);
+  }
+
+  // resume
+  make_dirs(layout_.dir());
+  int64_t ki0 = 0, step0 = 0, metrics_bytes = 0;
+  std::string phase0 = o.method == "omla" ? "meta" : "finetune";
+  bool has_opt = false, has_adapter = false;
+  if (load_state(layout_.state_file(), resume_)) {
+    auto& c = resume_.counters;
+    OMLA_CHECK(c.value("kind", "") == "adapt" && c.value("fingerprint", "") == fingerprint_, layout_.state_file(),
+               "this run folder holds the state of a run with other settings; use another --out or delete " << layout_.dir());
+    ki0 = c.value("task_index", int64_t(0));
+    phase0 = c.value("phase", phase0);
+    step0 = c.value("step", int64_t(0));
+    global_step_ = c.value("global_step", int64_t(0));
+    metrics_bytes = c.value("metrics_bytes", int64_t(0));
+    tasks_done_ = c.value("tasks_done", std::vector<int64_t>());
+    has_opt = c.value("optimizers", 0) > 0;
+    has_adapter = c.value("has_adapter", false);
+    if (o.meta_tasks != "pretrain")
+      for (auto t : tasks_done_) D_[t] = task_episodes(*store_, t, o.demos);
+    if (!adapters_) {
+      model::load_into_module(*base_->frame(), resume_.tensors, "frame.", layout_.state_file());
+      model::load_into_module(*base_->sequence(), resume_.tensors, "sequence.", layout_.state_file());
+    }
+  } else if (lead_ && path_exists(layout_.metrics())) {
+    std::filesystem::remove(layout_.metrics());
+  }
+  metrics_ = std::make_unique<MetricsLog>(layout_.metrics(), lead_, metrics_bytes);
+  write_run_json();
+
+  for (int64_t ki = ki0; ki < int64_t(o.tasks.size()); ++ki) {
+    const int64_t task = o.tasks[size_t(ki)];
+    const bool here = ki == ki0;
+    if (adapters_) {
+      adapter_ = base_->new_adapter(o.lora, mix64(o.run.seed ^ mix64(uint64_t(task) + 11)));
+      inner_lrs_.clear();
+      for (size_t i = 0; i < adapter_.params().size(); ++i)
+        inner_lrs_.push_back(torch::full({}, o.meta.inner_lr, base_->sequence()->tensor_options()).set_requires_grad(o.meta.learn_inner_lr));
+      if (here && has_adapter) {
+        torch::NoGradGuard ng;
+        for (size_t i = 0; i < adapter_.params().size(); ++i)
+          adapter_.params()[i].copy_(find_tensor(resume_, "adapter." + std::to_string(i), layout_.state_file()));
+        for (size_t i = 0; i < inner_lrs_.size(); ++i)
+          inner_lrs_[i].copy_(find_tensor(resume_, "inner_lr." + std::to_string(i), layout_.state_file()));
+      }
+    }
+    if (o.method == "omla" && !(here && phase0 == "finetune")) {
+      int64_t start = here && phase0 == "meta" ? step0 : 0;
+      if (o.meta.iterations > 0) {
+        if (!run_meta(ki, task, start, here && has_opt && start > 0)) break;
+      } else {
+        write_epoch_file(task, layout_.meta_init_file(task));
+      }
+    }
+    int64_t start = here && phase0 == "finetune" ? step0 : 0;
+    bool load_opt = here && phase0 == "finetune" && has_opt && start > 0;
+    if (!run_finetune(ki, task, start, load_opt)) break;
+    has_opt = false;
+  }
+  report_.stopped = int64_t(tasks_done_.size()) < int64_t(o.tasks.size());
+  report_.tasks_done = tasks_done_;
+  if (dist_) dist_->barrier();
+  report_.seconds = since(t0);
+  return report_;
+}
+
+}  // namespace
+
+AdaptReport adapt(const AdaptOptions& options) { return AdaptRun(options).run(); }
+
+}  // namespace omla::train

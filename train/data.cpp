@@ -1,0 +1,220 @@
+#include "train/data.h"
+
+#include <algorithm>
+#include <map>
+
+#include "core/check.h"
+#include "model/augment.h"
+
+namespace omla::train {
+
+std::vector<int64_t> task_episodes(const formats::EpisodeStore& store, int64_t task, int64_t n) {
+  OMLA_CHECK(task >= 0 && task < int64_t(store.tasks().size()), "--tasks",
+             "task " << task << " is not in the store (it has " << store.tasks().size() << " tasks)");
+  std::vector<int64_t> eps = store.episodes_of_task(task);
+  auto sets = store.attrs().value("episode_sets", nlohmann::json::object());
+  if (sets.contains("train")) {
+    auto train = store.episode_set("train");
+    std::vector<int64_t> keep;
+    std::sort(train.begin(), train.end());
+    for (auto e : eps)
+      if (std::binary_search(train.begin(), train.end(), e)) keep.push_back(e);
+    eps = keep;
+  }
+  std::sort(eps.begin(), eps.end());
+  if (n > 0) {
+    OMLA_CHECK(int64_t(eps.size()) >= n, "--demos",
+               "task " << task << " has " << eps.size() << " training episodes, fewer than the " << n << " asked for");
+    eps.resize(size_t(n));
+  }
+  OMLA_CHECK(!eps.empty(), "--tasks", "task " << task << " has no training episodes in " << store.path());
+  return eps;
+}
+
+formats::WindowSpec training_window_spec(int history) {
+  formats::WindowSpec s;
+  s.length = history;
+  s.pad_before = 0;
+  s.pad_after = history - 1;
+  return s;
+}
+
+std::vector<formats::Window> replay_buffer(const formats::EpisodeStore& store, const std::map<int64_t, std::vector<int64_t>>& tasks,
+                                           int history, int64_t per_task) {
+  std::vector<formats::Window> out;
+  for (auto& [t, eps] : tasks) {
+    formats::WindowSampler ts(training_window_spec(history), store.episode_ends(), eps);
+    for (int64_t i = 0; i < std::min(per_task, ts.num_windows()); ++i) out.push_back(ts.window(i));
+  }
+  return out;
+}
+
+int64_t Batch::real_steps() const { return pad.defined() ? pad.sum().item<int64_t>() : tokens.size(0) * tokens.size(1); }
+
+model::TextEncoderOptions cache_text_encoder(const features::FeatureCache& cache) {
+  auto pre = cache.attrs.value("preprocessing", nlohmann::json::object());
+  OMLA_CHECK(pre.contains("text_encoder"), "features/" + cache.encoder_id, "the cache does not record its text encoder");
+  return model::TextEncoderOptions::from_json(pre["text_encoder"]);
+}
+
+torch::Tensor store_task_embeddings(const formats::EpisodeStore& store, const model::TextEncoderOptions& text) {
+  model::TaskEmbeddings emb(model::make_text_encoder(text));
+  OMLA_CHECK(!store.tasks().empty(), store.path(), "the store has no tasks");
+  return emb.batch(store.tasks()).contiguous();
+}
+
+namespace {
+
+std::vector<float> read_floats(const formats::EpisodeStore& store, const std::string& key, int64_t* dim) {
+  const auto* f = store.spec().find(key);
+  OMLA_CHECK(f != nullptr, store.path(), "the store has no column '" << key << "'");
+  OMLA_CHECK(f->dtype == formats::dtype_f32() && f->shape.size() == 1, key, "expected a float32 (n,) column");
+  *dim = f->shape[0];
+  return store.array(key).read_all_as<float>(2);
+}
+
+}  // namespace
+
+CachedData::CachedData(const formats::EpisodeStore& store, features::FeatureCache cache, torch::Tensor task_embeddings,
+                       int history, torch::Dtype dtype, torch::Device device)
+    : store_(store),
+      cache_(std::move(cache)),
+      all_(training_window_spec(history), store.episode_ends()),
+      task_embeddings_(std::move(task_embeddings)),
+      dtype_(dtype),
+      device_(device) {
+  actions_ = read_floats(store, "action", &action_dim_);
+  OMLA_CHECK(int64_t(cache_.tokens.size()) == store.num_steps() * cache_.frame_tokens * cache_.embed,
+             "features/" + cache_.encoder_id, "the cache does not cover every store step");
+  for (int64_t e = 0; e < store.num_episodes(); ++e) episode_task_.push_back(store.episode_task(e));
+}
+
+Batch CachedData::batch(const std::vector<formats::Window>& windows) const {
+  return batch(windows.data(), int64_t(windows.size()));
+}
+
+Batch CachedData::batch(const formats::Window* w, int64_t n) const {
+  const int64_t C = all_.spec().length, T = cache_.frame_tokens, D = cache_.embed;
+  Batch b;
+  auto tokens = torch::empty({n, C, T, D}, torch::kFloat32);
+  auto actions = torch::empty({n, C, action_dim_}, torch::kFloat32);
+  auto pad = torch::empty({n, C}, torch::kUInt8);
+  formats::MemoryRows tok_rows(cache_.tokens.data(), size_t(T * D) * 4, store_.num_steps());
+  formats::MemoryRows act_rows(actions_.data(), size_t(action_dim_) * 4, store_.num_steps());
+  all_.gather(w, n, tok_rows, static_cast<uint8_t*>(tokens.data_ptr()));
+  all_.gather(w, n, act_rows, static_cast<uint8_t*>(actions.data_ptr()));
+  all_.pad_mask(w, n, pad.data_ptr<uint8_t>());
+  auto idx = torch::empty({n}, torch::kInt64);
+  for (int64_t i = 0; i < n; ++i) idx[i] = episode_task_[size_t(w[i].episode)];
+  auto opts = torch::TensorOptions().dtype(dtype_).device(device_);
+  b.tokens = tokens.to(opts);
+  b.actions = actions.to(opts);
+  b.pad = pad.to(torch::kBool).to(device_);
+  b.task = task_embeddings_.index_select(0, idx).to(opts);
+  return b;
+}
+
+ImageData::ImageData(const formats::EpisodeStore& store, std::vector<std::string> cameras, std::vector<std::string> proprio,
+                     torch::Tensor task_embeddings, int history, int image_size, int proprio_dim)
+    : store_(store),
+      cameras_(std::move(cameras)),
+      all_(training_window_spec(history), store.episode_ends()),
+      image_size_(image_size),
+      task_embeddings_(std::move(task_embeddings)) {
+  for (auto& cam : cameras_) {
+    const auto* f = store.spec().find(cam);
+    OMLA_CHECK(f != nullptr, store.path(), "the store has no camera column '" << cam << "'");
+    OMLA_CHECK(f->dtype == formats::dtype_u8() && f->shape.size() == 3 && f->shape[0] == image_size &&
+                   f->shape[1] == image_size && f->shape[2] == 3,
+               cam, "a camera column must be uint8 (" << image_size << ", " << image_size << ", 3) for this policy");
+  }
+  // proprio columns concatenated per step
+  std::vector<std::vector<float>> cols;
+  std::vector<int64_t> dims;
+  for (auto& key : proprio) {
+    int64_t d = 0;
+    cols.push_back(read_floats(store, key, &d));
+    dims.push_back(d);
+    proprio_dim_ += d;
+  }
+  OMLA_CHECK(proprio_dim_ == proprio_dim, "--proprio",
+             "the proprio columns give " << proprio_dim_ << " values per step but the policy expects " << proprio_dim);
+  const int64_t N = store.num_steps();
+  proprio_.resize(size_t(N * proprio_dim_));
+  for (int64_t r = 0; r < N; ++r) {
+    int64_t off = 0;
+    for (size_t c = 0; c < cols.size(); ++c) {
+      std::copy_n(cols[c].data() + r * dims[c], dims[c], proprio_.data() + r * proprio_dim_ + off);
+      off += dims[c];
+    }
+  }
+  actions_ = read_floats(store, "action", &action_dim_);
+}
+
+ImageBatch ImageData::batch(const formats::Window* w, int64_t n) const {
+  const int64_t C = all_.spec().length, S = image_size_;
+  ImageBatch b;
+  b.windows = n;
+  b.steps = C;
+  // distinct rows, sorted, and the map window step -> distinct frame
+  std::vector<int64_t> rows(size_t(n * C));
+  for (int64_t i = 0; i < n; ++i)
+    for (int64_t t = 0; t < C; ++t) rows[size_t(i * C + t)] = all_.row(w[i], int(t));
+  std::vector<int64_t> uniq = rows;
+  std::sort(uniq.begin(), uniq.end());
+  uniq.erase(std::unique(uniq.begin(), uniq.end()), uniq.end());
+  const int64_t N = int64_t(uniq.size());
+  b.frame_index = torch::empty({n * C}, torch::kInt64);
+  auto* fi = b.frame_index.data_ptr<int64_t>();
+  for (size_t k = 0; k < rows.size(); ++k) fi[k] = std::lower_bound(uniq.begin(), uniq.end(), rows[k]) - uniq.begin();
+  // images: consecutive runs of distinct rows are read at once
+  for (auto& cam : cameras_) {
+    auto img = torch::empty({N, S, S, 3}, torch::kUInt8);
+    auto* dst = img.data_ptr<uint8_t>();
+    const size_t row_bytes = size_t(S * S * 3);
+    for (int64_t k = 0; k < N;) {
+      int64_t e = k + 1;
+      while (e < N && uniq[size_t(e)] == uniq[size_t(e - 1)] + 1) ++e;
+      store_.array(cam).read_rows(uniq[size_t(k)], e - k, dst + size_t(k) * row_bytes);
+      k = e;
+    }
+    b.images.push_back(img);
+  }
+  b.proprio = torch::empty({N, proprio_dim_}, torch::kFloat32);
+  auto frame_task_idx = torch::empty({N}, torch::kInt64);
+  std::map<int64_t, int64_t> row_task;  // rows -> task via the episode of the window that has it
+  for (int64_t i = 0; i < n; ++i)
+    for (int64_t t = 0; t < C; ++t) row_task[rows[size_t(i * C + t)]] = store_.episode_task(w[i].episode);
+  for (int64_t k = 0; k < N; ++k) {
+    std::copy_n(proprio_.data() + uniq[size_t(k)] * proprio_dim_, proprio_dim_, b.proprio.data_ptr<float>() + k * proprio_dim_);
+    frame_task_idx[k] = row_task[uniq[size_t(k)]];
+  }
+  b.frame_task = task_embeddings_.index_select(0, frame_task_idx);
+  b.actions = torch::empty({n, C, action_dim_}, torch::kFloat32);
+  formats::MemoryRows act_rows(actions_.data(), size_t(action_dim_) * 4, store_.num_steps());
+  all_.gather(w, n, act_rows, static_cast<uint8_t*>(b.actions.data_ptr()));
+  auto pad = torch::empty({n, C}, torch::kUInt8);
+  all_.pad_mask(w, n, pad.data_ptr<uint8_t>());
+  b.pad = pad.to(torch::kBool);
+  auto task_idx = torch::empty({n}, torch::kInt64);
+  for (int64_t i = 0; i < n; ++i) task_idx[i] = store_.episode_task(w[i].episode);
+  b.task = task_embeddings_.index_select(0, task_idx);
+  return b;
+}
+
+model::GmmParams forward_images(model::Policy& policy, const ImageBatch& b, const model::AugmentOptions* augment, Rng& rng) {
+  const auto& cfg = policy.config();
+  auto opts = policy.frame()->tensor_options();
+  std::vector<torch::Tensor> cams;
+  for (size_t c = 0; c < b.images.size(); ++c) {
+    auto x = model::prepare_images(b.images[c], cfg.image_size, opts, "camera " + std::to_string(c));
+    if (augment) x = model::augment_images(x, *augment, rng);
+    cams.push_back(x);
+  }
+  auto f = policy.encode_frames(cams, b.proprio.to(opts), b.frame_task.to(opts));
+  auto tokens = f.tokens.index_select(0, b.frame_index.to(opts.device()))
+                    .view({b.windows, b.steps, cfg.frame_tokens(), cfg.embed});
+  return policy.sequence()->forward(tokens, b.task.to(opts), b.pad.to(opts.device()), nullptr);
+}
+
+}  // namespace omla::train

@@ -1,0 +1,105 @@
+// Training data in memory: episode selection, window batches from the feature cache, and window batches
+// from images with each distinct frame once (pretraining, --scope all).
+#pragma once
+
+#include <torch/torch.h>
+
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "features/feature_cache.h"
+#include "formats/episode_store.h"
+#include "formats/window_sampler.h"
+#include "model/augment.h"
+#include "model/policy.h"
+
+namespace omla::train {
+
+// The first `n` episodes (0 = all) of `task`, taken from the store's "train" episode set when it has one.
+std::vector<int64_t> task_episodes(const formats::EpisodeStore& store, int64_t task, int64_t n);
+
+// The window spec of training: C = history steps, no padding before the start, C - 1 after the end.
+formats::WindowSpec training_window_spec(int history);
+
+// ER's replay memory: the first `per_task` windows (in the sampler's (episode, start) order) of each task's
+// episodes, tasks in map order.
+std::vector<formats::Window> replay_buffer(const formats::EpisodeStore& store, const std::map<int64_t, std::vector<int64_t>>& tasks,
+                                           int history, int64_t per_task);
+
+// A batch of windows for the sequence part.
+struct Batch {
+  torch::Tensor tokens;   // (B, C, frame_tokens, D)
+  torch::Tensor task;     // (B, E) task embeddings
+  torch::Tensor actions;  // (B, C, A)
+  torch::Tensor pad;      // (B, C) bool, true = real step
+  int64_t size() const { return tokens.defined() ? tokens.size(0) : 0; }
+  int64_t real_steps() const;  // number of true entries of pad
+};
+
+// Task embeddings of every store task, with the text encoder recorded in a feature cache (or given).
+torch::Tensor store_task_embeddings(const formats::EpisodeStore& store, const model::TextEncoderOptions& text); // (tasks, E)
+model::TextEncoderOptions cache_text_encoder(const features::FeatureCache& cache);
+
+// The cache's tokens, the store's actions and the task embeddings, in memory; windows -> batches.
+class CachedData {
+ public:
+  CachedData(const formats::EpisodeStore& store, features::FeatureCache cache, torch::Tensor task_embeddings, int history,
+             torch::Dtype dtype, torch::Device device);
+  const formats::WindowSampler& windows() const { return all_; }  // every store episode (for gather)
+  const features::FeatureCache& cache() const { return cache_; }
+  // The batch of `windows` on the device, in the model's dtype.
+  Batch batch(const std::vector<formats::Window>& windows) const;
+  Batch batch(const formats::Window* windows, int64_t n) const;
+  torch::Tensor task_embedding(int64_t task) const { return task_embeddings_[task]; }  // (E)
+
+ private:
+  const formats::EpisodeStore& store_;
+  features::FeatureCache cache_;
+  formats::WindowSampler all_;
+  std::vector<float> actions_;     // (steps, A)
+  std::vector<int64_t> episode_task_;  // (episodes,)
+  int64_t action_dim_ = 0;
+  torch::Tensor task_embeddings_;  // (tasks, E)
+  torch::Dtype dtype_;
+  torch::Device device_;
+};
+
+// A batch of windows from images: each distinct frame of the windows appears once.
+struct ImageBatch {
+  std::vector<torch::Tensor> images;  // per camera uint8 (N, H, W, 3), N distinct frames
+  torch::Tensor proprio;              // (N, P)
+  torch::Tensor frame_task;           // (N, E)
+  torch::Tensor frame_index;          // (B * C) int64: window step -> distinct frame
+  torch::Tensor task;                 // (B, E)
+  torch::Tensor actions;              // (B, C, A)
+  torch::Tensor pad;                  // (B, C) bool
+  int64_t windows = 0, steps = 0;     // B, C
+  int64_t frames() const { return proprio.size(0); }
+};
+
+class ImageData {
+ public:
+  ImageData(const formats::EpisodeStore& store, std::vector<std::string> cameras, std::vector<std::string> proprio,
+            torch::Tensor task_embeddings, int history, int image_size, int proprio_dim);
+  const formats::WindowSampler& windows() const { return all_; }
+  ImageBatch batch(const formats::Window* windows, int64_t n) const;  // CPU tensors (float32 / uint8)
+
+ private:
+  const formats::EpisodeStore& store_;
+  std::vector<std::string> cameras_;
+  formats::WindowSampler all_;
+  std::vector<float> proprio_;  // (steps, P)
+  std::vector<float> actions_;  // (steps, A)
+  int64_t proprio_dim_ = 0, action_dim_ = 0;
+  int image_size_;
+  torch::Tensor task_embeddings_;  // (tasks, E)
+};
+
+// The whole policy on an image batch: augment (when `augment`), encode the distinct frames once, then the
+// sequence part on the windows. Returns GMM params (B, C, K, A).
+model::GmmParams forward_images(model::Policy& policy, const ImageBatch& batch, const model::AugmentOptions* augment,
+                                Rng& rng);
+
+}  // namespace omla::train

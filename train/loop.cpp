@@ -1,0 +1,152 @@
+#include "train/loop.h"
+
+#include <cmath>
+#include <filesystem>
+#include <sstream>
+
+#include "core/check.h"
+#include "core/file_io.h"
+#include "core/random.h"
+#include "core/thread_pool.h"
+
+namespace omla::train {
+
+double cosine_lr(double lr, double lr_min, int64_t step, int64_t total) {
+  if (total <= 1) return lr;
+  double p = std::min(1.0, double(step) / double(total - 1));
+  return lr_min + 0.5 * (lr - lr_min) * (1 + std::cos(M_PI * p));
+}
+
+void set_lr(torch::optim::Optimizer& opt, double lr) {
+  for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
+}
+
+uint64_t stream_id(std::initializer_list<uint64_t> parts) {
+  uint64_t h = 0x1234567;
+  for (auto p : parts) h = mix64(h ^ mix64(p));
+  return h;
+}
+
+void seed_torch_for_step(uint64_t seed, uint64_t stream, int64_t step) {
+  torch::manual_seed(mix64(seed ^ mix64(stream ^ mix64(uint64_t(step)))) >> 1);
+}
+
+void set_torch_threads(int threads) {
+  if (threads <= 0) return;
+  torch::set_num_threads(threads);
+  // OpenBLAS keeps its own pool: bound it too, so results do not depend on OMP_NUM_THREADS
+  set_blas_threads(threads);
+}
+
+void save_state(const std::string& path, const ResumeState& state, const std::vector<torch::optim::Optimizer*>& optimizers) {
+  torch::serialize::OutputArchive a;
+  a.write("counters", c10::IValue(state.counters.dump()));
+  std::vector<std::string> names;
+  for (auto& nt : state.tensors) {
+    a.write("t." + nt.first, nt.second.detach().to(torch::kCPU), /*is_buffer*/ true);
+    names.push_back(nt.first);
+  }
+  a.write("names", c10::IValue(nlohmann::json(names).dump()));
+  for (size_t i = 0; i < optimizers.size(); ++i) {
+    torch::serialize::OutputArchive sub;
+    optimizers[i]->save(sub);
+    a.write("optimizer" + std::to_string(i), sub);
+  }
+  std::ostringstream os;
+  a.save_to(os);
+  make_dirs(std::filesystem::path(path).parent_path().string());
+  write_file_atomic(path, os.str());
+}
+
+bool load_state(const std::string& path, ResumeState& state) {
+  if (!path_exists(path)) return false;
+  torch::serialize::InputArchive a;
+  try {
+    a.load_from(path);
+    c10::IValue v;
+    a.read("counters", v);
+    state.counters = nlohmann::json::parse(v.toStringRef());
+    a.read("names", v);
+    state.tensors.clear();
+    for (auto& n : nlohmann::json::parse(v.toStringRef())) {
+      torch::Tensor t;
+      a.read("t." + n.get<std::string>(), t, /*is_buffer*/ true);
+      state.tensors.emplace_back(n.get<std::string>(), t);
+    }
+  } catch (const c10::Error& e) {
+    OMLA_FAIL(path, "unreadable resume state (" << e.what_without_backtrace() << "); delete it to start over");
+  }
+  return true;
+}
+
+void load_optimizers(const std::string& path, const std::vector<torch::optim::Optimizer*>& optimizers) {
+  torch::serialize::InputArchive a;
+  try {
+    a.load_from(path);
+    for (size_t i = 0; i < optimizers.size(); ++i) {
+      torch::serialize::InputArchive sub;
+      a.read("optimizer" + std::to_string(i), sub);
+      optimizers[i]->load(sub);
+    }
+  } catch (const c10::Error& e) {
+    OMLA_FAIL(path, "unreadable optimizer state (" << e.what_without_backtrace() << "); delete it to start over");
+  }
+}
+
+const torch::Tensor& find_tensor(const ResumeState& s, const std::string& name, const std::string& path) {
+  for (auto& nt : s.tensors)
+    if (nt.first == name) return nt.second;
+  OMLA_FAIL(path, "resume state has no tensor '" << name << "' (written by another version?)");
+}
+
+MetricsLog::MetricsLog(const std::string& path, bool enabled, int64_t keep_bytes) {
+  if (!enabled) return;
+  if (path_exists(path) && int64_t(file_size(path)) > keep_bytes) std::filesystem::resize_file(path, uint64_t(keep_bytes));
+  f_ = std::fopen(path.c_str(), keep_bytes > 0 ? "ab" : "wb");
+  OMLA_CHECK(f_ != nullptr, path, "cannot open the metrics log for writing");
+  bytes_ = keep_bytes > 0 ? int64_t(file_size(path)) : 0;
+}
+
+MetricsLog::~MetricsLog() {
+  if (f_) std::fclose(f_);
+}
+
+void MetricsLog::write(const nlohmann::json& line) {
+  if (!f_) return;
+  std::string s = line.dump() + "\n";
+  std::fwrite(s.data(), 1, s.size(), f_);
+  std::fflush(f_);
+  bytes_ += int64_t(s.size());
+}
+
+StepResult reduce_clip_check(const std::vector<torch::Tensor>& params, const torch::Tensor& loss, double clip,
+                             double explode, Distributed* dist, const std::string& where) {
+  torch::NoGradGuard no_grad;
+  std::vector<torch::Tensor> grads;
+  for (auto& p : params) {
+    if (!p.grad().defined()) const_cast<torch::Tensor&>(p).mutable_grad() = torch::zeros_like(p);
+    grads.push_back(p.grad());
+  }
+  auto loss_t = loss.detach().to(torch::kCPU, torch::kFloat64).reshape({1}).clone();
+  if (dist) {
+    grads.push_back(loss_t);
+    dist->allreduce_sum(grads);
+    grads.pop_back();
+  }
+  StepResult r;
+  r.loss = loss_t.item<double>();
+  OMLA_CHECK(std::isfinite(r.loss), where, where << ": the loss is " << r.loss << " (diverged; lower the learning rate?)");
+  double sq = 0;
+  for (auto& g : grads) sq += g.to(torch::kFloat64).pow(2).sum().item<double>();
+  r.grad_norm = std::sqrt(sq);
+  OMLA_CHECK(std::isfinite(r.grad_norm) && r.grad_norm <= explode, where,
+             where << ": the gradient norm is " << r.grad_norm << " (above --explode-grad-norm " << explode
+                   << "; diverged, lower the learning rate?)");
+  if (clip > 0 && r.grad_norm > clip) {
+    double s = clip / (r.grad_norm + 1e-6);
+    for (auto& g : grads) g.mul_(s);
+  }
+  return r;
+}
+
+}  // namespace omla::train

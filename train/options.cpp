@@ -1,0 +1,43 @@
+#include "train/options.h"
+
+namespace omla::train {
+
+nlohmann::json OptimOptions::to_json() const {
+  return {{"lr", lr}, {"lr_min", lr_min}, {"cosine", cosine}, {"weight_decay", weight_decay}, {"batch", batch}, {"grad_clip", grad_clip}};
+}
+
+nlohmann::json RunOptions::to_json() const {
+  return {{"seed", seed}, {"threads", threads}, {"device", device}, {"log_every", log_every},
+          {"checkpoint_every", checkpoint_every}, {"explode_grad_norm", explode_grad_norm}};
+}
+
+nlohmann::json PretrainOptions::to_json() const {
+  return {{"store", store}, {"out", out}, {"preset", preset}, {"encoder", encoder}, {"tasks", tasks},
+          {"demos", demos}, {"steps", steps}, {"optim", optim.to_json()}, {"jitter", jitter}, {"shift", shift},
+          {"cameras", cameras}, {"proprio", proprio}, {"text", text.to_json()}, {"save_every", save_every},
+          {"run", run.to_json()}};
+}
+
+nlohmann::json MetaOptions::to_json() const {
+  return {{"iterations", iterations}, {"meta_batch", meta_batch}, {"support", support}, {"half_window", half_window},
+          {"inner_steps", inner_steps}, {"inner_lr", inner_lr}, {"learn_inner_lr", learn_inner_lr},
+          {"first_order", first_order}, {"anchor", anchor}, {"train_data", train_data}, {"outer_lr", outer_lr},
+          {"outer_weight_decay", outer_weight_decay}, {"grad_clip", grad_clip}, {"threads", threads}};
+}
+
+nlohmann::json AdaptOptions::to_json() const {
+  return {{"method", method}, {"store", store}, {"base", base}, {"out", out}, {"encoder", encoder}, {"tasks", tasks},
+          {"pretrain_tasks", pretrain_tasks}, {"demos", demos}, {"pretrain_demos", pretrain_demos},
+          {"meta_tasks", meta_tasks}, {"scope", scope}, {"lora", lora.to_json()}, {"epochs", epochs},
+          {"save_every", save_every}, {"optim", optim.to_json()}, {"meta", meta.to_json()},
+          {"replay_windows", replay_windows}, {"replay_batch", replay_batch}, {"cameras", cameras},
+          {"proprio", proprio}, {"run", run.to_json()}};
+}
+
+void apply_paper_values(AdaptOptions& o) {
+  o.epochs = 50;
+  o.meta.iterations = 10000;
+  o.demos = 20;
+}
+
+}  // namespace omla::train

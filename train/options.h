@@ -1,0 +1,114 @@
+// Settings of `omla pretrain` and `omla adapt` (torch-free; the verbs bind every field to a flag).
+// Defaults make the small-preset quickstart feasible on 2 CPU cores; `paper_values()` gives the paper's.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "model/config.h"
+
+namespace omla::train {
+
+// Optimizer and schedule of one training phase: AdamW, cosine from lr to lr_min, gradient clipping.
+struct OptimOptions {
+  double lr = 1e-4;
+  double lr_min = 1e-5;      // end of the cosine schedule (cosine = false: constant lr)
+  bool cosine = true;
+  double weight_decay = 1e-4;
+  int batch = 32;            // windows per optimizer step (global, over all ranks)
+  double grad_clip = 100;    // max total gradient norm (0 = no clipping)
+  nlohmann::json to_json() const;
+};
+
+// What every run shares: seeds, threads, device, logging, resume checkpoints, divergence checks.
+struct RunOptions {
+  uint64_t seed = 0;
+  int threads = 1;                  // torch intra-op threads (measured default: see docs/train.md)
+  std::string device = "cpu";
+  int64_t log_every = 10;           // optimizer steps between metrics lines
+  int64_t checkpoint_every = 200;   // optimizer steps between resume checkpoints (also at every epoch end)
+  double explode_grad_norm = 1e6;   // a gradient norm above this (or a non-finite loss) stops the run
+  // test hooks (not flags of the verbs' --help defaults worth changing)
+  int64_t stop_after_steps = -1;    // return after this many optimizer steps of this invocation, as if killed
+  int64_t inject_nan_at_step = -1;  // make the loss NaN at this global optimizer step
+  nlohmann::json to_json() const;
+};
+
+// `omla pretrain`: multitask behaviour cloning of the whole policy from images.
+struct PretrainOptions {
+  std::string store;
+  std::string out;                                   // the base checkpoint written
+  std::string preset = "small";                      // model preset: small or paper
+  std::string encoder = "A0";                        // A0 (ViLT) or A1 (ResNet)
+  std::vector<int64_t> tasks = {0, 1, 2, 3, 4};      // store task indices
+  int64_t demos = 0;                                 // episodes per task (first N of the train set), 0 = all
+  int64_t steps = 300;                               // optimizer steps (small preset, 2 cores: ~4 min)
+  OptimOptions optim;                                // lr 1e-4, wd 1e-4, batch 32, cosine to 1e-5, clip 100
+  double jitter = 0.3;                               // colour jitter
+  int shift = 4;                                     // random shift (pad + crop), pixels
+  std::vector<std::string> cameras = {"observation.images.agentview", "observation.images.eye_in_hand"};
+  std::vector<std::string> proprio = {"observation.state.joint", "observation.state.gripper"};
+  model::TextEncoderOptions text;                    // dim = the preset's text_dim
+  int64_t save_every = 0;                            // also write <out>.step_<n>.safetensors every n steps (0 = no)
+  RunOptions run;
+  nlohmann::json to_json() const;
+};
+
+// Meta-learning settings of OMLA (Algorithm 1).
+struct MetaOptions {
+  int64_t iterations = 200;        // meta iterations per adaptation task (paper code: 10,000)
+  int meta_batch = 4;              // meta tasks per iteration (each: its own inner step)
+  int support = 5;                 // b: meta-train windows per meta task
+  int half_window = 10;            // s: meta-train windows start in [m - s, m + s]
+  int inner_steps = 1;
+  double inner_lr = 0.4;           // alpha (initial value when learnable)
+  bool learn_inner_lr = true;      // one learnable alpha per adapter tensor (the authors' code)
+  bool first_order = false;        // first-order MAML: no gradient through the inner step
+  std::string anchor = "feature";  // feature: nearest f_ve frame (the paper); index: the same step (authors' code)
+  std::string train_data = "anchor";  // anchor: b windows around m; trajectory: every window of episode i
+  double outer_lr = 1e-4;          // outer AdamW (constant)
+  double outer_weight_decay = 1e-4;
+  double grad_clip = 100;
+  int threads = 2;                 // threads running the meta tasks of one iteration in parallel (measured: docs/train.md)
+  nlohmann::json to_json() const;
+};
+
+// Fine-tuning defaults of `omla adapt`: lr 0 = the method's default.
+inline OptimOptions adapt_optim() {
+  OptimOptions o;
+  o.lr = 0;
+  return o;
+}
+
+// `omla adapt`: continual adaptation over a task sequence.
+struct AdaptOptions {
+  std::string method = "omla";                      // omla | lora | er | seqft
+  std::string store;
+  std::string base;                                 // base checkpoint
+  std::string out;                                  // run folder (train/run_layout.h)
+  std::string encoder;                              // feature cache id (empty: the cache made by `base`)
+  std::vector<int64_t> tasks = {5, 6, 7, 8, 9};     // adaptation order (store task indices)
+  std::vector<int64_t> pretrain_tasks = {0, 1, 2, 3, 4};
+  int64_t demos = 20;                               // episodes per adaptation task (5, 10, 20)
+  int64_t pretrain_demos = 0;                       // episodes per pretraining task in D (0 = all)
+  std::string meta_tasks = "all";                   // all: D grows with each task; pretrain: S2 (pretraining only)
+  std::string scope = "sequence";                   // er/seqft: sequence (from the cache) or all (from images)
+  model::LoraOptions lora = model::LoraOptions().rank(32).alpha(32).dropout(0).targets({"q", "v", "ff1", "ff2"});
+  int64_t epochs = 10;                              // fine-tuning epochs per task (paper: 50)
+  int64_t save_every = 5;                           // epochs between epoch files (the last epoch is always saved)
+  OptimOptions optim = adapt_optim();               // lr 0 = the method's default (3e-4 adapters, 1e-4 whole model)
+  MetaOptions meta;
+  int64_t replay_windows = 1000;                    // ER: first windows kept per earlier task
+  int replay_batch = 32;                            // ER: replay windows per step (beside optim.batch new ones)
+  std::vector<std::string> cameras = {"observation.images.agentview", "observation.images.eye_in_hand"};  // scope all
+  std::vector<std::string> proprio = {"observation.state.joint", "observation.state.gripper"};
+  RunOptions run;
+  nlohmann::json to_json() const;
+};
+
+// The paper's / authors' values (50 fine-tune epochs, 10,000 meta iterations); --paper in the verbs.
+void apply_paper_values(AdaptOptions& o);
+
+}  // namespace omla::train

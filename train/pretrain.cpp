@@ -1,0 +1,165 @@
+// omla pretrain: multitask behaviour cloning of the whole policy from images (LIBERO's recipe).
+#include <chrono>
+#include <filesystem>
+
+#include "core/check.h"
+#include "core/file_io.h"
+#include "core/progress.h"
+#include "core/version.h"
+#include "model/augment.h"
+#include "model/policy.h"
+#include "train/data.h"
+#include "train/loop.h"
+#include "train/train.h"
+
+namespace omla::train {
+
+namespace {
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+std::vector<torch::Tensor> all_parameters(model::Policy& p) {
+  auto a = p.frame()->parameters();
+  for (auto& t : p.sequence()->parameters()) a.push_back(t);
+  return a;
+}
+}  // namespace
+
+PretrainReport pretrain(const PretrainOptions& o) {
+  const auto t0 = Clock::now();
+  OMLA_CHECK(!o.out.empty(), "--out", "name the base checkpoint to write");
+  OMLA_CHECK(o.steps > 0, "--steps", "at least one step");
+  OMLA_CHECK(o.optim.batch > 0, "--batch", "batch must be > 0");
+  set_torch_threads(o.run.threads);
+  auto dist = Distributed::from_env();
+  const int rank = dist ? dist->rank() : 0, world = dist ? dist->world() : 1;
+  const bool lead = rank == 0;
+  OMLA_CHECK(o.optim.batch >= world, "--batch", "the global batch must have at least one window per rank");
+
+  auto store = formats::EpisodeStore::open(o.store);
+  auto config = model::PolicyConfig::make(o.preset, model::parse_encoder(o.encoder));
+  model::TextEncoderOptions text = o.text;
+  text.dim = config.text_dim;
+  auto device = model::parse_device(o.run.device);
+  model::Policy policy(config, device, torch::kFloat32, o.run.seed);
+  std::vector<int64_t> episodes;
+  for (auto t : o.tasks)
+    for (auto e : task_episodes(*store, t, o.demos)) episodes.push_back(e);
+  formats::WindowSampler sampler(training_window_spec(config.history), store->episode_ends(), episodes);
+  ImageData data(*store, o.cameras, o.proprio, store_task_embeddings(*store, text), config.history, config.image_size,
+                 config.proprio_dim);
+  const int64_t N = sampler.num_windows();
+  OMLA_CHECK(N > 0, "--tasks", "the pretraining tasks have no windows");
+
+  RunLayout layout = pretrain_layout(o.out);
+  make_dirs(layout.dir());
+  auto params = all_parameters(policy);
+  torch::optim::AdamW opt(params, torch::optim::AdamWOptions(o.optim.lr).weight_decay(o.optim.weight_decay));
+
+  // resume
+  int64_t start = 0, metrics_bytes = 0;
+  ResumeState st;
+  if (load_state(layout.state_file(), st)) {
+    OMLA_CHECK(st.counters.value("kind", "") == "pretrain", layout.state_file(), "not a pretraining state");
+    start = st.counters.value("step", int64_t(0));
+    metrics_bytes = st.counters.value("metrics_bytes", int64_t(0));
+    model::load_into_module(*policy.frame(), st.tensors, "frame.", layout.state_file());
+    model::load_into_module(*policy.sequence(), st.tensors, "sequence.", layout.state_file());
+    if (st.counters.value("optimizers", 0) > 0) load_optimizers(layout.state_file(), {&opt});
+  }
+  PretrainReport report;
+  if (start >= o.steps && path_exists(o.out)) {
+    report.already_done = true;
+    report.checksum = model::Policy::load(o.out).checksum();
+    return report;
+  }
+  if (lead) {
+    nlohmann::json run = {{"omla_version", version()}, {"git", git_version()}, {"kind", "pretrain"},
+                          {"seed", o.run.seed}, {"store", o.store}, {"out", o.out}, {"tasks", o.tasks},
+                          {"world_size", world}, {"options", o.to_json()}};
+    write_file_atomic(layout.run_json(), run.dump(2) + "\n");
+  }
+  MetricsLog metrics(layout.metrics(), lead, metrics_bytes);
+  auto save = [&](int64_t step) {
+    if (!lead) return;
+    ResumeState s;
+    s.counters = {{"kind", "pretrain"}, {"step", step}, {"metrics_bytes", metrics.bytes()}, {"optimizers", 1}};
+    s.tensors = policy.state();
+    save_state(layout.state_file(), s, {&opt});
+  };
+
+  policy.train();
+  model::AugmentOptions aug;
+  aug.jitter(o.jitter).shift(o.shift);
+  const int64_t B = o.optim.batch;
+  std::vector<int64_t> order;
+  int64_t order_epoch = -1;
+  std::vector<formats::Window> global(static_cast<size_t>(B));
+  std::vector<uint8_t> mask(static_cast<size_t>(B * config.history));
+  Progress progress("pretrain", o.steps - start, "step");
+  auto t_log = Clock::now();
+  int64_t log_windows = 0, log_frames = 0;
+  for (int64_t step = start; step < o.steps; ++step) {
+    for (int64_t i = 0; i < B; ++i) {
+      int64_t g = step * B + i, epoch = g / N;
+      if (epoch != order_epoch) order = sampler.epoch_order(o.run.seed, order_epoch = epoch);
+      global[size_t(i)] = sampler.window(order[size_t(g % N)]);
+    }
+    sampler.pad_mask(global.data(), B, mask.data());
+    int64_t global_real = 0;
+    for (auto m : mask) global_real += m;
+    auto [b0, b1] = rank_slice(B, rank, world);
+    auto batch = data.batch(global.data() + b0, b1 - b0);
+    seed_torch_for_step(o.run.seed, stream_id({1, uint64_t(rank)}), step);
+    Rng rng(o.run.seed, stream_id({2, uint64_t(step), uint64_t(rank)}));
+    double lr = o.optim.cosine ? cosine_lr(o.optim.lr, o.optim.lr_min, step, o.steps) : o.optim.lr;
+    set_lr(opt, lr);
+    opt.zero_grad();
+    auto g = forward_images(policy, batch, &aug, rng);
+    int64_t local_real = batch.pad.sum().item<int64_t>();
+    auto loss = model::bc_loss(g, batch.actions.to(device), batch.pad.to(device)) * (double(local_real) / double(global_real));
+    if (step == o.run.inject_nan_at_step) loss = loss * std::numeric_limits<double>::quiet_NaN();
+    loss.backward();
+    auto r = reduce_clip_check(params, loss, o.optim.grad_clip, o.run.explode_grad_norm, dist.get(),
+                               "pretrain step " + std::to_string(step));
+    opt.step();
+    report.steps++;
+    report.frames += batch.frames();
+    report.window_steps += batch.windows * batch.steps;
+    report.final_loss = r.loss;
+    log_windows += B;
+    log_frames += batch.frames();
+    progress.advance();
+    if ((step + 1) % o.run.log_every == 0 || step + 1 == o.steps) {
+      double dt = since(t_log);
+      nlohmann::json line = {{"phase", "pretrain"}, {"step", step + 1}, {"epoch", double((step + 1) * B) / double(N)},
+                             {"loss", r.loss}, {"grad_norm", r.grad_norm}, {"lr", lr},
+                             {"samples_per_s", dt > 0 ? log_windows / dt : 0.0},
+                             {"frames_per_s", dt > 0 ? log_frames * world / dt : 0.0}};
+      metrics.write(line);
+      char note[160];
+      std::snprintf(note, sizeof note, "step:%s loss:%.3f grdn:%.2f lr:%.1e smpl/s:%.0f", humanize(double(step + 1)).c_str(),
+                    r.loss, r.grad_norm, lr, dt > 0 ? log_windows / dt : 0.0);
+      progress.set_note(note);
+      t_log = Clock::now();
+      log_windows = log_frames = 0;
+    }
+    if (lead && o.save_every > 0 && (step + 1) % o.save_every == 0)
+      policy.save(o.out + ".step_" + std::to_string(step + 1) + ".safetensors");
+    if ((step + 1) % o.run.checkpoint_every == 0 || step + 1 == o.steps) save(step + 1);
+    if (o.run.stop_after_steps > 0 && report.steps >= o.run.stop_after_steps && step + 1 < o.steps) {
+      report.stopped = true;
+      report.seconds = since(t0);
+      return report;
+    }
+  }
+  progress.finish();
+  policy.eval();
+  if (lead) policy.save(o.out);
+  if (dist) dist->barrier();
+  report.checksum = policy.checksum();
+  report.seconds = since(t0);
+  return report;
+}
+
+}  // namespace omla::train
