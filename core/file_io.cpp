@@ -9,6 +9,7 @@
 #include <atomic>
 #include <cerrno>
 #include <cstring>
+#include <cstdlib>
 #include <filesystem>
 
 #include "core/check.h"
@@ -94,6 +95,12 @@ void write_file_atomic(const std::string& path, const std::string& text, bool sy
 }
 
 void sync_filesystem(const std::string& path) {
+  // OMLA_NO_FSYNC=1: scratch data where a power cut may lose the last commits (a killed process never does)
+  static const bool skip = [] {
+    const char* v = std::getenv("OMLA_NO_FSYNC");
+    return v && *v && std::string(v) != "0";
+  }();
+  if (skip) return;
   int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   OMLA_CHECK(fd >= 0, path, "cannot open for sync: " << std::strerror(errno));
   int rc = ::syncfs(fd);

@@ -246,6 +246,13 @@ int64_t EpisodeWriter::add_source(const nlohmann::json& provenance) {
   return int64_t(sources_.size()) - 1;
 }
 
+void EpisodeWriter::set_source_field(int64_t source, const std::string& key, const nlohmann::json& value) {
+  OMLA_CHECK(source >= int64_t(committed_sources_) && source < int64_t(sources_.size()), "source",
+             "source " << source << " is not a pending source of this writer");
+  OMLA_CHECK(key != "index" && key != "episodes", key, "this source field is kept by the writer");
+  sources_[size_t(source)][key] = value;
+}
+
 std::optional<int64_t> EpisodeWriter::find_source(const std::string& sha256) const {
   for (size_t i = 0; i < sources_.size(); ++i)
     if (sources_[i].value("sha256", std::string()) == sha256) return int64_t(i);

@@ -71,6 +71,8 @@ class EpisodeWriter {
 
   // Registers a source (path, size, sha256, converter, ...; "sha256" identifies it); returns its index.
   int64_t add_source(const nlohmann::json& provenance);
+  // Sets one field of a source added since the last commit (e.g. its hash, computed while it was converted).
+  void set_source_field(int64_t source, const std::string& key, const nlohmann::json& value);
   // Index of a committed or pending source with this content hash.
   std::optional<int64_t> find_source(const std::string& sha256) const;
   const nlohmann::json& sources() const { return sources_; }

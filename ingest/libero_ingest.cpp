@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <condition_variable>
+#include <future>
 #include <cstring>
 #include <deque>
 #include <exception>
@@ -423,8 +424,16 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
   for (auto& path : files) {
     IngestFileReport fr;
     fr.path = path;
-    std::string sha = sha256_file(path);
-    if (writer && writer->find_source(sha)) {
+    // the content hash runs beside the conversion; it is awaited first only when a known source has
+    // this file's size (a re-run), so new files do not pay for hashing before their conversion
+    auto hashing = std::async(std::launch::async, [path] { return sha256_file(path); });
+    std::string sha;
+    const uint64_t size = file_size(path);
+    bool maybe_known = false;
+    if (writer)
+      for (auto& src : writer->sources()) maybe_known = maybe_known || src.value("size", uint64_t(0)) == size;
+    if (maybe_known) sha = hashing.get();
+    if (maybe_known && writer->find_source(sha)) {
       fr.skipped = true;
       fr.task = writer->tasks()[size_t(writer->sources()[size_t(*writer->find_source(sha))].value("task", int64_t(0)))];
       report.files.push_back(fr);
@@ -528,6 +537,8 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
       progress.finish();
       // metadata: image convention, raw attributes per task file
       writer->set_metadata("images", images);
+      if (sha.empty()) sha = hashing.get();
+      writer->set_source_field(source, "sha256", sha);
       auto lib = writer->metadata("libero");
       if (!lib.is_object()) lib = nlohmann::json::object();
       lib["files"][sha] = {{"path", prov["path"]}, {"task", task}, {"instruction", instruction}, {"attrs", raw}};
@@ -535,6 +546,7 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
       writer->commit();
     } catch (...) {
       writer->rollback();
+      if (hashing.valid()) hashing.wait();
       throw;
     }
     fr.task = writer->tasks()[size_t(writer->sources().back().value("task", int64_t(0)))];
