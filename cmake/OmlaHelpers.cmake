@@ -7,6 +7,8 @@ function(omla_add_test name)
   target_compile_definitions(${name} PRIVATE OMLA_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
                                              OMLA_BINARY_DIR="${CMAKE_BINARY_DIR}")
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  # a test may reuse a library's precompiled header, which is built -fPIC
+  target_compile_options(${name} PRIVATE -fPIC)
   if(NOT ARG_TIMEOUT)
     set(ARG_TIMEOUT 300)
   endif()

@@ -55,7 +55,9 @@ TEST(Experiment, TinyPipelineRunsEndToEndAndIsReusedWhenRunAgain) {
   for (auto& m : results["methods"]) {
     EXPECT_EQ(m["record"]["tasks"], nlohmann::json({5, 6, 7, 8, 9}));
     // adapters never forget: their backward transfer is measured as exactly 0
-    if (m["method"] != "er") EXPECT_EQ(m["metrics"]["bwt_mean"], 0.0);
+    if (m["method"] != "er") {
+      EXPECT_EQ(m["metrics"]["bwt_mean"], 0.0);
+    }
     EXPECT_FALSE(m["evaluations"].empty());
   }
   EXPECT_NE(first.table.find("OMLA FWT"), std::string::npos);

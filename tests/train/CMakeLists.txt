@@ -3,4 +3,3 @@ omla_add_test(train_test
   LIBS omla_train
   TIMEOUT 600)
 target_precompile_headers(train_test REUSE_FROM omla_model)
-target_compile_options(train_test PRIVATE -fPIC)
