@@ -14,7 +14,6 @@ class BlasThreadsScope {
   BlasThreadsScope& operator=(const BlasThreadsScope&) = delete;
 };
 
-// OpenBLAS's current thread count, or -1 when the BLAS is not OpenBLAS.
-int blas_threads();
+// (OpenBLAS's current count: omla::blas_threads() in core/thread_pool.h.)
 
 }  // namespace omla::index

@@ -76,34 +76,10 @@ void check_finite(const FeatureMatrix& m, const std::vector<int64_t>& ends) {
   }
 }
 
-std::vector<float> read_feature_rows(const formats::EpisodeStore& store, const std::string& encoder, int64_t row0,
-                                     int64_t n, int64_t* d) {
-  std::string rel = features_array_path(encoder);
-  std::string dir = store.path() + "/" + rel;
-  OMLA_CHECK(store.has_array(rel), dir,
-             "the store has no cached features for encoder '" << encoder << "' (encoders present: "
-                                                              << join(list_encoders(store.path())) << "); cache them first");
-  const auto& a = store.array(rel);
-  const auto& meta = a.meta();
-  OMLA_CHECK(meta.ndim() == 2 && (meta.dtype == formats::dtype_f16() || meta.dtype == formats::dtype_f32()), dir,
-             "must be a 2-d float16 or float32 array (num_steps, F)");
-  OMLA_CHECK(row0 >= 0 && n >= 0 && row0 + n <= a.rows(), dir,
-             "rows [" << row0 << ", " << row0 + n << ") are outside its " << a.rows() << " rows");
-  *d = meta.shape[1];
-  std::vector<float> out(size_t(n * *d));
-  if (meta.dtype == formats::dtype_f32()) {
-    a.read_rows(row0, n, out.data());
-  } else {
-    std::vector<uint16_t> half(out.size());
-    a.read_rows(row0, n, half.data());
-    for (size_t i = 0; i < half.size(); ++i) out[i] = formats::half_to_float(half[i]);
-  }
-  for (size_t i = 0; i < out.size(); ++i)
-    OMLA_CHECK(std::isfinite(out[i]), dir, "row " << row0 + int64_t(i) / *d << " holds " << out[i] << ": the features must be finite");
-  return out;
-}
+namespace {
 
-FeatureMatrix load_features(const formats::EpisodeStore& store, const std::string& encoder, int threads) {
+// features/<encoder>/f_ve of the store, checked: present, 2-d (num_steps, F), float16 or float32
+const formats::ArrayReader& open_features(const formats::EpisodeStore& store, const std::string& encoder) {
   std::string rel = features_array_path(encoder);
   std::string dir = store.path() + "/" + rel;
   OMLA_CHECK(store.has_array(rel), dir,
@@ -115,20 +91,46 @@ FeatureMatrix load_features(const formats::EpisodeStore& store, const std::strin
   OMLA_CHECK(meta.dtype == formats::dtype_f16() || meta.dtype == formats::dtype_f32(), dir,
              "must be float16 or float32, is " << meta.dtype.name());
   OMLA_CHECK(meta.shape[1] > 0, dir, "has 0 feature columns");
-  OMLA_CHECK(a.rows() == store.num_steps(), dir,
+  return a;
+}
+
+// rows [row0, row0 + n) as float32
+std::vector<float> read_as_float(const formats::ArrayReader& a, int64_t row0, int64_t n, int threads) {
+  std::vector<float> out(size_t(n * a.meta().shape[1]));
+  if (a.meta().dtype == formats::dtype_f32()) {
+    a.read_rows(row0, n, out.data(), threads);
+  } else {
+    std::vector<uint16_t> half(out.size());
+    a.read_rows(row0, n, half.data(), threads);
+    for (size_t i = 0; i < half.size(); ++i) out[i] = formats::half_to_float(half[i]);
+  }
+  return out;
+}
+
+}  // namespace
+
+std::vector<float> read_feature_rows(const formats::EpisodeStore& store, const std::string& encoder, int64_t row0,
+                                     int64_t n, int64_t* d) {
+  const auto& a = open_features(store, encoder);
+  OMLA_CHECK(row0 >= 0 && n >= 0 && row0 + n <= a.rows(), a.dir(),
+             "rows [" << row0 << ", " << row0 + n << ") are outside its " << a.rows() << " rows");
+  *d = a.meta().shape[1];
+  auto out = read_as_float(a, row0, n, 1);
+  for (size_t i = 0; i < out.size(); ++i)
+    OMLA_CHECK(std::isfinite(out[i]), a.dir(), "row " << row0 + int64_t(i) / *d << " holds " << out[i] << ": the features must be finite");
+  return out;
+}
+
+FeatureMatrix load_features(const formats::EpisodeStore& store, const std::string& encoder, int threads) {
+  const auto& a = open_features(store, encoder);
+  OMLA_CHECK(a.rows() == store.num_steps(), a.dir(),
              "has " << a.rows() << " rows but the store has " << store.num_steps()
                     << " steps (stale cache? recompute the features)");
   FeatureMatrix m;
   m.n = a.rows();
-  m.d = meta.shape[1];
-  m.source = dir;
-  if (meta.dtype == formats::dtype_f32()) {
-    m.data = a.read_all_as<float>(resolve_threads(threads));
-  } else {
-    auto half = a.read_all_as<uint16_t>(resolve_threads(threads));
-    m.data.resize(half.size());
-    for (size_t i = 0; i < half.size(); ++i) m.data[i] = formats::half_to_float(half[i]);
-  }
+  m.d = a.meta().shape[1];
+  m.source = a.dir();
+  m.data = read_as_float(a, 0, m.n, resolve_threads(threads));
   check_episode_ends(store.episode_ends(), m.n, store.path() + "/meta/episode_ends");
   check_finite(m, store.episode_ends());
   return m;
