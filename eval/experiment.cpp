@@ -37,6 +37,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"other_suite", other_suite},
           {"pretrain_demos", pretrain_demos},
           {"pretrain_steps", pretrain_steps},
+          {"pretrain_lr", pretrain_lr},
           {"epochs", epochs},
           {"save_every", save_every},
           {"meta_iterations", meta_iterations},
@@ -73,6 +74,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.other_suite = merged["other_suite"];
     c.pretrain_demos = merged["pretrain_demos"];
     c.pretrain_steps = merged["pretrain_steps"];
+    c.pretrain_lr = merged["pretrain_lr"];
     c.epochs = merged["epochs"];
     c.save_every = merged["save_every"];
     c.meta_iterations = merged["meta_iterations"];
@@ -109,6 +111,17 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
     c.scenes = 4;
     c.eval_seeds = {0};
     c.max_steps = 150;
+  } else if (name == "standard") {
+    // small policy, enough training to compare the methods on closed-loop success
+    c.pretrain_demos = 50;
+    c.demo_counts = {20};
+    c.pretrain_steps = 3000;
+    c.epochs = 10;
+    c.save_every = 5;
+    c.meta_iterations = 100;
+    c.scenes = 10;
+    c.eval_seeds = {0};
+    c.max_steps = 150;
   } else if (name == "paper") {
     c.encoders = {"A0", "A1"};
     c.demo_counts = {20, 10, 5};
@@ -118,7 +131,7 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
     c.save_every = 5;
     c.meta_iterations = 2000;
   } else {
-    OMLA_FAIL(name, "unknown built-in experiment (quickstart or paper), and no such config file");
+    OMLA_FAIL(name, "unknown built-in experiment (quickstart, standard or paper), and no such config file");
   }
   return c;
 }
@@ -235,7 +248,7 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
     std::string base = c.out + "/base_" + enc + ".safetensors";
     bases[enc] = base;
     nlohmann::json pkey = {{"store", store}, {"preset", c.preset}, {"encoder", enc}, {"tasks", pretrain_tasks},
-                           {"demos", c.pretrain_demos}, {"steps", c.pretrain_steps}};
+                           {"demos", c.pretrain_demos}, {"steps", c.pretrain_steps}, {"lr", c.pretrain_lr}};
     stages.run("pretrain-" + enc, pkey, [&] {
       train::PretrainOptions po;
       po.store = store;
@@ -245,6 +258,10 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
       po.tasks = pretrain_tasks;
       po.demos = c.pretrain_demos;
       po.steps = c.pretrain_steps;
+      po.optim.lr = c.pretrain_lr;
+      po.optim.lr_min = c.pretrain_lr / 10;
+      po.optim.cosine = true;
+      po.run.threads = c.threads;
       train::pretrain(po);
     });
     stages.run("features-" + enc, {{"base", pkey}}, [&] {

@@ -24,6 +24,7 @@ struct ExperimentConfig {
   std::string other_suite = "tabletop-spatial";  // S1's pretraining suite
   int64_t pretrain_demos = 20;              // demos per pretraining task
   int64_t pretrain_steps = 1500;
+  double pretrain_lr = 1e-3;                // AdamW, cosine to a tenth
   int64_t epochs = 10;                      // fine-tuning epochs per adaptation task
   int64_t save_every = 5;                   // epochs between evaluated checkpoints
   int64_t meta_iterations = 200;
@@ -37,7 +38,8 @@ struct ExperimentConfig {
 
   nlohmann::json to_json() const;
   static ExperimentConfig from_json(const nlohmann::json& j);  // missing keys keep the defaults
-  // Built-in configurations: "quickstart" (small, fast) and "paper" (the paper's protocol on our suite).
+  // Built-in configurations: "quickstart" (small, minutes), "standard" (small, about an hour on 2 cores)
+  // and "paper" (the paper's protocol on our suite).
   static ExperimentConfig builtin(const std::string& name);
 };
 

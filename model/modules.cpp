@@ -115,6 +115,8 @@ void GmmHeadImpl::reset() {
   mean = register_module("mean", torch::nn::Linear(hd, ka));
   logstd = register_module("logstd", torch::nn::Linear(hd, ka));
   logits = register_module("logits", torch::nn::Linear(hd, options.modes()));
+  fixed_mask = register_buffer("fixed_mask", torch::zeros({options.action_dim()}));
+  fixed_value = register_buffer("fixed_value", torch::zeros({options.action_dim()}));
 }
 
 torch::nn::Linear GmmHeadImpl::trunk_linear(int j) { return torch::nn::Linear(trunk->ptr<torch::nn::LinearImpl>(j)); }
@@ -134,8 +136,11 @@ GmmParams GmmHeadImpl::forward(const torch::Tensor& x, const LoraView* lora) {
   ka.push_back(options.action_dim());
   k.push_back(options.modes());
   GmmParams p;
-  p.means = torch::tanh(lora_linear(h, mean, -1, nullptr)).view(ka);
-  p.stds = (torch::softplus(lora_linear(h, logstd, -1, nullptr)) + options.min_std()).view(ka);
+  auto means = torch::tanh(lora_linear(h, mean, -1, nullptr)).view(ka);
+  auto stds = (torch::softplus(lora_linear(h, logstd, -1, nullptr)) + options.min_std()).view(ka);
+  // fixed dimensions: the value and min_std, with zero gradient (mask and value broadcast over (..., K, A))
+  p.means = means + fixed_mask * (fixed_value - means);
+  p.stds = stds + fixed_mask * (options.min_std() - stds);
   p.logits = lora_linear(h, logits, -1, nullptr).view(k);
   return p;
 }

@@ -77,6 +77,8 @@ torch::Tensor gmm_sample(const GmmParams& p, Rng& rng);
 
 // GMM head: trunk Linear(in,h)-ReLU-[Linear(h,h)-ReLU]x(layers-1)-Linear(h,h), then three linears to
 // means (K*A), log-std (K*A) and logits (K). Trunk linears are LoRA slots slot_base + j when slot_base >= 0.
+// Action dimensions the demos never move (fixed_mask) are not learned: their means are the fixed value
+// and their stds min_std, without gradient, so a constant dimension cannot drive the NLL to -inf.
 struct GmmHeadOptions {
   GmmHeadOptions(int64_t in, int64_t hidden, int64_t action_dim, int64_t modes)
       : in_(in), hidden_(hidden), action_dim_(action_dim), modes_(modes) {}
@@ -101,6 +103,8 @@ class GmmHeadImpl : public torch::nn::Cloneable<GmmHeadImpl> {
   GmmHeadOptions options;
   torch::nn::ModuleList trunk{nullptr};  // of Linear
   torch::nn::Linear mean{nullptr}, logstd{nullptr}, logits{nullptr};
+  torch::Tensor fixed_mask;   // (A,) 1 = a dimension the demos never move (buffer)
+  torch::Tensor fixed_value;  // (A,) its value (buffer)
 };
 TORCH_MODULE(GmmHead);
 

@@ -164,6 +164,24 @@ Policy Policy::clone() const {
   return p;
 }
 
+void Policy::set_fixed_actions(const std::vector<float>& fixed, const std::vector<float>& value) {
+  const int64_t A = config_.action_dim;
+  OMLA_CHECK(int64_t(fixed.size()) == A && int64_t(value.size()) == A, "actions",
+             "fixed-action mask and values need " << A << " entries, got " << fixed.size() << " and " << value.size());
+  torch::NoGradGuard no_grad;
+  auto& head = *sequence_->head;
+  head.fixed_mask.copy_(torch::tensor(fixed).to(head.fixed_mask.device(), head.fixed_mask.dtype()));
+  head.fixed_value.copy_(torch::tensor(value).to(head.fixed_value.device(), head.fixed_value.dtype()));
+}
+
+std::vector<int64_t> Policy::fixed_action_dims() const {
+  auto mask = sequence_->head->fixed_mask.to(torch::kCPU, torch::kFloat32).contiguous();
+  std::vector<int64_t> dims;
+  for (int64_t d = 0; d < mask.numel(); ++d)
+    if (mask.data_ptr<float>()[d] > 0.5f) dims.push_back(d);
+  return dims;
+}
+
 NamedTensors Policy::state() const {
   auto s = module_state(*frame_, "frame.");
   for (auto& t : module_state(*sequence_, "sequence.")) s.push_back(std::move(t));

@@ -71,6 +71,11 @@ class Policy {
   Policy merged(const Adapter& adapter) const;
   Policy clone() const;  // deep copy (no adapter active)
 
+  // Action dimensions the demos never move, set before training: where fixed[d] is 1 the policy outputs
+  // value[d] and the loss ignores the dimension (fixed, value: (A,)).
+  void set_fixed_actions(const std::vector<float>& fixed, const std::vector<float>& value);
+  std::vector<int64_t> fixed_action_dims() const;  // the dimensions set fixed, ascending
+
   // Parameters and buffers, named "frame.*" / "sequence.*".
   NamedTensors state() const;
   // The base's content checksum: tensors_checksum(state()); adapters record it.

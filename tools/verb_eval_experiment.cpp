@@ -1,4 +1,4 @@
-// omla experiment [quickstart | paper | CONFIG.toml | CONFIG.json]: the whole pipeline as one job.
+// omla experiment [quickstart | standard | paper | CONFIG.toml | CONFIG.json]: the whole pipeline as one job.
 #include <fstream>
 #include <iostream>
 
@@ -51,7 +51,7 @@ OMLA_VERB(experiment, 80) {
     bool print_config = false;
   };
   auto a = std::make_shared<Args>();
-  cmd->add_option("config", a->config, "a built-in experiment (quickstart, paper) or a TOML/JSON file of settings");
+  cmd->add_option("config", a->config, "a built-in experiment (quickstart, standard, paper) or a TOML/JSON file of settings");
   cmd->add_option("--out", a->out, "output folder (default: the config's, out/<name>)");
   cmd->add_flag("--print-config", a->print_config, "print the resolved settings as JSON and exit");
   cmd->callback([a] {

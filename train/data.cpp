@@ -1,7 +1,9 @@
 #include "train/data.h"
 
 #include <algorithm>
+#include <cmath>
 #include <map>
+#include <sstream>
 
 #include "core/check.h"
 #include "model/augment.h"
@@ -74,6 +76,39 @@ std::vector<float> read_floats(const formats::EpisodeStore& store, const std::st
 }
 
 }  // namespace
+
+FixedActions find_fixed_actions(const formats::EpisodeStore& store, const std::vector<int64_t>& episodes) {
+  int64_t A = 0;
+  auto actions = read_floats(store, "action", &A);
+  std::vector<float> lo(size_t(A), INFINITY), hi(size_t(A), -INFINITY);
+  for (auto e : episodes)
+    for (int64_t r = store.episode_start(e), end = r + store.episode_length(e); r < end; ++r)
+      for (int64_t d = 0; d < A; ++d) {
+        lo[size_t(d)] = std::min(lo[size_t(d)], actions[size_t(r * A + d)]);
+        hi[size_t(d)] = std::max(hi[size_t(d)], actions[size_t(r * A + d)]);
+      }
+  FixedActions f;
+  f.mask.assign(size_t(A), 0.f);
+  f.value.assign(size_t(A), 0.f);
+  for (int64_t d = 0; d < A && !episodes.empty(); ++d)
+    if (hi[size_t(d)] - lo[size_t(d)] <= 1e-6f) {
+      f.mask[size_t(d)] = 1.f;
+      f.value[size_t(d)] = lo[size_t(d)];
+    }
+  return f;
+}
+
+std::string FixedActions::describe() const {
+  std::string dims, values;
+  for (size_t d = 0; d < mask.size(); ++d)
+    if (mask[d] > 0.5f) {
+      dims += (dims.empty() ? "" : " ") + std::to_string(d);
+      std::ostringstream v;
+      v << value[d];
+      values += (values.empty() ? "" : " ") + v.str();
+    }
+  return dims.empty() ? "none" : dims + " (at " + values + ")";
+}
 
 CachedData::CachedData(const formats::EpisodeStore& store, features::FeatureCache cache, torch::Tensor task_embeddings,
                        int history, torch::Dtype dtype, torch::Device device)

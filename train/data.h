@@ -20,6 +20,14 @@ namespace omla::train {
 // The first `n` episodes (0 = all) of `task`, taken from the store's "train" episode set when it has one.
 std::vector<int64_t> task_episodes(const formats::EpisodeStore& store, int64_t task, int64_t n);
 
+// Action dimensions that never move in `episodes` (max - min <= 1e-6): mask (A,) 1 = fixed, and value (A,).
+struct FixedActions {
+  std::vector<float> mask;   // (A,)
+  std::vector<float> value;  // (A,)
+  std::string describe() const;  // "3 4 (at 0 0)" or "none"
+};
+FixedActions find_fixed_actions(const formats::EpisodeStore& store, const std::vector<int64_t>& episodes);
+
 // The window spec of training: C = history steps, no padding before the start, C - 1 after the end.
 formats::WindowSpec training_window_spec(int history);
 

@@ -1,6 +1,7 @@
 // omla pretrain: multitask behaviour cloning of the whole policy from images (LIBERO's recipe).
 #include <chrono>
 #include <filesystem>
+#include <iostream>
 
 #include "core/check.h"
 #include "core/file_io.h"
@@ -46,6 +47,10 @@ PretrainReport pretrain(const PretrainOptions& o) {
   for (auto t : o.tasks)
     for (auto e : task_episodes(*store, t, o.demos)) episodes.push_back(e);
   formats::WindowSampler sampler(training_window_spec(config.history), store->episode_ends(), episodes);
+  // a dimension the demos never move is output as its constant, not learned (its NLL has no floor)
+  const FixedActions fixed = find_fixed_actions(*store, episodes);
+  policy.set_fixed_actions(fixed.mask, fixed.value);
+  if (lead) std::cerr << "pretrain: action dimensions the demos never move: " << fixed.describe() << "\n";
   ImageData data(*store, o.cameras, o.proprio, store_task_embeddings(*store, text), config.history, config.image_size,
                  config.proprio_dim);
   const int64_t N = sampler.num_windows();

@@ -150,6 +150,39 @@ TEST(Policy, ControlStepShapes) {
   EXPECT_TRUE(torch::allclose(prepare_images(u8, c.image_size, opts, "x"), prepare_images(f, c.image_size, opts, "x")));
 }
 
+TEST(Policy, FixedActionDimensionsAreOutputAndNotLearned) {
+  auto c = tiny_config();
+  Policy p(c, torch::kCPU, torch::kFloat32, 4);
+  auto x = random_batch(c, 3, 5);
+  auto actions = torch::rand({3, c.history, c.action_dim}) * 2 - 1;
+  actions.select(2, 3).fill_(0.25);
+  std::vector<float> mask(size_t(c.action_dim), 0.f), value(size_t(c.action_dim), 0.f);
+  mask[3] = 1.f;
+  value[3] = 0.25f;
+  p.set_fixed_actions(mask, value);
+  EXPECT_EQ(p.fixed_action_dims(), (std::vector<int64_t>{3}));
+  auto g = p.forward(x.images, x.proprio, x.task);
+  EXPECT_TRUE(torch::allclose(g.means.select(-1, 3), torch::full_like(g.means.select(-1, 3), 0.25)));
+  Rng rng(1);
+  EXPECT_NEAR(gmm_sample(g.last_step(), rng)[0][3].item<double>(), 0.25, 1e-2);
+  // the fixed dimension gives no gradient to the head's mean and log-std rows of that dimension
+  bc_loss(g, actions).backward();
+  auto& head = *p.sequence()->head;
+  for (int64_t k = 0; k < c.gmm_modes; ++k) {
+    EXPECT_EQ(head.mean->weight.grad()[k * c.action_dim + 3].abs().max().item<double>(), 0.0);
+    EXPECT_EQ(head.logstd->weight.grad()[k * c.action_dim + 3].abs().max().item<double>(), 0.0);
+    EXPECT_GT(head.mean->weight.grad()[k * c.action_dim + 2].abs().max().item<double>(), 0.0);
+  }
+  // kept by the checkpoint (and part of its checksum)
+  Policy free(c, torch::kCPU, torch::kFloat32, 4);
+  EXPECT_NE(free.checksum(), p.checksum());
+  auto path = temp_path("fixed.safetensors");
+  p.save(path);
+  EXPECT_EQ(Policy::load(path).fixed_action_dims(), (std::vector<int64_t>{3}));
+  EXPECT_EQ(p.clone().fixed_action_dims(), (std::vector<int64_t>{3}));
+  EXPECT_THROW(p.set_fixed_actions({1.f}, {0.f}), Error);
+}
+
 TEST(Policy, CheckpointRoundTripCorruptAndMismatched) {
   auto c = PolicyConfig::make("small", Encoder::A1);
   Policy p(c, torch::kCPU, torch::kFloat32, 8);
