@@ -43,6 +43,43 @@ TEST(Pretrain, WritesABaseAndResumesExactly) {
   EXPECT_EQ(pretrain(b).checksum, r.checksum);
 }
 
+TEST(Pretrain, FixesTheActionDimensionsTheDemosNeverMove) {
+  TinyRun run("fixed");
+  auto store = formats::EpisodeStore::open(run.store);
+  auto actions = store->array("action").read_all_as<float>(1);
+  const int64_t A = store->array("action").meta().row_elements();
+  std::vector<int64_t> episodes = {0, 1};
+  auto f = find_fixed_actions(*store, episodes);
+  ASSERT_EQ(int64_t(f.mask.size()), A);
+  for (int64_t d = 0; d < A; ++d) {
+    bool moves = false;
+    for (auto e : episodes)
+      for (int64_t r = store->episode_start(e); r < store->episode_start(e) + store->episode_length(e); ++r)
+        moves |= actions[size_t(r * A + d)] != actions[size_t(store->episode_start(0) * A + d)];
+    EXPECT_EQ(f.mask[size_t(d)], moves ? 0.f : 1.f) << "dimension " << d;
+  }
+  // a store whose dimension 3 never moves: found, and the pretrained base outputs it as fixed
+  formats::SyntheticStoreOptions s;
+  s.episodes = 3;
+  s.steps = 12;
+  s.tasks = 1;
+  s.image_size = run.config.image_size;
+  std::string path = run.dir.path("still.zarr");
+  formats::write_synthetic_store(path, s, false);
+  {
+    auto writer_store = formats::EpisodeStore::open(path);
+    auto a = writer_store->array("action").read_all_as<float>(1);
+    for (int64_t r = 0; r < writer_store->num_steps(); ++r) a[size_t(r * A + 3)] = 0.5f;
+    formats::ZarrArray::open(path + "/data/action").write_all(a.data(), false);
+  }
+  auto still = formats::EpisodeStore::open(path);
+  auto g = find_fixed_actions(*still, {0, 1, 2});
+  EXPECT_EQ(g.mask[3], 1.f);
+  EXPECT_EQ(g.value[3], 0.5f);
+  EXPECT_NE(g.describe().find("3"), std::string::npos);
+  EXPECT_EQ(find_fixed_actions(*still, {}).describe(), "none");
+}
+
 TEST(Pretrain, ImageBatchesHoldEachDistinctFrameOnce) {
   TinyRun run("frames");
   auto store = formats::EpisodeStore::open(run.store);
