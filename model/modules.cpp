@@ -141,12 +141,13 @@ GmmParams GmmHeadImpl::forward(const torch::Tensor& x, const LoraView* lora) {
   // fixed dimensions: the value and min_std, with zero gradient (mask and value broadcast over (..., K, A))
   p.means = means + fixed_mask * (fixed_value - means);
   p.stds = stds + fixed_mask * (options.min_std() - stds);
+  p.fixed = fixed_mask;
   p.logits = lora_linear(h, logits, -1, nullptr).view(k);
   return p;
 }
 
 GmmParams GmmParams::last_step() const {
-  return {means.select(1, means.size(1) - 1), stds.select(1, stds.size(1) - 1), logits.select(1, logits.size(1) - 1)};
+  return {means.select(1, means.size(1) - 1), stds.select(1, stds.size(1) - 1), logits.select(1, logits.size(1) - 1), fixed};
 }
 
 torch::Tensor gmm_log_prob(const GmmParams& p, const torch::Tensor& actions) {
@@ -156,7 +157,10 @@ torch::Tensor gmm_log_prob(const GmmParams& p, const torch::Tensor& actions) {
   auto a = actions.unsqueeze(-2).to(p.means.dtype());  // (..., 1, A)
   auto z = (a - p.means) / p.stds;
   const double half_log_2pi = 0.5 * std::log(2.0 * M_PI);
-  auto comp = (-0.5 * z * z - torch::log(p.stds) - half_log_2pi).sum(-1);  // (..., K)
+  auto terms = -0.5 * z * z - torch::log(p.stds) - half_log_2pi;  // (..., K, A)
+  // a fixed dimension is certain: it adds nothing (its terms are finite, so the product has no NaN gradient)
+  if (p.fixed.defined()) terms = terms * (1 - p.fixed.to(terms.dtype()));
+  auto comp = terms.sum(-1);  // (..., K)
   return torch::logsumexp(torch::log_softmax(p.logits, -1) + comp, -1);
 }
 
@@ -181,6 +185,11 @@ torch::Tensor gmm_sample(const GmmParams& p, Rng& rng) {
   const double* ps = stds.data_ptr<double>();
   const double* pp = probs.data_ptr<double>();
   double* po = out.data_ptr<double>();
+  std::vector<uint8_t> fixed(size_t(adim), 0);
+  if (p.fixed.defined()) {
+    auto f = p.fixed.detach().to(torch::kCPU, torch::kFloat32).contiguous();
+    for (int64_t d = 0; d < adim; ++d) fixed[size_t(d)] = f.data_ptr<float>()[d] > 0.5f;
+  }
   for (int64_t i = 0; i < n; ++i) {
     double u = rng.uniform(), acc = 0;
     int64_t k = kmodes - 1;
@@ -192,7 +201,7 @@ torch::Tensor gmm_sample(const GmmParams& p, Rng& rng) {
       double u1 = 1.0 - rng.uniform(), u2 = rng.uniform();
       double g = std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
       int64_t o = (i * kmodes + k) * adim + d;
-      po[i * adim + d] = pm[o] + ps[o] * g;
+      po[i * adim + d] = fixed[size_t(d)] ? pm[o] : pm[o] + ps[o] * g;
     }
   }
   return out.view(outshape).to(p.means.options());

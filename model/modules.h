@@ -65,10 +65,11 @@ struct GmmParams {
   torch::Tensor means;   // (..., K, A), tanh-squashed
   torch::Tensor stds;    // (..., K, A), softplus + min_std
   torch::Tensor logits;  // (..., K), mixture logits
+  torch::Tensor fixed;   // (A,) 1 = a fixed dimension: its mean is the value, no noise, no likelihood term (may be undefined)
   GmmParams last_step() const;  // (B, C, ...) -> (B, ...): the last step, what control samples
 };
 
-// log p(actions) under the mixture: actions (..., A) -> (...).
+// log p(actions) under the mixture over the dimensions that are not fixed: actions (..., A) -> (...).
 torch::Tensor gmm_log_prob(const GmmParams& p, const torch::Tensor& actions);
 // The mean of the most probable component: (..., A).
 torch::Tensor gmm_mode(const GmmParams& p);

@@ -164,7 +164,14 @@ TEST(Policy, FixedActionDimensionsAreOutputAndNotLearned) {
   auto g = p.forward(x.images, x.proprio, x.task);
   EXPECT_TRUE(torch::allclose(g.means.select(-1, 3), torch::full_like(g.means.select(-1, 3), 0.25)));
   Rng rng(1);
-  EXPECT_NEAR(gmm_sample(g.last_step(), rng)[0][3].item<double>(), 0.25, 1e-2);
+  EXPECT_EQ(gmm_sample(g.last_step(), rng)[0][3].item<float>(), 0.25f);
+  // the fixed dimension adds nothing to the likelihood
+  auto unfixed = g;
+  unfixed.fixed = torch::Tensor();
+  auto other = actions.clone();
+  other.select(2, 3).fill_(-0.5);
+  EXPECT_TRUE(torch::allclose(gmm_log_prob(g, actions), gmm_log_prob(g, other)));
+  EXPECT_FALSE(torch::allclose(gmm_log_prob(unfixed, actions), gmm_log_prob(unfixed, other)));
   // the fixed dimension gives no gradient to the head's mean and log-std rows of that dimension
   bc_loss(g, actions).backward();
   auto& head = *p.sequence()->head;
