@@ -27,23 +27,6 @@ using formats::ZarrArray;
 
 namespace {
 
-constexpr int kCacheFormatVersion = 1;
-
-}  // namespace
-
-std::string store_fingerprint(const EpisodeStore& store, int64_t episodes) {
-  Sha256 h;
-  h.update(store.attrs().value("created", nlohmann::json::object()).dump());
-  for (int64_t e = 0; e < episodes; ++e) {
-    int64_t v[2] = {store.episode_ends()[size_t(e)], store.episode_task(e)};
-    h.update(v, sizeof v);
-  }
-  for (int64_t e = 0; e < episodes; ++e) h.update(store.tasks()[size_t(store.episode_task(e))]);
-  return h.hex_digest();
-}
-
-namespace {
-
 ZarrArray create_rows_array(const std::string& dir, std::vector<int64_t> row_shape, formats::DType dtype) {
   ArrayMeta m;
   m.shape = {0};
@@ -68,16 +51,6 @@ nlohmann::json FeatureCacheOptions::to_json() const {
 
 std::string encoder_id(const std::string& checkpoint_checksum, const nlohmann::json& preprocessing) {
   return sha256_hex(checkpoint_checksum + "\n" + preprocessing.dump()).substr(0, 16);
-}
-
-std::vector<std::string> list_caches(const EpisodeStore& store) {
-  std::vector<std::string> ids;
-  std::string root = store.path() + "/features";
-  if (!fs::is_directory(root)) return ids;
-  for (auto& d : fs::directory_iterator(root))
-    if (d.is_directory() && formats::is_group(d.path().string())) ids.push_back(d.path().filename().string());
-  std::sort(ids.begin(), ids.end());
-  return ids;
 }
 
 FeatureCacheReport cache_features(const std::string& store_path, const FeatureCacheOptions& o) {
@@ -124,21 +97,17 @@ FeatureCacheReport cache_features(const std::string& store_path, const FeatureCa
                                   {"tokens_dtype", o.tokens_dtype}};
   FeatureCacheReport report;
   report.encoder_id = encoder_id(policy.checksum(), preprocessing);
-  report.group = "features/" + report.encoder_id;
+  report.group = cache_path(report.encoder_id);
   const std::string group = store_path + "/" + report.group;
   for (auto& other : list_caches(*store))
-    if (other != report.encoder_id) report.notes.push_back("another encoder's cache is present and left alone: features/" + other);
+    if (other != report.encoder_id) report.notes.push_back("another encoder's cache is present and left alone: " + cache_path(other));
 
   // an existing cache of this encoder is resumed, unless the store's episodes changed under it
   int64_t done = 0;
-  nlohmann::json attrs;
   if (formats::is_group(group)) {
-    attrs = formats::read_attrs(group);
-    int64_t had = attrs.value("episodes_done", int64_t(0));
-    bool same = attrs.value("format_version", 0) == kCacheFormatVersion && had <= store->num_episodes() &&
-                attrs.value("store_fingerprint", std::string()) == store_fingerprint(*store, had);
-    if (same) {
-      done = had;
+    auto had = read_cache_header(*store, report.encoder_id);
+    if (cache_prefix_matches(*store, had)) {
+      done = had.episodes_done;
     } else {
       report.notes.push_back("stale cache " + report.group + " (the store's episodes changed since it was made): rebuilt");
       fs::remove_all(group);
@@ -161,23 +130,14 @@ FeatureCacheReport cache_features(const std::string& store_path, const FeatureCa
   report.episodes_reused = done;
 
   auto write_attrs = [&](int64_t episodes_done) {
-    nlohmann::json a = {{"format", "omla.feature_cache"},
-                        {"format_version", kCacheFormatVersion},
-                        {"encoder_id", report.encoder_id},
-                        {"checkpoint", o.checkpoint},
-                        {"checkpoint_checksum", policy.checksum()},
-                        {"policy_config", cfg.to_json()},
-                        {"preprocessing", preprocessing},
-                        {"settings", o.to_json()},
-                        {"arrays", {{"tokens", "(steps, frame_tokens, D): the sequence part's per-frame input"},
-                                    {"f_ve", "(steps, F): the frozen visual feature used for anchors"}}},
-                        {"frame_tokens", T_tok},
-                        {"embed", D},
-                        {"visual_dim", F},
-                        {"episodes_done", episodes_done},
-                        {"steps_done", episodes_done ? store->episode_ends()[size_t(episodes_done - 1)] : 0},
-                        {"store_fingerprint", store_fingerprint(*store, episodes_done)},
-                        {"omla_version", std::string(version()) + " (" + git_version() + ")"}};
+    auto a = cache_header_attrs(*store, episodes_done, T_tok, D, F);
+    a.update({{"encoder_id", report.encoder_id},
+              {"checkpoint", o.checkpoint},
+              {"checkpoint_checksum", policy.checksum()},
+              {"policy_config", cfg.to_json()},
+              {"preprocessing", preprocessing},
+              {"settings", o.to_json()},
+              {"omla_version", std::string(version()) + " (" + git_version() + ")"}});
     formats::write_attrs(group, a, true);
   };
   if (done == 0) write_attrs(0);
@@ -246,50 +206,15 @@ FeatureCacheReport cache_features(const std::string& store_path, const FeatureCa
   return report;
 }
 
-FeatureCache load_feature_cache(const EpisodeStore& store, const std::string& id_in, int64_t expect_embed, int64_t expect_visual_dim) {
-  std::string id = id_in;
-  if (id.empty()) {
-    auto ids = list_caches(store);
-    OMLA_CHECK(!ids.empty(), store.path() + "/features", "the store has no feature cache; run `omla features --store "
-                                                              << store.path() << " --checkpoint <base>` first");
-    OMLA_CHECK(ids.size() == 1, store.path() + "/features", "the store has " << ids.size() << " feature caches; name one with --encoder");
-    id = ids[0];
-  }
-  std::string group = store.path() + "/features/" + id;
-  OMLA_CHECK(formats::is_group(group), group, "no feature cache of this encoder in the store");
+FeatureCache load_feature_cache(const EpisodeStore& store, const std::string& id, int64_t expect_embed, int64_t expect_visual_dim) {
   FeatureCache c;
-  c.encoder_id = id;
-  c.attrs = formats::read_attrs(group);
-  OMLA_CHECK(c.attrs.value("format_version", 0) == kCacheFormatVersion, group + "/.zattrs", "not a feature cache of this omla version");
-  int64_t done = c.attrs.value("episodes_done", int64_t(0));
-  OMLA_CHECK(done == store.num_episodes() && c.attrs.value("store_fingerprint", std::string()) == store_fingerprint(store, done), group,
-             "the cache covers " << done << " of the store's " << store.num_episodes()
-                                 << " episodes (or the store changed); run `omla features` again to update it");
-  c.frame_tokens = c.attrs.value("frame_tokens", int64_t(0));
-  c.embed = c.attrs.value("embed", int64_t(0));
-  c.visual_dim = c.attrs.value("visual_dim", int64_t(0));
-  OMLA_CHECK(expect_embed <= 0 || c.embed == expect_embed, group, "the cache's token size is " << c.embed << " but the policy's is " << expect_embed);
-  OMLA_CHECK(expect_visual_dim <= 0 || c.visual_dim == expect_visual_dim, group,
+  static_cast<CacheHeader&>(c) = open_cache(store, id);
+  OMLA_CHECK(expect_embed <= 0 || c.embed == expect_embed, c.group,
+             "the cache's token size is " << c.embed << " but the policy's is " << expect_embed);
+  OMLA_CHECK(expect_visual_dim <= 0 || c.visual_dim == expect_visual_dim, c.group,
              "the cache's f_ve size is " << c.visual_dim << " but " << expect_visual_dim << " is expected");
-  const int64_t steps = store.num_steps();
-  auto read_f32 = [&](const std::string& name, int64_t per_row, std::vector<float>& out) {
-    const auto& a = store.array("features/" + id + "/" + name);
-    OMLA_CHECK(a.meta().row_elements() == per_row && a.meta().shape[0] >= steps, a.dir(),
-               "array shape " << nlohmann::json(a.meta().shape).dump() << " does not match the cache's attributes");
-    out.resize(size_t(steps * per_row));
-    if (a.meta().dtype == formats::dtype_f32()) {
-      a.read_rows(0, steps, out.data(), 2);
-    } else {
-      OMLA_CHECK(a.meta().dtype == formats::dtype_f16(), a.dir(), "features must be float16 or float32");
-      std::vector<uint16_t> half(out.size());
-      a.read_rows(0, steps, half.data(), 2);
-      for (size_t i = 0; i < half.size(); ++i) out[i] = formats::half_to_float(half[i]);
-    }
-    for (size_t i = 0; i < out.size(); ++i)
-      OMLA_CHECK(std::isfinite(out[i]), a.dir(), "row " << int64_t(i) / per_row << " is not finite (NaN or infinite features)");
-  };
-  read_f32("tokens", c.frame_tokens * c.embed, c.tokens);
-  read_f32("f_ve", c.visual_dim, c.f_ve);
+  c.tokens = read_cache_rows(store, c, "tokens", 0, store.num_steps(), 2);
+  c.f_ve = read_cache_rows(store, c, "f_ve", 0, store.num_steps(), 2);
   return c;
 }
 

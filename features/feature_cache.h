@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "features/feature_store.h"
 #include "formats/episode_store.h"
 #include "model/config.h"
 
@@ -43,29 +44,19 @@ struct FeatureCacheReport {
 // proprio keys, image size, text encoder), so a different encoder never shares a cache.
 std::string encoder_id(const std::string& checkpoint_checksum, const nlohmann::json& preprocessing);
 
-// Identifies the first `episodes` episodes of a store (its creation record, their ends and tasks): a
-// cache made for other episodes is stale.
-std::string store_fingerprint(const formats::EpisodeStore& store, int64_t episodes);
-
 // Computes the features of every episode not yet cached; resumes an interrupted run; rebuilds a cache
 // whose store episodes changed since it was made. Throws omla::Error naming the array or file.
 FeatureCacheReport cache_features(const std::string& store_path, const FeatureCacheOptions& options);
 
-// A complete feature cache, loaded for training and anchor search.
-struct FeatureCache {
-  std::string encoder_id;
-  nlohmann::json attrs;          // the group's attributes (config, preprocessing, ...)
-  int64_t frame_tokens = 0;      // tokens per frame
-  int64_t embed = 0;             // D
-  int64_t visual_dim = 0;        // F
+// A complete feature cache, loaded for training and anchor search: its header and both arrays.
+struct FeatureCache : CacheHeader {
   std::vector<float> tokens;     // (steps, frame_tokens, D) float32
   std::vector<float> f_ve;       // (steps, F)
 };
 
-// Ids of the caches present in a store (features/<id> groups).
-std::vector<std::string> list_caches(const formats::EpisodeStore& store);
-// Loads features/<id> (id empty = the only cache present); throws naming the array when the cache is
-// missing, incomplete for the store's episodes, of another size than `expect_*` (when > 0), or not finite.
+// Loads features/<id> (id empty = the only cache present) through open_cache and read_cache_rows;
+// throws naming the cache or array when it is missing, stale or incomplete for the store's episodes,
+// of another size than `expect_*` (when > 0), or not finite.
 FeatureCache load_feature_cache(const formats::EpisodeStore& store, const std::string& id = "", int64_t expect_embed = 0,
                                 int64_t expect_visual_dim = 0);
 

@@ -1,4 +1,8 @@
 # exact anchor lookup (BLAS sgemm), per-task anchor tables and the faiss global index
+if(NOT TARGET omla_feature_store)
+  message(FATAL_ERROR "index/ reads the feature caches through omla_feature_store (features/): "
+                      "leave features out of OMLA_SKIP_STAGES, or skip index too")
+endif()
 find_package(OpenMP REQUIRED)  # before faiss: its exported target needs OpenMP::OpenMP_CXX
 find_package(faiss REQUIRED)
 
@@ -10,4 +14,4 @@ add_library(omla_index
   global_index.cpp
 )
 # faiss's link interface carries the BLAS (libblas.so) that exact_search.cpp's sgemm_ calls
-target_link_libraries(omla_index PUBLIC omla_formats PRIVATE faiss OpenMP::OpenMP_CXX ${CMAKE_DL_LIBS})
+target_link_libraries(omla_index PUBLIC omla_formats omla_feature_store PRIVATE faiss OpenMP::OpenMP_CXX ${CMAKE_DL_LIBS})

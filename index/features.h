@@ -1,4 +1,5 @@
 // The frozen-encoder feature cache of a store as one float32 matrix: features/<encoder-id>/f_ve.
+// Which caches there are, and reading them, is features/feature_store.h (torch-free).
 #pragma once
 
 #include <cstdint>
@@ -21,27 +22,11 @@ struct FeatureMatrix {
   const float* row(int64_t r) const { return data.data() + r * d; }
 };
 
-// "features/<encoder>/f_ve": the array path of an encoder's cache, relative to the store root.
-std::string features_array_path(const std::string& encoder);
-
-// Encoder ids with a cached f_ve array under <store>/features/, sorted.
-std::vector<std::string> list_encoders(const std::string& store_path);
-
-// `requested` when given (it must have a cache), else the only encoder present; throws naming the
-// features folder when there is none or several to choose from.
-std::string resolve_encoder(const std::string& store_path, const std::string& requested);
-
-// Reads features/<encoder>/f_ve (float16 or float32, shape (num_steps, F)) as float32 and checks it:
-// present, 2-d, one row per store step, every value finite. Errors name the array (and the first
-// bad row with its episode and step).
+// Reads features/<encoder>/f_ve as float32 through features::open_cache and read_cache_rows: the cache
+// must be present, complete and current for the store (else the error says to rerun `omla features`),
+// one row per store step, every value finite. Errors name the cache or the array (and the first bad
+// row with its episode and step).
 FeatureMatrix load_features(const formats::EpisodeStore& store, const std::string& encoder, int threads = 0);
-
-// Rows [row0, row0 + n) of features/<encoder>/f_ve as float32 (n, F), checked finite; F in *d.
-std::vector<float> read_feature_rows(const formats::EpisodeStore& store, const std::string& encoder, int64_t row0,
-                                     int64_t n, int64_t* d);
-
-// Throws naming `m.source` and the first row holding a NaN or infinity.
-void check_finite(const FeatureMatrix& m, const std::vector<int64_t>& episode_ends = {});
 
 // Checks episode_ends (exclusive ends, strictly increasing, last == n): no empty episode.
 // `subject` names the array the ends came from.

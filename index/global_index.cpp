@@ -24,6 +24,7 @@
 #include "core/random.h"
 #include "core/sha256.h"
 #include "core/thread_pool.h"
+#include "features/feature_store.h"
 #include "formats/episode_store.h"
 #include "formats/zarr_group.h"
 #include "index/blas_threads.h"
@@ -165,12 +166,12 @@ const IndexInfo& GlobalIndex::info() const { return s_->info; }
 
 GlobalIndex GlobalIndex::build(const formats::EpisodeStore& store, const std::string& encoder,
                                const FeatureMatrix& features, const GlobalIndexOptions& options) {
-  const std::string feat_rel = features_array_path(encoder);
+  const std::string feat_rel = omla::features::cache_path(encoder, "f_ve");
   const std::string feat_dir = store.path() + "/" + feat_rel;
   OMLA_CHECK(features.n == store.num_steps(), feat_dir,
              "has " << features.n << " rows but the store has " << store.num_steps() << " steps");
   OMLA_CHECK(features.n > 0 && features.d > 0, feat_dir, "is empty: nothing to index");
-  check_finite(features, store.episode_ends());
+  omla::features::check_finite_rows(features.data.data(), features.n, features.d, 0, store.episode_ends(), features.source);
   std::string name = options.name.empty() ? default_index_name(options.factory) : options.name;
   for (char c : name)
     OMLA_CHECK(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.', "--name",

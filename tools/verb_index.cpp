@@ -7,6 +7,7 @@
 #include "core/check.h"
 #include "core/file_io.h"
 #include "core/progress.h"
+#include "features/feature_store.h"
 #include "formats/episode_store.h"
 #include "index/exact_search.h"
 #include "index/features.h"
@@ -56,7 +57,7 @@ OMLA_VERB(index, 60) {
   build->callback([f, build] {
     cli::print_resolved_config(build);
     auto store = formats::EpisodeStore::open(f->store);
-    std::string encoder = index::resolve_encoder(f->store, f->encoder);
+    std::string encoder = features::resolve_cache(*store, f->encoder);
     auto features = index::load_features(*store, encoder, f->build.threads);
     auto built = index::GlobalIndex::build(*store, encoder, features, f->build);
     const auto& info = built.info();
@@ -82,7 +83,8 @@ OMLA_VERB(index, 60) {
   query->add_flag("--exact", f->exact, "also list the exact (brute-force) nearest frames, for comparison");
   query->callback([f] {
     auto store = formats::EpisodeStore::open(f->store);
-    std::string encoder = index::resolve_encoder(f->store, f->encoder);
+    auto cache = features::open_cache(*store, f->encoder);
+    const std::string& encoder = cache.encoder_id;
     auto idx = index::GlobalIndex::load(*store, encoder, f->name);
     std::string params = f->params;
     if (params.empty() && idx.info().factory.find("HNSW") != std::string::npos) params = "efSearch=64";
@@ -98,8 +100,8 @@ OMLA_VERB(index, 60) {
     auto fresh = idx.check_fresh(*store, nullptr, true);
     if (!fresh.fresh) std::fprintf(stderr, "omla: warning: index %s is stale: %s; rebuild it with omla index build\n",
                                    idx.info().name.c_str(), fresh.reason.c_str());
-    int64_t d = 0;
-    auto q = index::read_feature_rows(*store, encoder, row, 1, &d);
+    const int64_t d = cache.visual_dim;
+    auto q = features::read_cache_rows(*store, cache, "f_ve", row, 1);
     index::HitFilter filter;
     int64_t qe = int64_t(std::upper_bound(store->episode_ends().begin(), store->episode_ends().end(), row) -
                          store->episode_ends().begin());
@@ -152,7 +154,7 @@ OMLA_VERB(index, 60) {
     auto list = index::list_indexes(f->store);
     if (list.empty()) {
       std::printf("no indexes in %s (encoders with features: ", f->store.c_str());
-      auto enc = index::list_encoders(f->store);
+      auto enc = features::list_caches(*store);
       for (size_t i = 0; i < enc.size(); ++i) std::printf("%s%s", i ? ", " : "", enc[i].c_str());
       std::printf("%s); build one with omla index build\n", enc.empty() ? "none" : "");
       return;

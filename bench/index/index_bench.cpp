@@ -17,6 +17,7 @@
 #include "core/random.h"
 #include "core/thread_pool.h"
 #include "core/version.h"
+#include "features/feature_store.h"
 #include "formats/episode_store.h"
 #include "formats/episode_writer.h"
 #include "formats/zarr_array.h"
@@ -165,7 +166,8 @@ void bench_exact(int threads, bool quick, double bw_gbs) {
   }
 }
 
-// A store with `s`'s episodes (one small column) and its features as float32 features/bench/f_ve.
+// A store with `s`'s episodes (one small column) and its features as float32 features/bench/f_ve, with
+// the cache header that makes them complete and current for the store.
 std::shared_ptr<formats::EpisodeStore> write_store(const std::string& path, const Synthetic& s) {
   formats::StoreSpec spec;
   spec.features.push_back({"action", formats::dtype_f32(), {1}, {}, formats::Compressor::none(), 0});
@@ -181,15 +183,17 @@ std::shared_ptr<formats::EpisodeStore> write_store(const std::string& path, cons
   }
   w->commit();
   w.reset();
+  auto store = formats::EpisodeStore::open(path);
   formats::create_group(path + "/features");
-  formats::create_group(path + "/features/bench");
+  formats::create_group(path + "/" + features::cache_path("bench"),
+                        features::cache_header_attrs(*store, store->num_episodes(), 1, s.d, s.d));
   formats::ArrayMeta meta;
   meta.shape = {s.n, s.d};
   meta.chunks = {16384, s.d};
   meta.dtype = formats::dtype_f32();
   meta.compressor = formats::Compressor::none();
-  formats::ZarrArray::create(path + "/features/bench/f_ve", meta).write_all(s.x.data(), false);
-  return formats::EpisodeStore::open(path);
+  formats::ZarrArray::create(path + "/" + features::cache_path("bench", "f_ve"), meta).write_all(s.x.data(), false);
+  return store;
 }
 
 void bench_faiss(int threads, bool quick, int64_t max_rows) {

@@ -13,43 +13,17 @@
 #include <string>
 #include <vector>
 
+#include "bench/torch_bench.h"
 #include "core/thread_pool.h"
 #include "core/version.h"
 #include "model/policy.h"
 
 using namespace omla::model;
-using Clock = std::chrono::steady_clock;
+using omla::bench::sgemm_peak;
+using omla::bench::split;
+using omla::bench::time_steps;
 
 namespace {
-
-std::vector<std::string> split(const std::string& s) {
-  std::vector<std::string> v;
-  std::stringstream ss(s);
-  for (std::string x; std::getline(ss, x, ',');) v.push_back(x);
-  return v;
-}
-
-double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
-
-// Runs `step` until `min_s` seconds (at least 3 times) after 1 warm-up; returns seconds per step.
-template <class F>
-double time_steps(F&& step, double min_s) {
-  step();
-  int n = 0;
-  auto t0 = Clock::now();
-  while (n < 3 || seconds_since(t0) < min_s) {
-    step();
-    ++n;
-  }
-  return seconds_since(t0) / n;
-}
-
-double sgemm_peak(double min_s) {
-  const int64_t n = 2048;
-  auto a = torch::randn({n, n}), b = torch::randn({n, n});
-  double s = time_steps([&] { torch::mm(a, b); }, min_s);
-  return 2.0 * n * n * n / s / 1e9;
-}
 
 struct Row {
   std::string preset, encoder, part;

@@ -15,6 +15,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "bench/torch_bench.h"
 #include "core/thread_pool.h"
 #include "core/progress.h"
 #include "core/random.h"
@@ -28,30 +29,13 @@
 
 using namespace omla;
 using Clock = std::chrono::steady_clock;
+using bench::split;
+using bench::time_steps;
 using nlohmann::json;
 
 namespace {
 
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
-
-std::vector<std::string> split(const std::string& s) {
-  std::vector<std::string> v;
-  std::stringstream ss(s);
-  for (std::string x; std::getline(ss, x, ',');) v.push_back(x);
-  return v;
-}
-
-template <class F>
-double time_steps(F&& step, double min_s) {
-  step();
-  int n = 0;
-  auto t0 = Clock::now();
-  while (n < 3 || since(t0) < min_s) {
-    step();
-    ++n;
-  }
-  return since(t0) / n;
-}
 
 double rss_mb() {
   std::ifstream f("/proc/self/statm");

@@ -9,13 +9,12 @@
 
 #include "core/check.h"
 #include "core/random.h"
-#include "formats/dtype.h"
-#include "formats/zarr_array.h"
-#include "formats/zarr_group.h"
+#include "tests/features/cache_test_util.h"
 #include "tests/formats/test_util.h"
 
 namespace omla::index::testing {
 
+using features::testing::expect_error;
 using formats::testing::ScratchDir;
 
 // A store with one episode per entry of `lengths`, episode e of task tasks[e] ("task <i>").
@@ -30,24 +29,12 @@ inline std::string make_store(const std::string& path, const std::vector<int64_t
   return path;
 }
 
-// Writes features/<encoder>/f_ve (rows, d) as float32 or float16, with the group files.
+// Writes features/<encoder>/f_ve (rows, d) as float32 or float16, with a cache header that makes it
+// complete and current for the store.
 inline void write_features(const std::string& store, const std::string& encoder, const std::vector<float>& x,
                            int64_t rows, int64_t d, bool f16 = false) {
-  formats::create_group(store + "/features");
-  formats::create_group(store + "/features/" + encoder, nlohmann::json{{"encoder", encoder}, {"dim", d}});
-  formats::ArrayMeta meta;
-  meta.shape = {rows, d};
-  meta.chunks = {std::max<int64_t>(1, std::min<int64_t>(rows, 256)), d};
-  meta.dtype = f16 ? formats::dtype_f16() : formats::dtype_f32();
-  meta.compressor = formats::Compressor::zstd(1);
-  auto a = formats::ZarrArray::create(store + "/features/" + encoder + "/f_ve", meta);
-  if (f16) {
-    std::vector<uint16_t> h(x.size());
-    for (size_t i = 0; i < x.size(); ++i) h[i] = formats::float_to_half(x[i]);
-    a.write_all(h.data(), false);
-  } else {
-    a.write_all(x.data(), false);
-  }
+  features::testing::write_cache_header(store, encoder, 1, d, d);
+  features::testing::write_cache_array(store, encoder, "f_ve", x, rows, {d}, f16);
 }
 
 // Video-like features: per episode a random walk from a task-dependent start (rows, d).
@@ -89,20 +76,6 @@ inline std::vector<std::pair<double, int64_t>> brute_knn(const float* q, const f
   std::sort(c.begin(), c.end());
   c.resize(size_t(std::min<int64_t>(k, nb)));
   return c;
-}
-
-// Expects `fn` to throw omla::Error whose subject contains `subject_part` (and message `what_part`).
-template <typename Fn>
-void expect_error(Fn&& fn, const std::string& subject_part, const std::string& what_part = "") {
-  try {
-    fn();
-    ADD_FAILURE() << "no error; expected one naming " << subject_part;
-  } catch (const Error& e) {
-    EXPECT_NE(e.subject().find(subject_part), std::string::npos) << e.message();
-    if (!what_part.empty()) {
-      EXPECT_NE(std::string(e.what()).find(what_part), std::string::npos) << e.message();
-    }
-  }
 }
 
 }  // namespace omla::index::testing

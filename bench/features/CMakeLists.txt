@@ -1,0 +1,8 @@
+# caching runs the policy's encoder: only when omla_features is built (the model stage is not skipped)
+if(TARGET omla_features)
+  add_executable(omla_bench_features features_bench.cpp)
+  target_link_libraries(omla_bench_features PRIVATE omla_features)
+  target_precompile_headers(omla_bench_features REUSE_FROM omla_model)
+  target_compile_options(omla_bench_features PRIVATE -fPIC)  # match the PCH (built for the -fPIC library)
+  set_target_properties(omla_bench_features PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
+endif()

@@ -1,0 +1,48 @@
+// Helpers of the benchmarks that run the policy (torch): flag lists, the timing loop and the sgemm
+// peak every FLOP fraction is taken against.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <chrono>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace omla::bench {
+
+using Clock = std::chrono::steady_clock;
+
+// "a,b,c" -> {"a", "b", "c"}.
+inline std::vector<std::string> split(const std::string& s) {
+  std::vector<std::string> v;
+  std::stringstream ss(s);
+  for (std::string x; std::getline(ss, x, ',');) v.push_back(x);
+  return v;
+}
+
+// Seconds since `t`.
+inline double seconds_since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+// Runs `step` until `min_s` seconds (at least `min_steps` times) after 1 warm-up; returns seconds per step.
+template <class F>
+double time_steps(F&& step, double min_s, int min_steps = 3) {
+  step();
+  int n = 0;
+  auto t0 = Clock::now();
+  while (n < min_steps || seconds_since(t0) < min_s) {
+    step();
+    ++n;
+  }
+  return seconds_since(t0) / n;
+}
+
+// GFLOP/s of a 2048^3 torch::mm with the current thread settings, timed for at least `min_s` seconds.
+inline double sgemm_peak(double min_s) {
+  const int64_t n = 2048;
+  auto a = torch::randn({n, n}), b = torch::randn({n, n});
+  double s = time_steps([&] { torch::mm(a, b); }, min_s);
+  return 2.0 * n * n * n / s / 1e9;
+}
+
+}  // namespace omla::bench
