@@ -1,0 +1,5 @@
+add_executable(omla_bench_eval eval_bench.cpp)
+target_link_libraries(omla_bench_eval PRIVATE omla_eval)
+target_precompile_headers(omla_bench_eval REUSE_FROM omla_model)
+target_compile_options(omla_bench_eval PRIVATE -fPIC)  # match the PCH (built for the -fPIC library)
+set_target_properties(omla_bench_eval PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)

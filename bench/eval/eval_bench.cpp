@@ -1,0 +1,148 @@
+// Closed-loop evaluation benchmark: environment steps/s of `omla eval` (policy inference included) for
+// both presets and 1..N parallel episodes, beside the simulator alone (same renders, fixed actions) and
+// the policy alone (one step of the 10-step history), so the share of each is visible; and, given an
+// experiment folder, the wall time of each of its stages.
+//   omla_bench_eval [--presets small,paper] [--threads 1,2] [--scenes 4] [--steps 100] [--experiment DIR]
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "../torch_bench.h"
+#include "core/thread_pool.h"
+#include "core/version.h"
+#include "eval/rollout.h"
+#include "model/policy.h"
+#include "sim/env.h"
+#include "sim/suite.h"
+
+using namespace omla;
+using namespace omla::bench;
+
+namespace {
+
+// steps/s of the simulator alone on one core: both cameras rendered at `size`, a fixed small action
+double env_steps_per_s(int size, int steps) {
+  sim::EnvOptions eo;
+  eo.width = eo.height = size;
+  eo.max_steps = steps;
+  sim::Env env(sim::get_suite("tabletop-object"), eo);
+  std::vector<double> action = {0.2, -0.1, -0.3, 0, 0, 0, -1};
+  int done_steps = 0;
+  auto t0 = Clock::now();
+  for (int episode = 0; done_steps < steps * 2; ++episode) {
+    env.reset(0, sim::eval_seed(uint64_t(episode)));
+    for (int t = 0; t < steps; ++t, ++done_steps)
+      if (env.step(action).done) break;
+  }
+  return done_steps / seconds_since(t0);
+}
+
+// policy steps/s on one thread: encode one frame of both cameras and run the temporal part on a full history
+double policy_steps_per_s(model::Policy& policy, double min_s) {
+  torch::NoGradGuard no_grad;
+  const auto& cfg = policy.config();
+  std::vector<torch::Tensor> cams = {torch::randint(0, 255, {1, cfg.image_size, cfg.image_size, 3}).to(torch::kUInt8),
+                                     torch::randint(0, 255, {1, cfg.image_size, cfg.image_size, 3}).to(torch::kUInt8)};
+  auto proprio = torch::zeros({1, cfg.proprio_dim});
+  auto task = torch::randn({cfg.text_dim});
+  auto frame = policy.encode_frames(cams, proprio, task);
+  auto history = frame.tokens.unsqueeze(1).repeat({1, cfg.history, 1, 1});  // (1, C, tokens, D)
+  double s = time_steps(
+      [&] {
+        auto f = policy.encode_frames(cams, proprio, task);
+        auto out = policy.forward_tokens(history, task).last_step();
+        (void)out;
+      },
+      min_s);
+  return 1.0 / s;
+}
+
+void stage_times(const std::string& dir) {
+  namespace fs = std::filesystem;
+  fs::path stages = fs::path(dir) / "stages";
+  if (!fs::is_directory(stages)) {
+    std::cerr << "omla_bench_eval: " << stages << " is not an experiment's stage folder\n";
+    return;
+  }
+  std::vector<std::pair<fs::file_time_type, fs::path>> files;
+  for (auto& e : fs::directory_iterator(stages))
+    if (e.path().extension() == ".json") files.push_back({e.last_write_time(), e.path()});
+  std::sort(files.begin(), files.end());
+  std::printf("\nstage wall times of %s (in the order they finished)\n\n| stage | seconds |\n|---|---:|\n", dir.c_str());
+  double total = 0;
+  for (auto& [t, p] : files) {
+    std::ifstream in(p);
+    auto j = nlohmann::json::parse(in, nullptr, false);
+    double s = j.is_object() ? j.value("seconds", 0.0) : 0.0;
+    total += s;
+    std::printf("| %s | %.1f |\n", p.stem().string().c_str(), s);
+  }
+  std::printf("| **total** | **%.1f** |\n", total);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::vector<std::string> presets = {"small", "paper"};
+  std::vector<int> threads = {1, 2};
+  int scenes = 4, steps = 100;
+  std::string experiment;
+  for (int i = 1; i < argc; ++i) {
+    std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) {
+        std::cerr << "omla_bench_eval: " << a << " needs a value\n";
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--presets") presets = split(next());
+    else if (a == "--threads") {
+      threads.clear();
+      for (auto& t : split(next())) threads.push_back(std::atoi(t.c_str()));
+    } else if (a == "--scenes") scenes = std::atoi(next().c_str());
+    else if (a == "--steps") steps = std::atoi(next().c_str());
+    else if (a == "--experiment") experiment = next();
+    else {
+      std::cerr << "usage: omla_bench_eval [--presets small,paper] [--threads 1,2] [--scenes N] [--steps N] [--experiment DIR]\n";
+      return 2;
+    }
+  }
+  set_blas_threads(1);
+  torch::set_num_threads(1);
+  std::printf("omla %s, %d cores; closed loop on tabletop-object task 1, %d scenes x %d steps per configuration, "
+              "randomly initialised policies (they rarely finish early, so every episode runs its steps)\n\n",
+              git_version(), resolve_threads(0), scenes, steps);
+  const double env_rate = env_steps_per_s(128, steps);
+  std::printf("simulator alone, 1 core, two 128x128 cameras: %.0f steps/s\n\n", env_rate);
+  std::printf("| preset | parallel episodes | closed loop steps/s | policy alone steps/s (1 thread) | simulator share |\n"
+              "|---|---:|---:|---:|---:|\n");
+  for (auto& preset : presets) {
+    torch::manual_seed(0);
+    model::Policy policy(model::PolicyConfig::make(preset));
+    policy.eval();
+    const double policy_rate = policy_steps_per_s(policy, 1.0);
+    for (int t : threads) {
+      eval::RolloutOptions o;
+      o.scenes = scenes * t;
+      o.seeds = {0};
+      o.max_steps = steps;
+      o.threads = t;
+      eval::evaluate_task(policy, 0, o);
+      const double rate = eval::last_steps_per_second();
+      // per step a worker spends 1/env_rate in the simulator and 1/policy_rate in the policy
+      const double sim_share = (1.0 / env_rate) / (1.0 / env_rate + 1.0 / policy_rate);
+      std::printf("| %s | %d | %.0f | %.0f | %.0f%% |\n", preset.c_str(), t, rate, policy_rate, 100.0 * sim_share);
+    }
+  }
+  if (!experiment.empty()) stage_times(experiment);
+  return 0;
+}
