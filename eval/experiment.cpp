@@ -121,7 +121,7 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
     c.meta_iterations = 100;
     c.scenes = 10;
     c.eval_seeds = {0};
-    c.max_steps = 150;
+    c.max_steps = 300;  // 3-5x the expert's 53-90 steps, like LIBERO's limit
   } else if (name == "paper") {
     c.encoders = {"A0", "A1"};
     c.demo_counts = {20, 10, 5};

@@ -1,4 +1,5 @@
 // omla experiment [quickstart | standard | paper | CONFIG.toml | CONFIG.json]: the whole pipeline as one job.
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 
@@ -56,7 +57,9 @@ OMLA_VERB(experiment, 80) {
   cmd->add_flag("--print-config", a->print_config, "print the resolved settings as JSON and exit");
   cmd->callback([a] {
     omla::eval::ExperimentConfig c;
-    if (omla::path_exists(a->config)) {
+    // a built-in name wins over a folder of that name (`omla experiment standard` beside out folder standard/)
+    std::error_code ec;
+    if (std::filesystem::is_regular_file(a->config, ec)) {
       c = omla::eval::ExperimentConfig::from_json(read_config_file(a->config));
       if (c.out == omla::eval::ExperimentConfig().out) c.out = "out/" + c.name;
     } else {
