@@ -154,7 +154,8 @@ struct Stages {
   void run(const std::string& stage, const nlohmann::json& key, Fn&& fn) {
     if (done(stage, key)) {
       std::cerr << "omla experiment: " << stage << ": done before with the same settings, reused\n";
-      seconds.push_back({stage, 0.0});
+      auto j = nlohmann::json::parse(read_text_file(path(stage)), nullptr, false);
+      seconds.push_back({stage + " (reused)", j.is_object() ? j.value("seconds", 0.0) : 0.0});
       return;
     }
     std::cerr << "omla experiment: " << stage << "\n";
@@ -243,6 +244,7 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
   };
   std::vector<Run> runs;
   std::map<std::string, std::string> bases;
+  std::map<std::string, nlohmann::json> base_evals;  // per encoder: the base's results on its pretraining tasks
   for (auto& enc : c.encoders) {
     // 3. pretraining and 4. the feature cache, per encoder
     std::string base = c.out + "/base_" + enc + ".safetensors";
@@ -264,6 +266,23 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
       po.run.threads = c.threads;
       train::pretrain(po);
     });
+    // the base on its own pretraining tasks: whether it learned them says how to read the adaptation table
+    const std::string base_eval = c.out + "/base_" + enc + "_eval.json";
+    stages.run("eval-base-" + enc, {{"base", pkey}, {"scenes", c.scenes}, {"eval_seeds", c.eval_seeds}, {"max_steps", c.max_steps}}, [&] {
+      RolloutOptions ro;
+      ro.suite = c.scenario == "S1" ? c.other_suite : c.suite;
+      ro.scenes = c.scenes;
+      ro.seeds = c.eval_seeds;
+      ro.max_steps = c.max_steps;
+      ro.threads = c.threads;
+      ro.videos = 1;
+      ro.video_dir = c.out + "/base_" + enc + "_videos";
+      auto policy = model::Policy::load(base);
+      nlohmann::json results = nlohmann::json::array();
+      for (int t = 0; t < int(pretrain_tasks.size()); ++t) results.push_back(evaluate_task(policy, t, ro).to_json());
+      write_file_atomic(base_eval, nlohmann::json{{"base", base}, {"rollout", ro.to_json()}, {"tasks", results}}.dump(2));
+    });
+    base_evals[enc] = nlohmann::json::parse(read_text_file(base_eval));
     stages.run("features-" + enc, {{"base", pkey}}, [&] {
       features::FeatureCacheOptions fo;
       fo.checkpoint = base;
@@ -364,7 +383,30 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
       in.has_maps = true;
     }
   }
-  ReportTable times{"Wall time per stage (s; 0 = reused from an earlier run)", {"Stage", "Seconds"}, {}};
+  std::string base_line;
+  {
+    ReportTable t{"The base policy on its pretraining tasks (closed loop, the same scenes and step limit)", {"Encoder"}, {}};
+    for (size_t k = 0; k < pretrain_tasks.size(); ++k) t.columns.push_back("Task " + std::to_string(k + 1));
+    t.columns.push_back("Average");
+    for (auto& enc : c.encoders) {
+      std::vector<std::string> row = {enc};
+      double sum = 0;
+      const auto& tasks = base_evals[enc]["tasks"];
+      for (auto& task : tasks) {
+        row.push_back(fmt2(task.value("success_rate", 0.0)));
+        sum += task.value("success_rate", 0.0);
+      }
+      const double mean = tasks.empty() ? 0.0 : sum / double(tasks.size());
+      row.push_back(fmt2(mean));
+      t.rows.push_back(row);
+      if (base_line.empty())
+        base_line = "The base (" + enc + ") reaches " + fmt2(mean) + " average success on its own pretraining tasks" +
+                    (mean < 0.05 ? ": it has not learned them, so the adaptation table cannot separate the methods." : ".");
+    }
+    in.extra_tables.insert(in.extra_tables.begin(), t);
+    in.notes = base_line;
+  }
+  ReportTable times{"Wall time per stage (s; a reused stage shows what it took when it ran)", {"Stage", "Seconds"}, {}};
   double total = 0;
   for (auto& [s, sec] : stages.seconds) {
     times.rows.push_back({s, fmt2(sec)});
@@ -379,7 +421,7 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
   rep.report_md = report_dir + "/report.md";
   rep.report_html = report_dir + "/report.html";
   rep.table = markdown_table(transfer_table(in.methods));
-  rep.verdict = verdict(in.methods);
+  rep.verdict = verdict(in.methods) + "\n" + base_line;
   rep.stage_seconds = stages.seconds;
   return rep;
 }

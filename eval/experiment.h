@@ -47,7 +47,7 @@ struct ExperimentReport {
   std::string report_md, report_html;
   std::string table;                          // Table I as markdown
   std::string verdict;
-  std::vector<std::pair<std::string, double>> stage_seconds;  // (stage, wall seconds; 0 when reused)
+  std::vector<std::pair<std::string, double>> stage_seconds;  // (stage, wall seconds; a reused stage is named "<stage> (reused)" with what it took when it ran)
 };
 
 // Runs (or continues) the experiment; throws omla::Error naming the stage and file on failure.

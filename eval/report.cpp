@@ -160,7 +160,7 @@ void write_report(const ReportInputs& in, const std::string& dir) {
   }
   for (auto& [name, svg] : figures) write_file_atomic(dir + "/figures/" + name, svg);
 
-  std::string v = verdict(in.methods);
+  std::string v = verdict(in.methods) + (in.notes.empty() ? "" : " " + in.notes);
   std::ostringstream md, html;
   md << "# " << in.title << "\n\n" << "Suite `" << in.suite << "`, preset `" << in.preset << "`; omla " << version() << " (" << git_version()
      << ").\n\n" << "**What the runs show.** " << v << "\n\n## " << table.title << "\n\n" << markdown_table(table) << "\n";

@@ -26,6 +26,7 @@ struct ReportInputs {
   bool has_maps = false;
   RepresentationMap before, after;     // t-SNE of the policy's representations before / after meta-learning
   nlohmann::json config;               // the experiment's resolved settings
+  std::string notes;                   // more sentences after the verdict (how to read the tables)
 };
 
 // Table I for our suite: FWT per task and its average for every method, BWT for the others.

@@ -61,8 +61,18 @@ TEST(Experiment, TinyPipelineRunsEndToEndAndIsReusedWhenRunAgain) {
     EXPECT_FALSE(m["evaluations"].empty());
   }
   EXPECT_NE(first.table.find("OMLA FWT"), std::string::npos);
+  // the base was evaluated on its five pretraining tasks, and the report says how to read the table
+  auto base_eval = nlohmann::json::parse(read_text_file(dir.string() + "/base_A0_eval.json"));
+  EXPECT_EQ(base_eval["tasks"].size(), 5u);
+  EXPECT_NE(first.verdict.find("pretraining tasks"), std::string::npos);
+  EXPECT_NE(read_text_file(first.report_md).find("The base policy on its pretraining tasks"), std::string::npos);
   auto second = run_experiment(c);
-  for (auto& [stage, seconds] : second.stage_seconds) EXPECT_EQ(seconds, 0.0) << stage << " was not reused";
+  ASSERT_EQ(second.stage_seconds.size(), first.stage_seconds.size());
+  for (size_t i = 0; i < second.stage_seconds.size(); ++i) {
+    // reused, and reported with the time it took when it ran
+    EXPECT_EQ(second.stage_seconds[i].first, first.stage_seconds[i].first + " (reused)");
+    EXPECT_DOUBLE_EQ(second.stage_seconds[i].second, first.stage_seconds[i].second);
+  }
   std::filesystem::remove_all(dir);
 }
 
