@@ -96,44 +96,24 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
 }
 
 ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
-  ExperimentConfig c;
-  c.name = name;
-  c.out = "out/" + name;
-  if (name == "quickstart") {
-    // small and fast: a few minutes on 2 cores
-    c.pretrain_demos = 10;
-    c.demo_counts = {10};
-    c.pretrain_steps = 150;
-    c.epochs = 6;
-    c.save_every = 3;
-    c.meta_iterations = 60;
-    c.lora_rank = 8;
-    c.scenes = 4;
-    c.eval_seeds = {0};
-    c.max_steps = 150;
-  } else if (name == "standard") {
-    // small policy, enough training to compare the methods on closed-loop success
-    c.pretrain_demos = 50;
-    c.demo_counts = {20};
-    c.pretrain_steps = 3000;
-    c.epochs = 10;
-    c.save_every = 5;
-    c.meta_iterations = 100;
-    c.scenes = 10;
-    c.eval_seeds = {0};
-    c.max_steps = 300;  // 3-5x the expert's 53-90 steps, like LIBERO's limit
-  } else if (name == "paper") {
-    c.encoders = {"A0", "A1"};
-    c.demo_counts = {20, 10, 5};
-    c.pretrain_demos = 50;
-    c.pretrain_steps = 20000;
-    c.epochs = 50;
-    c.save_every = 5;
-    c.meta_iterations = 2000;
-  } else {
-    OMLA_FAIL(name, "unknown built-in experiment (quickstart, standard or paper), and no such config file");
-  }
-  return c;
+  // each built-in is the defaults plus these settings, read like a user's file
+  static const std::map<std::string, const char*> builtins = {
+      // small and fast: a few minutes on 2 cores
+      {"quickstart", R"({"pretrain_demos": 10, "demo_counts": [10], "pretrain_steps": 150, "epochs": 6, "save_every": 3,
+                         "meta_iterations": 60, "lora_rank": 8, "scenes": 4, "eval_seeds": [0], "max_steps": 150})"},
+      // small policy, enough training to compare the methods on closed-loop success; 300 steps is
+      // 3-5x the expert's 53-90, like LIBERO's limit
+      {"standard", R"({"pretrain_demos": 50, "demo_counts": [20], "pretrain_steps": 3000, "epochs": 10, "save_every": 5,
+                       "meta_iterations": 100, "scenes": 10, "eval_seeds": [0], "max_steps": 300})"},
+      {"paper", R"({"encoders": ["A0", "A1"], "demo_counts": [20, 10, 5], "pretrain_demos": 50, "pretrain_steps": 20000,
+                    "epochs": 50, "save_every": 5, "meta_iterations": 2000})"},
+  };
+  auto it = builtins.find(name);
+  OMLA_CHECK(it != builtins.end(), name, "unknown built-in experiment (quickstart, standard or paper), and no such config file");
+  auto j = nlohmann::json::parse(it->second);
+  j["name"] = name;
+  j["out"] = "out/" + name;
+  return from_json(j);
 }
 
 namespace {
