@@ -5,6 +5,7 @@ add_library(omla_eval
   metrics.cpp
   offline.cpp
   plots.cpp
+  policy_inputs.cpp
   report.cpp
   representations.cpp
   rollout.cpp

@@ -5,12 +5,14 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <sstream>
 
 #include "core/check.h"
 #include "core/file_io.h"
 #include "core/sha256.h"
 #include "core/version.h"
 #include "eval/continual.h"
+#include "eval/plots.h"
 #include "eval/report.h"
 #include "eval/representations.h"
 #include "features/feature_cache.h"
@@ -38,6 +40,12 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"pretrain_demos", pretrain_demos},
           {"pretrain_steps", pretrain_steps},
           {"pretrain_lr", pretrain_lr},
+          {"pretrain_batch", pretrain_batch},
+          {"pretrain_window", pretrain_window},
+          {"sequence_epochs", sequence_epochs},
+          {"sequence_lr", sequence_lr},
+          {"curve_every", curve_every},
+          {"curve_scenes", curve_scenes},
           {"epochs", epochs},
           {"save_every", save_every},
           {"meta_iterations", meta_iterations},
@@ -75,6 +83,12 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.pretrain_demos = merged["pretrain_demos"];
     c.pretrain_steps = merged["pretrain_steps"];
     c.pretrain_lr = merged["pretrain_lr"];
+    c.pretrain_batch = merged["pretrain_batch"];
+    c.pretrain_window = merged["pretrain_window"];
+    c.sequence_epochs = merged["sequence_epochs"];
+    c.sequence_lr = merged["sequence_lr"];
+    c.curve_every = merged["curve_every"];
+    c.curve_scenes = merged["curve_scenes"];
     c.epochs = merged["epochs"];
     c.save_every = merged["save_every"];
     c.meta_iterations = merged["meta_iterations"];
@@ -229,22 +243,45 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
     // 3. pretraining and 4. the feature cache, per encoder
     std::string base = c.out + "/base_" + enc + ".safetensors";
     bases[enc] = base;
-    nlohmann::json pkey = {{"store", store}, {"preset", c.preset}, {"encoder", enc}, {"tasks", pretrain_tasks},
-                           {"demos", c.pretrain_demos}, {"steps", c.pretrain_steps}, {"lr", c.pretrain_lr}};
+    train::PretrainOptions po;
+    po.store = store;
+    po.out = base;
+    po.preset = c.preset;
+    po.encoder = enc;
+    po.tasks = pretrain_tasks;
+    po.demos = c.pretrain_demos;
+    po.steps = c.pretrain_steps;
+    po.window = c.pretrain_window;
+    po.optim.lr = c.pretrain_lr;
+    po.optim.lr_min = c.pretrain_lr / 10;
+    po.optim.cosine = true;
+    po.optim.batch = c.pretrain_batch;
+    po.sequence_epochs = c.sequence_epochs;
+    po.sequence_lr = c.sequence_lr;
+    po.eval_every = c.curve_every;
+    po.run.threads = c.threads;
+    // the stage is keyed by every pretraining setting and the curve's evaluation
+    nlohmann::json pkey = {{"options", po.to_json()}, {"curve_scenes", c.curve_scenes}, {"max_steps", c.max_steps}};
+    const std::string eval_suite = c.scenario == "S1" ? c.other_suite : c.suite;
     stages.run("pretrain-" + enc, pkey, [&] {
-      train::PretrainOptions po;
-      po.store = store;
-      po.out = base;
-      po.preset = c.preset;
-      po.encoder = enc;
-      po.tasks = pretrain_tasks;
-      po.demos = c.pretrain_demos;
-      po.steps = c.pretrain_steps;
-      po.optim.lr = c.pretrain_lr;
-      po.optim.lr_min = c.pretrain_lr / 10;
-      po.optim.cosine = true;
-      po.run.threads = c.threads;
-      train::pretrain(po);
+      train::PretrainHooks hooks;
+      if (c.curve_every > 0)
+        hooks.evaluate = [&](const model::Policy& policy) {
+          RolloutOptions ro;
+          ro.suite = eval_suite;
+          ro.scenes = c.curve_scenes;
+          ro.seeds = {0};
+          ro.max_steps = c.max_steps;
+          ro.threads = c.threads;
+          std::vector<TaskResult> results;
+          for (int t = 0; t < int(pretrain_tasks.size()); ++t) results.push_back(evaluate_task(policy, t, ro));
+          auto summary = summarize(results);
+          std::cerr << "omla experiment: base at this step: success " << fmt2(summary["success"].get<double>()) << ", reached "
+                    << fmt2(summary["stages"]["reached"].get<double>()) << ", grasped "
+                    << fmt2(summary["stages"]["grasped"].get<double>()) << "\n";
+          return summary;
+        };
+      train::pretrain(po, hooks);
     });
     // the base on its own pretraining tasks: whether it learned them says how to read the adaptation table
     const std::string base_eval = c.out + "/base_" + enc + "_eval.json";
@@ -259,8 +296,13 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
       ro.video_dir = c.out + "/base_" + enc + "_videos";
       auto policy = model::Policy::load(base);
       nlohmann::json results = nlohmann::json::array();
-      for (int t = 0; t < int(pretrain_tasks.size()); ++t) results.push_back(evaluate_task(policy, t, ro).to_json());
-      write_file_atomic(base_eval, nlohmann::json{{"base", base}, {"rollout", ro.to_json()}, {"tasks", results}}.dump(2));
+      std::vector<TaskResult> all;
+      for (int t = 0; t < int(pretrain_tasks.size()); ++t) {
+        all.push_back(evaluate_task(policy, t, ro));
+        results.push_back(all.back().to_json());
+      }
+      write_file_atomic(base_eval, nlohmann::json{{"base", base}, {"rollout", ro.to_json()}, {"tasks", results},
+                                                  {"summary", summarize(all)}}.dump(2));
     });
     base_evals[enc] = nlohmann::json::parse(read_text_file(base_eval));
     stages.run("features-" + enc, {{"base", pkey}}, [&] {
@@ -368,6 +410,7 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
     ReportTable t{"The base policy on its pretraining tasks (closed loop, the same scenes and step limit)", {"Encoder"}, {}};
     for (size_t k = 0; k < pretrain_tasks.size(); ++k) t.columns.push_back("Task " + std::to_string(k + 1));
     t.columns.push_back("Average");
+    for (int k = 1; k <= kNumStages; ++k) t.columns.push_back(std::string(stage_name(k)) + " (all tasks)");
     for (auto& enc : c.encoders) {
       std::vector<std::string> row = {enc};
       double sum = 0;
@@ -378,7 +421,29 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
       }
       const double mean = tasks.empty() ? 0.0 : sum / double(tasks.size());
       row.push_back(fmt2(mean));
+      auto stages_of = base_evals[enc].value("summary", nlohmann::json::object()).value("stages", nlohmann::json::object());
+      for (int k = 1; k <= kNumStages; ++k) row.push_back(fmt2(stages_of.value(stage_name(k), 0.0)));
       t.rows.push_back(row);
+      // the learning curve: the closed-loop evaluations pretraining ran
+      std::vector<Series> curve;
+      for (int k = 1; k <= kNumStages; ++k) curve.push_back({stage_name(k), {}, {}});
+      std::vector<uint8_t> bytes;
+      if (read_file_if_exists(train::pretrain_layout(bases[enc]).metrics(), bytes)) {
+        std::string text(bytes.begin(), bytes.end());
+        std::istringstream lines(text);
+        for (std::string line; std::getline(lines, line);) {
+          auto j = nlohmann::json::parse(line, nullptr, false);
+          if (!j.is_object() || j.value("phase", "") != "eval") continue;
+          for (int k = 1; k <= kNumStages; ++k) {
+            curve[size_t(k - 1)].x.push_back(j.value("step", 0.0));
+            curve[size_t(k - 1)].y.push_back(j["stages"].value(stage_name(k), 0.0));
+          }
+        }
+      }
+      if (!curve[0].x.empty())
+        in.extra_figures.push_back({"base_curve_" + enc + ".svg",
+                                    svg_lines("The base (" + enc + ") while pretraining: the furthest stage reached", "optimizer step",
+                                              "fraction of episodes", curve)});
       if (base_line.empty())
         base_line = "The base (" + enc + ") reaches " + fmt2(mean) + " average success on its own pretraining tasks" +
                     (mean < 0.05 ? ": it has not learned them, so the adaptation table cannot separate the methods." : ".");

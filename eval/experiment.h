@@ -23,8 +23,14 @@ struct ExperimentConfig {
   std::string scenario = "default";         // default, S1 (pretrain on other_suite), S2 (meta-learn on pretraining data only)
   std::string other_suite = "tabletop-spatial";  // S1's pretraining suite
   int64_t pretrain_demos = 20;              // demos per pretraining task
-  int64_t pretrain_steps = 1500;
+  int64_t pretrain_steps = 1500;            // phase 1: end to end from images
   double pretrain_lr = 1e-3;                // AdamW, cosine to a tenth
+  int pretrain_batch = 32;                  // phase 1 windows per step
+  int pretrain_window = 0;                  // phase 1 steps per window (0 = the policy's history, 1 = frame-level)
+  int64_t sequence_epochs = 0;              // phase 2: epochs of the sequence part on the frozen per-frame tokens
+  double sequence_lr = 0;                   // phase 2 lr (0 = pretrain_lr)
+  int64_t curve_every = 0;                  // the base's learning curve: closed-loop evaluation every n pretraining steps (0 = none)
+  int curve_scenes = 4;                     // scenes per pretraining task at each point of the curve
   int64_t epochs = 10;                      // fine-tuning epochs per adaptation task
   int64_t save_every = 5;                   // epochs between evaluated checkpoints
   int64_t meta_iterations = 200;

@@ -158,6 +158,7 @@ void write_report(const ReportInputs& in, const std::string& dir) {
     figures.push_back({"tsne_after.svg", svg_scatter("After meta-learning (agreement " + fmt2(in.after.agreement) + ")", in.after.xy,
                                                      in.after.labels, in.after.task_names)});
   }
+  for (auto& f : in.extra_figures) figures.push_back(f);
   for (auto& [name, svg] : figures) write_file_atomic(dir + "/figures/" + name, svg);
 
   std::string v = verdict(in.methods) + (in.notes.empty() ? "" : " " + in.notes);
@@ -172,6 +173,7 @@ void write_report(const ReportInputs& in, const std::string& dir) {
        << in.after.task_names.size() << " tasks (nearest-neighbour label agreement: " << fmt2(in.before.agreement) << " before, "
        << fmt2(in.after.agreement) << " after).\n\n![before](figures/tsne_before.svg) ![after](figures/tsne_after.svg)\n";
   for (auto& t : in.extra_tables) md << "\n## " << t.title << "\n\n" << markdown_table(t);
+  for (auto& [name, svg] : in.extra_figures) md << "\n![" << name << "](figures/" << name << ")\n";
   html << "<!doctype html><html><head><meta charset=\"utf-8\"><title>" << in.title << "</title><style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}"
        << "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}td:first-child{text-align:left}"
        << "</style></head><body>\n<h1>" << in.title << "</h1>\n<p>Suite <code>" << in.suite << "</code>, preset <code>" << in.preset

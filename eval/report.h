@@ -27,6 +27,7 @@ struct ReportInputs {
   RepresentationMap before, after;     // t-SNE of the policy's representations before / after meta-learning
   nlohmann::json config;               // the experiment's resolved settings
   std::string notes;                   // more sentences after the verdict (how to read the tables)
+  std::vector<std::pair<std::string, std::string>> extra_figures;  // (file name, SVG), e.g. the base's learning curve
 };
 
 // Table I for our suite: FWT per task and its average for every method, BWT for the others.

@@ -2,7 +2,9 @@
 
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <chrono>
 #include <deque>
 #include <exception>
@@ -16,6 +18,7 @@
 #include "core/progress.h"
 #include "core/random.h"
 #include "core/thread_pool.h"
+#include "eval/policy_inputs.h"
 #include "model/policy.h"
 #include "sim/env.h"
 
@@ -24,23 +27,28 @@ namespace omla::eval {
 namespace {
 std::atomic<double> g_steps_per_second{0.0};
 
-// the policy's camera input from a rendered frame: (S, S, 3) uint8, resized with area interpolation
-// exactly as `omla ingest` resizes recorded frames
-torch::Tensor camera_input(const std::vector<uint8_t>& rgb, int h, int w, int size) {
-  cv::Mat src(h, w, CV_8UC3, const_cast<uint8_t*>(rgb.data()));
-  auto out = torch::empty({1, size, size, 3}, torch::kUInt8);
-  cv::Mat dst(size, size, CV_8UC3, out.data_ptr<uint8_t>());
-  if (h == size && w == size)
-    src.copyTo(dst);
-  else
-    cv::resize(src, dst, cv::Size(size, size), 0, 0, cv::INTER_AREA);
-  return out;
-}
-
 struct EpisodeOutcome {
   bool success = false;
   int steps = 0;
+  Stage stage = Stage::kNone;
 };
+
+}  // namespace
+
+Stage current_stage(const sim::Env& env, double start_z, bool success) {
+  if (success) return Stage::kPlaced;
+  const int target = env.suite().tasks[size_t(env.task())].target;
+  auto obj = env.object_center(target), tcp = env.tcp_pos(), bowl = env.bowl_pos();
+  const double lift = obj[2] - start_z;
+  const bool held = env.gripper_touches(target) && lift >= 0.02;
+  if (held && std::hypot(obj[0] - bowl[0], obj[1] - bowl[1]) < sim::kBowlInnerRadius && obj[2] > bowl[2] + sim::kBowlHeight)
+    return Stage::kCarried;
+  if (held) return Stage::kGrasped;
+  if (std::hypot(std::hypot(obj[0] - tcp[0], obj[1] - tcp[1]), obj[2] - tcp[2]) < 0.03) return Stage::kReached;
+  return Stage::kNone;
+}
+
+namespace {
 
 // one episode; `strip` (if not null) collects agent-view frames for a frame strip
 EpisodeOutcome run_episode(model::Policy& policy, sim::Env& env, const torch::Tensor& task_embedding, int task,
@@ -50,13 +58,10 @@ EpisodeOutcome run_episode(model::Policy& policy, sim::Env& env, const torch::Te
   Rng rng(seed, uint64_t(scene) * 1000003u + uint64_t(task));
   std::deque<torch::Tensor> history;  // (frame_tokens, D) per step, at most C
   EpisodeOutcome out;
+  const double start_z = env.object_center(env.suite().tasks[size_t(task)].target)[2];
   for (int t = 0; t < o.max_steps; ++t) {
-    std::vector<torch::Tensor> cams = {camera_input(obs.agentview_rgb, obs.height, obs.width, cfg.image_size),
-                                       camera_input(obs.eye_in_hand_rgb, obs.height, obs.width, cfg.image_size)};
-    auto proprio = torch::empty({1, 9}, torch::kFloat32);
-    for (int k = 0; k < 7; ++k) proprio[0][k] = float(obs.joint_states[size_t(k)]);
-    for (int k = 0; k < 2; ++k) proprio[0][7 + k] = float(obs.gripper_qpos[size_t(k)]);
-    auto frame = policy.encode_frames(cams, proprio.narrow(1, 0, cfg.proprio_dim), task_embedding);
+    StepInputs in = step_inputs(obs, cfg);
+    auto frame = policy.encode_frames(in.cameras, in.proprio, task_embedding);
     history.push_back(frame.tokens[0]);
     if (int(history.size()) > cfg.history) history.pop_front();
     auto tokens = torch::stack(std::vector<torch::Tensor>(history.begin(), history.end())).unsqueeze(0);
@@ -66,6 +71,7 @@ EpisodeOutcome run_episode(model::Policy& policy, sim::Env& env, const torch::Te
     sim::StepResult r = env.step(action.data_ptr<double>(), size_t(action.numel()));
     out.steps = t + 1;
     obs = std::move(r.obs);
+    out.stage = std::max(out.stage, current_stage(env, start_z, r.success));
     if (r.done) {
       out.success = r.success;
       break;
@@ -96,6 +102,36 @@ nlohmann::json RolloutOptions::to_json() const {
           {"sample", sample}, {"sim_image_size", sim_image_size}, {"text_encoder", text.to_json()}};
 }
 
+const char* stage_name(int stage) {
+  static const char* names[] = {"none", "reached", "grasped", "carried", "placed"};
+  return stage >= 0 && stage <= kNumStages ? names[stage] : "?";
+}
+
+double TaskResult::stage_rate(int stage) const {
+  if (stages.empty()) return 0.0;
+  double s = 0;
+  for (auto v : stages) s += v >= stage;
+  return s / double(stages.size());
+}
+
+nlohmann::json summarize(const std::vector<TaskResult>& results) {
+  nlohmann::json tasks = nlohmann::json::array(), stages = nlohmann::json::object();
+  double success = 0;
+  std::vector<double> stage_sum(kNumStages + 1, 0.0);
+  for (auto& r : results) {
+    nlohmann::json st = nlohmann::json::object();
+    for (int k = 1; k <= kNumStages; ++k) {
+      st[stage_name(k)] = r.stage_rate(k);
+      stage_sum[size_t(k)] += r.stage_rate(k);
+    }
+    tasks.push_back({{"task", r.task + 1}, {"success", r.success_rate()}, {"stages", st}});
+    success += r.success_rate();
+  }
+  const double n = std::max<double>(1, double(results.size()));
+  for (int k = 1; k <= kNumStages; ++k) stages[stage_name(k)] = stage_sum[size_t(k)] / n;
+  return {{"success", success / n}, {"stages", stages}, {"tasks", tasks}};
+}
+
 double TaskResult::success_rate() const {
   if (successes.empty()) return 0.0;
   double s = 0;
@@ -104,8 +140,10 @@ double TaskResult::success_rate() const {
 }
 
 nlohmann::json TaskResult::to_json() const {
-  return {{"task", task}, {"instruction", instruction}, {"seeds", seeds}, {"successes", successes},
-          {"steps", steps}, {"success_rate", success_rate()}};
+  nlohmann::json rates = nlohmann::json::object();
+  for (int k = 1; k <= kNumStages; ++k) rates[stage_name(k)] = stage_rate(k);
+  return {{"task", task},   {"instruction", instruction}, {"seeds", seeds},   {"successes", successes},
+          {"steps", steps}, {"stages", stages},           {"stage_rates", rates}, {"success_rate", success_rate()}};
 }
 
 uint64_t scene_seed(uint64_t seed, int scene) { return sim::eval_seed(seed * 100000 + uint64_t(scene)); }
@@ -125,6 +163,7 @@ TaskResult evaluate_task(const model::Policy& base, int task, const RolloutOptio
   const int n = o.scenes * int(o.seeds.size());
   result.successes.assign(size_t(n), 0);
   result.steps.assign(size_t(n), 0);
+  result.stages.assign(size_t(n), 0);
   model::TextEncoderOptions text = o.text;
   text.dim = base.config().text_dim;
   model::TaskEmbeddings embeddings(model::make_text_encoder(text));
@@ -160,6 +199,7 @@ TaskResult evaluate_task(const model::Policy& base, int task, const RolloutOptio
         auto r = run_episode(policy, env, task_embedding, task, seed, scene, o, video ? &strip : nullptr);
         result.successes[size_t(i)] = r.success ? 1 : 0;
         result.steps[size_t(i)] = r.steps;
+        result.stages[size_t(i)] = uint8_t(r.stage);
         total_steps += r.steps;
         if (video) {
           make_dirs(o.video_dir);

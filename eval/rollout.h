@@ -13,6 +13,9 @@
 namespace omla::model {
 class Policy;
 }
+namespace omla::sim {
+class Env;
+}
 
 namespace omla::eval {
 
@@ -32,6 +35,16 @@ struct RolloutOptions {
   nlohmann::json to_json() const;
 };
 
+// How far an episode got: the furthest stage it reached (graded success). Reached: the grasp point within
+// 3 cm of the target's centre; grasped: the gripper holds the target lifted >= 2 cm; carried: held and
+// lifted above the bowl's opening; placed: success (at rest in the bowl, gripper open).
+enum class Stage : uint8_t { kNone = 0, kReached = 1, kGrasped = 2, kCarried = 3, kPlaced = 4 };
+constexpr int kNumStages = 4;                 // reached .. placed
+const char* stage_name(int stage);            // 1 "reached" .. 4 "placed"
+// The stage the episode in `env` is at now (privileged simulator state): `start_z` is the height of the
+// target's centre at reset, `success` the last step's success.
+Stage current_stage(const sim::Env& env, double start_z, bool success);
+
 // The outcome of every episode of one task.
 struct TaskResult {
   int task = 0;                      // 0-based suite task
@@ -39,9 +52,15 @@ struct TaskResult {
   std::vector<uint64_t> seeds;       // (seeds,)
   std::vector<uint8_t> successes;    // (seeds, scenes) 1 = success
   std::vector<int> steps;            // (seeds, scenes) steps taken
+  std::vector<uint8_t> stages;       // (seeds, scenes) furthest Stage
   double success_rate() const;
-  nlohmann::json to_json() const;    // every raw success, so tables can be recomputed
+  double stage_rate(int stage) const;  // fraction of episodes that got at least that far (1..4)
+  nlohmann::json to_json() const;    // every raw success and stage, so tables can be recomputed
 };
+
+// The mean success and stage rates over several tasks' results, with each task's own:
+// {"success": m, "stages": {"reached": r, ...}, "tasks": [{"task": 1-based, "success": s, "stages": {...}}]}.
+nlohmann::json summarize(const std::vector<TaskResult>& results);
 
 // The scene seed of scene i under evaluation seed s: never a training seed (sim::eval_seed).
 uint64_t scene_seed(uint64_t seed, int scene);

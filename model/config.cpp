@@ -3,7 +3,84 @@
 
 #include "core/check.h"
 
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
 namespace omla::model {
+
+ActionSpec ActionSpec::uniform(int action_dim) {
+  ActionSpec s;
+  s.kind.assign(size_t(action_dim), kContinuous);
+  s.low.assign(size_t(action_dim), -1.f);
+  s.high.assign(size_t(action_dim), 1.f);
+  return s;
+}
+
+ActionSpec ActionSpec::measure(const std::vector<float>& actions, int64_t A) {
+  OMLA_CHECK(A > 0 && actions.size() % size_t(A) == 0, "actions", "action values do not form (steps, " << A << ") rows");
+  const size_t n = actions.size() / size_t(A);
+  ActionSpec s = uniform(int(A));
+  if (n == 0) return s;
+  for (int64_t d = 0; d < A; ++d) {
+    float lo = INFINITY, hi = -INFINITY;
+    for (size_t r = 0; r < n; ++r) {
+      float v = actions[r * size_t(A) + size_t(d)];
+      OMLA_CHECK(std::isfinite(v), "actions", "action dimension " << d << " is not finite at step " << r);
+      lo = std::min(lo, v);
+      hi = std::max(hi, v);
+    }
+    // two values only (both ends): a switch such as the gripper, learned as a Bernoulli
+    bool two_valued = hi - lo > kFixedTolerance;
+    for (size_t r = 0; r < n && two_valued; ++r) {
+      float v = actions[r * size_t(A) + size_t(d)];
+      two_valued = std::abs(v - lo) <= 1e-6f || std::abs(v - hi) <= 1e-6f;
+    }
+    s.low[size_t(d)] = lo;
+    s.high[size_t(d)] = hi;
+    s.kind[size_t(d)] = hi - lo <= kFixedTolerance ? kFixed : two_valued ? kBinary : kContinuous;
+  }
+  return s;
+}
+
+std::vector<int64_t> ActionSpec::dims(Kind k) const {
+  std::vector<int64_t> out;
+  for (size_t d = 0; d < kind.size(); ++d)
+    if (kind[d] == k) out.push_back(int64_t(d));
+  return out;
+}
+
+std::string ActionSpec::describe() const {
+  std::ostringstream o;
+  auto fixed = dims(kFixed), binary = dims(kBinary);
+  if (!fixed.empty()) {
+    o << "fixed";
+    for (auto d : fixed) o << " " << d;
+    o << " (at";
+    for (auto d : fixed) o << " " << low[size_t(d)];
+    o << ")";
+  }
+  if (!binary.empty()) {
+    o << (fixed.empty() ? "" : "; ") << "binary";
+    for (auto d : binary) o << " " << d;
+    o << " (";
+    for (size_t i = 0; i < binary.size(); ++i)
+      o << (i ? " " : "") << low[size_t(binary[i])] << "/" << high[size_t(binary[i])];
+    o << ")";
+  }
+  return fixed.empty() && binary.empty() ? "all continuous" : o.str();
+}
+
+void ActionSpec::validate(int A) const {
+  OMLA_CHECK(int(kind.size()) == A && int(low.size()) == A && int(high.size()) == A, "actions",
+             "the action spec needs " << A << " entries per field, got " << kind.size() << ", " << low.size() << ", "
+                                      << high.size());
+  for (int d = 0; d < A; ++d) {
+    OMLA_CHECK(kind[size_t(d)] >= kContinuous && kind[size_t(d)] <= kBinary, "actions", "unknown kind of dimension " << d);
+    OMLA_CHECK(std::isfinite(low[size_t(d)]) && std::isfinite(high[size_t(d)]) && low[size_t(d)] <= high[size_t(d)],
+               "actions", "dimension " << d << " has no finite range [" << low[size_t(d)] << ", " << high[size_t(d)] << "]");
+  }
+}
 
 std::string encoder_name(Encoder e) { return e == Encoder::A0 ? "A0" : "A1"; }
 

@@ -48,7 +48,7 @@ struct PolicyConfig {
   int gmm_modes = 5;
   int head_hidden = 1024;
   int head_layers = 2;     // hidden layers of the trunk: Linear(D,h)-ReLU-[Linear(h,h)-ReLU]x(layers-1)-Linear(h,h)
-  double min_std = 1e-4;   // std = softplus(.) + min_std
+  double min_std = 0.1;    // std = scale * (softplus(.) + min_std), scale = each action dimension's half range
 
   // "paper" or "small" with the given encoder; throws omla::Error for another name.
   static PolicyConfig make(const std::string& preset, Encoder encoder = Encoder::A0);
@@ -62,6 +62,23 @@ struct PolicyConfig {
 
   nlohmann::json to_json() const;
   static PolicyConfig from_json(const nlohmann::json& j);  // missing keys keep the paper defaults
+};
+
+// What the policy knows of each action dimension, measured on the pretraining demos: its kind and its
+// range. Continuous dimensions are learned normalised to [low, high]; binary ones (only two values, e.g.
+// a gripper's -1/+1) as a Bernoulli; fixed ones (range below kFixedTolerance) output as low.
+struct ActionSpec {
+  enum Kind : int { kContinuous = 0, kFixed = 1, kBinary = 2 };
+  static constexpr float kFixedTolerance = 1e-3f;  // a range at most this wide is a constant
+  std::vector<int> kind;         // (A,)
+  std::vector<float> low, high;  // (A,)
+  // continuous over [-1, 1] in every dimension (what an untrained policy assumes)
+  static ActionSpec uniform(int action_dim);
+  // From the values of every step, row-major (steps, A): the range of each dimension and its kind.
+  static ActionSpec measure(const std::vector<float>& actions, int64_t action_dim);
+  std::vector<int64_t> dims(Kind k) const;  // the dimensions of that kind, ascending
+  std::string describe() const;  // "fixed 3 4 (at 0 0); binary 6 (-1/1)" or "all continuous"
+  void validate(int action_dim) const;  // throws omla::Error naming "actions"
 };
 
 // LoRA adapter options: LoraOptions().rank(32).alpha(32).dropout(0).targets({"q", "v", "ff1", "ff2"}).

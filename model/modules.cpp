@@ -108,18 +108,25 @@ GmmHeadImpl::GmmHeadImpl(const GmmHeadOptions& o) : options(o) { reset(); }
 
 void GmmHeadImpl::reset() {
   trunk = register_module("trunk", torch::nn::ModuleList());
-  int64_t in = options.in(), hd = options.hidden();
+  int64_t in = options.in(), hd = options.hidden(), A = options.action_dim();
   for (int64_t j = 0; j < options.layers(); ++j) trunk->push_back(torch::nn::Linear(j == 0 ? in : hd, hd));
   trunk->push_back(torch::nn::Linear(hd, hd));
-  const int64_t ka = options.modes() * options.action_dim();
+  const int64_t ka = options.modes() * A;
   mean = register_module("mean", torch::nn::Linear(hd, ka));
   logstd = register_module("logstd", torch::nn::Linear(hd, ka));
   logits = register_module("logits", torch::nn::Linear(hd, options.modes()));
-  fixed_mask = register_buffer("fixed_mask", torch::zeros({options.action_dim()}));
-  fixed_value = register_buffer("fixed_value", torch::zeros({options.action_dim()}));
+  binary = register_module("binary", torch::nn::Linear(hd, A));
+  action_kind = register_buffer("action_kind", torch::zeros({A}));
+  action_low = register_buffer("action_low", torch::full({A}, -1.0));
+  action_high = register_buffer("action_high", torch::full({A}, 1.0));
 }
 
 torch::nn::Linear GmmHeadImpl::trunk_linear(int j) { return torch::nn::Linear(trunk->ptr<torch::nn::LinearImpl>(j)); }
+
+namespace {
+// continuous dimensions are normalised with a 10% margin, so the demos' extremes stay inside tanh's range
+constexpr double kRangeMargin = 1.1;
+}  // namespace
 
 GmmParams GmmHeadImpl::forward(const torch::Tensor& x, const LoraView* lora) {
   const int sb = options.slot_base();
@@ -135,33 +142,87 @@ GmmParams GmmHeadImpl::forward(const torch::Tensor& x, const LoraView* lora) {
   ka.push_back(options.modes());
   ka.push_back(options.action_dim());
   k.push_back(options.modes());
+  // per-dimension masks and range (A,), broadcast over (..., K, A)
+  auto fixed = (action_kind == float(ActionSpec::kFixed)).to(h.dtype());
+  auto is_binary = (action_kind == float(ActionSpec::kBinary)).to(h.dtype());
+  auto center = 0.5 * (action_low + action_high);
+  auto scale = (0.5 * kRangeMargin * (action_high - action_low)).clamp_min(ActionSpec::kFixedTolerance);
   GmmParams p;
-  auto means = torch::tanh(lora_linear(h, mean, -1, nullptr)).view(ka);
-  auto stds = (torch::softplus(lora_linear(h, logstd, -1, nullptr)) + options.min_std()).view(ka);
-  // fixed dimensions: the value and min_std, with zero gradient (mask and value broadcast over (..., K, A))
-  p.means = means + fixed_mask * (fixed_value - means);
-  p.stds = stds + fixed_mask * (options.min_std() - stds);
-  p.fixed = fixed_mask;
+  auto unit_means = torch::tanh(lora_linear(h, mean, -1, nullptr)).view(ka);
+  auto unit_stds = (torch::softplus(lora_linear(h, logstd, -1, nullptr)) + options.min_std()).view(ka);
+  auto means = center + scale * unit_means;
+  auto stds = scale * unit_stds;
+  p.binary_logits = lora_linear(h, binary, -1, nullptr);  // (..., A)
+  // a binary dimension's mean is its likelier value (for the mode); it has no Gaussian term
+  auto likely = torch::where(p.binary_logits > 0, action_high, action_low).unsqueeze(-2).detach();
+  means = means + is_binary * (likely - means);
+  // fixed dimensions: the value and min_std, with zero gradient
+  p.means = means + fixed * (action_low - means);
+  p.stds = stds + (fixed + is_binary) * (options.min_std() - stds);
+  p.fixed = fixed;
+  p.binary = is_binary;
+  p.binary_values = torch::stack({action_low, action_high});
   p.logits = lora_linear(h, logits, -1, nullptr).view(k);
   return p;
 }
 
 GmmParams GmmParams::last_step() const {
-  return {means.select(1, means.size(1) - 1), stds.select(1, stds.size(1) - 1), logits.select(1, logits.size(1) - 1), fixed};
+  GmmParams p = *this;
+  p.means = means.select(1, means.size(1) - 1);
+  p.stds = stds.select(1, stds.size(1) - 1);
+  p.logits = logits.select(1, logits.size(1) - 1);
+  if (binary_logits.defined()) p.binary_logits = binary_logits.select(1, binary_logits.size(1) - 1);
+  return p;
 }
 
-torch::Tensor gmm_log_prob(const GmmParams& p, const torch::Tensor& actions) {
+namespace {
+// the Gaussian terms (..., K, A) of every component, zero where a dimension is fixed or binary
+torch::Tensor gaussian_terms(const GmmParams& p, const torch::Tensor& a) {
+  auto z = (a - p.means) / p.stds;
+  const double half_log_2pi = 0.5 * std::log(2.0 * M_PI);
+  auto terms = -0.5 * z * z - torch::log(p.stds) - half_log_2pi;
+  // a fixed or binary dimension adds no Gaussian term (its terms are finite, so the product has no NaN gradient)
+  if (p.fixed.defined()) terms = terms * (1 - p.fixed.to(terms.dtype()));
+  if (p.binary.defined()) terms = terms * (1 - p.binary.to(terms.dtype()));
+  return terms;
+}
+
+// the Bernoulli log-likelihood (..., A) of each binary dimension, zero elsewhere
+torch::Tensor bernoulli_terms(const GmmParams& p, const torch::Tensor& actions) {
+  auto mid = 0.5 * (p.binary_values[0] + p.binary_values[1]);
+  auto high = (actions.to(p.binary_logits.dtype()) > mid).to(p.binary_logits.dtype());
+  auto l = p.binary_logits;
+  auto terms = high * torch::log_sigmoid(l) + (1 - high) * torch::log_sigmoid(-l);
+  return terms * p.binary.to(terms.dtype());
+}
+
+void check_actions(const GmmParams& p, const torch::Tensor& actions) {
   OMLA_CHECK(actions.dim() == p.means.dim() - 1 && actions.size(-1) == p.means.size(-1), "actions",
              "actions " << shape_str(actions) << " do not match the distribution's means " << shape_str(p.means)
                         << " (want the means' shape without the mode axis)");
+}
+}  // namespace
+
+torch::Tensor gmm_log_prob(const GmmParams& p, const torch::Tensor& actions) {
+  check_actions(p, actions);
   auto a = actions.unsqueeze(-2).to(p.means.dtype());  // (..., 1, A)
-  auto z = (a - p.means) / p.stds;
-  const double half_log_2pi = 0.5 * std::log(2.0 * M_PI);
-  auto terms = -0.5 * z * z - torch::log(p.stds) - half_log_2pi;  // (..., K, A)
-  // a fixed dimension is certain: it adds nothing (its terms are finite, so the product has no NaN gradient)
-  if (p.fixed.defined()) terms = terms * (1 - p.fixed.to(terms.dtype()));
-  auto comp = terms.sum(-1);  // (..., K)
-  return torch::logsumexp(torch::log_softmax(p.logits, -1) + comp, -1);
+  auto comp = gaussian_terms(p, a).sum(-1);             // (..., K)
+  auto logp = torch::logsumexp(torch::log_softmax(p.logits, -1) + comp, -1);
+  if (p.binary.defined() && p.binary_logits.defined()) logp = logp + bernoulli_terms(p, actions).sum(-1);
+  return logp;
+}
+
+torch::Tensor gmm_log_prob_per_dim(const GmmParams& p, const torch::Tensor& actions) {
+  check_actions(p, actions);
+  auto a = actions.unsqueeze(-2).to(p.means.dtype());
+  auto terms = gaussian_terms(p, a);                                                    // (..., K, A)
+  auto resp = torch::softmax(torch::log_softmax(p.logits, -1) + terms.sum(-1), -1).detach();  // (..., K)
+  auto idx = resp.argmax(-1, true).unsqueeze(-1);  // (..., 1, 1)
+  auto shape = terms.sizes().vec();
+  shape[shape.size() - 2] = 1;
+  auto per_dim = terms.gather(-2, idx.expand(shape)).squeeze(-2);  // (..., A)
+  if (p.binary.defined() && p.binary_logits.defined()) per_dim = per_dim + bernoulli_terms(p, actions);
+  return per_dim;
 }
 
 torch::Tensor gmm_mode(const GmmParams& p) {
@@ -185,10 +246,21 @@ torch::Tensor gmm_sample(const GmmParams& p, Rng& rng) {
   const double* ps = stds.data_ptr<double>();
   const double* pp = probs.data_ptr<double>();
   double* po = out.data_ptr<double>();
-  std::vector<uint8_t> fixed(size_t(adim), 0);
-  if (p.fixed.defined()) {
-    auto f = p.fixed.detach().to(torch::kCPU, torch::kFloat32).contiguous();
-    for (int64_t d = 0; d < adim; ++d) fixed[size_t(d)] = f.data_ptr<float>()[d] > 0.5f;
+  // per dimension: 0 continuous, 1 fixed, 2 binary
+  std::vector<uint8_t> kind(size_t(adim), 0);
+  auto read_mask = [&](const torch::Tensor& m, uint8_t k) {
+    if (!m.defined()) return;
+    auto f = m.detach().to(torch::kCPU, torch::kFloat32).contiguous();
+    for (int64_t d = 0; d < adim; ++d)
+      if (f.data_ptr<float>()[d] > 0.5f) kind[size_t(d)] = k;
+  };
+  read_mask(p.fixed, 1);
+  const bool has_binary = p.binary.defined() && p.binary_logits.defined();
+  torch::Tensor odds, values;
+  if (has_binary) {
+    read_mask(p.binary, 2);
+    odds = torch::sigmoid(p.binary_logits.detach().to(torch::kCPU, torch::kFloat64)).contiguous();
+    values = p.binary_values.detach().to(torch::kCPU, torch::kFloat64).contiguous();
   }
   for (int64_t i = 0; i < n; ++i) {
     double u = rng.uniform(), acc = 0;
@@ -201,7 +273,11 @@ torch::Tensor gmm_sample(const GmmParams& p, Rng& rng) {
       double u1 = 1.0 - rng.uniform(), u2 = rng.uniform();
       double g = std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
       int64_t o = (i * kmodes + k) * adim + d;
-      po[i * adim + d] = fixed[size_t(d)] ? pm[o] : pm[o] + ps[o] * g;
+      switch (kind[size_t(d)]) {
+        case 1: po[i * adim + d] = pm[o]; break;
+        case 2: po[i * adim + d] = values.data_ptr<double>()[(u2 < odds.data_ptr<double>()[i * adim + d] ? 1 : 0) * adim + d]; break;
+        default: po[i * adim + d] = pm[o] + ps[o] * g;
+      }
     }
   }
   return out.view(outshape).to(p.means.options());

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "core/random.h"
+#include "model/config.h"
 
 namespace omla::model {
 
@@ -60,26 +61,37 @@ class TransformerLayerImpl : public torch::nn::Cloneable<TransformerLayerImpl> {
 };
 TORCH_MODULE(TransformerLayer);
 
-// The per-step distribution of a Gaussian mixture over actions.
+// The per-step action distribution: a Gaussian mixture over the continuous dimensions, a Bernoulli per
+// binary dimension (independent of the mixture), a constant per fixed dimension. In action units.
 struct GmmParams {
-  torch::Tensor means;   // (..., K, A), tanh-squashed
-  torch::Tensor stds;    // (..., K, A), softplus + min_std
+  torch::Tensor means;   // (..., K, A), center + scale * tanh; a binary dimension's entry is its most likely value
+  torch::Tensor stds;    // (..., K, A), scale * (softplus + min_std)
   torch::Tensor logits;  // (..., K), mixture logits
   torch::Tensor fixed;   // (A,) 1 = a fixed dimension: its mean is the value, no noise, no likelihood term (may be undefined)
+  torch::Tensor binary;         // (A,) 1 = a binary dimension (may be undefined: none)
+  torch::Tensor binary_logits;  // (..., A) log-odds of the high value (used where binary is 1)
+  torch::Tensor binary_values;  // (2, A) the low and the high value of each dimension
   GmmParams last_step() const;  // (B, C, ...) -> (B, ...): the last step, what control samples
 };
 
-// log p(actions) under the mixture over the dimensions that are not fixed: actions (..., A) -> (...).
+// log p(actions): the mixture over the continuous dimensions plus the Bernoulli terms of the binary ones
+// (a binary target is "high" when above the midpoint); fixed dimensions add nothing. actions (..., A) -> (...).
 torch::Tensor gmm_log_prob(const GmmParams& p, const torch::Tensor& actions);
-// The mean of the most probable component: (..., A).
+// The same split per dimension: the mixture's per-dimension terms at the most responsible component for
+// continuous dimensions, the Bernoulli term for binary ones, 0 for fixed ones. (..., A); sums to about
+// gmm_log_prob when one component dominates (diagnostics: which dimensions drive the loss).
+torch::Tensor gmm_log_prob_per_dim(const GmmParams& p, const torch::Tensor& actions);
+// The mean of the most probable component, the likelier value of a binary dimension: (..., A).
 torch::Tensor gmm_mode(const GmmParams& p);
 // One sample per distribution, drawn with `rng` on the CPU (device independent, reproducible): (..., A).
 torch::Tensor gmm_sample(const GmmParams& p, Rng& rng);
 
-// GMM head: trunk Linear(in,h)-ReLU-[Linear(h,h)-ReLU]x(layers-1)-Linear(h,h), then three linears to
-// means (K*A), log-std (K*A) and logits (K). Trunk linears are LoRA slots slot_base + j when slot_base >= 0.
-// Action dimensions the demos never move (fixed_mask) are not learned: their means are the fixed value
-// and their stds min_std, without gradient, so a constant dimension cannot drive the NLL to -inf.
+// GMM head: trunk Linear(in,h)-ReLU-[Linear(h,h)-ReLU]x(layers-1)-Linear(h,h), then linears to means
+// (K*A), log-std (K*A), mixture logits (K) and binary log-odds (A). Trunk linears are LoRA slots
+// slot_base + j when slot_base >= 0. Each action dimension has a kind and a range from the demos
+// (set_action_spec): continuous dimensions are learned normalised to their range, so min_std is relative
+// to each dimension's scale and no dimension's likelihood outgrows the others'; binary ones (a gripper's
+// +-1) are a Bernoulli; fixed ones (never moving) are output as their value without gradient.
 struct GmmHeadOptions {
   GmmHeadOptions(int64_t in, int64_t hidden, int64_t action_dim, int64_t modes)
       : in_(in), hidden_(hidden), action_dim_(action_dim), modes_(modes) {}
@@ -88,7 +100,7 @@ struct GmmHeadOptions {
   TORCH_ARG(int64_t, action_dim);
   TORCH_ARG(int64_t, modes);
   TORCH_ARG(int64_t, layers) = 2;
-  TORCH_ARG(double, min_std) = 1e-4;
+  TORCH_ARG(double, min_std) = 0.1;
   TORCH_ARG(int, slot_base) = -1;
 };
 
@@ -103,9 +115,10 @@ class GmmHeadImpl : public torch::nn::Cloneable<GmmHeadImpl> {
 
   GmmHeadOptions options;
   torch::nn::ModuleList trunk{nullptr};  // of Linear
-  torch::nn::Linear mean{nullptr}, logstd{nullptr}, logits{nullptr};
-  torch::Tensor fixed_mask;   // (A,) 1 = a dimension the demos never move (buffer)
-  torch::Tensor fixed_value;  // (A,) its value (buffer)
+  torch::nn::Linear mean{nullptr}, logstd{nullptr}, logits{nullptr}, binary{nullptr};
+  torch::Tensor action_kind;  // (A,) ActionSpec kind per dimension: 0 continuous, 1 fixed, 2 binary (buffer)
+  torch::Tensor action_low;   // (A,) the demos' minimum (a fixed dimension's value) (buffer)
+  torch::Tensor action_high;  // (A,) the demos' maximum (buffer)
 };
 TORCH_MODULE(GmmHead);
 

@@ -1,6 +1,7 @@
 // The Policy (both parts, active adapter), base checkpoints, devices and parameter reports.
 #include "model/policy.h"
 
+#include <cmath>
 #include <iomanip>
 #include <map>
 #include <sstream>
@@ -164,22 +165,28 @@ Policy Policy::clone() const {
   return p;
 }
 
-void Policy::set_fixed_actions(const std::vector<float>& fixed, const std::vector<float>& value) {
-  const int64_t A = config_.action_dim;
-  OMLA_CHECK(int64_t(fixed.size()) == A && int64_t(value.size()) == A, "actions",
-             "fixed-action mask and values need " << A << " entries, got " << fixed.size() << " and " << value.size());
+void Policy::set_action_spec(const ActionSpec& spec) {
+  spec.validate(config_.action_dim);
   torch::NoGradGuard no_grad;
   auto& head = *sequence_->head;
-  head.fixed_mask.copy_(torch::tensor(fixed).to(head.fixed_mask.device(), head.fixed_mask.dtype()));
-  head.fixed_value.copy_(torch::tensor(value).to(head.fixed_value.device(), head.fixed_value.dtype()));
+  std::vector<float> kind(spec.kind.begin(), spec.kind.end());
+  head.action_kind.copy_(torch::tensor(kind).to(head.action_kind.device(), head.action_kind.dtype()));
+  head.action_low.copy_(torch::tensor(spec.low).to(head.action_low.device(), head.action_low.dtype()));
+  head.action_high.copy_(torch::tensor(spec.high).to(head.action_high.device(), head.action_high.dtype()));
+  checksum_cache_.clear();
 }
 
-std::vector<int64_t> Policy::fixed_action_dims() const {
-  auto mask = sequence_->head->fixed_mask.to(torch::kCPU, torch::kFloat32).contiguous();
-  std::vector<int64_t> dims;
-  for (int64_t d = 0; d < mask.numel(); ++d)
-    if (mask.data_ptr<float>()[d] > 0.5f) dims.push_back(d);
-  return dims;
+ActionSpec Policy::action_spec() const {
+  auto& head = *sequence_->head;
+  auto read = [](const torch::Tensor& t) {
+    auto c = t.to(torch::kCPU, torch::kFloat32).contiguous();
+    return std::vector<float>(c.data_ptr<float>(), c.data_ptr<float>() + c.numel());
+  };
+  ActionSpec s;
+  for (float k : read(head.action_kind)) s.kind.push_back(int(std::lround(k)));
+  s.low = read(head.action_low);
+  s.high = read(head.action_high);
+  return s;
 }
 
 NamedTensors Policy::state() const {

@@ -71,10 +71,12 @@ class Policy {
   Policy merged(const Adapter& adapter) const;
   Policy clone() const;  // deep copy (no adapter active)
 
-  // Action dimensions the demos never move, set before training: where fixed[d] is 1 the policy outputs
-  // value[d] and the loss ignores the dimension (fixed, value: (A,)).
-  void set_fixed_actions(const std::vector<float>& fixed, const std::vector<float>& value);
-  std::vector<int64_t> fixed_action_dims() const;  // the dimensions set fixed, ascending
+  // Each action dimension's kind and range, measured on the pretraining demos and set before training
+  // (kept in the checkpoint): continuous dimensions are learned normalised to their range, binary ones
+  // as a Bernoulli, fixed ones are output as their value without gradient.
+  void set_action_spec(const ActionSpec& spec);
+  ActionSpec action_spec() const;
+  std::vector<int64_t> fixed_action_dims() const { return action_spec().dims(ActionSpec::kFixed); }
 
   // Parameters and buffers, named "frame.*" / "sequence.*".
   NamedTensors state() const;

@@ -252,6 +252,11 @@ std::array<double, 3> Env::object_pos(int i) const {
   return {p[0], p[1], p[2]};
 }
 
+std::array<double, 3> Env::object_center(int i) const {
+  const double* p = d_->xipos + 3 * obj_body_.at(i);
+  return {p[0], p[1], p[2]};
+}
+
 double Env::object_yaw(int i) const { return quat_yaw(d_->xquat + 4 * obj_body_.at(i)); }
 
 std::array<double, 3> Env::object_velocity(int i) const {

@@ -101,6 +101,7 @@ class Env {
 
   // Privileged state for the scripted expert and tests (world frame).
   std::array<double, 3> object_pos(int object) const;  // body origin = centre of the object's bottom face
+  std::array<double, 3> object_center(int object) const;  // centre of mass (right for a tipped-over object too)
   double object_yaw(int object) const;
   std::array<double, 3> object_velocity(int object) const;
   std::array<double, 3> bowl_pos() const;

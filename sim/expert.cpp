@@ -172,7 +172,8 @@ std::array<double, kActionDim> Expert::act(const Env& env) {
     double v = 0.8 * (wp[k] - tcp[k]) / scale;
     a[k] = std::clamp(std::clamp(v, -speed, speed) + noise(options_.action_noise), -1.0, 1.0);
   }
-  a[5] = std::clamp(0.8 * wrap(wyaw - yaw) / env.options().max_yaw, -1.0, 1.0);
+  // yaw gets the same noise as translation: a noiseless yaw is near 0 on most steps, a spike no likelihood fits
+  a[5] = std::clamp(0.8 * wrap(wyaw - yaw) / env.options().max_yaw + noise(options_.action_noise), -1.0, 1.0);
   a[6] = grip;
   return a;
 }

@@ -16,7 +16,7 @@ namespace omla::sim {
 
 struct ExpertOptions {
   double waypoint_noise = 0.004;  // uniform +- noise on grasp and release points (m)
-  double action_noise = 0.05;     // uniform +- noise added to the translation actions
+  double action_noise = 0.05;     // uniform +- noise added to the translation and yaw actions
   int max_extra_wait = 4;         // extra steps drawn in [0, max_extra_wait] at each wait (grasp, release)
   int max_retries = 2;            // re-grasps after a failed lift
 };

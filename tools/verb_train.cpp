@@ -2,6 +2,10 @@
 #include <iostream>
 
 #include "core/progress.h"
+#include "eval/continual.h"
+#include "eval/rollout.h"
+#include "formats/episode_store.h"
+#include "model/policy.h"
 #include "tools/cli.h"
 #include "train/train.h"
 
@@ -38,8 +42,29 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_option("--encoder", o->encoder, "visual encoder")->check(CLI::IsMember({"A0", "A1"}));
   cmd->add_option("--tasks", o->tasks, "pretraining tasks (store task indices)");
   cmd->add_option("--demos", o->demos, "episodes per task (0 = all)")->check(CLI::NonNegativeNumber);
-  cmd->add_option("--steps", o->steps, "optimizer steps")->check(CLI::PositiveNumber);
+  cmd->add_option("--steps", o->steps, "phase 1: optimizer steps end to end from images")->check(CLI::PositiveNumber);
+  cmd->add_option("--window", o->window, "phase 1: steps per window (0 = the policy's history, 1 = frame-level)")
+      ->check(CLI::NonNegativeNumber);
   add_optim_flags(cmd, o->optim, "AdamW learning rate");
+  cmd->add_option("--sequence-epochs", o->sequence_epochs,
+                  "phase 2: epochs of the sequence part on the frozen per-frame part's tokens (0 = no phase 2)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--sequence-batch", o->sequence_batch, "phase 2: windows per step")->check(CLI::PositiveNumber);
+  cmd->add_option("--sequence-lr", o->sequence_lr, "phase 2: AdamW learning rate, cosine to a tenth (0 = --lr)")
+      ->check(CLI::NonNegativeNumber);
+  struct Curve {
+    std::string suite = "tabletop-object";
+    int scenes = 4;
+    int max_steps = 300;
+  };
+  auto curve = std::make_shared<Curve>();
+  cmd->add_option("--eval-every", o->eval_every,
+                  "the learning curve: closed-loop success of the base on its tasks every n steps (0 = none)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--eval-suite", curve->suite, "simulator suite of the learning curve's evaluation");
+  cmd->add_option("--eval-scenes", curve->scenes, "scenes per task at each point of the curve")->check(CLI::PositiveNumber);
+  cmd->add_option("--eval-max-steps", curve->max_steps, "episode step limit of the curve's evaluation")
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--jitter", o->jitter, "colour jitter (brightness, contrast, saturation)");
   cmd->add_option("--shift", o->shift, "random shift in pixels (pad + crop)");
   cmd->add_option("--cameras", o->cameras, "camera columns, in the policy's camera order");
@@ -50,11 +75,30 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_option("--save-every", o->save_every, "also write <out>.step_<n>.safetensors every n steps (0 = no)");
   add_run_flags(cmd, o->run);
   omla::cli::add_config_flag(cmd);
-  cmd->callback([o, cmd] {
+  cmd->callback([o, cmd, curve] {
     omla::cli::print_resolved_config(cmd);
     auto layout = omla::train::pretrain_layout(o->out);
     omla::cli::save_resolved_config(cmd, layout.dir());
-    auto r = omla::train::pretrain(*o);
+    omla::train::PretrainHooks hooks;
+    if (o->eval_every > 0)
+      hooks.evaluate = [o, curve](const omla::model::Policy& policy) {
+        auto store = omla::formats::EpisodeStore::open(o->store);
+        omla::eval::RolloutOptions ro;
+        ro.suite = curve->suite;
+        ro.scenes = curve->scenes;
+        ro.seeds = {0};
+        ro.max_steps = curve->max_steps;
+        ro.text = o->text;
+        std::vector<omla::eval::TaskResult> results;
+        for (auto t : o->tasks)
+          results.push_back(omla::eval::evaluate_task(policy, omla::eval::suite_task_of(curve->suite, store->tasks()[size_t(t)]), ro));
+        auto summary = omla::eval::summarize(results);
+        std::cerr << "pretrain: closed-loop success " << summary["success"].get<double>() << ", reached "
+                  << summary["stages"]["reached"].get<double>() << ", grasped " << summary["stages"]["grasped"].get<double>()
+                  << "\n";
+        return summary;
+      };
+    auto r = omla::train::pretrain(*o, hooks);
     if (r.already_done) {
       std::cout << "pretrain : " << o->out << " is already complete (" << r.checksum.substr(0, 12) << ")\n";
       return;

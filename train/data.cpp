@@ -77,37 +77,14 @@ std::vector<float> read_floats(const formats::EpisodeStore& store, const std::st
 
 }  // namespace
 
-FixedActions find_fixed_actions(const formats::EpisodeStore& store, const std::vector<int64_t>& episodes) {
+model::ActionSpec find_action_spec(const formats::EpisodeStore& store, const std::vector<int64_t>& episodes) {
   int64_t A = 0;
   auto actions = read_floats(store, "action", &A);
-  std::vector<float> lo(size_t(A), INFINITY), hi(size_t(A), -INFINITY);
+  std::vector<float> selected;
   for (auto e : episodes)
-    for (int64_t r = store.episode_start(e), end = r + store.episode_length(e); r < end; ++r)
-      for (int64_t d = 0; d < A; ++d) {
-        lo[size_t(d)] = std::min(lo[size_t(d)], actions[size_t(r * A + d)]);
-        hi[size_t(d)] = std::max(hi[size_t(d)], actions[size_t(r * A + d)]);
-      }
-  FixedActions f;
-  f.mask.assign(size_t(A), 0.f);
-  f.value.assign(size_t(A), 0.f);
-  for (int64_t d = 0; d < A && !episodes.empty(); ++d)
-    if (hi[size_t(d)] - lo[size_t(d)] <= 1e-6f) {
-      f.mask[size_t(d)] = 1.f;
-      f.value[size_t(d)] = lo[size_t(d)];
-    }
-  return f;
-}
-
-std::string FixedActions::describe() const {
-  std::string dims, values;
-  for (size_t d = 0; d < mask.size(); ++d)
-    if (mask[d] > 0.5f) {
-      dims += (dims.empty() ? "" : " ") + std::to_string(d);
-      std::ostringstream v;
-      v << value[d];
-      values += (values.empty() ? "" : " ") + v.str();
-    }
-  return dims.empty() ? "none" : dims + " (at " + values + ")";
+    selected.insert(selected.end(), actions.begin() + store.episode_start(e) * A,
+                    actions.begin() + (store.episode_start(e) + store.episode_length(e)) * A);
+  return model::ActionSpec::measure(selected, A);
 }
 
 CachedData::CachedData(const formats::EpisodeStore& store, features::FeatureCache cache, torch::Tensor task_embeddings,
@@ -235,6 +212,49 @@ ImageBatch ImageData::batch(const formats::Window* w, int64_t n) const {
   for (int64_t i = 0; i < n; ++i) task_idx[i] = store_.episode_task(w[i].episode);
   b.task = task_embeddings_.index_select(0, task_idx);
   return b;
+}
+
+features::FeatureCache encode_episodes(model::Policy& policy, const formats::EpisodeStore& store, const ImageData& frames,
+                                       const std::vector<int64_t>& episodes, int64_t batch) {
+  OMLA_CHECK(frames.windows().spec().length == 1, "frames", "encode_episodes reads single frames (history 1)");
+  OMLA_CHECK(batch > 0, "batch", "batch must be positive");
+  const auto& cfg = policy.config();
+  features::FeatureCache cache;
+  cache.encoder_id = "in-memory";
+  cache.group = store.path() + " (in memory)";
+  cache.frame_tokens = cfg.frame_tokens();
+  cache.embed = cfg.embed;
+  cache.visual_dim = cfg.visual_dim();
+  cache.episodes_done = store.num_episodes();
+  const int64_t row = cache.frame_tokens * cache.embed;
+  cache.tokens.assign(size_t(store.num_steps() * row), 0.f);
+  torch::NoGradGuard no_grad;
+  const bool was_training = policy.frame()->is_training();
+  policy.frame()->eval();
+  auto opts = policy.frame()->tensor_options();
+  std::vector<formats::Window> w;
+  auto flush = [&] {
+    if (w.empty()) return;
+    auto b = frames.batch(w.data(), int64_t(w.size()));
+    std::vector<torch::Tensor> cams;
+    for (size_t c = 0; c < b.images.size(); ++c)
+      cams.push_back(model::prepare_images(b.images[c], cfg.image_size, opts, "camera " + std::to_string(c)));
+    auto tok = policy.encode_frames(cams, b.proprio.to(opts), b.frame_task.to(opts)).tokens.to(torch::kCPU, torch::kFloat32).contiguous();
+    // distinct frames come sorted by row: window k's frame is frame_index[k]
+    const int64_t* fi = b.frame_index.data_ptr<int64_t>();
+    for (size_t k = 0; k < w.size(); ++k)
+      std::copy_n(tok.data_ptr<float>() + fi[k] * row, row,
+                  cache.tokens.data() + (store.episode_start(w[k].episode) + w[k].start) * row);
+    w.clear();
+  };
+  for (auto e : episodes)
+    for (int64_t t = 0; t < store.episode_length(e); ++t) {
+      w.push_back({e, t});
+      if (int64_t(w.size()) == batch) flush();
+    }
+  flush();
+  policy.frame()->train(was_training);
+  return cache;
 }
 
 model::GmmParams forward_images(model::Policy& policy, const ImageBatch& b, const model::AugmentOptions* augment, Rng& rng) {

@@ -20,13 +20,8 @@ namespace omla::train {
 // The first `n` episodes (0 = all) of `task`, taken from the store's "train" episode set when it has one.
 std::vector<int64_t> task_episodes(const formats::EpisodeStore& store, int64_t task, int64_t n);
 
-// Action dimensions that never move in `episodes` (max - min <= 1e-6): mask (A,) 1 = fixed, and value (A,).
-struct FixedActions {
-  std::vector<float> mask;   // (A,)
-  std::vector<float> value;  // (A,)
-  std::string describe() const;  // "3 4 (at 0 0)" or "none"
-};
-FixedActions find_fixed_actions(const formats::EpisodeStore& store, const std::vector<int64_t>& episodes);
+// The kind and range of every action dimension over the steps of `episodes` (model::ActionSpec::measure).
+model::ActionSpec find_action_spec(const formats::EpisodeStore& store, const std::vector<int64_t>& episodes);
 
 // The window spec of training: C = history steps, no padding before the start, C - 1 after the end.
 formats::WindowSpec training_window_spec(int history);
@@ -104,6 +99,12 @@ class ImageData {
   int image_size_;
   torch::Tensor task_embeddings_;  // (tasks, E)
 };
+
+// The per-frame part's tokens of every step of `episodes` (eval mode, no augmentation), as an in-memory cache
+// covering the whole store (other rows zero): what phase 2 of pretraining trains the sequence part on.
+// `frames` must be built with history 1.
+features::FeatureCache encode_episodes(model::Policy& policy, const formats::EpisodeStore& store, const ImageData& frames,
+                                       const std::vector<int64_t>& episodes, int64_t batch);
 
 // The whole policy on an image batch: augment (when `augment`), encode the distinct frames once, then the
 // sequence part on the windows. Returns GMM params (B, C, K, A).

@@ -44,8 +44,13 @@ struct PretrainOptions {
   std::string encoder = "A0";                        // A0 (ViLT) or A1 (ResNet)
   std::vector<int64_t> tasks = {0, 1, 2, 3, 4};      // store task indices
   int64_t demos = 0;                                 // episodes per task (first N of the train set), 0 = all
-  int64_t steps = 300;                               // optimizer steps (small preset, 2 cores: ~4 min)
+  int64_t steps = 300;                               // phase 1: optimizer steps end to end from images
+  int window = 0;                                    // phase 1: steps per training window (0 = the policy's history; 1 = frame-level)
   OptimOptions optim;                                // lr 1e-4, wd 1e-4, batch 32, cosine to 1e-5, clip 100
+  int64_t sequence_epochs = 0;                       // phase 2: epochs of the sequence part on the frozen per-frame part's tokens (0 = none)
+  int sequence_batch = 64;                           // phase 2: windows per step
+  double sequence_lr = 0;                            // phase 2: AdamW lr, cosine to a tenth (0 = optim.lr)
+  int64_t eval_every = 0;                            // closed-loop evaluation of the base every n steps of either phase (0 = never; needs a hook)
   double jitter = 0.3;                               // colour jitter
   int shift = 4;                                     // random shift (pad + crop), pixels
   std::vector<std::string> cameras = {"observation.images.agentview", "observation.images.eye_in_hand"};

@@ -26,11 +26,15 @@ std::vector<torch::Tensor> all_parameters(model::Policy& p) {
 }
 }  // namespace
 
-PretrainReport pretrain(const PretrainOptions& o) {
+PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   const auto t0 = Clock::now();
   OMLA_CHECK(!o.out.empty(), "--out", "name the base checkpoint to write");
   OMLA_CHECK(o.steps > 0, "--steps", "at least one step");
   OMLA_CHECK(o.optim.batch > 0, "--batch", "batch must be > 0");
+  OMLA_CHECK(o.sequence_epochs >= 0, "--sequence-epochs", "must be at least 0");
+  OMLA_CHECK(o.sequence_batch > 0, "--sequence-batch", "must be at least 1");
+  OMLA_CHECK(o.sequence_lr >= 0 && std::isfinite(o.sequence_lr), "--sequence-lr", "must be a finite value >= 0");
+  OMLA_CHECK(o.eval_every >= 0, "--eval-every", "must be at least 0");
   set_torch_threads(o.run.threads);
   auto dist = Distributed::from_env();
   const int rank = dist ? dist->rank() : 0, world = dist ? dist->world() : 1;
@@ -39,6 +43,9 @@ PretrainReport pretrain(const PretrainOptions& o) {
 
   auto store = formats::EpisodeStore::open(o.store);
   auto config = model::PolicyConfig::make(o.preset, model::parse_encoder(o.encoder));
+  OMLA_CHECK(o.window >= 0 && o.window <= config.history, "--window",
+             "a training window has 1 to " << config.history << " steps (0 = " << config.history << "), got " << o.window);
+  const int window = o.window > 0 ? o.window : config.history;
   model::TextEncoderOptions text = o.text;
   text.dim = config.text_dim;
   auto device = model::parse_device(o.run.device);
@@ -46,34 +53,47 @@ PretrainReport pretrain(const PretrainOptions& o) {
   std::vector<int64_t> episodes;
   for (auto t : o.tasks)
     for (auto e : task_episodes(*store, t, o.demos)) episodes.push_back(e);
-  formats::WindowSampler sampler(training_window_spec(config.history), store->episode_ends(), episodes);
-  // a dimension the demos never move is output as its constant, not learned (its NLL has no floor)
-  const FixedActions fixed = find_fixed_actions(*store, episodes);
-  policy.set_fixed_actions(fixed.mask, fixed.value);
-  if (lead) std::cerr << "pretrain: action dimensions the demos never move: " << fixed.describe() << "\n";
-  ImageData data(*store, o.cameras, o.proprio, store_task_embeddings(*store, text), config.history, config.image_size,
-                 config.proprio_dim);
+  formats::WindowSampler sampler(training_window_spec(window), store->episode_ends(), episodes);
+  // each dimension learned on its own scale: constants are output, switches are Bernoulli (no NLL without a floor)
+  const model::ActionSpec action_spec = find_action_spec(*store, episodes);
+  policy.set_action_spec(action_spec);
+  if (lead) std::cerr << "pretrain: action dimensions: " << action_spec.describe() << "\n";
+  const torch::Tensor task_embeddings = store_task_embeddings(*store, text);
+  ImageData data(*store, o.cameras, o.proprio, task_embeddings, window, config.image_size, config.proprio_dim);
   const int64_t N = sampler.num_windows();
   OMLA_CHECK(N > 0, "--tasks", "the pretraining tasks have no windows");
+  // phase 2: every full-history window of the pretraining episodes, sequence_epochs times
+  formats::WindowSampler seq_sampler(training_window_spec(config.history), store->episode_ends(), episodes);
+  const int64_t seq_per_epoch = (seq_sampler.num_windows() + o.sequence_batch - 1) / o.sequence_batch;
+  const int64_t seq_total = o.sequence_epochs * seq_per_epoch;
+  const double seq_lr = o.sequence_lr > 0 ? o.sequence_lr : o.optim.lr;
 
   RunLayout layout = pretrain_layout(o.out);
   make_dirs(layout.dir());
   auto params = all_parameters(policy);
+  auto seq_params = policy.sequence()->parameters();
   torch::optim::AdamW opt(params, torch::optim::AdamWOptions(o.optim.lr).weight_decay(o.optim.weight_decay));
+  torch::optim::AdamW seq_opt(seq_params, torch::optim::AdamWOptions(seq_lr).weight_decay(o.optim.weight_decay));
 
   // resume
-  int64_t start = 0, metrics_bytes = 0;
+  int64_t start = 0, seq_start = 0, metrics_bytes = 0;
   ResumeState st;
   if (load_state(layout.state_file(), st)) {
     OMLA_CHECK(st.counters.value("kind", "") == "pretrain", layout.state_file(), "not a pretraining state");
     start = st.counters.value("step", int64_t(0));
+    seq_start = st.counters.value("sequence_step", int64_t(0));
     metrics_bytes = st.counters.value("metrics_bytes", int64_t(0));
     model::load_into_module(*policy.frame(), st.tensors, "frame.", layout.state_file());
     model::load_into_module(*policy.sequence(), st.tensors, "sequence.", layout.state_file());
-    if (st.counters.value("optimizers", 0) > 0) load_optimizers(layout.state_file(), {&opt});
+    if (st.counters.value("optimizers", 0) > 0) {
+      if (seq_start > 0)
+        load_optimizers(layout.state_file(), {&seq_opt});
+      else
+        load_optimizers(layout.state_file(), {&opt});
+    }
   }
   PretrainReport report;
-  if (start >= o.steps && path_exists(o.out)) {
+  if (start >= o.steps && seq_start >= seq_total && path_exists(o.out)) {
     report.already_done = true;
     report.checksum = model::Policy::load(o.out).checksum();
     return report;
@@ -85,12 +105,29 @@ PretrainReport pretrain(const PretrainOptions& o) {
     write_file_atomic(layout.run_json(), run.dump(2) + "\n");
   }
   MetricsLog metrics(layout.metrics(), lead, metrics_bytes);
-  auto save = [&](int64_t step) {
+  auto save = [&](int64_t step, int64_t seq_step, torch::optim::Optimizer& optimizer) {
     if (!lead) return;
     ResumeState s;
-    s.counters = {{"kind", "pretrain"}, {"step", step}, {"metrics_bytes", metrics.bytes()}, {"optimizers", 1}};
+    s.counters = {{"kind", "pretrain"},         {"step", step}, {"sequence_step", seq_step},
+                  {"metrics_bytes", metrics.bytes()}, {"optimizers", 1}};
     s.tensors = policy.state();
-    save_state(layout.state_file(), s, {&opt});
+    save_state(layout.state_file(), s, {&optimizer});
+  };
+  // the learning curve: the caller's closed-loop evaluation of the current base
+  auto evaluate = [&](int64_t global_step, bool last) {
+    if (!hooks.evaluate || !lead) return;
+    if (!last && (o.eval_every <= 0 || global_step % o.eval_every != 0)) return;
+    if (last && !report.curve.empty() && report.curve.back().value("step", int64_t(-1)) == global_step) return;
+    const bool frame_training = policy.frame()->is_training(), seq_training = policy.sequence()->is_training();
+    policy.eval();
+    nlohmann::json line = hooks.evaluate(policy);
+    policy.frame()->train(frame_training);
+    policy.sequence()->train(seq_training);
+    line["phase"] = "eval";
+    line["step"] = global_step;
+    line["seconds"] = since(t0);
+    metrics.write(line);
+    report.curve.push_back(line);
   };
 
   policy.train();
@@ -100,8 +137,8 @@ PretrainReport pretrain(const PretrainOptions& o) {
   std::vector<int64_t> order;
   int64_t order_epoch = -1;
   std::vector<formats::Window> global(static_cast<size_t>(B));
-  std::vector<uint8_t> mask(static_cast<size_t>(B * config.history));
-  Progress progress("pretrain", o.steps - start, "step");
+  std::vector<uint8_t> mask(static_cast<size_t>(B * window));
+  Progress progress("pretrain", (o.steps - start) + (seq_total - seq_start), "step");
   auto t_log = Clock::now();
   int64_t log_windows = 0, log_frames = 0;
   for (int64_t step = start; step < o.steps; ++step) {
@@ -140,7 +177,7 @@ PretrainReport pretrain(const PretrainOptions& o) {
       nlohmann::json line = {{"phase", "pretrain"}, {"step", step + 1}, {"epoch", double((step + 1) * B) / double(N)},
                              {"loss", r.loss}, {"grad_norm", r.grad_norm}, {"lr", lr},
                              {"samples_per_s", dt > 0 ? log_windows / dt : 0.0},
-                             {"frames_per_s", dt > 0 ? log_frames * world / dt : 0.0}};
+                             {"frames_per_s", dt > 0 ? log_frames * world / dt : 0.0}, {"seconds", since(t0)}};
       metrics.write(line);
       char note[160];
       std::snprintf(note, sizeof note, "step:%s loss:%.3f grdn:%.2f lr:%.1e smpl/s:%.0f", humanize(double(step + 1)).c_str(),
@@ -151,15 +188,69 @@ PretrainReport pretrain(const PretrainOptions& o) {
     }
     if (lead && o.save_every > 0 && (step + 1) % o.save_every == 0)
       policy.save(o.out + ".step_" + std::to_string(step + 1) + ".safetensors");
-    if ((step + 1) % o.run.checkpoint_every == 0 || step + 1 == o.steps) save(step + 1);
-    if (o.run.stop_after_steps > 0 && report.steps >= o.run.stop_after_steps && step + 1 < o.steps) {
+    if ((step + 1) % o.run.checkpoint_every == 0 || step + 1 == o.steps) save(step + 1, 0, opt);
+    evaluate(step + 1, false);
+    if (o.run.stop_after_steps > 0 && report.steps >= o.run.stop_after_steps && (step + 1 < o.steps || seq_total > 0)) {
       report.stopped = true;
       report.seconds = since(t0);
       return report;
     }
   }
+
+  // phase 2: the per-frame part frozen, the sequence part trained many epochs on its tokens (25x cheaper a window)
+  if (seq_start < seq_total) {
+    ImageData frames(*store, o.cameras, o.proprio, task_embeddings, 1, config.image_size, config.proprio_dim);
+    CachedData cached(*store, encode_episodes(policy, *store, frames, episodes, 256), task_embeddings, config.history,
+                      torch::kFloat32, device);
+    policy.frame()->eval();
+    policy.sequence()->train();
+    const int64_t NS = seq_sampler.num_windows();
+    std::vector<formats::Window> windows;
+    for (int64_t k = seq_start; k < seq_total; ++k) {
+      const int64_t epoch = k / seq_per_epoch, first = (k % seq_per_epoch) * o.sequence_batch;
+      if (epoch != order_epoch) order = seq_sampler.epoch_order(o.run.seed ^ stream_id({3}), order_epoch = epoch);
+      windows.clear();
+      for (int64_t i = first; i < std::min(NS, first + o.sequence_batch); ++i) windows.push_back(seq_sampler.window(order[size_t(i)]));
+      auto batch = cached.batch(windows);
+      const int64_t global_step = o.steps + k + 1;
+      seed_torch_for_step(o.run.seed, stream_id({4}), k);
+      double lr = cosine_lr(seq_lr, seq_lr / 10, k, seq_total);
+      set_lr(seq_opt, lr);
+      seq_opt.zero_grad();
+      auto loss = model::bc_loss(policy.sequence()->forward(batch.tokens, batch.task, batch.pad), batch.actions, batch.pad);
+      loss.backward();
+      // every rank trains the same batch: nothing to reduce
+      auto r = reduce_clip_check(seq_params, loss, o.optim.grad_clip, o.run.explode_grad_norm, nullptr,
+                                 "pretrain sequence step " + std::to_string(k));
+      seq_opt.step();
+      report.sequence_steps++;
+      report.final_loss = r.loss;
+      log_windows += batch.size();
+      progress.advance();
+      if ((k + 1) % o.run.log_every == 0 || k + 1 == seq_total) {
+        double dt = since(t_log);
+        metrics.write({{"phase", "sequence"}, {"step", global_step}, {"epoch", double(k + 1) / double(seq_per_epoch)},
+                       {"loss", r.loss}, {"grad_norm", r.grad_norm}, {"lr", lr},
+                       {"samples_per_s", dt > 0 ? log_windows / dt : 0.0}, {"seconds", since(t0)}});
+        char note[160];
+        std::snprintf(note, sizeof note, "seq epoch:%.1f loss:%.3f grdn:%.2f smpl/s:%.0f", double(k + 1) / double(seq_per_epoch),
+                      r.loss, r.grad_norm, dt > 0 ? log_windows / dt : 0.0);
+        progress.set_note(note);
+        t_log = Clock::now();
+        log_windows = 0;
+      }
+      if ((k + 1) % o.run.checkpoint_every == 0 || k + 1 == seq_total) save(o.steps, k + 1, seq_opt);
+      evaluate(global_step, false);
+      if (o.run.stop_after_steps > 0 && report.steps + report.sequence_steps >= o.run.stop_after_steps && k + 1 < seq_total) {
+        report.stopped = true;
+        report.seconds = since(t0);
+        return report;
+      }
+    }
+  }
   progress.finish();
   policy.eval();
+  evaluate(o.steps + seq_total, true);
   if (lead) policy.save(o.out);
   if (dist) dist->barrier();
   report.checksum = policy.checksum();

@@ -3,6 +3,8 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -10,6 +12,19 @@
 #include "train/run_layout.h"
 
 namespace omla::train {
+
+}  // namespace omla::train
+namespace omla::model {
+class Policy;
+}
+namespace omla::train {
+
+// What a caller above train/ plugs into pretraining: a closed-loop evaluation of the current base (in
+// eval mode), run every PretrainOptions::eval_every steps and at the end; its JSON object (success and
+// stage rates) joins metrics.jsonl as a {"phase": "eval"} line with the step and wall time.
+struct PretrainHooks {
+  std::function<nlohmann::json(const model::Policy& base)> evaluate;
+};
 
 struct PretrainReport {
   int64_t steps = 0;            // optimizer steps done in this invocation
@@ -20,11 +35,15 @@ struct PretrainReport {
   bool stopped = false;         // stopped by RunOptions::stop_after_steps (test hook)
   bool already_done = false;    // the base existed with a finished state: nothing to do
   std::string checksum;         // of the written base
+  int64_t sequence_steps = 0;   // phase 2 optimizer steps done in this invocation
+  nlohmann::json curve = nlohmann::json::array();  // the evaluations run in this invocation ({"step", "seconds", ...})
 };
 // Pretrains the whole policy from images on the pretraining tasks and writes options.out (a base
 // checkpoint) and its run files under <out>.run/ (config is written by the verb). Resumes from
 // <out>.run/state/state.pt when present.
-PretrainReport pretrain(const PretrainOptions& options);
+// Phase 1 trains end to end on windows of `window` steps; phase 2 (sequence_epochs > 0) freezes the per-frame
+// part and trains the sequence part on its tokens of every pretraining frame, held in memory.
+PretrainReport pretrain(const PretrainOptions& options, const PretrainHooks& hooks = {});
 
 struct AdaptReport {
   std::vector<int64_t> tasks_done;  // store task indices whose final file exists

@@ -5,6 +5,8 @@
 #include "core/check.h"
 #include "core/progress.h"
 #include "model/policy.h"
+#include "sim/env.h"
+#include "sim/expert.h"
 
 namespace omla::eval {
 
@@ -52,6 +54,47 @@ TEST(Rollout, BadOptionsAreErrors) {
   EXPECT_THROW(evaluate_task(policy, 10, o), Error);
   o.suite = "no-such-suite";
   EXPECT_THROW(evaluate_task(policy, 0, o), Error);
+}
+
+}  // namespace omla::eval
+
+namespace omla::eval {
+
+TEST(Rollout, TheExpertPassesEveryStageInOrder) {
+  const auto& suite = sim::get_suite("tabletop-object");
+  sim::EnvOptions eo;
+  eo.render = false;
+  sim::Env env(suite, eo);
+  for (uint64_t seed : {1u, 2u}) {
+    env.reset(0, seed);
+    const double start_z = env.object_center(suite.tasks[0].target)[2];
+    sim::Expert expert(env);
+    Stage furthest = Stage::kNone;
+    std::vector<Stage> order;
+    EXPECT_EQ(current_stage(env, start_z, false), Stage::kNone);
+    for (int t = 0; t < eo.max_steps && !env.done(); ++t) {
+      auto r = env.step(expert.act(env));
+      Stage s = current_stage(env, start_z, r.success);
+      if (s > furthest) order.push_back(furthest = s);
+    }
+    // the expert succeeds on these seeds, through every stage in order
+    EXPECT_EQ(order, (std::vector<Stage>{Stage::kReached, Stage::kGrasped, Stage::kCarried, Stage::kPlaced})) << "seed " << seed;
+  }
+  EXPECT_STREQ(stage_name(2), "grasped");
+}
+
+TEST(Rollout, ResultsCountTheFurthestStageOfEveryEpisode) {
+  TaskResult r;
+  r.successes = {0, 0, 1, 0};
+  r.stages = {0, 2, 4, 1};
+  EXPECT_DOUBLE_EQ(r.stage_rate(1), 0.75);
+  EXPECT_DOUBLE_EQ(r.stage_rate(2), 0.5);
+  EXPECT_DOUBLE_EQ(r.stage_rate(4), 0.25);
+  auto j = summarize({r, r});
+  EXPECT_DOUBLE_EQ(j["success"].get<double>(), 0.25);
+  EXPECT_DOUBLE_EQ(j["stages"]["grasped"].get<double>(), 0.5);
+  EXPECT_EQ(j["tasks"].size(), 2u);
+  EXPECT_EQ(r.to_json()["stage_rates"]["reached"].get<double>(), 0.75);
 }
 
 }  // namespace omla::eval

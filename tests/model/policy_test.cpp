@@ -156,10 +156,10 @@ TEST(Policy, FixedActionDimensionsAreOutputAndNotLearned) {
   auto x = random_batch(c, 3, 5);
   auto actions = torch::rand({3, c.history, c.action_dim}) * 2 - 1;
   actions.select(2, 3).fill_(0.25);
-  std::vector<float> mask(size_t(c.action_dim), 0.f), value(size_t(c.action_dim), 0.f);
-  mask[3] = 1.f;
-  value[3] = 0.25f;
-  p.set_fixed_actions(mask, value);
+  ActionSpec spec = ActionSpec::uniform(c.action_dim);
+  spec.kind[3] = ActionSpec::kFixed;
+  spec.low[3] = spec.high[3] = 0.25f;
+  p.set_action_spec(spec);
   EXPECT_EQ(p.fixed_action_dims(), (std::vector<int64_t>{3}));
   auto g = p.forward(x.images, x.proprio, x.task);
   EXPECT_TRUE(torch::allclose(g.means.select(-1, 3), torch::full_like(g.means.select(-1, 3), 0.25)));
@@ -187,7 +187,58 @@ TEST(Policy, FixedActionDimensionsAreOutputAndNotLearned) {
   p.save(path);
   EXPECT_EQ(Policy::load(path).fixed_action_dims(), (std::vector<int64_t>{3}));
   EXPECT_EQ(p.clone().fixed_action_dims(), (std::vector<int64_t>{3}));
-  EXPECT_THROW(p.set_fixed_actions({1.f}, {0.f}), Error);
+  EXPECT_EQ(Policy::load(path).action_spec().describe(), spec.describe());
+  ActionSpec wrong = spec;
+  wrong.kind.pop_back();
+  EXPECT_THROW(p.set_action_spec(wrong), Error);
+  wrong = spec;
+  wrong.low[0] = 2.f;
+  EXPECT_THROW(p.set_action_spec(wrong), Error);
+}
+
+TEST(Policy, BinaryDimensionsAreBernoulliAndContinuousOnesScaledToTheirRange) {
+  auto c = tiny_config();
+  Policy p(c, torch::kCPU, torch::kFloat32, 6);
+  ActionSpec spec = ActionSpec::uniform(c.action_dim);
+  spec.kind[6] = ActionSpec::kBinary;
+  spec.low[0] = -0.01f;  // a dimension a hundred times narrower than [-1, 1]
+  spec.high[0] = 0.01f;
+  p.set_action_spec(spec);
+  auto x = random_batch(c, 4, 7);
+  auto g = p.forward(x.images, x.proprio, x.task);
+  // the narrow dimension's means and stds follow its range (the std floor is relative to it)
+  EXPECT_LE(g.means.select(-1, 0).abs().max().item<double>(), 0.011 + 1e-6);
+  EXPECT_LE(g.stds.select(-1, 0).max().item<double>(), 0.011 * 20);
+  EXPECT_GE(g.stds.select(-1, 0).min().item<double>(), 0.011 * c.min_std - 1e-7);
+  // the binary dimension's mode is one of its two values, its sample too
+  auto mode = gmm_mode(g.last_step());
+  Rng rng(3);
+  auto sample = gmm_sample(g.last_step(), rng);
+  for (int64_t b = 0; b < 4; ++b) {
+    EXPECT_EQ(std::abs(mode[b][6].item<float>()), 1.f);
+    EXPECT_EQ(std::abs(sample[b][6].item<float>()), 1.f);
+  }
+  // its likelihood is the Bernoulli of the sign: moving the target within one side changes nothing
+  auto actions = torch::rand({4, c.history, c.action_dim}) * 2 - 1;
+  actions.select(2, 6).fill_(1.0);
+  actions.select(2, 0).mul_(0.01);  // inside the narrow range (else its term is ~-1e6 and float32 loses the rest)
+  auto nearer = actions.clone();
+  nearer.select(2, 6).fill_(0.3);
+  auto other = actions.clone();
+  other.select(2, 6).fill_(-1.0);
+  EXPECT_TRUE(torch::allclose(gmm_log_prob(g, actions), gmm_log_prob(g, nearer)));
+  auto l = g.binary_logits.select(-1, 6);
+  EXPECT_TRUE(torch::allclose(gmm_log_prob(g, actions) - gmm_log_prob(g, other),
+                              torch::log_sigmoid(l) - torch::log_sigmoid(-l), 1e-5, 1e-5));
+  // the per-dimension split puts the Bernoulli term on dimension 6 only
+  auto per_dim = gmm_log_prob_per_dim(g, actions);
+  EXPECT_TRUE(torch::allclose(per_dim.select(-1, 6), torch::log_sigmoid(l), 1e-5, 1e-5));
+  // training moves the log-odds towards the target, not the Gaussian rows of that dimension
+  bc_loss(g, actions).backward();
+  auto& head = *p.sequence()->head;
+  EXPECT_GT(head.binary->weight.grad()[6].abs().max().item<double>(), 0.0);
+  EXPECT_EQ(head.binary->weight.grad()[5].abs().max().item<double>(), 0.0);
+  for (int64_t k = 0; k < c.gmm_modes; ++k) EXPECT_EQ(head.mean->weight.grad()[k * c.action_dim + 6].abs().max().item<double>(), 0.0);
 }
 
 TEST(Policy, CheckpointRoundTripCorruptAndMismatched) {

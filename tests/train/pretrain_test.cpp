@@ -43,22 +43,26 @@ TEST(Pretrain, WritesABaseAndResumesExactly) {
   EXPECT_EQ(pretrain(b).checksum, r.checksum);
 }
 
-TEST(Pretrain, FixesTheActionDimensionsTheDemosNeverMove) {
+TEST(Pretrain, MeasuresEachActionDimensionsKindAndRangeOnTheDemos) {
   TinyRun run("fixed");
   auto store = formats::EpisodeStore::open(run.store);
   auto actions = store->array("action").read_all_as<float>(1);
   const int64_t A = store->array("action").meta().row_elements();
   std::vector<int64_t> episodes = {0, 1};
-  auto f = find_fixed_actions(*store, episodes);
-  ASSERT_EQ(int64_t(f.mask.size()), A);
+  auto f = find_action_spec(*store, episodes);
+  ASSERT_EQ(int64_t(f.kind.size()), A);
   for (int64_t d = 0; d < A; ++d) {
-    bool moves = false;
+    float lo = INFINITY, hi = -INFINITY;
     for (auto e : episodes)
-      for (int64_t r = store->episode_start(e); r < store->episode_start(e) + store->episode_length(e); ++r)
-        moves |= actions[size_t(r * A + d)] != actions[size_t(store->episode_start(0) * A + d)];
-    EXPECT_EQ(f.mask[size_t(d)], moves ? 0.f : 1.f) << "dimension " << d;
+      for (int64_t r = store->episode_start(e); r < store->episode_start(e) + store->episode_length(e); ++r) {
+        lo = std::min(lo, actions[size_t(r * A + d)]);
+        hi = std::max(hi, actions[size_t(r * A + d)]);
+      }
+    EXPECT_EQ(f.low[size_t(d)], lo) << "dimension " << d;
+    EXPECT_EQ(f.high[size_t(d)], hi) << "dimension " << d;
+    EXPECT_EQ(f.kind[size_t(d)] == model::ActionSpec::kFixed, hi - lo <= model::ActionSpec::kFixedTolerance) << d;
   }
-  // a store whose dimension 3 never moves: found, and the pretrained base outputs it as fixed
+  // a store whose dimension 3 nearly never moves and whose dimension 6 is a +-1 switch
   formats::SyntheticStoreOptions s;
   s.episodes = 3;
   s.steps = 12;
@@ -69,15 +73,20 @@ TEST(Pretrain, FixesTheActionDimensionsTheDemosNeverMove) {
   {
     auto writer_store = formats::EpisodeStore::open(path);
     auto a = writer_store->array("action").read_all_as<float>(1);
-    for (int64_t r = 0; r < writer_store->num_steps(); ++r) a[size_t(r * A + 3)] = 0.5f;
+    for (int64_t r = 0; r < writer_store->num_steps(); ++r) {
+      a[size_t(r * A + 3)] = 0.5f + (r % 2 ? 1e-4f : 0.f);
+      a[size_t(r * A + 6)] = r % 3 ? 1.f : -1.f;
+    }
     formats::ZarrArray::open(path + "/data/action").write_all(a.data(), false);
   }
   auto still = formats::EpisodeStore::open(path);
-  auto g = find_fixed_actions(*still, {0, 1, 2});
-  EXPECT_EQ(g.mask[3], 1.f);
-  EXPECT_EQ(g.value[3], 0.5f);
-  EXPECT_NE(g.describe().find("3"), std::string::npos);
-  EXPECT_EQ(find_fixed_actions(*still, {}).describe(), "none");
+  auto g = find_action_spec(*still, {0, 1, 2});
+  EXPECT_EQ(g.kind[3], model::ActionSpec::kFixed);
+  EXPECT_EQ(g.low[3], 0.5f);
+  EXPECT_EQ(g.kind[6], model::ActionSpec::kBinary);
+  EXPECT_EQ(g.kind[0], model::ActionSpec::kContinuous);
+  EXPECT_EQ(g.describe(), "fixed 3 (at 0.5); binary 6 (-1/1)");
+  EXPECT_EQ(find_action_spec(*still, {}).describe(), "all continuous");
 }
 
 TEST(Pretrain, ImageBatchesHoldEachDistinctFrameOnce) {

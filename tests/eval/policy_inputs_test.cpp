@@ -1,0 +1,137 @@
+// On recorded expert demos: the closed loop builds exactly the inputs pretraining reads from the store,
+// and after a short pretraining no action dimension takes most of the gradient.
+#include "eval/policy_inputs.h"
+
+#include <gtest/gtest.h>
+
+#include "core/progress.h"
+#include "formats/episode_store.h"
+#include "ingest/libero_ingest.h"
+#include "model/policy.h"
+#include "sim/env.h"
+#include "sim/libero_writer.h"
+#include "sim/recorder.h"
+#include "tests/formats/test_util.h"
+#include "train/data.h"
+#include "train/train.h"
+
+namespace omla::eval {
+
+namespace {
+
+// 2 expert demos of each of tasks 1-3, recorded at 128 px and ingested at the small preset's 64 px (once per process)
+struct RecordedDemos {
+  formats::testing::ScratchDir dir{"eval_demos"};
+  std::string store = dir.path("store.zarr");
+  std::vector<sim::Episode> episodes;
+  RecordedDemos() {
+    Progress::set_quiet(true);
+    const auto& suite = sim::get_suite("tabletop-object");
+    sim::RecordOptions ro;
+    ro.demos = 2;
+    ro.threads = 1;
+    std::vector<std::string> files;
+    for (int t = 0; t < 3; ++t) {
+      sim::record_task(suite, t, ro, dir.path("demos"), [&](const sim::TaskSpec&, const sim::Episode& e) { episodes.push_back(e); });
+      files.push_back(sim::libero_file_path(dir.path("demos"), suite.tasks[size_t(t)]));
+    }
+    ingest::LiberoOptions lo;
+    lo.image_size = 64;
+    lo.order = files;
+    ingest::ingest_libero(files, store, lo);
+  }
+};
+const RecordedDemos& demos() {
+  static RecordedDemos d;
+  return d;
+}
+
+}  // namespace
+
+TEST(PolicyInputs, AReplayedDemoGivesTheStoreRowsExactly) {
+  const auto& d = demos();
+  auto store = formats::EpisodeStore::open(d.store);
+  ASSERT_EQ(store->num_episodes(), 6);
+  auto cfg = model::PolicyConfig::make("small");
+  const int S = cfg.image_size;
+  auto joint = store->array("observation.state.joint").read_all_as<float>(1);
+  auto gripper = store->array("observation.state.gripper").read_all_as<float>(1);
+  auto actions = store->array("action").read_all_as<float>(1);
+  std::vector<uint8_t> agent(size_t(S * S * 3)), hand(size_t(S * S * 3));
+  sim::Env env(sim::get_suite("tabletop-object"));
+  for (int64_t e = 0; e < 2; ++e) {
+    const auto& ep = d.episodes[size_t(e)];
+    ASSERT_EQ(store->episode_length(e), ep.steps());
+    sim::Observation obs = env.reset(0, ep.seed);
+    for (int64_t t = 0; t < store->episode_length(e); ++t) {
+      const int64_t row = store->episode_start(e) + t;
+      StepInputs in = step_inputs(obs, cfg);
+      store->array("observation.images.agentview").read_rows(row, 1, agent.data());
+      store->array("observation.images.eye_in_hand").read_rows(row, 1, hand.data());
+      ASSERT_EQ(std::memcmp(in.cameras[0].data_ptr<uint8_t>(), agent.data(), agent.size()), 0) << "episode " << e << " step " << t;
+      ASSERT_EQ(std::memcmp(in.cameras[1].data_ptr<uint8_t>(), hand.data(), hand.size()), 0) << "episode " << e << " step " << t;
+      for (int k = 0; k < 7; ++k) ASSERT_EQ(in.proprio[0][k].item<float>(), joint[size_t(row * 7 + k)]) << "step " << t;
+      for (int k = 0; k < 2; ++k) ASSERT_EQ(in.proprio[0][7 + k].item<float>(), gripper[size_t(row * 2 + k)]) << "step " << t;
+      // the store holds the demo's actions (as float32); the demo's own actions replay it exactly
+      std::vector<double> a(ep.actions.begin() + t * 7, ep.actions.begin() + t * 7 + 7);
+      for (int k = 0; k < 7; ++k) ASSERT_EQ(actions[size_t(row * 7 + k)], float(a[size_t(k)])) << "step " << t;
+      obs = env.step(a).obs;
+    }
+  }
+  // the task embedding evaluation uses is the one pretraining reads
+  model::TextEncoderOptions text;
+  text.dim = cfg.text_dim;
+  model::TaskEmbeddings emb(model::make_text_encoder(text));
+  auto from_store = train::store_task_embeddings(*store, text);
+  EXPECT_TRUE(torch::equal(from_store[0], emb.get(sim::get_suite("tabletop-object").tasks[0].instruction)));
+}
+
+TEST(PolicyInputs, NoActionDimensionTakesMostOfTheGradientOnTheDemos) {
+  const auto& d = demos();
+  train::PretrainOptions po;
+  po.store = d.store;
+  po.out = d.dir.path("base.safetensors");
+  po.tasks = {0, 1, 2};
+  po.steps = 40;
+  po.optim.lr = 1e-3;
+  po.optim.batch = 8;
+  po.run.threads = 1;
+  train::pretrain(po);
+  auto policy = model::Policy::load(po.out);
+  EXPECT_EQ(policy.action_spec().describe(), "fixed 3 4 (at 0 0); binary 6 (-1/1)");
+  auto store = formats::EpisodeStore::open(d.store);
+  auto cfg = policy.config();
+  model::TextEncoderOptions text;
+  text.dim = cfg.text_dim;
+  train::ImageData data(*store, po.cameras, po.proprio, train::store_task_embeddings(*store, text), cfg.history,
+                        cfg.image_size, cfg.proprio_dim);
+  std::vector<formats::Window> windows;
+  for (int64_t i = 0; i < data.windows().num_windows(); i += 3) windows.push_back(data.windows().window(i));
+  auto batch = data.batch(windows.data(), int64_t(windows.size()));
+  Rng rng(0);
+  policy.eval();
+  auto g = train::forward_images(policy, batch, nullptr, rng);
+  auto per_dim = model::gmm_log_prob_per_dim(g, batch.actions);  // (B, C, A)
+  auto w = batch.pad.to(torch::kFloat32).unsqueeze(-1);
+  auto loss = -(per_dim * w).sum(std::vector<int64_t>{0, 1}) / w.sum();                 // (A,)
+  auto params = policy.sequence()->parameters();
+  std::vector<double> norms;
+  for (int64_t a = 0; a < cfg.action_dim; ++a) {
+    std::vector<torch::Tensor> outputs = {loss[a]};
+    auto grads = torch::autograd::grad(outputs, params, {}, true, false, true);
+    double sq = 0;
+    for (auto& gr : grads)
+      if (gr.defined()) sq += gr.pow(2).sum().item<double>();
+    norms.push_back(std::sqrt(sq));
+  }
+  double total = 0;
+  for (double n : norms) total += n;
+  ASSERT_GT(total, 0.0);
+  for (int64_t a = 0; a < cfg.action_dim; ++a)
+    EXPECT_LT(norms[size_t(a)] / total, 0.5) << "action dimension " << a << " takes " << norms[size_t(a)] / total
+                                             << " of the gradient";
+  EXPECT_EQ(norms[3], 0.0);  // fixed dimensions give none
+  EXPECT_EQ(norms[4], 0.0);
+}
+
+}  // namespace omla::eval
