@@ -24,6 +24,7 @@ struct MethodResults {
   SuccessRecord record;
   TransferMetrics metrics;
   nlohmann::json evaluations = nlohmann::json::array();  // every closed-loop evaluation with its raw successes
+  std::vector<double> seed_fwt_means, seed_bwt_means;  // (seeds,) when these results average several training seeds
 
   nlohmann::json to_json() const;
   static MethodResults from_json(const nlohmann::json& j);

@@ -113,12 +113,17 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
   // each built-in is the defaults plus these settings, read like a user's file
   static const std::map<std::string, const char*> builtins = {
       // small and fast: a few minutes on 2 cores
-      {"quickstart", R"({"pretrain_demos": 10, "demo_counts": [10], "pretrain_steps": 150, "epochs": 6, "save_every": 3,
-                         "meta_iterations": 60, "lora_rank": 8, "scenes": 4, "eval_seeds": [0], "max_steps": 150})"},
-      // small policy, enough training to compare the methods on closed-loop success; 300 steps is
-      // 3-5x the expert's 53-90, like LIBERO's limit
-      {"standard", R"({"pretrain_demos": 50, "demo_counts": [20], "pretrain_steps": 3000, "epochs": 10, "save_every": 5,
-                       "meta_iterations": 100, "scenes": 10, "eval_seeds": [0], "max_steps": 300})"},
+      {"quickstart", R"({"pretrain_demos": 20, "demo_counts": [10], "pretrain_steps": 800, "pretrain_batch": 64,
+                         "pretrain_window": 1, "sequence_epochs": 8, "curve_every": 400, "curve_scenes": 2, "epochs": 6,
+                         "save_every": 3, "meta_iterations": 60, "lora_rank": 8, "scenes": 4, "eval_seeds": [0],
+                         "max_steps": 150})"},
+      // small policy, enough training to compare the methods on closed-loop success within about an hour on
+      // 2 cores: frame-level end-to-end pretraining, then the sequence part for 10 epochs on the frozen
+      // tokens; 300 steps is 3-5x the expert's 53-90, like LIBERO's limit
+      {"standard", R"({"pretrain_demos": 50, "demo_counts": [20], "pretrain_steps": 5000, "pretrain_batch": 64,
+                       "pretrain_window": 1, "sequence_epochs": 15, "curve_every": 2000, "curve_scenes": 4, "epochs": 10,
+                       "save_every": 5, "meta_iterations": 100, "scenes": 20, "seeds": [0, 1, 2], "eval_seeds": [0],
+                       "max_steps": 300})"},
       {"paper", R"({"encoders": ["A0", "A1"], "demo_counts": [20, 10, 5], "pretrain_demos": 50, "pretrain_steps": 20000,
                     "epochs": 50, "save_every": 5, "meta_iterations": 2000})"},
   };
@@ -180,6 +185,10 @@ MethodResults mean_over_seeds(const std::vector<MethodResults>& runs) {
   for (auto& c : m.record.kept)
     for (auto& v : c) v /= double(runs.size());
   m.metrics = compute_metrics(m.record);
+  for (auto& r : runs) {
+    m.seed_fwt_means.push_back(r.metrics.fwt_mean);
+    m.seed_bwt_means.push_back(r.metrics.bwt_mean);
+  }
   return m;
 }
 

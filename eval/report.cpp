@@ -1,6 +1,7 @@
 #include "eval/report.h"
 
 #include <cstdio>
+#include <cmath>
 #include <sstream>
 
 #include "core/check.h"
@@ -32,6 +33,13 @@ const MethodResults* find(const std::vector<MethodResults>& ms, const std::strin
   return nullptr;
 }
 
+// a cell's markdown emphasis (**x**) as HTML
+std::string html_cell(const std::string& c) {
+  if (c.size() > 4 && c.compare(0, 2, "**") == 0 && c.compare(c.size() - 2, 2, "**") == 0)
+    return "<b>" + c.substr(2, c.size() - 4) + "</b>";
+  return c;
+}
+
 std::string html_table(const ReportTable& t) {
   std::ostringstream s;
   s << "<h3>" << t.title << "</h3>\n<table>\n<tr>";
@@ -39,7 +47,7 @@ std::string html_table(const ReportTable& t) {
   s << "</tr>\n";
   for (auto& r : t.rows) {
     s << "<tr>";
-    for (auto& c : r) s << "<td>" << c << "</td>";
+    for (auto& c : r) s << "<td>" << html_cell(c) << "</td>";
     s << "</tr>\n";
   }
   s << "</table>\n";
@@ -95,7 +103,38 @@ ReportTable transfer_table(const std::vector<MethodResults>& methods) {
     if (m.method == "er" || m.method == "seqft") bwt.push_back("");
   }
   t.rows.push_back(bwt);
+  // several training seeds: the mean and its 95% interval (Student's t) per method
+  bool seeds = false;
+  for (auto& m : methods) seeds |= m.seed_fwt_means.size() > 1;
+  if (seeds) {
+    std::vector<std::string> ci = {"FWT 95% interval"}, bci = {"BWT 95% interval"};
+    for (auto& m : methods) {
+      ci.push_back(interval(m.seed_fwt_means));
+      bci.push_back(interval(m.seed_bwt_means));
+      if (m.method == "er" || m.method == "seqft") {
+        ci.push_back("");
+        bci.push_back("");
+      }
+    }
+    t.rows.push_back(ci);
+    t.rows.push_back(bci);
+  }
   return t;
+}
+
+std::string interval(const std::vector<double>& values) {
+  const size_t n = values.size();
+  if (n < 2) return n == 1 ? fmt2(values[0]) : "-";
+  double mean = 0, var = 0;
+  for (double v : values) mean += v;
+  mean /= double(n);
+  for (double v : values) var += (v - mean) * (v - mean);
+  var /= double(n - 1);
+  // two-sided 97.5% quantiles of Student's t for 1..10 degrees of freedom, then the normal's
+  static const double t975[] = {12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228};
+  const double q = n - 1 <= 10 ? t975[n - 2] : 1.96;
+  const double half = q * std::sqrt(var / double(n));
+  return fmt2(mean) + " ± " + fmt2(half) + " (" + std::to_string(n) + " seeds)";
 }
 
 std::string verdict(const std::vector<MethodResults>& methods) {

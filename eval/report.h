@@ -32,6 +32,8 @@ struct ReportInputs {
 
 // Table I for our suite: FWT per task and its average for every method, BWT for the others.
 ReportTable transfer_table(const std::vector<MethodResults>& methods);
+// "m ± h (n seeds)": the mean and the half-width of its 95% interval (Student's t), "-" for none.
+std::string interval(const std::vector<double>& values);
 // What the runs show about OMLA against LoRA, in words, with the figures (no spin).
 std::string verdict(const std::vector<MethodResults>& methods);
 // Writes <dir>/report.md, <dir>/report.html, <dir>/figures/*.svg and <dir>/results.json.

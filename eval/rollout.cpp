@@ -27,11 +27,6 @@ namespace omla::eval {
 namespace {
 std::atomic<double> g_steps_per_second{0.0};
 
-struct EpisodeOutcome {
-  bool success = false;
-  int steps = 0;
-  Stage stage = Stage::kNone;
-};
 
 }  // namespace
 
@@ -52,10 +47,9 @@ namespace {
 
 // one episode; `strip` (if not null) collects agent-view frames for a frame strip
 EpisodeOutcome run_episode(model::Policy& policy, sim::Env& env, const torch::Tensor& task_embedding, int task,
-                           uint64_t seed, int scene, const RolloutOptions& o, std::vector<cv::Mat>* strip) {
+                           uint64_t env_seed, Rng& rng, const RolloutOptions& o, std::vector<cv::Mat>* strip) {
   const auto& cfg = policy.config();
-  sim::Observation obs = env.reset(task, scene_seed(seed, scene));
-  Rng rng(seed, uint64_t(scene) * 1000003u + uint64_t(task));
+  sim::Observation obs = env.reset(task, env_seed);
   std::deque<torch::Tensor> history;  // (frame_tokens, D) per step, at most C
   EpisodeOutcome out;
   const double start_z = env.object_center(env.suite().tasks[size_t(task)].target)[2];
@@ -150,6 +144,25 @@ uint64_t scene_seed(uint64_t seed, int scene) { return sim::eval_seed(seed * 100
 
 double last_steps_per_second() { return g_steps_per_second.load(); }
 
+EpisodeOutcome run_scene(const model::Policy& base, int task, uint64_t env_seed, const RolloutOptions& o, uint64_t sample_seed) {
+  const sim::SuiteSpec& suite = sim::get_suite(o.suite);
+  OMLA_CHECK(task >= 0 && task < int(suite.tasks.size()), "--tasks", "task " << task + 1 << " is not in " << o.suite);
+  torch::NoGradGuard no_grad;
+  model::Policy policy = base.clone();
+  if (base.adapter()) policy.set_adapter(std::make_shared<model::Adapter>(base.adapter()->clone()));
+  policy.eval();
+  model::TextEncoderOptions text = o.text;
+  text.dim = base.config().text_dim;
+  model::TaskEmbeddings embeddings(model::make_text_encoder(text));
+  auto task_embedding = embeddings.get(suite.tasks[size_t(task)].instruction).to(base.device(), base.dtype());
+  sim::EnvOptions eo;
+  eo.width = eo.height = o.sim_image_size;
+  eo.max_steps = o.max_steps;
+  sim::Env env(suite, eo);
+  Rng rng(sample_seed);
+  return run_episode(policy, env, task_embedding, task, env_seed, rng, o, nullptr);
+}
+
 TaskResult evaluate_task(const model::Policy& base, int task, const RolloutOptions& o) {
   OMLA_CHECK(o.scenes > 0 && !o.seeds.empty(), "--scenes", "evaluation needs at least one scene and one seed");
   OMLA_CHECK(o.max_steps > 0, "--max-steps", "the step limit must be positive");
@@ -196,7 +209,8 @@ TaskResult evaluate_task(const model::Policy& base, int task, const RolloutOptio
         int scene = i % o.scenes;
         std::vector<cv::Mat> strip;
         bool video = i < o.videos && !o.video_dir.empty();
-        auto r = run_episode(policy, env, task_embedding, task, seed, scene, o, video ? &strip : nullptr);
+        Rng rng(seed, uint64_t(scene) * 1000003u + uint64_t(task));
+        auto r = run_episode(policy, env, task_embedding, task, scene_seed(seed, scene), rng, o, video ? &strip : nullptr);
         result.successes[size_t(i)] = r.success ? 1 : 0;
         result.steps[size_t(i)] = r.steps;
         result.stages[size_t(i)] = uint8_t(r.stage);

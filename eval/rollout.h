@@ -65,6 +65,17 @@ nlohmann::json summarize(const std::vector<TaskResult>& results);
 // The scene seed of scene i under evaluation seed s: never a training seed (sim::eval_seed).
 uint64_t scene_seed(uint64_t seed, int scene);
 
+// One episode's outcome.
+struct EpisodeOutcome {
+  bool success = false;
+  int steps = 0;
+  Stage stage = Stage::kNone;
+};
+// One episode of `task` from the scene of `env_seed` (any seed, a demo's training seed too), sampling
+// with `sample_seed` when options.sample: what a consistency check replays.
+EpisodeOutcome run_scene(const model::Policy& policy, int task, uint64_t env_seed, const RolloutOptions& options,
+                         uint64_t sample_seed = 0);
+
 // Runs scenes x seeds episodes of `task` with `policy` (its active adapter, if any; use a merged
 // policy for speed), in parallel. Deterministic for the options (results do not depend on threads).
 TaskResult evaluate_task(const model::Policy& policy, int task, const RolloutOptions& options);

@@ -150,6 +150,8 @@ void PerFrameEncoderImpl::reset() {
     for (int c = 0; c < config.cameras; ++c) resnets->push_back(ResNetFilmEncoder(config));
   }
   proprio = register_module("proprio", Mlp(config.proprio_dim, config.proprio_hidden, config.embed));
+  proprio_mean = register_buffer("proprio_mean", torch::zeros({config.proprio_dim}));
+  proprio_std = register_buffer("proprio_std", torch::ones({config.proprio_dim}));
 }
 
 torch::TensorOptions PerFrameEncoderImpl::tensor_options() const {
@@ -178,7 +180,8 @@ FrameFeatures PerFrameEncoderImpl::forward(const std::vector<torch::Tensor>& ima
                                                 << "), got " << shape_str(task_in));
   auto task = task_in.to(opts);
   if (task.dim() == 1) task = task.unsqueeze(0).expand({n, config.text_dim});
-  auto prop = proprio_in.to(opts);
+  // standardised like the demos: positions of a few cm and finger gaps of mm become unit-scale inputs
+  auto prop = (proprio_in.to(opts) - proprio_mean) / proprio_std;
 
   torch::Tensor img_tokens;  // (N, image_tokens, D)
   if (config.encoder == Encoder::A0) {

@@ -98,6 +98,8 @@ class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
   ViltEncoder vilt{nullptr};               // A0
   torch::nn::ModuleList resnets{nullptr};  // A1: of ResNetFilmEncoder, one per camera
   Mlp proprio{nullptr};                    // proprio_dim -> proprio_hidden -> D
+  torch::Tensor proprio_mean;              // (proprio_dim,) subtracted before the MLP (buffer; the demos' mean)
+  torch::Tensor proprio_std;               // (proprio_dim,) divided by after it (buffer; the demos' std, floored)
 };
 TORCH_MODULE(PerFrameEncoder);
 

@@ -1,6 +1,7 @@
 // The Policy (both parts, active adapter), base checkpoints, devices and parameter reports.
 #include "model/policy.h"
 
+#include <algorithm>
 #include <cmath>
 #include <iomanip>
 #include <map>
@@ -173,6 +174,22 @@ void Policy::set_action_spec(const ActionSpec& spec) {
   head.action_kind.copy_(torch::tensor(kind).to(head.action_kind.device(), head.action_kind.dtype()));
   head.action_low.copy_(torch::tensor(spec.low).to(head.action_low.device(), head.action_low.dtype()));
   head.action_high.copy_(torch::tensor(spec.high).to(head.action_high.device(), head.action_high.dtype()));
+  checksum_cache_.clear();
+}
+
+void Policy::set_proprio_stats(const std::vector<float>& mean, const std::vector<float>& std) {
+  const size_t P = size_t(config_.proprio_dim);
+  OMLA_CHECK(mean.size() == P && std.size() == P, "proprio", "proprio statistics need " << P << " values each");
+  std::vector<float> floored(std);
+  for (size_t k = 0; k < P; ++k) {
+    OMLA_CHECK(std::isfinite(mean[k]) && std::isfinite(std[k]) && std[k] >= 0, "proprio",
+               "proprio statistics of dimension " << k << " are not finite");
+    floored[k] = std::max(floored[k], 1e-3f);
+  }
+  torch::NoGradGuard no_grad;
+  auto& f = *frame_;
+  f.proprio_mean.copy_(torch::tensor(mean).to(f.proprio_mean.device(), f.proprio_mean.dtype()));
+  f.proprio_std.copy_(torch::tensor(floored).to(f.proprio_std.device(), f.proprio_std.dtype()));
   checksum_cache_.clear();
 }
 

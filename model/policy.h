@@ -76,6 +76,9 @@ class Policy {
   // as a Bernoulli, fixed ones are output as their value without gradient.
   void set_action_spec(const ActionSpec& spec);
   ActionSpec action_spec() const;
+  // The demos' proprio mean and std (P,) the per-frame part standardises its proprio input with (kept in the
+  // checkpoint); std is floored at 1e-3 so a constant input stays finite.
+  void set_proprio_stats(const std::vector<float>& mean, const std::vector<float>& std);
   std::vector<int64_t> fixed_action_dims() const { return action_spec().dims(ActionSpec::kFixed); }
 
   // Parameters and buffers, named "frame.*" / "sequence.*".

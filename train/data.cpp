@@ -163,6 +163,26 @@ ImageData::ImageData(const formats::EpisodeStore& store, std::vector<std::string
   actions_ = read_floats(store, "action", &action_dim_);
 }
 
+std::pair<std::vector<float>, std::vector<float>> ImageData::proprio_stats(const std::vector<int64_t>& episodes) const {
+  const size_t P = size_t(proprio_dim_);
+  std::vector<double> sum(P, 0.0), sq(P, 0.0);
+  int64_t n = 0;
+  for (auto e : episodes)
+    for (int64_t r = store_.episode_start(e), end = r + store_.episode_length(e); r < end; ++r, ++n)
+      for (size_t k = 0; k < P; ++k) {
+        double v = proprio_[size_t(r) * P + k];
+        sum[k] += v;
+        sq[k] += v * v;
+      }
+  std::vector<float> mean(P, 0.f), sd(P, 1.f);
+  for (size_t k = 0; k < P && n > 0; ++k) {
+    double m = sum[k] / double(n);
+    mean[k] = float(m);
+    sd[k] = float(std::sqrt(std::max(0.0, sq[k] / double(n) - m * m)));
+  }
+  return {mean, sd};
+}
+
 ImageBatch ImageData::batch(const formats::Window* w, int64_t n) const {
   const int64_t C = all_.spec().length, S = image_size_;
   ImageBatch b;

@@ -88,6 +88,8 @@ class ImageData {
             torch::Tensor task_embeddings, int history, int image_size, int proprio_dim);
   const formats::WindowSampler& windows() const { return all_; }
   ImageBatch batch(const formats::Window* windows, int64_t n) const;  // CPU tensors (float32 / uint8)
+  // The mean and std (P,) of the proprio over every step of `episodes`.
+  std::pair<std::vector<float>, std::vector<float>> proprio_stats(const std::vector<int64_t>& episodes) const;
 
  private:
   const formats::EpisodeStore& store_;

@@ -60,6 +60,8 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   if (lead) std::cerr << "pretrain: action dimensions: " << action_spec.describe() << "\n";
   const torch::Tensor task_embeddings = store_task_embeddings(*store, text);
   ImageData data(*store, o.cameras, o.proprio, task_embeddings, window, config.image_size, config.proprio_dim);
+  const auto [proprio_mean, proprio_std] = data.proprio_stats(episodes);
+  policy.set_proprio_stats(proprio_mean, proprio_std);
   const int64_t N = sampler.num_windows();
   OMLA_CHECK(N > 0, "--tasks", "the pretraining tasks have no windows");
   // phase 2: every full-history window of the pretraining episodes, sequence_epochs times

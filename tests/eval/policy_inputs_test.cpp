@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "core/progress.h"
+#include "eval/rollout.h"
 #include "formats/episode_store.h"
 #include "ingest/libero_ingest.h"
 #include "model/policy.h"
@@ -132,6 +133,34 @@ TEST(PolicyInputs, NoActionDimensionTakesMostOfTheGradientOnTheDemos) {
                                              << " of the gradient";
   EXPECT_EQ(norms[3], 0.0);  // fixed dimensions give none
   EXPECT_EQ(norms[4], 0.0);
+}
+
+}  // namespace omla::eval
+
+namespace omla::eval {
+
+TEST(PolicyInputs, APolicyFitToOneDemoReproducesItInItsOwnScene) {
+  const auto& d = demos();
+  train::PretrainOptions po;
+  po.store = d.store;
+  po.out = d.dir.path("one_demo.safetensors");
+  po.tasks = {0};
+  po.demos = 1;
+  po.steps = 300;
+  po.optim.lr = 1e-3;
+  po.optim.lr_min = 1e-4;
+  po.optim.batch = 16;
+  po.jitter = 0;
+  po.shift = 0;
+  po.run.threads = 1;
+  train::pretrain(po);
+  auto policy = model::Policy::load(po.out);
+  RolloutOptions ro;
+  ro.sample = false;
+  ro.max_steps = 2 * d.episodes[0].steps();
+  auto out = run_scene(policy, 0, d.episodes[0].seed, ro);
+  EXPECT_TRUE(out.success) << "furthest stage " << stage_name(int(out.stage)) << " after " << out.steps << " steps (the demo took "
+                           << d.episodes[0].steps() << ")";
 }
 
 }  // namespace omla::eval

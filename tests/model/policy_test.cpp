@@ -413,3 +413,37 @@ TEST(Device, ModulesAndAdaptersFollowTheDevice) {
 
 }  // namespace
 }  // namespace omla::model
+
+namespace omla::model {
+
+TEST(Policy, ProprioIsStandardisedWithTheDemosStatistics) {
+  auto c = tiny_config();
+  Policy p(c, torch::kCPU, torch::kFloat32, 9);
+  p.eval();
+  auto w = random_batch(c, 2, 3);
+  struct {
+    std::vector<torch::Tensor> images;
+    torch::Tensor proprio, task;
+  } x{{}, w.proprio.flatten(0, 1), w.task[0]};
+  for (auto& im : w.images) x.images.push_back(im.flatten(0, 1));
+  std::vector<float> mean(size_t(c.proprio_dim), 0.5f), sd(size_t(c.proprio_dim), 0.02f);
+  sd[0] = 0.f;  // a constant input: floored, still finite
+  auto plain = p.clone();
+  plain.eval();
+  p.set_proprio_stats(mean, sd);
+  auto std_t = torch::tensor(sd).clamp_min(1e-3);
+  auto standardised = (x.proprio - torch::tensor(mean)) / std_t;
+  torch::NoGradGuard ng;
+  auto a = p.encode_frames(x.images, x.proprio, x.task).tokens;
+  auto b = plain.encode_frames(x.images, standardised, x.task).tokens;
+  EXPECT_TRUE(torch::allclose(a, b, 1e-5, 1e-5));
+  EXPECT_TRUE(torch::isfinite(a).all().item<bool>());
+  auto path = temp_path("proprio.safetensors");
+  p.save(path);
+  auto q = Policy::load(path);
+  q.eval();
+  EXPECT_TRUE(torch::allclose(q.encode_frames(x.images, x.proprio, x.task).tokens, a, 1e-6, 1e-6));
+  EXPECT_THROW(p.set_proprio_stats({1.f}, {1.f}), Error);
+}
+
+}  // namespace omla::model
