@@ -85,8 +85,13 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     start = st.counters.value("step", int64_t(0));
     seq_start = st.counters.value("sequence_step", int64_t(0));
     metrics_bytes = st.counters.value("metrics_bytes", int64_t(0));
-    model::load_into_module(*policy.frame(), st.tensors, "frame.", layout.state_file());
-    model::load_into_module(*policy.sequence(), st.tensors, "sequence.", layout.state_file());
+    try {
+      model::load_into_module(*policy.frame(), st.tensors, "frame.", layout.state_file());
+      model::load_into_module(*policy.sequence(), st.tensors, "sequence.", layout.state_file());
+    } catch (const Error& e) {
+      OMLA_FAIL(layout.state_file(), e.what() << "; the run folder holds the state of another model (other settings or an "
+                                              "older omla): delete " << layout.dir() << " to start afresh");
+    }
     if (st.counters.value("optimizers", 0) > 0) {
       if (seq_start > 0)
         load_optimizers(layout.state_file(), {&seq_opt});
@@ -190,8 +195,9 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     }
     if (lead && o.save_every > 0 && (step + 1) % o.save_every == 0)
       policy.save(o.out + ".step_" + std::to_string(step + 1) + ".safetensors");
-    if ((step + 1) % o.run.checkpoint_every == 0 || step + 1 == o.steps) save(step + 1, 0, opt);
+    // the curve's point first, so the state saved at this step covers its metrics line
     evaluate(step + 1, false);
+    if ((step + 1) % o.run.checkpoint_every == 0 || step + 1 == o.steps) save(step + 1, 0, opt);
     if (o.run.stop_after_steps > 0 && report.steps >= o.run.stop_after_steps && (step + 1 < o.steps || seq_total > 0)) {
       report.stopped = true;
       report.seconds = since(t0);
@@ -207,12 +213,15 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     policy.frame()->eval();
     policy.sequence()->train();
     const int64_t NS = seq_sampler.num_windows();
+    std::vector<int64_t> seq_order;  // phase 2's own epoch order (not phase 1's sampler)
+    int64_t seq_order_epoch = -1;
     std::vector<formats::Window> windows;
     for (int64_t k = seq_start; k < seq_total; ++k) {
       const int64_t epoch = k / seq_per_epoch, first = (k % seq_per_epoch) * o.sequence_batch;
-      if (epoch != order_epoch) order = seq_sampler.epoch_order(o.run.seed ^ stream_id({3}), order_epoch = epoch);
+      if (epoch != seq_order_epoch) seq_order = seq_sampler.epoch_order(o.run.seed ^ stream_id({3}), seq_order_epoch = epoch);
       windows.clear();
-      for (int64_t i = first; i < std::min(NS, first + o.sequence_batch); ++i) windows.push_back(seq_sampler.window(order[size_t(i)]));
+      for (int64_t i = first; i < std::min(NS, first + o.sequence_batch); ++i)
+        windows.push_back(seq_sampler.window(seq_order[size_t(i)]));
       auto batch = cached.batch(windows);
       const int64_t global_step = o.steps + k + 1;
       seed_torch_for_step(o.run.seed, stream_id({4}), k);
@@ -241,8 +250,8 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
         t_log = Clock::now();
         log_windows = 0;
       }
-      if ((k + 1) % o.run.checkpoint_every == 0 || k + 1 == seq_total) save(o.steps, k + 1, seq_opt);
       evaluate(global_step, false);
+      if ((k + 1) % o.run.checkpoint_every == 0 || k + 1 == seq_total) save(o.steps, k + 1, seq_opt);
       if (o.run.stop_after_steps > 0 && report.steps + report.sequence_steps >= o.run.stop_after_steps && k + 1 < seq_total) {
         report.stopped = true;
         report.seconds = since(t0);

@@ -43,6 +43,69 @@ TEST(Pretrain, WritesABaseAndResumesExactly) {
   EXPECT_EQ(pretrain(b).checksum, r.checksum);
 }
 
+TEST(Pretrain, TwoPhasesWithALearningCurveResumeExactly) {
+  TinyRun run("phases");
+  auto o = quick(run, "two.safetensors");
+  o.window = 1;  // frame-level phase 1
+  o.sequence_epochs = 2;
+  o.sequence_batch = 16;
+  o.eval_every = 4;
+  int calls = 0;
+  PretrainHooks hooks;
+  hooks.evaluate = [&](const model::Policy& p) {
+    ++calls;
+    EXPECT_FALSE(p.sequence()->is_training());
+    return nlohmann::json{{"success", 0.5}};
+  };
+  auto r = pretrain(o, hooks);
+  EXPECT_EQ(r.steps, 6);
+  EXPECT_GT(r.sequence_steps, 0);
+  EXPECT_EQ(r.frames, r.window_steps);  // one frame per window
+  // every 4th global step of either phase, and once at the end
+  const int64_t total = 6 + r.sequence_steps;
+  EXPECT_EQ(calls, int(total / 4 + (total % 4 ? 1 : 0)));
+  ASSERT_EQ(int(r.curve.size()), calls);
+  EXPECT_EQ(r.curve[0]["step"], 4);
+  EXPECT_EQ(r.curve.back()["step"], total);
+  // phase 2 trains the sequence part only: the per-frame part is the end of phase 1
+  auto base = model::Policy::load(o.out);
+  auto metrics = read_text_file(pretrain_layout(o.out).metrics());
+  EXPECT_NE(metrics.find("\"phase\":\"sequence\""), std::string::npos);
+  EXPECT_NE(metrics.find("\"phase\":\"eval\""), std::string::npos);
+  // stopped inside phase 2 and resumed: the same base and the same metrics
+  auto b = o;
+  b.out = run.dir.path("two_b.safetensors");
+  // at the phase boundary too (phase 2 must not inherit phase 1's epoch order)
+  for (int stop : {6, 7}) {
+    auto c = o;
+    c.out = run.dir.path("two_c" + std::to_string(stop) + ".safetensors");
+    c.run.stop_after_steps = stop;
+    EXPECT_TRUE(pretrain(c, hooks).stopped);
+    c.run.stop_after_steps = -1;
+    EXPECT_EQ(pretrain(c, hooks).checksum, r.checksum) << "stopped after " << stop;
+  }
+  b.run.stop_after_steps = 6 + 3;
+  EXPECT_TRUE(pretrain(b, hooks).stopped);
+  b.run.stop_after_steps = -1;
+  EXPECT_EQ(pretrain(b, hooks).checksum, r.checksum);
+  // the same lines (timings aside): nothing doubled, no curve point lost
+  auto count = [](const std::string& text, const std::string& what) {
+    size_t n = 0;
+    for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+    return n;
+  };
+  auto resumed = read_text_file(pretrain_layout(b.out).metrics());
+  EXPECT_EQ(count(resumed, "\n"), count(metrics, "\n"));
+  EXPECT_EQ(count(resumed, "\"phase\":\"eval\""), count(metrics, "\"phase\":\"eval\""));
+  // bad settings are named
+  auto bad = o;
+  bad.window = 11;
+  EXPECT_THROW(pretrain(bad), Error);
+  bad = o;
+  bad.sequence_batch = 0;
+  EXPECT_THROW(pretrain(bad), Error);
+}
+
 TEST(Pretrain, MeasuresEachActionDimensionsKindAndRangeOnTheDemos) {
   TinyRun run("fixed");
   auto store = formats::EpisodeStore::open(run.store);
