@@ -2,9 +2,12 @@
 
 #include <algorithm>
 #include <iostream>
+#include <iterator>
+#include <sstream>
 #include <nlohmann/json.hpp>
 #include <vector>
 
+#include "core/check.h"
 #include "core/file_io.h"
 #include "core/progress.h"
 
@@ -80,14 +83,94 @@ void add_verbs(CLI::App& app) {
 }
 
 void add_config_flag(CLI::App* verb) {
+  // CLI11 reads a config file only for the top-level app, so expand_config does it for verbs; the formatter
+  // still writes the resolved settings
   verb->config_formatter(std::make_shared<TomlOrJsonConfig>());
-  verb->set_config("--config", "", "read flags from a TOML or JSON file (keys are long flag names)");
+  verb->add_option("--config", "read flags from a TOML or JSON file (keys are long flag names; flags given here win)");
+}
+
+std::vector<std::string> expand_config(CLI::App& app, int argc, const char* const* argv) {
+  std::vector<std::string> args(argv + 1, argv + argc);
+  // the verb: the chain of subcommand names (top-level flags may come first)
+  CLI::App* verb = &app;
+  size_t after = 0;  // index of the first argument after the verb's name
+  for (size_t i = 0; i < args.size(); ++i) {
+    CLI::App* sub = nullptr;
+    for (auto* s : verb->get_subcommands([](CLI::App*) { return true; }))
+      if (s->check_name(args[i])) sub = s;
+    if (sub) {
+      verb = sub;
+      after = i + 1;
+    } else if (verb != &app || args[i].empty() || args[i][0] != '-') {
+      break;
+    }
+  }
+  if (verb == &app || !verb->get_option_no_throw("--config")) return args;
+  // the file, and the options the command line gives itself
+  std::string path;
+  std::vector<const CLI::Option*> given;
+  for (size_t i = after; i < args.size(); ++i) {
+    const std::string& a = args[i];
+    if (a == "--config" && i + 1 < args.size()) path = args[i + 1];
+    if (a.rfind("--config=", 0) == 0) path = a.substr(9);
+    if (a.size() > 2 && a[0] == '-' && a != "--") {
+      auto name = a.substr(0, a.find('='));
+      if (const auto* o = verb->get_option_no_throw(name)) given.push_back(o);
+    }
+  }
+  if (path.empty()) return args;
+  std::vector<uint8_t> bytes;
+  OMLA_CHECK(read_file_if_exists(path, bytes), path, "the config file does not exist");
+  OMLA_CHECK(std::find(bytes.begin(), bytes.end(), uint8_t(0)) == bytes.end(), path,
+             "the config file is not a text file (TOML or JSON)");
+  std::string verb_name = verb->get_name();
+  for (const CLI::App* p = verb->get_parent(); p && p->get_parent(); p = p->get_parent()) verb_name = p->get_name() + " " + verb_name;
+  std::vector<CLI::ConfigItem> items;
+  try {
+    std::istringstream in(std::string(bytes.begin(), bytes.end()));
+    items = TomlOrJsonConfig().from_config(in);
+  } catch (const std::exception& e) {
+    OMLA_FAIL(path, "cannot read the config file: " << e.what());
+  }
+  std::vector<std::string> inserted, seen;
+  for (const auto& item : items) {
+    if (item.name == "++" || item.name == "--") continue;  // section markers
+    OMLA_CHECK(item.parents.empty() || (item.parents.size() == 1 && item.parents[0] == "default"), path,
+               "the config has a section [" << item.parents[0] << "]; the settings of `omla " << verb_name
+                                            << "` are top-level keys");
+    OMLA_CHECK(std::find(seen.begin(), seen.end(), item.name) == seen.end(), path, "key '" << item.name << "' is given twice");
+    seen.push_back(item.name);
+    if (item.name == "config") continue;  // a saved resolved config names the file it was read from
+    const CLI::Option* o = verb->get_option_no_throw("--" + item.name);
+    OMLA_CHECK(o != nullptr && !o->get_lnames().empty(), path,
+               "key '" << item.name << "' is no flag of `omla " << verb_name << "` (see its --help)");
+    if (std::find(given.begin(), given.end(), o) != given.end()) continue;
+    if (o->get_expected_max() > 1 || o->get_items_expected_max() > 1) {
+      if (item.inputs.empty()) continue;  // an empty list keeps the default
+      inserted.push_back("--" + item.name);
+      // a resolved config writes a default list as one space-separated string
+      std::vector<std::string> values = item.inputs;
+      if (values.size() == 1 && values[0].find(' ') != std::string::npos) {
+        std::istringstream words(values[0]);
+        values.assign(std::istream_iterator<std::string>(words), std::istream_iterator<std::string>());
+      }
+      for (auto& v : values) inserted.push_back(v);
+    } else {
+      OMLA_CHECK(item.inputs.size() == 1, path,
+                 "key '" << item.name << "' takes one value; the file gives " << item.inputs.size() << " (a list, or the key twice)");
+      inserted.push_back("--" + item.name + "=" + item.inputs[0]);
+    }
+  }
+  args.insert(args.begin() + long(after), inserted.begin(), inserted.end());
+  return args;
 }
 
 std::string resolved_config(const CLI::App* verb) {
   std::string name = verb->get_name();
   for (const CLI::App* p = verb->get_parent(); p && p->get_parent(); p = p->get_parent()) name = p->get_name() + " " + name;
-  return "# omla " + name + ": resolved settings\n" + verb->config_to_str(true, false);
+  std::string body = verb->config_to_str(true, false);
+  if (!body.empty() && body.back() != '\n') body += '\n';
+  return "# omla " + name + ": resolved settings\n" + body;
 }
 
 void print_resolved_config(const CLI::App* verb) {

@@ -4,6 +4,7 @@
 #include <CLI/CLI.hpp>
 #include <functional>
 #include <string>
+#include <vector>
 
 namespace omla::cli {
 
@@ -18,8 +19,14 @@ struct VerbRegistrar {
 // Adds every registered verb to `app`, in order.
 void add_verbs(CLI::App& app);
 
-// Adds `--config FILE` (TOML or JSON, keys = long flag names) to a verb.
+// Adds `--config FILE` (TOML or JSON, keys = long flag names) to a verb; expand_config reads it.
 void add_config_flag(CLI::App* verb);
+
+// The command line with a verb's `--config FILE` read into flags: its settings are inserted right after the
+// verb's name, except those the command line gives itself (the command line wins). Throws omla::Error naming
+// the file and key for a missing or unreadable file, a key that is no flag of the verb, a key given twice,
+// or a section. Returns the arguments without the program name, in order.
+std::vector<std::string> expand_config(CLI::App& app, int argc, const char* const* argv);
 
 // The resolved settings of a verb as TOML (every flag, defaults included).
 std::string resolved_config(const CLI::App* verb);

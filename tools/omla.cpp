@@ -1,6 +1,7 @@
 // omla: the command line of the OMLA pipeline. Verbs live in tools/verb_*.cpp; this file only dispatches.
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <iostream>
 
@@ -39,7 +40,9 @@ int main(int argc, char** argv) {
   app.parse_complete_callback([&] { omla::cli::set_quiet(quiet); });
   omla::cli::add_verbs(app);
   try {
-    app.parse(argc, argv);
+    auto args = omla::cli::expand_config(app, argc, argv);
+    std::reverse(args.begin(), args.end());  // CLI11 takes a vector last argument first
+    app.parse(args);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   } catch (const omla::Error& e) {

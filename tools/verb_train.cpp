@@ -25,7 +25,7 @@ void add_run_flags(CLI::App* v, omla::train::RunOptions& r) {
 void add_optim_flags(CLI::App* v, omla::train::OptimOptions& o, const char* lr_help) {
   v->add_option("--lr", o.lr, lr_help);
   v->add_option("--lr-min", o.lr_min, "end of the cosine schedule");
-  v->add_flag("--cosine,!--no-cosine", o.cosine, "cosine learning-rate schedule");
+  v->add_flag("--cosine,!--no-cosine", o.cosine, "cosine learning-rate schedule")->default_str(o.cosine ? "true" : "false");
   v->add_option("--weight-decay", o.weight_decay, "AdamW weight decay");
   v->add_option("--batch", o.batch, "windows per step (global over ranks)")->check(CLI::PositiveNumber);
   v->add_option("--grad-clip", o.grad_clip, "max gradient norm (0 = none)");

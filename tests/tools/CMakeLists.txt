@@ -1,0 +1,3 @@
+omla_add_test(tools_test SOURCES cli_test.cpp ${CMAKE_SOURCE_DIR}/tools/cli.cpp LIBS CLI11::CLI11 omla_core)
+# the end-to-end cases run the omla binary
+add_dependencies(tools_test omla)
