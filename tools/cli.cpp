@@ -1,6 +1,7 @@
 #include "tools/cli.h"
 
 #include <algorithm>
+#include <cmath>
 #include <iostream>
 #include <iterator>
 #include <sstream>
@@ -87,6 +88,25 @@ void add_config_flag(CLI::App* verb) {
   // still writes the resolved settings
   verb->config_formatter(std::make_shared<TomlOrJsonConfig>());
   verb->add_option("--config", "read flags from a TOML or JSON file (keys are long flag names; flags given here win)");
+}
+
+CLI::Validator AtLeast(double min) {
+  std::ostringstream bound;
+  bound << min;
+  return CLI::Validator(
+      [min, b = bound.str()](std::string& value) -> std::string {
+        size_t used = 0;
+        double v = 0;
+        try {
+          v = std::stod(value, &used);
+        } catch (const std::exception&) {
+          used = 0;
+        }
+        if (used == 0 || used != value.size() || !std::isfinite(v)) return "must be a number, got '" + value + "'";
+        if (v < min) return "must be at least " + b + ", got " + value;
+        return "";
+      },
+      "at least " + bound.str());
 }
 
 std::vector<std::string> expand_config(CLI::App& app, int argc, const char* const* argv) {

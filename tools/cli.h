@@ -28,6 +28,10 @@ void add_config_flag(CLI::App* verb);
 // or a section. Returns the arguments without the program name, in order.
 std::vector<std::string> expand_config(CLI::App& app, int argc, const char* const* argv);
 
+// A check that a numeric flag is at least `min`, saying so in words ("must be at least 1, got 0"); CLI11's own
+// range checks print a 309-digit bound.
+CLI::Validator AtLeast(double min);
+
 // The resolved settings of a verb as TOML (every flag, defaults included).
 std::string resolved_config(const CLI::App* verb);
 // Prints the resolved settings to stderr (unless --quiet).

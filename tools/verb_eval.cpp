@@ -54,13 +54,13 @@ OMLA_VERB(eval, 70) {
   cmd->add_option("--out", a->out, "results JSON (every raw success)");
   cmd->add_option("--device", a->device, "cpu or cuda[:n]");
   cmd->add_option("--suite", a->rollout.suite, "simulator suite");
-  cmd->add_option("--scenes", a->rollout.scenes, "unseen initial scenes per seed")->check(CLI::PositiveNumber);
+  cmd->add_option("--scenes", a->rollout.scenes, "unseen initial scenes per seed")->check(omla::cli::AtLeast(1));
   cmd->add_option("--seeds", a->rollout.seeds, "evaluation seeds");
-  cmd->add_option("--max-steps", a->rollout.max_steps, "step limit per episode")->check(CLI::PositiveNumber);
-  cmd->add_option("--threads", a->rollout.threads, "parallel episodes (0 = all cores)")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--max-steps", a->rollout.max_steps, "step limit per episode")->check(omla::cli::AtLeast(1));
+  cmd->add_option("--threads", a->rollout.threads, "parallel episodes (0 = all cores)")->check(omla::cli::AtLeast(0));
   cmd->add_flag("!--mode", a->rollout.sample, "act with the most likely mode's mean instead of sampling the GMM");
   cmd->add_option("--sim-image-size", a->rollout.sim_image_size, "render size before resizing to the policy's")->check(CLI::Range(16, 1024));
-  cmd->add_option("--videos", a->rollout.videos, "episodes per task written as frame strips")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--videos", a->rollout.videos, "episodes per task written as frame strips")->check(omla::cli::AtLeast(0));
   cmd->add_option("--video-dir", a->rollout.video_dir, "folder of the frame strips");
   cmd->add_option("--text-encoder", a->rollout.text.kind, "task embeddings: hashed or torchscript");
   cmd->add_option("--text-encoder-path", a->rollout.text.path, "TorchScript text encoder file");

@@ -19,10 +19,10 @@ OMLA_VERB(features, 50) {
   cmd->add_option("--text-encoder-path", a->options.text.path, "TorchScript text encoder file (with --text-encoder torchscript)");
   cmd->add_option("--text-seed", a->options.text.seed, "seed of the hashed text encoder");
   cmd->add_option("--dtype", a->options.tokens_dtype, "storage of the cached tokens: float16 or float32");
-  cmd->add_option("--batch", a->options.batch, "frames per forward pass")->check(CLI::PositiveNumber);
-  cmd->add_option("--threads", a->options.threads, "torch threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--batch", a->options.batch, "frames per forward pass")->check(omla::cli::AtLeast(1));
+  cmd->add_option("--threads", a->options.threads, "torch threads (0 = all cores)")->check(omla::cli::AtLeast(0));
   cmd->add_option("--device", a->options.device, "cpu or cuda[:n]");
-  cmd->add_option("--commit-every", a->options.commit_every, "episodes per commit (resume granularity)")->check(CLI::PositiveNumber);
+  cmd->add_option("--commit-every", a->options.commit_every, "episodes per commit (resume granularity)")->check(omla::cli::AtLeast(1));
   omla::cli::add_config_flag(cmd);
   cmd->callback([a, cmd] {
     omla::cli::print_resolved_config(cmd);

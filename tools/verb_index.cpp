@@ -50,7 +50,7 @@ OMLA_VERB(index, 60) {
   build->add_option("--name", f->build.name, "index name (default: from the factory, e.g. hnsw32)");
   build->add_option("--threads", f->build.threads, "OpenMP threads of training and adding (0 = all cores)");
   build->add_option("--train-rows", f->build.train_rows, "rows sampled to train indexes that need training")
-      ->check(CLI::PositiveNumber);
+      ->check(omla::cli::AtLeast(1));
   build->add_option("--seed", f->build.seed, "seed of the training sample");
   build->add_flag("--polysemous", f->build.polysemous, "keep faiss's polysemous PQ training (slow; only for polysemous_ht search)");
   cli::add_config_flag(build);
@@ -74,7 +74,7 @@ OMLA_VERB(index, 60) {
   query->add_option("--row", f->row, "query store row");
   query->add_option("--episode", f->episode, "query episode (with --step)");
   query->add_option("--step", f->step, "query step of --episode");
-  query->add_option("--k", f->k, "results")->check(CLI::PositiveNumber);
+  query->add_option("--k", f->k, "results")->check(omla::cli::AtLeast(1));
   query->add_flag("--other-tasks", f->other_tasks, "only frames of tasks other than the query's");
   query->add_option("--task", f->task, "only frames of this task index");
   query->add_flag("--other-episodes", f->other_episodes, "leave out the query's own episode");

@@ -38,7 +38,7 @@ OMLA_VERB(model, 40) {
 
   auto* info = model->add_subcommand("info", "print the parameters per part of the policy and per adapter (markdown)");
   add_common(info, args);
-  info->add_option("--rank", args.rank, "LoRA rank of the adapter to count")->check(CLI::PositiveNumber);
+  info->add_option("--rank", args.rank, "LoRA rank of the adapter to count")->check(omla::cli::AtLeast(1));
   info->add_option("--alpha", args.alpha, "LoRA alpha (scaling alpha / rank; does not change the count)");
   info->add_option("--targets", args.targets,
                    "LoRA targets: q k v out ff1 ff2 head, or slot names like head.trunk.0 (paper's 0.23M: q v ff1 ff2 head.trunk.0)");

@@ -14,11 +14,11 @@ namespace {
 void add_run_flags(CLI::App* v, omla::train::RunOptions& r) {
   v->add_option("--seed", r.seed, "seed of every random draw (same seed, same run on CPU with --threads 1)");
   v->add_option("--threads", r.threads, "torch intra-op threads (0 = all cores; measured default, docs/train.md)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(omla::cli::AtLeast(0));
   v->add_option("--device", r.device, "cpu or cuda[:n]");
-  v->add_option("--log-every", r.log_every, "optimizer steps between metrics lines")->check(CLI::PositiveNumber);
+  v->add_option("--log-every", r.log_every, "optimizer steps between metrics lines")->check(omla::cli::AtLeast(1));
   v->add_option("--checkpoint-every", r.checkpoint_every, "optimizer steps between resume checkpoints (also every epoch)")
-      ->check(CLI::PositiveNumber);
+      ->check(omla::cli::AtLeast(1));
   v->add_option("--explode-grad-norm", r.explode_grad_norm, "stop when the gradient norm exceeds this");
 }
 
@@ -27,7 +27,7 @@ void add_optim_flags(CLI::App* v, omla::train::OptimOptions& o, const char* lr_h
   v->add_option("--lr-min", o.lr_min, "end of the cosine schedule");
   v->add_flag("--cosine,!--no-cosine", o.cosine, "cosine learning-rate schedule")->default_str(o.cosine ? "true" : "false");
   v->add_option("--weight-decay", o.weight_decay, "AdamW weight decay");
-  v->add_option("--batch", o.batch, "windows per step (global over ranks)")->check(CLI::PositiveNumber);
+  v->add_option("--batch", o.batch, "windows per step (global over ranks)")->check(omla::cli::AtLeast(1));
   v->add_option("--grad-clip", o.grad_clip, "max gradient norm (0 = none)");
 }
 
@@ -41,17 +41,17 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_option("--preset", o->preset, "policy sizes")->check(CLI::IsMember({"small", "paper"}));
   cmd->add_option("--encoder", o->encoder, "visual encoder")->check(CLI::IsMember({"A0", "A1"}));
   cmd->add_option("--tasks", o->tasks, "pretraining tasks (store task indices)");
-  cmd->add_option("--demos", o->demos, "episodes per task (0 = all)")->check(CLI::NonNegativeNumber);
-  cmd->add_option("--steps", o->steps, "phase 1: optimizer steps end to end from images")->check(CLI::PositiveNumber);
+  cmd->add_option("--demos", o->demos, "episodes per task (0 = all)")->check(omla::cli::AtLeast(0));
+  cmd->add_option("--steps", o->steps, "phase 1: optimizer steps end to end from images")->check(omla::cli::AtLeast(1));
   cmd->add_option("--window", o->window, "phase 1: steps per window (0 = the policy's history, 1 = frame-level)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(omla::cli::AtLeast(0));
   add_optim_flags(cmd, o->optim, "AdamW learning rate");
   cmd->add_option("--sequence-epochs", o->sequence_epochs,
                   "phase 2: epochs of the sequence part on the frozen per-frame part's tokens (0 = no phase 2)")
-      ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--sequence-batch", o->sequence_batch, "phase 2: windows per step")->check(CLI::PositiveNumber);
+      ->check(omla::cli::AtLeast(0));
+  cmd->add_option("--sequence-batch", o->sequence_batch, "phase 2: windows per step")->check(omla::cli::AtLeast(1));
   cmd->add_option("--sequence-lr", o->sequence_lr, "phase 2: AdamW learning rate, cosine to a tenth (0 = --lr)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(omla::cli::AtLeast(0));
   struct Curve {
     std::string suite = "tabletop-object";
     int scenes = 4;
@@ -60,11 +60,11 @@ OMLA_VERB(pretrain, 60) {
   auto curve = std::make_shared<Curve>();
   cmd->add_option("--eval-every", o->eval_every,
                   "the learning curve: closed-loop success of the base on its tasks every n steps (0 = none)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(omla::cli::AtLeast(0));
   cmd->add_option("--eval-suite", curve->suite, "simulator suite of the learning curve's evaluation");
-  cmd->add_option("--eval-scenes", curve->scenes, "scenes per task at each point of the curve")->check(CLI::PositiveNumber);
+  cmd->add_option("--eval-scenes", curve->scenes, "scenes per task at each point of the curve")->check(omla::cli::AtLeast(1));
   cmd->add_option("--eval-max-steps", curve->max_steps, "episode step limit of the curve's evaluation")
-      ->check(CLI::PositiveNumber);
+      ->check(omla::cli::AtLeast(1));
   cmd->add_option("--jitter", o->jitter, "colour jitter (brightness, contrast, saturation)");
   cmd->add_option("--shift", o->shift, "random shift in pixels (pad + crop)");
   cmd->add_option("--cameras", o->cameras, "camera columns, in the policy's camera order");
@@ -127,24 +127,24 @@ OMLA_VERB(adapt, 61) {
   cmd->add_option("--encoder", o->encoder, "feature cache id (default: the cache made by --base)");
   cmd->add_option("--tasks", o->tasks, "adaptation order (store task indices)");
   cmd->add_option("--pretrain-tasks", o->pretrain_tasks, "pretraining tasks: the first D of meta-learning and replay");
-  cmd->add_option("--demos", o->demos, "episodes per adaptation task (5, 10, 20)")->check(CLI::PositiveNumber);
+  cmd->add_option("--demos", o->demos, "episodes per adaptation task (5, 10, 20)")->check(omla::cli::AtLeast(1));
   cmd->add_option("--pretrain-demos", o->pretrain_demos, "episodes per pretraining task in D (0 = all)");
   cmd->add_option("--meta-tasks", o->meta_tasks, "all (D grows with each task) or pretrain (S2)")
       ->check(CLI::IsMember({"all", "pretrain"}));
   cmd->add_option("--scope", o->scope, "er/seqft: sequence (from the cache) or all (visual encoders too, from images)")
       ->check(CLI::IsMember({"sequence", "all"}));
-  cmd->add_option("--rank", l->rank, "LoRA rank")->check(CLI::PositiveNumber);
+  cmd->add_option("--rank", l->rank, "LoRA rank")->check(omla::cli::AtLeast(1));
   cmd->add_option("--alpha", l->alpha, "LoRA alpha (scaling alpha / rank)");
   cmd->add_option("--lora-dropout", l->dropout, "dropout on the LoRA branch input");
   cmd->add_option("--targets", l->targets, "LoRA targets: q k v out ff1 ff2 head or slot names");
-  cmd->add_option("--epochs", o->epochs, "fine-tuning epochs per task")->check(CLI::PositiveNumber);
+  cmd->add_option("--epochs", o->epochs, "fine-tuning epochs per task")->check(omla::cli::AtLeast(1));
   cmd->add_option("--save-every", o->save_every, "epochs between epoch files (the last is always written)");
   add_optim_flags(cmd, o->optim, "fine-tune AdamW learning rate (0 = 3e-4 for adapters, 1e-4 for the whole model)");
   cmd->add_option("--meta-iters", o->meta.iterations, "omla: meta iterations per task");
-  cmd->add_option("--meta-batch", o->meta.meta_batch, "omla: meta tasks per iteration")->check(CLI::PositiveNumber);
-  cmd->add_option("--meta-support", o->meta.support, "omla: b, meta-train windows per meta task")->check(CLI::PositiveNumber);
+  cmd->add_option("--meta-batch", o->meta.meta_batch, "omla: meta tasks per iteration")->check(omla::cli::AtLeast(1));
+  cmd->add_option("--meta-support", o->meta.support, "omla: b, meta-train windows per meta task")->check(omla::cli::AtLeast(1));
   cmd->add_option("--meta-half-window", o->meta.half_window, "omla: s, meta-train windows start in [m - s, m + s]");
-  cmd->add_option("--inner-steps", o->meta.inner_steps, "omla: inner SGD steps")->check(CLI::PositiveNumber);
+  cmd->add_option("--inner-steps", o->meta.inner_steps, "omla: inner SGD steps")->check(omla::cli::AtLeast(1));
   cmd->add_option("--inner-lr", o->meta.inner_lr, "omla: inner learning rate alpha (initial value)");
   cmd->add_flag("--learn-inner-lr,!--fixed-inner-lr", o->meta.learn_inner_lr, "omla: one learnable alpha per adapter tensor");
   cmd->add_flag("--first-order", o->meta.first_order, "omla: first-order meta-gradient (no gradient through the inner step)");
@@ -154,7 +154,7 @@ OMLA_VERB(adapt, 61) {
       ->check(CLI::IsMember({"anchor", "trajectory"}));
   cmd->add_option("--outer-lr", o->meta.outer_lr, "omla: outer AdamW learning rate");
   cmd->add_option("--meta-threads", o->meta.threads, "omla: threads running one iteration's meta tasks in parallel")
-      ->check(CLI::PositiveNumber);
+      ->check(omla::cli::AtLeast(1));
   cmd->add_option("--replay-windows", o->replay_windows, "er: first windows kept per earlier task");
   cmd->add_option("--replay-batch", o->replay_batch, "er: replay windows per step");
   cmd->add_option("--cameras", o->cameras, "--scope all: camera columns");

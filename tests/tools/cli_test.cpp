@@ -130,3 +130,30 @@ TEST(Cli, EveryVerbFamilyReadsItsConfig) {
 }
 
 }  // namespace omla::cli
+
+namespace omla::cli {
+
+TEST(Cli, CountsSayWhatTheyNeedInWords) {
+  CLI::App app{"test"};
+  int batch = 32;
+  double lr = 0;
+  app.add_option("--batch", batch)->check(AtLeast(1));
+  app.add_option("--lr", lr)->check(AtLeast(0));
+  auto error = [&](std::vector<std::string> args) -> std::string {
+    std::reverse(args.begin(), args.end());
+    try {
+      app.parse(args);
+    } catch (const CLI::ParseError& e) {
+      return e.what();
+    }
+    return "";
+  };
+  EXPECT_NE(error({"--batch", "0"}).find("must be at least 1, got 0"), std::string::npos);
+  EXPECT_NE(error({"--batch", "-1"}).find("must be at least 1, got -1"), std::string::npos);
+  EXPECT_NE(error({"--lr", "abc"}).find("must be a number, got 'abc'"), std::string::npos);
+  EXPECT_LT(error({"--batch", "0"}).size(), 80u);  // no 309-digit bound
+  EXPECT_EQ(error({"--batch", "4", "--lr", "0"}), "");
+  EXPECT_EQ(batch, 4);
+}
+
+}  // namespace omla::cli
