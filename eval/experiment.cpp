@@ -118,7 +118,7 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
                          "save_every": 3, "meta_iterations": 60, "lora_rank": 8, "scenes": 4, "eval_seeds": [0],
                          "max_steps": 150})"},
       // small policy, enough training to compare the methods on closed-loop success within about an hour on
-      // 2 cores: frame-level end-to-end pretraining, then the sequence part for 10 epochs on the frozen
+      // 2 cores: frame-level end-to-end pretraining, then the sequence part for 15 epochs on the frozen
       // tokens; 300 steps is 3-5x the expert's 53-90, like LIBERO's limit
       {"standard", R"({"pretrain_demos": 50, "demo_counts": [20], "pretrain_steps": 5000, "pretrain_batch": 64,
                        "pretrain_window": 1, "sequence_epochs": 15, "curve_every": 2000, "curve_scenes": 4, "epochs": 10,
@@ -272,6 +272,9 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
     // the stage is keyed by every pretraining setting and the curve's evaluation
     nlohmann::json pkey = {{"options", po.to_json()}, {"curve_scenes", c.curve_scenes}, {"max_steps", c.max_steps}};
     const std::string eval_suite = c.scenario == "S1" ? c.other_suite : c.suite;
+    // the pretraining tasks as tasks of the suite they were recorded in (its first ones)
+    std::vector<int> base_tasks;
+    for (int t = 0; t < int(pretrain_tasks.size()); ++t) base_tasks.push_back(t);
     stages.run("pretrain-" + enc, pkey, [&] {
       train::PretrainHooks hooks;
       if (c.curve_every > 0)
@@ -282,9 +285,7 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
           ro.seeds = {0};
           ro.max_steps = c.max_steps;
           ro.threads = c.threads;
-          std::vector<TaskResult> results;
-          for (int t = 0; t < int(pretrain_tasks.size()); ++t) results.push_back(evaluate_task(policy, t, ro));
-          auto summary = summarize(results);
+          auto summary = summarize(evaluate_tasks(policy, base_tasks, ro));
           std::cerr << "omla experiment: base at this step: success " << fmt2(summary["success"].get<double>()) << ", reached "
                     << fmt2(summary["stages"]["reached"].get<double>()) << ", grasped "
                     << fmt2(summary["stages"]["grasped"].get<double>()) << "\n";
@@ -296,7 +297,7 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
     const std::string base_eval = c.out + "/base_" + enc + "_eval.json";
     stages.run("eval-base-" + enc, {{"base", pkey}, {"scenes", c.scenes}, {"eval_seeds", c.eval_seeds}, {"max_steps", c.max_steps}}, [&] {
       RolloutOptions ro;
-      ro.suite = c.scenario == "S1" ? c.other_suite : c.suite;
+      ro.suite = eval_suite;
       ro.scenes = c.scenes;
       ro.seeds = c.eval_seeds;
       ro.max_steps = c.max_steps;
@@ -304,12 +305,9 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
       ro.videos = 1;
       ro.video_dir = c.out + "/base_" + enc + "_videos";
       auto policy = model::Policy::load(base);
+      auto all = evaluate_tasks(policy, base_tasks, ro);
       nlohmann::json results = nlohmann::json::array();
-      std::vector<TaskResult> all;
-      for (int t = 0; t < int(pretrain_tasks.size()); ++t) {
-        all.push_back(evaluate_task(policy, t, ro));
-        results.push_back(all.back().to_json());
-      }
+      for (auto& r : all) results.push_back(r.to_json());
       write_file_atomic(base_eval, nlohmann::json{{"base", base}, {"rollout", ro.to_json()}, {"tasks", results},
                                                   {"summary", summarize(all)}}.dump(2));
     });

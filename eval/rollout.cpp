@@ -144,31 +144,61 @@ uint64_t scene_seed(uint64_t seed, int scene) { return sim::eval_seed(seed * 100
 
 double last_steps_per_second() { return g_steps_per_second.load(); }
 
-EpisodeOutcome run_scene(const model::Policy& base, int task, uint64_t env_seed, const RolloutOptions& o, uint64_t sample_seed) {
-  const sim::SuiteSpec& suite = sim::get_suite(o.suite);
-  OMLA_CHECK(task >= 0 && task < int(suite.tasks.size()), "--tasks", "task " << task + 1 << " is not in " << o.suite);
-  torch::NoGradGuard no_grad;
-  model::Policy policy = base.clone();
-  if (base.adapter()) policy.set_adapter(std::make_shared<model::Adapter>(base.adapter()->clone()));
-  policy.eval();
-  model::TextEncoderOptions text = o.text;
-  text.dim = base.config().text_dim;
-  model::TaskEmbeddings embeddings(model::make_text_encoder(text));
-  auto task_embedding = embeddings.get(suite.tasks[size_t(task)].instruction).to(base.device(), base.dtype());
-  sim::EnvOptions eo;
-  eo.width = eo.height = o.sim_image_size;
-  eo.max_steps = o.max_steps;
-  sim::Env env(suite, eo);
-  Rng rng(sample_seed);
-  return run_episode(policy, env, task_embedding, task, env_seed, rng, o, nullptr);
-}
+namespace {
 
-TaskResult evaluate_task(const model::Policy& base, int task, const RolloutOptions& o) {
-  OMLA_CHECK(o.scenes > 0 && !o.seeds.empty(), "--scenes", "evaluation needs at least one scene and one seed");
+// the suite, after the checks every evaluation makes of its options
+const sim::SuiteSpec& checked_suite(const model::Policy& base, int task, const RolloutOptions& o) {
   OMLA_CHECK(o.max_steps > 0, "--max-steps", "the step limit must be positive");
   const sim::SuiteSpec& suite = sim::get_suite(o.suite);
   OMLA_CHECK(task >= 0 && task < int(suite.tasks.size()), "--tasks", "task " << task + 1 << " is not in " << o.suite);
   OMLA_CHECK(base.config().cameras == 2, "policy", "closed-loop evaluation drives the two sim cameras");
+  return suite;
+}
+
+// a worker's own copy of the policy (and its adapter), in eval mode
+model::Policy worker_policy(const model::Policy& base) {
+  model::Policy policy = base.clone();
+  if (base.adapter()) policy.set_adapter(std::make_shared<model::Adapter>(base.adapter()->clone()));
+  policy.eval();
+  return policy;
+}
+
+sim::EnvOptions env_options(const RolloutOptions& o) {
+  sim::EnvOptions eo;
+  eo.width = eo.height = o.sim_image_size;
+  eo.max_steps = o.max_steps;
+  return eo;
+}
+
+// (E) on the policy's device: the instruction through the options' text encoder at the policy's width
+torch::Tensor task_embedding_of(const model::Policy& base, const RolloutOptions& o, const std::string& instruction) {
+  model::TextEncoderOptions text = o.text;
+  text.dim = base.config().text_dim;
+  model::TaskEmbeddings embeddings(model::make_text_encoder(text));
+  return embeddings.get(instruction).to(base.device(), base.dtype());
+}
+
+}  // namespace
+
+EpisodeOutcome run_scene(const model::Policy& base, int task, uint64_t env_seed, const RolloutOptions& o, uint64_t sample_seed) {
+  const sim::SuiteSpec& suite = checked_suite(base, task, o);
+  torch::NoGradGuard no_grad;
+  model::Policy policy = worker_policy(base);
+  auto task_embedding = task_embedding_of(base, o, suite.tasks[size_t(task)].instruction);
+  sim::Env env(suite, env_options(o));
+  Rng rng(sample_seed);
+  return run_episode(policy, env, task_embedding, task, env_seed, rng, o, nullptr);
+}
+
+std::vector<TaskResult> evaluate_tasks(const model::Policy& policy, const std::vector<int>& tasks, const RolloutOptions& o) {
+  std::vector<TaskResult> results;
+  for (int t : tasks) results.push_back(evaluate_task(policy, t, o));
+  return results;
+}
+
+TaskResult evaluate_task(const model::Policy& base, int task, const RolloutOptions& o) {
+  OMLA_CHECK(o.scenes > 0 && !o.seeds.empty(), "--scenes", "evaluation needs at least one scene and one seed");
+  const sim::SuiteSpec& suite = checked_suite(base, task, o);
   TaskResult result;
   result.task = task;
   result.instruction = suite.tasks[size_t(task)].instruction;
@@ -177,10 +207,7 @@ TaskResult evaluate_task(const model::Policy& base, int task, const RolloutOptio
   result.successes.assign(size_t(n), 0);
   result.steps.assign(size_t(n), 0);
   result.stages.assign(size_t(n), 0);
-  model::TextEncoderOptions text = o.text;
-  text.dim = base.config().text_dim;
-  model::TaskEmbeddings embeddings(model::make_text_encoder(text));
-  torch::Tensor task_embedding = embeddings.get(result.instruction).to(base.device(), base.dtype());
+  torch::Tensor task_embedding = task_embedding_of(base, o, result.instruction);
 
   // one environment and one policy copy per worker; torch runs single-threaded inside each
   const int workers = std::max(1, std::min(resolve_threads(o.threads), n));
@@ -195,13 +222,8 @@ TaskResult evaluate_task(const model::Policy& base, int task, const RolloutOptio
   auto work = [&] {
     try {
       torch::NoGradGuard no_grad;
-      model::Policy policy = base.clone();
-      if (base.adapter()) policy.set_adapter(std::make_shared<model::Adapter>(base.adapter()->clone()));
-      policy.eval();
-      sim::EnvOptions eo;
-      eo.width = eo.height = o.sim_image_size;
-      eo.max_steps = o.max_steps;
-      sim::Env env(suite, eo);
+      model::Policy policy = worker_policy(base);
+      sim::Env env(suite, env_options(o));
       while (true) {
         int i = next.fetch_add(1);
         if (i >= n || error) break;

@@ -80,6 +80,9 @@ EpisodeOutcome run_scene(const model::Policy& policy, int task, uint64_t env_see
 // policy for speed), in parallel. Deterministic for the options (results do not depend on threads).
 TaskResult evaluate_task(const model::Policy& policy, int task, const RolloutOptions& options);
 
+// evaluate_task for each of `tasks` (0-based suite tasks), in order.
+std::vector<TaskResult> evaluate_tasks(const model::Policy& policy, const std::vector<int>& tasks, const RolloutOptions& options);
+
 // Environment steps per second of the last evaluate_task calls in this process (policy included).
 double last_steps_per_second();
 

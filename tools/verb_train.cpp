@@ -1,6 +1,7 @@
 // omla pretrain --store S --out BASE and omla adapt --method M --store S --base BASE --out DIR.
 #include <iostream>
 
+#include "core/check.h"
 #include "core/progress.h"
 #include "eval/continual.h"
 #include "eval/rollout.h"
@@ -80,24 +81,28 @@ OMLA_VERB(pretrain, 60) {
     auto layout = omla::train::pretrain_layout(o->out);
     omla::cli::save_resolved_config(cmd, layout.dir());
     omla::train::PretrainHooks hooks;
-    if (o->eval_every > 0)
-      hooks.evaluate = [o, curve](const omla::model::Policy& policy) {
-        auto store = omla::formats::EpisodeStore::open(o->store);
-        omla::eval::RolloutOptions ro;
-        ro.suite = curve->suite;
-        ro.scenes = curve->scenes;
-        ro.seeds = {0};
-        ro.max_steps = curve->max_steps;
-        ro.text = o->text;
-        std::vector<omla::eval::TaskResult> results;
-        for (auto t : o->tasks)
-          results.push_back(omla::eval::evaluate_task(policy, omla::eval::suite_task_of(curve->suite, store->tasks()[size_t(t)]), ro));
-        auto summary = omla::eval::summarize(results);
+    if (o->eval_every > 0) {
+      // the store's pretraining tasks as suite tasks, matched by instruction once
+      auto store = omla::formats::EpisodeStore::open(o->store);
+      std::vector<int> tasks;
+      for (auto t : o->tasks) {
+        OMLA_CHECK(t >= 0 && t < int64_t(store->tasks().size()), "--tasks", "task " << t << " is not in the store");
+        tasks.push_back(omla::eval::suite_task_of(curve->suite, store->tasks()[size_t(t)]));
+      }
+      omla::eval::RolloutOptions ro;
+      ro.suite = curve->suite;
+      ro.scenes = curve->scenes;
+      ro.seeds = {0};
+      ro.max_steps = curve->max_steps;
+      ro.text = o->text;
+      hooks.evaluate = [tasks, ro](const omla::model::Policy& policy) {
+        auto summary = omla::eval::summarize(omla::eval::evaluate_tasks(policy, tasks, ro));
         std::cerr << "pretrain: closed-loop success " << summary["success"].get<double>() << ", reached "
                   << summary["stages"]["reached"].get<double>() << ", grasped " << summary["stages"]["grasped"].get<double>()
                   << "\n";
         return summary;
       };
+    }
     auto r = omla::train::pretrain(*o, hooks);
     if (r.already_done) {
       std::cout << "pretrain : " << o->out << " is already complete (" << r.checksum.substr(0, 12) << ")\n";
