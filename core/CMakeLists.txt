@@ -4,7 +4,9 @@ configure_file(version.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/version.cpp @ONLY)
 add_library(omla_core
   file_io.cpp
   progress.cpp
+  run_folder.cpp
   sha256.cpp
+  startup.cpp
   thread_pool.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/version.cpp
 )
