@@ -6,6 +6,7 @@ add_library(omla_eval
   offline.cpp
   plots.cpp
   policy_inputs.cpp
+  policy_step.cpp
   report.cpp
   representations.cpp
   rollout.cpp

@@ -1,10 +1,11 @@
-// The policy's inputs for one simulator observation, built as `omla ingest` builds the store's rows
-// (images resized with area interpolation, proprio = the gripper's free joint then its finger positions):
-// closed-loop evaluation and the consistency test use this one definition.
+// The policy's inputs for one step, built as `omla ingest` builds the store's rows (images resized by
+// formats::preprocess_frame, proprio = the gripper's free joint then its finger positions): closed-loop
+// evaluation, `omla serve` and the consistency test use this one definition.
 #pragma once
 
 #include <torch/torch.h>
 
+#include <cstdint>
 #include <vector>
 
 #include "model/config.h"
@@ -16,6 +17,12 @@ struct StepInputs {
   std::vector<torch::Tensor> cameras;  // per camera (agent view, eye in hand) uint8 (1, S, S, 3)
   torch::Tensor proprio;               // (1, proprio_dim) float32
 };
+
+// One camera frame, (height, width, 3) uint8 RGB, as the policy's input (1, size, size, 3) uint8.
+torch::Tensor camera_input(const uint8_t* rgb, int height, int width, int size);
+
+// The proprio values of a simulator observation, in the store's order: joint 7 then gripper 2 (9,).
+std::vector<float> sim_proprio(const sim::Observation& obs);
 
 // One observation's inputs at the policy's image size and proprio width.
 StepInputs step_inputs(const sim::Observation& obs, const model::PolicyConfig& config);

@@ -5,8 +5,8 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdio>
 #include <chrono>
-#include <deque>
 #include <exception>
 #include <mutex>
 #include <opencv2/imgcodecs.hpp>
@@ -19,6 +19,7 @@
 #include "core/random.h"
 #include "core/thread_pool.h"
 #include "eval/policy_inputs.h"
+#include "eval/policy_step.h"
 #include "model/policy.h"
 #include "sim/env.h"
 
@@ -43,29 +44,33 @@ Stage current_stage(const sim::Env& env, double start_z, bool success) {
   return Stage::kNone;
 }
 
+bool holds_wrong_object(const sim::Env& env, const std::vector<double>& start_z) {
+  const int target = env.suite().tasks[size_t(env.task())].target;
+  const auto& active = env.scene().active;
+  for (int j = 0; j < int(active.size()) && j < int(start_z.size()); ++j)
+    if (j != target && active[size_t(j)] && env.gripper_touches(j) && env.object_center(j)[2] - start_z[size_t(j)] >= 0.02)
+      return true;
+  return false;
+}
+
 namespace {
 
 // one episode; `strip` (if not null) collects agent-view frames for a frame strip
-EpisodeOutcome run_episode(model::Policy& policy, sim::Env& env, const torch::Tensor& task_embedding, int task,
-                           uint64_t env_seed, Rng& rng, const RolloutOptions& o, std::vector<cv::Mat>* strip) {
-  const auto& cfg = policy.config();
+EpisodeOutcome run_episode(Controller& controller, sim::Env& env, int task, uint64_t env_seed, const RolloutOptions& o,
+                           std::vector<cv::Mat>* strip) {
   sim::Observation obs = env.reset(task, env_seed);
-  std::deque<torch::Tensor> history;  // (frame_tokens, D) per step, at most C
   EpisodeOutcome out;
-  const double start_z = env.object_center(env.suite().tasks[size_t(task)].target)[2];
+  std::vector<double> start_zs;  // (objects,) every object's centre height at reset
+  for (size_t j = 0; j < env.suite().objects.size(); ++j) start_zs.push_back(env.object_center(int(j))[2]);
+  const double start_z = start_zs[size_t(env.suite().tasks[size_t(task)].target)];
   for (int t = 0; t < o.max_steps; ++t) {
-    StepInputs in = step_inputs(obs, cfg);
-    auto frame = policy.encode_frames(in.cameras, in.proprio, task_embedding);
-    history.push_back(frame.tokens[0]);
-    if (int(history.size()) > cfg.history) history.pop_front();
-    auto tokens = torch::stack(std::vector<torch::Tensor>(history.begin(), history.end())).unsqueeze(0);
-    auto last = policy.forward_tokens(tokens, task_embedding).last_step();
-    auto action = (o.sample ? model::gmm_sample(last, rng) : model::gmm_mode(last)).to(torch::kCPU, torch::kFloat64).contiguous();
+    std::vector<double> action = controller.act(obs);
     if (strip && t % 15 == 0) strip->push_back(cv::Mat(obs.height, obs.width, CV_8UC3, obs.agentview_rgb.data()).clone());
-    sim::StepResult r = env.step(action.data_ptr<double>(), size_t(action.numel()));
+    sim::StepResult r = env.step(action.data(), action.size());
     out.steps = t + 1;
     obs = std::move(r.obs);
     out.stage = std::max(out.stage, current_stage(env, start_z, r.success));
+    out.wrong_object = out.wrong_object || holds_wrong_object(env, start_zs);
     if (r.done) {
       out.success = r.success;
       break;
@@ -108,9 +113,16 @@ double TaskResult::stage_rate(int stage) const {
   return s / double(stages.size());
 }
 
+double TaskResult::wrong_object_rate() const {
+  if (wrong.empty()) return 0.0;
+  double s = 0;
+  for (auto v : wrong) s += v;
+  return s / double(wrong.size());
+}
+
 nlohmann::json summarize(const std::vector<TaskResult>& results) {
   nlohmann::json tasks = nlohmann::json::array(), stages = nlohmann::json::object();
-  double success = 0;
+  double success = 0, wrong = 0;
   std::vector<double> stage_sum(kNumStages + 1, 0.0);
   for (auto& r : results) {
     nlohmann::json st = nlohmann::json::object();
@@ -118,12 +130,26 @@ nlohmann::json summarize(const std::vector<TaskResult>& results) {
       st[stage_name(k)] = r.stage_rate(k);
       stage_sum[size_t(k)] += r.stage_rate(k);
     }
-    tasks.push_back({{"task", r.task + 1}, {"success", r.success_rate()}, {"stages", st}});
+    tasks.push_back({{"task", r.task + 1}, {"success", r.success_rate()}, {"stages", st},
+                     {"wrong_object", r.wrong_object_rate()}});
     success += r.success_rate();
+    wrong += r.wrong_object_rate();
   }
   const double n = std::max<double>(1, double(results.size()));
   for (int k = 1; k <= kNumStages; ++k) stages[stage_name(k)] = stage_sum[size_t(k)] / n;
-  return {{"success", success / n}, {"stages", stages}, {"tasks", tasks}};
+  return {{"success", success / n}, {"stages", stages}, {"wrong_object", wrong / n}, {"tasks", tasks}};
+}
+
+std::string describe_summary(const nlohmann::json& summary) {
+  auto two = [](double v) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.2f", v);
+    return std::string(b);
+  };
+  std::string out = "success " + two(summary.value("success", 0.0));
+  auto stages = summary.value("stages", nlohmann::json::object());
+  for (int k = 1; k < kNumStages; ++k) out += std::string(", ") + stage_name(k) + " " + two(stages.value(stage_name(k), 0.0));
+  return out + ", wrong object " + two(summary.value("wrong_object", 0.0));
 }
 
 double TaskResult::success_rate() const {
@@ -137,7 +163,8 @@ nlohmann::json TaskResult::to_json() const {
   nlohmann::json rates = nlohmann::json::object();
   for (int k = 1; k <= kNumStages; ++k) rates[stage_name(k)] = stage_rate(k);
   return {{"task", task},   {"instruction", instruction}, {"seeds", seeds},   {"successes", successes},
-          {"steps", steps}, {"stages", stages},           {"stage_rates", rates}, {"success_rate", success_rate()}};
+          {"steps", steps}, {"stages", stages},           {"stage_rates", rates}, {"success_rate", success_rate()},
+          {"wrong", wrong}, {"wrong_object_rate", wrong_object_rate()}};
 }
 
 uint64_t scene_seed(uint64_t seed, int scene) { return sim::eval_seed(seed * 100000 + uint64_t(scene)); }
@@ -147,11 +174,10 @@ double last_steps_per_second() { return g_steps_per_second.load(); }
 namespace {
 
 // the suite, after the checks every evaluation makes of its options
-const sim::SuiteSpec& checked_suite(const model::Policy& base, int task, const RolloutOptions& o) {
+const sim::SuiteSpec& checked_suite(int task, const RolloutOptions& o) {
   OMLA_CHECK(o.max_steps > 0, "--max-steps", "the step limit must be positive");
   const sim::SuiteSpec& suite = sim::get_suite(o.suite);
   OMLA_CHECK(task >= 0 && task < int(suite.tasks.size()), "--tasks", "task " << task + 1 << " is not in " << o.suite);
-  OMLA_CHECK(base.config().cameras == 2, "policy", "closed-loop evaluation drives the two sim cameras");
   return suite;
 }
 
@@ -170,24 +196,49 @@ sim::EnvOptions env_options(const RolloutOptions& o) {
   return eo;
 }
 
-// (E) on the policy's device: the instruction through the options' text encoder at the policy's width
-torch::Tensor task_embedding_of(const model::Policy& base, const RolloutOptions& o, const std::string& instruction) {
-  model::TextEncoderOptions text = o.text;
-  text.dim = base.config().text_dim;
-  model::TaskEmbeddings embeddings(model::make_text_encoder(text));
-  return embeddings.get(instruction).to(base.device(), base.dtype());
-}
+// the policy in this process: its own copy, history and sampler; task embeddings shared by all workers
+class InProcessController : public Controller {
+ public:
+  InProcessController(const model::Policy& base, std::shared_ptr<model::TaskEmbeddings> embeddings, bool sample)
+      : policy_(worker_policy(base)), embeddings_(std::move(embeddings)), sample_(sample) {}
+  void start_episode(const std::string& instruction, uint64_t seed, uint64_t stream) override {
+    task_ = embeddings_->get(instruction).to(policy_.device(), policy_.dtype());  // (E)
+    rng_ = Rng(seed, stream);
+    step_.reset();
+  }
+  std::vector<double> act(const sim::Observation& obs) override {
+    torch::NoGradGuard no_grad;
+    auto action = step_.act(policy_, step_inputs(obs, policy_.config()), task_, sample_ ? &rng_ : nullptr)
+                      .to(torch::kFloat64).contiguous();  // (A,)
+    return std::vector<double>(action.data_ptr<double>(), action.data_ptr<double>() + action.numel());
+  }
+
+ private:
+  model::Policy policy_;
+  std::shared_ptr<model::TaskEmbeddings> embeddings_;
+  bool sample_;
+  torch::Tensor task_;  // (E)
+  Rng rng_;
+  PolicyStep step_;
+};
 
 }  // namespace
 
+ControllerFactory in_process_controllers(const model::Policy& base, const RolloutOptions& o) {
+  OMLA_CHECK(base.config().cameras == 2, "policy", "closed-loop evaluation drives the two sim cameras");
+  model::TextEncoderOptions text = o.text;
+  text.dim = base.config().text_dim;
+  auto embeddings = std::make_shared<model::TaskEmbeddings>(model::make_text_encoder(text));
+  // the factory holds its own reference to the base's modules (a Policy copy shares them)
+  return [base, embeddings, sample = o.sample] { return std::make_unique<InProcessController>(base, embeddings, sample); };
+}
+
 EpisodeOutcome run_scene(const model::Policy& base, int task, uint64_t env_seed, const RolloutOptions& o, uint64_t sample_seed) {
-  const sim::SuiteSpec& suite = checked_suite(base, task, o);
-  torch::NoGradGuard no_grad;
-  model::Policy policy = worker_policy(base);
-  auto task_embedding = task_embedding_of(base, o, suite.tasks[size_t(task)].instruction);
+  const sim::SuiteSpec& suite = checked_suite(task, o);
+  auto controller = in_process_controllers(base, o)();
   sim::Env env(suite, env_options(o));
-  Rng rng(sample_seed);
-  return run_episode(policy, env, task_embedding, task, env_seed, rng, o, nullptr);
+  controller->start_episode(suite.tasks[size_t(task)].instruction, sample_seed, 0);
+  return run_episode(*controller, env, task, env_seed, o, nullptr);
 }
 
 std::vector<TaskResult> evaluate_tasks(const model::Policy& policy, const std::vector<int>& tasks, const RolloutOptions& o) {
@@ -197,8 +248,13 @@ std::vector<TaskResult> evaluate_tasks(const model::Policy& policy, const std::v
 }
 
 TaskResult evaluate_task(const model::Policy& base, int task, const RolloutOptions& o) {
+  checked_suite(task, o);
+  return evaluate_task(in_process_controllers(base, o), task, o);
+}
+
+TaskResult evaluate_task(const ControllerFactory& controllers, int task, const RolloutOptions& o) {
   OMLA_CHECK(o.scenes > 0 && !o.seeds.empty(), "--scenes", "evaluation needs at least one scene and one seed");
-  const sim::SuiteSpec& suite = checked_suite(base, task, o);
+  const sim::SuiteSpec& suite = checked_suite(task, o);
   TaskResult result;
   result.task = task;
   result.instruction = suite.tasks[size_t(task)].instruction;
@@ -207,7 +263,7 @@ TaskResult evaluate_task(const model::Policy& base, int task, const RolloutOptio
   result.successes.assign(size_t(n), 0);
   result.steps.assign(size_t(n), 0);
   result.stages.assign(size_t(n), 0);
-  torch::Tensor task_embedding = task_embedding_of(base, o, result.instruction);
+  result.wrong.assign(size_t(n), 0);
 
   // one environment and one policy copy per worker; torch runs single-threaded inside each
   const int workers = std::max(1, std::min(resolve_threads(o.threads), n));
@@ -221,8 +277,7 @@ TaskResult evaluate_task(const model::Policy& base, int task, const RolloutOptio
   auto t0 = std::chrono::steady_clock::now();
   auto work = [&] {
     try {
-      torch::NoGradGuard no_grad;
-      model::Policy policy = worker_policy(base);
+      std::unique_ptr<Controller> controller = controllers();
       sim::Env env(suite, env_options(o));
       while (true) {
         int i = next.fetch_add(1);
@@ -231,11 +286,12 @@ TaskResult evaluate_task(const model::Policy& base, int task, const RolloutOptio
         int scene = i % o.scenes;
         std::vector<cv::Mat> strip;
         bool video = i < o.videos && !o.video_dir.empty();
-        Rng rng(seed, uint64_t(scene) * 1000003u + uint64_t(task));
-        auto r = run_episode(policy, env, task_embedding, task, scene_seed(seed, scene), rng, o, video ? &strip : nullptr);
+        controller->start_episode(result.instruction, seed, uint64_t(scene) * 1000003u + uint64_t(task));
+        auto r = run_episode(*controller, env, task, scene_seed(seed, scene), o, video ? &strip : nullptr);
         result.successes[size_t(i)] = r.success ? 1 : 0;
         result.steps[size_t(i)] = r.steps;
         result.stages[size_t(i)] = uint8_t(r.stage);
+        result.wrong[size_t(i)] = r.wrong_object ? 1 : 0;
         total_steps += r.steps;
         if (video) {
           make_dirs(o.video_dir);

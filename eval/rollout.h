@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -15,6 +16,7 @@ class Policy;
 }
 namespace omla::sim {
 class Env;
+struct Observation;
 }
 
 namespace omla::eval {
@@ -44,6 +46,10 @@ const char* stage_name(int stage);            // 1 "reached" .. 4 "placed"
 // The stage the episode in `env` is at now (privileged simulator state): `start_z` is the height of the
 // target's centre at reset, `success` the last step's success.
 Stage current_stage(const sim::Env& env, double start_z, bool success);
+// Whether the gripper holds an object other than the target lifted >= 2 cm (the wrong object picked:
+// what a policy that does not ground the instruction does); `start_z` holds every object's centre height
+// at reset (inactive objects are ignored).
+bool holds_wrong_object(const sim::Env& env, const std::vector<double>& start_z);
 
 // The outcome of every episode of one task.
 struct TaskResult {
@@ -53,23 +59,47 @@ struct TaskResult {
   std::vector<uint8_t> successes;    // (seeds, scenes) 1 = success
   std::vector<int> steps;            // (seeds, scenes) steps taken
   std::vector<uint8_t> stages;       // (seeds, scenes) furthest Stage
+  std::vector<uint8_t> wrong;        // (seeds, scenes) 1 = lifted an object other than the target
   double success_rate() const;
+  double wrong_object_rate() const;  // fraction of episodes that lifted a wrong object
   double stage_rate(int stage) const;  // fraction of episodes that got at least that far (1..4)
   nlohmann::json to_json() const;    // every raw success and stage, so tables can be recomputed
 };
 
 // The mean success and stage rates over several tasks' results, with each task's own:
-// {"success": m, "stages": {"reached": r, ...}, "tasks": [{"task": 1-based, "success": s, "stages": {...}}]}.
+// {"success": m, "stages": {"reached": r, ...}, "wrong_object": w,
+//  "tasks": [{"task": 1-based, "success": s, "stages": {...}, "wrong_object": w}]}.
 nlohmann::json summarize(const std::vector<TaskResult>& results);
+// One line of a summary (or one task's entry of it): "success 0.05, reached 0.11, grasped 0.08, ..., wrong object 0.40".
+std::string describe_summary(const nlohmann::json& summary);
 
 // The scene seed of scene i under evaluation seed s: never a training seed (sim::eval_seed).
 uint64_t scene_seed(uint64_t seed, int scene);
+
+// What chooses every action of an episode: the policy in this process, or a policy server
+// (`omla eval --server`, serve/remote_controller.h). One controller is used by one thread.
+class Controller {
+ public:
+  virtual ~Controller() = default;
+  // A new episode of `instruction`: the history starts afresh; when the options sample, draws come from
+  // Rng(seed, stream).
+  virtual void start_episode(const std::string& instruction, uint64_t seed, uint64_t stream) = 0;
+  // The action (A,) for this step's observation (in the action convention of the training data).
+  virtual std::vector<double> act(const sim::Observation& obs) = 0;
+};
+// Makes one controller per parallel worker.
+using ControllerFactory = std::function<std::unique_ptr<Controller>()>;
+
+// In-process controllers: each gets its own copy of `policy` (and its active adapter, if any), its
+// PolicyStep, and the task embeddings of options.text at the policy's width.
+ControllerFactory in_process_controllers(const model::Policy& policy, const RolloutOptions& options);
 
 // One episode's outcome.
 struct EpisodeOutcome {
   bool success = false;
   int steps = 0;
   Stage stage = Stage::kNone;
+  bool wrong_object = false;  // lifted an object other than the target at some step
 };
 // One episode of `task` from the scene of `env_seed` (any seed, a demo's training seed too), sampling
 // with `sample_seed` when options.sample: what a consistency check replays.
@@ -79,6 +109,9 @@ EpisodeOutcome run_scene(const model::Policy& policy, int task, uint64_t env_see
 // Runs scenes x seeds episodes of `task` with `policy` (its active adapter, if any; use a merged
 // policy for speed), in parallel. Deterministic for the options (results do not depend on threads).
 TaskResult evaluate_task(const model::Policy& policy, int task, const RolloutOptions& options);
+
+// evaluate_task with each episode's actions from `controllers` (one per worker), e.g. a policy server's.
+TaskResult evaluate_task(const ControllerFactory& controllers, int task, const RolloutOptions& options);
 
 // evaluate_task for each of `tasks` (0-based suite tasks), in order.
 std::vector<TaskResult> evaluate_tasks(const model::Policy& policy, const std::vector<int>& tasks, const RolloutOptions& options);

@@ -1,5 +1,7 @@
 #include "sim/expert.h"
 
+#include "core/check.h"
+
 #include <algorithm>
 #include <cmath>
 
@@ -36,7 +38,9 @@ const char* Expert::phase_name(Phase p) {
 
 Expert::Expert(const Env& env, const ExpertOptions& options)
     : options_(options), rng_(env.seed(), kExpertStream + uint64_t(env.task())) {
-  target_ = env.suite().tasks.at(env.task()).target;
+  target_ = options_.target >= 0 ? options_.target : env.suite().tasks.at(env.task()).target;
+  OMLA_CHECK(target_ < int(env.suite().objects.size()) && env.scene().active[size_t(target_)], "target",
+             "object " << target_ << " is not in the scene");
   for (int k = 0; k < 2; ++k) release_offset_[k] = noise(2.5 * options_.waypoint_noise);
   hover_z_ = 0.11 + noise(0.01);
   carry_z_ = 0.14 + noise(0.01);

@@ -19,6 +19,7 @@ struct ExpertOptions {
   double action_noise = 0.05;     // uniform +- noise added to the translation and yaw actions
   int max_extra_wait = 4;         // extra steps drawn in [0, max_extra_wait] at each wait (grasp, release)
   int max_retries = 2;            // re-grasps after a failed lift
+  int target = -1;                // the object to pick: -1 = the task's target (another: a confused policy, for tests)
 };
 
 class Expert {

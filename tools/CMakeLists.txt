@@ -15,3 +15,7 @@ foreach(stage ${OMLA_STAGES})
   endif()
 endforeach()
 set_target_properties(omla PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+# omla eval --server asks a policy server for its actions when the serve stage is built
+if(TARGET omla_serve)
+  target_compile_definitions(omla PRIVATE OMLA_HAVE_SERVE=1)
+endif()

@@ -9,6 +9,9 @@
 #include "formats/episode_store.h"
 #include "model/policy.h"
 #include "tools/cli.h"
+#ifdef OMLA_HAVE_SERVE
+#include "serve/remote_controller.h"
+#endif
 
 namespace {
 
@@ -35,12 +38,42 @@ omla::model::Policy load_policy(const std::string& base, const std::string& adap
   return policy.merged(policy.load_adapter(adapter));
 }
 
+// --server: the same closed loop, every action from the policy server
+template <typename Args>
+void eval_through_server(const Args& a, const std::vector<int>& tasks, const omla::eval::RolloutOptions& rollout, const std::string& out_path) {
+  OMLA_CHECK(a.base.empty() && a.adapter.empty(), "--server", "the server holds the policy and its adapters: drop --base and --adapter");
+  OMLA_CHECK(a.store.empty(), "--store", "offline metrics read the policy itself: use --base, not --server");
+#ifdef OMLA_HAVE_SERVE
+  nlohmann::json out = {{"server", a.server}, {"tasks", nlohmann::json::array()}};
+  for (int task : tasks) {
+    omla::serve::RemoteUsage usage;
+    auto r = omla::eval::evaluate_task(omla::serve::remote_controllers(a.server, a.api_key, rollout, &usage), task, rollout);
+    std::string adapters;
+    for (auto& name : usage.adapters) adapters += (adapters.empty() ? "" : ", ") + (name.empty() ? std::string("base") : name);
+    std::cout << "task " << task + 1 << "  " << omla::eval::describe_summary(omla::eval::summarize({r})) << "  ("
+              << r.successes.size() << " episodes, " << omla::eval::last_steps_per_second() << " steps/s, server: " << adapters
+              << ", infer " << (usage.requests ? usage.infer_ms / double(usage.requests) : 0.0) << " ms)  " << r.instruction << "\n";
+    auto j = r.to_json();
+    j["server_adapters"] = std::vector<std::string>(usage.adapters.begin(), usage.adapters.end());
+    out["tasks"].push_back(j);
+  }
+  out["rollout"] = rollout.to_json();
+  if (!out_path.empty()) {
+    omla::write_file_atomic(out_path, out.dump(2));
+    std::cout << "results: " << out_path << "\n";
+  }
+#else
+  OMLA_FAIL("--server", "this omla was built without the serve stage");
+#endif
+}
+
 }  // namespace
 
 OMLA_VERB(eval, 70) {
   auto* cmd = app.add_subcommand("eval", "closed-loop success in the simulator, or offline metrics on a store");
   struct Args {
     std::string base, adapter, out, device = "cpu";
+    std::string server, api_key;  // closed loop through a policy server
     std::vector<std::string> tasks = {"1"};
     omla::eval::RolloutOptions rollout;
     // offline
@@ -48,11 +81,13 @@ OMLA_VERB(eval, 70) {
     omla::eval::OfflineOptions offline;
   };
   auto a = std::make_shared<Args>();
-  cmd->add_option("--base", a->base, "base policy checkpoint")->required();
+  cmd->add_option("--base", a->base, "base policy checkpoint (required unless --server)");
   cmd->add_option("--adapter", a->adapter, "adapter file (merged into the base for speed)");
   cmd->add_option("--tasks", a->tasks, "tasks to evaluate, 1-based: 6 7 or 6-10");
   cmd->add_option("--out", a->out, "results JSON (every raw success)");
   cmd->add_option("--device", a->device, "cpu or cuda[:n]");
+  cmd->add_option("--server", a->server, "ask the policy server at ws://host:port (omla serve) for every action instead of loading --base");
+  cmd->add_option("--api-key", a->api_key, "with --server: the server's api key");
   cmd->add_option("--suite", a->rollout.suite, "simulator suite");
   cmd->add_option("--scenes", a->rollout.scenes, "unseen initial scenes per seed")->check(omla::cli::AtLeast(1));
   cmd->add_option("--seeds", a->rollout.seeds, "evaluation seeds");
@@ -72,8 +107,10 @@ OMLA_VERB(eval, 70) {
   omla::cli::add_config_flag(cmd);
   cmd->callback([a, cmd] {
     omla::cli::print_resolved_config(cmd);
-    auto policy = load_policy(a->base, a->adapter, a->device);
     auto tasks = parse_tasks(a->tasks);
+    if (!a->server.empty()) return eval_through_server(*a, tasks, a->rollout, a->out);
+    OMLA_CHECK(!a->base.empty(), "--base", "the base checkpoint to evaluate is required (or --server ws://host:port)");
+    auto policy = load_policy(a->base, a->adapter, a->device);
     nlohmann::json out = {{"base", a->base}, {"adapter", a->adapter}, {"tasks", nlohmann::json::array()}};
     if (!a->store.empty()) {
       auto store = omla::formats::EpisodeStore::open(a->store);
@@ -88,8 +125,9 @@ OMLA_VERB(eval, 70) {
     } else {
       for (int task : tasks) {
         auto r = omla::eval::evaluate_task(policy, task, a->rollout);
-        std::cout << "task " << task + 1 << "  success " << r.success_rate() << "  (" << r.successes.size() << " episodes, "
-                  << omla::eval::last_steps_per_second() << " steps/s)  " << r.instruction << "\n";
+        std::cout << "task " << task + 1 << "  " << omla::eval::describe_summary(omla::eval::summarize({r})) << "  ("
+                  << r.successes.size() << " episodes, " << omla::eval::last_steps_per_second() << " steps/s)  "
+                  << r.instruction << "\n";
         out["tasks"].push_back(r.to_json());
       }
       out["rollout"] = a->rollout.to_json();

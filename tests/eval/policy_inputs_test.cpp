@@ -87,6 +87,33 @@ TEST(PolicyInputs, AReplayedDemoGivesTheStoreRowsExactly) {
   EXPECT_TRUE(torch::equal(from_store[0], emb.get(sim::get_suite("tabletop-object").tasks[0].instruction)));
 }
 
+TEST(PolicyInputs, ASimulatorFrameBecomesTheSameBytesThroughIngestEvalAndTheServer) {
+  // the demos' LIBERO files again, ingested at 48 px: a non-integer ratio from the 128 px renders,
+  // where any other interpolation, channel order or flip order would show
+  const auto& d = demos();
+  const std::string store_path = d.dir.path("store48.zarr");
+  std::vector<std::string> files;
+  for (int t = 0; t < 1; ++t) files.push_back(sim::libero_file_path(d.dir.path("demos"), sim::get_suite("tabletop-object").tasks[size_t(t)]));
+  ingest::LiberoOptions lo;
+  lo.image_size = 48;
+  lo.order = files;
+  ingest::ingest_libero(files, store_path, lo);
+  auto store = formats::EpisodeStore::open(store_path);
+  auto cfg = model::PolicyConfig::make("small");
+  cfg.image_size = 48;
+  sim::Env env(sim::get_suite("tabletop-object"));
+  sim::Observation obs = env.reset(0, d.episodes[0].seed);
+  std::vector<uint8_t> agent(48 * 48 * 3), hand(48 * 48 * 3);
+  store->array("observation.images.agentview").read_rows(store->episode_start(0), 1, agent.data());
+  store->array("observation.images.eye_in_hand").read_rows(store->episode_start(0), 1, hand.data());
+  // eval's path (what the server runs on a received frame too: camera_input)
+  StepInputs in = step_inputs(obs, cfg);
+  EXPECT_EQ(std::memcmp(in.cameras[0].data_ptr<uint8_t>(), agent.data(), agent.size()), 0);
+  EXPECT_EQ(std::memcmp(in.cameras[1].data_ptr<uint8_t>(), hand.data(), hand.size()), 0);
+  auto wire = camera_input(obs.agentview_rgb.data(), obs.height, obs.width, 48);
+  EXPECT_EQ(std::memcmp(wire.data_ptr<uint8_t>(), agent.data(), agent.size()), 0);
+}
+
 TEST(PolicyInputs, NoActionDimensionTakesMostOfTheGradientOnTheDemos) {
   const auto& d = demos();
   train::PretrainOptions po;

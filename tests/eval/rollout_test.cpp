@@ -83,10 +83,37 @@ TEST(Rollout, TheExpertPassesEveryStageInOrder) {
   EXPECT_STREQ(stage_name(2), "grasped");
 }
 
+TEST(Rollout, LiftingAnotherObjectIsTheWrongObject) {
+  const auto& suite = sim::get_suite("tabletop-object");
+  sim::EnvOptions eo;
+  eo.render = false;
+  sim::Env env(suite, eo);
+  for (bool confused : {false, true}) {
+    env.reset(0, 1);
+    std::vector<double> start_z;
+    for (size_t j = 0; j < suite.objects.size(); ++j) start_z.push_back(env.object_center(int(j))[2]);
+    sim::ExpertOptions xo;
+    for (int j = 1; confused && xo.target < 0; ++j)
+      if (env.scene().active[size_t(j)]) xo.target = j;
+    sim::Expert expert(env, xo);
+    bool wrong = false;
+    Stage furthest = Stage::kNone;
+    for (int t = 0; t < eo.max_steps && !env.done(); ++t) {
+      auto r = env.step(expert.act(env));
+      wrong = wrong || holds_wrong_object(env, start_z);
+      furthest = std::max(furthest, current_stage(env, start_z[0], r.success));
+    }
+    // the expert of another object lifts it and never grasps the target; the right expert never lifts another
+    EXPECT_EQ(wrong, confused);
+    EXPECT_EQ(furthest >= Stage::kGrasped, !confused);
+  }
+}
+
 TEST(Rollout, ResultsCountTheFurthestStageOfEveryEpisode) {
   TaskResult r;
   r.successes = {0, 0, 1, 0};
   r.stages = {0, 2, 4, 1};
+  r.wrong = {1, 0, 0, 0};
   EXPECT_DOUBLE_EQ(r.stage_rate(1), 0.75);
   EXPECT_DOUBLE_EQ(r.stage_rate(2), 0.5);
   EXPECT_DOUBLE_EQ(r.stage_rate(4), 0.25);
@@ -94,6 +121,8 @@ TEST(Rollout, ResultsCountTheFurthestStageOfEveryEpisode) {
   EXPECT_DOUBLE_EQ(j["success"].get<double>(), 0.25);
   EXPECT_DOUBLE_EQ(j["stages"]["grasped"].get<double>(), 0.5);
   EXPECT_EQ(j["tasks"].size(), 2u);
+  EXPECT_DOUBLE_EQ(j["wrong_object"].get<double>(), 0.25);
+  EXPECT_EQ(describe_summary(j), "success 0.25, reached 0.75, grasped 0.50, carried 0.25, wrong object 0.25");
   EXPECT_EQ(r.to_json()["stage_rates"]["reached"].get<double>(), 0.75);
 }
 

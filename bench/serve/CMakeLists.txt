@@ -1,0 +1,5 @@
+add_executable(omla_bench_serve serve_bench.cpp)
+target_link_libraries(omla_bench_serve PRIVATE omla_serve CLI11::CLI11)
+target_precompile_headers(omla_bench_serve REUSE_FROM omla_model)
+target_compile_options(omla_bench_serve PRIVATE -fPIC)  # match the PCH (built for the -fPIC library)
+set_target_properties(omla_bench_serve PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
