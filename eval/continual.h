@@ -25,6 +25,7 @@ struct MethodResults {
   TransferMetrics metrics;
   nlohmann::json evaluations = nlohmann::json::array();  // every closed-loop evaluation with its raw successes
   std::vector<double> seed_fwt_means, seed_bwt_means;  // (seeds,) when these results average several training seeds
+  std::vector<std::vector<double>> seed_fwt;           // (seeds, tasks) each seed's FWT per adaptation task
 
   nlohmann::json to_json() const;
   static MethodResults from_json(const nlohmann::json& j);

@@ -122,18 +122,25 @@ ReportTable transfer_table(const std::vector<MethodResults>& methods) {
   return t;
 }
 
-std::string interval(const std::vector<double>& values) {
+std::pair<double, double> mean_and_half_width(const std::vector<double>& values) {
   const size_t n = values.size();
-  if (n < 2) return n == 1 ? fmt2(values[0]) : "-";
+  if (n == 0) return {std::nan(""), std::nan("")};
   double mean = 0, var = 0;
   for (double v : values) mean += v;
   mean /= double(n);
+  if (n < 2) return {mean, std::nan("")};
   for (double v : values) var += (v - mean) * (v - mean);
   var /= double(n - 1);
   // two-sided 97.5% quantiles of Student's t for 1..10 degrees of freedom, then the normal's
   static const double t975[] = {12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228};
   const double q = n - 1 <= 10 ? t975[n - 2] : 1.96;
-  const double half = q * std::sqrt(var / double(n));
+  return {mean, q * std::sqrt(var / double(n))};
+}
+
+std::string interval(const std::vector<double>& values) {
+  const size_t n = values.size();
+  if (n < 2) return n == 1 ? fmt2(values[0]) : "-";
+  auto [mean, half] = mean_and_half_width(values);
   return fmt2(mean) + " ± " + fmt2(half) + " (" + std::to_string(n) + " seeds)";
 }
 
@@ -176,21 +183,52 @@ void write_report(const ReportInputs& in, const std::string& dir) {
     values.push_back(m.metrics.fwt);
   }
   std::vector<std::pair<std::string, std::string>> figures;
-  figures.push_back({"fwt.svg", svg_grouped_bars("FWT per adaptation task", groups, series, values, "best success rate")});
-  // success against epochs: one chart per task, a line per method
+  bool several_seeds = false;
+  for (auto& m : in.methods) several_seeds |= m.seed_fwt_means.size() > 1;
+  // several training seeds: each task's bar gets the 95% interval of its FWT over the seeds
+  std::vector<std::vector<double>> task_halves;
+  for (auto& m : in.methods) {
+    std::vector<double> halves(groups.size(), 0.0);
+    for (size_t k = 0; k < groups.size() && m.seed_fwt.size() > 1; ++k) {
+      std::vector<double> per_seed;
+      for (auto& s : m.seed_fwt)
+        if (k < s.size()) per_seed.push_back(s[k]);
+      halves[k] = mean_and_half_width(per_seed).second;
+    }
+    task_halves.push_back(halves);
+  }
+  figures.push_back({"fwt.svg", svg_grouped_bars(several_seeds ? "FWT per adaptation task, with 95% intervals over seeds"
+                                                               : "FWT per adaptation task",
+                                                 groups, series, values, "best success rate", 1.0,
+                                                 several_seeds ? task_halves : std::vector<std::vector<double>>{})});
+  // and each method's mean FWT with its interval
+  if (several_seeds) {
+    std::vector<std::vector<double>> means(1), halves(1);
+    std::vector<std::string> method_names;
+    for (auto& m : in.methods) {
+      method_names.push_back(label(m.method));
+      auto [mean, half] = mean_and_half_width(m.seed_fwt_means);
+      means[0].push_back(mean);
+      halves[0].push_back(half);
+    }
+    figures.push_back({"seeds.svg", svg_grouped_bars("Mean FWT over training seeds, with 95% intervals", method_names, {"FWT"}, means,
+                                                     "best success rate", 1.0, halves)});
+  }
+  // success against epochs: one small-multiples figure, a panel per task and a line per method
+  std::vector<Panel> panels;
   for (size_t k = 0; k < groups.size(); ++k) {
-    std::vector<Series> lines;
+    Panel panel{groups[k], {}};
     for (auto& m : in.methods) {
       Series s{label(m.method), {}, {}};
       for (size_t e = 0; e < m.record.epochs[k].size(); ++e) {
         s.x.push_back(m.record.epochs[k][e]);
         s.y.push_back(m.record.curve[k][e]);
       }
-      lines.push_back(s);
+      panel.series.push_back(s);
     }
-    figures.push_back({"curve_task" + std::to_string(in.methods[0].record.tasks[k] + 1) + ".svg",
-                       svg_lines("Success while adapting to " + groups[k], "fine-tuning epoch", "success rate", lines)});
+    panels.push_back(panel);
   }
+  figures.push_back({"curves.svg", svg_small_multiples("Success while adapting to each task", "fine-tuning epoch", "success rate", panels)});
   if (in.has_maps) {
     figures.push_back({"tsne_before.svg", svg_scatter("Before meta-learning (agreement " + fmt2(in.before.agreement) + ")", in.before.xy,
                                                       in.before.labels, in.before.task_names)});
@@ -204,9 +242,9 @@ void write_report(const ReportInputs& in, const std::string& dir) {
   std::ostringstream md, html;
   md << "# " << in.title << "\n\n" << "Suite `" << in.suite << "`, preset `" << in.preset << "`; omla " << version() << " (" << git_version()
      << ").\n\n" << "**What the runs show.** " << v << "\n\n## " << table.title << "\n\n" << markdown_table(table) << "\n";
-  md << "![FWT per task](figures/fwt.svg)\n\n## Success against adaptation epochs\n\n";
-  for (auto& [name, svg] : figures)
-    if (name.rfind("curve_", 0) == 0) md << "![" << name << "](figures/" << name << ")\n";
+  md << "![FWT per task](figures/fwt.svg)\n\n";
+  if (several_seeds) md << "![Mean over training seeds](figures/seeds.svg)\n\n";
+  md << "## Success against adaptation epochs\n\n![Success while adapting to each task](figures/curves.svg)\n";
   if (in.has_maps)
     md << "\n## Representations before and after meta-learning\n\nt-SNE of the temporal transformer's readout for windows of "
        << in.after.task_names.size() << " tasks (nearest-neighbour label agreement: " << fmt2(in.before.agreement) << " before, "

@@ -4,6 +4,7 @@
 
 #include <nlohmann/json.hpp>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "eval/continual.h"
@@ -34,6 +35,8 @@ struct ReportInputs {
 ReportTable transfer_table(const std::vector<MethodResults>& methods);
 // "m ± h (n seeds)": the mean and the half-width of its 95% interval (Student's t), "-" for none.
 std::string interval(const std::vector<double>& values);
+// The mean and the half-width of its 95% interval (Student's t); NaN half-width for fewer than 2 values.
+std::pair<double, double> mean_and_half_width(const std::vector<double>& values);
 // What the runs show about OMLA against LoRA, in words, with the figures (no spin).
 std::string verdict(const std::vector<MethodResults>& methods);
 // Writes <dir>/report.md, <dir>/report.html, <dir>/figures/*.svg and <dir>/results.json.

@@ -59,6 +59,9 @@ FeatureCacheReport cache_features(const std::string& store_path, const FeatureCa
   OMLA_CHECK(o.batch > 0, "--batch", "batch must be positive");
   OMLA_CHECK(o.tokens_dtype == "float16" || o.tokens_dtype == "float32", "--dtype", "tokens are stored as float16 or float32");
   auto store = EpisodeStore::open(store_path);
+  OMLA_CHECK(!store->foreign(), store_path,
+             "a store written by others (diffusion_policy layout) is read-only here: convert it with omla ingest zarr "
+                 << store_path << " --out STORE, then cache STORE's features");
   torch::Device device = model::parse_device(o.device);
   if (o.threads > 0) torch::set_num_threads(o.threads);
   auto policy = model::Policy::load(o.checkpoint, device);
@@ -102,6 +105,10 @@ FeatureCacheReport cache_features(const std::string& store_path, const FeatureCa
   for (auto& other : list_caches(*store))
     if (other != report.encoder_id) report.notes.push_back("another encoder's cache is present and left alone: " + cache_path(other));
 
+  // one run at a time writes a cache (a second would interleave its rows): the lock sits beside it
+  formats::create_group(store_path + "/features");
+  FileLock lock(store_path + "/features/." + report.encoder_id + ".lock",
+                "another `omla features` run is writing this cache; wait for it to finish", group);
   // an existing cache of this encoder is resumed, unless the store's episodes changed under it
   int64_t done = 0;
   if (formats::is_group(group)) {

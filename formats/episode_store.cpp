@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cstring>
+#include <iostream>
+#include <set>
 
 #include "core/check.h"
 #include "core/file_io.h"
@@ -9,6 +11,18 @@
 #include "formats/zarr_group.h"
 
 namespace omla::formats {
+
+namespace {
+// the note of what was inferred about a foreign store, printed once per store and process
+void note_foreign_store(const std::string& path, const std::vector<std::string>& notes) {
+  static std::mutex mutex;
+  static std::set<std::string> printed;
+  std::lock_guard<std::mutex> lock(mutex);
+  if (!printed.insert(path).second) return;
+  std::cerr << "omla: note: " << path << " has no omla attributes; read in place (read-only) as a diffusion_policy replay buffer:\n";
+  for (auto& n : notes) std::cerr << "  " << n << "\n";
+}
+}  // namespace
 
 void MemoryRows::copy_rows(int64_t row0, int64_t n, uint8_t* dst) const {
   std::memcpy(dst, base_ + size_t(row0) * row_bytes_, size_t(n) * row_bytes_);
@@ -112,7 +126,12 @@ std::shared_ptr<EpisodeStore> EpisodeStore::open(const std::string& path, const 
   s->path_ = path;
   s->options_ = options;
   s->cache_ = std::make_shared<ChunkCache>(options.cache_bytes);
-  s->load();
+  try {
+    s->load();
+  } catch (const nlohmann::json::exception& e) {
+    // a field of another type than the format's: named, not the library's words alone
+    OMLA_FAIL(path + "/.zattrs", "malformed store attributes: " << e.what());
+  }
   return s;
 }
 
@@ -124,7 +143,19 @@ void EpisodeStore::load() {
   OMLA_CHECK(ends_array.meta().ndim() == 1 && ends_array.meta().dtype == dtype_i64(), ends_array.dir(),
              "episode_ends must be a 1-d int64 array");
   auto root = read_attrs(path_);
-  OMLA_CHECK(root.contains("omla") && root["omla"].is_object(), path_ + "/.zattrs", "not an omla episode store (no \"omla\" attributes)");
+  foreign_ = !root.contains("omla") && is_foreign_store(path_);
+  int64_t committed_steps = 0;
+  if (foreign_ && ends_array.meta().shape[0] > 0)
+    ends_array.read({ends_array.meta().shape[0] - 1}, {1}, &committed_steps);
+  if (foreign_) {
+    auto layout = infer_foreign_layout(path_, committed_steps, options_.foreign);
+    root["omla"] = layout.attrs;
+    foreign_notes_ = layout.notes;
+    key_paths_ = layout.array_paths;
+    note_foreign_store(path_, foreign_notes_);
+  }
+  OMLA_CHECK(root.contains("omla") && root["omla"].is_object(), path_ + "/.zattrs",
+             "not an omla episode store (no \"omla\" attributes, and no data/ + meta/episode_ends of a diffusion_policy replay buffer)");
   attrs_ = root["omla"];
   int version = attrs_.value("format_version", 0);
   OMLA_CHECK(version == kStoreFormatVersion, path_ + "/.zattrs",
@@ -138,7 +169,7 @@ void EpisodeStore::load() {
     if (!is_auto) spec_.features.push_back(FeatureSpec::from_json(it.key(), it.value(), path_ + "/.zattrs"));
   }
   tasks_.clear();
-  for (auto& t : attrs_.value("tasks", nlohmann::json::array())) tasks_.push_back(t.value("instruction", std::string()));
+  tasks_ = task_instructions(attrs_, path_ + "/.zattrs");
 
   int64_t episodes = ends_array.meta().shape[0];
   ends_.assign(size_t(episodes), 0);
@@ -154,8 +185,14 @@ void EpisodeStore::load() {
     out.assign(size_t(episodes), 0);
     if (episodes) a.read({0}, {episodes}, out.data());
   };
-  read_meta("episode_task", episode_task_);
-  read_meta("episode_source", episode_source_);
+  if (foreign_) {
+    // one task, one source: the foreign folder itself
+    episode_task_.assign(size_t(episodes), 0);
+    episode_source_.assign(size_t(episodes), 0);
+  } else {
+    read_meta("episode_task", episode_task_);
+    read_meta("episode_source", episode_source_);
+  }
   for (int64_t e = 0; e < episodes; ++e)
     OMLA_CHECK(episode_task_[e] >= 0 && episode_task_[e] < int64_t(tasks_.size()), path_ + "/meta/episode_task",
                "episode " << e << " names task " << episode_task_[e] << " but the store has " << tasks_.size() << " tasks");
@@ -202,13 +239,19 @@ std::vector<int64_t> EpisodeStore::episodes_of_task(int64_t task) const {
   return out;
 }
 
+std::string EpisodeStore::array_path(const std::string& key) const {
+  if (key.find('/') != std::string::npos) return key;
+  auto mapped = key_paths_.find(key);
+  return mapped != key_paths_.end() ? mapped->second : data_array_path(key);
+}
+
 bool EpisodeStore::has_array(const std::string& key) const {
-  std::string rel = key.find('/') == std::string::npos ? data_array_path(key) : key;
+  std::string rel = array_path(key);
   return path_exists(path_ + "/" + rel + "/.zarray");
 }
 
 const ArrayReader& EpisodeStore::array(const std::string& key) const {
-  std::string rel = key.find('/') == std::string::npos ? data_array_path(key) : key;
+  std::string rel = array_path(key);
   {
     std::lock_guard<std::mutex> lock(arrays_mutex_);
     auto it = arrays_.find(rel);

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "formats/chunk_cache.h"
+#include "formats/foreign_store.h"
 #include "formats/store_spec.h"
 #include "formats/zarr_array.h"
 
@@ -72,12 +73,14 @@ class ArrayReader : public RowSource {
 // Reader options.
 struct ReaderOptions {
   size_t cache_bytes = size_t(256) << 20;  // decoded-chunk cache shared by all arrays
+  ForeignOptions foreign = default_foreign_options();  // how a store without omla attributes is read
 };
 
 // A read-only view of a store at the last commit it saw; refresh() sees later commits.
 class EpisodeStore {
  public:
-  // Opens and validates a store; throws naming the file or array that is wrong.
+  // Opens and validates a store; throws naming the file or array that is wrong. A store without omla
+  // attributes in diffusion_policy's layout opens read-only with inferred features (foreign()).
   static std::shared_ptr<EpisodeStore> open(const std::string& path, const ReaderOptions& options = {});
 
   const std::string& path() const { return path_; }
@@ -85,6 +88,9 @@ class EpisodeStore {
   const StoreSpec& spec() const { return spec_; }               // user features
   const nlohmann::json& attrs() const { return attrs_; }        // root .zattrs "omla" object
   const std::vector<std::string>& tasks() const { return tasks_; }
+  // A foreign store (diffusion_policy layout), its features inferred; notes say what was inferred.
+  bool foreign() const { return foreign_; }
+  const std::vector<std::string>& foreign_notes() const { return foreign_notes_; }
 
   int64_t num_episodes() const { return int64_t(ends_.size()); }
   int64_t num_steps() const { return ends_.empty() ? 0 : ends_.back(); }
@@ -101,6 +107,8 @@ class EpisodeStore {
 
   // data/<key> (or any array path relative to the root, like "features/x/tokens").
   bool has_array(const std::string& key) const;
+  // The array path of a key relative to the root: data/<key>, a foreign store's mapped array, or the path given.
+  std::string array_path(const std::string& key) const;
   const ArrayReader& array(const std::string& key) const;
   // Ragged column: values and per-step exclusive ends.
   const ArrayReader& ragged_values(const std::string& key) const;
@@ -122,6 +130,9 @@ class EpisodeStore {
   std::vector<int64_t> ends_;           // (episodes,)
   std::vector<int64_t> episode_task_;   // (episodes,)
   std::vector<int64_t> episode_source_; // (episodes,)
+  bool foreign_ = false;
+  std::vector<std::string> foreign_notes_;
+  std::map<std::string, std::string> key_paths_;  // foreign stores: store key -> array path ("data/img")
   std::shared_ptr<ChunkCache> cache_;
   mutable std::map<std::string, std::unique_ptr<ArrayReader>> arrays_;
   mutable std::mutex arrays_mutex_;

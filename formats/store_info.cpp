@@ -27,6 +27,7 @@ StoreSummary summarize_store(const std::string& path) {
     s.max_length = std::max(s.max_length, len);
   }
   s.sources = int64_t(store->attrs().value("sources", nlohmann::json::array()).size());
+  s.foreign_notes = store->foreign_notes();
   for (auto it = fs::recursive_directory_iterator(path); it != fs::recursive_directory_iterator(); ++it) {
     if (!it->is_directory() || !fs::exists(it->path() / ".zarray")) continue;
     ArraySummary a;
@@ -63,6 +64,10 @@ void print_store_summary(const StoreSummary& s, std::ostream& out) {
   out << "fps        : " << s.fps << "\n";
   out << "sources    : " << s.sources << "\n";
   out << "size       : " << humanize_bytes(double(s.bytes_on_disk)) << " on disk\n";
+  if (!s.foreign_notes.empty()) {
+    out << "layout     : diffusion_policy replay buffer, read in place (convert it with omla ingest zarr)\n";
+    for (auto& n : s.foreign_notes) out << "  " << n << "\n";
+  }
   out << "tasks      : " << s.tasks.size() << "\n";
   for (size_t t = 0; t < s.tasks.size(); ++t)
     out << "  " << std::setw(3) << t << "  " << std::setw(4) << s.episodes_per_task[t] << " episodes  " << s.tasks[t] << "\n";

@@ -29,6 +29,7 @@ struct StoreSummary {
   int64_t sources = 0;
   std::vector<ArraySummary> arrays;        // every array under the root, sorted by path
   uint64_t bytes_on_disk = 0;
+  std::vector<std::string> foreign_notes;  // a foreign store (diffusion_policy layout): what was inferred
 };
 
 // Opens the store (validating it) and measures every array.

@@ -1,4 +1,4 @@
-// omla ingest libero|realsense: raw recordings into the episode store.
+// omla ingest libero|realsense|zarr: raw recordings (and stores written by others) into the episode store.
 #include <filesystem>
 #include <iostream>
 #include <sstream>
@@ -8,6 +8,7 @@
 #include "core/check.h"
 #include "ingest/libero_ingest.h"
 #include "ingest/realsense_ingest.h"
+#include "ingest/zarr_ingest.h"
 #include "tools/cli.h"
 
 namespace {
@@ -23,7 +24,7 @@ void save_config(const CLI::App* verb, const std::string& store, const std::stri
 }  // namespace
 
 OMLA_VERB(ingest, 20) {
-  auto* ingest = app.add_subcommand("ingest", "convert raw recordings (LIBERO/robomimic HDF5, RealSense .bag) into an episode store");
+  auto* ingest = app.add_subcommand("ingest", "convert raw recordings (LIBERO/robomimic HDF5, RealSense .bag, diffusion_policy zarr) into an episode store");
   ingest->require_subcommand(1);
 
   // --- libero ---
@@ -48,7 +49,13 @@ OMLA_VERB(ingest, 20) {
   lib->add_option("--lowdim-codec", la->o.lowdim_codec, "codec of the low-dim arrays")->capture_default_str();
   lib->add_option("--fps", la->o.fps, "control rate of the demos")->capture_default_str();
   lib->add_option("--depth", la->o.depth, "ingest *_depth observations when present")->capture_default_str();
-  lib->add_option("--threads", la->o.threads, "1 = sequential; 2 = a reader thread overlaps HDF5 reads with store writes")->capture_default_str();
+  lib->add_option("--threads", la->o.threads, "1 = sequential; 2 = a reader thread overlaps HDF5 reads with store writes")
+      ->capture_default_str()
+      ->check(omla::cli::Between(1, 2));
+  lib->add_option("--max-abs", la->o.max_abs, "a low-dim value beyond this magnitude is garbage, like NaN/Inf (0 = no limit)")
+      ->capture_default_str()
+      ->check(omla::cli::AtLeast(0));
+  lib->add_flag("--skip-bad-demos", la->o.skip_bad_demos, "leave out (and report) demos with NaN/Inf or garbage values instead of failing");
   omla::cli::add_config_flag(lib);
   lib->callback([la, lib] {
     omla::cli::print_resolved_config(lib);
@@ -59,9 +66,11 @@ OMLA_VERB(ingest, 20) {
     }
     auto r = omla::ingest::ingest_libero(la->inputs, la->out, la->o);
     save_config(lib, la->out, "libero");
-    for (auto& f : r.files)
+    for (auto& f : r.files) {
       std::cout << (f.skipped ? "skipped (already in the store): " : "ingested: ") << f.path << "  task \"" << f.task << "\""
                 << (f.skipped ? "" : "  " + std::to_string(f.episodes) + " episodes, " + std::to_string(f.steps) + " steps") << "\n";
+      for (auto& bad : f.bad_demos) std::cout << "  left out (--skip-bad-demos): " << bad << "\n";
+    }
     std::cout << "added " << r.episodes << " episodes, " << r.steps << " steps to " << la->out << " in " << r.seconds << " s\n";
   });
 
@@ -100,7 +109,7 @@ OMLA_VERB(ingest, 20) {
   rs->add_option("--log-action", ra->log_action, "action columns");
   rs->add_option("--log-ee", ra->log_ee, "end-effector state columns (optional)");
   rs->add_option("--log-time-scale", ra->o.mapping.time_scale, "log timestamp units to seconds (0.001 for ms)")->capture_default_str();
-  rs->add_option("--threads", ra->o.threads, "threads decoding/aligning steps")->capture_default_str();
+  rs->add_option("--threads", ra->o.threads, "threads decoding/aligning steps")->capture_default_str()->check(omla::cli::Between(1, 256));
   omla::cli::add_config_flag(rs);
   rs->callback([ra, rs] {
     omla::cli::print_resolved_config(rs);
@@ -136,5 +145,36 @@ OMLA_VERB(ingest, 20) {
     auto& t = r.timings;
     std::cout << "frames " << t.frames << ": read " << t.read << " s, decode " << t.decode << " s, align " << t.align << " s, resize " << t.resize
               << " s, point cloud " << t.point_cloud << " s, write " << t.write << " s (decode..point cloud summed over threads)\n";
+  });
+  // --- zarr ---
+  auto* zr = ingest->add_subcommand("zarr", "a zarr in diffusion_policy's ReplayBuffer layout (data/<key> + meta/episode_ends) into a full store");
+  struct ZarrArgs {
+    std::string src, out;
+    std::vector<std::string> map;
+    omla::ingest::ZarrIngestOptions o;
+  };
+  auto za = std::make_shared<ZarrArgs>();
+  zr->add_option("src", za->src, "the replay-buffer zarr folder")->required();
+  zr->add_option("--out", za->out, "episode store folder (created if missing, else appended to)")->required();
+  zr->add_option("--task", za->o.foreign.task, "language instruction of its episodes (default: the folder name)");
+  zr->add_option("--map", za->map,
+                 "ARRAY=ROLE (camera[:name], depth[:name], proprio[:name], lowdim[:name], action, ignore or a store key), "
+                 "or a TOML/JSON file of such pairs; other arrays are inferred")
+      ->delimiter(',');
+  zr->add_option("--fps", za->o.foreign.fps, "control rate of the recordings (the zarr does not record it)")->check(omla::cli::AtLeast(0.001));
+  zr->add_option("--image-codec", za->o.image_codec, "codec of camera and depth arrays")->capture_default_str();
+  zr->add_option("--lowdim-codec", za->o.lowdim_codec, "codec of the low-dim arrays")->capture_default_str();
+  omla::cli::add_config_flag(zr);
+  zr->callback([za, zr] {
+    omla::cli::print_resolved_config(zr);
+    za->o.foreign.map = omla::formats::parse_foreign_map(za->map);
+    auto r = omla::ingest::ingest_zarr(za->src, za->out, za->o);
+    save_config(zr, za->out, "zarr");
+    if (r.skipped) {
+      std::cout << "skipped (already in the store): " << r.source << "  task \"" << r.task << "\"\n";
+      return;
+    }
+    std::cout << "ingested: " << r.source << "  task \"" << r.task << "\"  " << r.episodes << " episodes, " << r.steps << " steps in "
+              << r.seconds << " s\n";
   });
 }

@@ -81,8 +81,9 @@ TEST(EpisodeStore, MissingOrForeignMetadataIsAnError) {
   ScratchDir dir("store_missing");
   expect_open_error(dir.path("nothing"), "nothing");
   auto path = make_store(dir, "s.zarr", 1);
+  // without omla attributes it is another writer's store (diffusion_policy's layout): opened read-only
   write_file_atomic(path + "/.zattrs", std::string("{}"));
-  expect_open_error(path, ".zattrs");
+  EXPECT_TRUE(EpisodeStore::open(path)->foreign());
   auto path2 = make_store(dir, "s2.zarr", 1);
   write_file_atomic(path2 + "/.zattrs", std::string(R"({"omla": {"format_version": 99}})"));
   expect_open_error(path2, ".zattrs");
