@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "core/startup.h"
+
 namespace omla::bench {
 
 using Clock = std::chrono::steady_clock;
@@ -35,6 +37,12 @@ double time_steps(F&& step, double min_s, int min_steps = 3) {
     ++n;
   }
   return seconds_since(t0) / n;
+}
+
+// What every "% of peak" is against: "2048^3 torch::mm in this run, OpenBLAS kernel SkylakeX".
+inline std::string peak_description() {
+  std::string k = omla::blas_kernel();
+  return "2048^3 torch::mm in this run, " + (k.empty() ? std::string("no OpenBLAS") : "OpenBLAS kernel " + k);
 }
 
 // GFLOP/s of a 2048^3 torch::mm with the current thread settings, timed for at least `min_s` seconds.

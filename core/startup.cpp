@@ -14,6 +14,8 @@ namespace {
 
 // marks the choice omla made (the variable names the kernel, or "fallback:<kernel>" after a failed check)
 constexpr const char* kChosenVar = "OMLA_BLAS_CHOSEN";
+// marks an OMP_WAIT_POLICY omla set (not the user)
+constexpr const char* kOmpChosenVar = "OMLA_OMP_CHOSEN";
 
 bool env_set(const char* name) {
   const char* v = std::getenv(name);
@@ -80,6 +82,20 @@ std::string blas_description() {
   return std::string(config()) + ", kernel " + corename() + " (" + source + ")";
 }
 
+std::string omp_wait_description() {
+  if (!env_set("OMP_WAIT_POLICY"))
+    return env_set("GOMP_SPINCOUNT") ? "GOMP_SPINCOUNT=" + env_or("GOMP_SPINCOUNT", "") + " (from the environment)"
+                                     : "libgomp's default (spin, then sleep)";
+  return "OMP_WAIT_POLICY=" + env_or("OMP_WAIT_POLICY", "") +
+         (env_or(kOmpChosenVar, "") == env_or("OMP_WAIT_POLICY", "") ? " (set by omla)" : " (from the environment)");
+}
+
+std::string blas_kernel() {
+  using Str = char* (*)();
+  auto corename = reinterpret_cast<Str>(dlsym(RTLD_DEFAULT, "openblas_get_corename"));
+  return corename ? std::string(corename()) : std::string();
+}
+
 void tune_process(char** argv) {
   bool rerun = false;
   // glibc maps every allocation above its mmap threshold (at most 32 MiB, the cap of mallopt) afresh and
@@ -99,12 +115,24 @@ void tune_process(char** argv) {
       rerun = true;
     }
   }
+  // libgomp's idle threads spin before they sleep; where other processes use the cores, the spinning threads
+  // take them from the threads with work: 2 threads ran the small preset's fine-tuning step 50x slower than
+  // 1 on a loaded 2-core machine (bench/train; passive: 0.8x of 1 thread). Passive threads sleep at once.
+  if (!env_set("OMP_WAIT_POLICY") && !env_set("GOMP_SPINCOUNT") && !std::getenv("OMLA_OMP_DEFAULT")) {
+    setenv("OMP_WAIT_POLICY", "passive", 1);
+    setenv(kOmpChosenVar, "passive", 1);
+    rerun = true;
+  }
   if (rerun) {
     execv("/proc/self/exe", argv);
     // exec failed: go on with the defaults
     unsetenv("GLIBC_TUNABLES");
     unsetenv("OPENBLAS_CORETYPE");
     unsetenv(kChosenVar);
+    if (env_set(kOmpChosenVar)) {
+      unsetenv("OMP_WAIT_POLICY");
+      unsetenv(kOmpChosenVar);
+    }
     return;
   }
   // the process that runs with omla's choice checks it once; a wrong result falls back to OpenBLAS's own

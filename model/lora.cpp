@@ -90,7 +90,10 @@ LoraView Adapter::bind(const SequencePolicyImpl& seq, const std::vector<torch::T
     const auto& slot = seq.slots()[s];
     const auto& A = (*p)[2 * i];
     const auto& B = (*p)[2 * i + 1];
-    OMLA_CHECK(A.dim() == 2 && A.size(1) == slot.in && B.dim() == 2 && B.size(0) == slot.out && A.size(0) == B.size(1),
+    // (r, in) and (out, r), or G stacked adapters (G, r, in) and (G, out, r) (modules.h LoraView)
+    const bool stacked = A.dim() == 3 && B.dim() == 3 && A.size(0) == B.size(0);
+    OMLA_CHECK((stacked || (A.dim() == 2 && B.dim() == 2)) && A.size(-1) == slot.in && B.size(-2) == slot.out &&
+                   A.size(-2) == B.size(-1),
                "adapter", "adapter tensors of " << slots_[i] << " are A " << shape_str(A) << ", B " << shape_str(B)
                                                 << "; the slot is " << slot.in << " -> " << slot.out);
     v.slot_to_param[s] = static_cast<int>(2 * i);

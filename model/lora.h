@@ -35,7 +35,8 @@ class Adapter {
   int64_t num_parameters() const;
 
   // Binds tensors to `seq`'s slots for SequencePolicyImpl::forward: this adapter's own params(), or
-  // `params` laid out like params() (the functional forward: e.g. phi - lr * grad, built with create_graph).
+  // `params` laid out like params() (the functional forward: e.g. phi - lr * grad, built with create_graph),
+  // each optionally stacked (G, ...): G adapters for G equal consecutive groups of the batch (LoraView).
   // `training` enables the LoRA dropout. Throws omla::Error if the slots or shapes do not fit `seq`.
   LoraView bind(const SequencePolicyImpl& seq, const std::vector<torch::Tensor>* params = nullptr,
                 bool training = false) const;

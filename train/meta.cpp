@@ -64,18 +64,83 @@ MetaDraw MetaSampler::draw(Rng& rng) {
 
 namespace {
 
+// meta tasks with at most this many meta-train windows each go through one batched forward
+constexpr int64_t kMaxBatchedWindows = 32;
+
 struct TaskGrad {
   double meta = 0, inner = 0;
   std::vector<torch::Tensor> grads;  // phi..., lrs...
 };
 
-TaskGrad one_task(model::Policy& policy, const model::Adapter& adapter, const std::vector<torch::Tensor>& phi,
-                  const std::vector<torch::Tensor>& lrs, const MetaTask& t, const MetaOptions& o, double scale) {
-  std::vector<torch::Tensor> u = phi;
+// model::bc_loss of each of K equal consecutive groups of windows (a meta task's own mean): (K).
+// params (K n, C, ...), actions (K n, C, A), pad (K n, C).
+torch::Tensor group_bc_losses(const model::GmmParams& params, const torch::Tensor& actions, const torch::Tensor& pad,
+                              int64_t K) {
+  auto logp = model::gmm_log_prob(params, actions.to(params.means.device())).reshape({K, -1});  // (K, n C)
+  auto w = pad.to(logp.device()).to(logp.dtype()).reshape({K, -1});
+  return -(logp * w).sum(1) / w.sum(1).clamp_min(1.0);
+}
+
+// The batches of K tasks as one batch of K groups of n windows, n = the most any of them has; a batch with fewer
+// gets fully padded windows (zero tokens and actions, pad false), which weigh nothing in its group's loss.
+Batch stack_batches(const std::vector<const Batch*>& parts) {
+  int64_t n = 0;
+  for (auto* b : parts) n = std::max(n, b->size());
+  std::vector<torch::Tensor> tokens, task, actions, pad;
+  for (auto* b : parts) {
+    const int64_t m = b->size(), extra = n - m;
+    auto t = b->task.dim() == 1 ? b->task.unsqueeze(0).expand({m, b->task.size(0)}) : b->task;  // (m, E)
+    tokens.push_back(b->tokens);
+    task.push_back(t);
+    actions.push_back(b->actions);
+    pad.push_back(b->pad.defined() ? b->pad.to(torch::kBool) : torch::ones({m, b->tokens.size(1)}, torch::kBool));
+    if (extra > 0) {
+      auto rows = [&](const torch::Tensor& x) {
+        auto shape = x.sizes().vec();
+        shape[0] = extra;
+        return torch::zeros(shape, x.options());
+      };
+      tokens.push_back(rows(b->tokens));
+      task.push_back(rows(t));
+      actions.push_back(rows(b->actions));
+      pad.push_back(rows(pad.back()));
+    }
+  }
+  Batch s;
+  s.tokens = torch::cat(tokens);    // (K n, C, T, D)
+  s.task = torch::cat(task);        // (K n, E)
+  s.actions = torch::cat(actions);  // (K n, C, A)
+  s.pad = torch::cat(pad);          // (K n, C)
+  return s;
+}
+
+// Tasks [first, first + K) in one forward: phi stacked K times, U = phi - alpha grad sum_k L_k^tr (each task's
+// slice its own gradient), then sum_k L_k^val(U_k) differentiated wrt phi (and alpha). K = 1 is one task alone.
+TaskGrad task_group(model::Policy& policy, const model::Adapter& adapter, const std::vector<torch::Tensor>& phi,
+                    const std::vector<torch::Tensor>& lrs, const MetaTask* first, int64_t K, const MetaOptions& o,
+                    double scale) {
+  std::vector<torch::Tensor> u;
+  Batch train, val;
+  if (K == 1) {
+    u = phi;
+    train = first->train;
+    val = first->val;
+  } else {
+    std::vector<const Batch*> tr, va;
+    for (int64_t k = 0; k < K; ++k) tr.push_back(&first[k].train), va.push_back(&first[k].val);
+    train = stack_batches(tr);
+    val = stack_batches(va);
+    for (const auto& p : phi) {
+      auto shape = p.sizes().vec();
+      shape.insert(shape.begin(), K);
+      u.push_back(p.unsqueeze(0).expand(shape));  // (K, ...): task k's copy of phi
+    }
+  }
   double inner_first = 0;
   for (int s = 0; s < o.inner_steps; ++s) {
-    auto ltr = model::bc_loss(policy.forward_tokens(t.train.tokens, t.train.task, t.train.pad, adapter, u), t.train.actions,
-                              t.train.pad);
+    auto ltr = group_bc_losses(policy.forward_tokens(train.tokens, train.task, train.pad, adapter, u), train.actions,
+                               train.pad, K)
+                   .sum();
     if (s == 0) inner_first = ltr.item<double>();
     auto g = torch::autograd::grad({ltr}, u, {}, /*retain_graph*/ true, /*create_graph*/ !o.first_order);
     std::vector<torch::Tensor> next;
@@ -85,7 +150,8 @@ TaskGrad one_task(model::Policy& policy, const model::Adapter& adapter, const st
     }
     u = std::move(next);
   }
-  auto lval = model::bc_loss(policy.forward_tokens(t.val.tokens, t.val.task, t.val.pad, adapter, u), t.val.actions, t.val.pad);
+  auto lval =
+      group_bc_losses(policy.forward_tokens(val.tokens, val.task, val.pad, adapter, u), val.actions, val.pad, K).sum();
   std::vector<torch::Tensor> wrt = phi;
   bool lr_grad = !lrs.empty() && lrs[0].requires_grad();
   if (lr_grad) wrt.insert(wrt.end(), lrs.begin(), lrs.end());
@@ -104,9 +170,22 @@ MetaGradient meta_gradient(model::Policy& policy, const model::Adapter& adapter,
                            const MetaOptions& options, double scale, int threads) {
   OMLA_CHECK(inner_lrs.size() == phi.size(), "inner_lr", "one inner learning rate per adapter tensor");
   OMLA_CHECK(options.inner_steps >= 1, "--meta-inner-steps", "at least one inner step");
-  std::vector<TaskGrad> out(tasks.size());
-  parallel_for(0, int64_t(tasks.size()), std::max(1, threads),
-               [&](int64_t k) { out[size_t(k)] = one_task(policy, adapter, phi, inner_lrs, tasks[size_t(k)], options, scale); });
+  // batched: every task in one forward (torch's own threads split its large products, and the result does not
+  // depend on `threads`); otherwise one forward per task, the tasks spread over `threads` threads. Only small
+  // meta-train batches are batched: they are bound by per-op overhead, while whole trajectories (150 windows)
+  // already make large products and would hold every task's graph at once (paper preset: 4.3 GB, not 1.2 GB).
+  const int64_t n = int64_t(tasks.size());
+  int64_t most_windows = 0;
+  for (const auto& t : tasks) most_windows = std::max(most_windows, t.train.size());
+  const bool batch = options.batch_tasks && most_windows <= kMaxBatchedWindows;
+  const int64_t groups = batch ? std::min<int64_t>(n, 1) : n;
+  std::vector<int64_t> bounds;  // group g = tasks [bounds[g], bounds[g + 1])
+  for (int64_t g = 0; g <= groups; ++g) bounds.push_back(groups ? g * n / groups : 0);
+  std::vector<TaskGrad> out(static_cast<size_t>(groups));
+  parallel_for(0, groups, std::max(1, threads), [&](int64_t g) {
+    out[size_t(g)] = task_group(policy, adapter, phi, inner_lrs, tasks.data() + bounds[size_t(g)],
+                                bounds[size_t(g) + 1] - bounds[size_t(g)], options, scale);
+  });
   MetaGradient m;
   const bool lr_grad = !inner_lrs.empty() && inner_lrs[0].requires_grad();
   const size_t np = phi.size();

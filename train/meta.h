@@ -63,8 +63,13 @@ struct MetaGradient {
 
 // U_k(phi) = phi - alpha * grad L(D_k^tr, phi) (inner_steps times), L_k = L(D_k^val, U_k(phi)); returns
 // scale * sum_k L_k and its gradient wrt phi (and alpha when it requires grad): second order through the inner
-// step unless options.first_order (then the inner gradient is a constant). The tasks run on `threads` threads
-// (each its own graph; gradients summed in task order, so the result does not depend on the threads).
+// step unless options.first_order (then the inner gradient is a constant). With options.batch_tasks (the
+// default) and at most 32 meta-train windows per task (anchor data; whole trajectories are large enough
+// alone) all tasks go through one forward: the adapter stacked once per task (K, ...), the windows of all
+// tasks in one batch (a task with fewer meta-train windows gets fully padded windows, which weigh nothing),
+// the inner step and the query losses of all tasks at once; `threads` is unused (torch's threads split the
+// products). Otherwise one forward per task, on `threads` threads (each its own graph, gradients summed in
+// task order). Both give the same numbers up to rounding, and neither depends on `threads`.
 MetaGradient meta_gradient(model::Policy& policy, const model::Adapter& adapter, const std::vector<torch::Tensor>& phi,
                            const std::vector<torch::Tensor>& inner_lrs, const std::vector<MetaTask>& tasks,
                            const MetaOptions& options, double scale, int threads = 1);

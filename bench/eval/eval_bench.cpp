@@ -2,7 +2,7 @@
 // both presets and 1..N parallel episodes, beside the simulator alone (same renders, fixed actions) and
 // the policy alone (one step of the 10-step history), so the share of each is visible; and, given an
 // experiment folder, the wall time of each of its stages.
-//   omla_bench_eval [--presets small,paper] [--threads 1,2] [--scenes 4] [--steps 100] [--experiment DIR]
+//   omla_bench_eval [--presets small,paper] [--threads 1,2] [--scenes 4] [--steps 100] [--experiment DIR] (--help)
 #include <torch/torch.h>
 
 #include <algorithm>
@@ -15,7 +15,8 @@
 #include <string>
 #include <vector>
 
-#include "../torch_bench.h"
+#include "bench/bench_cli.h"
+#include "bench/torch_bench.h"
 #include "core/thread_pool.h"
 #include "core/version.h"
 #include "eval/rollout.h"
@@ -95,32 +96,19 @@ int main(int argc, char** argv) {
   std::vector<int> threads = {1, 2};
   int scenes = 4, steps = 100;
   std::string experiment;
-  for (int i = 1; i < argc; ++i) {
-    std::string a = argv[i];
-    auto next = [&]() -> std::string {
-      if (i + 1 >= argc) {
-        std::cerr << "omla_bench_eval: " << a << " needs a value\n";
-        std::exit(2);
-      }
-      return argv[++i];
-    };
-    if (a == "--presets") presets = split(next());
-    else if (a == "--threads") {
-      threads.clear();
-      for (auto& t : split(next())) threads.push_back(std::atoi(t.c_str()));
-    } else if (a == "--scenes") scenes = std::atoi(next().c_str());
-    else if (a == "--steps") steps = std::atoi(next().c_str());
-    else if (a == "--experiment") experiment = next();
-    else {
-      std::cerr << "usage: omla_bench_eval [--presets small,paper] [--threads 1,2] [--scenes N] [--steps N] [--experiment DIR]\n";
-      return 2;
-    }
-  }
+  Cli cli(argc, argv, "omla_bench_eval", "Closed-loop environment steps/s of omla eval beside the simulator alone and the policy alone");
+  cli.app.add_option("--presets", presets, "presets, comma separated")->delimiter(',');
+  cli.app.add_option("--threads", threads, "parallel episodes, comma separated")->delimiter(',');
+  cli.app.add_option("--scenes", scenes, "scenes per parallel episode");
+  cli.app.add_option("--steps", steps, "steps per episode");
+  cli.app.add_option("--experiment", experiment, "an experiment folder: also print the wall time of its stages");
+  cli.parse();
   set_blas_threads(1);
   torch::set_num_threads(1);
   std::printf("omla %s, %d cores; closed loop on tabletop-object task 1, %d scenes x %d steps per configuration, "
               "randomly initialised policies (they rarely finish early, so every episode runs its steps)\n\n",
               git_version(), resolve_threads(0), scenes, steps);
+  std::printf("%s\n\n", cli.blas_line().c_str());
   const double env_rate = env_steps_per_s(128, steps);
   std::printf("simulator alone, 1 core, two 128x128 cameras: %.0f steps/s\n\n", env_rate);
   std::printf("| preset | parallel episodes | closed loop steps/s | policy alone steps/s (1 thread) | simulator share |\n"

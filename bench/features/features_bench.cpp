@@ -4,7 +4,7 @@
 // GFLOP/s and the fraction of the sgemm peak measured right before, with the same thread count.
 // Prints a markdown table.
 //   omla_bench_features [--presets small,paper] [--encoders A0] [--threads 1,2] [--frames 0]
-//                       [--seconds 2] [--batch 0] [--dir /tmp]      (0 = the preset's default)
+//                       [--seconds 2] [--batch 0] [--dir /tmp]      (0 = the preset's default; --help)
 #include <torch/torch.h>
 
 #include <cstdio>
@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_cli.h"
 #include "bench/torch_bench.h"
 #include "core/progress.h"
 #include "core/thread_pool.h"
@@ -24,7 +25,6 @@
 #include "model/policy.h"
 
 using namespace omla;
-using bench::split;
 
 namespace {
 
@@ -82,27 +82,18 @@ int main(int argc, char** argv) {
   double min_s = 2.0;
   int batch_flag = 0;       // 0 = default_batch(preset)
   std::string dir = fs::temp_directory_path().string();
-  for (int i = 1; i < argc; ++i) {
-    std::string k = argv[i];
-    if (k == "--help" || k == "-h") {
-      std::cout << "omla_bench_features [--presets small,paper] [--encoders A0 (A0,A1)] [--threads 1,2]\n"
-                   "  [--frames 0 (0 = " << default_frames("small") << " small, " << default_frames("paper")
-                << " paper; rounded up to whole episodes)] [--seconds 2 (encode-only timing)]\n"
-                   "  [--batch 0 (frames per forward pass; 0 = " << default_batch("small") << " small, "
-                << default_batch("paper") << " paper)] [--dir " << dir << "]\n";
-      return 0;
-    }
-    if (i + 1 >= argc) { std::cerr << "option " << k << " needs a value\n"; return 2; }
-    std::string v = argv[++i];
-    if (k == "--presets") presets = split(v);
-    else if (k == "--encoders") encoders = split(v);
-    else if (k == "--threads") { threads.clear(); for (auto& t : split(v)) threads.push_back(std::stoi(t)); }
-    else if (k == "--frames") frames_flag = std::stoll(v);
-    else if (k == "--seconds") min_s = std::stod(v);
-    else if (k == "--batch") batch_flag = std::stoi(v);
-    else if (k == "--dir") dir = v;
-    else { std::cerr << "unknown option " << k << " (see --help)\n"; return 2; }
-  }
+  bench::Cli cli(argc, argv, "omla_bench_features", "Feature caching frames/s end to end and the encoder alone, GFLOP/s and % of the sgemm peak");
+  cli.app.add_option("--presets", presets, "presets, comma separated")->delimiter(',');
+  cli.app.add_option("--encoders", encoders, "encoders, comma separated (A0, A1)")->delimiter(',');
+  cli.app.add_option("--threads", threads, "thread counts, comma separated")->delimiter(',');
+  cli.app.add_option("--frames", frames_flag, "frames per store, rounded up to whole episodes (0 = " +
+                                                   std::to_string(default_frames("small")) + " small, " +
+                                                   std::to_string(default_frames("paper")) + " paper)");
+  cli.app.add_option("--seconds", min_s, "seconds of the encode-only timing");
+  cli.app.add_option("--batch", batch_flag, "frames per forward pass (0 = " + std::to_string(default_batch("small")) +
+                                                " small, " + std::to_string(default_batch("paper")) + " paper)");
+  cli.app.add_option("--dir", dir, "scratch folder for the stores");
+  cli.parse();
   Progress::set_quiet(true);
   const char* omp = std::getenv("OMP_NUM_THREADS");
   const char* tunables = std::getenv("GLIBC_TUNABLES");  // malloc's mmap/trim thresholds change these figures
@@ -111,12 +102,13 @@ int main(int argc, char** argv) {
             << "libtorch " << TORCH_VERSION << ", CPU, OMP_NUM_THREADS=" << (omp ? omp : "unset")
             << ", openblas_set_num_threads " << (blas ? "found (set to the thread count)" : "not found")
             << ", GLIBC_TUNABLES=" << (tunables ? tunables : "unset") << "\n"
+            << cli.blas_line() << "\n"
             << "synthetic stores (two cameras, blosc:zstd:5 images, episodes of ~100 steps), a random base per preset/encoder, "
                "tokens float16.\n"
             << "end to end = features::cache_features from opening the store to the last commit (policy load, image "
                "reads and decoding, encoder, float16 conversion, chunk writes and fsyncs); encode only = "
                "Policy::encode_frames on one preloaded batch. GFLOP/frame = matrix products of one encode_frames call "
-               "(counted). peak = 2048^3 torch::mm, measured right before each row with its thread count.\n\n";
+               "(counted). peak = " << bench::peak_description() << ", measured right before each row with its thread count.\n\n";
   std::vector<Row> rows;
   for (const auto& preset : presets) {
     const auto base_config = model::PolicyConfig::make(preset);

@@ -1,6 +1,6 @@
 // Episode-store benchmark: window sampling and image-chunk decoding, each beside the Python tools a
 // user would otherwise pick (numpy, zarr-python), measured in the same run.
-//   omla_bench_store [--seconds S] [--frames N]
+//   omla_bench_store [--seconds 2] [--frames 2000]   (--help lists the flags)
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -12,6 +12,7 @@
 #include <unistd.h>
 #include <vector>
 
+#include "bench/bench_cli.h"
 #include "core/file_io.h"
 #include "core/random.h"
 #include "formats/episode_store.h"
@@ -66,10 +67,10 @@ std::string fmt(const char* f, double v) {
 int main(int argc, char** argv) {
   double seconds = 2.0;
   int64_t frames = 2000;
-  for (int i = 1; i + 1 < argc; i += 2) {
-    if (!std::strcmp(argv[i], "--seconds")) seconds = std::atof(argv[i + 1]);
-    if (!std::strcmp(argv[i], "--frames")) frames = std::atoll(argv[i + 1]);
-  }
+  bench::Cli cli(argc, argv, "omla_bench_store", "Episode store: window sampling and image-chunk decoding beside numpy and zarr-python");
+  cli.app.add_option("--seconds", seconds, "seconds per window-sampling measurement");
+  cli.app.add_option("--frames", frames, "128x128 image frames written and decoded");
+  cli.parse();
   auto dir = std::filesystem::temp_directory_path() / ("omla_bench_store_" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
   const int C = 10, B = 1024;
@@ -174,7 +175,8 @@ int main(int argc, char** argv) {
   for (auto& f : std::filesystem::directory_iterator(img_store + "/data/images.zstd")) zstd_bytes += f.file_size();
   for (auto& f : std::filesystem::directory_iterator(img_store + "/data/images.blosc")) blosc_bytes += f.file_size();
 
-  std::printf("\n## episode store benchmark (%u hardware threads)\n\n", std::thread::hardware_concurrency());
+  std::printf("\n## episode store benchmark (%u hardware threads)\n\n%s\n\n", std::thread::hardware_concurrency(),
+              cli.blas_line().c_str());
   std::printf("| %-58s | %24s |\n|%s|%s|\n", "measure", "value", std::string(60, '-').c_str(), std::string(26, '-').c_str());
   row("windows/s, omla, 1 core (C=10, 2x64 f16 + 9 + 7 f32, mask)", fmt("%.0f", ours));
   double np_rate = peer_windows.is_object() ? peer_windows.value("numpy_windows_per_s", 0.0) : 0.0;

@@ -1,6 +1,6 @@
 // omla_bench_index: exact anchor lookup against the memory-bandwidth floor, and the faiss global
 // index (build time, recall@1 against exact search, queries/s) at 100k and 1M frames of 64-d features.
-// Prints markdown tables. Usage: omla_bench_index [--quick] [--threads N] [--max-rows N]
+// Prints markdown tables. Usage: omla_bench_index [--quick] [--threads 2] [--max-rows 1000000] (--help)
 #include <sys/stat.h>
 
 #include <algorithm>
@@ -13,6 +13,7 @@
 #include <thread>
 #include <vector>
 
+#include "bench/bench_cli.h"
 #include "core/progress.h"
 #include "core/random.h"
 #include "core/thread_pool.h"
@@ -274,21 +275,17 @@ int main(int argc, char** argv) {
   bool quick = false;
   int threads = 2;
   int64_t max_rows = 1000000;
-  for (int i = 1; i < argc; ++i) {
-    std::string a = argv[i];
-    if (a == "--quick") quick = true;
-    else if (a == "--threads" && i + 1 < argc) threads = std::atoi(argv[++i]);
-    else if (a == "--max-rows" && i + 1 < argc) max_rows = std::atoll(argv[++i]);
-    else {
-      std::fprintf(stderr, "usage: omla_bench_index [--quick] [--threads N] [--max-rows N]\n");
-      return 2;
-    }
-  }
+  bench::Cli cli(argc, argv, "omla_bench_index", "Exact anchor lookup against the memory-bandwidth floor, and the faiss global index");
+  cli.app.add_flag("--quick", quick, "smaller sizes (a quick look, not the figures)");
+  cli.app.add_option("--threads", threads, "threads (0 = all cores)");
+  cli.app.add_option("--max-rows", max_rows, "largest feature matrix of the faiss rows");
+  cli.parse();
   Progress::set_quiet(true);
   threads = resolve_threads(threads);
   double cpy = 0;
   double bw = read_bandwidth(size_t(quick ? 64 : 256) << 20, &cpy);
-  std::printf("# omla index benchmark\n\nmemory bandwidth (1 core, best of 3, 256 MiB): streaming read %.1f GB/s, memcpy "
+  std::printf("# omla index benchmark\n\n%s\n\n", cli.blas_line().c_str());
+  std::printf("memory bandwidth (1 core, best of 3, 256 MiB): streaming read %.1f GB/s, memcpy "
               "%.1f GB/s (read + write)\n", bw, cpy);
   bench_exact(threads, quick, bw);
   bench_faiss(threads, quick, max_rows);

@@ -1,6 +1,6 @@
 // Ingest benchmark: LIBERO-layout HDF5 -> store (ours vs a straightforward h5py + zarr-python converter
 // on the same files), and the RealSense path's per-stage times at 640x480.
-//   ingest_bench [--dir D] [--demos 50] [--steps 150] [--tasks 2] [--rs-frames 60] [--skip-python]
+//   ingest_bench [--dir D] [--demos 50] [--steps 150] [--tasks 2] [--rs-frames 60] [--skip-python]   (--help)
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_cli.h"
 #include "core/check.h"
 #include "core/progress.h"
 #include "core/version.h"
@@ -52,25 +53,23 @@ double run_python(const std::string& script, const std::string& out, const std::
 }  // namespace
 
 int main(int argc, char** argv) {
+  std::string dir = (fs::temp_directory_path() / "omla-ingest-bench").string();
+  int demos = 50, steps = 150, tasks = 2, rs_frames = 60;
+  bool skip_python = false;
+  omla::bench::Cli cli(argc, argv, "ingest_bench", "LIBERO HDF5 -> store beside an h5py + zarr-python converter; RealSense stages");
+  cli.app.add_option("--dir", dir, "scratch folder (removed at the end)");
+  cli.app.add_option("--demos", demos, "demos per task file");
+  cli.app.add_option("--steps", steps, "steps per demo");
+  cli.app.add_option("--tasks", tasks, "task files");
+  cli.app.add_option("--rs-frames", rs_frames, "RealSense frames");
+  cli.app.add_flag("--skip-python", skip_python, "do not run the Python converter");
+  cli.parse();
+  const bool python = !skip_python;
   try {
-    std::string dir = (fs::temp_directory_path() / "omla-ingest-bench").string();
-    int demos = 50, steps = 150, tasks = 2, rs_frames = 60;
-    bool python = true;
-    for (int i = 1; i < argc; ++i) {
-      std::string a = argv[i];
-      auto next = [&]() -> std::string { OMLA_CHECK(i + 1 < argc, a, "needs a value"); return argv[++i]; };
-      if (a == "--dir") dir = next();
-      else if (a == "--demos") demos = std::stoi(next());
-      else if (a == "--steps") steps = std::stoi(next());
-      else if (a == "--tasks") tasks = std::stoi(next());
-      else if (a == "--rs-frames") rs_frames = std::stoi(next());
-      else if (a == "--skip-python") python = false;
-      else OMLA_FAIL(a, "unknown flag");
-    }
     omla::Progress::set_quiet(true);
     fs::remove_all(dir);
     fs::create_directories(dir);
-    std::printf("# omla ingest benchmark (omla %s, %s)\n", omla::version(), omla::git_version());
+    std::printf("# omla ingest benchmark (omla %s, %s)\n%s\n", omla::version(), omla::git_version(), cli.blas_line().c_str());
 #ifndef NDEBUG
     std::printf("WARNING: debug build, figures are not representative\n");
 #endif

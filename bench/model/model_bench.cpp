@@ -1,7 +1,7 @@
 // Model benchmark: forward+backward samples/s of the sequence part on cached tokens (batch 32, C = 10) and of
 // the whole model on images, both presets, 1 and 2 threads; FLOPs per sample (counted in the forward pass,
 // x3 for forward+backward), achieved GFLOP/s and the fraction of the sgemm peak measured here.
-//   model_bench [--presets small,paper] [--encoders A0,A1] [--threads 1,2] [--seconds 2] [--whole-batch-paper 2]
+//   model_bench [--presets small,paper] [--encoders A0,A1] [--threads 1,2] [--seconds 2] [--whole-batch-paper 2] (--help)
 #include <dlfcn.h>
 #include <torch/torch.h>
 
@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_cli.h"
 #include "bench/torch_bench.h"
 #include "core/thread_pool.h"
 #include "core/version.h"
@@ -20,7 +21,6 @@
 
 using namespace omla::model;
 using omla::bench::sgemm_peak;
-using omla::bench::split;
 using omla::bench::time_steps;
 
 namespace {
@@ -40,23 +40,22 @@ int main(int argc, char** argv) {
   double min_s = 2.0;
   int64_t seq_batch = 32, whole_small = 8, whole_paper = 2;
   int blas_threads = 0;  // 0 = as many as torch's intra-op threads
-  for (int i = 1; i + 1 < argc; i += 2) {
-    std::string k = argv[i], v = argv[i + 1];
-    if (k == "--presets") presets = split(v);
-    else if (k == "--encoders") encoders = split(v);
-    else if (k == "--threads") { threads.clear(); for (auto& t : split(v)) threads.push_back(std::stoi(t)); }
-    else if (k == "--seconds") min_s = std::stod(v);
-    else if (k == "--blas-threads") blas_threads = std::stoi(v);
-    else if (k == "--seq-batch") seq_batch = std::stoll(v);
-    else if (k == "--whole-batch-small") whole_small = std::stoll(v);
-    else if (k == "--whole-batch-paper") whole_paper = std::stoll(v);
-    else { std::cerr << "unknown option " << k << "\n"; return 2; }
-  }
+  omla::bench::Cli cli(argc, argv, "model_bench", "Forward+backward samples/s of the sequence part and the whole model, GFLOP/s and % of the sgemm peak");
+  cli.app.add_option("--presets", presets, "presets, comma separated")->delimiter(',');
+  cli.app.add_option("--encoders", encoders, "encoders, comma separated")->delimiter(',');
+  cli.app.add_option("--threads", threads, "thread counts, comma separated")->delimiter(',');
+  cli.app.add_option("--seconds", min_s, "seconds per measurement");
+  cli.app.add_option("--blas-threads", blas_threads, "OpenBLAS threads (0 = as many as torch's)");
+  cli.app.add_option("--seq-batch", seq_batch, "windows per step of the sequence part");
+  cli.app.add_option("--whole-batch-small", whole_small, "windows per step of the whole small model");
+  cli.app.add_option("--whole-batch-paper", whole_paper, "windows per step of the whole paper model");
+  cli.parse();
   const char* omp = std::getenv("OMP_NUM_THREADS");
   bool blas = omla::set_blas_threads(1);
   std::cout << "# omla model benchmark (" << omla::git_version() << ")\n\n"
             << "libtorch " << TORCH_VERSION << ", CPU, OMP_NUM_THREADS=" << (omp ? omp : "unset")
             << ", openblas_set_num_threads " << (blas ? "found (set to the thread count)" : "not found") << "\n"
+            << cli.blas_line() << "\n"
             << "sample = one window of C = 10 steps; FLOPs = matrix products of the forward pass (counted) x 3 for forward+backward\n\n";
 
   std::vector<Row> rows;
@@ -130,7 +129,7 @@ int main(int argc, char** argv) {
         std::cerr << "done " << preset << " " << enc << " " << t << " thread(s)\n";
       }
 
-  std::cout << "sgemm peak (2048^3 torch::mm, measured before each preset/encoder/threads group):";
+  std::cout << "sgemm peak (" << omla::bench::peak_description() << ", measured before each preset/encoder/threads group):";
   for (auto& [t, g] : peaks) printf(" %d thr %.1f;", t, g);
   std::cout << " GFLOP/s\nOpenBLAS threads: " << (blas_threads > 0 ? std::to_string(blas_threads) : std::string("= torch threads"))
             << "\n\n| preset | enc | part | batch | threads | samples/s | ms/step | GFLOP/sample | GFLOP/s | of peak |\n"

@@ -1,6 +1,6 @@
 // sim_bench: control steps per second per core (both cameras rendered), expert success per task,
 // and demo recording throughput. Prints aligned `label : value` lines.
-//   sim_bench [--seeds N] [--threads T] [--size S] [--only rate|expert|record]
+//   sim_bench [--seeds 40] [--threads 0] [--size 128] [--only rate|expert|record]   (--help lists the flags)
 #include <unistd.h>
 
 #include <algorithm>
@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/bench_cli.h"
 #include "core/progress.h"
 #include "core/thread_pool.h"
 #include "core/version.h"
@@ -76,13 +77,13 @@ Rate measure(const std::string& suite, EnvOptions o, int min_steps, bool split_r
 int main(int argc, char** argv) {
   int seeds = 40, threads = 0, size = 128;
   std::string only;
-  for (int i = 1; i + 1 < argc; i += 2) {
-    std::string a = argv[i];
-    if (a == "--seeds") seeds = std::atoi(argv[i + 1]);
-    else if (a == "--threads") threads = std::atoi(argv[i + 1]);
-    else if (a == "--size") size = std::atoi(argv[i + 1]);
-    else if (a == "--only") only = argv[i + 1];
-  }
+  bench::Cli cli(argc, argv, "sim_bench", "Control steps/s per core, expert success per task, demo recording throughput");
+  cli.app.add_option("--seeds", seeds, "evaluation seeds per task for the expert's success");
+  cli.app.add_option("--threads", threads, "threads (0 = all cores)");
+  cli.app.add_option("--size", size, "camera image size, pixels");
+  cli.app.add_option("--only", only, "one part: rate, expert or record (empty = all)")
+      ->check(CLI::IsMember({"", "rate", "expert", "record"}));
+  cli.parse();
   threads = resolve_threads(threads);
   Progress::set_quiet(true);
 #ifndef NDEBUG
@@ -90,6 +91,7 @@ int main(int argc, char** argv) {
 #endif
   line("omla sim_bench", std::string(version()) + " (" + git_version() + ")");
   line("threads available", std::to_string(threads));
+  line("BLAS", omla::blas_description());
 
   // 1. control steps per second per core
   EnvOptions o;

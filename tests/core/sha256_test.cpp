@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <string>
 
 namespace omla {
@@ -12,6 +14,25 @@ TEST(Sha256, KnownVectors) {
   EXPECT_EQ(sha256_hex("abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq"),
             "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
   EXPECT_EQ(sha256_hex(std::string(1000000, 'a')), "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
+}
+
+TEST(Sha256, LongInputsInOddPiecesMatchKnownDigests) {
+  // many whole blocks at once (the SHA-NI path where the CPU has it) and pieces that split blocks
+  std::string a(1000000, 'a');
+  Sha256 s;
+  for (size_t at = 0; at < a.size();) {
+    size_t n = std::min(a.size() - at, size_t(1 + (at * 7919) % 5000));
+    s.update(a.data() + at, n);
+    at += n;
+  }
+  EXPECT_EQ(s.hex_digest(), "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
+  // digests from Python's hashlib: a message that is no whole number of blocks, and 3 MiB of varied bytes
+  std::string m;
+  for (int i = 0; i < 8192; ++i) m += "abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq";
+  EXPECT_EQ(sha256_hex(m), "9152639de46f2306b74cd6696165435ecbccd462392bb8e5ee2372680048577f");
+  std::string b(size_t(3) << 20, '\0');
+  for (size_t i = 0; i < b.size(); ++i) b[i] = char((i * i + 7 * i) % 251);
+  EXPECT_EQ(sha256_hex(b), "63cc1f984b4bc2615d76a57267d6b1c547af96712b8e1a267e7322f245e13c4e");
 }
 
 TEST(Sha256, IncrementalEqualsOneShot) {

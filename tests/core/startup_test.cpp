@@ -55,4 +55,16 @@ TEST(Startup, VersionSaysWhichKernelAndWhoChoseIt) {
   EXPECT_NE(own.find("(OpenBLAS's own detection)"), std::string::npos) << own;
 }
 
+TEST(Startup, IdleOpenMpThreadsWaitPassivelyUnlessTheUserSaysOtherwise) {
+  const std::string base = "env -u OMLA_OMP_CHOSEN -u OMLA_OMP_DEFAULT -u GOMP_SPINCOUNT";
+  std::string chosen = version_with(base + " -u OMP_WAIT_POLICY");
+  EXPECT_NE(chosen.find("openmp: OMP_WAIT_POLICY=passive (set by omla)"), std::string::npos) << chosen;
+  std::string user = version_with(base + " OMP_WAIT_POLICY=active");
+  EXPECT_NE(user.find("openmp: OMP_WAIT_POLICY=active (from the environment)"), std::string::npos) << user;
+  std::string spin = version_with(base + " -u OMP_WAIT_POLICY GOMP_SPINCOUNT=1000");
+  EXPECT_NE(spin.find("openmp: GOMP_SPINCOUNT=1000 (from the environment)"), std::string::npos) << spin;
+  std::string own = version_with(base + " -u OMP_WAIT_POLICY OMLA_OMP_DEFAULT=1");
+  EXPECT_NE(own.find("openmp: libgomp's default"), std::string::npos) << own;
+}
+
 }  // namespace omla

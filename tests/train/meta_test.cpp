@@ -95,6 +95,54 @@ TEST(Meta, SecondOrderGradientMatchesFiniteDifferences) {
   EXPECT_NEAR(an2, fd2, 1e-6 * std::max(1.0, std::abs(fd2)));
 }
 
+TEST(Meta, BatchedTasksEqualThePerTaskLoop) {
+  // the default preset's shapes, tasks with different numbers of meta-train windows (the short ones get padded)
+  for (auto dtype : {torch::kFloat64, torch::kFloat32}) {
+    auto c = model::PolicyConfig::make("small");
+    model::Policy p(c, torch::kCPU, dtype, 3);
+    p.eval();
+    for (auto& t : p.sequence()->parameters()) t.set_requires_grad(false);
+    auto a = p.new_adapter(model::LoraOptions().rank(4).alpha(8), 1);
+    {
+      torch::NoGradGuard g;
+      torch::manual_seed(5);
+      for (auto& t : a.params()) t.copy_(torch::randn_like(t) * 0.3);
+    }
+    std::vector<MetaTask> tasks;
+    for (int k = 0; k < 4; ++k) {
+      auto tr = random_batch(5 - k % 2, c, uint64_t(10 + k)), va = random_batch(1, c, uint64_t(20 + k));
+      for (auto* b : {&tr, &va}) b->tokens = b->tokens.to(dtype), b->task = b->task.to(dtype), b->actions = b->actions.to(dtype);
+      tasks.push_back({tr, va});
+    }
+    std::vector<torch::Tensor> lrs;
+    for (size_t i = 0; i < a.params().size(); ++i)
+      lrs.push_back(torch::full({}, 0.3 + 0.05 * double(i), dtype).set_requires_grad(true));
+    for (int steps : {1, 2}) {
+      MetaOptions o;
+      o.inner_steps = steps;
+      o.batch_tasks = true;
+      auto batched = meta_gradient(p, a, a.params(), lrs, tasks, o, 0.25);
+      o.batch_tasks = false;
+      auto loop = meta_gradient(p, a, a.params(), lrs, tasks, o, 0.25);
+      const std::string what = std::string(dtype == torch::kFloat64 ? "float64" : "float32") + ", inner steps " + std::to_string(steps);
+      EXPECT_NEAR(batched.meta_loss, loop.meta_loss, 1e-5 * std::max(1.0, std::abs(loop.meta_loss))) << what;
+      EXPECT_NEAR(batched.inner_loss, loop.inner_loss, 1e-5 * std::max(1.0, std::abs(loop.inner_loss))) << what;
+      ASSERT_EQ(batched.d_params.size(), loop.d_params.size());
+      ASSERT_EQ(batched.d_lrs.size(), loop.d_lrs.size());
+      double gmax = 0;
+      for (auto& g : loop.d_params) gmax = std::max(gmax, g.abs().max().item<double>());
+      ASSERT_GT(gmax, 1e-3) << "a gradient to compare";
+      for (size_t i = 0; i < loop.d_params.size(); ++i) {
+        ASSERT_EQ(batched.d_params[i].sizes(), loop.d_params[i].sizes());
+        EXPECT_LE((batched.d_params[i] - loop.d_params[i]).abs().max().item<double>(), 1e-5 * std::max(1.0, gmax)) << what << ", tensor " << i;
+      }
+      for (size_t i = 0; i < loop.d_lrs.size(); ++i)
+        EXPECT_NEAR(batched.d_lrs[i].item<double>(), loop.d_lrs[i].item<double>(),
+                    1e-5 * std::max(1.0, std::abs(loop.d_lrs[i].item<double>()))) << what << ", lr " << i;
+    }
+  }
+}
+
 TEST(Meta, AnchorsAreTheAnchorTablesAndWindowsLieAroundThem) {
   TinyRun run("anchors");
   auto store = formats::EpisodeStore::open(run.store);
