@@ -4,7 +4,6 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
-#include <regex>
 
 #include "core/check.h"
 #include "core/file_io.h"
@@ -37,23 +36,6 @@ int suite_task_of(const std::string& suite_name, const std::string& instruction)
     if (t.instruction == instruction) return t.index;
   OMLA_FAIL("task", "\"" << instruction << "\" is not a task of the " << suite_name << " suite");
 }
-
-namespace {
-
-// epoch -> checkpoint file of one task of a run
-std::map<int64_t, std::string> checkpoints(const train::RunLayout& layout, int64_t task, bool adapters) {
-  std::map<int64_t, std::string> out;
-  std::regex pattern(adapters ? "adapter_epoch_([0-9]+)\\.safetensors" : "model_epoch_([0-9]+)\\.safetensors");
-  if (!fs::is_directory(layout.task_dir(task))) return out;
-  for (auto& f : fs::directory_iterator(layout.task_dir(task))) {
-    std::smatch m;
-    std::string name = f.path().filename().string();
-    if (std::regex_match(name, m, pattern)) out[std::stoll(m[1])] = f.path().string();
-  }
-  return out;
-}
-
-}  // namespace
 
 MethodResults evaluate_run(const std::string& run_dir, const ContinualEvalOptions& o) {
   train::RunLayout layout(run_dir);
@@ -103,7 +85,7 @@ MethodResults evaluate_run(const std::string& run_dir, const ContinualEvalOption
   r.record.kept.assign(K, {});
   for (size_t k = 0; k < K; ++k) {
     r.record.tasks.push_back(suite_task_of(ro.suite, store->tasks()[size_t(tasks[k])]));
-    auto files = checkpoints(layout, tasks[k], adapters);
+    auto files = layout.epoch_files(tasks[k], adapters);
     OMLA_CHECK(!files.empty(), layout.task_dir(tasks[k]), "no saved checkpoint for this task");
     std::vector<int> epochs;
     std::vector<double> curve;

@@ -37,6 +37,8 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"seeds", seeds},
           {"scenario", scenario},
           {"other_suite", other_suite},
+          {"history", history},
+          {"text_film", text_film},
           {"pretrain_demos", pretrain_demos},
           {"pretrain_steps", pretrain_steps},
           {"pretrain_lr", pretrain_lr},
@@ -80,6 +82,8 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.seeds = merged["seeds"].get<std::vector<uint64_t>>();
     c.scenario = merged["scenario"];
     c.other_suite = merged["other_suite"];
+    c.history = merged["history"];
+    c.text_film = merged["text_film"];
     c.pretrain_demos = merged["pretrain_demos"];
     c.pretrain_steps = merged["pretrain_steps"];
     c.pretrain_lr = merged["pretrain_lr"];
@@ -113,14 +117,17 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
   // each built-in is the defaults plus these settings, read like a user's file
   static const std::map<std::string, const char*> builtins = {
       // small and fast: a few minutes on 2 cores
-      {"quickstart", R"({"pretrain_demos": 20, "demo_counts": [10], "pretrain_steps": 800, "pretrain_batch": 64,
+      {"quickstart", R"({"history": 1, "text_film": true, "pretrain_demos": 20, "demo_counts": [10],
+                         "pretrain_steps": 800, "pretrain_batch": 64,
                          "pretrain_window": 1, "sequence_epochs": 8, "curve_every": 400, "curve_scenes": 2, "epochs": 6,
                          "save_every": 3, "meta_iterations": 60, "lora_rank": 8, "scenes": 4, "eval_seeds": [0],
                          "max_steps": 150})"},
       // small policy, enough training to compare the methods on closed-loop success within about an hour on
-      // 2 cores: frame-level end-to-end pretraining, then the sequence part for 15 epochs on the frozen
-      // tokens; 300 steps is 3-5x the expert's 53-90, like LIBERO's limit
-      {"standard", R"({"pretrain_demos": 50, "demo_counts": [20], "pretrain_steps": 5000, "pretrain_batch": 64,
+      // 2 cores: a frame-level policy (history 1: with 10 steps it copies the last motion) with task-FiLM'd
+      // patches, end to end from images, then the sequence part for 15 epochs on the frozen tokens; 300
+      // steps is 3-5x the expert's 53-90, like LIBERO's limit (docs/train.md, "Recipes tried")
+      {"standard", R"({"history": 1, "text_film": true, "pretrain_demos": 50, "demo_counts": [20],
+                       "pretrain_steps": 5000, "pretrain_batch": 64,
                        "pretrain_window": 1, "sequence_epochs": 15, "curve_every": 2000, "curve_scenes": 4, "epochs": 10,
                        "save_every": 5, "meta_iterations": 100, "scenes": 20, "seeds": [0, 1, 2], "eval_seeds": [0],
                        "max_steps": 300})"},
@@ -149,8 +156,10 @@ struct Stages {
     auto j = nlohmann::json::parse(bytes.begin(), bytes.end(), nullptr, false);
     return j.is_object() && j.value("key", nlohmann::json()) == key;
   }
+  // `outputs`: what the stage writes; when it last ran with other settings they are that run's and are removed
+  // first (an interrupted run with the same settings keeps them, to resume)
   template <typename Fn>
-  void run(const std::string& stage, const nlohmann::json& key, Fn&& fn) {
+  void run(const std::string& stage, const nlohmann::json& key, Fn&& fn, const std::vector<std::string>& outputs = {}) {
     if (done(stage, key)) {
       std::cerr << "omla experiment: " << stage << ": done before with the same settings, reused\n";
       auto j = nlohmann::json::parse(read_text_file(path(stage)), nullptr, false);
@@ -158,6 +167,8 @@ struct Stages {
       return;
     }
     std::cerr << "omla experiment: " << stage << "\n";
+    if (path_exists(path(stage)))
+      for (const auto& o : outputs) std::filesystem::remove_all(o);
     auto t0 = std::chrono::steady_clock::now();
     fn();
     double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -187,6 +198,7 @@ MethodResults mean_over_seeds(const std::vector<MethodResults>& runs) {
   m.metrics = compute_metrics(m.record);
   for (auto& r : runs) {
     m.seed_fwt_means.push_back(r.metrics.fwt_mean);
+    m.seed_fwt.push_back(r.metrics.fwt);
     m.seed_bwt_means.push_back(r.metrics.bwt_mean);
   }
   return m;
@@ -257,6 +269,8 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
     po.out = base;
     po.preset = c.preset;
     po.encoder = enc;
+    po.history = c.history;
+    po.text_film = c.text_film;
     po.tasks = pretrain_tasks;
     po.demos = c.pretrain_demos;
     po.steps = c.pretrain_steps;
@@ -275,6 +289,7 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
     // the pretraining tasks as tasks of the suite they were recorded in (its first ones)
     std::vector<int> base_tasks;
     for (int t = 0; t < int(pretrain_tasks.size()); ++t) base_tasks.push_back(t);
+    const std::vector<std::string> pretrain_outputs = {base, train::pretrain_layout(base).dir()};
     stages.run("pretrain-" + enc, pkey, [&] {
       train::PretrainHooks hooks;
       if (c.curve_every > 0)
@@ -286,13 +301,11 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
           ro.max_steps = c.max_steps;
           ro.threads = c.threads;
           auto summary = summarize(evaluate_tasks(policy, base_tasks, ro));
-          std::cerr << "omla experiment: base at this step: success " << fmt2(summary["success"].get<double>()) << ", reached "
-                    << fmt2(summary["stages"]["reached"].get<double>()) << ", grasped "
-                    << fmt2(summary["stages"]["grasped"].get<double>()) << "\n";
+          std::cerr << "omla experiment: base at this step: " << describe_summary(summary) << "\n";
           return summary;
         };
       train::pretrain(po, hooks);
-    });
+    }, pretrain_outputs);
     // the base on its own pretraining tasks: whether it learned them says how to read the adaptation table
     const std::string base_eval = c.out + "/base_" + enc + "_eval.json";
     stages.run("eval-base-" + enc, {{"base", pkey}, {"scenes", c.scenes}, {"eval_seeds", c.eval_seeds}, {"max_steps", c.max_steps}}, [&] {
@@ -343,7 +356,7 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
             ao.meta_tasks = c.scenario == "S2" ? "pretrain" : "all";
             ao.run.seed = seed;
             train::adapt(ao);
-          });
+          }, {r.dir});
           nlohmann::json ekey = {{"adapt", akey}, {"scenes", c.scenes}, {"eval_seeds", c.eval_seeds}, {"max_steps", c.max_steps}};
           std::string eval_file = r.dir + "/eval.json";
           stages.run("eval-" + tag, ekey, [&] {
@@ -402,8 +415,9 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
     std::string meta_init = train::RunLayout(omla_dir).meta_init_file(adapt_tasks.back());
     if (path_exists(meta_init)) {
       auto st = formats::EpisodeStore::open(store);
-      auto cache = features::load_feature_cache(*st);
       auto base = model::Policy::load(bases[c.encoders[0]]);
+      // the cache of this base: the store may hold others of earlier bases
+      auto cache = features::load_feature_cache(*st, features::cache_for_base(*st, base.checksum()));
       std::vector<int64_t> shown(all_tasks.begin(), all_tasks.end());
       model::TextEncoderOptions text;
       in.before = representation_map(base, *st, cache, shown, text, 40);

@@ -75,6 +75,13 @@ std::string resolve_cache(const formats::EpisodeStore& store, const std::string&
   return ids[0];
 }
 
+std::string cache_for_base(const formats::EpisodeStore& store, const std::string& base_checksum) {
+  for (auto& id : list_caches(store))
+    if (formats::read_attrs(store.path() + "/features/" + id).value("checkpoint_checksum", std::string()) == base_checksum)
+      return id;
+  return "";
+}
+
 nlohmann::json cache_header_attrs(const formats::EpisodeStore& store, int64_t episodes_done, int64_t frame_tokens,
                                   int64_t embed, int64_t visual_dim) {
   return {{"format", "omla.feature_cache"},

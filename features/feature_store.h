@@ -31,6 +31,10 @@ std::vector<std::string> list_caches(const formats::EpisodeStore& store);
 // features folder (or the requested cache) and listing the caches present.
 std::string resolve_cache(const formats::EpisodeStore& store, const std::string& requested);
 
+// The id of the cache made by the base whose content checksum is `base_checksum` ("" when the store has none):
+// the one lookup of a cache by checkpoint.
+std::string cache_for_base(const formats::EpisodeStore& store, const std::string& base_checksum);
+
 // The attributes of a cache that its readers rely on (written by features::cache_features).
 struct CacheHeader {
   std::string encoder_id;

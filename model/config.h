@@ -42,6 +42,7 @@ struct PolicyConfig {
   int spatial_heads = 8;
   int spatial_head_dim = 120;
   int spatial_mlp = 256;
+  bool text_film = false;        // A0: FiLM of every patch token by the task (language-conditioned patches)
   // A1: ResNet-18 stem + layer1 (width) + layer2 (2*width), FiLM, spatial softmax (width keypoints)
   int resnet_width = 64;
   // GMM head

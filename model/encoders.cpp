@@ -53,6 +53,15 @@ void ViltEncoderImpl::reset() {
   patches = register_module("patches", torch::nn::ModuleList());
   for (int64_t i = 0; i < cams; ++i) patches->push_back(PatchEncoder(config));
   text_proj = register_module("text_proj", torch::nn::Linear(config.text_dim, e));
+  if (config.text_film) {
+    // starts as the identity: the patches are conditioned only as far as training finds it pays
+    film = register_module("film", torch::nn::Linear(config.text_dim, 2 * e));
+    torch::NoGradGuard no_grad;
+    film->weight.zero_();
+    film->bias.zero_();
+  } else {
+    film = nullptr;
+  }
   spatial_token = register_parameter("spatial_token", torch::randn({e}) * 0.02);
   patch_pos = register_parameter("patch_pos", torch::randn({cams, p, e}) * 0.02);
   modality = register_parameter("modality", torch::randn({cams + 2, e}) * 0.02);
@@ -67,8 +76,17 @@ torch::Tensor ViltEncoderImpl::forward(const std::vector<torch::Tensor>& images,
   const int64_t n = task.size(0), e = config.spatial_embed, cams = config.cameras;
   std::vector<torch::Tensor> seq;
   seq.push_back((spatial_token + modality[0]).expand({n, 1, e}));
-  for (int64_t c = 0; c < cams; ++c)
-    seq.push_back(patches[c]->as<PatchEncoderImpl>()->forward(images[c]) + patch_pos[c] + modality[1 + c]);
+  torch::Tensor gamma, beta;  // (N, 1, E) each
+  if (film) {
+    auto gb = lora_linear(task, film, -1, nullptr).unsqueeze(1).chunk(2, 2);
+    gamma = gb[0];
+    beta = gb[1];
+  }
+  for (int64_t c = 0; c < cams; ++c) {
+    auto p = patches[c]->as<PatchEncoderImpl>()->forward(images[c]);  // (N, P, E)
+    if (film) p = p * (1 + gamma) + beta;
+    seq.push_back(p + patch_pos[c] + modality[1 + c]);
+  }
   seq.push_back((lora_linear(task, text_proj, -1, nullptr) + modality[cams + 1]).unsqueeze(1));
   auto x = torch::cat(seq, 1);  // (N, 2 + cams * P, E)
   torch::Tensor none;
@@ -152,6 +170,8 @@ void PerFrameEncoderImpl::reset() {
   proprio = register_module("proprio", Mlp(config.proprio_dim, config.proprio_hidden, config.embed));
   proprio_mean = register_buffer("proprio_mean", torch::zeros({config.proprio_dim}));
   proprio_std = register_buffer("proprio_std", torch::ones({config.proprio_dim}));
+  task_mean = register_buffer("task_mean", torch::zeros({config.text_dim}));
+  task_scale = register_buffer("task_scale", torch::ones({1}));
 }
 
 torch::TensorOptions PerFrameEncoderImpl::tensor_options() const {
@@ -178,7 +198,7 @@ FrameFeatures PerFrameEncoderImpl::forward(const std::vector<torch::Tensor>& ima
                                    (task_in.dim() == 2 && task_in.size(0) == n && task_in.size(1) == config.text_dim)),
              "task", "task embedding must be (" << config.text_dim << ") or (N=" << n << ", " << config.text_dim
                                                 << "), got " << shape_str(task_in));
-  auto task = task_in.to(opts);
+  auto task = standardize_task(task_in.to(opts), task_mean, task_scale);
   if (task.dim() == 1) task = task.unsqueeze(0).expand({n, config.text_dim});
   // standardised like the demos: positions of a few cm and finger gaps of mm become unit-scale inputs
   auto prop = (proprio_in.to(opts) - proprio_mean) / proprio_std;

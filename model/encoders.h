@@ -46,6 +46,7 @@ class ViltEncoderImpl : public torch::nn::Cloneable<ViltEncoderImpl> {
   PolicyConfig config;
   torch::nn::ModuleList patches{nullptr};  // of PatchEncoder, one per camera
   torch::nn::Linear text_proj{nullptr};    // E -> spatial_embed
+  torch::nn::Linear film{nullptr};         // E -> 2 spatial_embed: (gamma, beta) of every patch (config.text_film)
   torch::Tensor spatial_token;             // (spatial_embed)
   torch::Tensor patch_pos;                 // (cameras, P, spatial_embed)
   torch::Tensor modality;                  // (cameras + 2, spatial_embed): spatial, cameras..., text
@@ -100,6 +101,8 @@ class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
   Mlp proprio{nullptr};                    // proprio_dim -> proprio_hidden -> D
   torch::Tensor proprio_mean;              // (proprio_dim,) subtracted before the MLP (buffer; the demos' mean)
   torch::Tensor proprio_std;               // (proprio_dim,) divided by after it (buffer; the demos' std, floored)
+  torch::Tensor task_mean;                 // (text_dim,) subtracted from the task embedding (buffer; see standardize_task)
+  torch::Tensor task_scale;                // (1,) divided by after it (buffer)
 };
 TORCH_MODULE(PerFrameEncoder);
 

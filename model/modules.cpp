@@ -40,8 +40,15 @@ torch::Tensor lora_linear(const torch::Tensor& x, const torch::nn::Linear& base,
       const auto& a = (*lora->params)[i];      // (r, in)
       const auto& b = (*lora->params)[i + 1];  // (out, r)
       auto xa = (lora->training && lora->dropout > 0) ? torch::dropout(x, lora->dropout, true) : x;
-      flops_add(2 * rows * a.size(0) * (a.size(1) + b.size(0)));
-      y = y + torch::linear(torch::linear(xa, a), b) * lora->scaling;
+      flops_add(2 * rows * a.size(-2) * (a.size(-1) + b.size(-2)));
+      if (a.dim() == 3) {
+        // G stacked adapters: group g of the batch's rows goes through adapter g (bmm over the groups)
+        auto xg = xa.reshape({a.size(0), -1, a.size(2)});                             // (G, rows / G, in)
+        auto d = torch::bmm(torch::bmm(xg, a.transpose(1, 2)), b.transpose(1, 2));  // (G, rows / G, out)
+        y = y + d.view(y.sizes()) * lora->scaling;
+      } else {
+        y = y + torch::linear(torch::linear(xa, a), b) * lora->scaling;
+      }
     }
   }
   return y;
@@ -292,6 +299,10 @@ void MlpImpl::reset() {
 }
 torch::Tensor MlpImpl::forward(const torch::Tensor& x) {
   return lora_linear(torch::relu(lora_linear(x, fc1, -1, nullptr)), fc2, -1, nullptr);
+}
+
+torch::Tensor standardize_task(const torch::Tensor& task, const torch::Tensor& mean, const torch::Tensor& scale) {
+  return (task - mean) / scale;
 }
 
 torch::Tensor sinusoidal_positions(int64_t length, int64_t dim, const torch::TensorOptions& options) {

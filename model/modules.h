@@ -14,6 +14,8 @@ namespace omla::model {
 
 // Adapter tensors bound to the adaptable linears ("slots") of a sequence part for one forward call.
 // Slot s is adapted when slot_to_param[s] >= 0: then A = (*params)[i] (r, in), B = (*params)[i + 1] (out, r).
+// Stacked adapters A (G, r, in), B (G, out, r) adapt the batch in G equal consecutive groups of rows, each with
+// its own adapter, in one batched product (OMLA's meta tasks of an iteration in one forward).
 // Built by Adapter::bind; the tensors may be any differentiable expressions (functional forward).
 struct LoraView {
   std::vector<int> slot_to_param;                    // one entry per slot of the sequence part
@@ -134,6 +136,11 @@ class MlpImpl : public torch::nn::Cloneable<MlpImpl> {
 TORCH_MODULE(Mlp);
 
 // Sinusoidal position encoding: (length, dim) with `options`' dtype and device.
+// The task embedding (..., E) as the policy reads it: (task - mean) / scale, with the mean and scale of the
+// pretraining tasks' embeddings (Policy::set_task_stats). The words every instruction shares ("pick up the
+// ... and place it in the bowl") cancel, so what tells the tasks apart is unit-scale, not a third of it.
+torch::Tensor standardize_task(const torch::Tensor& task, const torch::Tensor& mean, const torch::Tensor& scale);
+
 torch::Tensor sinusoidal_positions(int64_t length, int64_t dim, const torch::TensorOptions& options);
 
 // Number of elements of all parameters of a module (buffers excluded).

@@ -193,6 +193,28 @@ void Policy::set_proprio_stats(const std::vector<float>& mean, const std::vector
   checksum_cache_.clear();
 }
 
+void Policy::set_task_stats(const torch::Tensor& embeddings) {
+  OMLA_CHECK(embeddings.defined() && embeddings.dim() == 2 && embeddings.size(1) == config_.text_dim, "task",
+             "task statistics need (T, " << config_.text_dim << ") embeddings, got " << shape_str(embeddings));
+  auto e = embeddings.to(torch::kCPU, torch::kFloat64);
+  OMLA_CHECK(torch::isfinite(e).all().item<bool>(), "task", "a task embedding is not finite");
+  auto mean = torch::zeros({config_.text_dim}, torch::kFloat64);
+  auto scale = torch::ones({1}, torch::kFloat64);
+  if (e.size(0) >= 2) {
+    auto centred = e - e.mean(0, true);
+    double rms = centred.pow(2).mean().sqrt().item<double>();
+    // identical embeddings carry no task information to scale up: keep them as they are
+    if (rms > 1e-6) {
+      mean = e.mean(0);
+      scale.fill_(rms);
+    }
+  }
+  torch::NoGradGuard no_grad;
+  for (auto* m : {&frame_->task_mean, &sequence_->task_mean}) m->copy_(mean.to(m->device(), m->scalar_type()));
+  for (auto* s : {&frame_->task_scale, &sequence_->task_scale}) s->copy_(scale.to(s->device(), s->scalar_type()));
+  checksum_cache_.clear();
+}
+
 ActionSpec Policy::action_spec() const {
   auto& head = *sequence_->head;
   auto read = [](const torch::Tensor& t) {

@@ -79,6 +79,9 @@ class Policy {
   // The demos' proprio mean and std (P,) the per-frame part standardises its proprio input with (kept in the
   // checkpoint); std is floored at 1e-3 so a constant input stays finite.
   void set_proprio_stats(const std::vector<float>& mean, const std::vector<float>& std);
+  // The pretraining tasks' embeddings (T, E): both parts standardise every task embedding with their mean
+  // and the RMS of their deviations from it (kept in the checkpoint). Fewer than two tasks: the identity.
+  void set_task_stats(const torch::Tensor& task_embeddings);
   std::vector<int64_t> fixed_action_dims() const { return action_spec().dims(ActionSpec::kFixed); }
 
   // Parameters and buffers, named "frame.*" / "sequence.*".

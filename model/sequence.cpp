@@ -15,6 +15,8 @@ void SequencePolicyImpl::reset() {
   slots_.clear();
   task_proj = register_module("task_proj", torch::nn::Linear(config.text_dim, d));
   act_token = register_parameter("act_token", torch::randn({d}) * 0.02);
+  task_mean = register_buffer("task_mean", torch::zeros({config.text_dim}));
+  task_scale = register_buffer("task_scale", torch::ones({1}));
   layers = register_module("layers", torch::nn::ModuleList());
   const int64_t inner = int64_t(config.temporal_heads) * config.temporal_head_dim;
   for (int i = 0; i < config.temporal_layers; ++i) {
@@ -91,7 +93,7 @@ torch::Tensor SequencePolicyImpl::readout(const torch::Tensor& tokens_in, const 
                "adapter binding does not belong to this sequence part");
   const auto opts = tensor_options();
   auto tokens = tokens_in.to(opts);
-  auto task = task_in.to(opts);
+  auto task = standardize_task(task_in.to(opts), task_mean, task_scale);
   if (task.dim() == 1) task = task.unsqueeze(0).expand({b, config.text_dim});
 
   const int64_t s = config.step_tokens();

@@ -45,6 +45,8 @@ class SequencePolicyImpl : public torch::nn::Cloneable<SequencePolicyImpl> {
   PolicyConfig config;
   torch::nn::Linear task_proj{nullptr};   // E -> D
   torch::Tensor act_token;                // (D) the learned [ACT] token
+  torch::Tensor task_mean;                // (text_dim,) subtracted from the task embedding (buffer; see standardize_task)
+  torch::Tensor task_scale;               // (1,) divided by after it (buffer)
   torch::nn::ModuleList layers{nullptr};  // of TransformerLayer (slots 6 i .. 6 i + 5)
   torch::nn::LayerNorm ln{nullptr};
   GmmHead head{nullptr};                  // trunk linears are slots 6 L + j

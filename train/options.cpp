@@ -12,8 +12,8 @@ nlohmann::json RunOptions::to_json() const {
 }
 
 nlohmann::json PretrainOptions::to_json() const {
-  return {{"store", store}, {"out", out}, {"preset", preset}, {"encoder", encoder}, {"tasks", tasks},
-          {"demos", demos}, {"steps", steps}, {"window", window}, {"optim", optim.to_json()},
+  return {{"store", store}, {"out", out}, {"preset", preset}, {"encoder", encoder}, {"text_film", text_film}, {"history", history},
+          {"tasks", tasks}, {"demos", demos}, {"steps", steps}, {"window", window}, {"optim", optim.to_json()},
           {"sequence_epochs", sequence_epochs}, {"sequence_batch", sequence_batch}, {"sequence_lr", sequence_lr},
           {"eval_every", eval_every}, {"jitter", jitter}, {"shift", shift},
           {"cameras", cameras}, {"proprio", proprio}, {"text", text.to_json()}, {"save_every", save_every},
@@ -24,7 +24,8 @@ nlohmann::json MetaOptions::to_json() const {
   return {{"iterations", iterations}, {"meta_batch", meta_batch}, {"support", support}, {"half_window", half_window},
           {"inner_steps", inner_steps}, {"inner_lr", inner_lr}, {"learn_inner_lr", learn_inner_lr},
           {"first_order", first_order}, {"anchor", anchor}, {"train_data", train_data}, {"outer_lr", outer_lr},
-          {"outer_weight_decay", outer_weight_decay}, {"grad_clip", grad_clip}, {"threads", threads}};
+          {"outer_weight_decay", outer_weight_decay}, {"grad_clip", grad_clip}, {"threads", threads},
+          {"batch_tasks", batch_tasks}};
 }
 
 nlohmann::json AdaptOptions::to_json() const {

@@ -42,6 +42,8 @@ struct PretrainOptions {
   std::string out;                                   // the base checkpoint written
   std::string preset = "small";                      // model preset: small or paper
   std::string encoder = "A0";                        // A0 (ViLT) or A1 (ResNet)
+  bool text_film = false;                            // A0: FiLM of the patch tokens by the task (PolicyConfig::text_film)
+  int history = 0;                                   // steps the policy sees (PolicyConfig::history; 0 = the preset's 10)
   std::vector<int64_t> tasks = {0, 1, 2, 3, 4};      // store task indices
   int64_t demos = 0;                                 // episodes per task (first N of the train set), 0 = all
   int64_t steps = 300;                               // phase 1: optimizer steps end to end from images
@@ -76,7 +78,8 @@ struct MetaOptions {
   double outer_lr = 1e-4;          // outer AdamW (constant)
   double outer_weight_decay = 1e-4;
   double grad_clip = 100;
-  int threads = 2;                 // threads running the meta tasks of one iteration in parallel (measured: docs/train.md)
+  int threads = 2;                 // threads running the meta tasks of one iteration in parallel (measured: docs/train.md), when not batched
+  bool batch_tasks = true;         // the meta tasks of an iteration in one batched forward (stacked adapters; up to 32 windows each); false: one forward each
   nlohmann::json to_json() const;
 };
 

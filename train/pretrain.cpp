@@ -1,5 +1,6 @@
 // omla pretrain: multitask behaviour cloning of the whole policy from images (LIBERO's recipe).
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <iostream>
 
@@ -35,6 +36,10 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   OMLA_CHECK(o.sequence_batch > 0, "--sequence-batch", "must be at least 1");
   OMLA_CHECK(o.sequence_lr >= 0 && std::isfinite(o.sequence_lr), "--sequence-lr", "must be a finite value >= 0");
   OMLA_CHECK(o.eval_every >= 0, "--eval-every", "must be at least 0");
+  OMLA_CHECK(std::isfinite(o.optim.lr) && o.optim.lr >= 0, "--lr", "must be a finite rate >= 0, got " << o.optim.lr);
+  OMLA_CHECK(!o.optim.cosine || o.optim.lr_min <= o.optim.lr, "--lr-min",
+             "the cosine schedule ends at --lr-min " << o.optim.lr_min << ", above --lr " << o.optim.lr << " (it would rise)");
+  OMLA_CHECK(o.optim.grad_clip >= 0, "--grad-clip", "must be at least 0 (0 = no clipping), got " << o.optim.grad_clip);
   set_torch_threads(o.run.threads);
   auto dist = Distributed::from_env();
   const int rank = dist ? dist->rank() : 0, world = dist ? dist->world() : 1;
@@ -43,9 +48,14 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
 
   auto store = formats::EpisodeStore::open(o.store);
   auto config = model::PolicyConfig::make(o.preset, model::parse_encoder(o.encoder));
+  config.text_film = o.text_film;
+  if (o.history > 0) config.history = o.history;
   OMLA_CHECK(o.window >= 0 && o.window <= config.history, "--window",
              "a training window has 1 to " << config.history << " steps (0 = " << config.history << "), got " << o.window);
   const int window = o.window > 0 ? o.window : config.history;
+  OMLA_CHECK(o.shift >= 0 && o.shift < config.image_size, "--shift",
+             "the random shift is 0 to " << config.image_size - 1 << " pixels (the policy's images are " << config.image_size << " wide), got "
+                                         << o.shift);
   model::TextEncoderOptions text = o.text;
   text.dim = config.text_dim;
   auto device = model::parse_device(o.run.device);
@@ -62,6 +72,8 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   ImageData data(*store, o.cameras, o.proprio, task_embeddings, window, config.image_size, config.proprio_dim);
   const auto [proprio_mean, proprio_std] = data.proprio_stats(episodes);
   policy.set_proprio_stats(proprio_mean, proprio_std);
+  // what tells the pretraining tasks apart, at unit scale (the shared words of the instructions cancel)
+  policy.set_task_stats(task_embeddings.index_select(0, torch::tensor(o.tasks, torch::kLong)));
   const int64_t N = sampler.num_windows();
   OMLA_CHECK(N > 0, "--tasks", "the pretraining tasks have no windows");
   // phase 2: every full-history window of the pretraining episodes, sequence_epochs times

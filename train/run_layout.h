@@ -14,6 +14,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <string>
 
 namespace omla::train {
@@ -35,6 +36,8 @@ class RunLayout {
   std::string epoch_file(int64_t task, int64_t epoch, bool adapters) const {
     return task_dir(task) + (adapters ? "/adapter_epoch_" : "/model_epoch_") + std::to_string(epoch) + ".safetensors";
   }
+  // epoch -> epoch_file of every epoch checkpoint of `task` on disk (the one parser of those names)
+  std::map<int64_t, std::string> epoch_files(int64_t task, bool adapters) const;
   std::string meta_init_file(int64_t task) const { return task_dir(task) + "/meta_init.safetensors"; }
   std::string final_file(int64_t task) const { return task_dir(task) + "/final.safetensors"; }
 

@@ -447,3 +447,60 @@ TEST(Policy, ProprioIsStandardisedWithTheDemosStatistics) {
 }
 
 }  // namespace omla::model
+
+namespace omla::model {
+
+TEST(Policy, TaskEmbeddingsAreStandardisedWithThePretrainingTasks) {
+  auto c = tiny_config();
+  Policy p(c, torch::kCPU, torch::kFloat32, 4);
+  p.eval();
+  // three tasks sharing a large common part, as instructions that differ in one or two words do
+  torch::manual_seed(1);
+  auto common = torch::randn({c.text_dim}) * 5;
+  auto tasks = common + torch::randn({3, c.text_dim});
+  auto w = random_batch(c, 2, 3);
+  auto plain = p.clone();
+  plain.eval();
+  p.set_task_stats(tasks);
+  auto z = standardize_task(tasks, p.sequence()->task_mean, p.sequence()->task_scale);
+  EXPECT_LT(z.mean(0).abs().max().item<double>(), 1e-5);   // the common part is gone
+  EXPECT_NEAR(z.pow(2).mean().sqrt().item<double>(), 1.0, 1e-5);  // unit scale
+  EXPECT_TRUE(torch::equal(p.frame()->task_mean, p.sequence()->task_mean));
+  // the whole policy reads the task as the plain policy reads the standardised one, in both parts
+  torch::NoGradGuard ng;
+  auto a = p.forward(w.images, w.proprio, tasks[0]).means;
+  auto b = plain.forward(w.images, w.proprio, z[0]).means;
+  EXPECT_TRUE(torch::allclose(a, b, 1e-5, 1e-5));
+  // kept in the checkpoint
+  auto path = temp_path("task_stats.safetensors");
+  p.save(path);
+  auto q = Policy::load(path);
+  q.eval();
+  EXPECT_TRUE(torch::allclose(q.forward(w.images, w.proprio, tasks[0]).means, a, 1e-6, 1e-6));
+  // one task (or identical ones) has nothing to standardise: the identity
+  Policy one(c, torch::kCPU, torch::kFloat32, 4);
+  one.set_task_stats(tasks.slice(0, 0, 1));
+  EXPECT_TRUE(torch::equal(one.sequence()->task_mean, torch::zeros({c.text_dim})));
+  EXPECT_EQ(one.sequence()->task_scale.item<float>(), 1.f);
+  EXPECT_THROW(p.set_task_stats(torch::zeros({2, c.text_dim + 1})), Error);
+}
+
+TEST(Policy, TextFilmConditionsThePatchesAndStartsAsTheIdentity) {
+  auto c = tiny_config();
+  c.text_film = true;
+  EXPECT_TRUE(PolicyConfig::from_json(c.to_json()).text_film);
+  EXPECT_FALSE(PolicyConfig::from_json(tiny_config().to_json()).text_film);
+  Policy p(c, torch::kCPU, torch::kFloat32, 5);
+  p.train();
+  auto& film = p.frame()->vilt->film;
+  ASSERT_TRUE(film);
+  EXPECT_EQ(film->weight.abs().sum().item<double>(), 0.0);
+  auto w = random_batch(c, 2, 7);
+  auto actions = torch::rand({2, c.history, c.action_dim}) * 2 - 1;
+  p.loss(w.images, w.proprio, w.task, actions).backward();
+  // learned: the task's gradient reaches the FiLM weights
+  ASSERT_TRUE(film->weight.grad().defined());
+  EXPECT_GT(film->weight.grad().abs().sum().item<double>(), 0.0);
+}
+
+}  // namespace omla::model

@@ -1,0 +1,36 @@
+#include "train/run_layout.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+namespace omla::train {
+
+TEST(RunLayout, EpochFilesAreTheNamesEpochFileWrites) {
+  namespace fs = std::filesystem;
+  const std::string dir = ::testing::TempDir() + "omla_run_layout";
+  fs::remove_all(dir);
+  RunLayout layout(dir);
+  fs::create_directories(layout.task_dir(5));
+  auto touch = [](const std::string& p) { std::ofstream(p) << "x"; };
+  touch(layout.epoch_file(5, 3, true));
+  touch(layout.epoch_file(5, 10, true));
+  touch(layout.epoch_file(5, 4, false));  // another method's kind of file
+  for (const char* stray : {"adapter_epoch_.safetensors", "adapter_epoch_03.safetensors", "adapter_epoch_2.safetensors.tmp",
+                            "adapter_epoch_x1.safetensors", "final.safetensors"})
+    touch(layout.task_dir(5) + "/" + stray);
+  auto adapters = layout.epoch_files(5, true);
+  ASSERT_EQ(adapters.size(), 2u);
+  EXPECT_EQ(adapters.at(3), layout.epoch_file(5, 3, true));
+  EXPECT_EQ(adapters.at(10), layout.epoch_file(5, 10, true));
+  auto models = layout.epoch_files(5, false);
+  ASSERT_EQ(models.size(), 1u);
+  EXPECT_EQ(models.begin()->first, 4);
+  EXPECT_TRUE(layout.epoch_files(6, true).empty());  // no folder: none
+  EXPECT_TRUE(method_writes_adapters("omla") && method_writes_adapters("lora"));
+  EXPECT_FALSE(method_writes_adapters("er") || method_writes_adapters("seqft"));
+  fs::remove_all(dir);
+}
+
+}  // namespace omla::train
