@@ -115,6 +115,24 @@ void make_dirs(const std::string& path) {
   OMLA_CHECK(!ec, path, "cannot create folder: " << ec.message());
 }
 
+void check_can_create(const std::string& path, const std::string& what) {
+  OMLA_CHECK(!path.empty(), path, "cannot create " << what << ": the path is empty");
+  // the nearest existing ancestor must be a folder we can write in
+  std::error_code ec;
+  fs::path p(path), up = fs::path(path).parent_path();
+  while (!up.empty() && !fs::exists(up, ec)) up = up.parent_path();
+  if (up.empty()) up = ".";
+  OMLA_CHECK(fs::is_directory(up, ec), path, "cannot create " << what << ": " << up.string() << " is a file, not a folder");
+  OMLA_CHECK(::access(up.c_str(), W_OK) == 0, path,
+             "cannot create " << what << ": the folder " << up.string() << " is not writable (" << std::strerror(errno) << ")");
+  long max = ::pathconf(up.c_str(), _PC_NAME_MAX);
+  if (max <= 0) max = 255;
+  for (const auto& part : p)
+    OMLA_CHECK(part.string().size() <= size_t(max), path,
+               "cannot create " << what << ": a name in the path has " << part.string().size()
+                                << " characters, the file system allows at most " << max);
+}
+
 bool path_exists(const std::string& path) {
   std::error_code ec;
   return fs::exists(path, ec);
@@ -157,13 +175,13 @@ MappedFile::~MappedFile() {
   if (data_) ::munmap(const_cast<uint8_t*>(data_), size_);
 }
 
-FileLock::FileLock(const std::string& path) {
+FileLock::FileLock(const std::string& path, const std::string& held, const std::string& subject) {
   fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   OMLA_CHECK(fd_ >= 0, path, "cannot open lock file: " << std::strerror(errno));
   if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
     ::close(fd_);
     fd_ = -1;
-    OMLA_FAIL(path, "another process is writing to this store; wait for it to finish");
+    OMLA_FAIL(subject.empty() ? path : subject, held);
   }
 }
 

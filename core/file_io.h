@@ -25,6 +25,10 @@ void sync_filesystem(const std::string& path);
 
 // Creates a folder and its parents; no error if it exists.
 void make_dirs(const std::string& path);
+// Checks that `path` can be created (or replaced): every name in it fits the file system, and its nearest
+// existing ancestor is a folder. Throws omla::Error naming `path` and saying what (`what`, e.g. "the store")
+// could not be created and why, before any work is done.
+void check_can_create(const std::string& path, const std::string& what);
 bool path_exists(const std::string& path);
 uint64_t file_size(const std::string& path);
 
@@ -45,7 +49,10 @@ class MappedFile {
 // An exclusive advisory lock on a file (created if missing), held until destruction.
 class FileLock {
  public:
-  explicit FileLock(const std::string& path);  // throws if another process holds it
+  // Throws omla::Error naming `subject` (default: the lock file) with `held` when another process holds it.
+  explicit FileLock(const std::string& path,
+                    const std::string& held = "another process is writing to this store; wait for it to finish",
+                    const std::string& subject = "");
   ~FileLock();
   FileLock(const FileLock&) = delete;
   FileLock& operator=(const FileLock&) = delete;

@@ -63,15 +63,19 @@ Compressor Compressor::parse(const std::string& text, const std::string& subject
     if (colon == std::string::npos) break;
     start = colon + 1;
   }
-  auto number = [&](const std::string& s) {
-    OMLA_CHECK(!s.empty() && s.find_first_not_of("-0123456789") == std::string::npos, subject,
+  // a level out of the codec's range is an error, not silently clamped by the library
+  auto number = [&](const std::string& s, int lo, int hi) {
+    OMLA_CHECK(!s.empty() && s.size() < 6 && s.find_first_not_of("-0123456789") == std::string::npos, subject,
                "compression level '" << s << "' is not a number");
-    return std::stoi(s);
+    int level = std::stoi(s);
+    OMLA_CHECK(level >= lo && level <= hi, subject,
+               "codec '" << text << "': the " << parts[0] << " level must be " << lo << " to " << hi << ", got " << level);
+    return level;
   };
   if (parts[0] == "none" && parts.size() == 1) return none();
-  if (parts[0] == "zstd" && parts.size() <= 2) return zstd(parts.size() == 2 ? number(parts[1]) : 3);
+  if (parts[0] == "zstd" && parts.size() <= 2) return zstd(parts.size() == 2 ? number(parts[1], -7, 22) : 3);
   if (parts[0] == "blosc" && parts.size() <= 3) {
-    Compressor c = blosc(parts.size() >= 2 ? parts[1] : "zstd", parts.size() == 3 ? number(parts[2]) : 5);
+    Compressor c = blosc(parts.size() >= 2 ? parts[1] : "zstd", parts.size() == 3 ? number(parts[2], 0, 9) : 5);
     blosc_cname_or_throw(c.cname, subject);
     return c;
   }

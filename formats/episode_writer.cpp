@@ -1,12 +1,18 @@
 #include "formats/episode_writer.h"
 
+#include <fcntl.h>
+#include <signal.h>
+#include <stdio.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <atomic>
+#include <cerrno>
 #include <chrono>
+#include <cstdlib>
 #include <cstring>
 #include <ctime>
 #include <filesystem>
-
-#include <unistd.h>
 
 #include "core/check.h"
 #include "core/file_io.h"
@@ -65,7 +71,41 @@ void EpisodeData::set_ragged(const std::string& key, const void* values, size_t 
   columns_[key] = Column{values, bytes, std::move(counts)};
 }
 
-std::unique_ptr<EpisodeWriter> EpisodeWriter::create(const std::string& path, const StoreSpec& spec, bool overwrite) {
+namespace {
+
+constexpr const char* kNewPrefix = ".omla-new-";  // a store being built, beside its final path
+constexpr const char* kOldPrefix = ".omla-old-";  // a replaced store, removed once the new one is in place
+
+// A fresh name beside `path`: short, so a store whose own name is near the file system's limit still
+// fits, and unique per process and call (two threads may create stores at once).
+std::string staging_path(const std::string& path, const char* prefix) {
+  static std::atomic<uint64_t> counter{0};
+  fs::path parent = fs::path(path).parent_path();
+  std::string name = prefix + std::to_string(::getpid()) + "-" + std::to_string(counter++);
+  return parent.empty() ? name : (parent / name).string();
+}
+
+// Removes what creators killed with -9 left beside `path` (their process is gone).
+void remove_abandoned_staging(const std::string& path) {
+  fs::path parent = fs::path(path).parent_path();
+  if (parent.empty()) parent = ".";
+  std::error_code ec;
+  for (fs::directory_iterator it(parent, ec), end; !ec && it != end; it.increment(ec)) {
+    std::string name = it->path().filename().string();
+    for (const char* prefix : {kNewPrefix, kOldPrefix}) {
+      if (name.rfind(prefix, 0) != 0) continue;
+      long pid = std::strtol(name.c_str() + std::strlen(prefix), nullptr, 10);
+      if (pid > 0 && pid != long(::getpid()) && ::kill(pid_t(pid), 0) != 0 && errno == ESRCH) {
+        std::error_code ignored;
+        fs::remove_all(it->path(), ignored);
+      }
+    }
+  }
+}
+
+}  // namespace
+
+std::unique_ptr<EpisodeWriter> EpisodeWriter::build(const std::string& path, const StoreSpec& spec, bool overwrite, bool for_append) {
   OMLA_CHECK(spec.fps > 0, "fps", "fps must be positive");
   for (auto& f : spec.features) {
     OMLA_CHECK(!f.key.empty() && f.key[0] != '.' && f.key.find('/') == std::string::npos, f.key,
@@ -74,77 +114,134 @@ std::unique_ptr<EpisodeWriter> EpisodeWriter::create(const std::string& path, co
     int same = int(std::count_if(spec.features.begin(), spec.features.end(), [&](const FeatureSpec& g) { return g.key == f.key; }));
     OMLA_CHECK(same == 1, f.key, "feature declared twice");
   }
-  if (path_exists(path)) {
+  check_can_create(path, "the store");
+  if (path_exists(path) && !for_append) {
+    std::error_code ec;
     bool is_store = path_exists(path + "/.zgroup") && read_attrs(path).contains("omla");
-    bool empty = fs::is_directory(path) && fs::is_empty(path);
+    bool empty = fs::is_directory(path, ec) && fs::is_empty(path, ec);
     OMLA_CHECK(empty || (is_store && overwrite), path,
                (is_store ? "a store already exists here; pass --overwrite to replace it"
                          : "path exists and is not an omla store; choose another output path"));
   }
+  remove_abandoned_staging(path);
   // built under a temporary name and renamed into place: a killed create leaves no half store
-  std::string tmp = path + ".creating." + std::to_string(::getpid());
-  fs::remove_all(tmp);
-  create_group(tmp);
-  create_group(tmp + "/data");
-  create_group(tmp + "/meta");
   auto w = std::unique_ptr<EpisodeWriter>(new EpisodeWriter());
-  w->path_ = path;
+  w->final_path_ = path;
+  w->overwrite_ = overwrite;
+  w->path_ = w->staging_ = staging_path(path, kNewPrefix);
   w->spec_ = spec;
   w->created_ = {{"by", std::string("omla ") + version() + " (" + git_version() + ")"}, {"time", now_iso8601()}};
-  auto make = [&](const std::string& rel, const FeatureSpec& f, int64_t chunk_rows) {
-    ArrayMeta m;
-    m.shape = {0};
-    m.chunks = {chunk_rows};
-    for (auto s : f.shape) {
-      m.shape.push_back(s);
-      m.chunks.push_back(std::max<int64_t>(1, s));
+  const std::string tmp = w->staging_;
+  try {
+    create_group(tmp);
+    // the lock moves with the folder: whoever renames it into place already holds it
+    w->lock_ = std::make_unique<FileLock>(tmp + "/.omla-writer.lock");
+    create_group(tmp + "/data");
+    create_group(tmp + "/meta");
+    auto make = [&](const std::string& rel, const FeatureSpec& f, int64_t chunk_rows) {
+      ArrayMeta m;
+      m.shape = {0};
+      m.chunks = {chunk_rows};
+      for (auto s : f.shape) {
+        m.shape.push_back(s);
+        m.chunks.push_back(std::max<int64_t>(1, s));
+      }
+      m.dtype = f.dtype;
+      m.compressor = f.compressor;
+      m.fill_value = 0;
+      ZarrArray::create(tmp + "/" + rel, m);
+    };
+    std::vector<FeatureSpec> all = spec.features;
+    for (auto& f : auto_features()) all.push_back(f);
+    for (auto& f : all) {
+      if (f.ragged) {
+        create_group(tmp + "/ragged");
+        create_group(tmp + "/ragged/" + f.key);
+        FeatureSpec ends;
+        ends.dtype = dtype_i64();
+        make(ragged_values_path(f.key), f, f.resolved_chunk_steps());
+        make(ragged_ends_path(f.key), ends, ends.resolved_chunk_steps());
+      } else {
+        make(data_array_path(f.key), f, f.resolved_chunk_steps());
+      }
     }
-    m.dtype = f.dtype;
-    m.compressor = f.compressor;
-    m.fill_value = 0;
-    ZarrArray::create(tmp + "/" + rel, m);
-  };
-  std::vector<FeatureSpec> all = spec.features;
-  for (auto& f : auto_features()) all.push_back(f);
-  for (auto& f : all) {
-    if (f.ragged) {
-      create_group(tmp + "/ragged");
-      create_group(tmp + "/ragged/" + f.key);
-      FeatureSpec ends;
-      ends.dtype = dtype_i64();
-      make(ragged_values_path(f.key), f, f.resolved_chunk_steps());
-      make(ragged_ends_path(f.key), ends, ends.resolved_chunk_steps());
-    } else {
-      make(data_array_path(f.key), f, f.resolved_chunk_steps());
-    }
+    FeatureSpec meta_column;
+    meta_column.dtype = dtype_i64();
+    for (const char* name : {"episode_ends", "episode_task", "episode_source"}) make(std::string("meta/") + name, meta_column, kMetaChunkRows);
+    write_attrs(tmp, w->root_attrs());
+    w->load_state();
+  } catch (const Error& e) {
+    w.reset();  // the destructor removes the folder being built
+    throw Error(std::string("cannot create the store: ") + e.what(), path, e.condition(), e.location());
   }
-  FeatureSpec meta_column;
-  meta_column.dtype = dtype_i64();
-  for (const char* name : {"episode_ends", "episode_task", "episode_source"}) make(std::string("meta/") + name, meta_column, kMetaChunkRows);
-  write_attrs(tmp, w->root_attrs());
-  sync_filesystem(tmp);
-  // an old store being replaced is moved aside first and removed only once the new one is in place
-  std::string replaced = path + ".replaced." + std::to_string(::getpid());
-  bool had_old = path_exists(path) && !(fs::is_directory(path) && fs::is_empty(path));
-  std::error_code ec;
-  if (had_old) fs::rename(path, replaced, ec);
-  OMLA_CHECK(!ec, path, "cannot move the old store aside: " << ec.message());
-  fs::rename(tmp, path, ec);
-  OMLA_CHECK(!ec, path, "cannot move the new store into place: " << ec.message());
-  if (had_old) fs::remove_all(replaced);
-  w->lock_ = std::make_unique<FileLock>(path + "/.omla-writer.lock");
-  w->load_state();
   return w;
+}
+
+bool EpisodeWriter::move_into_place() {
+  OMLA_CHECK(!staging_.empty(), final_path_, "internal: the store is already in place");
+  const std::string& path = final_path_;
+  sync_filesystem(staging_);
+  columns_.clear();  // reopened at the final path below
+  std::error_code ec;
+  // an empty folder is taken over; an old store being replaced is moved aside first (under its writer
+  // lock, so a run still writing to it keeps it) and removed only once the new one is in place
+  if (fs::is_directory(path, ec) && fs::is_empty(path, ec)) fs::remove(path, ec);
+  std::string replaced;
+  std::unique_ptr<FileLock> old_lock;
+  if (path_exists(path) && overwrite_) {
+    old_lock = std::make_unique<FileLock>(path + "/.omla-writer.lock", "another process is writing to the store being replaced", path);
+    replaced = staging_path(path, kOldPrefix);
+    fs::rename(path, replaced, ec);
+    OMLA_CHECK(!ec, path, "cannot move the old store aside: " << ec.message());
+  }
+  // no-replace: of two writers creating the same store at once, the second learns it lost the race
+  int rc = ::renameat2(AT_FDCWD, staging_.c_str(), AT_FDCWD, path.c_str(), RENAME_NOREPLACE);
+  if (rc != 0 && errno == EINVAL && !path_exists(path)) rc = ::rename(staging_.c_str(), path.c_str());  // no renameat2 here
+  const int err = rc == 0 ? 0 : errno;
+  if (err != 0) {
+    if (!replaced.empty()) fs::rename(replaced, path, ec);
+    if (err == EEXIST || err == ENOTEMPTY) return false;
+    OMLA_FAIL(path, "cannot move the new store into place: " << std::strerror(err));
+  }
+  if (!replaced.empty()) fs::remove_all(replaced, ec);
+  path_ = path;
+  staging_.clear();
+  load_state();
+  return true;
+}
+
+std::unique_ptr<EpisodeWriter> EpisodeWriter::create(const std::string& path, const StoreSpec& spec, bool overwrite) {
+  auto w = build(path, spec, overwrite, false);
+  OMLA_CHECK(w->move_into_place(), path, "another run created a store here at the same moment; run again to append to it");
+  return w;
+}
+
+std::unique_ptr<EpisodeWriter> EpisodeWriter::create_staged(const std::string& path, const StoreSpec& spec, bool overwrite) {
+  return build(path, spec, overwrite, false);
+}
+
+void EpisodeWriter::finish() {
+  if (staging_.empty()) return;
+  OMLA_CHECK(pending_episodes() == 0, final_path_, "internal: commit before finish");
+  OMLA_CHECK(move_into_place(), final_path_, "another run created a store here while this one was being written; nothing was replaced");
 }
 
 std::unique_ptr<EpisodeWriter> EpisodeWriter::open(const std::string& path) {
   auto w = std::unique_ptr<EpisodeWriter>(new EpisodeWriter());
-  w->open_existing(path);
+  try {
+    w->open_existing(path);
+  } catch (const nlohmann::json::exception& e) {
+    OMLA_FAIL(path + "/.zattrs", "malformed store attributes: " << e.what());
+  }
   return w;
 }
 
 std::unique_ptr<EpisodeWriter> EpisodeWriter::open_or_create(const std::string& path, const StoreSpec& spec) {
-  if (!path_exists(path + "/.zgroup")) return create(path, spec, false);
+  if (!path_exists(path + "/.zgroup")) {
+    auto created = build(path, spec, false, true);
+    if (created->move_into_place()) return created;
+    // another run created it meanwhile: append to it (its lock keeps us out while it writes)
+  }
   auto w = open(path);
   for (auto& f : spec.features) {
     const FeatureSpec* have = w->spec().find(f.key);
@@ -172,7 +269,7 @@ void EpisodeWriter::open_existing(const std::string& path) {
   OMLA_CHECK(o.contains("features") && o["features"].is_object(), path + "/.zattrs", "omla.features is missing");
   for (auto it = o["features"].begin(); it != o["features"].end(); ++it)
     if (!is_auto_column(it.key())) spec_.features.push_back(FeatureSpec::from_json(it.key(), it.value(), path + "/.zattrs"));
-  for (auto& t : o.value("tasks", nlohmann::json::array())) tasks_.push_back(t.value("instruction", std::string()));
+  tasks_ = task_instructions(o, path + "/.zattrs");
   sources_ = o.value("sources", nlohmann::json::array());
   episode_sets_ = o.value("episode_sets", nlohmann::json::object());
   metadata_ = o.value("metadata", nlohmann::json::object());
@@ -197,7 +294,7 @@ void EpisodeWriter::load_state() {
     auto array = ZarrArray::open(path_ + "/" + rel);
     columns_.push_back(std::unique_ptr<Column>(new Column{rel, RowAppender(std::move(array), committed)}));
     Column* c = columns_.back().get();
-    if (c->rows.array().meta().shape[0] != committed) c->rows.write_shape(true);  // repair an interrupted append
+    if (!c->rows.published()) c->rows.write_shape(true);  // repair an interrupted append
     by_key_[key] = c;
     return c;
   };
@@ -227,7 +324,14 @@ void EpisodeWriter::load_state() {
   committed_metadata_ = metadata_;
 }
 
-EpisodeWriter::~EpisodeWriter() = default;
+EpisodeWriter::~EpisodeWriter() {
+  if (staging_.empty()) return;
+  // a store built aside and never moved into place leaves nothing behind
+  columns_.clear();
+  lock_.reset();
+  std::error_code ec;
+  fs::remove_all(staging_, ec);
+}
 
 int64_t EpisodeWriter::add_task(const std::string& instruction) {
   OMLA_CHECK(!instruction.empty(), "task", "a task needs a non-empty language instruction");

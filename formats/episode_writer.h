@@ -53,8 +53,13 @@ class EpisodeData {
 // kill -9 before that leaves the store as it was at the last commit.
 class EpisodeWriter {
  public:
-  // Creates a new store (an existing omla store there is replaced when `overwrite`).
+  // Creates a new store (an existing omla store there is replaced when `overwrite`). Throws naming `path`
+  // when it cannot be created (a file in the way, a name too long, another run creating it at once).
   static std::unique_ptr<EpisodeWriter> create(const std::string& path, const StoreSpec& spec, bool overwrite = false);
+  // Like create, but the store is written aside and only finish() puts it at `path` (replacing an old one
+  // when `overwrite`): until then readers see the old store or none, and a run that fails or is killed
+  // leaves no partial store (what kill -9 leaves aside is removed by the next create beside it).
+  static std::unique_ptr<EpisodeWriter> create_staged(const std::string& path, const StoreSpec& spec, bool overwrite = false);
   // Opens an existing store to append, repairing what an interrupted writer left beyond the last commit.
   static std::unique_ptr<EpisodeWriter> open(const std::string& path);
   // Opens the store if it exists (its features must equal `spec`'s), else creates it.
@@ -90,6 +95,8 @@ class EpisodeWriter {
   void commit();
   // Forgets every episode, task and source added since the last commit.
   void rollback();
+  // create_staged: moves the committed store into place (a no-op for other writers).
+  void finish();
 
   // Threads that encode and write an episode's columns in parallel (0 = all cores; the default).
   void set_threads(int threads) { threads_ = threads; }
@@ -101,11 +108,17 @@ class EpisodeWriter {
  private:
   struct Column;
   EpisodeWriter() = default;
+  static std::unique_ptr<EpisodeWriter> build(const std::string& path, const StoreSpec& spec, bool overwrite, bool for_append);
+  // Renames the store built aside to final_path_; false when another writer created it meanwhile.
+  bool move_into_place();
   void open_existing(const std::string& path);
   void load_state();
   nlohmann::json root_attrs() const;
 
-  std::string path_;
+  std::string path_;         // where the store's files are now
+  std::string staging_;      // the folder a new store is built in until it is moved into place (else empty)
+  std::string final_path_;   // where a new store goes
+  bool overwrite_ = false;   // a new store replaces an old one at final_path_
   StoreSpec spec_;
   std::unique_ptr<FileLock> lock_;
   std::vector<std::unique_ptr<Column>> columns_;  // data/, ragged/ and meta/ arrays

@@ -17,6 +17,13 @@ RowAppender::RowAppender(ZarrArray array, int64_t committed_rows) : array_(std::
   row_bytes_ = size_t(m.row_elements()) * size_t(m.dtype.size);
   chunk_rows_ = m.chunks[0];
   rows_ = committed_ = committed_rows;
+  const ChunkManifest* have = array_.manifest();
+  manifest_ = committed_rows == 0 || (have && have->chunk_rows == chunk_rows_ && have->rows >= committed_rows);
+  if (have) manifest_rows_ = have->rows;
+  if (manifest_ && have) {
+    // chunks complete at the commit never change; the partly filled one is rewritten at the next publish
+    records_.assign(have->chunks.begin(), have->chunks.begin() + std::min<int64_t>(int64_t(have->chunks.size()), committed_rows / chunk_rows_));
+  }
   load_tail();
 }
 
@@ -33,7 +40,16 @@ void RowAppender::load_tail() {
     array_.read_chunk(tail_index_vec(), tail_.data());
   else
     array_.meta().fill(tail_.data(), size_t(array_.meta().chunk_elements()));
-  dirty_ = false;
+  // a partly filled chunk is written again at the next publish, so its record is that write's
+  dirty_ = rows_ % chunk_rows_ != 0;
+  if (manifest_) records_.resize(size_t(tail_index_));
+}
+
+void RowAppender::write_tail() {
+  ChunkRecord r = array_.write_chunk(tail_index_vec(), tail_.data(), false);
+  if (!manifest_) return;
+  if (records_.size() <= size_t(tail_index_)) records_.resize(size_t(tail_index_) + 1);
+  records_[size_t(tail_index_)] = r;
 }
 
 void RowAppender::append(const void* rows, int64_t n) {
@@ -47,7 +63,7 @@ void RowAppender::append(const void* rows, int64_t n) {
     n -= take;
     dirty_ = true;
     if (offset + take == chunk_rows_) {
-      array_.write_chunk(tail_index_vec(), tail_.data(), false);
+      write_tail();
       ++tail_index_;
       array_.meta().fill(tail_.data(), size_t(array_.meta().chunk_elements()));
       dirty_ = false;
@@ -56,11 +72,26 @@ void RowAppender::append(const void* rows, int64_t n) {
 }
 
 void RowAppender::flush_chunks() {
-  if (dirty_) array_.write_chunk(tail_index_vec(), tail_.data(), false);
+  if (dirty_) write_tail();
   dirty_ = false;
 }
 
+bool RowAppender::published() const {
+  // an empty array needs no manifest until its first publish
+  return array_.meta().shape[0] == rows_ && (!manifest_ || manifest_rows_ == rows_ || (rows_ == 0 && manifest_rows_ < 0));
+}
+
 void RowAppender::write_shape(bool sync) {
+  if (manifest_ && manifest_rows_ != rows_) {
+    flush_chunks();  // the manifest describes the chunk files as they are
+    ChunkManifest m;
+    m.rows = rows_;
+    m.chunk_rows = chunk_rows_;
+    m.chunks.assign(records_.begin(), records_.begin() + (rows_ + chunk_rows_ - 1) / chunk_rows_);
+    if (m.tail_rows() > 0) m.tail_crc = crc32_of(tail_.data(), size_t(m.tail_rows()) * row_bytes_);
+    m.write(array_.dir(), sync);
+    manifest_rows_ = rows_;
+  }
   auto shape = array_.meta().shape;
   if (shape[0] == rows_) return;
   shape[0] = rows_;

@@ -1,5 +1,5 @@
 // An array that grows along its first axis: rows are buffered in the chunk they fall in and written
-// chunk by chunk; the .zarray shape (what readers see) changes only at publish.
+// chunk by chunk; the .zarray shape (what readers see) and the chunk manifest change only at publish.
 #pragma once
 
 #include <cstdint>
@@ -25,8 +25,11 @@ class RowAppender {
   void append(const void* rows, int64_t n);
   // Writes the partly filled last chunk (no fsync).
   void flush_chunks();
-  // Sets the .zarray shape to rows() (fsync when `sync`); call after flush_chunks.
+  // Writes the chunk manifest of rows() (flushing the last chunk first) and sets the .zarray shape to it
+  // (fsync when `sync`). Also repairs what an interrupted writer left beyond the committed rows.
   void write_shape(bool sync);
+  // Whether the .zarray shape and the chunk manifest both say rows() (nothing to repair).
+  bool published() const;
   // flush_chunks + write_shape: the pending rows are visible to readers after this.
   void publish(bool sync) {
     flush_chunks();
@@ -38,6 +41,7 @@ class RowAppender {
 
  private:
   void load_tail();
+  void write_tail();
   std::vector<int64_t> tail_index_vec() const;
 
   ZarrArray array_;
@@ -48,6 +52,11 @@ class RowAppender {
   int64_t tail_index_ = 0;     // chunk holding row rows_
   std::vector<uint8_t> tail_;  // (chunk_rows, row) contents of chunk tail_index_
   bool dirty_ = false;
+  // what each chunk file holds, for the manifest: (ceil(rows / chunk_rows),); kept only when the array
+  // has a manifest or starts empty (an older store's arrays go on without one)
+  bool manifest_ = false;
+  int64_t manifest_rows_ = -1;  // rows of the manifest on disk (-1: none)
+  std::vector<ChunkRecord> records_;
 };
 
 }  // namespace omla::formats

@@ -58,6 +58,20 @@ const FeatureSpec* StoreSpec::find(const std::string& key) const {
   return nullptr;
 }
 
+std::vector<std::string> task_instructions(const nlohmann::json& o, const std::string& subject) {
+  std::vector<std::string> out;
+  if (!o.contains("tasks")) return out;
+  const auto& tasks = o["tasks"];
+  OMLA_CHECK(tasks.is_array(), subject, "field omla.tasks must be a list of {\"instruction\": ...} objects, not " << tasks.type_name());
+  for (size_t i = 0; i < tasks.size(); ++i) {
+    const auto& t = tasks[i];
+    OMLA_CHECK(t.is_object() && t.contains("instruction") && t["instruction"].is_string(), subject,
+               "field omla.tasks[" << i << "] must be an object with a text \"instruction\", not " << t.dump().substr(0, 60));
+    out.push_back(t["instruction"].get<std::string>());
+  }
+  return out;
+}
+
 std::string data_array_path(const std::string& key) { return "data/" + key; }
 std::string ragged_values_path(const std::string& key) { return "ragged/" + key + "/values"; }
 std::string ragged_ends_path(const std::string& key) { return "ragged/" + key + "/step_ends"; }

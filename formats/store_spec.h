@@ -45,6 +45,10 @@ struct StoreSpec {
   const FeatureSpec* find(const std::string& key) const;
 };
 
+// The task instructions of a store's "omla" attributes (omla.tasks: [{"index": i, "instruction": "..."}]);
+// throws naming `subject` (the .zattrs file) and the field when they are malformed.
+std::vector<std::string> task_instructions(const nlohmann::json& omla_attrs, const std::string& subject);
+
 // Layout names (relative to the store root).
 std::string data_array_path(const std::string& key);    // "data/<key>"
 std::string ragged_values_path(const std::string& key);  // "ragged/<key>/values"

@@ -31,12 +31,13 @@ void write_synthetic_store(const std::string& path, const SyntheticStoreOptions&
   spec.fps = 20;
   const int S = o.image_size;
   for (const char* cam : {"observation.images.agentview", "observation.images.eye_in_hand"})
-    spec.features.push_back({cam, dtype_u8(), {S, S, 3}, {"height", "width", "channel"}, Compressor::parse(o.image_codec, "image codec")});
-  Compressor low = Compressor::parse(o.lowdim_codec, "low-dim codec");
+    spec.features.push_back({cam, dtype_u8(), {S, S, 3}, {"height", "width", "channel"}, Compressor::parse(o.image_codec, "--image-codec")});
+  Compressor low = Compressor::parse(o.lowdim_codec, "--lowdim-codec");
   spec.features.push_back({"observation.state.joint", dtype_f32(), {7}, {}, low});
   spec.features.push_back({"observation.state.gripper", dtype_f32(), {2}, {}, low});
   spec.features.push_back({"action", dtype_f32(), {7}, {}, low});
-  auto writer = EpisodeWriter::create(path, spec, overwrite);
+  // written aside and moved into place at the end: a killed run leaves the old store (or none), never a part
+  auto writer = EpisodeWriter::create_staged(path, spec, overwrite);
   std::vector<int64_t> tasks;
   for (int64_t t = 0; t < o.tasks; ++t) tasks.push_back(writer->add_task("synthetic task " + std::to_string(t) + ": move the block"));
   Progress progress("synth", o.episodes, "episodes");
@@ -66,6 +67,7 @@ void write_synthetic_store(const std::string& path, const SyntheticStoreOptions&
     writer->commit();
     progress.advance();
   }
+  writer->finish();
   progress.finish();
 }
 

@@ -23,7 +23,8 @@ struct SyntheticStoreOptions {
 // One render-like frame (size, size, 3) uint8: shaded table, a moving block, sensor noise.
 void synthetic_frame(uint8_t* dst, int size, int camera, double phase, int64_t t, Rng& rng);
 
-// Writes the store at `path` (replacing an omla store there when `overwrite`).
+// Writes the store at `path` (replacing an omla store there when `overwrite`). The store is built aside and
+// moved into place when complete: until then the old store (or none) is at `path`.
 void write_synthetic_store(const std::string& path, const SyntheticStoreOptions& options, bool overwrite);
 
 }  // namespace omla::formats

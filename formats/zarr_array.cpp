@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 
@@ -160,6 +161,7 @@ ZarrArray ZarrArray::open(const std::string& dir) {
   ZarrArray a;
   a.dir_ = dir;
   a.meta_ = ArrayMeta::from_json(j, path);
+  if (auto m = ChunkManifest::read(dir)) a.manifest_ = std::make_shared<const ChunkManifest>(std::move(*m));
   return a;
 }
 
@@ -168,6 +170,7 @@ ZarrArray ZarrArray::create(const std::string& dir, const ArrayMeta& meta) {
   ZarrArray a;
   a.dir_ = dir;
   a.meta_ = ArrayMeta::from_json(meta.to_json(), dir + "/.zarray");  // validates
+  std::remove((dir + "/" + ChunkManifest::kFile).c_str());  // a replaced array's record no longer holds
   a.write_meta(true);
   return a;
 }
@@ -194,12 +197,26 @@ std::string ZarrArray::chunk_key(const std::vector<int64_t>& index) const {
 
 std::string ZarrArray::chunk_path(const std::vector<int64_t>& index) const { return dir_ + "/" + chunk_key(index); }
 
+void ZarrArray::check_against_manifest(const std::vector<int64_t>& index, bool exists, uint64_t size) const {
+  if (!manifest_ || index.empty()) return;
+  const int64_t i = index[0];
+  if (i < 0 || i >= int64_t(manifest_->chunks.size())) return;
+  const auto& want = manifest_->chunks[size_t(i)];
+  OMLA_CHECK(exists, chunk_path(index),
+             "chunk file is missing, but a commit wrote it (" << want.size << " bytes): the store is damaged (`omla verify "
+                                                               << dir_ << "` lists what)");
+  OMLA_CHECK(i >= manifest_->complete() || size == want.size, chunk_path(index),
+             "chunk file has " << size << " bytes, but the commit wrote " << want.size
+                               << ": altered or truncated (`omla verify` checks every chunk)");
+}
+
 bool ZarrArray::read_chunk(const std::vector<int64_t>& index, void* dst, int codec_threads) const {
   std::string path = chunk_path(index);
   size_t expected = meta_.chunk_bytes();
   if (meta_.compressor.is_none()) {
     // raw chunks are mapped, not read twice
     auto m = MappedFile::open(path);
+    check_against_manifest(index, m != nullptr, m ? m->size() : 0);
     if (!m) {
       meta_.fill(dst, size_t(meta_.chunk_elements()));
       return false;
@@ -207,7 +224,9 @@ bool ZarrArray::read_chunk(const std::vector<int64_t>& index, void* dst, int cod
     decode_chunk(meta_.compressor, m->data(), m->size(), dst, expected, path);
   } else {
     std::vector<uint8_t> bytes;
-    if (!read_file_if_exists(path, bytes)) {
+    const bool exists = read_file_if_exists(path, bytes);
+    check_against_manifest(index, exists, bytes.size());
+    if (!exists) {
       meta_.fill(dst, size_t(meta_.chunk_elements()));
       return false;
     }
@@ -217,12 +236,13 @@ bool ZarrArray::read_chunk(const std::vector<int64_t>& index, void* dst, int cod
   return true;
 }
 
-void ZarrArray::write_chunk(const std::vector<int64_t>& index, const void* src, bool sync) const {
+ChunkRecord ZarrArray::write_chunk(const std::vector<int64_t>& index, const void* src, bool sync) const {
   OMLA_CHECK(!meta_.dtype.big_endian, dir_, "writing big-endian arrays is not supported");
   auto bytes = encode_chunk(meta_.compressor, src, meta_.chunk_bytes(), meta_.dtype.size);
   std::string path = chunk_path(index);
   if (meta_.separator == "/" && index.size() > 1) make_dirs(path.substr(0, path.rfind('/')));
   write_file_atomic(path, bytes.data(), bytes.size(), sync);
+  return {uint64_t(bytes.size()), crc32_of(bytes.data(), bytes.size())};
 }
 
 void copy_chunk_to_box(const uint8_t* chunk, const std::vector<int64_t>& chunk_start,

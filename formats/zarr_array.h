@@ -2,10 +2,12 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
+#include "formats/chunk_manifest.h"
 #include "formats/codec.h"
 #include "formats/dtype.h"
 
@@ -51,10 +53,16 @@ class ZarrArray {
   std::string chunk_path(const std::vector<int64_t>& index) const;  // dir + "/" + key
 
   // Decodes chunk `index` into dst (meta().chunk_bytes() bytes); a missing chunk reads as the fill
-  // value. Returns whether the chunk file existed. Throws naming the chunk file when it is corrupt.
+  // value. Returns whether the chunk file existed. Throws naming the chunk file when it is corrupt, and,
+  // in an array with a chunk manifest (our own stores), when a chunk it lists is missing or resized.
   bool read_chunk(const std::vector<int64_t>& index, void* dst, int codec_threads = 1) const;
-  // Encodes and writes one whole chunk atomically (`sync` = fsync before the rename).
-  void write_chunk(const std::vector<int64_t>& index, const void* src, bool sync = true) const;
+  // Encodes and writes one whole chunk atomically (`sync` = fsync before the rename); returns what it wrote.
+  ChunkRecord write_chunk(const std::vector<int64_t>& index, const void* src, bool sync = true) const;
+  // The chunk manifest read at open (null: the array has none, e.g. a foreign store).
+  const ChunkManifest* manifest() const { return manifest_.get(); }
+  // Throws naming the chunk file when the manifest lists chunk `index` and the file is missing, or is
+  // complete and has another size than `size` (what is on disk).
+  void check_against_manifest(const std::vector<int64_t>& index, bool exists, uint64_t size) const;
 
   // Changes the shape and rewrites .zarray atomically (chunks beyond the new shape are left).
   void set_shape(const std::vector<int64_t>& shape, bool sync = true);
@@ -70,6 +78,7 @@ class ZarrArray {
  private:
   std::string dir_;
   ArrayMeta meta_;
+  std::shared_ptr<const ChunkManifest> manifest_;
 };
 
 // Copies the intersection of a chunk (at chunk origin `chunk_start`, shape `chunk_shape`) with the box

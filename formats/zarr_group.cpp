@@ -24,7 +24,13 @@ nlohmann::json read_attrs(const std::string& dir) {
 }
 
 void write_attrs(const std::string& dir, const nlohmann::json& attrs, bool sync) {
-  write_file_atomic(dir + "/.zattrs", attrs.dump(2), sync);
+  std::string text;
+  try {
+    text = attrs.dump(2);
+  } catch (const nlohmann::json::type_error& e) {
+    OMLA_FAIL(dir + "/.zattrs", "cannot write the attributes: a text in them (a file name?) is not valid UTF-8 (" << e.what() << ")");
+  }
+  write_file_atomic(dir + "/.zattrs", text, sync);
 }
 
 }  // namespace omla::formats

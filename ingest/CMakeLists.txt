@@ -1,4 +1,4 @@
-# ingest: LIBERO/robomimic HDF5 demos and RealSense .bag recordings into the episode store
+# ingest: LIBERO/robomimic HDF5 demos, RealSense .bag recordings and diffusion_policy zarrs into the episode store
 find_package(HDF5 REQUIRED COMPONENTS C)
 pkg_check_modules(LZ4_INGEST REQUIRED IMPORTED_TARGET liblz4)
 find_package(BZip2 REQUIRED)
@@ -14,6 +14,7 @@ add_library(omla_ingest
   realsense_ingest.cpp
   robot_log.cpp
   ros_bag.cpp
+  zarr_ingest.cpp
 )
 target_include_directories(omla_ingest SYSTEM PRIVATE ${HDF5_C_INCLUDE_DIRS} ${HDF5_INCLUDE_DIRS} ${OpenCV_INCLUDE_DIRS} ${PCL_INCLUDE_DIRS})
 target_compile_definitions(omla_ingest PRIVATE ${HDF5_C_DEFINITIONS} ${HDF5_DEFINITIONS})

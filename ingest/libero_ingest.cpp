@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <condition_variable>
 #include <future>
 #include <cstring>
@@ -11,17 +12,19 @@
 #include <map>
 #include <mutex>
 #include <nlohmann/json.hpp>
-#include <opencv2/imgproc.hpp>
 #include <optional>
 #include <set>
+#include <sstream>
 #include <thread>
 
 #include "core/check.h"
 #include "core/file_io.h"
 #include "core/progress.h"
 #include "core/sha256.h"
+#include "core/thread_pool.h"
 #include "core/version.h"
 #include "formats/episode_writer.h"
+#include "formats/image_preprocess.h"
 #include "ingest/hdf5_file.h"
 #include "ingest/new_store_guard.h"
 
@@ -207,29 +210,18 @@ std::vector<uint8_t> as_bytes(const std::vector<T>& v) {
   return b;
 }
 
-// Flips (vertical) and resizes (area) T frames of (H, W, C) elements of type T.
+// Resizes (area) and flips (vertical) T frames of (H, W, C) elements of type T: the one preprocessing of
+// policy inputs (formats/image_preprocess.h), frame by frame.
 template <typename T>
 std::vector<uint8_t> convert_frames(const std::vector<T>& src, int64_t steps, const std::vector<int64_t>& shape, bool flip,
                                     int out_size) {
   int H = int(shape[0]), W = int(shape[1]), C = shape.size() > 2 ? int(shape[2]) : 1;
   int oh = out_size > 0 ? out_size : H, ow = out_size > 0 ? out_size : W;
-  int type = CV_MAKETYPE(cv::DataType<T>::depth, C);
   std::vector<uint8_t> out(size_t(steps) * size_t(oh) * size_t(ow) * size_t(C) * sizeof(T));
   size_t in_frame = size_t(H) * size_t(W) * size_t(C), out_frame = size_t(oh) * size_t(ow) * size_t(C);
-  for (int64_t t = 0; t < steps; ++t) {
-    cv::Mat in(H, W, type, const_cast<T*>(src.data() + size_t(t) * in_frame));
-    cv::Mat dst(oh, ow, type, out.data() + size_t(t) * out_frame * sizeof(T));
-    if (oh == H && ow == W) {
-      if (flip) cv::flip(in, dst, 0);
-      else in.copyTo(dst);
-    } else if (flip) {
-      cv::Mat tmp;
-      cv::resize(in, tmp, cv::Size(ow, oh), 0, 0, cv::INTER_AREA);
-      cv::flip(tmp, dst, 0);
-    } else {
-      cv::resize(in, dst, cv::Size(ow, oh), 0, 0, cv::INTER_AREA);
-    }
-  }
+  for (int64_t t = 0; t < steps; ++t)
+    formats::preprocess_frame(src.data() + size_t(t) * in_frame, H, W, C,
+                              reinterpret_cast<T*>(out.data()) + size_t(t) * out_frame, oh, ow, flip);
   return out;
 }
 
@@ -276,6 +268,35 @@ Demo read_demo(const H5File& f, const std::string& demo, const std::vector<Colum
     }
   }
   return d;
+}
+
+// The first low-dim value of a demo that is not finite or beyond `max_abs` (0 = no limit), named by dataset,
+// step and element; "" when every value is sound.
+std::string bad_value(const Demo& d, const std::vector<Column>& cols, double max_abs) {
+  for (auto& c : cols) {
+    if (c.kind != Kind::lowdim && c.kind != Kind::reward) continue;
+    const auto& b = d.bytes.at(c.key);
+    const float* v = reinterpret_cast<const float*>(b.data());  // (steps, per)
+    const size_t n = b.size() / sizeof(float), per = std::max<size_t>(1, n / size_t(d.steps));
+    for (size_t i = 0; i < n; ++i) {
+      const bool finite = std::isfinite(v[i]);
+      if (finite && (max_abs <= 0 || std::fabs(v[i]) <= max_abs)) continue;
+      std::ostringstream s;
+      s << "data/" << d.name << "/" << c.dataset << " step " << i / per << " element " << i % per << " is " << v[i];
+      if (finite) s << ", beyond --max-abs " << max_abs << " (garbage?)";
+      return s.str();
+    }
+  }
+  return "";
+}
+
+bool valid_utf8(const std::string& text) {
+  try {
+    (void)nlohmann::json(text).dump();
+    return true;
+  } catch (const nlohmann::json::type_error&) {
+    return false;
+  }
 }
 
 nlohmann::json parse_json_or_string(const std::optional<std::string>& s) {
@@ -420,6 +441,8 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
   std::unique_ptr<formats::EpisodeWriter> writer;
   NewStoreGuard guard(out, writer);
   if (path_exists(out + "/.zgroup")) writer = formats::EpisodeWriter::open(out);
+  // --threads bounds the column encoding too (the writer's default is every core): 1 thread means 1
+  if (writer) writer->set_threads(resolve_threads(o.threads));
 
   for (auto& path : files) {
     IngestFileReport fr;
@@ -439,10 +462,20 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
       report.files.push_back(fr);
       continue;
     }
+    OMLA_CHECK(valid_utf8(fs::absolute(path).string()), path,
+               "the file name is not valid UTF-8: rename it (the store records source file names as JSON text)");
     H5File f(path);
     auto demos = select_demos(list_demos(f), o.demos, path);
     OMLA_CHECK(!demos.empty(), path, "no demos to ingest (group data has no demo_<i>, or --demos selects none)");
     auto cols = discover_columns(f, demos.front(), o);
+    // every demo offers the same columns: one the first demo lacks is an error, not dropped for all
+    for (size_t i = 1; i < demos.size(); ++i)
+      for (auto& c : discover_columns(f, demos[i], o)) {
+        bool in_first = false;
+        for (auto& first : cols) in_first |= first.key == c.key;
+        OMLA_CHECK(in_first, path, "data/" << demos.front() << " has no " << c.dataset << " but data/" << demos[i]
+                                           << " has: every demo needs the same datasets (--keys names the columns to keep)");
+      }
     OMLA_CHECK(!cols.empty(), path, "data/" << demos.front() << " has no dataset this converter knows");
     // the image convention: LIBERO renders with OpenGL (upside down); robomimic/opencv files are upright
     auto conv_attr = f.string_attr("data", "macros_image_convention");
@@ -460,6 +493,7 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
       spec.fps = o.fps;
       for (auto& c : cols) spec.features.push_back(feature_of(c, o));
       writer = formats::EpisodeWriter::open_or_create(out, spec);
+      writer->set_threads(resolve_threads(o.threads));
     } else {
       for (auto& feat : writer->spec().features) {
         bool have = false;
@@ -523,6 +557,13 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
       Progress progress(fs::path(path).filename().string(), int64_t(demos.size()), "demos");
       DemoPipeline pipe(f, demos, cols, flip, o.image_size, o.threads > 1);
       while (auto d = pipe.next()) {
+        std::string bad = bad_value(*d, cols, o.max_abs);
+        if (!bad.empty()) {
+          OMLA_CHECK(o.skip_bad_demos, path, bad << " (--skip-bad-demos leaves such demos out and reports them)");
+          fr.bad_demos.push_back(bad);
+          progress.advance();
+          continue;
+        }
         formats::EpisodeData ep(d->steps);
         ep.task = task;
         ep.source = source;
@@ -535,6 +576,7 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
         progress.advance();
       }
       progress.finish();
+      OMLA_CHECK(fr.episodes > 0, path, "every demo was left out for bad values (first: " << fr.bad_demos.front() << ")");
       // metadata: image convention, raw attributes per task file
       writer->set_metadata("images", images);
       if (sha.empty()) sha = hashing.get();

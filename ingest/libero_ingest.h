@@ -20,11 +20,14 @@ struct LiberoOptions {
   double fps = 20.0;                  // control rate (LIBERO: 20 Hz)
   bool depth = true;                  // ingest *_depth observations when present
   int threads = 2;                    // reader thread overlaps HDF5 reads and image work with store writes
+  double max_abs = 1e6;               // a low-dim value beyond this magnitude is garbage, like NaN/Inf (0 = no limit)
+  bool skip_bad_demos = false;        // skip (and report) demos with such values instead of failing
 };
 
 struct IngestFileReport {
   std::string path;
   bool skipped = false;  // already in the store (same sha256)
+  std::vector<std::string> bad_demos;  // demos left out for non-finite or absurd values (--skip-bad-demos), why
   std::string task;
   int64_t episodes = 0;
   int64_t steps = 0;

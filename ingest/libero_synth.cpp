@@ -143,7 +143,8 @@ void write_synthetic_libero_file(const std::string& path, const SynthLiberoOptio
     H5Gclose(obs);
     int TA = e == o.short_actions_demo ? T - 1 : T;
     act.resize(size_t(TA) * 7);
-    write_dataset(g, "actions", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {hsize_t(TA), 7}, act);
+    if (e == o.bad_action_demo) act[2 * 7 + 3] = o.bad_action;
+    if (e != o.no_actions_demo) write_dataset(g, "actions", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, {hsize_t(TA), 7}, act);
     std::vector<uint8_t> rewards(size_t(T), 0), dones(size_t(T), 0);
     rewards.back() = dones.back() = 1;
     write_dataset(g, "rewards", H5T_STD_U8LE, H5T_NATIVE_UINT8, {hsize_t(T)}, rewards);

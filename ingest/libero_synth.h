@@ -15,6 +15,9 @@ struct SynthLiberoOptions {
   bool depth = false;             // add agentview_depth (T, S, S, 1) float32
   bool robomimic_masks = false;   // add mask/train and mask/valid (demo names)
   int short_actions_demo = -1;    // this demo's actions get one row fewer (a bad-input test)
+  int no_actions_demo = -1;       // this demo has no actions dataset (a bad-input test)
+  int bad_action_demo = -1;       // this demo's action at step 2, element 3 is `bad_action` (a bad-input test)
+  double bad_action = 0;
   bool compress = false;          // gzip-compress the image datasets (as LIBERO does)
 };
 

@@ -18,7 +18,8 @@ class NewStoreGuard {
       : path_(path), writer_(writer), existed_(path_exists(path)), exceptions_(std::uncaught_exceptions()) {}
   ~NewStoreGuard() {
     bool failing = std::uncaught_exceptions() > exceptions_;
-    if (!failing || existed_ || (writer_ && writer_->committed_episodes() > 0)) return;
+    // no writer: this run never created the store (another run may have, and holds it)
+    if (!failing || existed_ || !writer_ || writer_->committed_episodes() > 0) return;
     writer_.reset();
     std::error_code ec;
     std::filesystem::remove_all(path_, ec);

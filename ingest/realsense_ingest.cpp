@@ -21,6 +21,7 @@
 #include "core/thread_pool.h"
 #include "core/version.h"
 #include "formats/episode_writer.h"
+#include "formats/image_preprocess.h"
 
 namespace fs = std::filesystem;
 
@@ -277,6 +278,8 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
       }
       OMLA_CHECK(any, recs[r].path, "the bag has no colour stream (topic /device_<d>/sensor_<s>/Color_0/image/data)");
     }
+    OMLA_CHECK(o.cameras.size() <= cams.size(), "--cameras",
+               o.cameras.size() << " camera names for " << cams.size() << " camera(s) in the recording: name each camera once");
     rep.dropped.assign(cams.size(), 0);
     rep.repeated.assign(cams.size(), 0);
     rep.unused.assign(cams.size(), 0);
@@ -342,9 +345,8 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
         }
         local.decode += since(t0);
         t0 = Clock::now();
-        cv::Mat src(ci.height, ci.width, CV_8UC3, ci.rgb.data());
-        cv::Mat dst(H, W, CV_8UC3, color[c].data() + size_t(k) * size_t(H) * size_t(W) * 3);
-        cv::resize(src, dst, cv::Size(W, H), 0, 0, cv::INTER_AREA);
+        formats::preprocess_frame(ci.rgb.data(), ci.height, ci.width, 3, color[c].data() + size_t(k) * size_t(H) * size_t(W) * 3,
+                                  H, W);
         local.resize += since(t0);
         if (o.depth) {
           t0 = Clock::now();

@@ -64,7 +64,12 @@ Table read_csv(const std::string& path, const std::string& text) {
     auto cells = split_csv(line);
     if (!header) {
       t.names = cells;
-      for (size_t i = 0; i < cells.size(); ++i) t.index[cells[i]] = i;
+      std::string twice;
+      for (size_t i = 0; i < cells.size(); ++i)
+        if (!t.index.emplace(cells[i], i).second && twice.find("'" + cells[i] + "'") == std::string::npos)
+          twice += (twice.empty() ? "'" : ", '") + cells[i] + "'";
+      // a repeated name would make one of the columns silently unreachable
+      OMLA_CHECK(twice.empty(), path + ":" + std::to_string(no), "the header names column(s) " << twice << " more than once");
       header = true;
       continue;
     }

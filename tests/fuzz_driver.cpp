@@ -1,54 +1,46 @@
-// A self-contained driver for fuzz targets when libFuzzer is not available (gcc builds, CI):
-// mutates a seed corpus at random for a time budget and calls LLVMFuzzerTestOneInput.
-//   zarr_fuzz_smoke [--seconds N] [--seed S]
+// A self-contained driver for the fuzz targets when libFuzzer is not available (gcc builds, CI): mutates
+// the target's seed corpus at random for a time budget and calls LLVMFuzzerTestOneInput. A crash (a
+// sanitizer report, a signal, an exception other than omla::Error) writes the input that caused it.
+//   <target>_smoke [--seconds N] [--seed S] [--crash-file PATH]
+#include <signal.h>
+#include <unistd.h>
+
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <exception>
+#include <fcntl.h>
 #include <string>
 #include <vector>
 
 #include "core/random.h"
-#include "formats/codec.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size);
+// The target's seeds: a few valid inputs the mutations start from.
+std::vector<std::vector<uint8_t>> fuzz_seed_corpus();
 
 namespace {
 
-std::vector<std::vector<uint8_t>> seed_corpus() {
-  using namespace omla::formats;
-  std::vector<std::vector<uint8_t>> corpus;
-  auto add = [&](uint8_t mode, uint8_t pick, const std::string& text) {
-    std::vector<uint8_t> v = {mode, pick};
-    v.insert(v.end(), text.begin(), text.end());
-    corpus.push_back(v);
-  };
-  const std::string zarray =
-      R"({"zarr_format":2,"shape":[10,4],"chunks":[5,4],"dtype":"<f4","compressor":{"id":"zstd","level":1},"fill_value":0,"order":"C","filters":null,"dimension_separator":"."})";
-  add(0, 0, zarray);
-  add(0, 0, R"({"zarr_format":2,"shape":[3],"chunks":[2],"dtype":"|u1","compressor":{"id":"blosc","cname":"lz4","clevel":5,"shuffle":1,"blocksize":0},"fill_value":"NaN","order":"C","filters":null})");
-  std::vector<uint8_t> raw(80);
-  for (size_t i = 0; i < raw.size(); ++i) raw[i] = uint8_t(i * 3);
-  const char* codecs[] = {"none", "zstd", "blosc:lz4", "blosc:zstd"};
-  for (uint8_t p = 0; p < 4; ++p) {
-    auto c = Compressor::parse(codecs[p], "codec");
-    auto enc = encode_chunk(c, raw.data(), 64, 4);
-    std::vector<uint8_t> v = {1, uint8_t(p + 4 * 6)};  // expected = 64 bytes
-    v.insert(v.end(), enc.begin(), enc.end());
-    corpus.push_back(v);
-    std::vector<uint8_t> whole = {2, 0};
-    std::string meta = R"({"zarr_format":2,"shape":[4,4],"chunks":[4,4],"dtype":"<f4","compressor":)" +
-                       (c.is_none() ? std::string("null") : c.to_json().dump()) + R"(,"fill_value":0,"order":"C","filters":null})";
-    // pad so that the split at size/2 lands on the metadata's end
-    std::vector<uint8_t> body(meta.begin(), meta.end());
-    while (body.size() < enc.size()) body.push_back(' ');
-    while (enc.size() < body.size()) enc.push_back(0);
-    whole.insert(whole.end(), body.begin(), body.end());
-    whole.insert(whole.end(), enc.begin(), enc.end());
-    corpus.push_back(whole);
+const std::vector<uint8_t>* g_current = nullptr;  // the input being run
+std::string g_crash_file = "fuzz-crash.bin";
+
+// async-signal-safe: write the input, say where, die with the signal
+void save_and_die(int sig) {
+  if (g_current) {
+    int fd = ::open(g_crash_file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd >= 0) {
+      ssize_t ignored = ::write(fd, g_current->data(), g_current->size());
+      (void)ignored;
+      ::close(fd);
+    }
+    const char note[] = "fuzz: crash; the input is in the --crash-file\n";
+    ssize_t ignored = ::write(2, note, sizeof note - 1);
+    (void)ignored;
   }
-  return corpus;
+  ::signal(sig, SIG_DFL);
+  ::raise(sig);
 }
 
 void mutate(std::vector<uint8_t>& v, omla::Rng& rng) {
@@ -76,22 +68,34 @@ void mutate(std::vector<uint8_t>& v, omla::Rng& rng) {
 int main(int argc, char** argv) {
   double seconds = 5;
   uint64_t seed = 1;
-  for (int i = 1; i + 1 < argc; i += 2) {
-    if (!std::strcmp(argv[i], "--seconds")) seconds = std::atof(argv[i + 1]);
-    if (!std::strcmp(argv[i], "--seed")) seed = std::strtoull(argv[i + 1], nullptr, 10);
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--help") || !std::strcmp(argv[i], "-h")) {
+      std::printf("usage: %s [--seconds N] [--seed S] [--crash-file PATH]\n"
+                  "mutates the target's seed corpus for N seconds (default 5); a crash writes its input to PATH "
+                  "(default fuzz-crash.bin) and exits with the signal\n", argv[0]);
+      return 0;
+    }
+    if (i + 1 >= argc) break;
+    if (!std::strcmp(argv[i], "--seconds")) seconds = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--seed")) seed = std::strtoull(argv[++i], nullptr, 10);
+    else if (!std::strcmp(argv[i], "--crash-file")) g_crash_file = argv[++i];
   }
-  auto corpus = seed_corpus();
+  for (int sig : {SIGSEGV, SIGABRT, SIGBUS, SIGFPE, SIGILL}) ::signal(sig, save_and_die);
+  std::set_terminate([] { save_and_die(SIGABRT); });
+  auto corpus = fuzz_seed_corpus();
   omla::Rng rng(seed);
   auto start = std::chrono::steady_clock::now();
   uint64_t runs = 0;
-  for (auto& c : corpus) LLVMFuzzerTestOneInput(c.data(), c.size()), ++runs;
+  for (auto& c : corpus) g_current = &c, LLVMFuzzerTestOneInput(c.data(), c.size()), ++runs;
   while (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() < seconds) {
     auto v = corpus[rng.below(corpus.size())];
     mutate(v, rng);
+    g_current = &v;
     LLVMFuzzerTestOneInput(v.data(), v.size());
     ++runs;
     if (runs % 64 == 0 && corpus.size() < 512) corpus.push_back(v);  // keep some mutants as new seeds
   }
+  g_current = nullptr;
   std::printf("fuzz: %llu inputs in %.1f s, no crash\n", (unsigned long long)runs, seconds);
   return 0;
 }

@@ -77,10 +77,45 @@ VerbRegistrar::VerbRegistrar(const char* name, int order, VerbSetup setup) {
   registry().push_back({name, order, std::move(setup)});
 }
 
+namespace {
+
+// required options of `app` and its subcommands take no empty value
+void refuse_empty_required(CLI::App* app) {
+  static const CLI::Validator non_empty([](std::string& value) { return value.empty() ? std::string("must not be empty") : std::string(); },
+                                        "", "non-empty");
+  for (auto* o : app->get_options())
+    if (o->get_required() && o->get_type_size() != 0) o->check(non_empty);
+  for (auto* sub : app->get_subcommands([](CLI::App*) { return true; })) refuse_empty_required(sub);
+}
+
+// the number in a flag's value, or an error message in `why`
+bool parse_number(const std::string& value, double& v, std::string& why) {
+  size_t used = 0;
+  try {
+    v = std::stod(value, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used == 0 || used != value.size() || !std::isfinite(v)) {
+    why = "must be a number, got '" + value + "'";
+    return false;
+  }
+  return true;
+}
+
+std::string number_text(double x) {
+  std::ostringstream s;
+  s << x;
+  return s.str();
+}
+
+}  // namespace
+
 void add_verbs(CLI::App& app) {
   auto verbs = registry();
   std::stable_sort(verbs.begin(), verbs.end(), [](const VerbEntry& a, const VerbEntry& b) { return a.order < b.order; });
   for (auto& v : verbs) v.setup(app);
+  refuse_empty_required(&app);
 }
 
 void add_config_flag(CLI::App* verb) {
@@ -91,22 +126,27 @@ void add_config_flag(CLI::App* verb) {
 }
 
 CLI::Validator AtLeast(double min) {
-  std::ostringstream bound;
-  bound << min;
   return CLI::Validator(
-      [min, b = bound.str()](std::string& value) -> std::string {
-        size_t used = 0;
+      [min, b = number_text(min)](std::string& value) -> std::string {
         double v = 0;
-        try {
-          v = std::stod(value, &used);
-        } catch (const std::exception&) {
-          used = 0;
-        }
-        if (used == 0 || used != value.size() || !std::isfinite(v)) return "must be a number, got '" + value + "'";
+        std::string why;
+        if (!parse_number(value, v, why)) return why;
         if (v < min) return "must be at least " + b + ", got " + value;
         return "";
       },
-      "at least " + bound.str());
+      "at least " + number_text(min));
+}
+
+CLI::Validator Between(double min, double max) {
+  return CLI::Validator(
+      [min, max, range = number_text(min) + " to " + number_text(max)](std::string& value) -> std::string {
+        double v = 0;
+        std::string why;
+        if (!parse_number(value, v, why)) return why;
+        if (v < min || v > max) return "must be " + range + ", got " + value;
+        return "";
+      },
+      number_text(min) + " to " + number_text(max));
 }
 
 std::vector<std::string> expand_config(CLI::App& app, int argc, const char* const* argv) {

@@ -16,7 +16,8 @@ struct VerbRegistrar {
   VerbRegistrar(const char* name, int order, VerbSetup setup);
 };
 
-// Adds every registered verb to `app`, in order.
+// Adds every registered verb to `app`, in order. A value given to a required option may not be empty
+// (`--out ""` names the flag instead of writing somewhere unexpected).
 void add_verbs(CLI::App& app);
 
 // Adds `--config FILE` (TOML or JSON, keys = long flag names) to a verb; expand_config reads it.
@@ -31,6 +32,8 @@ std::vector<std::string> expand_config(CLI::App& app, int argc, const char* cons
 // A check that a numeric flag is at least `min`, saying so in words ("must be at least 1, got 0"); CLI11's own
 // range checks print a 309-digit bound.
 CLI::Validator AtLeast(double min);
+// A check that a numeric flag is in [min, max], in the same words ("must be 1 to 64, got 1000").
+CLI::Validator Between(double min, double max);
 
 // The resolved settings of a verb as TOML (every flag, defaults included).
 std::string resolved_config(const CLI::App* verb);

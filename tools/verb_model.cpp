@@ -1,5 +1,9 @@
 // omla model: parameter counts of the policy and its adapters; random base checkpoints for later stages.
+#include <filesystem>
 #include <iostream>
+
+#include "core/check.h"
+#include "core/file_io.h"
 
 #include "model/config.h"
 #include "model/info.h"
@@ -55,9 +59,14 @@ OMLA_VERB(model, 40) {
   add_common(init, args);
   init->add_option("--seed", args.seed, "initialisation seed");
   init->add_option("--out", args.out, "checkpoint file to write (atomically)")->required();
+  static bool overwrite = false;
+  init->add_flag("--overwrite", overwrite, "replace an existing file at --out");
   omla::cli::add_config_flag(init);
   init->callback([init] {
     omla::cli::print_resolved_config(init);
+    OMLA_CHECK(!std::filesystem::is_directory(args.out), "--out", args.out << " is a folder; --out names the checkpoint file to write");
+    OMLA_CHECK(overwrite || !omla::path_exists(args.out), "--out", args.out << " exists; choose another --out, or --overwrite to replace it");
+    omla::check_can_create(args.out, "the checkpoint");
     auto sum = omla::model::write_random_checkpoint(make_config(args), args.seed, args.out);
     std::cout << args.out << ": base checksum " << sum << "\n";
   });

@@ -65,7 +65,7 @@ OMLA_VERB(sim, 30) {
   rec->add_option("--demos", flags->record.demos, "successful demos per task");
   rec->add_option("--out", flags->out, "output folder (<task_name>_demo.hdf5 per task)")->required();
   rec->add_option("--first-seed", flags->record.first_seed, "first training seed (seeds >= 2^40 are evaluation seeds)");
-  rec->add_option("--threads", flags->record.threads, "worker threads, one env each (0 = all cores)");
+  rec->add_option("--threads", flags->record.threads, "worker threads, one env each (0 = all cores)")->check(omla::cli::Between(0, 256));
   rec->add_option("--gzip", flags->record.gzip, "gzip level 0-9 of the image datasets");
   rec->add_option("--max-failures", flags->record.max_failures, "give up after this many expert failures (0 = demos/2 + 10)");
   rec->add_flag("--depth", flags->record.env.depth, "also store agentview_depth and eye_in_hand_depth (metres)");
@@ -125,7 +125,7 @@ OMLA_VERB(sim, 30) {
   roll->add_option("--suite", flags->suite, "suite: tabletop-object or tabletop-spatial");
   roll->add_option("--tasks", flags->tasks, "tasks: all, pretrain, adapt, 1-5, 1,3,7 or task names");
   roll->add_option("--episodes", flags->episodes, "evaluation episodes per task (eval seeds 0..n-1)");
-  roll->add_option("--threads", flags->record.threads, "worker threads, one env each (0 = all cores)");
+  roll->add_option("--threads", flags->record.threads, "worker threads, one env each (0 = all cores)")->check(omla::cli::Between(0, 256));
   add_env_flags(roll, flags->record.env);
   roll->callback([flags, roll] {
     const auto& suite = sim::get_suite(flags->suite);

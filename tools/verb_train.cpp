@@ -1,8 +1,11 @@
 // omla pretrain --store S --out BASE and omla adapt --method M --store S --base BASE --out DIR.
+#include <filesystem>
 #include <iostream>
 
 #include "core/check.h"
+#include "core/file_io.h"
 #include "core/progress.h"
+#include "core/run_folder.h"
 #include "eval/continual.h"
 #include "eval/rollout.h"
 #include "formats/episode_store.h"
@@ -24,13 +27,18 @@ void add_run_flags(CLI::App* v, omla::train::RunOptions& r) {
 }
 
 void add_optim_flags(CLI::App* v, omla::train::OptimOptions& o, const char* lr_help) {
-  v->add_option("--lr", o.lr, lr_help);
-  v->add_option("--lr-min", o.lr_min, "end of the cosine schedule");
+  // checked here, in words, before libtorch sees them (it rejects a bad rate with a backtrace)
+  v->add_option("--lr", o.lr, lr_help)->check(omla::cli::AtLeast(0));
+  v->add_option("--lr-min", o.lr_min, "end of the cosine schedule (at most --lr)")->check(omla::cli::AtLeast(0));
   v->add_flag("--cosine,!--no-cosine", o.cosine, "cosine learning-rate schedule")->default_str(o.cosine ? "true" : "false");
-  v->add_option("--weight-decay", o.weight_decay, "AdamW weight decay");
+  v->add_option("--weight-decay", o.weight_decay, "AdamW weight decay")->check(omla::cli::AtLeast(0));
   v->add_option("--batch", o.batch, "windows per step (global over ranks)")->check(omla::cli::AtLeast(1));
-  v->add_option("--grad-clip", o.grad_clip, "max gradient norm (0 = none)");
+  v->add_option("--grad-clip", o.grad_clip, "max gradient norm (0 = none)")->check(omla::cli::AtLeast(0));
 }
+
+// settings a resumed run may change: how fast and how often it logs, not what it computes
+const std::vector<std::string> kResumeMayChange = {"threads", "meta-threads", "log-every", "checkpoint-every", "device",
+                                                   "overwrite", "config"};
 
 }  // namespace
 
@@ -41,6 +49,9 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_option("--out", o->out, "base checkpoint to write (run files in <out>.run/)")->required();
   cmd->add_option("--preset", o->preset, "policy sizes")->check(CLI::IsMember({"small", "paper"}));
   cmd->add_option("--encoder", o->encoder, "visual encoder")->check(CLI::IsMember({"A0", "A1"}));
+  cmd->add_flag("--text-film,!--no-text-film", o->text_film, "A0: FiLM of the patch tokens by the task")
+      ->default_str(o->text_film ? "true" : "false");
+  cmd->add_option("--history", o->history, "steps of history the policy sees (0 = the preset's)")->check(omla::cli::AtLeast(0));
   cmd->add_option("--tasks", o->tasks, "pretraining tasks (store task indices)");
   cmd->add_option("--demos", o->demos, "episodes per task (0 = all)")->check(omla::cli::AtLeast(0));
   cmd->add_option("--steps", o->steps, "phase 1: optimizer steps end to end from images")->check(omla::cli::AtLeast(1));
@@ -66,20 +77,27 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_option("--eval-scenes", curve->scenes, "scenes per task at each point of the curve")->check(omla::cli::AtLeast(1));
   cmd->add_option("--eval-max-steps", curve->max_steps, "episode step limit of the curve's evaluation")
       ->check(omla::cli::AtLeast(1));
-  cmd->add_option("--jitter", o->jitter, "colour jitter (brightness, contrast, saturation)");
-  cmd->add_option("--shift", o->shift, "random shift in pixels (pad + crop)");
+  cmd->add_option("--jitter", o->jitter, "colour jitter (brightness, contrast, saturation)")->check(omla::cli::Between(0, 1));
+  cmd->add_option("--shift", o->shift, "random shift in pixels (pad + crop; below the image size)")->check(omla::cli::AtLeast(0));
   cmd->add_option("--cameras", o->cameras, "camera columns, in the policy's camera order");
   cmd->add_option("--proprio", o->proprio, "proprio columns, concatenated");
   cmd->add_option("--text-encoder", o->text.kind, "task embeddings: hashed or torchscript");
   cmd->add_option("--text-encoder-path", o->text.path, "TorchScript text encoder");
   cmd->add_option("--text-seed", o->text.seed, "seed of the hashed text encoder");
   cmd->add_option("--save-every", o->save_every, "also write <out>.step_<n>.safetensors every n steps (0 = no)");
+  auto overwrite = std::make_shared<bool>(false);
+  cmd->add_flag("--overwrite", *overwrite, "start afresh: delete the run in <out>.run/ (another run's settings) and the base at --out");
   add_run_flags(cmd, o->run);
   omla::cli::add_config_flag(cmd);
-  cmd->callback([o, cmd, curve] {
+  cmd->callback([o, cmd, curve, overwrite] {
     omla::cli::print_resolved_config(cmd);
+    // outputs checked before any work: a folder at --out, or a file another run wrote, fails now, not after training
+    OMLA_CHECK(!std::filesystem::is_directory(o->out), "--out", o->out << " is a folder; --out names the base checkpoint file to write");
+    omla::check_can_create(o->out, "the base checkpoint");
     auto layout = omla::train::pretrain_layout(o->out);
-    omla::cli::save_resolved_config(cmd, layout.dir());
+    omla::RunFolder folder(layout.dir(), "config.toml", omla::cli::resolved_config(cmd), *overwrite, kResumeMayChange, {o->out});
+    OMLA_CHECK(folder.resumed() || !omla::path_exists(o->out), "--out",
+               o->out << " exists and was not written by this run: choose another --out, or --overwrite to replace it");
     omla::train::PretrainHooks hooks;
     if (o->eval_every > 0) {
       // the store's pretraining tasks as suite tasks, matched by instruction once
@@ -97,9 +115,7 @@ OMLA_VERB(pretrain, 60) {
       ro.text = o->text;
       hooks.evaluate = [tasks, ro](const omla::model::Policy& policy) {
         auto summary = omla::eval::summarize(omla::eval::evaluate_tasks(policy, tasks, ro));
-        std::cerr << "pretrain: closed-loop success " << summary["success"].get<double>() << ", reached "
-                  << summary["stages"]["reached"].get<double>() << ", grasped " << summary["stages"]["grasped"].get<double>()
-                  << "\n";
+        std::cerr << "pretrain: closed loop: " << omla::eval::describe_summary(summary) << "\n";
         return summary;
       };
     }
@@ -165,9 +181,11 @@ OMLA_VERB(adapt, 61) {
   cmd->add_option("--cameras", o->cameras, "--scope all: camera columns");
   cmd->add_option("--proprio", o->proprio, "--scope all: proprio columns");
   cmd->add_flag("--paper", l->paper, "the paper's values: 50 epochs, 10,000 meta iterations, 20 demos (unless given)");
+  auto overwrite = std::make_shared<bool>(false);
+  cmd->add_flag("--overwrite", *overwrite, "start afresh: delete the run in --out (another run's settings)");
   add_run_flags(cmd, o->run);
   omla::cli::add_config_flag(cmd);
-  cmd->callback([o, l, cmd] {
+  cmd->callback([o, l, cmd, overwrite] {
     if (l->paper) {
       if (cmd->count("--epochs") == 0) o->epochs = 50;
       if (cmd->count("--meta-iters") == 0) o->meta.iterations = 10000;
@@ -175,7 +193,7 @@ OMLA_VERB(adapt, 61) {
     }
     o->lora = omla::model::LoraOptions().rank(l->rank).alpha(l->alpha).dropout(l->dropout).targets(l->targets);
     omla::cli::print_resolved_config(cmd);
-    omla::cli::save_resolved_config(cmd, o->out);
+    omla::RunFolder folder(o->out, "config.toml", omla::cli::resolved_config(cmd), *overwrite, kResumeMayChange);
     auto r = omla::train::adapt(*o);
     std::cout << "run      : " << o->out << " (" << o->method << ")\n"
               << "tasks    : " << r.tasks_done.size() << " of " << o->tasks.size() << " done\n"

@@ -27,10 +27,7 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 std::string find_cache(const formats::EpisodeStore& store, const std::string& base_checksum, const std::string& base,
                        const std::string& requested, bool required = true) {
   if (!requested.empty()) return requested;
-  for (auto& id : features::list_caches(store)) {
-    auto a = formats::read_attrs(store.path() + "/features/" + id);
-    if (a.value("checkpoint_checksum", std::string()) == base_checksum) return id;
-  }
+  if (auto id = features::cache_for_base(store, base_checksum); !id.empty()) return id;
   if (!required) return "";
   OMLA_FAIL(store.path() + "/features", "the store has no feature cache made by this base; run `omla features --store "
                                             << store.path() << " --checkpoint " << base << "` first (or name one with --encoder)");

@@ -102,6 +102,13 @@ const torch::Tensor& find_tensor(const ResumeState& s, const std::string& name, 
 MetricsLog::MetricsLog(const std::string& path, bool enabled, int64_t keep_bytes) {
   if (!enabled) return;
   if (path_exists(path) && int64_t(file_size(path)) > keep_bytes) std::filesystem::resize_file(path, uint64_t(keep_bytes));
+  // the kept part ends at a whole line: a line cut by a kill is dropped, so every line stays valid JSON
+  if (keep_bytes > 0 && path_exists(path)) {
+    auto kept = read_file(path);
+    size_t end = kept.size();
+    while (end > 0 && kept[end - 1] != '\n') --end;
+    if (end != kept.size()) std::filesystem::resize_file(path, end);
+  }
   f_ = std::fopen(path.c_str(), keep_bytes > 0 ? "ab" : "wb");
   OMLA_CHECK(f_ != nullptr, path, "cannot open the metrics log for writing");
   bytes_ = keep_bytes > 0 ? int64_t(file_size(path)) : 0;
@@ -113,7 +120,8 @@ MetricsLog::~MetricsLog() {
 
 void MetricsLog::write(const nlohmann::json& line) {
   if (!f_) return;
-  std::string s = line.dump() + "\n";
+  // one non-empty line per record (a value that does not serialise is named, never half written)
+  std::string s = line.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace) + "\n";
   std::fwrite(s.data(), 1, s.size(), f_);
   std::fflush(f_);
   bytes_ += int64_t(s.size());

@@ -15,6 +15,7 @@
 #include "formats/episode_store.h"
 #include "formats/zarr_array.h"
 #include "formats/zarr_group.h"
+#include "tests/expect_error.h"
 
 namespace omla::features::testing {
 
@@ -53,18 +54,6 @@ inline void write_cache_array(const std::string& store_path, const std::string& 
   }
 }
 
-// Expects `fn` to throw omla::Error whose subject contains `subject_part` (and message `what_part`).
-template <typename Fn>
-void expect_error(Fn&& fn, const std::string& subject_part, const std::string& what_part = "") {
-  try {
-    fn();
-    ADD_FAILURE() << "no error; expected one naming " << subject_part;
-  } catch (const Error& e) {
-    EXPECT_NE(e.subject().find(subject_part), std::string::npos) << e.message();
-    if (!what_part.empty()) {
-      EXPECT_NE(std::string(e.what()).find(what_part), std::string::npos) << e.message();
-    }
-  }
-}
+using omla::test::expect_error;
 
 }  // namespace omla::features::testing

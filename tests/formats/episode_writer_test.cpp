@@ -311,3 +311,132 @@ TEST(EpisodeWriter, ConcurrentReaderSeesConsistentStore) {
 }
 
 }  // namespace omla::formats
+
+namespace omla::formats {
+
+namespace {
+// names in `dir` that a store being built or replaced leaves beside it
+std::vector<std::string> staging_left(const std::string& dir) {
+  std::vector<std::string> out;
+  for (auto& e : std::filesystem::directory_iterator(dir)) {
+    auto n = e.path().filename().string();
+    if (n.rfind(".omla-", 0) == 0 || n.find(".creating.") != std::string::npos) out.push_back(n);
+  }
+  return out;
+}
+}  // namespace
+
+// two runs creating the same new store at once: both sets end up in it, or one run fails loudly
+// (issue 15, defect 2: one writer's episodes were lost)
+TEST(EpisodeWriter, TwoWritersCreatingOneStoreLoseNothing) {
+  ScratchDir dir("writer_race");
+  for (int attempt = 0; attempt < 6; ++attempt) {
+    std::string path = dir.path("s" + std::to_string(attempt) + ".zarr");
+    std::atomic<int> ok{0}, locked_out{0};
+    auto writer = [&](int64_t first) {
+      try {
+        auto w = EpisodeWriter::open_or_create(path, small_spec());
+        int64_t task = w->add_task("task " + std::to_string(first));
+        for (int64_t e = first; e < first + 3; ++e) append_episode(*w, e, 5, task);
+        w->commit();
+        ++ok;
+      } catch (const Error& e) {
+        EXPECT_NE(e.message().find("another process is writing to this store"), std::string::npos) << e.message();
+        ++locked_out;
+      }
+    };
+    std::thread a(writer, 0), b(writer, 3);
+    a.join();
+    b.join();
+    ASSERT_GE(ok.load(), 1);
+    auto r = EpisodeStore::open(path);
+    EXPECT_EQ(r->num_episodes(), 3 * ok.load()) << "attempt " << attempt << ": " << ok << " writers reported success";
+    EXPECT_EQ(ok + locked_out, 2);
+  }
+  EXPECT_TRUE(staging_left(dir.path()).empty());
+}
+
+// a staged store is invisible until finish(); a failed or killed one leaves the old store (defect 9)
+TEST(EpisodeWriter, AStagedStoreReplacesTheOldOneOnlyWhenFinished) {
+  ScratchDir dir("writer_staged");
+  std::string path = dir.path("s.zarr");
+  {
+    auto w = EpisodeWriter::create(path, small_spec());
+    append_episode(*w, 0, 4, w->add_task("old"));
+    w->commit();
+  }
+  {
+    auto w = EpisodeWriter::create_staged(path, small_spec(), true);
+    int64_t task = w->add_task("new");
+    append_episode(*w, 0, 6, task);
+    w->commit();
+    EXPECT_EQ(EpisodeStore::open(path)->tasks(), std::vector<std::string>{"old"});  // not yet replaced
+    // destroyed unfinished (a failed run): the old store stays, nothing is left aside
+  }
+  EXPECT_EQ(EpisodeStore::open(path)->num_steps(), 4);
+  EXPECT_TRUE(staging_left(dir.path()).empty());
+  {
+    auto w = EpisodeWriter::create_staged(path, small_spec(), true);
+    append_episode(*w, 0, 6, w->add_task("new"));
+    w->commit();
+    w->finish();
+    append_episode(*w, 1, 7, w->add_task("new"));  // a normal writer of the store from here on
+    w->commit();
+  }
+  auto r = EpisodeStore::open(path);
+  EXPECT_EQ(r->tasks(), std::vector<std::string>{"new"});
+  expect_store_contents(*r, {6, 7});
+  EXPECT_TRUE(staging_left(dir.path()).empty());
+  // killed with -9 while building: the old store is intact and the next create removes what was left
+  pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    try {
+      auto w = EpisodeWriter::create_staged(path, small_spec(), true);
+      int64_t task = w->add_task("killed");
+      for (int64_t e = 0;; ++e) {
+        append_episode(*w, e, 20, task);
+        w->commit();
+      }
+    } catch (...) {
+    }
+    _exit(3);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(150));
+  kill(pid, SIGKILL);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  EXPECT_TRUE(WIFSIGNALED(status));
+  expect_store_contents(*EpisodeStore::open(path), {6, 7});
+  EXPECT_EQ(staging_left(dir.path()).size(), 1u);
+  { EpisodeWriter::create(dir.path("other.zarr"), small_spec()); }
+  EXPECT_TRUE(staging_left(dir.path()).empty());
+}
+
+// a path that cannot be a store is an error naming the user's path and why, leaving nothing behind
+// (defects 10 and 14)
+TEST(EpisodeWriter, AnUncreatablePathIsNamedAndLeavesNothing) {
+  ScratchDir dir("writer_paths");
+  auto expect_create_error = [&](const std::string& path, const std::string& what) {
+    try {
+      EpisodeWriter::create(path, small_spec());
+      ADD_FAILURE() << "created " << path;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.subject(), path);
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+      EXPECT_EQ(std::string(e.what()).find(".omla-new"), std::string::npos) << e.what();
+    }
+  };
+  expect_create_error("", "the path is empty");
+  expect_create_error(dir.path(std::string(300, 'x')), "cannot create the store: a name in the path has 300 characters");
+  write_file_atomic(dir.path("file"), std::string("x"));
+  expect_create_error(dir.path("file/s.zarr"), "cannot create the store: " + dir.path("file") + " is a file, not a folder");
+  expect_create_error(dir.path("file/deeper/s.zarr"), "is a file, not a folder");
+  // a name just below the limit still works: what is built aside has a short name of its own
+  std::string longest = dir.path(std::string(250, 'y'));
+  { EpisodeWriter::create(longest, small_spec()); }
+  EXPECT_TRUE(path_exists(longest + "/.zgroup"));
+  EXPECT_TRUE(staging_left(dir.path()).empty());
+}
+
+}  // namespace omla::formats

@@ -7,10 +7,12 @@
 
 #include "core/check.h"
 #include "core/file_io.h"
+#include "tests/expect_error.h"
 #include "tests/formats/test_util.h"
 
 namespace omla::formats {
 
+using omla::test::expect_error;
 using testing::ScratchDir;
 
 namespace {
@@ -24,14 +26,6 @@ ArrayMeta meta_of(std::vector<int64_t> shape, std::vector<int64_t> chunks, DType
   return m;
 }
 
-void expect_error_naming(const std::function<void()>& fn, const std::string& subject_part) {
-  try {
-    fn();
-    ADD_FAILURE() << "expected an error naming " << subject_part;
-  } catch (const Error& e) {
-    EXPECT_NE(e.subject().find(subject_part), std::string::npos) << e.message();
-  }
-}
 }  // namespace
 
 TEST(ZarrArray, WritesAndReadsArbitraryRegionsWithEdgeChunks) {
@@ -78,10 +72,10 @@ TEST(ZarrArray, BadMetadataIsAnErrorNamingTheFile) {
   ScratchDir dir("zarr_bad");
   std::string d = dir.path("x");
   make_dirs(d);
-  expect_error_naming([&] { ZarrArray::open(d); }, "x/.zarray");  // missing
+  expect_error([&] { ZarrArray::open(d); }, "x/.zarray");  // missing
   auto write = [&](const std::string& text) { write_file_atomic(d + "/.zarray", text); };
   write("{not json");
-  expect_error_naming([&] { ZarrArray::open(d); }, "x/.zarray");
+  expect_error([&] { ZarrArray::open(d); }, "x/.zarray");
   const char* bad[] = {
       R"({"zarr_format":3,"shape":[2],"chunks":[2],"dtype":"<f4","compressor":null,"fill_value":0,"order":"C","filters":null})",
       R"({"zarr_format":2,"shape":[2,2],"chunks":[2],"dtype":"<f4","compressor":null,"fill_value":0,"order":"C","filters":null})",
@@ -96,7 +90,7 @@ TEST(ZarrArray, BadMetadataIsAnErrorNamingTheFile) {
   };
   for (const char* text : bad) {
     write(text);
-    expect_error_naming([&] { ZarrArray::open(d); }, "x/.zarray");
+    expect_error([&] { ZarrArray::open(d); }, "x/.zarray");
   }
 }
 
@@ -112,7 +106,7 @@ TEST(ZarrArray, TruncatedOrCorruptChunkIsAnErrorNamingTheChunk) {
     bytes.resize(bytes.size() - 3);
     write_file_atomic(a.chunk_path({1, 0}), bytes.data(), bytes.size());
     std::vector<float> out(32);
-    expect_error_naming([&] { a.read({0, 0}, {8, 4}, out.data()); }, a.chunk_key({1, 0}));
+    expect_error([&] { a.read({0, 0}, {8, 4}, out.data()); }, a.chunk_key({1, 0}));
   }
 }
 

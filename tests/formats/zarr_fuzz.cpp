@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <string>
 #include <unistd.h>
+#include <vector>
 
 #include "core/check.h"
 #include "core/file_io.h"
@@ -53,3 +54,39 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   }
   return 0;
 }
+
+// seeds for tests/fuzz_driver.cpp: valid metadata, chunks of every codec, whole arrays
+std::vector<std::vector<uint8_t>> fuzz_seed_corpus() {
+  std::vector<std::vector<uint8_t>> corpus;
+  auto add = [&](uint8_t mode, uint8_t pick, const std::string& text) {
+    std::vector<uint8_t> v = {mode, pick};
+    v.insert(v.end(), text.begin(), text.end());
+    corpus.push_back(v);
+  };
+  const std::string zarray =
+      R"({"zarr_format":2,"shape":[10,4],"chunks":[5,4],"dtype":"<f4","compressor":{"id":"zstd","level":1},"fill_value":0,"order":"C","filters":null,"dimension_separator":"."})";
+  add(0, 0, zarray);
+  add(0, 0, R"({"zarr_format":2,"shape":[3],"chunks":[2],"dtype":"|u1","compressor":{"id":"blosc","cname":"lz4","clevel":5,"shuffle":1,"blocksize":0},"fill_value":"NaN","order":"C","filters":null})");
+  std::vector<uint8_t> raw(80);
+  for (size_t i = 0; i < raw.size(); ++i) raw[i] = uint8_t(i * 3);
+  const char* codecs[] = {"none", "zstd", "blosc:lz4", "blosc:zstd"};
+  for (uint8_t p = 0; p < 4; ++p) {
+    auto c = Compressor::parse(codecs[p], "codec");
+    auto enc = encode_chunk(c, raw.data(), 64, 4);
+    std::vector<uint8_t> v = {1, uint8_t(p + 4 * 6)};  // expected = 64 bytes
+    v.insert(v.end(), enc.begin(), enc.end());
+    corpus.push_back(v);
+    std::vector<uint8_t> whole = {2, 0};
+    std::string meta = R"({"zarr_format":2,"shape":[4,4],"chunks":[4,4],"dtype":"<f4","compressor":)" +
+                       (c.is_none() ? std::string("null") : c.to_json().dump()) + R"(,"fill_value":0,"order":"C","filters":null})";
+    // pad so that the split at size/2 lands on the metadata's end
+    std::vector<uint8_t> body(meta.begin(), meta.end());
+    while (body.size() < enc.size()) body.push_back(' ');
+    while (enc.size() < body.size()) enc.push_back(0);
+    whole.insert(whole.end(), body.begin(), body.end());
+    whole.insert(whole.end(), enc.begin(), enc.end());
+    corpus.push_back(whole);
+  }
+  return corpus;
+}
+

@@ -2,7 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <cmath>
 #include <filesystem>
+#include <thread>
 
 #include "core/file_io.h"
 #include "formats/episode_store.h"
@@ -152,6 +155,88 @@ TEST(LiberoIngest, BadFilesLeaveTheStoreAsItWas) {
   // a bad first file into a new store leaves no store behind
   expect_error([&] { ingest_libero({dir / "libero_task_demo.hdf5"}, dir / "fresh", {}); }, {"libero_task_demo.hdf5"});
   EXPECT_FALSE(std::filesystem::exists(dir / "fresh"));
+}
+
+}  // namespace
+}  // namespace omla::ingest
+
+namespace omla::ingest {
+namespace {
+
+// issue 15, defect 3: a column the first demo lacks is an error, not dropped for every demo
+TEST(LiberoIngest, EveryDemoNeedsTheSameColumns) {
+  TempDir dir("libero-columns");
+  auto so = small("no actions first");
+  so.no_actions_demo = 0;
+  write_synthetic_libero_file(dir / "first_demo.hdf5", so);
+  expect_error([&] { ingest_libero({dir / "first_demo.hdf5"}, dir / "store", {}); },
+               {"first_demo.hdf5", "data/demo_0 has no actions but data/demo_1 has"});
+  EXPECT_FALSE(std::filesystem::exists(dir / "store"));
+  so.no_actions_demo = 2;  // a later demo: the same rule
+  write_synthetic_libero_file(dir / "later_demo.hdf5", so);
+  expect_error([&] { ingest_libero({dir / "later_demo.hdf5"}, dir / "store", {}); },
+               {"later_demo.hdf5", "data/demo_2/actions is missing"});
+}
+
+// defect 4: NaN/Inf or garbage in low-dim data is an error naming file, demo, column and step, or with
+// --skip-bad-demos a demo left out and reported
+TEST(LiberoIngest, NonFiniteOrAbsurdValuesAreNamedOrSkipped) {
+  TempDir dir("libero-nan");
+  auto so = small("nan actions");
+  so.bad_action_demo = 1;
+  so.bad_action = std::nan("");
+  write_synthetic_libero_file(dir / "nan_demo.hdf5", so);
+  expect_error([&] { ingest_libero({dir / "nan_demo.hdf5"}, dir / "store", {}); },
+               {"nan_demo.hdf5", "data/demo_1/actions step 2 element 3 is nan", "--skip-bad-demos"});
+  so.bad_action = 3.5e37;
+  write_synthetic_libero_file(dir / "huge_demo.hdf5", so);
+  expect_error([&] { ingest_libero({dir / "huge_demo.hdf5"}, dir / "store", {}); },
+               {"huge_demo.hdf5", "data/demo_1/actions step 2 element 3 is 3.5e+37, beyond --max-abs 1e+06"});
+  EXPECT_FALSE(std::filesystem::exists(dir / "store"));
+  LiberoOptions skip;
+  skip.skip_bad_demos = true;
+  auto r = ingest_libero({dir / "nan_demo.hdf5"}, dir / "store", skip);
+  EXPECT_EQ(r.episodes, 2);
+  ASSERT_EQ(r.files.size(), 1u);
+  ASSERT_EQ(r.files[0].bad_demos.size(), 1u);
+  EXPECT_NE(r.files[0].bad_demos[0].find("data/demo_1/actions step 2"), std::string::npos);
+  auto action = formats::EpisodeStore::open(dir / "store")->array("action").read_all_as<float>();
+  for (float v : action) ASSERT_TRUE(std::isfinite(v));
+  LiberoOptions unlimited;
+  unlimited.max_abs = 0;  // no magnitude limit: the large value is data
+  EXPECT_EQ(ingest_libero({dir / "huge_demo.hdf5"}, dir / "store2", unlimited).episodes, 3);
+}
+
+// defect 11: a file name that JSON cannot hold is named, not a library message
+TEST(LiberoIngest, AFileNameThatIsNotUtf8IsNamed) {
+  TempDir dir("libero-utf8");
+  const std::string bad = dir / std::string("caf\xe9_demo.hdf5");
+  write_synthetic_libero_file(bad, small("cafe"));
+  expect_error([&] { ingest_libero({bad}, dir / "store", {}); }, {"not valid UTF-8", "rename it"});
+}
+
+// defect 2: two runs creating the same new store at once: both files end up in it, or one run fails loudly
+TEST(LiberoIngest, TwoRunsCreatingOneStoreLoseNothing) {
+  TempDir dir("libero-race");
+  write_synthetic_libero_file(dir / "a_demo.hdf5", small("task a", 1));
+  write_synthetic_libero_file(dir / "b_demo.hdf5", small("task b", 2));
+  for (int attempt = 0; attempt < 4; ++attempt) {
+    const std::string out = dir / ("store" + std::to_string(attempt));
+    std::atomic<int> ok{0};
+    auto run = [&](const std::string& file) {
+      try {
+        ingest_libero({file}, out, {});
+        ++ok;
+      } catch (const Error& e) {
+        EXPECT_NE(e.message().find("another process is writing to this store"), std::string::npos) << e.message();
+      }
+    };
+    std::thread a(run, dir / "a_demo.hdf5"), b(run, dir / "b_demo.hdf5");
+    a.join();
+    b.join();
+    ASSERT_GE(ok.load(), 1);
+    EXPECT_EQ(formats::EpisodeStore::open(out)->num_episodes(), 3 * ok.load()) << "attempt " << attempt;
+  }
 }
 
 }  // namespace

@@ -14,6 +14,7 @@ using test::expect_error;
 using test::TempDir;
 
 TEST(RealSenseBag, FixtureHasItsRealProperties) {
+  OMLA_SKIP_WITHOUT_FIXTURE_BAG();
   RsRecording rec = read_realsense_bag(test::fixture_bag());
   EXPECT_EQ(rec.file_version, 3u);
   EXPECT_EQ(rec.device_info[0]["Name"], "Intel RealSense D435");

@@ -143,6 +143,11 @@ TEST(RealSenseIngest, GapsBeyondToleranceRefuseTheEpisode) {
   expect_error([&] { ingest_realsense({dir / "ok.bag"}, {dir / "bad.csv"}, dir / "store", o); }, {"bad.csv:3", "not increasing"});
   write_file_atomic(dir / "nogrip.csv", std::string("timestamp,joint_0,action_0\n50.0,1,1\n"));
   expect_error([&] { ingest_realsense({dir / "ok.bag"}, {dir / "nogrip.csv"}, dir / "store", o); }, {"nogrip.csv", "gripper"});
+  // issue 15, defect 15: more camera names than cameras
+  auto named = o;
+  named.cameras = {"front", "wrist", "side"};
+  expect_error([&] { ingest_realsense({dir / "ok.bag"}, {dir / "ok.csv"}, dir / "other", named); },
+               {"--cameras", "3 camera names for 1 camera(s)"});
   auto s = formats::EpisodeStore::open(dir / "store");
   EXPECT_EQ(s->num_episodes(), 1);
   EXPECT_EQ(s->attrs()["sources"].size(), 1u);
@@ -167,6 +172,7 @@ TEST(RealSenseIngest, MissingDepthTopicIsNamed) {
 }
 
 TEST(RealSenseIngest, RealFixtureIngestsWithAGeneratedLog) {
+  OMLA_SKIP_WITHOUT_FIXTURE_BAG();
   TempDir dir("rs-fixture");
   RsRecording rec = read_realsense_bag(test::fixture_bag());
   const RsStream* depth = rec.find("Depth");

@@ -58,6 +58,9 @@ TEST(RobotLog, BadLogsNameFileAndField) {
   m.joint = {"j_a", "j_b"};
   write_file_atomic(dir / "named.csv", std::string("timestamp,j_a,gripper,action\n0.0,1,1,1\n"));
   expect_error([&] { read_robot_log(dir / "named.csv", m); }, {"named.csv", "j_b", "joint"});
+  // issue 15, defect 5: a repeated column name gave a wrong joint vector
+  write_file_atomic(dir / "twice.csv", std::string("timestamp,joint_0,joint_1,joint_0,gripper_0,action_0\n0.0,1,2,3,1,1\n"));
+  expect_error([&] { read_robot_log(dir / "twice.csv", {}); }, {"twice.csv:1", "column(s) 'joint_0' more than once"});
 }
 
 }  // namespace

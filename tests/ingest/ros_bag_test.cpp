@@ -14,6 +14,7 @@ using test::expect_error;
 using test::TempDir;
 
 TEST(RosBag, ReadsTheRealFixture) {
+  OMLA_SKIP_WITHOUT_FIXTURE_BAG();
   BagContents b = read_bag(test::fixture_bag());
   EXPECT_EQ(b.connections.size(), 70u);
   EXPECT_EQ(b.chunks, 2);
@@ -68,6 +69,7 @@ TEST(RosBag, UnclosedWriterLeavesNoFile) {
 }
 
 TEST(RosBag, TruncatedAndCorruptFilesNameTheFile) {
+  OMLA_SKIP_WITHOUT_FIXTURE_BAG();
   TempDir dir("rosbag-bad");
   auto bytes = read_file(test::fixture_bag());
   std::string cut = dir / "cut.bag";

@@ -9,10 +9,19 @@
 
 #include "core/check.h"
 #include "core/progress.h"
+#include "tests/expect_error.h"
 
 namespace omla::ingest::test {
 
 inline std::string fixture_bag() { return std::string(OMLA_SOURCE_DIR) + "/../shared/fixtures/realsense/single_depth_color_640x480.bag"; }
+
+// Skips the test with a message when the RealSense fixture is absent (a clone without ../shared beside it).
+#define OMLA_SKIP_WITHOUT_FIXTURE_BAG()                                                             \
+  do {                                                                                              \
+    if (!std::filesystem::exists(::omla::ingest::test::fixture_bag()))                              \
+      GTEST_SKIP() << "the RealSense fixture " << ::omla::ingest::test::fixture_bag()                \
+                   << " is absent (this checkout has no ../shared beside it)";                     \
+  } while (0)
 
 // A fresh folder under the build tree, removed at destruction.
 struct TempDir {
@@ -27,14 +36,6 @@ struct TempDir {
   std::string operator/(const std::string& n) const { return path + "/" + n; }
 };
 
-// Runs fn, expects an omla::Error whose message() contains every one of `parts`.
-inline void expect_error(const std::function<void()>& fn, std::initializer_list<std::string> parts) {
-  try {
-    fn();
-    ADD_FAILURE() << "expected an omla::Error";
-  } catch (const omla::Error& e) {
-    for (auto& p : parts) EXPECT_NE(e.message().find(p), std::string::npos) << "'" << p << "' not in: " << e.message();
-  }
-}
+using omla::test::expect_error;
 
 }  // namespace omla::ingest::test
