@@ -1,6 +1,7 @@
 // omla pretrain --store S --out BASE and omla adapt --method M --store S --base BASE --out DIR.
 #include <filesystem>
 #include <iostream>
+#include <optional>
 
 #include "core/check.h"
 #include "core/file_io.h"
@@ -11,6 +12,7 @@
 #include "formats/episode_store.h"
 #include "model/policy.h"
 #include "tools/cli.h"
+#include "train/distributed.h"
 #include "train/train.h"
 
 namespace {
@@ -95,9 +97,14 @@ OMLA_VERB(pretrain, 60) {
     OMLA_CHECK(!std::filesystem::is_directory(o->out), "--out", o->out << " is a folder; --out names the base checkpoint file to write");
     omla::check_can_create(o->out, "the base checkpoint");
     auto layout = omla::train::pretrain_layout(o->out);
-    omla::RunFolder folder(layout.dir(), "config.toml", omla::cli::resolved_config(cmd), *overwrite, kResumeMayChange, {o->out});
-    OMLA_CHECK(folder.resumed() || !omla::path_exists(o->out), "--out",
-               o->out << " exists and was not written by this run: choose another --out, or --overwrite to replace it");
+    // rank 0 (or a run alone) owns the folder: the other ranks of a data-parallel run write nothing there
+    std::optional<omla::RunFolder> folder;
+    if (omla::train::Distributed::lead_from_env()) {
+      folder.emplace(layout.dir(), "config.toml", omla::cli::resolved_config(cmd), *overwrite, kResumeMayChange,
+                     std::vector<std::string>{o->out});
+      OMLA_CHECK(folder->resumed() || !omla::path_exists(o->out), "--out",
+                 o->out << " exists and was not written by this run: choose another --out, or --overwrite to replace it");
+    }
     omla::train::PretrainHooks hooks;
     if (o->eval_every > 0) {
       // the store's pretraining tasks as suite tasks, matched by instruction once
@@ -193,7 +200,9 @@ OMLA_VERB(adapt, 61) {
     }
     o->lora = omla::model::LoraOptions().rank(l->rank).alpha(l->alpha).dropout(l->dropout).targets(l->targets);
     omla::cli::print_resolved_config(cmd);
-    omla::RunFolder folder(o->out, "config.toml", omla::cli::resolved_config(cmd), *overwrite, kResumeMayChange);
+    std::optional<omla::RunFolder> folder;
+    if (omla::train::Distributed::lead_from_env())
+      folder.emplace(o->out, "config.toml", omla::cli::resolved_config(cmd), *overwrite, kResumeMayChange);
     auto r = omla::train::adapt(*o);
     std::cout << "run      : " << o->out << " (" << o->method << ")\n"
               << "tasks    : " << r.tasks_done.size() << " of " << o->tasks.size() << " done\n"

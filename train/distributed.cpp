@@ -30,6 +30,11 @@ int env_int(const char* name) {
 }
 }  // namespace
 
+bool Distributed::lead_from_env() {
+  std::string w = env("WORLD_SIZE");
+  return w.empty() || w == "1" || env("RANK").empty() || env_int("RANK") == 0;
+}
+
 std::unique_ptr<Distributed> Distributed::from_env() {
   std::string w = env("WORLD_SIZE");
   if (w.empty() || w == "1") return nullptr;

@@ -15,6 +15,9 @@ class Distributed {
   // Joins the group described by the environment; null when WORLD_SIZE is unset or 1.
   // Throws omla::Error naming the variable when the environment is incomplete or the rendezvous fails.
   static std::unique_ptr<Distributed> from_env();
+  // Whether this process is rank 0 of the group the environment describes, or runs alone (no group joined):
+  // the one process that owns a run folder's lock and settings.
+  static bool lead_from_env();
   // Joins the group at addr:port (rank 0 serves the TCPStore there).
   Distributed(const std::string& addr, int port, int rank, int world);
   ~Distributed();
