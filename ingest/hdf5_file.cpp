@@ -2,6 +2,10 @@
 
 #include <hdf5.h>
 
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <cstring>
 #include <nlohmann/json.hpp>
 
@@ -183,9 +187,12 @@ std::optional<std::string> H5File::string_attr(const std::string& object, const 
   return read_string_attr(a);
 }
 
-std::string H5File::attrs_json(const std::string& object) const {
+namespace {
+
+// Every attribute of `object` as a JSON object (strings and numbers; other types left out).
+std::string attrs_json_here(int64_t file, const std::string& object) {
   nlohmann::json j = nlohmann::json::object();
-  Handle o(H5Oopen(hid_t(id_), object.c_str(), H5P_DEFAULT), H5Oclose);
+  Handle o(H5Oopen(hid_t(file), object.c_str(), H5P_DEFAULT), H5Oclose);
   if (o < 0) return j.dump();
   H5O_info_t info;
   if (H5Oget_info(o, &info) < 0) return j.dump();
@@ -213,7 +220,49 @@ std::string H5File::attrs_json(const std::string& object) const {
       }
     }
   }
-  return j.dump();
+  // attribute text is the writer's: bytes that are not UTF-8 (found by tests/ingest/hdf5_fuzz.cpp) become U+FFFD
+  return j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+}
+
+}  // namespace
+
+std::string H5File::attrs_json(const std::string& object) const {
+  // libhdf5 1.10 dereferences null enumerating a corrupt attribute table (H5A__attr_release_table, found by
+  // tests/ingest/hdf5_fuzz.cpp): the enumeration runs in a child process, so such a file is an error naming
+  // it, not a crash of omla
+  int fds[2];
+  OMLA_CHECK(::pipe(fds) == 0, path_, "cannot read the attributes of " << object << ": " << std::strerror(errno));
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::close(fds[0]);
+    std::string text;
+    try {
+      text = attrs_json_here(id_, object);
+    } catch (...) {
+      ::_exit(2);
+    }
+    for (size_t done = 0; done < text.size();) {
+      ssize_t n = ::write(fds[1], text.data() + done, text.size() - done);
+      if (n <= 0) ::_exit(3);
+      done += size_t(n);
+    }
+    ::_exit(0);  // no exit handlers: the parent owns the file
+  }
+  ::close(fds[1]);
+  std::string text;
+  char buf[65536];
+  for (ssize_t n; (n = ::read(fds[0], buf, sizeof buf)) != 0;) {
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) break;
+    text.append(buf, size_t(n));
+  }
+  ::close(fds[0]);
+  int status = 0;
+  while (pid > 0 && ::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  OMLA_CHECK(pid > 0 && WIFEXITED(status) && WEXITSTATUS(status) == 0, path_,
+             "cannot read the attributes of " << object << ": the HDF5 file is corrupt (libhdf5 failed reading them)");
+  return text;
 }
 
 std::vector<std::string> H5File::read_strings(const std::string& dataset) const {

@@ -1,7 +1,7 @@
 // A self-contained driver for the fuzz targets when libFuzzer is not available (gcc builds, CI): mutates
 // the target's seed corpus at random for a time budget and calls LLVMFuzzerTestOneInput. A crash (a
 // sanitizer report, a signal, an exception other than omla::Error) writes the input that caused it.
-//   <target>_smoke [--seconds N] [--seed S] [--crash-file PATH]
+//   <target>_smoke [--seconds N] [--seed S] [--crash-file PATH] [--input FILE]
 #include <signal.h>
 #include <unistd.h>
 
@@ -16,6 +16,10 @@
 #include <vector>
 
 #include "core/random.h"
+
+#ifdef __SANITIZE_ADDRESS__
+extern "C" void __sanitizer_set_death_callback(void (*callback)(void));
+#endif
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size);
 // The target's seeds: a few valid inputs the mutations start from.
@@ -39,9 +43,12 @@ void save_and_die(int sig) {
     ssize_t ignored = ::write(2, note, sizeof note - 1);
     (void)ignored;
   }
+  if (sig == 0) return;  // the sanitizer's death callback: it exits itself
   ::signal(sig, SIG_DFL);
   ::raise(sig);
 }
+
+void save_input_only() { save_and_die(0); }
 
 void mutate(std::vector<uint8_t>& v, omla::Rng& rng) {
   int edits = 1 + int(rng.below(4));
@@ -68,20 +75,37 @@ void mutate(std::vector<uint8_t>& v, omla::Rng& rng) {
 int main(int argc, char** argv) {
   double seconds = 5;
   uint64_t seed = 1;
+  std::string input;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--help") || !std::strcmp(argv[i], "-h")) {
-      std::printf("usage: %s [--seconds N] [--seed S] [--crash-file PATH]\n"
+      std::printf("usage: %s [--seconds N] [--seed S] [--crash-file PATH] [--input FILE]\n"
                   "mutates the target's seed corpus for N seconds (default 5); a crash writes its input to PATH "
-                  "(default fuzz-crash.bin) and exits with the signal\n", argv[0]);
+                  "(default fuzz-crash.bin) and exits with the signal; --input runs one saved input (a crash's)\n", argv[0]);
       return 0;
     }
     if (i + 1 >= argc) break;
     if (!std::strcmp(argv[i], "--seconds")) seconds = std::atof(argv[++i]);
     else if (!std::strcmp(argv[i], "--seed")) seed = std::strtoull(argv[++i], nullptr, 10);
     else if (!std::strcmp(argv[i], "--crash-file")) g_crash_file = argv[++i];
+    else if (!std::strcmp(argv[i], "--input")) input = argv[++i];
   }
+#ifdef __SANITIZE_ADDRESS__
+  __sanitizer_set_death_callback(save_input_only);  // the sanitizer reports signals itself
+#else
   for (int sig : {SIGSEGV, SIGABRT, SIGBUS, SIGFPE, SIGILL}) ::signal(sig, save_and_die);
+#endif
   std::set_terminate([] { save_and_die(SIGABRT); });
+  if (!input.empty()) {
+    std::vector<uint8_t> one;
+    if (FILE* f = std::fopen(input.c_str(), "rb")) {
+      for (int c; (c = std::fgetc(f)) != EOF;) one.push_back(uint8_t(c));
+      std::fclose(f);
+    }
+    g_current = &one;
+    LLVMFuzzerTestOneInput(one.data(), one.size());
+    std::printf("fuzz: %s ran, no crash\n", input.c_str());
+    return 0;
+  }
   auto corpus = fuzz_seed_corpus();
   omla::Rng rng(seed);
   auto start = std::chrono::steady_clock::now();

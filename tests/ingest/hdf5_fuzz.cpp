@@ -42,8 +42,8 @@ void walk(const H5File& f, const std::string& group, int depth) {
       continue;
     }
     auto shape = f.shape(p);
-    int64_t n = 1;
-    for (auto s : shape) n *= std::max<int64_t>(s, 0);
+    double n = 1;  // (a fuzzed shape overflows 64 bits)
+    for (auto s : shape) n *= double(std::max<int64_t>(s, 0));
     if (n > (1 << 16)) continue;  // keep runs small
     H5Type t = f.type(p);
     if (t.kind == 'f' || t.kind == 'i' || t.kind == 'u') (void)f.read<float>(p);
