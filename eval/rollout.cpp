@@ -113,12 +113,17 @@ double TaskResult::stage_rate(int stage) const {
   return s / double(stages.size());
 }
 
-double TaskResult::wrong_object_rate() const {
-  if (wrong.empty()) return 0.0;
+namespace {
+// the fraction of episodes flagged 1 (0 when there are none)
+double rate_of(const std::vector<uint8_t>& flags) {
+  if (flags.empty()) return 0.0;
   double s = 0;
-  for (auto v : wrong) s += v;
-  return s / double(wrong.size());
+  for (auto v : flags) s += v;
+  return s / double(flags.size());
 }
+}  // namespace
+
+double TaskResult::wrong_object_rate() const { return rate_of(wrong); }
 
 nlohmann::json summarize(const std::vector<TaskResult>& results) {
   nlohmann::json tasks = nlohmann::json::array(), stages = nlohmann::json::object();
@@ -152,12 +157,7 @@ std::string describe_summary(const nlohmann::json& summary) {
   return out + ", wrong object " + two(summary.value("wrong_object", 0.0));
 }
 
-double TaskResult::success_rate() const {
-  if (successes.empty()) return 0.0;
-  double s = 0;
-  for (auto v : successes) s += v;
-  return s / double(successes.size());
-}
+double TaskResult::success_rate() const { return rate_of(successes); }
 
 nlohmann::json TaskResult::to_json() const {
   nlohmann::json rates = nlohmann::json::object();
