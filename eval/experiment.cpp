@@ -38,6 +38,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"scenario", scenario},
           {"other_suite", other_suite},
           {"history", history},
+          {"gmm_modes", gmm_modes},
           {"text_film", text_film},
           {"pretrain_demos", pretrain_demos},
           {"pretrain_steps", pretrain_steps},
@@ -83,6 +84,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.scenario = merged["scenario"];
     c.other_suite = merged["other_suite"];
     c.history = merged["history"];
+    c.gmm_modes = merged["gmm_modes"];
     c.text_film = merged["text_film"];
     c.pretrain_demos = merged["pretrain_demos"];
     c.pretrain_steps = merged["pretrain_steps"];
@@ -270,6 +272,7 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
     po.preset = c.preset;
     po.encoder = enc;
     po.history = c.history;
+    po.gmm_modes = c.gmm_modes;
     po.text_film = c.text_film;
     po.tasks = pretrain_tasks;
     po.demos = c.pretrain_demos;

@@ -54,6 +54,8 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_flag("--text-film,!--no-text-film", o->text_film, "A0: FiLM of the patch tokens by the task")
       ->default_str(o->text_film ? "true" : "false");
   cmd->add_option("--history", o->history, "steps of history the policy sees (0 = the preset's)")->check(omla::cli::AtLeast(0));
+  cmd->add_option("--gmm-modes", o->gmm_modes, "mixture components of the action head (0 = the preset's)")
+      ->check(omla::cli::AtLeast(0));
   cmd->add_option("--tasks", o->tasks, "pretraining tasks (store task indices)");
   cmd->add_option("--demos", o->demos, "episodes per task (0 = all)")->check(omla::cli::AtLeast(0));
   cmd->add_option("--steps", o->steps, "phase 1: optimizer steps end to end from images")->check(omla::cli::AtLeast(1));

@@ -44,6 +44,7 @@ struct PretrainOptions {
   std::string encoder = "A0";                        // A0 (ViLT) or A1 (ResNet)
   bool text_film = false;                            // A0: FiLM of the patch tokens by the task (PolicyConfig::text_film)
   int history = 0;                                   // steps the policy sees (PolicyConfig::history; 0 = the preset's 10)
+  int gmm_modes = 0;                                 // mixture components of the action head (PolicyConfig::gmm_modes; 0 = the preset's 5)
   std::vector<int64_t> tasks = {0, 1, 2, 3, 4};      // store task indices
   int64_t demos = 0;                                 // episodes per task (first N of the train set), 0 = all
   int64_t steps = 300;                               // phase 1: optimizer steps end to end from images

@@ -50,6 +50,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   auto config = model::PolicyConfig::make(o.preset, model::parse_encoder(o.encoder));
   config.text_film = o.text_film;
   if (o.history > 0) config.history = o.history;
+  if (o.gmm_modes > 0) config.gmm_modes = o.gmm_modes;
   OMLA_CHECK(o.window >= 0 && o.window <= config.history, "--window",
              "a training window has 1 to " << config.history << " steps (0 = " << config.history << "), got " << o.window);
   const int window = o.window > 0 ? o.window : config.history;
