@@ -14,7 +14,8 @@ namespace omla::eval {
 
 nlohmann::json OfflineResult::to_json() const {
   return {{"task", task}, {"instruction", instruction}, {"episodes", episodes}, {"windows", windows},
-          {"nll", nll},   {"action_mse", action_mse},   {"action_mae", action_mae}};
+          {"nll", nll},   {"action_mse", action_mse},   {"action_mae", action_mae},
+          {"nll_other_instruction", nll_other_instruction}, {"instruction_nats", instruction_nats()}};
 }
 
 std::vector<int64_t> heldout_episodes(const formats::EpisodeStore& store, int64_t task, const OfflineOptions& o) {
@@ -53,7 +54,8 @@ std::vector<OfflineResult> evaluate_offline(model::Policy& policy, const formats
   policy.eval();
   torch::NoGradGuard no_grad;
   std::vector<OfflineResult> results;
-  for (int64_t task : tasks) {
+  for (size_t ti = 0; ti < tasks.size(); ++ti) {
+    const int64_t task = tasks[ti];
     OfflineResult r;
     r.task = task;
     r.instruction = store.tasks()[size_t(task)];
@@ -61,7 +63,9 @@ std::vector<OfflineResult> evaluate_offline(model::Policy& policy, const formats
     r.episodes = int64_t(episodes.size());
     formats::WindowSampler sampler(formats::WindowSpec{C}, store.episode_ends(), episodes);
     auto emb = embeddings.get(r.instruction).to(policy.device(), policy.dtype());
-    double nll_sum = 0, se = 0, ae = 0, real_steps = 0;
+    const std::string& other = store.tasks()[size_t(tasks[(ti + 1) % tasks.size()])];
+    auto other_emb = embeddings.get(other).to(policy.device(), policy.dtype());
+    double nll_sum = 0, nll_other_sum = 0, se = 0, ae = 0, real_steps = 0;
     for (int64_t w0 = 0; w0 < sampler.num_windows(); w0 += o.batch) {
       int64_t n = std::min<int64_t>(o.batch, sampler.num_windows() - w0);
       std::vector<formats::Window> windows(static_cast<size_t>(n));
@@ -73,9 +77,13 @@ std::vector<OfflineResult> evaluate_offline(model::Policy& policy, const formats
       sampler.gather(windows.data(), n, action_rows, static_cast<uint8_t*>(act.data_ptr()));
       sampler.pad_mask(windows.data(), n, mask.data_ptr<uint8_t>());
       auto pad = mask.to(torch::kBool);
-      auto params = policy.forward_tokens(tok.to(policy.device(), policy.dtype()), emb, pad.to(policy.device()));
+      auto tok_d = tok.to(policy.device(), policy.dtype());
+      auto act_d = act.to(policy.device(), policy.dtype());
+      auto pad_d = pad.to(policy.device());
+      auto params = policy.forward_tokens(tok_d, emb, pad_d);
       double steps = pad.sum().item<double>();
-      nll_sum += model::bc_loss(params, act.to(policy.device(), policy.dtype()), pad.to(policy.device())).item<double>() * steps;
+      nll_sum += model::bc_loss(params, act_d, pad_d).item<double>() * steps;
+      nll_other_sum += model::bc_loss(policy.forward_tokens(tok_d, other_emb, pad_d), act_d, pad_d).item<double>() * steps;
       auto err = (model::gmm_mode(params).to(torch::kCPU, torch::kFloat32) - act) * pad.unsqueeze(-1).to(torch::kFloat32);
       se += err.pow(2).sum().item<double>();
       ae += err.abs().sum().item<double>();
@@ -83,6 +91,7 @@ std::vector<OfflineResult> evaluate_offline(model::Policy& policy, const formats
       r.windows += n;
     }
     r.nll = real_steps > 0 ? nll_sum / real_steps : 0;
+    r.nll_other_instruction = real_steps > 0 ? nll_other_sum / real_steps : 0;
     r.action_mse = real_steps > 0 ? se / (real_steps * A) : 0;
     r.action_mae = real_steps > 0 ? ae / (real_steps * A) : 0;
     results.push_back(r);

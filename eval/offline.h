@@ -36,6 +36,11 @@ struct OfflineResult {
   double nll = 0;            // mean -log p(action) over real steps (the BC loss)
   double action_mse = 0;     // mean squared error of the most likely mode's mean, per action dimension
   double action_mae = 0;     // mean absolute error, per action dimension
+  // the same windows under the next task's instruction (cyclic over the tasks evaluated; equal to nll
+  // with one task): how many nats per step the instruction is worth to the sequence part. Near 0 = the
+  // policy ignores what it is told (the cache's tokens keep their own task, so FiLM'd patches are not probed)
+  double nll_other_instruction = 0;
+  double instruction_nats() const { return nll_other_instruction - nll; }
   nlohmann::json to_json() const;
 };
 

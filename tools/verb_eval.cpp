@@ -119,6 +119,7 @@ OMLA_VERB(eval, 70) {
       std::vector<int64_t> t64(tasks.begin(), tasks.end());
       for (auto& r : omla::eval::evaluate_offline(policy, *store, cache, t64, a->offline)) {
         std::cout << "task " << r.task + 1 << "  nll " << r.nll << "  action mse " << r.action_mse << "  mae " << r.action_mae
+                  << "  instruction " << r.instruction_nats() << " nats"
                   << "  (" << r.windows << " windows, " << r.episodes << " episodes)  " << r.instruction << "\n";
         out["tasks"].push_back(r.to_json());
       }

@@ -42,7 +42,12 @@ TEST(Offline, HeldOutNllAndActionErrorPerTask) {
     EXPECT_TRUE(std::isfinite(r.nll));
     EXPECT_GT(r.action_mse, 0.0);
     EXPECT_GE(r.action_mse, r.action_mae * r.action_mae * 0.0);
+    // an untrained policy's task token still moves its output: the other instruction changes the nll
+    EXPECT_NE(r.nll_other_instruction, r.nll);
   }
+  // one task: the other instruction is its own
+  auto one = evaluate_offline(policy, *store, cache, {1}, o);
+  EXPECT_DOUBLE_EQ(one[0].instruction_nats(), 0.0);
   // an adapter at init changes nothing
   policy.set_adapter(std::make_shared<model::Adapter>(policy.new_adapter(model::LoraOptions().rank(4))));
   auto adapted = evaluate_offline(policy, *store, cache, {0}, o);
