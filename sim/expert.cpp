@@ -172,10 +172,17 @@ std::array<double, kActionDim> Expert::act(const Env& env) {
 
   std::array<double, kActionDim> a{};
   const double scale = env.options().max_translation;
+  // a straight line to the waypoint: the velocity is scaled as a whole, not clamped per axis, so every
+  // action points at the waypoint (per-axis clamping made the far actions (+-1, +-1): only the quadrant of
+  // the target, the signal a policy must learn where the target is from)
+  std::array<double, 3> v{};
+  double largest = 0;
   for (int k = 0; k < 3; ++k) {
-    double v = 0.8 * (wp[k] - tcp[k]) / scale;
-    a[k] = std::clamp(std::clamp(v, -speed, speed) + noise(options_.action_noise), -1.0, 1.0);
+    v[k] = 0.8 * (wp[k] - tcp[k]) / scale;
+    largest = std::max(largest, std::abs(v[k]));
   }
+  const double shrink = largest > speed ? speed / largest : 1.0;
+  for (int k = 0; k < 3; ++k) a[k] = std::clamp(v[k] * shrink + noise(options_.action_noise), -1.0, 1.0);
   // yaw gets the same noise as translation: a noiseless yaw is near 0 on most steps, a spike no likelihood fits
   a[5] = std::clamp(0.8 * wrap(wyaw - yaw) / env.options().max_yaw + noise(options_.action_noise), -1.0, 1.0);
   a[6] = grip;

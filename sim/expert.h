@@ -14,6 +14,10 @@
 
 namespace omla::sim {
 
+// Bumped whenever the expert's motion changes, so recorded demos (and stages keyed by them) are redone.
+// 2: straight lines to each waypoint (velocity scaled as a whole, not clamped per axis).
+constexpr int kExpertVersion = 2;
+
 struct ExpertOptions {
   double waypoint_noise = 0.004;  // uniform +- noise on grasp and release points (m)
   double action_noise = 0.05;     // uniform +- noise added to the translation and yaw actions
