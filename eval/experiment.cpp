@@ -39,6 +39,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"other_suite", other_suite},
           {"history", history},
           {"gmm_modes", gmm_modes},
+          {"goal_loss", goal_loss},
           {"text_film", text_film},
           {"pretrain_demos", pretrain_demos},
           {"pretrain_steps", pretrain_steps},
@@ -85,6 +86,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.other_suite = merged["other_suite"];
     c.history = merged["history"];
     c.gmm_modes = merged["gmm_modes"];
+    c.goal_loss = merged["goal_loss"];
     c.text_film = merged["text_film"];
     c.pretrain_demos = merged["pretrain_demos"];
     c.pretrain_steps = merged["pretrain_steps"];
@@ -222,7 +224,8 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
   std::vector<std::string> demo_files;
   auto record_suite = [&](const sim::SuiteSpec& s, const std::vector<int>& tasks, const std::string& dir) {
     for (int t : tasks) demo_files.push_back(dir + "/" + s.tasks[size_t(t)].name + "_demo.hdf5");
-    nlohmann::json key = {{"suite", s.name}, {"tasks", tasks}, {"demos", recorded}, {"size", 128}};
+    nlohmann::json key = {{"suite", s.name}, {"tasks", tasks}, {"demos", recorded}, {"size", 128},
+                          {"expert", sim::kExpertVersion}};
     stages.run("demos-" + s.name, key, [&] {
       sim::RecordOptions ro;
       ro.demos = int(recorded);
@@ -273,6 +276,7 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
     po.encoder = enc;
     po.history = c.history;
     po.gmm_modes = c.gmm_modes;
+    po.goal_loss = c.goal_loss;
     po.text_film = c.text_film;
     po.tasks = pretrain_tasks;
     po.demos = c.pretrain_demos;

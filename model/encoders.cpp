@@ -168,6 +168,7 @@ void PerFrameEncoderImpl::reset() {
     for (int c = 0; c < config.cameras; ++c) resnets->push_back(ResNetFilmEncoder(config));
   }
   proprio = register_module("proprio", Mlp(config.proprio_dim, config.proprio_hidden, config.embed));
+  goal = config.goal_head ? register_module("goal", torch::nn::Linear(config.visual_dim(), 3)) : nullptr;
   proprio_mean = register_buffer("proprio_mean", torch::zeros({config.proprio_dim}));
   proprio_std = register_buffer("proprio_std", torch::ones({config.proprio_dim}));
   task_mean = register_buffer("task_mean", torch::zeros({config.text_dim}));

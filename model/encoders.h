@@ -99,6 +99,7 @@ class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
   ViltEncoder vilt{nullptr};               // A0
   torch::nn::ModuleList resnets{nullptr};  // A1: of ResNetFilmEncoder, one per camera
   Mlp proprio{nullptr};                    // proprio_dim -> proprio_hidden -> D
+  torch::nn::Linear goal{nullptr};         // F -> 3: the standardised grasp point from f_ve (config.goal_head; training only)
   torch::Tensor proprio_mean;              // (proprio_dim,) subtracted before the MLP (buffer; the demos' mean)
   torch::Tensor proprio_std;               // (proprio_dim,) divided by after it (buffer; the demos' std, floored)
   torch::Tensor task_mean;                 // (text_dim,) subtracted from the task embedding (buffer; see standardize_task)

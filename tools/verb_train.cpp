@@ -54,6 +54,10 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_flag("--text-film,!--no-text-film", o->text_film, "A0: FiLM of the patch tokens by the task")
       ->default_str(o->text_film ? "true" : "false");
   cmd->add_option("--history", o->history, "steps of history the policy sees (0 = the preset's)")->check(omla::cli::AtLeast(0));
+  cmd->add_option("--goal-loss", o->goal_loss,
+                  "phase 1: weight of the auxiliary grasp-point loss on the visual features (0 = none)")
+      ->check(omla::cli::AtLeast(0.0));
+  cmd->add_option("--goal-key", o->goal_key, "gripper position column the grasp points are read from");
   cmd->add_option("--gmm-modes", o->gmm_modes, "mixture components of the action head (0 = the preset's)")
       ->check(omla::cli::AtLeast(0));
   cmd->add_option("--tasks", o->tasks, "pretraining tasks (store task indices)");

@@ -183,6 +183,48 @@ std::pair<std::vector<float>, std::vector<float>> ImageData::proprio_stats(const
   return {mean, sd};
 }
 
+int64_t ImageData::use_grasp_goals(const std::string& position_key, int gripper_dim, const std::vector<int64_t>& episodes) {
+  int64_t pd = 0;
+  auto pos = read_floats(store_, position_key, &pd);
+  OMLA_CHECK(pd >= 3, position_key, "the grasp goals need a position column of at least 3 values per step, it has " << pd);
+  OMLA_CHECK(gripper_dim >= 0 && gripper_dim < action_dim_, "action", "no gripper dimension " << gripper_dim << " in the actions");
+  const int64_t N = store_.num_steps();
+  goals_.assign(size_t(N * 3), 0.f);
+  goal_valid_.assign(size_t(N), 0);
+  for (int64_t e = 0; e < store_.num_episodes(); ++e) {
+    const int64_t s0 = store_.episode_start(e), len = store_.episode_length(e);
+    int64_t grasp = -1;
+    for (int64_t t = 0; t < len && grasp < 0; ++t)
+      if (actions_[size_t((s0 + t) * action_dim_ + gripper_dim)] > 0) grasp = t;
+    if (grasp < 0) continue;  // never closes: nothing to point at
+    for (int64_t t = 0; t <= grasp; ++t) {
+      std::copy_n(pos.data() + (s0 + grasp) * pd, 3, goals_.data() + (s0 + t) * 3);
+      goal_valid_[size_t(s0 + t)] = 1;
+    }
+  }
+  // standardised over the training episodes' labelled frames
+  double sum[3] = {0, 0, 0}, sq[3] = {0, 0, 0};
+  int64_t count = 0;
+  for (auto e : episodes)
+    for (int64_t r = store_.episode_start(e); r < store_.episode_start(e) + store_.episode_length(e); ++r) {
+      if (!goal_valid_[size_t(r)]) continue;
+      for (int k = 0; k < 3; ++k) {
+        sum[k] += goals_[size_t(r * 3 + k)];
+        sq[k] += double(goals_[size_t(r * 3 + k)]) * goals_[size_t(r * 3 + k)];
+      }
+      ++count;
+    }
+  OMLA_CHECK(count > 0, "--goal-loss", "no training frame comes before a grasp (action[" << gripper_dim << "] > 0)");
+  float mean[3], inv_std[3];
+  for (int k = 0; k < 3; ++k) {
+    mean[k] = float(sum[k] / double(count));
+    inv_std[k] = float(1.0 / std::max(1e-3, std::sqrt(std::max(0.0, sq[k] / double(count) - double(mean[k]) * mean[k]))));
+  }
+  for (int64_t r = 0; r < N; ++r)
+    for (int k = 0; k < 3; ++k) goals_[size_t(r * 3 + k)] = (goals_[size_t(r * 3 + k)] - mean[k]) * inv_std[k];
+  return count;
+}
+
 ImageBatch ImageData::batch(const formats::Window* w, int64_t n) const {
   const int64_t C = all_.spec().length, S = image_size_;
   ImageBatch b;
@@ -222,6 +264,14 @@ ImageBatch ImageData::batch(const formats::Window* w, int64_t n) const {
     frame_task_idx[k] = row_task[uniq[size_t(k)]];
   }
   b.frame_task = task_embeddings_.index_select(0, frame_task_idx);
+  if (!goals_.empty()) {
+    b.goal = torch::empty({N, 3}, torch::kFloat32);
+    b.goal_valid = torch::empty({N}, torch::kBool);
+    for (int64_t k = 0; k < N; ++k) {
+      std::copy_n(goals_.data() + uniq[size_t(k)] * 3, 3, b.goal.data_ptr<float>() + k * 3);
+      b.goal_valid.data_ptr<bool>()[k] = goal_valid_[size_t(uniq[size_t(k)])] != 0;
+    }
+  }
   b.actions = torch::empty({n, C, action_dim_}, torch::kFloat32);
   formats::MemoryRows act_rows(actions_.data(), size_t(action_dim_) * 4, store_.num_steps());
   all_.gather(w, n, act_rows, static_cast<uint8_t*>(b.actions.data_ptr()));
@@ -277,7 +327,8 @@ features::FeatureCache encode_episodes(model::Policy& policy, const formats::Epi
   return cache;
 }
 
-model::GmmParams forward_images(model::Policy& policy, const ImageBatch& b, const model::AugmentOptions* augment, Rng& rng) {
+model::GmmParams forward_images(model::Policy& policy, const ImageBatch& b, const model::AugmentOptions* augment, Rng& rng,
+                                torch::Tensor* visual) {
   const auto& cfg = policy.config();
   auto opts = policy.frame()->tensor_options();
   std::vector<torch::Tensor> cams;
@@ -287,6 +338,7 @@ model::GmmParams forward_images(model::Policy& policy, const ImageBatch& b, cons
     cams.push_back(x);
   }
   auto f = policy.encode_frames(cams, b.proprio.to(opts), b.frame_task.to(opts));
+  if (visual) *visual = f.visual;
   auto tokens = f.tokens.index_select(0, b.frame_index.to(opts.device()))
                     .view({b.windows, b.steps, cfg.frame_tokens(), cfg.embed});
   return policy.sequence()->forward(tokens, b.task.to(opts), b.pad.to(opts.device()), nullptr);

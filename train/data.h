@@ -78,6 +78,8 @@ struct ImageBatch {
   torch::Tensor task;                 // (B, E)
   torch::Tensor actions;              // (B, C, A)
   torch::Tensor pad;                  // (B, C) bool
+  torch::Tensor goal;                 // (N, 3) standardised grasp point of each frame's episode (with use_grasp_goals)
+  torch::Tensor goal_valid;           // (N,) bool: the frame comes before the grasp (the target is still where it lies)
   int64_t windows = 0, steps = 0;     // B, C
   int64_t frames() const { return proprio.size(0); }
 };
@@ -90,6 +92,10 @@ class ImageData {
   ImageBatch batch(const formats::Window* windows, int64_t n) const;  // CPU tensors (float32 / uint8)
   // The mean and std (P,) of the proprio over every step of `episodes`.
   std::pair<std::vector<float>, std::vector<float>> proprio_stats(const std::vector<int64_t>& episodes) const;
+  // Labels every frame before its episode's first grasp (action[gripper_dim] > 0) with the gripper's position
+  // at that grasp (the first 3 values of `position_key`), standardised over `episodes`: where the demo went to
+  // pick the target, an auxiliary target for the visual encoder. Returns the frames labelled.
+  int64_t use_grasp_goals(const std::string& position_key, int gripper_dim, const std::vector<int64_t>& episodes);
 
  private:
   const formats::EpisodeStore& store_;
@@ -97,6 +103,8 @@ class ImageData {
   formats::WindowSampler all_;
   std::vector<float> proprio_;  // (steps, P)
   std::vector<float> actions_;  // (steps, A)
+  std::vector<float> goals_;    // (steps, 3) standardised grasp points, empty without use_grasp_goals
+  std::vector<uint8_t> goal_valid_;  // (steps,)
   int64_t proprio_dim_ = 0, action_dim_ = 0;
   int image_size_;
   torch::Tensor task_embeddings_;  // (tasks, E)
@@ -109,8 +117,9 @@ features::FeatureCache encode_episodes(model::Policy& policy, const formats::Epi
                                        const std::vector<int64_t>& episodes, int64_t batch);
 
 // The whole policy on an image batch: augment (when `augment`), encode the distinct frames once, then the
-// sequence part on the windows. Returns GMM params (B, C, K, A).
+// sequence part on the windows. Returns GMM params (B, C, K, A); `visual`, when given, receives the distinct
+// frames' visual features f_ve (N, F).
 model::GmmParams forward_images(model::Policy& policy, const ImageBatch& batch, const model::AugmentOptions* augment,
-                                Rng& rng);
+                                Rng& rng, torch::Tensor* visual = nullptr);
 
 }  // namespace omla::train

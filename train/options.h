@@ -54,6 +54,8 @@ struct PretrainOptions {
   int sequence_batch = 64;                           // phase 2: windows per step
   double sequence_lr = 0;                            // phase 2: AdamW lr, cosine to a tenth (0 = optim.lr)
   int64_t eval_every = 0;                            // closed-loop evaluation of the base every n steps of either phase (0 = never; needs a hook)
+  double goal_loss = 0;                              // phase 1: weight of the grasp-point loss on f_ve (0 = none; ImageData::use_grasp_goals)
+  std::string goal_key = "observation.state.ee_pos"; // the gripper position column the grasp points come from
   double jitter = 0.3;                               // colour jitter
   int shift = 4;                                     // random shift (pad + crop), pixels
   std::vector<std::string> cameras = {"observation.images.agentview", "observation.images.eye_in_hand"};

@@ -51,6 +51,8 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   config.text_film = o.text_film;
   if (o.history > 0) config.history = o.history;
   if (o.gmm_modes > 0) config.gmm_modes = o.gmm_modes;
+  OMLA_CHECK(o.goal_loss >= 0, "--goal-loss", "the grasp-point loss weight must be at least 0, got " << o.goal_loss);
+  config.goal_head = o.goal_loss > 0;
   OMLA_CHECK(o.window >= 0 && o.window <= config.history, "--window",
              "a training window has 1 to " << config.history << " steps (0 = " << config.history << "), got " << o.window);
   const int window = o.window > 0 ? o.window : config.history;
@@ -73,6 +75,16 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   ImageData data(*store, o.cameras, o.proprio, task_embeddings, window, config.image_size, config.proprio_dim);
   const auto [proprio_mean, proprio_std] = data.proprio_stats(episodes);
   policy.set_proprio_stats(proprio_mean, proprio_std);
+  if (o.goal_loss > 0) {
+    // the visual features learn where the instructed object lies from where each demo grasped: a dense,
+    // noiseless target at every frame of the approach, where the actions say only which way to move
+    auto binary = action_spec.dims(model::ActionSpec::kBinary);
+    OMLA_CHECK(!binary.empty(), "--goal-loss", "the grasp points need a gripper action (a binary dimension); the actions have none");
+    OMLA_CHECK(store->spec().find(o.goal_key) != nullptr, "--goal-key",
+               "the store has no column '" << o.goal_key << "' for the grasp points (use --goal-loss 0)");
+    int64_t labelled = data.use_grasp_goals(o.goal_key, int(binary.back()), episodes);
+    if (lead) std::cerr << "pretrain: grasp-point loss on " << labelled << " frames before a grasp (weight " << o.goal_loss << ")\n";
+  }
   // what tells the pretraining tasks apart, at unit scale (the shared words of the instructions cancel)
   policy.set_task_stats(task_embeddings.index_select(0, torch::tensor(o.tasks, torch::kLong)));
   const int64_t N = sampler.num_windows();
@@ -177,9 +189,19 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     double lr = o.optim.cosine ? cosine_lr(o.optim.lr, o.optim.lr_min, step, o.steps) : o.optim.lr;
     set_lr(opt, lr);
     opt.zero_grad();
-    auto g = forward_images(policy, batch, &aug, rng);
+    torch::Tensor visual;  // (N, F)
+    auto g = forward_images(policy, batch, &aug, rng, o.goal_loss > 0 ? &visual : nullptr);
     int64_t local_real = batch.pad.sum().item<int64_t>();
-    auto loss = model::bc_loss(g, batch.actions.to(device), batch.pad.to(device)) * (double(local_real) / double(global_real));
+    auto loss = model::bc_loss(g, batch.actions.to(device), batch.pad.to(device));
+    double goal_value = 0;
+    if (o.goal_loss > 0 && batch.goal_valid.any().item<bool>()) {
+      auto valid = batch.goal_valid.to(device);
+      auto goal = policy.frame()->goal(visual.index({valid}));
+      auto goal_mse = (goal - batch.goal.to(device).index({valid})).pow(2).mean();
+      goal_value = goal_mse.item<double>();
+      loss = loss + o.goal_loss * goal_mse;
+    }
+    loss = loss * (double(local_real) / double(global_real));
     if (step == o.run.inject_nan_at_step) loss = loss * std::numeric_limits<double>::quiet_NaN();
     loss.backward();
     auto r = reduce_clip_check(params, loss, o.optim.grad_clip, o.run.explode_grad_norm, dist.get(),
@@ -195,13 +217,13 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     if ((step + 1) % o.run.log_every == 0 || step + 1 == o.steps) {
       double dt = since(t_log);
       nlohmann::json line = {{"phase", "pretrain"}, {"step", step + 1}, {"epoch", double((step + 1) * B) / double(N)},
-                             {"loss", r.loss}, {"grad_norm", r.grad_norm}, {"lr", lr},
+                             {"loss", r.loss}, {"goal_mse", goal_value}, {"grad_norm", r.grad_norm}, {"lr", lr},
                              {"samples_per_s", dt > 0 ? log_windows / dt : 0.0},
                              {"frames_per_s", dt > 0 ? log_frames * world / dt : 0.0}, {"seconds", since(t0)}};
       metrics.write(line);
       char note[160];
-      std::snprintf(note, sizeof note, "step:%s loss:%.3f grdn:%.2f lr:%.1e smpl/s:%.0f", humanize(double(step + 1)).c_str(),
-                    r.loss, r.grad_norm, lr, dt > 0 ? log_windows / dt : 0.0);
+      std::snprintf(note, sizeof note, "step:%s loss:%.3f goal:%.3f grdn:%.2f lr:%.1e smpl/s:%.0f",
+                    humanize(double(step + 1)).c_str(), r.loss, goal_value, r.grad_norm, lr, dt > 0 ? log_windows / dt : 0.0);
       progress.set_note(note);
       t_log = Clock::now();
       log_windows = log_frames = 0;
