@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "core/check.h"
+#include "tests/scratch_dir.h"
 
 namespace omla::eval {
 
@@ -39,8 +40,8 @@ namespace omla::eval {
 // the whole pipeline on a tiny budget: every stage runs, writes its outputs, and is reused the second time
 TEST(Experiment, TinyPipelineRunsEndToEndAndIsReusedWhenRunAgain) {
   Progress::set_quiet(true);
-  auto dir = std::filesystem::temp_directory_path() / ("omla_experiment_" + std::to_string(::getpid()));
-  std::filesystem::remove_all(dir);
+  test::ScratchDir scratch("experiment");
+  const std::filesystem::path dir = scratch.path();
   auto c = ExperimentConfig::from_json(nlohmann::json::parse(R"({"name": "tiny", "pretrain_demos": 2, "demo_counts": [2],
       "pretrain_steps": 4, "epochs": 2, "save_every": 1, "meta_iterations": 3, "lora_rank": 4, "scenes": 1, "eval_seeds": [0],
       "max_steps": 8, "methods": ["er", "lora", "omla"]})"));
@@ -73,7 +74,6 @@ TEST(Experiment, TinyPipelineRunsEndToEndAndIsReusedWhenRunAgain) {
     EXPECT_EQ(second.stage_seconds[i].first, first.stage_seconds[i].first + " (reused)");
     EXPECT_DOUBLE_EQ(second.stage_seconds[i].second, first.stage_seconds[i].second);
   }
-  std::filesystem::remove_all(dir);
 }
 
 }  // namespace omla::eval

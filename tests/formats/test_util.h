@@ -8,23 +8,12 @@
 #include <vector>
 
 #include "formats/episode_writer.h"
+#include "tests/scratch_dir.h"
 
 namespace omla::formats::testing {
 
 // A fresh folder under the temp dir, removed at destruction.
-class ScratchDir {
- public:
-  explicit ScratchDir(const std::string& name) {
-    path_ = std::filesystem::temp_directory_path() / ("omla_" + name + "_" + std::to_string(::getpid()));
-    std::filesystem::remove_all(path_);
-    std::filesystem::create_directories(path_);
-  }
-  ~ScratchDir() { std::filesystem::remove_all(path_); }
-  std::string path(const std::string& rel = "") const { return rel.empty() ? path_.string() : (path_ / rel).string(); }
-
- private:
-  std::filesystem::path path_;
-};
+using ScratchDir = ::omla::test::ScratchDir;
 
 // A small store spec: an 8x8 image column, a 3-d state and a 2-d action.
 inline StoreSpec small_spec(const std::string& image_codec = "blosc:lz4:5") {

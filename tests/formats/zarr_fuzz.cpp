@@ -2,15 +2,14 @@
 // exception other than omla::Error is a bug; omla::Error is the expected answer to bad bytes.
 #include <cstddef>
 #include <cstdint>
-#include <filesystem>
 #include <string>
-#include <unistd.h>
 #include <vector>
 
 #include "core/check.h"
 #include "core/file_io.h"
 #include "formats/codec.h"
 #include "formats/zarr_array.h"
+#include "tests/fuzz_target.h"
 
 using namespace omla;
 using namespace omla::formats;
@@ -38,8 +37,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       decode_chunk(c, data, size, out.data(), out.size(), "chunk");
     } else {
       // a whole array on disk: first half metadata, second half one chunk
-      static std::string dir = (std::filesystem::temp_directory_path() / ("omla_fuzz_" + std::to_string(::getpid()))).string();
-      make_dirs(dir);
+      const std::string& dir = test::fuzz_scratch_dir("zarr_fuzz");
       size_t half = size / 2;
       write_file_atomic(dir + "/.zarray", data, half, false);
       auto j = nlohmann::json::parse(data, data + half, nullptr, false);

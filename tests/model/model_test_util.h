@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "model/policy.h"
+#include "tests/scratch_dir.h"
 
 namespace omla::model::testing {
 
@@ -59,6 +60,7 @@ inline torch::Tensor random_tokens(const PolicyConfig& c, int64_t b, uint64_t se
   return torch::randn({b, c.history, c.frame_tokens(), c.embed}, g, torch::TensorOptions().dtype(dtype));
 }
 
-inline std::string temp_path(const std::string& name) { return ::testing::TempDir() + "omla_model_" + name; }
+// A file in this test process's scratch folder (removed at exit).
+inline std::string temp_path(const std::string& name) { return ::omla::test::process_scratch_dir("model_test") + "/" + name; }
 
 }  // namespace omla::model::testing

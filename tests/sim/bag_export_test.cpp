@@ -12,13 +12,14 @@
 #include "ingest/realsense_bag.h"
 #include "ingest/realsense_ingest.h"
 #include "sim/recorder.h"
+#include "tests/scratch_dir.h"
 
 namespace omla::sim {
 
 TEST(BagExport, SimulatedDemoIngestsAsARealSenseRecording) {
   Progress::set_quiet(true);
-  auto dir = std::filesystem::temp_directory_path() / ("omla_bag_export_" + std::to_string(::getpid()));
-  std::filesystem::create_directories(dir);
+  test::ScratchDir scratch("bag_export");
+  const std::filesystem::path dir = scratch.path();
   const auto& suite = get_suite("tabletop-object");
   EnvOptions eo;
   eo.width = eo.height = 64;
@@ -49,7 +50,6 @@ TEST(BagExport, SimulatedDemoIngestsAsARealSenseRecording) {
   for (size_t i = 0; i < rgb.size(); ++i) diff = std::max(diff, std::abs(int(rgb[i]) - int(e.agentview_rgb[5 * rgb.size() + i])));
   EXPECT_LE(diff, 1);
   EXPECT_THROW(export_realsense_episode(Episode(), (dir / "empty").string()), Error);
-  std::filesystem::remove_all(dir);
 }
 
 }  // namespace omla::sim

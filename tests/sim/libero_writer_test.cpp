@@ -11,17 +11,12 @@
 #include "core/check.h"
 #include "core/file_io.h"
 #include "sim/recorder.h"
+#include "tests/scratch_dir.h"
 
 namespace omla::sim {
 
 namespace {
 
-std::string temp_dir(const std::string& name) {
-  auto p = std::filesystem::temp_directory_path() / ("omla_sim_test_" + std::to_string(getpid()) + "_" + name);
-  std::filesystem::remove_all(p);
-  std::filesystem::create_directories(p);
-  return p.string();
-}
 
 std::string string_attr(hid_t loc, const char* name) {
   hid_t a = H5Aopen(loc, name, H5P_DEFAULT);
@@ -82,7 +77,8 @@ std::vector<T> read_all(hid_t loc, const char* name, hid_t mtype, size_t n) {
 }  // namespace
 
 TEST(LiberoWriter, RecordsReadableLiberoLayout) {
-  const std::string dir = temp_dir("layout");
+  test::ScratchDir scratch("sim_test_layout");
+  const std::string dir = scratch.path();
   const auto& suite = get_suite("tabletop-object");
   RecordOptions o;
   o.demos = 2;
@@ -188,7 +184,6 @@ TEST(LiberoWriter, RecordsReadableLiberoLayout) {
                       "assert d['demo_1/obs/agentview_rgb'].dtype=='uint8'; assert d['demo_0/actions'].shape[1]==7\"";
     EXPECT_EQ(std::system(cmd.c_str()), 0);
   }
-  std::filesystem::remove_all(dir);
 }
 
 TEST(LiberoWriter, ThreadCountDoesNotChangeTheDemos) {
@@ -222,13 +217,13 @@ TEST(LiberoWriter, RefusesEvaluationSeedsAndBadOptions) {
 }
 
 TEST(LiberoWriter, UnfinishedFileLeavesNothingBehind) {
-  const std::string dir = temp_dir("unfinished");
+  test::ScratchDir scratch("sim_test_unfinished");
+  const std::string dir = scratch.path();
   const auto& suite = get_suite("tabletop-object");
   {
     LiberoWriter w(dir + "/x_demo.hdf5", suite, suite.tasks[0], {});
   }
   EXPECT_TRUE(std::filesystem::is_empty(dir));
-  std::filesystem::remove_all(dir);
 }
 
 }  // namespace omla::sim

@@ -5,12 +5,14 @@
 #include <filesystem>
 #include <fstream>
 
+#include "tests/scratch_dir.h"
+
 namespace omla::train {
 
 TEST(RunLayout, EpochFilesAreTheNamesEpochFileWrites) {
   namespace fs = std::filesystem;
-  const std::string dir = ::testing::TempDir() + "omla_run_layout";
-  fs::remove_all(dir);
+  test::ScratchDir scratch("run_layout");
+  const std::string dir = scratch.path();
   RunLayout layout(dir);
   fs::create_directories(layout.task_dir(5));
   auto touch = [](const std::string& p) { std::ofstream(p) << "x"; };
@@ -30,7 +32,6 @@ TEST(RunLayout, EpochFilesAreTheNamesEpochFileWrites) {
   EXPECT_TRUE(layout.epoch_files(6, true).empty());  // no folder: none
   EXPECT_TRUE(method_writes_adapters("omla") && method_writes_adapters("lora"));
   EXPECT_FALSE(method_writes_adapters("er") || method_writes_adapters("seqft"));
-  fs::remove_all(dir);
 }
 
 }  // namespace omla::train
