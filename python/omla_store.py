@@ -18,13 +18,16 @@ tasks, sources, episode_sets), ragged/<key>/{values,step_ends} variable-length c
 features/<encoder-id>/{tokens,f_ve} the feature caches.
 
 Errors about the store are ValueErrors that name the file or array at fault; an index out of
-range is an IndexError. A Store only reads; it is a snapshot of the episodes committed when it
+range is an IndexError. Like the C++ reader, an array's chunk manifest (.omla-chunks, what the
+commits wrote) is checked when the array is opened: a deleted or truncated chunk is an error, not
+fill values. A Store only reads; it is a snapshot of the episodes committed when it
 was opened (open a new one to see later commits).
 """
 
 import bisect
 import collections
 import hashlib
+import itertools
 import json
 import operator
 import os
@@ -46,13 +49,71 @@ def _native(a):
     return a if a.dtype.isnative else a.astype(a.dtype.newbyteorder("="))
 
 
+MANIFEST_FILE = ".omla-chunks"  # formats/chunk_manifest.h ChunkManifest::kFile
+_MANIFEST_MAGIC = b"OMLACHK1"
+_MANIFEST_HEADER = struct.Struct("<8sqqIIQ")  # magic, rows, chunk_rows, tail_crc, 0, chunk count
+_MANIFEST_RECORD = struct.Struct("<QII")  # encoded size, CRC-32, 0
+
+
+def _read_manifest(directory):
+    """formats::ChunkManifest::read: (rows, chunk_rows, [encoded size of each first-axis chunk]) of what
+    the commits wrote, or None when the array has none (a foreign or older store, where zarr's rule
+    holds: a missing chunk reads as the fill value). A malformed manifest is a ValueError naming it."""
+    path = os.path.join(directory, MANIFEST_FILE)
+    try:
+        with open(path, "rb") as f:
+            b = f.read()
+    except FileNotFoundError:
+        return None
+    if len(b) < _MANIFEST_HEADER.size or b[:8] != _MANIFEST_MAGIC:
+        raise ValueError(f"{path}: not an omla chunk manifest (bad header)")
+    _, rows, chunk_rows, _, _, count = _MANIFEST_HEADER.unpack_from(b)
+    if rows < 0 or chunk_rows <= 0:
+        raise ValueError(f"{path}: chunk manifest has {rows} rows of {chunk_rows} per chunk")
+    want = (rows + chunk_rows - 1) // chunk_rows
+    if count != want or len(b) != _MANIFEST_HEADER.size + count * _MANIFEST_RECORD.size:
+        raise ValueError(f"{path}: chunk manifest lists {count} chunks in {len(b)} bytes; {rows} rows need {want} "
+                         f"(truncated?)")
+    sizes = [_MANIFEST_RECORD.unpack_from(b, _MANIFEST_HEADER.size + i * _MANIFEST_RECORD.size)[0] for i in range(count)]
+    return rows, chunk_rows, sizes
+
+
+def _check_chunks(directory, array):
+    """formats::ZarrArray::check_against_manifest for every chunk at once: each chunk file a commit wrote
+    exists, and a complete one (all its rows committed, so never rewritten) has the size written. The
+    last, partly filled chunk grows with later appends: only its presence is checked (`omla verify`
+    checks its bytes)."""
+    manifest = _read_manifest(directory)
+    if manifest is None:
+        return
+    rows, chunk_rows, sizes = manifest
+    complete = rows // chunk_rows
+    separator = _read_json(os.path.join(directory, ".zarray")).get("dimension_separator", ".")
+    # chunks along the other axes (one each in omla's stores) share their first-axis chunk's record
+    others = list(itertools.product(*(range(-(-n // c)) for n, c in zip(array.shape[1:], array.chunks[1:]))))
+    for i, want in enumerate(sizes):
+        for rest in others:
+            key = separator.join(str(k) for k in (i, *rest))
+            path = os.path.join(directory, *key.split("/"))
+            try:
+                size = os.path.getsize(path)
+            except OSError:
+                raise ValueError(f"{path}: chunk file is missing, but a commit wrote it ({want} bytes): the store is "
+                                 f"damaged (`omla verify {directory}` lists what)") from None
+            if i < complete and size != want:
+                raise ValueError(f"{path}: chunk file has {size} bytes, but the commit wrote {want}: altered or truncated "
+                                 f"(`omla verify` checks every chunk)")
+
+
 def _open_array(path, what):
     if not os.path.isfile(os.path.join(path, ".zarray")):
         raise ValueError(f"{path}: {what} is missing (no .zarray)")
     try:
-        return zarr.open_array(path, mode="r")
+        array = zarr.open_array(path, mode="r")
     except Exception as err:  # zarr's own message, with the path
         raise ValueError(f"{path}: cannot open {what}: {err}") from err
+    _check_chunks(path, array)
+    return array
 
 
 def _read_json(path):

@@ -168,18 +168,30 @@ def check_errors(root, store):
     expect_error(IndexError, "episode 99", lambda: store.episode(99), "episode(99)")
 
 
+def check_damaged(root, damaged):
+    """Stores with a chunk deleted or truncated: opening them is an error naming the chunk, as reading it is in C++."""
+    for d in damaged:
+        path = os.path.join(root, d["store"])
+        for needle in d["needles"]:
+            expect_error(ValueError, needle, lambda: omla_store.Store(path).episode(0), f"damaged store {d['store']}")
+
+
 def main(root, expected):
     import json
     with open(expected) as f:
         manifest = json.load(f)
-    stores = [check_store(root, facts) for facts in manifest["stores"]]
-    windows = [check_case(root, k, case) for k, case in enumerate(manifest["cases"])]
+    stores = [check_store(root, facts) for facts in manifest.get("stores", [])]
+    windows = [check_case(root, k, case) for k, case in enumerate(manifest.get("cases", []))]
     if "feature_cache" in manifest:
         check_feature_cache(root, manifest["feature_cache"])
-    check_errors(root, stores[-1])
-    check_torch(windows[0])
-    print(f"checked {len(manifest['stores'])} stores, {len(manifest['cases'])} window cases"
-          f"{', a feature cache' if 'feature_cache' in manifest else ''}: {len(failures)} mismatches")
+    if stores:
+        check_errors(root, stores[-1])
+    if windows:
+        check_torch(windows[0])
+    check_damaged(root, manifest.get("damaged", []))
+    print(f"checked {len(stores)} stores, {len(windows)} window cases"
+          f"{', a feature cache' if 'feature_cache' in manifest else ''}, {len(manifest.get('damaged', []))} damaged stores: "
+          f"{len(failures)} mismatches")
     return 1 if failures else 0
 
 

@@ -6,15 +6,18 @@
 
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <nlohmann/json.hpp>
 #include <set>
 
 #include "core/file_io.h"
+#include "formats/chunk_manifest.h"
 #include "formats/episode_store.h"
 #include "formats/episode_writer.h"
 #include "formats/synthetic_store.h"
 #include "formats/window_sampler.h"
 #include "formats/zarr_array.h"
+#include "tests/expect_error.h"
 #include "tests/formats/test_util.h"
 #ifdef OMLA_TEST_FEATURE_CACHE
 #include "features/feature_store.h"
@@ -235,6 +238,44 @@ TEST(WindowSamplerPy, PythonWindowsMatchTheSampler) {
 
   std::string cmd = "/usr/bin/python3 " + kCheck + " " + dir.path() + " " + dir.path("expected.json");
   EXPECT_EQ(std::system(cmd.c_str()), 0) << "python/omla_store.py disagrees with the C++ reader (see its output above)";
+}
+
+}  // namespace omla::formats
+
+namespace omla::formats {
+
+// a chunk deleted or truncated after its commit is an error in Python as in C++, not fill values: both check
+// the chunk manifest (.omla-chunks)
+TEST(WindowSamplerPy, PythonRefusesADeletedOrTruncatedChunkLikeTheCppReader) {
+  if (!python_has_zarr()) GTEST_SKIP() << "/usr/bin/python3 with numpy and zarr is needed (apt-get install python3-zarr)";
+  namespace fs = std::filesystem;
+  ScratchDir dir("store_py_manifest");
+  SyntheticStoreOptions o;
+  o.episodes = 2;
+  o.steps = 30;
+  o.image_size = 64;  // 21 frames a chunk: the first image chunk is complete
+  write_synthetic_store(dir.path("missing.zarr"), o, false);
+  fs::copy(dir.path("missing.zarr"), dir.path("cut.zarr"), fs::copy_options::recursive);
+  const std::string images = "data/observation.images.agentview";
+  auto manifest = ChunkManifest::read(dir.path("cut.zarr/" + images));
+  ASSERT_TRUE(manifest && manifest->complete() >= 1);
+  fs::remove(dir.path("missing.zarr/data/action/0.0"));
+  fs::resize_file(dir.path("cut.zarr/" + images + "/0.0.0.0"), 10);
+  const std::vector<std::pair<std::string, std::vector<std::string>>> damaged = {
+      {"missing.zarr", {"data/action/0.0", "chunk file is missing, but a commit wrote it"}},
+      {"cut.zarr", {images + "/0.0.0.0", "chunk file has 10 bytes, but the commit wrote"}},
+  };
+  nlohmann::json expected;
+  for (const auto& [store, needles] : damaged) {
+    // the C++ reader's words, which the Python reader must give too
+    auto s = EpisodeStore::open(dir.path(store));
+    const std::string key = store == "missing.zarr" ? "action" : "observation.images.agentview";
+    test::expect_error([&] { (void)s->array(key).chunk(0); }, {needles[0], needles[1]});
+    expected["damaged"].push_back({{"store", store}, {"needles", needles}});
+  }
+  write_file_atomic(dir.path("expected.json"), expected.dump(1), false);
+  std::string cmd = "/usr/bin/python3 " + kCheck + " " + dir.path() + " " + dir.path("expected.json");
+  EXPECT_EQ(std::system(cmd.c_str()), 0) << "python/omla_store.py reads a damaged store (see its output above)";
 }
 
 }  // namespace omla::formats
