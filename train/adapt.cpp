@@ -215,7 +215,7 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
   const int64_t N = sampler.num_windows(), B = o_.optim.batch;
   OMLA_CHECK(N > 0, "--tasks", "task " << task << " has no windows");
   const int64_t spe = (N + B - 1) / B, total = o_.epochs * spe;
-  const double lr0 = o_.optim.lr > 0 ? o_.optim.lr : (adapters_ ? 3e-4 : 1e-4);
+  const double lr0 = finetune_lr(o_.optim, adapters_);
   std::vector<torch::Tensor> params = adapters_ ? adapter_.params() : trainable_model_params();
   torch::optim::AdamW opt(params, torch::optim::AdamWOptions(lr0).weight_decay(o_.optim.weight_decay));
   if (load_opt) load_optimizers(layout_.state_file(), {&opt});
@@ -323,6 +323,12 @@ AdaptReport AdaptRun::run() {
   OMLA_CHECK(o.optim.batch > 0 && o.epochs > 0, "--batch", "batch and epochs must be > 0");
   OMLA_CHECK(o.meta.meta_batch > 0 && o.meta.iterations >= 0, "--meta-batch", "meta batch must be > 0");
   adapters_ = method_writes_adapters(o.method);
+  const double lr0 = finetune_lr(o.optim, adapters_);
+  OMLA_CHECK(std::isfinite(o.optim.lr) && o.optim.lr >= 0, "--lr", "must be a finite rate >= 0, got " << o.optim.lr);
+  OMLA_CHECK(!o.optim.cosine || o.optim.lr_min <= lr0, "--lr-min",
+             "the cosine schedule ends at --lr-min " << o.optim.lr_min << ", above "
+                                                     << (o.optim.lr > 0 ? "--lr " : "the method's rate (--lr 0) ") << lr0
+                                                     << " (it would rise)");
   fingerprint_ = fingerprint(o);
   set_torch_threads(o.run.threads);
   dist_ = Distributed::from_env();

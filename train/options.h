@@ -91,6 +91,9 @@ inline OptimOptions adapt_optim() {
   return o;
 }
 
+// The fine-tuning rate `omla adapt` uses: optim.lr, or for 0 the method's default (3e-4 adapters, 1e-4 whole model).
+inline double finetune_lr(const OptimOptions& optim, bool adapters) { return optim.lr > 0 ? optim.lr : (adapters ? 3e-4 : 1e-4); }
+
 // `omla adapt`: continual adaptation over a task sequence.
 struct AdaptOptions {
   std::string method = "omla";                      // omla | lora | er | seqft

@@ -97,6 +97,10 @@ const std::vector<Case> kCases = {
      "--method \"lora\" there, \"er\" here"},
     {"F30", "echo x > m.safetensors", "$OMLA -q model init --out m.safetensors",
      "m.safetensors exists; choose another --out, or --overwrite to replace it (--out)"},
+    {"F50", "", "$OMLA -q adapt --store s.zarr --base b.safetensors --out r --lr 0.001 --lr-min 0.01",
+     "the cosine schedule ends at --lr-min 0.01, above --lr 0.001 (it would rise) (--lr-min)"},
+    {"F51", "", "$OMLA -q adapt --store s.zarr --base b.safetensors --out r --method lora --lr-min 0.001",
+     "the cosine schedule ends at --lr-min 0.001, above the method's rate (--lr 0) 0.0003 (it would rise) (--lr-min)"},
     {"F31", "", "$OMLA store synth --config missing.toml", "the config file does not exist (missing.toml)"},
     {"F32", "echo 'epsodes = 2' > c.toml", "$OMLA store synth --config c.toml", "key 'epsodes' is no flag of `omla store synth`"},
 };
