@@ -45,19 +45,28 @@ bool holds_outputs(const std::string& dir, const std::string& record) {
 }  // namespace
 
 std::vector<std::string> differing_settings(const std::string& there, const std::string& here,
-                                            const std::vector<std::string>& may_change) {
+                                            const std::vector<std::string>& may_change, const std::vector<std::string>& given) {
   auto a = parse_settings(there), b = parse_settings(here);
+  auto in = [](const std::vector<std::string>& keys, const std::string& key) {
+    return std::find(keys.begin(), keys.end(), key) != keys.end();
+  };
   std::vector<std::string> out;
   for (auto& [key, value] : b) {
-    if (std::find(may_change.begin(), may_change.end(), key) != may_change.end()) continue;
+    if (in(may_change, key)) continue;
     auto it = a.find(key);
     if (it != a.end() && it->second != value) out.push_back("--" + key + " " + it->second + " there, " + value + " here");
+    // a setting the recorded run did not have (a flag added since) keeps the old behaviour only at its default
+    if (it == a.end() && in(given, key)) out.push_back("--" + key + " not a setting there, " + value + " here");
   }
+  // a recorded setting this run lacks (a flag renamed or removed since) would change what the run computes
+  for (auto& [key, value] : a)
+    if (!in(may_change, key) && b.find(key) == b.end()) out.push_back("--" + key + " " + value + " there, not a setting here");
   return out;
 }
 
 RunFolder::RunFolder(const std::string& dir, const std::string& record, const std::string& settings, bool overwrite,
-                     const std::vector<std::string>& may_change, const std::vector<std::string>& also_remove)
+                     const std::vector<std::string>& may_change, const std::vector<std::string>& also_remove,
+                     const std::vector<std::string>& given)
     : dir_(dir) {
   check_can_create(dir, "the run folder");
   std::error_code ec;
@@ -74,7 +83,7 @@ RunFolder::RunFolder(const std::string& dir, const std::string& record, const st
     for (auto& p : also_remove) fs::remove_all(p, ec);
   } else if (holds_outputs(dir, record) && read_file_if_exists(path, had)) {
     resumed_ = true;
-    auto diff = differing_settings(std::string(had.begin(), had.end()), settings, may_change);
+    auto diff = differing_settings(std::string(had.begin(), had.end()), settings, may_change, given);
     std::string list;
     for (auto& d : diff) list += (list.empty() ? "" : "; ") + d;
     OMLA_CHECK(diff.empty(), dir,

@@ -233,6 +233,13 @@ std::string resolved_config(const CLI::App* verb) {
   return "# omla " + name + ": resolved settings\n" + body;
 }
 
+std::vector<std::string> given_settings(const CLI::App* verb) {
+  std::vector<std::string> out;
+  for (const auto* o : verb->get_options())
+    if (o->count() > 0 && !o->get_lnames().empty()) out.push_back(o->get_lnames()[0]);
+  return out;
+}
+
 void print_resolved_config(const CLI::App* verb) {
   if (g_quiet) return;
   std::cerr << resolved_config(verb) << std::flush;

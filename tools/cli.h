@@ -37,6 +37,8 @@ CLI::Validator Between(double min, double max);
 
 // The resolved settings of a verb as TOML (every flag, defaults included).
 std::string resolved_config(const CLI::App* verb);
+// The keys of resolved_config the user set (on the command line or in --config), not defaulted.
+std::vector<std::string> given_settings(const CLI::App* verb);
 // Prints the resolved settings to stderr (unless --quiet).
 void print_resolved_config(const CLI::App* verb);
 // Writes the resolved settings atomically to <dir>/<name> beside a run's outputs.

@@ -103,7 +103,7 @@ OMLA_VERB(pretrain, 60) {
     std::optional<omla::RunFolder> folder;
     if (omla::train::Distributed::lead_from_env()) {
       folder.emplace(layout.dir(), "config.toml", omla::cli::resolved_config(cmd), *overwrite, kResumeMayChange,
-                     std::vector<std::string>{o->out});
+                     std::vector<std::string>{o->out}, omla::cli::given_settings(cmd));
       OMLA_CHECK(folder->resumed() || !omla::path_exists(o->out), "--out",
                  o->out << " exists and was not written by this run: choose another --out, or --overwrite to replace it");
     }
@@ -204,7 +204,8 @@ OMLA_VERB(adapt, 61) {
     omla::cli::print_resolved_config(cmd);
     std::optional<omla::RunFolder> folder;
     if (omla::train::Distributed::lead_from_env())
-      folder.emplace(o->out, "config.toml", omla::cli::resolved_config(cmd), *overwrite, kResumeMayChange);
+      folder.emplace(o->out, "config.toml", omla::cli::resolved_config(cmd), *overwrite, kResumeMayChange,
+                     std::vector<std::string>{}, omla::cli::given_settings(cmd));
     auto r = omla::train::adapt(*o);
     std::cout << "run      : " << o->out << " (" << o->method << ")\n"
               << "tasks    : " << r.tasks_done.size() << " of " << o->tasks.size() << " done\n"

@@ -9,6 +9,7 @@
 #include "core/check.h"
 #include "core/file_io.h"
 #include "tests/expect_error.h"
+#include "tests/scratch_dir.h"
 
 namespace omla {
 
@@ -17,13 +18,8 @@ using omla::test::expect_error;
 
 namespace {
 struct Scratch {
-  fs::path dir = fs::temp_directory_path() / ("omla_run_folder_" + std::to_string(::getpid()));
-  Scratch() {
-    fs::remove_all(dir);
-    fs::create_directories(dir);
-  }
-  ~Scratch() { fs::remove_all(dir); }
-  std::string operator/(const std::string& n) const { return (dir / n).string(); }
+  test::ScratchDir dir{"run_folder"};
+  std::string operator/(const std::string& n) const { return dir.path(n); }
 };
 const std::vector<std::string> kMayChange = {"threads"};
 }  // namespace
@@ -51,6 +47,27 @@ TEST(RunFolder, AnotherRunsSettingsAreAnErrorNamingThem) {
   EXPECT_FALSE(path_exists(run + "/state.pt"));
   EXPECT_FALSE(path_exists(s / "base.safetensors"));
   EXPECT_NE(read_text_file(run + "/config.toml").find("steps=30"), std::string::npos);
+}
+
+// a key one side lacks: a recorded setting this run does not have differs (a flag renamed or removed since);
+// a setting only here (a flag added since) is fine at its default, and differs when the user set it
+TEST(RunFolder, AKeyOnlyOneSideHasIsComparedToo) {
+  const std::string there = "# omla adapt\nmethod=\"lora\"\nencoder=\"cache1\"\nthreads=1\n";
+  EXPECT_EQ(differing_settings(there, "method=\"lora\"\nfeatures-id=\"cache1\"\n", kMayChange),
+            std::vector<std::string>({"--encoder \"cache1\" there, not a setting here"}));
+  EXPECT_TRUE(differing_settings(there, "method=\"lora\"\nencoder=\"cache1\"\nhistory=0\n", kMayChange).empty());
+  EXPECT_EQ(differing_settings(there, "method=\"lora\"\nencoder=\"cache1\"\nhistory=3\n", kMayChange, {"history"}),
+            std::vector<std::string>({"--history not a setting there, 3 here"}));
+  // a key that may change may also be missing on either side
+  EXPECT_TRUE(differing_settings(there, "method=\"lora\"\nencoder=\"cache1\"\n", kMayChange).empty());
+  // through the folder: a recorded key the new settings lack is an error naming it
+  Scratch s;
+  { RunFolder f(s / "run", "config.toml", there, false, kMayChange); }
+  write_file_atomic(s / "run/run.json", std::string("{}"));
+  expect_error([&] { RunFolder f(s / "run", "config.toml", "method=\"lora\"\nthreads=1\n", false, kMayChange); },
+               {"--encoder \"cache1\" there, not a setting here", "--overwrite"});
+  RunFolder resumed(s / "run", "config.toml", std::string(there) + "history=0\n", false, kMayChange);
+  EXPECT_TRUE(resumed.resumed());
 }
 
 TEST(RunFolder, ARunThatWroteNothingBindsNothing) {

@@ -89,7 +89,8 @@ const std::vector<Case> kCases = {
     {"F26", kSynth + "mkdir b", "$OMLA -q pretrain --store s.zarr --out b", "b is a folder; --out names the base checkpoint file to write (--out)"},
     {"F27", kSynth + "echo notes > b.safetensors", "$OMLA -q pretrain --store s.zarr --out b.safetensors",
      "b.safetensors exists and was not written by this run: choose another --out, or --overwrite to replace it (--out)"},
-    {"F28", kSynth + "mkdir b.safetensors.run && echo 'steps=20' > b.safetensors.run/config.toml && touch b.safetensors.run/run.json",
+    {"F28", kSynth + "mkdir b.safetensors.run && printf 'store=\"s.zarr\"\\nout=\"b.safetensors\"\\nsteps=20\\n' > b.safetensors.run/config.toml && "
+                      "touch b.safetensors.run/run.json",
      "$OMLA -q pretrain --store s.zarr --out b.safetensors --steps 30",
      "the run folder holds a run with other settings (--steps 20 there, 30 here; see b.safetensors.run/config.toml): use another --out, or "
      "--overwrite to start afresh (b.safetensors.run)"},
