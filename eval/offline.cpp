@@ -19,7 +19,7 @@ nlohmann::json OfflineResult::to_json() const {
 
 std::vector<int64_t> heldout_episodes(const formats::EpisodeStore& store, int64_t task, const OfflineOptions& o) {
   auto of_task = store.episodes_of_task(task);
-  OMLA_CHECK(!of_task.empty(), "--tasks", "the store has no episode of task " << task);
+  OMLA_CHECK(!of_task.empty(), "--tasks", "the store has no episode of task " << task + 1);
   auto sets = store.attrs().value("episode_sets", nlohmann::json::object());
   if (!o.split.empty() && sets.contains(o.split)) {
     auto split = store.episode_set(o.split);

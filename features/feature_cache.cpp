@@ -55,7 +55,7 @@ std::string encoder_id(const std::string& checkpoint_checksum, const nlohmann::j
 
 FeatureCacheReport cache_features(const std::string& store_path, const FeatureCacheOptions& o) {
   auto t_start = std::chrono::steady_clock::now();
-  OMLA_CHECK(!o.checkpoint.empty(), "--checkpoint", "a base checkpoint is needed to compute features");
+  OMLA_CHECK(!o.checkpoint.empty(), "--base", "a base checkpoint is needed to compute features");
   OMLA_CHECK(o.batch > 0, "--batch", "batch must be positive");
   OMLA_CHECK(o.tokens_dtype == "float16" || o.tokens_dtype == "float32", "--dtype", "tokens are stored as float16 or float32");
   auto store = EpisodeStore::open(store_path);

@@ -23,7 +23,7 @@ std::string join(const std::vector<std::string>& v) {
 }
 
 std::string rerun_hint(const formats::EpisodeStore& store) {
-  return "run `omla features --store " + store.path() + " --checkpoint <base>`";
+  return "run `omla features --store " + store.path() + " --base <base>`";
 }
 
 // the cache `id` must be present; the error lists those that are
@@ -71,7 +71,7 @@ std::string resolve_cache(const formats::EpisodeStore& store, const std::string&
   const std::string dir = store.path() + "/features";
   OMLA_CHECK(!ids.empty(), dir, "the store has no feature cache; " << rerun_hint(store) << " first");
   OMLA_CHECK(ids.size() == 1, dir,
-             "the store has " << ids.size() << " feature caches (" << join(ids) << "); choose one with --encoder");
+             "the store has " << ids.size() << " feature caches (" << join(ids) << "); choose one with --features-id");
   return ids[0];
 }
 

@@ -68,9 +68,9 @@ void print_store_summary(const StoreSummary& s, std::ostream& out) {
     out << "layout     : diffusion_policy replay buffer, read in place (convert it with omla ingest zarr)\n";
     for (auto& n : s.foreign_notes) out << "  " << n << "\n";
   }
-  out << "tasks      : " << s.tasks.size() << "\n";
+  out << "tasks      : " << s.tasks.size() << " (numbered from 1, as --tasks takes them)\n";
   for (size_t t = 0; t < s.tasks.size(); ++t)
-    out << "  " << std::setw(3) << t << "  " << std::setw(4) << s.episodes_per_task[t] << " episodes  " << s.tasks[t] << "\n";
+    out << "  " << std::setw(3) << t + 1 << "  " << std::setw(4) << s.episodes_per_task[t] << " episodes  " << s.tasks[t] << "\n";
   out << "arrays     : " << s.arrays.size() << "\n";
   size_t w = 5;
   for (auto& a : s.arrays) w = std::max(w, a.path.size());

@@ -196,7 +196,8 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
   OMLA_CHECK(!o.task.empty(), "--task", "give the episodes' language instruction");
   OMLA_CHECK(o.tolerance > 0, "--tolerance", "must be positive");
   OMLA_CHECK(o.clock == "stamp" || o.clock == "system" || o.clock == "bag", "--clock", "must be stamp, system or bag");
-  OMLA_CHECK(o.image_width > 0 && o.image_height > 0, "--image-size", "must be positive");
+  OMLA_CHECK(o.image_width > 0, "--image-width", "must be positive, got " << o.image_width);
+  OMLA_CHECK(o.image_height > 0, "--image-height", "must be positive, got " << o.image_height);
   auto img_codec = formats::Compressor::parse(o.image_codec, "--image-codec");
   auto low_codec = formats::Compressor::parse(o.lowdim_codec, "--lowdim-codec");
   std::vector<std::vector<std::string>> groups;
@@ -262,7 +263,8 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
         if (o.depth || o.point_cloud) {
           cam.depth = recs[r].find("Depth", d);
           OMLA_CHECK(cam.depth != nullptr, recs[r].path,
-                     "device " << d << " has no depth stream (topic /device_" << d << "/sensor_<s>/Depth_0/image/data); use --no-depth");
+                     "device " << d << " has no depth stream (topic /device_" << d << "/sensor_<s>/Depth_0/image/data); use --no-depth"
+                                      << (o.point_cloud ? " --no-point-cloud" : ""));
           const std::string dw = recs[r].path + ": " + cam.depth->prefix;
           OMLA_CHECK(cam.depth->has_intrinsics, dw + "/info/camera_info", "depth stream has no camera_info");
           OMLA_CHECK(cam.depth->depth_units > 0, recs[r].path, "depth stream " << cam.depth->prefix << " has no 'Depth Units' option");

@@ -615,7 +615,7 @@ def feature_cache(store, encoder_id=None, verify=True):
     fingerprint it was made for), and every value must be finite; otherwise a ValueError names the
     cache and says to rerun `omla features`."""
     store = store if isinstance(store, Store) else Store(store)
-    hint = f"run `omla features --store {store.path} --checkpoint <base>`"
+    hint = f"run `omla features --store {store.path} --base <base>`"
     ids = list_caches(store)
     if encoder_id is None:
         if not ids:

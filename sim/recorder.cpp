@@ -82,7 +82,7 @@ std::string env_args_json(const SuiteSpec& suite, const EnvOptions& env) {
 
 RecordStats record_task(const SuiteSpec& suite, int task, const RecordOptions& options, const std::string& out_dir,
                         const EpisodeSink& sink) {
-  OMLA_CHECK(task >= 0 && task < int(suite.tasks.size()), "--tasks", "task index " << task << " out of range");
+  OMLA_CHECK(task >= 0 && task < int(suite.tasks.size()), "--tasks", "task " << task + 1 << " is not in " << suite.name << " (it has " << suite.tasks.size() << " tasks)");
   OMLA_CHECK(options.demos > 0, "--demos", "the number of demos must be positive, got " << options.demos);
   OMLA_CHECK(!is_eval_seed(options.first_seed) && !is_eval_seed(options.first_seed + uint64_t(options.demos) * 4 + 1000),
              "--first-seed",

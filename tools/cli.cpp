@@ -79,6 +79,13 @@ VerbRegistrar::VerbRegistrar(const char* name, int order, VerbSetup setup) {
 
 namespace {
 
+// "store synth": the verb's name with its parent verbs
+std::string verb_path(const CLI::App* verb) {
+  std::string name = verb->get_name();
+  for (const CLI::App* p = verb->get_parent(); p && p->get_parent(); p = p->get_parent()) name = p->get_name() + " " + name;
+  return name;
+}
+
 // required options of `app` and its subcommands take no empty value
 void refuse_empty_required(CLI::App* app) {
   static const CLI::Validator non_empty([](std::string& value) { return value.empty() ? std::string("must not be empty") : std::string(); },
@@ -149,6 +156,52 @@ CLI::Validator Between(double min, double max) {
       number_text(min) + " to " + number_text(max));
 }
 
+std::vector<int64_t> task_indices(const std::vector<std::string>& numbers, const std::string& flag) {
+  std::vector<int64_t> out;
+  for (const auto& item : numbers) {
+    const auto dash = item.find('-', 1);  // a leading '-' is a sign: "-1" is no range
+    int64_t a = 0, b = 0;
+    try {
+      size_t used_a = 0, used_b = 0;
+      const std::string first = item.substr(0, dash), last = dash == std::string::npos ? first : item.substr(dash + 1);
+      a = std::stoll(first, &used_a);
+      b = std::stoll(last, &used_b);
+      if (used_a != first.size() || used_b != last.size()) throw std::invalid_argument(item);
+    } catch (const std::logic_error&) {
+      OMLA_FAIL(flag, "'" << item << "' is not a task number or range (tasks are numbered from 1, as the suite and `omla info` "
+                                     "number them: 6 7 or 6-10)");
+    }
+    OMLA_CHECK(a >= 1, flag,
+               "task " << a << ": tasks are numbered from 1, as the suite and `omla info` number them (the first task is 1)");
+    OMLA_CHECK(b >= a, flag, "'" << item << "' is an empty range (write the lower task number first: 6-10)");
+    for (int64_t t = a; t <= b; ++t) out.push_back(t - 1);
+  }
+  return out;
+}
+
+void add_bool_flag(CLI::App* verb, const std::string& name, bool& value, const std::string& help) {
+  verb->add_flag("--" + name + ",!--no-" + name, value, help)->default_str(value ? "true" : "false");
+}
+
+void imply_setting(CLI::App* verb, const std::string& flag, const std::string& value) {
+  auto* o = verb->get_option(flag);
+  o->clear();
+  o->add_result(value);
+  o->run_callback();
+}
+
+void add_renamed_flag(CLI::App* verb, const std::string& flag, const std::string& instead) {
+  auto* o = verb->add_option(
+      flag,
+      [flag, instead, name = verb_path(verb)](const CLI::results_t&) -> bool {
+        OMLA_FAIL(flag, "`omla " << name << "` has no " << flag << " any more: use " << instead);
+        return false;
+      },
+      "");
+  // hidden, not written to resolved configs, and failing as soon as it is read (before --base is found missing)
+  o->group("")->configurable(false)->expected(0, CLI::detail::expected_max_vector_size)->trigger_on_parse();
+}
+
 std::vector<std::string> expand_config(CLI::App& app, int argc, const char* const* argv) {
   std::vector<std::string> args(argv + 1, argv + argc);
   // the verb: the chain of subcommand names (top-level flags may come first)
@@ -163,6 +216,17 @@ std::vector<std::string> expand_config(CLI::App& app, int argc, const char* cons
       after = i + 1;
     } else if (verb != &app || args[i].empty() || args[i][0] != '-') {
       break;
+    }
+  }
+  // a value after a flag (`--depth false`, the old spelling of booleans) would become a positional argument
+  for (size_t i = after; verb != &app && i + 1 < args.size(); ++i) {
+    static const std::vector<std::string> words = {"true", "false", "yes", "no", "on", "off"};
+    const CLI::Option* o = args[i].rfind("--", 0) == 0 ? verb->get_option_no_throw(args[i]) : nullptr;
+    if (o && o->get_expected_max() == 0 && std::find(words.begin(), words.end(), args[i + 1]) != words.end()) {
+      const std::string name = o->get_lnames().empty() ? args[i].substr(2) : o->get_lnames()[0];
+      const bool has_off = verb->get_option_no_throw("--no-" + name) == o;
+      OMLA_FAIL(args[i], args[i] << " takes no value: write --" << name << " to turn it on"
+                                 << (has_off ? " or --no-" + name + " to turn it off" : std::string()));
     }
   }
   if (verb == &app || !verb->get_option_no_throw("--config")) return args;
@@ -183,8 +247,7 @@ std::vector<std::string> expand_config(CLI::App& app, int argc, const char* cons
   OMLA_CHECK(read_file_if_exists(path, bytes), path, "the config file does not exist");
   OMLA_CHECK(std::find(bytes.begin(), bytes.end(), uint8_t(0)) == bytes.end(), path,
              "the config file is not a text file (TOML or JSON)");
-  std::string verb_name = verb->get_name();
-  for (const CLI::App* p = verb->get_parent(); p && p->get_parent(); p = p->get_parent()) verb_name = p->get_name() + " " + verb_name;
+  const std::string verb_name = verb_path(verb);
   std::vector<CLI::ConfigItem> items;
   try {
     std::istringstream in(std::string(bytes.begin(), bytes.end()));
@@ -218,7 +281,13 @@ std::vector<std::string> expand_config(CLI::App& app, int argc, const char* cons
     } else {
       OMLA_CHECK(item.inputs.size() == 1, path,
                  "key '" << item.name << "' takes one value; the file gives " << item.inputs.size() << " (a list, or the key twice)");
-      inserted.push_back("--" + item.name + "=" + item.inputs[0]);
+      if (item.inputs[0].empty()) {
+        // "--name=" would take the next argument as its value: an empty value goes apart
+        inserted.push_back("--" + item.name);
+        inserted.push_back("");
+      } else {
+        inserted.push_back("--" + item.name + "=" + item.inputs[0]);
+      }
     }
   }
   args.insert(args.begin() + long(after), inserted.begin(), inserted.end());
@@ -226,8 +295,7 @@ std::vector<std::string> expand_config(CLI::App& app, int argc, const char* cons
 }
 
 std::string resolved_config(const CLI::App* verb) {
-  std::string name = verb->get_name();
-  for (const CLI::App* p = verb->get_parent(); p && p->get_parent(); p = p->get_parent()) name = p->get_name() + " " + name;
+  const std::string name = verb_path(verb);
   std::string body = verb->config_to_str(true, false);
   if (!body.empty() && body.back() != '\n') body += '\n';
   return "# omla " + name + ": resolved settings\n" + body;

@@ -35,6 +35,23 @@ CLI::Validator AtLeast(double min);
 // A check that a numeric flag is in [min, max], in the same words ("must be 1 to 64, got 1000").
 CLI::Validator Between(double min, double max);
 
+// Task numbers as users type them, in every verb and config: 1-based (the suite's numbering, and `omla info`'s),
+// single ("6") or ranges ("6-10"), in the order given. Returns 0-based store task indices (internal only); a 0,
+// a negative number or a word is an error naming `flag` and the convention.
+std::vector<int64_t> task_indices(const std::vector<std::string>& numbers, const std::string& flag);
+
+// A boolean setting as every verb spells it: --name turns it on, --no-name off (default shown in --help; a
+// config file writes name = true/false). `--name false` is an error naming both spellings.
+void add_bool_flag(CLI::App* verb, const std::string& name, bool& value, const std::string& help);
+
+// Sets `flag` to `value` after parsing, as if the user had given it: a setting another one implies. Both the
+// bound variable and what resolved_config writes change, so a saved config reproduces the run.
+void imply_setting(CLI::App* verb, const std::string& flag, const std::string& value);
+
+// A flag that was renamed or replaced: hidden from --help and from resolved configs; giving it on the command
+// line or in a --config file is an error naming `flag` and saying what to use (`instead`, e.g. "--base").
+void add_renamed_flag(CLI::App* verb, const std::string& flag, const std::string& instead);
+
 // The resolved settings of a verb as TOML (every flag, defaults included).
 std::string resolved_config(const CLI::App* verb);
 // The keys of resolved_config the user set (on the command line or in --config), not defaulted.

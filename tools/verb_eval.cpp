@@ -15,22 +15,6 @@
 
 namespace {
 
-// "6" or "6-10" or "6,8": 1-based task numbers -> 0-based
-std::vector<int> parse_tasks(const std::vector<std::string>& items) {
-  std::vector<int> out;
-  for (auto& item : items) {
-    auto dash = item.find('-');
-    try {
-      int a = std::stoi(item.substr(0, dash)), b = dash == std::string::npos ? a : std::stoi(item.substr(dash + 1));
-      OMLA_CHECK(a >= 1 && b >= a, "--tasks", "'" << item << "' is not a task number or range (1-based)");
-      for (int t = a; t <= b; ++t) out.push_back(t - 1);
-    } catch (const std::logic_error&) {
-      OMLA_FAIL("--tasks", "'" << item << "' is not a task number or range (1-based)");
-    }
-  }
-  return out;
-}
-
 omla::model::Policy load_policy(const std::string& base, const std::string& adapter, const std::string& device) {
   auto policy = omla::model::Policy::load(base, omla::model::parse_device(device));
   if (adapter.empty()) return policy;
@@ -77,7 +61,7 @@ OMLA_VERB(eval, 70) {
     std::vector<std::string> tasks = {"1"};
     omla::eval::RolloutOptions rollout;
     // offline
-    std::string store, encoder;
+    std::string store, features_id;
     omla::eval::OfflineOptions offline;
   };
   auto a = std::make_shared<Args>();
@@ -101,23 +85,24 @@ OMLA_VERB(eval, 70) {
   cmd->add_option("--text-encoder-path", a->rollout.text.path, "TorchScript text encoder file");
   cmd->add_option("--text-seed", a->rollout.text.seed, "seed of the hashed text encoder");
   cmd->add_option("--store", a->store, "offline: evaluate on this store's held-out episodes instead of the simulator");
-  cmd->add_option("--encoder", a->encoder, "offline: feature cache id (default: the only one)");
+  cmd->add_option("--features-id", a->features_id, "offline: feature cache id (default: the only one)");
+  omla::cli::add_renamed_flag(cmd, "--encoder", "--features-id (the feature cache's id; --encoder is the A0/A1 architecture of pretrain and model)");
   cmd->add_option("--split", a->offline.split, "offline: episode set of held-out episodes");
   cmd->add_option("--holdout", a->offline.holdout_fraction, "offline: held-out fraction of each task without a split")->check(CLI::Range(0.0, 1.0));
   omla::cli::add_config_flag(cmd);
   cmd->callback([a, cmd] {
     omla::cli::print_resolved_config(cmd);
-    auto tasks = parse_tasks(a->tasks);
+    const auto store_tasks = omla::cli::task_indices(a->tasks, "--tasks");
+    const std::vector<int> tasks(store_tasks.begin(), store_tasks.end());
     if (!a->server.empty()) return eval_through_server(*a, tasks, a->rollout, a->out);
     OMLA_CHECK(!a->base.empty(), "--base", "the base checkpoint to evaluate is required (or --server ws://host:port)");
     auto policy = load_policy(a->base, a->adapter, a->device);
     nlohmann::json out = {{"base", a->base}, {"adapter", a->adapter}, {"tasks", nlohmann::json::array()}};
     if (!a->store.empty()) {
       auto store = omla::formats::EpisodeStore::open(a->store);
-      auto cache = omla::features::load_feature_cache(*store, a->encoder, policy.config().embed);
+      auto cache = omla::features::load_feature_cache(*store, a->features_id, policy.config().embed);
       a->offline.text = a->rollout.text;
-      std::vector<int64_t> t64(tasks.begin(), tasks.end());
-      for (auto& r : omla::eval::evaluate_offline(policy, *store, cache, t64, a->offline)) {
+      for (auto& r : omla::eval::evaluate_offline(policy, *store, cache, store_tasks, a->offline)) {
         std::cout << "task " << r.task + 1 << "  nll " << r.nll << "  action mse " << r.action_mse << "  mae " << r.action_mae
                   << "  (" << r.windows << " windows, " << r.episodes << " episodes)  " << r.instruction << "\n";
         out["tasks"].push_back(r.to_json());

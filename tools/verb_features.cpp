@@ -1,4 +1,4 @@
-// omla features --store <store> --checkpoint <base>: the frozen-encoder feature cache.
+// omla features --store <store> --base <base>: the frozen-encoder feature cache.
 #include <iostream>
 
 #include "features/feature_cache.h"
@@ -12,7 +12,8 @@ OMLA_VERB(features, 50) {
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--store", a->store, "episode store folder")->required();
-  cmd->add_option("--checkpoint", a->options.checkpoint, "base policy checkpoint")->required();
+  cmd->add_option("--base", a->options.checkpoint, "base policy checkpoint")->required();
+  omla::cli::add_renamed_flag(cmd, "--checkpoint", "--base (the base checkpoint, as in every verb)");
   cmd->add_option("--cameras", a->options.cameras, "camera columns, in the policy's camera order");
   cmd->add_option("--proprio", a->options.proprio, "proprio columns, concatenated in this order");
   cmd->add_option("--text-encoder", a->options.text.kind, "task embeddings: hashed or torchscript");

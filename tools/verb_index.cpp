@@ -20,11 +20,12 @@ using namespace omla;
 
 struct IndexFlags {
   std::string store;
-  std::string encoder;  // empty: the only one under features/
+  std::string features_id;  // empty: the only one under features/
   index::GlobalIndexOptions build;
   // query
   std::string name;
-  int64_t row = -1, episode = -1, step = -1, k = 10, task = -1;
+  int64_t row = -1, episode = -1, step = -1, k = 10;
+  std::string task;  // 1-based task number; empty: any task
   bool other_tasks = false, other_episodes = false, exact = false;
   std::string params;
   // info
@@ -33,7 +34,8 @@ struct IndexFlags {
 
 void add_store_flags(CLI::App* cmd, IndexFlags& f) {
   cmd->add_option("--store", f.store, "episode store folder")->required();
-  cmd->add_option("--encoder", f.encoder, "encoder id under features/ (default: the only one present)");
+  cmd->add_option("--features-id", f.features_id, "feature cache id under features/ (default: the only one present)");
+  cli::add_renamed_flag(cmd, "--encoder", "--features-id (the feature cache's id; --encoder is the A0/A1 architecture of pretrain and model)");
 }
 
 }  // namespace
@@ -57,7 +59,7 @@ OMLA_VERB(index, 60) {
   build->callback([f, build] {
     cli::print_resolved_config(build);
     auto store = formats::EpisodeStore::open(f->store);
-    std::string encoder = features::resolve_cache(*store, f->encoder);
+    std::string encoder = features::resolve_cache(*store, f->features_id);
     auto features = index::load_features(*store, encoder, f->build.threads);
     auto built = index::GlobalIndex::build(*store, encoder, features, f->build);
     const auto& info = built.info();
@@ -76,14 +78,14 @@ OMLA_VERB(index, 60) {
   query->add_option("--step", f->step, "query step of --episode");
   query->add_option("--k", f->k, "results")->check(omla::cli::AtLeast(1));
   query->add_flag("--other-tasks", f->other_tasks, "only frames of tasks other than the query's");
-  query->add_option("--task", f->task, "only frames of this task index");
+  query->add_option("--task", f->task, "only frames of this task (1-based, as `omla info` numbers them)");
   query->add_flag("--other-episodes", f->other_episodes, "leave out the query's own episode");
   query->add_option("--params", f->params,
                     "search parameters, faiss ParameterSpace syntax: efSearch=64, nprobe=16 (empty: efSearch=64 for HNSW)");
   query->add_flag("--exact", f->exact, "also list the exact (brute-force) nearest frames, for comparison");
   query->callback([f] {
     auto store = formats::EpisodeStore::open(f->store);
-    auto cache = features::open_cache(*store, f->encoder);
+    auto cache = features::open_cache(*store, f->features_id);
     const std::string& encoder = cache.encoder_id;
     auto idx = index::GlobalIndex::load(*store, encoder, f->name);
     std::string params = f->params;
@@ -107,15 +109,19 @@ OMLA_VERB(index, 60) {
                          store->episode_ends().begin());
     if (f->other_tasks) filter.exclude_task = store->episode_task(qe);
     if (f->other_episodes) filter.exclude_episode = qe;
-    filter.only_task = f->task;
+    if (!f->task.empty()) {
+      auto only = cli::task_indices({f->task}, "--task");
+      OMLA_CHECK(only.size() == 1, "--task", "one task number, not the range " << f->task);
+      filter.only_task = only[0];
+    }
     auto hits = idx.query(q.data(), 1, f->k, filter)[0];
     std::printf("query row %lld (episode %lld, step %lld, task %lld) in %s (%s, d %lld)\n", (long long)row,
-                (long long)qe, (long long)(row - store->episode_start(qe)), (long long)store->episode_task(qe),
+                (long long)qe, (long long)(row - store->episode_start(qe)), (long long)store->episode_task(qe) + 1,
                 idx.info().name.c_str(), idx.info().factory.c_str(), (long long)d);
     std::printf("%4s %10s %8s %6s %5s %12s\n", "rank", "row", "episode", "step", "task", "distance");
     for (size_t i = 0; i < hits.size(); ++i)
       std::printf("%4zu %10lld %8lld %6lld %5lld %12.6g\n", i + 1, (long long)hits[i].row, (long long)hits[i].episode,
-                  (long long)hits[i].step, (long long)hits[i].task, hits[i].distance);
+                  (long long)hits[i].step, (long long)hits[i].task + 1, hits[i].distance);
     if (f->exact) {
       // brute force over the rows the filter allows
       auto all = index::load_features(*store, encoder);
@@ -140,7 +146,7 @@ OMLA_VERB(index, 60) {
         int64_t e = int64_t(std::upper_bound(store->episode_ends().begin(), store->episode_ends().end(), r) -
                             store->episode_ends().begin());
         std::printf("%4lld %10lld %8lld %6lld %5lld %12.6g\n", (long long)i + 1, (long long)r, (long long)e,
-                    (long long)(r - store->episode_start(e)), (long long)store->episode_task(e), dist[size_t(i)]);
+                    (long long)(r - store->episode_start(e)), (long long)store->episode_task(e) + 1, dist[size_t(i)]);
       }
     }
   });

@@ -48,7 +48,7 @@ OMLA_VERB(ingest, 20) {
   lib->add_option("--image-codec", la->o.image_codec, "codec of the image arrays")->capture_default_str();
   lib->add_option("--lowdim-codec", la->o.lowdim_codec, "codec of the low-dim arrays")->capture_default_str();
   lib->add_option("--fps", la->o.fps, "control rate of the demos")->capture_default_str();
-  lib->add_option("--depth", la->o.depth, "ingest *_depth observations when present")->capture_default_str();
+  omla::cli::add_bool_flag(lib, "depth", la->o.depth, "ingest *_depth observations when present");
   lib->add_option("--threads", la->o.threads, "1 = sequential; 2 = a reader thread overlaps HDF5 reads with store writes")
       ->capture_default_str()
       ->check(omla::cli::Between(1, 2));
@@ -91,8 +91,8 @@ OMLA_VERB(ingest, 20) {
   rs->add_option("--cameras", ra->o.cameras, "store camera names, one per (bag, device) in order (default agentview, cam1, ...)")->delimiter(',');
   rs->add_option("--image-width", ra->o.image_width, "training resolution width")->capture_default_str();
   rs->add_option("--image-height", ra->o.image_height, "training resolution height")->capture_default_str();
-  rs->add_option("--depth", ra->o.depth, "store depth aligned to colour (uint16 depth units)")->capture_default_str();
-  rs->add_option("--point-cloud", ra->o.point_cloud, "store a cropped, voxel-downsampled point cloud per step (PCL)")->capture_default_str();
+  omla::cli::add_bool_flag(rs, "depth", ra->o.depth, "store depth aligned to colour (uint16 depth units)");
+  omla::cli::add_bool_flag(rs, "point-cloud", ra->o.point_cloud, "store a cropped, voxel-downsampled point cloud per step (PCL)");
   rs->add_option("--voxel", ra->o.voxel, "voxel-grid leaf size in metres")->capture_default_str();
   rs->add_option("--crop", ra->crop, "workspace box in the colour camera frame: xmin,ymin,zmin,xmax,ymax,zmax (m)")->delimiter(',')->expected(6)->capture_default_str();
   rs->add_option("--tolerance", ra->o.tolerance, "max seconds between a step and its camera frame")->capture_default_str();

@@ -19,7 +19,7 @@ struct ModelArgs {
   std::vector<std::string> targets = {"q", "v", "ff1", "ff2"};
   uint64_t seed = 0;
   std::string out;
-  std::string checkpoint;
+  std::string base;
 };
 
 omla::model::PolicyConfig make_config(const ModelArgs& a) {
@@ -46,13 +46,14 @@ OMLA_VERB(model, 40) {
   info->add_option("--alpha", args.alpha, "LoRA alpha (scaling alpha / rank; does not change the count)");
   info->add_option("--targets", args.targets,
                    "LoRA targets: q k v out ff1 ff2 head, or slot names like head.trunk.0 (paper's 0.23M: q v ff1 ff2 head.trunk.0)");
-  info->add_option("--checkpoint", args.checkpoint, "also verify and describe this base checkpoint");
+  info->add_option("--base", args.base, "also verify and describe this base checkpoint");
+  omla::cli::add_renamed_flag(info, "--checkpoint", "--base (the base checkpoint, as in every verb)");
   omla::cli::add_config_flag(info);
   info->callback([info] {
     omla::cli::print_resolved_config(info);
     auto lora = omla::model::LoraOptions().rank(args.rank).alpha(args.alpha).targets(args.targets);
     std::cout << omla::model::parameter_report(make_config(args), lora);
-    if (!args.checkpoint.empty()) std::cout << "\n" << omla::model::describe_checkpoint(args.checkpoint) << "\n";
+    if (!args.base.empty()) std::cout << "\n" << omla::model::describe_checkpoint(args.base) << "\n";
   });
 
   auto* init = model->add_subcommand("init", "write a randomly initialised base checkpoint (safetensors layout)");

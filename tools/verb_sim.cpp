@@ -68,12 +68,17 @@ OMLA_VERB(sim, 30) {
   rec->add_option("--threads", flags->record.threads, "worker threads, one env each (0 = all cores)")->check(omla::cli::Between(0, 256));
   rec->add_option("--gzip", flags->record.gzip, "gzip level 0-9 of the image datasets");
   rec->add_option("--max-failures", flags->record.max_failures, "give up after this many expert failures (0 = demos/2 + 10)");
-  rec->add_flag("--depth", flags->record.env.depth, "also store agentview_depth and eye_in_hand_depth (metres)");
+  omla::cli::add_bool_flag(rec, "depth", flags->record.env.depth, "also store agentview_depth and eye_in_hand_depth (metres)");
   rec->add_option("--bag", flags->bag_dir, "also export each demo as a RealSense-layout .bag + robot-log .csv here (implies --depth)");
   add_env_flags(rec, flags->record.env);
   rec->callback([flags, rec] {
     const auto& suite = sim::get_suite(flags->suite);
     auto tasks = sim::parse_task_list(suite, flags->tasks);
+    if (!flags->bag_dir.empty()) {
+      // the bags hold depth: turned on before the settings are saved, so the saved file says so
+      OMLA_CHECK(flags->record.env.depth || rec->count("--depth") == 0, "--no-depth", "--bag exports depth: drop --no-depth");
+      cli::imply_setting(rec, "--depth", "true");
+    }
     cli::print_resolved_config(rec);
     make_dirs(flags->out);
     cli::save_resolved_config(rec, flags->out, "sim_record.toml");
@@ -81,7 +86,6 @@ OMLA_VERB(sim, 30) {
     double seconds = 0;
     sim::EpisodeSink sink;
     if (!flags->bag_dir.empty()) {
-      flags->record.env.depth = true;
       make_dirs(flags->bag_dir);
       auto counter = std::make_shared<std::map<int, int>>();
       sink = [flags, counter](const sim::TaskSpec& task, const sim::Episode& episode) {

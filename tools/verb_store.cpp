@@ -18,7 +18,8 @@ OMLA_VERB(store, 11) {
   synth->add_flag("--overwrite", a->overwrite, "replace an existing store at --out");
   synth->add_option("--episodes", a->options.episodes, "episodes")->check(omla::cli::AtLeast(1));
   synth->add_option("--steps", a->options.steps, "steps per episode (+-10%)")->check(omla::cli::AtLeast(1));
-  synth->add_option("--tasks", a->options.tasks, "tasks")->check(omla::cli::AtLeast(1));
+  synth->add_option("--num-tasks", a->options.tasks, "how many tasks")->check(omla::cli::AtLeast(1));
+  omla::cli::add_renamed_flag(synth, "--tasks", "--num-tasks (how many tasks; --tasks names tasks in the other verbs)");
   synth->add_option("--image-size", a->options.image_size, "image height and width")->check(CLI::Range(8, 1024));
   synth->add_option("--image-codec", a->options.image_codec, "none, zstd[:level] or blosc[:cname[:level]]");
   synth->add_option("--lowdim-codec", a->options.lowdim_codec, "codec of the low-dim arrays");

@@ -32,7 +32,7 @@ void add_optim_flags(CLI::App* v, omla::train::OptimOptions& o, const char* lr_h
   // checked here, in words, before libtorch sees them (it rejects a bad rate with a backtrace)
   v->add_option("--lr", o.lr, lr_help)->check(omla::cli::AtLeast(0));
   v->add_option("--lr-min", o.lr_min, "end of the cosine schedule (at most --lr)")->check(omla::cli::AtLeast(0));
-  v->add_flag("--cosine,!--no-cosine", o.cosine, "cosine learning-rate schedule")->default_str(o.cosine ? "true" : "false");
+  omla::cli::add_bool_flag(v, "cosine", o.cosine, "cosine learning-rate schedule");
   v->add_option("--weight-decay", o.weight_decay, "AdamW weight decay")->check(omla::cli::AtLeast(0));
   v->add_option("--batch", o.batch, "windows per step (global over ranks)")->check(omla::cli::AtLeast(1));
   v->add_option("--grad-clip", o.grad_clip, "max gradient norm (0 = none)")->check(omla::cli::AtLeast(0));
@@ -51,12 +51,13 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_option("--out", o->out, "base checkpoint to write (run files in <out>.run/)")->required();
   cmd->add_option("--preset", o->preset, "policy sizes")->check(CLI::IsMember({"small", "paper"}));
   cmd->add_option("--encoder", o->encoder, "visual encoder")->check(CLI::IsMember({"A0", "A1"}));
-  cmd->add_flag("--text-film,!--no-text-film", o->text_film, "A0: FiLM of the patch tokens by the task")
-      ->default_str(o->text_film ? "true" : "false");
+  omla::cli::add_bool_flag(cmd, "text-film", o->text_film, "A0: FiLM of the patch tokens by the task");
   cmd->add_option("--history", o->history, "steps of history the policy sees (0 = the preset's)")->check(omla::cli::AtLeast(0));
   cmd->add_option("--gmm-modes", o->gmm_modes, "mixture components of the action head (0 = the preset's)")
       ->check(omla::cli::AtLeast(0));
-  cmd->add_option("--tasks", o->tasks, "pretraining tasks (store task indices)");
+  // tasks as users number them (1-based); the options hold store indices
+  auto tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{"1-5"});
+  cmd->add_option("--tasks", *tasks, "pretraining tasks, numbered from 1 as `omla info` lists them: 1 2 3 or 1-5");
   cmd->add_option("--demos", o->demos, "episodes per task (0 = all)")->check(omla::cli::AtLeast(0));
   cmd->add_option("--steps", o->steps, "phase 1: optimizer steps end to end from images")->check(omla::cli::AtLeast(1));
   cmd->add_option("--window", o->window, "phase 1: steps per window (0 = the policy's history, 1 = frame-level)")
@@ -93,7 +94,8 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_flag("--overwrite", *overwrite, "start afresh: delete the run in <out>.run/ (another run's settings) and the base at --out");
   add_run_flags(cmd, o->run);
   omla::cli::add_config_flag(cmd);
-  cmd->callback([o, cmd, curve, overwrite] {
+  cmd->callback([o, cmd, curve, overwrite, tasks] {
+    o->tasks = omla::cli::task_indices(*tasks, "--tasks");
     omla::cli::print_resolved_config(cmd);
     // outputs checked before any work: a folder at --out, or a file another run wrote, fails now, not after training
     OMLA_CHECK(!std::filesystem::is_directory(o->out), "--out", o->out << " is a folder; --out names the base checkpoint file to write");
@@ -113,7 +115,7 @@ OMLA_VERB(pretrain, 60) {
       auto store = omla::formats::EpisodeStore::open(o->store);
       std::vector<int> tasks;
       for (auto t : o->tasks) {
-        OMLA_CHECK(t >= 0 && t < int64_t(store->tasks().size()), "--tasks", "task " << t << " is not in the store");
+        OMLA_CHECK(t < int64_t(store->tasks().size()), "--tasks", "task " << t + 1 << " is not in the store (it has " << store->tasks().size() << ")");
         tasks.push_back(omla::eval::suite_task_of(curve->suite, store->tasks()[size_t(t)]));
       }
       omla::eval::RolloutOptions ro;
@@ -154,9 +156,13 @@ OMLA_VERB(adapt, 61) {
   cmd->add_option("--store", o->store, "episode store (with the base's feature cache)")->required();
   cmd->add_option("--base", o->base, "base checkpoint")->required();
   cmd->add_option("--out", o->out, "run folder (docs/train.md: layout)")->required();
-  cmd->add_option("--encoder", o->encoder, "feature cache id (default: the cache made by --base)");
-  cmd->add_option("--tasks", o->tasks, "adaptation order (store task indices)");
-  cmd->add_option("--pretrain-tasks", o->pretrain_tasks, "pretraining tasks: the first D of meta-learning and replay");
+  cmd->add_option("--features-id", o->encoder, "feature cache id (default: the cache made by --base)");
+  omla::cli::add_renamed_flag(cmd, "--encoder", "--features-id (the feature cache's id; --encoder is the A0/A1 architecture of pretrain and model)");
+  // tasks as users number them (1-based); the options hold store indices
+  auto tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{"6-10"});
+  auto pretrain_tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{"1-5"});
+  cmd->add_option("--tasks", *tasks, "adaptation order, tasks numbered from 1 as `omla info` lists them: 6 7 8 or 6-10");
+  cmd->add_option("--pretrain-tasks", *pretrain_tasks, "pretraining tasks (numbered from 1): the first D of meta-learning and replay");
   cmd->add_option("--demos", o->demos, "episodes per adaptation task (5, 10, 20)")->check(omla::cli::AtLeast(1));
   cmd->add_option("--pretrain-demos", o->pretrain_demos, "episodes per pretraining task in D (0 = all)");
   cmd->add_option("--meta-tasks", o->meta_tasks, "all (D grows with each task) or pretrain (S2)")
@@ -176,7 +182,8 @@ OMLA_VERB(adapt, 61) {
   cmd->add_option("--meta-half-window", o->meta.half_window, "omla: s, meta-train windows start in [m - s, m + s]");
   cmd->add_option("--inner-steps", o->meta.inner_steps, "omla: inner SGD steps")->check(omla::cli::AtLeast(1));
   cmd->add_option("--inner-lr", o->meta.inner_lr, "omla: inner learning rate alpha (initial value)");
-  cmd->add_flag("--learn-inner-lr,!--fixed-inner-lr", o->meta.learn_inner_lr, "omla: one learnable alpha per adapter tensor");
+  omla::cli::add_bool_flag(cmd, "learn-inner-lr", o->meta.learn_inner_lr, "omla: one learnable alpha per adapter tensor");
+  omla::cli::add_renamed_flag(cmd, "--fixed-inner-lr", "--no-learn-inner-lr");
   cmd->add_flag("--first-order", o->meta.first_order, "omla: first-order meta-gradient (no gradient through the inner step)");
   cmd->add_option("--meta-anchor", o->meta.anchor, "omla: feature (nearest f_ve frame, the paper) or index (same step)")
       ->check(CLI::IsMember({"feature", "index"}));
@@ -194,7 +201,9 @@ OMLA_VERB(adapt, 61) {
   cmd->add_flag("--overwrite", *overwrite, "start afresh: delete the run in --out (another run's settings)");
   add_run_flags(cmd, o->run);
   omla::cli::add_config_flag(cmd);
-  cmd->callback([o, l, cmd, overwrite] {
+  cmd->callback([o, l, cmd, overwrite, tasks, pretrain_tasks] {
+    o->tasks = omla::cli::task_indices(*tasks, "--tasks");
+    o->pretrain_tasks = omla::cli::task_indices(*pretrain_tasks, "--pretrain-tasks");
     if (l->paper) {
       if (cmd->count("--epochs") == 0) o->epochs = 50;
       if (cmd->count("--meta-iters") == 0) o->meta.iterations = 10000;

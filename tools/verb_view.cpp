@@ -17,7 +17,8 @@ OMLA_VERB(view, 15) {
   cmd->add_option("--max-episodes", a->o.max_episodes, "the store's first N episodes get a page (0 = all)")->check(omla::cli::AtLeast(0));
   cmd->add_option("--video", a->o.video, "auto (H.264 MP4, else VP9 WebM, else JPEG frames), mp4, webm or frames")
       ->check(CLI::IsMember({"auto", "mp4", "webm", "frames"}));
-  cmd->add_option("--encoder", a->o.encoder, "feature cache of the anchors (default: the only one; none without a cache)");
+  cmd->add_option("--features-id", a->o.encoder, "feature cache of the anchors (default: the only one; none without a cache)");
+  omla::cli::add_renamed_flag(cmd, "--encoder", "--features-id (the feature cache's id; --encoder is the A0/A1 architecture of pretrain and model)");
   cmd->add_option("--anchor-partners", a->o.anchor_partners, "other episodes of the same task each episode shows anchors in")
       ->check(omla::cli::AtLeast(1));
   cmd->add_option("--threads", a->o.threads, "episodes encoded in parallel")->check(omla::cli::AtLeast(1));

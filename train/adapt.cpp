@@ -30,7 +30,7 @@ std::string find_cache(const formats::EpisodeStore& store, const std::string& ba
   if (auto id = features::cache_for_base(store, base_checksum); !id.empty()) return id;
   if (!required) return "";
   OMLA_FAIL(store.path() + "/features", "the store has no feature cache made by this base; run `omla features --store "
-                                            << store.path() << " --checkpoint " << base << "` first (or name one with --encoder)");
+                                            << store.path() << " --base " << base << "` first (or name one with --features-id)");
 }
 
 // What a resumed run must share with the run that wrote the state.
@@ -52,7 +52,7 @@ class AdaptRun {
  private:
   bool uses_cache() const { return adapters_ || o_.scope == "sequence"; }
   std::string where(const char* phase, int64_t task, int64_t step) const {
-    return "task " + std::to_string(task) + " " + phase + " step " + std::to_string(step);
+    return "task " + std::to_string(task + 1) + " " + phase + " step " + std::to_string(step);
   }
   void save(const nlohmann::json& counters, const std::vector<torch::optim::Optimizer*>& opts, bool with_adapter = true);
   nlohmann::json counters(int64_t ki, const std::string& phase, int64_t step) const;
@@ -152,7 +152,7 @@ bool AdaptRun::run_meta(int64_t ki, int64_t task, int64_t start, bool load_opt) 
   if (m.learn_inner_lr) reduced.insert(reduced.end(), inner_lrs_.begin(), inner_lrs_.end());
   meta_sampler_->set_tasks(D_);
   base_->train();
-  Progress progress("task " + std::to_string(task) + " meta", m.iterations - start, "it");
+  Progress progress("task " + std::to_string(task + 1) + " meta", m.iterations - start, "it");
   auto t_log = Clock::now();
   int64_t log_n = 0;
   for (int64_t s = start; s < m.iterations; ++s) {
@@ -213,7 +213,7 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
   auto eps = task_episodes(*store_, task, o_.demos);
   formats::WindowSampler sampler(training_window_spec(C), store_->episode_ends(), eps);
   const int64_t N = sampler.num_windows(), B = o_.optim.batch;
-  OMLA_CHECK(N > 0, "--tasks", "task " << task << " has no windows");
+  OMLA_CHECK(N > 0, "--tasks", "task " << task + 1 << " has no windows");
   const int64_t spe = (N + B - 1) / B, total = o_.epochs * spe;
   const double lr0 = finetune_lr(o_.optim, adapters_);
   std::vector<torch::Tensor> params = adapters_ ? adapter_.params() : trainable_model_params();
@@ -227,7 +227,7 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
   model::AugmentOptions aug;
   std::vector<int64_t> order;
   int64_t order_epoch = -1;
-  Progress progress("task " + std::to_string(task) + " fine-tune", total - start, "step");
+  Progress progress("task " + std::to_string(task + 1) + " fine-tune", total - start, "step");
   auto t_log = Clock::now();
   int64_t log_n = 0;
   for (int64_t s = start; s < total; ++s) {

@@ -12,7 +12,7 @@ namespace omla::train {
 
 std::vector<int64_t> task_episodes(const formats::EpisodeStore& store, int64_t task, int64_t n) {
   OMLA_CHECK(task >= 0 && task < int64_t(store.tasks().size()), "--tasks",
-             "task " << task << " is not in the store (it has " << store.tasks().size() << " tasks)");
+             "task " << task + 1 << " is not in the store (it has " << store.tasks().size() << " tasks)");
   std::vector<int64_t> eps = store.episodes_of_task(task);
   auto sets = store.attrs().value("episode_sets", nlohmann::json::object());
   if (sets.contains("train")) {
@@ -26,10 +26,10 @@ std::vector<int64_t> task_episodes(const formats::EpisodeStore& store, int64_t t
   std::sort(eps.begin(), eps.end());
   if (n > 0) {
     OMLA_CHECK(int64_t(eps.size()) >= n, "--demos",
-               "task " << task << " has " << eps.size() << " training episodes, fewer than the " << n << " asked for");
+               "task " << task + 1 << " has " << eps.size() << " training episodes, fewer than the " << n << " asked for");
     eps.resize(size_t(n));
   }
-  OMLA_CHECK(!eps.empty(), "--tasks", "task " << task << " has no training episodes in " << store.path());
+  OMLA_CHECK(!eps.empty(), "--tasks", "task " << task + 1 << " has no training episodes in " << store.path());
   return eps;
 }
 

@@ -250,7 +250,7 @@ ViewerReport write_viewer(const formats::EpisodeStore& store, const std::string&
     report.anchors_from = features::resolve_cache(store, o.encoder.empty() && caches.size() > 1 ? caches.front() : o.encoder);
     if (caches.size() > 1 && o.encoder.empty())
       report.notes.push_back("anchors from feature cache " + report.anchors_from + " (" + std::to_string(caches.size()) +
-                             " caches; --encoder picks one)");
+                             " caches; --features-id picks one)");
     auto features = std::make_shared<index::FeatureMatrix>(index::load_features(store, report.anchors_from, o.threads));
     for (int64_t task = 0; task < int64_t(store.tasks().size()); ++task) {
       std::vector<int64_t> shown;

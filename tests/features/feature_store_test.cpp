@@ -131,7 +131,7 @@ TEST(FeatureStore, SeveralCachesNeedAChoice) {
   Fixture f("feature_store_several");
   f.write_cache("other");
   auto store = f.store();
-  expect_error([&] { resolve_cache(*store, ""); }, "s.zarr/features", "2 feature caches (enc, other); choose one with --encoder");
+  expect_error([&] { resolve_cache(*store, ""); }, "s.zarr/features", "2 feature caches (enc, other); choose one with --features-id");
   EXPECT_EQ(resolve_cache(*store, "other"), "other");
   EXPECT_EQ(open_cache(*store, "other").encoder_id, "other");
 }

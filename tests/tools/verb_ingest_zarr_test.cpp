@@ -69,7 +69,7 @@ TEST(VerbIngestZarr, ConvertsIdempotentlyAndTrainsAtTheSmallPreset) {
   // and the replay buffer itself both train
   for (const auto& [from, base] : {std::pair<std::string, std::string>{store, dir / "base.safetensors"}, {src, dir / "base_src.safetensors"}}) {
     std::string log = base + ".log";
-    ASSERT_EQ(omla_run("-q pretrain --store " + from + " --out " + base + " --tasks 0 --steps 2 --batch 4 --preset small --threads 1", log), 0)
+    ASSERT_EQ(omla_run("-q pretrain --store " + from + " --out " + base + " --tasks 1 --steps 2 --batch 4 --preset small --threads 1", log), 0)
         << omla::read_text_file(log);
     EXPECT_NE(omla::read_text_file(log).find("steps    : 2"), std::string::npos) << omla::read_text_file(log);
     EXPECT_TRUE(std::filesystem::exists(base));

@@ -36,7 +36,7 @@ std::string omla_binary() { return std::string(OMLA_BINARY_DIR) + "/omla"; }
 std::vector<std::string> adapt_args(const AdaptOptions& o) {
   auto join = [](std::vector<std::string>& a, const char* flag, const std::vector<int64_t>& v) {
     a.push_back(flag);
-    for (auto x : v) a.push_back(std::to_string(x));
+    for (auto x : v) a.push_back(std::to_string(x + 1));  // the command line numbers tasks from 1
   };
   std::vector<std::string> a = {omla_binary(), "-q", "adapt", "--method", o.method, "--store", o.store, "--base", o.base, "--out", o.out};
   join(a, "--tasks", o.tasks);
@@ -242,7 +242,7 @@ TEST(Adapt, NanOrExplosionStopsTheRunNamingTheStep) {
     adapt(o);
     ADD_FAILURE() << "expected an error";
   } catch (const Error& e) {
-    EXPECT_NE(e.message().find("task 2 fine-tune step 3"), std::string::npos) << e.message();
+    EXPECT_NE(e.message().find("task 3 fine-tune step 3"), std::string::npos) << e.message();
     EXPECT_NE(e.message().find("loss is nan"), std::string::npos) << e.message();
   }
   auto m = run.options("omla", "omla");
@@ -251,7 +251,7 @@ TEST(Adapt, NanOrExplosionStopsTheRunNamingTheStep) {
     adapt(m);
     ADD_FAILURE() << "expected an error";
   } catch (const Error& e) {
-    EXPECT_NE(e.message().find("task 2 meta step 2"), std::string::npos) << e.message();
+    EXPECT_NE(e.message().find("task 3 meta step 2"), std::string::npos) << e.message();
   }
   auto x = run.options("seqft", "explode");
   x.run.explode_grad_norm = 1e-9;  // every gradient counts as exploding
@@ -259,7 +259,7 @@ TEST(Adapt, NanOrExplosionStopsTheRunNamingTheStep) {
     adapt(x);
     ADD_FAILURE() << "expected an error";
   } catch (const Error& e) {
-    EXPECT_NE(e.message().find("task 2 fine-tune step 0"), std::string::npos) << e.message();
+    EXPECT_NE(e.message().find("task 3 fine-tune step 0"), std::string::npos) << e.message();
     EXPECT_NE(e.message().find("gradient norm"), std::string::npos) << e.message();
   }
 }

@@ -89,7 +89,7 @@ TEST(DatasetViewer, SimulatorDemosWithAnchorsFromTheFeatureCache) {
       << read_text_file(dir / "record.log");
   ASSERT_EQ(omla_run("ingest libero " + demos + " --out " + store, dir / "ingest.log"), 0) << read_text_file(dir / "ingest.log");
   ASSERT_EQ(omla_run("model init --preset small --out " + base, dir / "init.log"), 0) << read_text_file(dir / "init.log");
-  ASSERT_EQ(omla_run("features --store " + store + " --checkpoint " + base + " --threads 2", dir / "features.log"), 0)
+  ASSERT_EQ(omla_run("features --store " + store + " --base " + base + " --threads 2", dir / "features.log"), 0)
       << read_text_file(dir / "features.log");
 
   auto s = formats::EpisodeStore::open(store);
