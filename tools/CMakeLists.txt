@@ -1,10 +1,20 @@
 # the single omla binary: flag parsing and dispatch only; every verb calls into a stage library
-# a verb file verb_<stage>.cpp (or verb_<stage>_*.cpp) is built when its stage's library omla_<stage> is
+# a verb file verb_<stage>.cpp (or verb_<stage>_*.cpp, or a verb listed below) is built when its stage's library
+# omla_<stage> is
 # (features without the model stage builds only its cache reader, not omla_features)
 file(GLOB OMLA_VERB_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/verb_*.cpp)
 foreach(stage ${OMLA_ALL_STAGES})
   if(NOT stage IN_LIST OMLA_STAGES OR NOT TARGET omla_${stage})
     list(FILTER OMLA_VERB_SOURCES EXCLUDE REGEX "/verb_${stage}(_[a-z_]*)?\\.cpp$")
+  endif()
+endforeach()
+# verbs named after what they do rather than their stage: verb:stage it needs
+foreach(verb_stage pretrain:train adapt:train experiment:eval)
+  string(REPLACE ":" ";" verb_stage ${verb_stage})
+  list(GET verb_stage 0 verb)
+  list(GET verb_stage 1 stage)
+  if(NOT stage IN_LIST OMLA_STAGES OR NOT TARGET omla_${stage})
+    list(FILTER OMLA_VERB_SOURCES EXCLUDE REGEX "/verb_${verb}\\.cpp$")
   endif()
 endforeach()
 add_executable(omla omla.cpp cli.cpp ${OMLA_VERB_SOURCES})

@@ -278,17 +278,18 @@ TEST(Cli, EveryFlagAMessageNamesExistsOnItsVerb) {
   formats::testing::ScratchDir dir("cli_flag_names");
   const std::string src = OMLA_SOURCE_DIR;
   const std::map<std::string, std::vector<std::string>> verbs_of = {
+      {"tools/verb_adapt.cpp", {"adapt"}},
       {"tools/verb_eval.cpp", {"eval"}},
-      {"tools/verb_eval_experiment.cpp", {"experiment"}},
+      {"tools/verb_experiment.cpp", {"experiment"}},
       {"tools/verb_features.cpp", {"features"}},
       {"tools/verb_index.cpp", {"index build", "index query", "index info"}},
       {"tools/verb_info.cpp", {"info"}},
       {"tools/verb_ingest.cpp", {"ingest libero", "ingest realsense", "ingest zarr"}},
       {"tools/verb_model.cpp", {"model info", "model init"}},
+      {"tools/verb_pretrain.cpp", {"pretrain"}},
       {"tools/verb_serve.cpp", {"serve"}},
       {"tools/verb_sim.cpp", {"sim info", "sim record", "sim render", "sim rollout"}},
       {"tools/verb_store.cpp", {"store synth"}},
-      {"tools/verb_train.cpp", {"pretrain", "adapt"}},
       {"tools/verb_verify.cpp", {"verify"}},
       {"tools/verb_view.cpp", {"view"}},
       {"ingest/hdf5_file.cpp", {"ingest libero"}},
