@@ -30,7 +30,7 @@ std::string find_cache(const formats::EpisodeStore& store, const std::string& ba
   if (auto id = features::cache_for_base(store, base_checksum); !id.empty()) return id;
   if (!required) return "";
   OMLA_FAIL(store.path() + "/features", "the store has no feature cache made by this base; run `omla features --store "
-                                            << store.path() << " --checkpoint " << base << "` first (or name one with --encoder)");
+                                            << store.path() << " --base " << base << "` first (or name one with --features-id)");
 }
 
 // What a resumed run must share with the run that wrote the state.
@@ -52,7 +52,7 @@ class AdaptRun {
  private:
   bool uses_cache() const { return adapters_ || o_.scope == "sequence"; }
   std::string where(const char* phase, int64_t task, int64_t step) const {
-    return "task " + std::to_string(task) + " " + phase + " step " + std::to_string(step);
+    return "task " + std::to_string(task + 1) + " " + phase + " step " + std::to_string(step);
   }
   void save(const nlohmann::json& counters, const std::vector<torch::optim::Optimizer*>& opts, bool with_adapter = true);
   nlohmann::json counters(int64_t ki, const std::string& phase, int64_t step) const;
@@ -152,7 +152,7 @@ bool AdaptRun::run_meta(int64_t ki, int64_t task, int64_t start, bool load_opt) 
   if (m.learn_inner_lr) reduced.insert(reduced.end(), inner_lrs_.begin(), inner_lrs_.end());
   meta_sampler_->set_tasks(D_);
   base_->train();
-  Progress progress("task " + std::to_string(task) + " meta", m.iterations - start, "it");
+  Progress progress("task " + std::to_string(task + 1) + " meta", m.iterations - start, "it");
   auto t_log = Clock::now();
   int64_t log_n = 0;
   for (int64_t s = start; s < m.iterations; ++s) {
@@ -213,9 +213,9 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
   auto eps = task_episodes(*store_, task, o_.demos);
   formats::WindowSampler sampler(training_window_spec(C), store_->episode_ends(), eps);
   const int64_t N = sampler.num_windows(), B = o_.optim.batch;
-  OMLA_CHECK(N > 0, "--tasks", "task " << task << " has no windows");
+  OMLA_CHECK(N > 0, "--tasks", "task " << task + 1 << " has no windows");
   const int64_t spe = (N + B - 1) / B, total = o_.epochs * spe;
-  const double lr0 = o_.optim.lr > 0 ? o_.optim.lr : (adapters_ ? 3e-4 : 1e-4);
+  const double lr0 = finetune_lr(o_.optim, adapters_);
   std::vector<torch::Tensor> params = adapters_ ? adapter_.params() : trainable_model_params();
   torch::optim::AdamW opt(params, torch::optim::AdamWOptions(lr0).weight_decay(o_.optim.weight_decay));
   if (load_opt) load_optimizers(layout_.state_file(), {&opt});
@@ -227,7 +227,7 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
   model::AugmentOptions aug;
   std::vector<int64_t> order;
   int64_t order_epoch = -1;
-  Progress progress("task " + std::to_string(task) + " fine-tune", total - start, "step");
+  Progress progress("task " + std::to_string(task + 1) + " fine-tune", total - start, "step");
   auto t_log = Clock::now();
   int64_t log_n = 0;
   for (int64_t s = start; s < total; ++s) {
@@ -323,6 +323,12 @@ AdaptReport AdaptRun::run() {
   OMLA_CHECK(o.optim.batch > 0 && o.epochs > 0, "--batch", "batch and epochs must be > 0");
   OMLA_CHECK(o.meta.meta_batch > 0 && o.meta.iterations >= 0, "--meta-batch", "meta batch must be > 0");
   adapters_ = method_writes_adapters(o.method);
+  const double lr0 = finetune_lr(o.optim, adapters_);
+  OMLA_CHECK(std::isfinite(o.optim.lr) && o.optim.lr >= 0, "--lr", "must be a finite rate >= 0, got " << o.optim.lr);
+  OMLA_CHECK(!o.optim.cosine || o.optim.lr_min <= lr0, "--lr-min",
+             "the cosine schedule ends at --lr-min " << o.optim.lr_min << ", above "
+                                                     << (o.optim.lr > 0 ? "--lr " : "the method's rate (--lr 0) ") << lr0
+                                                     << " (it would rise)");
   fingerprint_ = fingerprint(o);
   set_torch_threads(o.run.threads);
   dist_ = Distributed::from_env();
