@@ -120,19 +120,20 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
 ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
   // each built-in is the defaults plus these settings, read like a user's file
   static const std::map<std::string, const char*> builtins = {
-      // small and fast: a few minutes on 2 cores
-      {"quickstart", R"({"history": 1, "text_film": true, "pretrain_demos": 20, "demo_counts": [10],
-                         "pretrain_steps": 800, "pretrain_batch": 64,
-                         "pretrain_window": 1, "sequence_epochs": 8, "curve_every": 400, "curve_scenes": 2, "epochs": 6,
+      // small and fast: a few minutes on 2 cores. A1 (ResNet + FiLM + spatial softmax: keypoints localise the
+      // instructed object far better than the small A0's 4x4 patches) with the grasp-point loss, frame-level
+      // (history 1: with 10 steps it copies the last motion); docs/train.md, "Recipes tried"
+      {"quickstart", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 20,
+                         "demo_counts": [10], "pretrain_steps": 1500, "pretrain_batch": 64,
+                         "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 500, "curve_scenes": 2, "epochs": 6,
                          "save_every": 3, "meta_iterations": 60, "lora_rank": 8, "scenes": 4, "eval_seeds": [0],
                          "max_steps": 150})"},
-      // small policy, enough training to compare the methods on closed-loop success within about an hour on
-      // 2 cores: a frame-level policy (history 1: with 10 steps it copies the last motion) with task-FiLM'd
-      // patches, end to end from images, then the sequence part for 15 epochs on the frozen tokens; 300
-      // steps is 3-5x the expert's 53-90, like LIBERO's limit (docs/train.md, "Recipes tried")
-      {"standard", R"({"history": 1, "text_film": true, "pretrain_demos": 50, "demo_counts": [20],
-                       "pretrain_steps": 5000, "pretrain_batch": 64,
-                       "pretrain_window": 1, "sequence_epochs": 15, "curve_every": 2000, "curve_scenes": 4, "epochs": 10,
+      // the same recipe with enough training to compare the methods on closed-loop success: 6,000 frame-level
+      // steps end to end from images, then the sequence part 5 epochs on the frozen tokens; 300 steps is 3-5x
+      // the expert's 53-90, like LIBERO's limit
+      {"standard", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 50,
+                       "demo_counts": [20], "pretrain_steps": 6000, "pretrain_batch": 64,
+                       "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 2000, "curve_scenes": 4, "epochs": 10,
                        "save_every": 5, "meta_iterations": 100, "scenes": 20, "seeds": [0, 1, 2], "eval_seeds": [0],
                        "max_steps": 300})"},
       {"paper", R"({"encoders": ["A0", "A1"], "demo_counts": [20, 10, 5], "pretrain_demos": 50, "pretrain_steps": 20000,
