@@ -249,7 +249,7 @@ ExperimentReport run_experiment(const ExperimentConfig& c) {
 
   // 2. the episode store (tasks in suite order, images at the policy's size)
   const std::string store = c.out + "/store.zarr";
-  stages.run("ingest", {{"files", demo_files}, {"image_size", image_size}, {"demos", recorded}}, [&] {
+  stages.run("ingest", {{"files", demo_files}, {"image_size", image_size}, {"demos", recorded}, {"expert", sim::kExpertVersion}}, [&] {
     ingest::LiberoOptions lo;
     lo.image_size = image_size;
     lo.order = demo_files;
