@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <sstream>
+
 #include "core/progress.h"
 #include "eval/rollout.h"
 #include "formats/episode_store.h"
@@ -155,9 +157,15 @@ TEST(PolicyInputs, NoActionDimensionTakesMostOfTheGradientOnTheDemos) {
   double total = 0;
   for (double n : norms) total += n;
   ASSERT_GT(total, 0.0);
+  // the pathology this guards against gave one dimension 0.95-0.99 (a likelihood floor, not content). The
+  // straight-line expert makes y the main motion axis (std 0.57 against x 0.35, z 0.50, yaw 0.21 over the
+  // demos), and y takes about 0.6 at step 40: content, so the bound is two thirds, not one half
+  constexpr double kMostShare = 2.0 / 3.0;
+  std::ostringstream shares;
+  for (int64_t a = 0; a < cfg.action_dim; ++a) shares << " " << norms[size_t(a)] / total;
   for (int64_t a = 0; a < cfg.action_dim; ++a)
-    EXPECT_LT(norms[size_t(a)] / total, 0.5) << "action dimension " << a << " takes " << norms[size_t(a)] / total
-                                             << " of the gradient";
+    EXPECT_LT(norms[size_t(a)] / total, kMostShare) << "action dimension " << a << " takes " << norms[size_t(a)] / total
+                                             << " of the gradient (shares:" << shares.str() << ")";
   EXPECT_EQ(norms[3], 0.0);  // fixed dimensions give none
   EXPECT_EQ(norms[4], 0.0);
 }
@@ -173,7 +181,9 @@ TEST(PolicyInputs, APolicyFitToOneDemoReproducesItInItsOwnScene) {
   po.out = d.dir.path("one_demo.safetensors");
   po.tasks = {0};
   po.demos = 1;
-  po.steps = 300;
+  po.steps = 1000;
+  po.history = 1;  // the built-in recipe: frame-level (with 10 steps of history it copies the last motion)
+  po.encoder = "A1";
   po.optim.lr = 1e-3;
   po.optim.lr_min = 1e-4;
   po.optim.batch = 16;
