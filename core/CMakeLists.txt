@@ -5,6 +5,7 @@ add_library(omla_core
   file_io.cpp
   progress.cpp
   run_folder.cpp
+  run_layout.cpp
   sha256.cpp
   startup.cpp
   thread_pool.cpp

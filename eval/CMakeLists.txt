@@ -1,7 +1,6 @@
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 add_library(omla_eval
   continual.cpp
-  experiment.cpp
   metrics.cpp
   offline.cpp
   plots.cpp
@@ -12,6 +11,8 @@ add_library(omla_eval
   rollout.cpp
   tsne.cpp
 )
-target_link_libraries(omla_eval PUBLIC omla_train omla_ingest omla_features omla_model omla_sim omla_formats PRIVATE ${OpenCV_LIBS})
+# eval only evaluates: it reads stores, policies and run folders (core/run_layout.h), never ingest, the sim recorder,
+# train or features (tests/eval/CMakeLists.txt checks its includes); pipeline/ runs the stages together
+target_link_libraries(omla_eval PUBLIC omla_model omla_sim omla_formats omla_core PRIVATE ${OpenCV_LIBS})
 target_include_directories(omla_eval SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 target_precompile_headers(omla_eval REUSE_FROM omla_model)

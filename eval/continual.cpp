@@ -7,10 +7,10 @@
 
 #include "core/check.h"
 #include "core/file_io.h"
+#include "core/run_layout.h"
 #include "formats/episode_store.h"
 #include "model/policy.h"
 #include "sim/suite.h"
-#include "train/run_layout.h"
 
 namespace omla::eval {
 
@@ -38,14 +38,14 @@ int suite_task_of(const std::string& suite_name, const std::string& instruction)
 }
 
 MethodResults evaluate_run(const std::string& run_dir, const ContinualEvalOptions& o) {
-  train::RunLayout layout(run_dir);
+  RunLayout layout(run_dir);
   OMLA_CHECK(path_exists(layout.run_json()), layout.run_json(), "not a training run (no run.json)");
   auto run = nlohmann::json::parse(read_text_file(layout.run_json()), nullptr, false);
   OMLA_CHECK(run.is_object() && run.contains("method") && run.contains("tasks"), layout.run_json(), "run.json is malformed");
   MethodResults r;
   r.method = run["method"].get<std::string>();
   r.run_dir = run_dir;
-  const bool adapters = train::method_writes_adapters(r.method);
+  const bool adapters = method_writes_adapters(r.method);
   auto tasks = run["tasks"].get<std::vector<int64_t>>();
   auto done = run.value("tasks_done", std::vector<int64_t>());
   OMLA_CHECK(done.size() == tasks.size(), layout.run_json(),

@@ -5,7 +5,6 @@
 #include <algorithm>
 
 #include "core/check.h"
-#include "features/feature_cache.h"
 #include "formats/episode_store.h"
 #include "formats/window_sampler.h"
 #include "model/policy.h"
@@ -35,12 +34,11 @@ std::vector<int64_t> heldout_episodes(const formats::EpisodeStore& store, int64_
   return std::vector<int64_t>(of_task.end() - n, of_task.end());
 }
 
-std::vector<OfflineResult> evaluate_offline(model::Policy& policy, const formats::EpisodeStore& store, const features::FeatureCache& cache,
-                                            const std::vector<int64_t>& tasks, const OfflineOptions& o) {
+std::vector<OfflineResult> evaluate_offline(model::Policy& policy, const formats::EpisodeStore& store,
+                                            const FrameTokens& tokens, const std::vector<int64_t>& tasks,
+                                            const OfflineOptions& o) {
   const auto& cfg = policy.config();
-  OMLA_CHECK(cache.frame_tokens == cfg.frame_tokens() && cache.embed == cfg.embed, "features/" + cache.encoder_id,
-             "the cache's tokens are (" << cache.frame_tokens << ", " << cache.embed << ") per frame but the policy reads ("
-                                        << cfg.frame_tokens() << ", " << cfg.embed << ")");
+  check_frame_tokens(tokens, store.num_steps(), cfg.frame_tokens(), cfg.embed);
   OMLA_CHECK(store.has_array("action"), store.path(), "the store has no action column");
   const int A = cfg.action_dim, C = cfg.history;
   auto actions = store.array("action").read_all_as<float>();
@@ -49,7 +47,7 @@ std::vector<OfflineResult> evaluate_offline(model::Policy& policy, const formats
   text.dim = cfg.text_dim;
   model::TaskEmbeddings embeddings(model::make_text_encoder(text));
   const size_t token_row = size_t(cfg.frame_tokens() * cfg.embed) * sizeof(float);
-  formats::MemoryRows token_rows(cache.tokens.data(), token_row, store.num_steps());
+  formats::MemoryRows token_rows(tokens.data, token_row, store.num_steps());
   formats::MemoryRows action_rows(actions.data(), size_t(A) * sizeof(float), store.num_steps());
   policy.eval();
   torch::NoGradGuard no_grad;

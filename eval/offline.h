@@ -7,13 +7,11 @@
 #include <string>
 #include <vector>
 
+#include "eval/frame_tokens.h"
 #include "model/config.h"
 
 namespace omla::formats {
 class EpisodeStore;
-}
-namespace omla::features {
-struct FeatureCache;
 }
 namespace omla::model {
 class Policy;
@@ -49,7 +47,7 @@ std::vector<int64_t> heldout_episodes(const formats::EpisodeStore& store, int64_
 
 // Metrics of `policy` (with its active adapter) on the held-out windows of each task.
 std::vector<OfflineResult> evaluate_offline(model::Policy& policy, const formats::EpisodeStore& store,
-                                            const features::FeatureCache& cache, const std::vector<int64_t>& tasks,
+                                            const FrameTokens& tokens, const std::vector<int64_t>& tasks,
                                             const OfflineOptions& options);
 
 }  // namespace omla::eval

@@ -5,24 +5,23 @@
 #include "core/check.h"
 #include "core/random.h"
 #include "eval/tsne.h"
-#include "features/feature_cache.h"
 #include "formats/episode_store.h"
 #include "formats/window_sampler.h"
 #include "model/policy.h"
 
 namespace omla::eval {
 
-RepresentationMap representation_map(model::Policy& policy, const formats::EpisodeStore& store, const features::FeatureCache& cache,
-                                      const std::vector<int64_t>& tasks, const model::TextEncoderOptions& text_in,
-                                      int windows_per_task, uint64_t seed) {
+RepresentationMap representation_map(model::Policy& policy, const formats::EpisodeStore& store,
+                                     const FrameTokens& tokens, const std::vector<int64_t>& tasks,
+                                     const model::TextEncoderOptions& text_in, int windows_per_task, uint64_t seed) {
   const auto& cfg = policy.config();
-  OMLA_CHECK(cache.frame_tokens == cfg.frame_tokens() && cache.embed == cfg.embed, "features/" + cache.encoder_id,
-             "the cache does not fit the policy");
+  check_frame_tokens(tokens, store.num_steps(), cfg.frame_tokens(), cfg.embed);
   model::TextEncoderOptions text = text_in;
   text.dim = cfg.text_dim;
   model::TaskEmbeddings embeddings(model::make_text_encoder(text));
   const int C = cfg.history;
-  formats::MemoryRows token_rows(cache.tokens.data(), size_t(cfg.frame_tokens() * cfg.embed) * sizeof(float), store.num_steps());
+  formats::MemoryRows token_rows(tokens.data, size_t(cfg.frame_tokens() * cfg.embed) * sizeof(float),
+                                 store.num_steps());
   RepresentationMap map;
   std::vector<float> points;
   policy.eval();

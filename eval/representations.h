@@ -6,13 +6,11 @@
 #include <string>
 #include <vector>
 
+#include "eval/frame_tokens.h"
 #include "model/config.h"
 
 namespace omla::formats {
 class EpisodeStore;
-}
-namespace omla::features {
-struct FeatureCache;
 }
 namespace omla::model {
 class Policy;
@@ -30,7 +28,8 @@ struct RepresentationMap {
 // `windows_per_task` windows of each store task (deterministic for the seed), through `policy` with its
 // active adapter, then t-SNE.
 RepresentationMap representation_map(model::Policy& policy, const formats::EpisodeStore& store,
-                                      const features::FeatureCache& cache, const std::vector<int64_t>& tasks,
-                                      const model::TextEncoderOptions& text, int windows_per_task = 60, uint64_t seed = 0);
+                                     const FrameTokens& tokens, const std::vector<int64_t>& tasks,
+                                     const model::TextEncoderOptions& text, int windows_per_task = 60,
+                                     uint64_t seed = 0);
 
 }  // namespace omla::eval

@@ -9,7 +9,7 @@ foreach(stage ${OMLA_ALL_STAGES})
   endif()
 endforeach()
 # verbs named after what they do rather than their stage: verb:stage it needs
-foreach(verb_stage pretrain:train adapt:train experiment:eval)
+foreach(verb_stage pretrain:train adapt:train experiment:pipeline)
   string(REPLACE ":" ";" verb_stage ${verb_stage})
   list(GET verb_stage 0 verb)
   list(GET verb_stage 1 stage)

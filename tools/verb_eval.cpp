@@ -102,7 +102,8 @@ OMLA_VERB(eval, 70) {
       auto store = omla::formats::EpisodeStore::open(a->store);
       auto cache = omla::features::load_feature_cache(*store, a->features_id, policy.config().embed);
       a->offline.text = a->rollout.text;
-      for (auto& r : omla::eval::evaluate_offline(policy, *store, cache, store_tasks, a->offline)) {
+      for (auto& r :
+           omla::eval::evaluate_offline(policy, *store, omla::eval::frame_tokens_of(cache), store_tasks, a->offline)) {
         std::cout << "task " << r.task + 1 << "  nll " << r.nll << "  action mse " << r.action_mse << "  mae " << r.action_mae
                   << "  instruction " << r.instruction_nats() << " nats"
                   << "  (" << r.windows << " windows, " << r.episodes << " episodes)  " << r.instruction << "\n";

@@ -5,7 +5,7 @@
 
 #include "core/check.h"
 #include "core/file_io.h"
-#include "eval/experiment.h"
+#include "pipeline/experiment.h"
 #include "tools/cli.h"
 
 namespace {
@@ -56,14 +56,14 @@ OMLA_VERB(experiment, 80) {
   cmd->add_option("--out", a->out, "output folder (default: the config's, out/<name>)");
   cmd->add_flag("--print-config", a->print_config, "print the resolved settings as JSON and exit");
   cmd->callback([a] {
-    omla::eval::ExperimentConfig c;
+    omla::pipeline::ExperimentConfig c;
     // a built-in name wins over a folder of that name (`omla experiment standard` beside out folder standard/)
     std::error_code ec;
     if (std::filesystem::is_regular_file(a->config, ec)) {
-      c = omla::eval::ExperimentConfig::from_json(read_config_file(a->config));
-      if (c.out == omla::eval::ExperimentConfig().out) c.out = "out/" + c.name;
+      c = omla::pipeline::ExperimentConfig::from_json(read_config_file(a->config));
+      if (c.out == omla::pipeline::ExperimentConfig().out) c.out = "out/" + c.name;
     } else {
-      c = omla::eval::ExperimentConfig::builtin(a->config);
+      c = omla::pipeline::ExperimentConfig::builtin(a->config);
     }
     if (!a->out.empty()) c.out = a->out;
     if (a->print_config) {
@@ -71,7 +71,7 @@ OMLA_VERB(experiment, 80) {
       return;
     }
     if (!omla::cli::quiet()) std::cerr << "# omla experiment: resolved settings\n" << c.to_json().dump(2) << "\n";
-    auto r = omla::eval::run_experiment(c);
+    auto r = omla::pipeline::run_experiment(c);
     std::cout << "\n" << r.table << "\n" << r.verdict << "\n\nstage times:";
     for (auto& [stage, s] : r.stage_seconds) std::cout << "  " << stage << " " << int(s + 0.5) << "s";
     std::cout << "\n\nreport: " << r.report_md << "\n        " << r.report_html << "\n";

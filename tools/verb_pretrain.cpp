@@ -76,7 +76,7 @@ OMLA_VERB(pretrain, 60) {
     // outputs checked before any work: a folder at --out, or a file another run wrote, fails now, not after training
     OMLA_CHECK(!std::filesystem::is_directory(o->out), "--out", o->out << " is a folder; --out names the base checkpoint file to write");
     omla::check_can_create(o->out, "the base checkpoint");
-    auto layout = omla::train::pretrain_layout(o->out);
+    auto layout = omla::pretrain_layout(o->out);
     // rank 0 (or a run alone) owns the folder: the other ranks of a data-parallel run write nothing there
     std::optional<omla::RunFolder> folder;
     if (omla::train::Distributed::lead_from_env()) {

@@ -1,6 +1,5 @@
 # omla_train: pretraining, the LoRA / ER / SeqFT baselines and OMLA (libtorch, c10d Gloo for data parallelism)
 add_library(omla_train
-  run_layout.cpp
   options.cpp
   data.cpp
   loop.cpp

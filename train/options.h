@@ -101,7 +101,7 @@ struct AdaptOptions {
   std::string method = "omla";                      // omla | lora | er | seqft
   std::string store;
   std::string base;                                 // base checkpoint
-  std::string out;                                  // run folder (train/run_layout.h)
+  std::string out;                                  // run folder (core/run_layout.h)
   std::string encoder;                              // feature cache id (empty: the cache made by `base`)
   std::vector<int64_t> tasks = {5, 6, 7, 8, 9};     // adaptation order (store task indices)
   std::vector<int64_t> pretrain_tasks = {0, 1, 2, 3, 4};

@@ -1,5 +1,5 @@
 // The train/ stage: `omla pretrain` and `omla adapt` (Algorithm 1 and its baselines). Include this header
-// for the entry points; train/meta.h for the meta-gradient, train/run_layout.h for the files a run writes.
+// for the entry points; train/meta.h for the meta-gradient, core/run_layout.h for the files a run writes.
 #pragma once
 
 #include <cstdint>
@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "core/run_layout.h"
 #include "train/options.h"
-#include "train/run_layout.h"
 
 namespace omla::train {
 
@@ -53,7 +53,7 @@ struct AdaptReport {
   int64_t windows = 0;              // windows trained on in this invocation (this rank, fine-tune)
   bool stopped = false;             // stopped by RunOptions::stop_after_steps (test hook)
 };
-// Continual adaptation over options.tasks with options.method; files as in train/run_layout.h.
+// Continual adaptation over options.tasks with options.method; files as in core/run_layout.h.
 // Resumes from <out>/state/state.pt when present (the same settings are required).
 AdaptReport adapt(const AdaptOptions& options);
 

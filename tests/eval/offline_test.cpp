@@ -29,12 +29,13 @@ TEST(Offline, HeldOutNllAndActionErrorPerTask) {
   features::cache_features(dir.path("s.zarr"), fo);
   auto store = formats::EpisodeStore::open(dir.path("s.zarr"));
   auto cache = features::load_feature_cache(*store);
+  const FrameTokens tokens = frame_tokens_of(cache);
   OfflineOptions o;
   o.holdout_fraction = 0.34;
   // without an episode set, the last third of each task's episodes is held out
   EXPECT_EQ(heldout_episodes(*store, 0, o), std::vector<int64_t>({4}));
   auto policy = model::Policy::load(base);
-  auto results = evaluate_offline(policy, *store, cache, {0, 1}, o);
+  auto results = evaluate_offline(policy, *store, tokens, {0, 1}, o);
   ASSERT_EQ(results.size(), 2u);
   for (auto& r : results) {
     EXPECT_EQ(r.episodes, 1);
@@ -46,11 +47,11 @@ TEST(Offline, HeldOutNllAndActionErrorPerTask) {
     EXPECT_NE(r.nll_other_instruction, r.nll);
   }
   // one task: the other instruction is its own
-  auto one = evaluate_offline(policy, *store, cache, {1}, o);
+  auto one = evaluate_offline(policy, *store, tokens, {1}, o);
   EXPECT_DOUBLE_EQ(one[0].instruction_nats(), 0.0);
   // an adapter at init changes nothing
   policy.set_adapter(std::make_shared<model::Adapter>(policy.new_adapter(model::LoraOptions().rank(4))));
-  auto adapted = evaluate_offline(policy, *store, cache, {0}, o);
+  auto adapted = evaluate_offline(policy, *store, tokens, {0}, o);
   EXPECT_DOUBLE_EQ(adapted[0].nll, results[0].nll);
   EXPECT_THROW(heldout_episodes(*store, 7, o), Error);
 }

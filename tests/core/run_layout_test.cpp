@@ -1,4 +1,4 @@
-#include "train/run_layout.h"
+#include "core/run_layout.h"
 
 #include <gtest/gtest.h>
 
@@ -7,7 +7,7 @@
 
 #include "tests/scratch_dir.h"
 
-namespace omla::train {
+namespace omla {
 
 TEST(RunLayout, EpochFilesAreTheNamesEpochFileWrites) {
   namespace fs = std::filesystem;
@@ -34,4 +34,4 @@ TEST(RunLayout, EpochFilesAreTheNamesEpochFileWrites) {
   EXPECT_FALSE(method_writes_adapters("er") || method_writes_adapters("seqft"));
 }
 
-}  // namespace omla::train
+}  // namespace omla

@@ -1,11 +1,11 @@
-#include "eval/experiment.h"
+#include "pipeline/experiment.h"
 
 #include <gtest/gtest.h>
 
 #include "core/check.h"
 #include "tests/scratch_dir.h"
 
-namespace omla::eval {
+namespace omla::pipeline {
 
 TEST(Experiment, ConfigsParseWithDefaultsAndRejectMistakes) {
   auto q = ExperimentConfig::builtin("quickstart");
@@ -26,7 +26,7 @@ TEST(Experiment, ConfigsParseWithDefaultsAndRejectMistakes) {
   EXPECT_THROW(ExperimentConfig::builtin("nope"), Error);
 }
 
-}  // namespace omla::eval
+}  // namespace omla::pipeline
 
 #include <unistd.h>
 
@@ -35,7 +35,7 @@ TEST(Experiment, ConfigsParseWithDefaultsAndRejectMistakes) {
 #include "core/file_io.h"
 #include "core/progress.h"
 
-namespace omla::eval {
+namespace omla::pipeline {
 
 // the whole pipeline on a tiny budget: every stage runs, writes its outputs, and is reused the second time
 TEST(Experiment, TinyPipelineRunsEndToEndAndIsReusedWhenRunAgain) {
@@ -76,4 +76,4 @@ TEST(Experiment, TinyPipelineRunsEndToEndAndIsReusedWhenRunAgain) {
   }
 }
 
-}  // namespace omla::eval
+}  // namespace omla::pipeline

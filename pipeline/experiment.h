@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-namespace omla::eval {
+namespace omla::pipeline {
 
 struct ExperimentConfig {
   std::string name = "experiment";
@@ -63,4 +63,4 @@ struct ExperimentReport {
 // Runs (or continues) the experiment; throws omla::Error naming the stage and file on failure.
 ExperimentReport run_experiment(const ExperimentConfig& config);
 
-}  // namespace omla::eval
+}  // namespace omla::pipeline

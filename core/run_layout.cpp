@@ -1,9 +1,9 @@
-#include "train/run_layout.h"
+#include "core/run_layout.h"
 
 #include <filesystem>
 #include <system_error>
 
-namespace omla::train {
+namespace omla {
 
 bool method_writes_adapters(const std::string& method) { return method == "lora" || method == "omla"; }
 
@@ -27,4 +27,4 @@ std::map<int64_t, std::string> RunLayout::epoch_files(int64_t task, bool adapter
   return out;
 }
 
-}  // namespace omla::train
+}  // namespace omla

@@ -17,7 +17,7 @@
 #include <map>
 #include <string>
 
-namespace omla::train {
+namespace omla {
 
 // True for the methods whose per-task output is an adapter file (lora, omla); false for er, seqft.
 bool method_writes_adapters(const std::string& method);
@@ -48,4 +48,4 @@ class RunLayout {
 // `omla pretrain --out <base>` keeps its run files in <base>.run/ (same names as above, no task_ folders).
 inline RunLayout pretrain_layout(const std::string& base_path) { return RunLayout(base_path + ".run"); }
 
-}  // namespace omla::train
+}  // namespace omla

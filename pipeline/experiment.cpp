@@ -1,0 +1,600 @@
+#include "pipeline/experiment.h"
+
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <sstream>
+
+#include "core/check.h"
+#include "core/file_io.h"
+#include "core/run_layout.h"
+#include "core/sha256.h"
+#include "core/version.h"
+#include "eval/continual.h"
+#include "eval/plots.h"
+#include "eval/report.h"
+#include "eval/representations.h"
+#include "features/feature_cache.h"
+#include "formats/episode_store.h"
+#include "ingest/libero_ingest.h"
+#include "model/policy.h"
+#include "sim/recorder.h"
+#include "train/train.h"
+
+namespace omla::pipeline {
+
+using namespace eval;  // the evaluation and the report this stage runs
+namespace fs = std::filesystem;
+
+nlohmann::json ExperimentConfig::to_json() const {
+  return {{"name", name},
+          {"out", out},
+          {"suite", suite},
+          {"preset", preset},
+          {"encoders", encoders},
+          {"methods", methods},
+          {"demo_counts", demo_counts},
+          {"seeds", seeds},
+          {"scenario", scenario},
+          {"other_suite", other_suite},
+          {"history", history},
+          {"gmm_modes", gmm_modes},
+          {"goal_loss", goal_loss},
+          {"text_film", text_film},
+          {"pretrain_demos", pretrain_demos},
+          {"pretrain_steps", pretrain_steps},
+          {"pretrain_lr", pretrain_lr},
+          {"pretrain_batch", pretrain_batch},
+          {"pretrain_window", pretrain_window},
+          {"sequence_epochs", sequence_epochs},
+          {"sequence_lr", sequence_lr},
+          {"curve_every", curve_every},
+          {"curve_scenes", curve_scenes},
+          {"epochs", epochs},
+          {"save_every", save_every},
+          {"meta_iterations", meta_iterations},
+          {"lora_rank", lora_rank},
+          {"scenes", scenes},
+          {"eval_seeds", eval_seeds},
+          {"max_steps", max_steps},
+          {"threads", threads},
+          {"maps", maps}};
+}
+
+ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
+  ExperimentConfig c;
+  nlohmann::json merged = c.to_json();
+  OMLA_CHECK(j.is_object(), "config", "an experiment config is an object of settings");
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    OMLA_CHECK(merged.contains(it.key()), it.key(), "unknown experiment setting (known: " << [&] {
+      std::string names;
+      for (auto k = merged.begin(); k != merged.end(); ++k) names += (names.empty() ? "" : ", ") + k.key();
+      return names;
+    }() << ")");
+    merged[it.key()] = it.value();
+  }
+  try {
+    c.name = merged["name"];
+    c.out = merged["out"];
+    c.suite = merged["suite"];
+    c.preset = merged["preset"];
+    c.encoders = merged["encoders"].get<std::vector<std::string>>();
+    c.methods = merged["methods"].get<std::vector<std::string>>();
+    c.demo_counts = merged["demo_counts"].get<std::vector<int64_t>>();
+    c.seeds = merged["seeds"].get<std::vector<uint64_t>>();
+    c.scenario = merged["scenario"];
+    c.other_suite = merged["other_suite"];
+    c.history = merged["history"];
+    c.gmm_modes = merged["gmm_modes"];
+    c.goal_loss = merged["goal_loss"];
+    c.text_film = merged["text_film"];
+    c.pretrain_demos = merged["pretrain_demos"];
+    c.pretrain_steps = merged["pretrain_steps"];
+    c.pretrain_lr = merged["pretrain_lr"];
+    c.pretrain_batch = merged["pretrain_batch"];
+    c.pretrain_window = merged["pretrain_window"];
+    c.sequence_epochs = merged["sequence_epochs"];
+    c.sequence_lr = merged["sequence_lr"];
+    c.curve_every = merged["curve_every"];
+    c.curve_scenes = merged["curve_scenes"];
+    c.epochs = merged["epochs"];
+    c.save_every = merged["save_every"];
+    c.meta_iterations = merged["meta_iterations"];
+    c.lora_rank = merged["lora_rank"];
+    c.scenes = merged["scenes"];
+    c.eval_seeds = merged["eval_seeds"].get<std::vector<uint64_t>>();
+    c.max_steps = merged["max_steps"];
+    c.threads = merged["threads"];
+    c.maps = merged["maps"];
+  } catch (const nlohmann::json::exception& e) {
+    OMLA_FAIL("config", "a setting has the wrong type: " << e.what());
+  }
+  OMLA_CHECK(!c.methods.empty() && !c.encoders.empty() && !c.demo_counts.empty() && !c.seeds.empty(), "config",
+             "methods, encoders, demo_counts and seeds need at least one value each");
+  for (auto& m : c.methods)
+    OMLA_CHECK(m == "omla" || m == "lora" || m == "er" || m == "seqft", "methods", "unknown method '" << m << "'");
+  OMLA_CHECK(c.scenario == "default" || c.scenario == "S1" || c.scenario == "S2", "scenario", "scenario is default, S1 or S2");
+  return c;
+}
+
+ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
+  // each built-in is the defaults plus these settings, read like a user's file
+  static const std::map<std::string, const char*> builtins = {
+      // small and fast: a few minutes on 2 cores. A1 (ResNet + FiLM + spatial softmax: keypoints localise the
+      // instructed object far better than the small A0's 4x4 patches) with the grasp-point loss, frame-level
+      // (history 1: with 10 steps it copies the last motion); docs/train.md, "Recipes tried"
+      {"quickstart", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 20,
+                         "demo_counts": [10], "pretrain_steps": 1500, "pretrain_batch": 64,
+                         "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 500, "curve_scenes": 2, "epochs": 6,
+                         "save_every": 3, "meta_iterations": 60, "lora_rank": 8, "scenes": 4, "eval_seeds": [0],
+                         "max_steps": 150})"},
+      // the same recipe with enough training to compare the methods on closed-loop success: 6,000 frame-level
+      // steps end to end from images, then the sequence part 5 epochs on the frozen tokens; 300 steps is 3-5x
+      // the expert's 53-90, like LIBERO's limit
+      {"standard", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 50,
+                       "demo_counts": [20], "pretrain_steps": 6000, "pretrain_batch": 64,
+                       "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 2000, "curve_scenes": 4, "epochs": 10,
+                       "save_every": 5, "meta_iterations": 100, "scenes": 20, "seeds": [0, 1, 2], "eval_seeds": [0],
+                       "max_steps": 300})"},
+      {"paper", R"({"encoders": ["A0", "A1"], "demo_counts": [20, 10, 5], "pretrain_demos": 50, "pretrain_steps": 20000,
+                    "epochs": 50, "save_every": 5, "meta_iterations": 2000})"},
+  };
+  auto it = builtins.find(name);
+  OMLA_CHECK(it != builtins.end(), name, "unknown built-in experiment (quickstart, standard or paper), and no such config file");
+  auto j = nlohmann::json::parse(it->second);
+  j["name"] = name;
+  j["out"] = "out/" + name;
+  return from_json(j);
+}
+
+namespace {
+
+// a stage's record: done with these settings (key) -> skipped next time
+struct Stages {
+  std::string dir;
+  std::vector<std::pair<std::string, double>> seconds;
+
+  std::string path(const std::string& stage) const { return dir + "/" + stage + ".json"; }
+  bool done(const std::string& stage, const nlohmann::json& key) const {
+    std::vector<uint8_t> bytes;
+    if (!read_file_if_exists(path(stage), bytes)) return false;
+    auto j = nlohmann::json::parse(bytes.begin(), bytes.end(), nullptr, false);
+    return j.is_object() && j.value("key", nlohmann::json()) == key;
+  }
+  // `outputs`: what the stage writes; when it last ran with other settings they are that run's and are removed
+  // first (an interrupted run with the same settings keeps them, to resume)
+  template <typename Fn>
+  void run(const std::string& stage, const nlohmann::json& key, Fn&& fn, const std::vector<std::string>& outputs = {}) {
+    if (done(stage, key)) {
+      std::cerr << "omla experiment: " << stage << ": done before with the same settings, reused\n";
+      auto j = nlohmann::json::parse(read_text_file(path(stage)), nullptr, false);
+      seconds.push_back({stage + " (reused)", j.is_object() ? j.value("seconds", 0.0) : 0.0});
+      return;
+    }
+    std::cerr << "omla experiment: " << stage << "\n";
+    if (path_exists(path(stage)))
+      for (const auto& o : outputs) std::filesystem::remove_all(o);
+    auto t0 = std::chrono::steady_clock::now();
+    fn();
+    double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    seconds.push_back({stage, s});
+    write_file_atomic(path(stage), nlohmann::json({{"key", key}, {"seconds", s}, {"omla", git_version()}}).dump(2));
+  }
+};
+
+std::string fmt2(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.2f", v);
+  return b;
+}
+
+// the mean over training seeds of a method's success record (same tasks and epochs)
+MethodResults mean_over_seeds(const std::vector<MethodResults>& runs) {
+  MethodResults m = runs[0];
+  for (size_t s = 1; s < runs.size(); ++s)
+    for (size_t k = 0; k < m.record.curve.size(); ++k) {
+      for (size_t e = 0; e < m.record.curve[k].size(); ++e) m.record.curve[k][e] += runs[s].record.curve[k][e];
+      for (size_t j = 0; j < m.record.kept[k].size(); ++j) m.record.kept[k][j] += runs[s].record.kept[k][j];
+    }
+  for (auto& c : m.record.curve)
+    for (auto& v : c) v /= double(runs.size());
+  for (auto& c : m.record.kept)
+    for (auto& v : c) v /= double(runs.size());
+  m.metrics = compute_metrics(m.record);
+  for (auto& r : runs) {
+    m.seed_fwt_means.push_back(r.metrics.fwt_mean);
+    m.seed_fwt.push_back(r.metrics.fwt);
+    m.seed_bwt_means.push_back(r.metrics.bwt_mean);
+  }
+  return m;
+}
+
+// one continual run: an encoder's base adapted by one method with one demo count and training seed
+struct Run {
+  std::string encoder, method;
+  int64_t demos;
+  uint64_t seed;
+  std::string dir;
+  MethodResults results;
+};
+
+// what the stages of one experiment share: its settings, the task split, the paths and the results so far
+struct Experiment {
+  const ExperimentConfig& c;
+  const sim::SuiteSpec& suite;
+  Stages stages;
+  std::string store;                                 // <out>/store.zarr
+  int image_size = 0;                                // the policy's, the store's images
+  int64_t recorded = 0;                              // demos per task: held-out ones beyond the training ones keep offline checks possible
+  std::vector<int> all_tasks;                        // the suite's tasks
+  std::vector<int64_t> pretrain_tasks, adapt_tasks;  // store task indices
+  std::vector<std::string> demo_files;               // in store task order
+  std::map<std::string, std::string> bases;          // encoder -> base checkpoint
+  std::map<std::string, nlohmann::json> base_evals;  // encoder -> the base's results on its pretraining tasks
+  std::vector<Run> runs;
+};
+
+Experiment start_experiment(const ExperimentConfig& c) {
+  Experiment x{c, sim::get_suite(c.suite), Stages{c.out + "/stages", {}}};
+  make_dirs(c.out + "/stages");
+  write_file_atomic(c.out + "/experiment.json", c.to_json().dump(2));
+  x.store = c.out + "/store.zarr";
+  x.image_size = model::PolicyConfig::make(c.preset).image_size;
+  x.recorded = std::max(c.pretrain_demos, *std::max_element(c.demo_counts.begin(), c.demo_counts.end()));
+  for (auto& t : x.suite.tasks) x.all_tasks.push_back(t.index);
+  x.pretrain_tasks = {0, 1, 2, 3, 4};
+  x.adapt_tasks = {5, 6, 7, 8, 9};
+  // S1 pretrains on the other suite's first five tasks: they become store tasks 10-14
+  if (c.scenario == "S1") x.pretrain_tasks = {10, 11, 12, 13, 14};
+  return x;
+}
+
+// the suite the base is evaluated in: the one its pretraining tasks were recorded in
+const std::string& base_suite(const ExperimentConfig& c) { return c.scenario == "S1" ? c.other_suite : c.suite; }
+
+// the pretraining tasks as tasks of the suite they were recorded in (its first ones)
+std::vector<int> base_tasks(const Experiment& x) {
+  std::vector<int> tasks;
+  for (int t = 0; t < int(x.pretrain_tasks.size()); ++t) tasks.push_back(t);
+  return tasks;
+}
+
+void record_suite(Experiment& x, const sim::SuiteSpec& s, const std::vector<int>& tasks, const std::string& dir) {
+  for (int t : tasks) x.demo_files.push_back(dir + "/" + s.tasks[size_t(t)].name + "_demo.hdf5");
+  nlohmann::json key = {{"suite", s.name}, {"tasks", tasks}, {"demos", x.recorded}, {"size", 128}, {"expert", sim::kExpertVersion}};
+  x.stages.run("demos-" + s.name, key, [&] {
+    sim::RecordOptions ro;
+    ro.demos = int(x.recorded);
+    ro.threads = x.c.threads;
+    for (int t : tasks) sim::record_task(s, t, ro, dir);
+  });
+}
+
+// 1. demos from the simulator (one LIBERO-layout file per task)
+void record_demos(Experiment& x) {
+  record_suite(x, x.suite, x.all_tasks, x.c.out + "/demos/" + x.suite.name);
+  if (x.c.scenario == "S1") {
+    const auto& other = sim::get_suite(x.c.other_suite);
+    record_suite(x, other, {0, 1, 2, 3, 4}, x.c.out + "/demos/" + other.name);
+  }
+}
+
+// 2. the episode store (tasks in suite order, images at the policy's size)
+void ingest_demos(Experiment& x) {
+  x.stages.run("ingest", {{"files", x.demo_files}, {"image_size", x.image_size}, {"demos", x.recorded}}, [&] {
+    ingest::LiberoOptions lo;
+    lo.image_size = x.image_size;
+    lo.order = x.demo_files;
+    ingest::ingest_libero(x.demo_files, x.store, lo);
+  });
+}
+
+train::PretrainOptions pretrain_options(const Experiment& x, const std::string& enc) {
+  const auto& c = x.c;
+  train::PretrainOptions po;
+  po.store = x.store;
+  po.out = x.bases.at(enc);
+  po.preset = c.preset;
+  po.encoder = enc;
+  po.history = c.history;
+  po.gmm_modes = c.gmm_modes;
+  po.goal_loss = c.goal_loss;
+  po.text_film = c.text_film;
+  po.tasks = x.pretrain_tasks;
+  po.demos = c.pretrain_demos;
+  po.steps = c.pretrain_steps;
+  po.window = c.pretrain_window;
+  po.optim.lr = c.pretrain_lr;
+  po.optim.lr_min = c.pretrain_lr / 10;
+  po.optim.cosine = true;
+  po.optim.batch = c.pretrain_batch;
+  po.sequence_epochs = c.sequence_epochs;
+  po.sequence_lr = c.sequence_lr;
+  po.eval_every = c.curve_every;
+  po.run.threads = c.threads;
+  return po;
+}
+
+// the closed-loop settings of every evaluation: the experiment's suite, step limit and threads
+RolloutOptions rollout_options(const ExperimentConfig& c, const std::string& suite, int scenes) {
+  RolloutOptions ro;
+  ro.suite = suite;
+  ro.scenes = scenes;
+  ro.seeds = c.eval_seeds;
+  ro.max_steps = c.max_steps;
+  ro.threads = c.threads;
+  return ro;
+}
+
+// 3. pretraining, with the base's learning curve; returns the stage's key, which the stages built on the base extend
+nlohmann::json pretrain_base(Experiment& x, const std::string& enc) {
+  const auto& c = x.c;
+  const std::string base = c.out + "/base_" + enc + ".safetensors";
+  x.bases[enc] = base;
+  const train::PretrainOptions po = pretrain_options(x, enc);
+  // the stage is keyed by every pretraining setting and the curve's evaluation
+  nlohmann::json pkey = {{"options", po.to_json()}, {"curve_scenes", c.curve_scenes}, {"max_steps", c.max_steps}};
+  x.stages.run("pretrain-" + enc, pkey, [&] {
+    train::PretrainHooks hooks;
+    if (c.curve_every > 0)
+      hooks.evaluate = [&](const model::Policy& policy) {
+        RolloutOptions ro = rollout_options(c, base_suite(c), c.curve_scenes);
+        ro.seeds = {0};
+        auto summary = summarize(evaluate_tasks(policy, base_tasks(x), ro));
+        std::cerr << "omla experiment: base at this step: " << describe_summary(summary) << "\n";
+        return summary;
+      };
+    train::pretrain(po, hooks);
+  }, {base, pretrain_layout(base).dir()});
+  return pkey;
+}
+
+// the base on its own pretraining tasks: whether it learned them says how to read the adaptation table
+void evaluate_base(Experiment& x, const std::string& enc, const nlohmann::json& pkey) {
+  const auto& c = x.c;
+  const std::string base = x.bases.at(enc), base_eval = c.out + "/base_" + enc + "_eval.json";
+  x.stages.run("eval-base-" + enc, {{"base", pkey}, {"scenes", c.scenes}, {"eval_seeds", c.eval_seeds}, {"max_steps", c.max_steps}}, [&] {
+    RolloutOptions ro = rollout_options(c, base_suite(c), c.scenes);
+    ro.videos = 1;
+    ro.video_dir = c.out + "/base_" + enc + "_videos";
+    auto policy = model::Policy::load(base);
+    auto all = evaluate_tasks(policy, base_tasks(x), ro);
+    nlohmann::json results = nlohmann::json::array();
+    for (auto& r : all) results.push_back(r.to_json());
+    write_file_atomic(base_eval, nlohmann::json{{"base", base}, {"rollout", ro.to_json()}, {"tasks", results},
+                                                {"summary", summarize(all)}}.dump(2));
+  });
+  x.base_evals[enc] = nlohmann::json::parse(read_text_file(base_eval));
+}
+
+// 4. the feature cache of the base
+void cache_base_features(Experiment& x, const std::string& enc, const nlohmann::json& pkey) {
+  x.stages.run("features-" + enc, {{"base", pkey}}, [&] {
+    features::FeatureCacheOptions fo;
+    fo.checkpoint = x.bases.at(enc);
+    features::cache_features(x.store, fo);
+  });
+}
+
+std::string run_dir(const ExperimentConfig& c, const std::string& enc, const std::string& method, int64_t demos, uint64_t seed) {
+  return c.out + "/runs/" + enc + "_" + method + "_d" + std::to_string(demos) + "_s" + std::to_string(seed);
+}
+
+// 5. continual adaptation of the base with one method, demo count and seed; returns the stage's key
+nlohmann::json adapt_base(Experiment& x, const Run& r, const nlohmann::json& pkey, const std::string& tag) {
+  const auto& c = x.c;
+  nlohmann::json akey = {{"base", pkey}, {"method", r.method}, {"demos", r.demos}, {"seed", r.seed}, {"epochs", c.epochs},
+                         {"save_every", c.save_every}, {"meta_iterations", c.meta_iterations}, {"rank", c.lora_rank},
+                         {"scenario", c.scenario}, {"tasks", x.adapt_tasks}, {"pretrain_tasks", x.pretrain_tasks}};
+  x.stages.run("adapt-" + tag, akey, [&] {
+    train::AdaptOptions ao;
+    ao.method = r.method;
+    ao.store = x.store;
+    ao.base = x.bases.at(r.encoder);
+    ao.out = r.dir;
+    ao.tasks = x.adapt_tasks;
+    ao.pretrain_tasks = x.pretrain_tasks;
+    ao.demos = r.demos;
+    ao.pretrain_demos = c.pretrain_demos;
+    ao.epochs = c.epochs;
+    ao.save_every = c.save_every;
+    ao.meta.iterations = c.meta_iterations;
+    ao.lora.rank(c.lora_rank).alpha(c.lora_rank);
+    ao.meta_tasks = c.scenario == "S2" ? "pretrain" : "all";
+    ao.run.seed = r.seed;
+    train::adapt(ao);
+  }, {r.dir});
+  return akey;
+}
+
+// 6. the run's closed-loop evaluation after every saved epoch: its success record and transfer metrics
+MethodResults evaluate_adapted(Experiment& x, const Run& r, const nlohmann::json& akey, const std::string& tag) {
+  const auto& c = x.c;
+  nlohmann::json ekey = {{"adapt", akey}, {"scenes", c.scenes}, {"eval_seeds", c.eval_seeds}, {"max_steps", c.max_steps}};
+  const std::string eval_file = r.dir + "/eval.json";
+  x.stages.run("eval-" + tag, ekey, [&] {
+    ContinualEvalOptions eo;
+    eo.rollout = rollout_options(c, c.suite, c.scenes);
+    eo.rollout.videos = 2;
+    eo.rollout.video_dir = r.dir + "/videos";
+    write_file_atomic(eval_file, evaluate_run(r.dir, eo).to_json().dump(2));
+  });
+  return MethodResults::from_json(nlohmann::json::parse(read_text_file(eval_file)));
+}
+
+// 5 and 6 for every method, demo count and seed of the encoder
+void adapt_and_evaluate(Experiment& x, const std::string& enc, const nlohmann::json& pkey) {
+  const auto& c = x.c;
+  for (auto demos : c.demo_counts)
+    for (auto seed : c.seeds)
+      for (auto& method : c.methods) {
+        Run r{enc, method, demos, seed, run_dir(c, enc, method, demos, seed), {}};
+        const std::string tag = enc + "-" + method + "-d" + std::to_string(demos) + "-s" + std::to_string(seed);
+        const nlohmann::json akey = adapt_base(x, r, pkey, tag);
+        r.results = evaluate_adapted(x, r, akey, tag);
+        x.runs.push_back(r);
+      }
+}
+
+// a method's results with one encoder and demo count, averaged over training seeds
+MethodResults select_results(const Experiment& x, const std::string& enc, int64_t demos, const std::string& method) {
+  std::vector<MethodResults> rs;
+  for (auto& r : x.runs)
+    if (r.encoder == enc && r.demos == demos && r.method == method) rs.push_back(r.results);
+  return mean_over_seeds(rs);
+}
+
+// Table I from the first encoder and demo count, and the tables over demo counts and encoders when there are several
+void add_method_tables(const Experiment& x, ReportInputs& in) {
+  const auto& c = x.c;
+  for (auto& m : c.methods) in.methods.push_back(select_results(x, c.encoders[0], c.demo_counts[0], m));
+  if (c.demo_counts.size() > 1) {
+    ReportTable t{"Average FWT against demos per adaptation task (" + c.encoders[0] + ")", {"Method"}, {}};
+    for (auto d : c.demo_counts) t.columns.push_back(std::to_string(d) + " demos");
+    for (auto& m : c.methods) {
+      std::vector<std::string> row = {m};
+      for (auto d : c.demo_counts) row.push_back(fmt2(select_results(x, c.encoders[0], d, m).metrics.fwt_mean));
+      t.rows.push_back(row);
+    }
+    in.extra_tables.push_back(t);
+  }
+  if (c.encoders.size() > 1) {
+    ReportTable t{"Average FWT per visual encoder (" + std::to_string(c.demo_counts[0]) + " demos)", {"Method"}, {}};
+    for (auto& e : c.encoders) t.columns.push_back(e);
+    for (auto& m : c.methods) {
+      std::vector<std::string> row = {m};
+      for (auto& e : c.encoders) row.push_back(fmt2(select_results(x, e, c.demo_counts[0], m).metrics.fwt_mean));
+      t.rows.push_back(row);
+    }
+    in.extra_tables.push_back(t);
+  }
+}
+
+// the representation maps: the base before, the base + the meta-learned adapter of the last task after
+void add_representation_maps(const Experiment& x, ReportInputs& in) {
+  const auto& c = x.c;
+  const bool has_omla = std::find(c.methods.begin(), c.methods.end(), "omla") != c.methods.end();
+  if (!c.maps || !has_omla) return;
+  const std::string meta_init = RunLayout(run_dir(c, c.encoders[0], "omla", c.demo_counts[0], c.seeds[0])).meta_init_file(x.adapt_tasks.back());
+  if (!path_exists(meta_init)) return;
+  auto st = formats::EpisodeStore::open(x.store);
+  auto base = model::Policy::load(x.bases.at(c.encoders[0]));
+  // the cache of this base: the store may hold others of earlier bases
+  auto cache = features::load_feature_cache(*st, features::cache_for_base(*st, base.checksum()));
+  std::vector<int64_t> shown(x.all_tasks.begin(), x.all_tasks.end());
+  model::TextEncoderOptions text;
+  in.before = representation_map(base, *st, frame_tokens_of(cache), shown, text, 40);
+  base.set_adapter(std::make_shared<model::Adapter>(base.load_adapter(meta_init)));
+  in.after = representation_map(base, *st, frame_tokens_of(cache), shown, text, 40);
+  in.has_maps = true;
+}
+
+// the base's learning curve: the closed-loop evaluations pretraining ran (none without curve_every)
+std::vector<Series> base_curve(const std::string& base) {
+  std::vector<Series> curve;
+  for (int k = 1; k <= kNumStages; ++k) curve.push_back({stage_name(k), {}, {}});
+  std::vector<uint8_t> bytes;
+  if (!read_file_if_exists(pretrain_layout(base).metrics(), bytes)) return curve;
+  std::string text(bytes.begin(), bytes.end());
+  std::istringstream lines(text);
+  for (std::string line; std::getline(lines, line);) {
+    auto j = nlohmann::json::parse(line, nullptr, false);
+    if (!j.is_object() || j.value("phase", "") != "eval") continue;
+    for (int k = 1; k <= kNumStages; ++k) {
+      curve[size_t(k - 1)].x.push_back(j.value("step", 0.0));
+      curve[size_t(k - 1)].y.push_back(j["stages"].value(stage_name(k), 0.0));
+    }
+  }
+  return curve;
+}
+
+// the base of each encoder on its pretraining tasks (first table) and its learning curve; returns the line
+// that says how to read the adaptation table
+std::string add_base_results(const Experiment& x, ReportInputs& in) {
+  const auto& c = x.c;
+  std::string base_line;
+  ReportTable t{"The base policy on its pretraining tasks (closed loop, the same scenes and step limit)", {"Encoder"}, {}};
+  for (size_t k = 0; k < x.pretrain_tasks.size(); ++k) t.columns.push_back("Task " + std::to_string(k + 1));
+  t.columns.push_back("Average");
+  for (int k = 1; k <= kNumStages; ++k) t.columns.push_back(std::string(stage_name(k)) + " (all tasks)");
+  for (auto& enc : c.encoders) {
+    std::vector<std::string> row = {enc};
+    double sum = 0;
+    const auto& evals = x.base_evals.at(enc);
+    const auto& tasks = evals["tasks"];
+    for (auto& task : tasks) {
+      row.push_back(fmt2(task.value("success_rate", 0.0)));
+      sum += task.value("success_rate", 0.0);
+    }
+    const double mean = tasks.empty() ? 0.0 : sum / double(tasks.size());
+    row.push_back(fmt2(mean));
+    auto stages_of = evals.value("summary", nlohmann::json::object()).value("stages", nlohmann::json::object());
+    for (int k = 1; k <= kNumStages; ++k) row.push_back(fmt2(stages_of.value(stage_name(k), 0.0)));
+    t.rows.push_back(row);
+    const auto curve = base_curve(x.bases.at(enc));
+    if (!curve[0].x.empty())
+      in.extra_figures.push_back({"base_curve_" + enc + ".svg",
+                                  svg_lines("The base (" + enc + ") while pretraining: the furthest stage reached", "optimizer step",
+                                            "fraction of episodes", curve)});
+    if (base_line.empty())
+      base_line = "The base (" + enc + ") reaches " + fmt2(mean) + " average success on its own pretraining tasks" +
+                  (mean < 0.05 ? ": it has not learned them, so the adaptation table cannot separate the methods." : ".");
+  }
+  in.extra_tables.insert(in.extra_tables.begin(), t);
+  in.notes = base_line;
+  return base_line;
+}
+
+void add_stage_times(const Experiment& x, ReportInputs& in) {
+  ReportTable times{"Wall time per stage (s; a reused stage shows what it took when it ran)", {"Stage", "Seconds"}, {}};
+  double total = 0;
+  for (auto& [s, sec] : x.stages.seconds) {
+    times.rows.push_back({s, fmt2(sec)});
+    total += sec;
+  }
+  times.rows.push_back({"**total**", fmt2(total)});
+  in.extra_tables.push_back(times);
+}
+
+// 7. the report
+ExperimentReport write_experiment_report(const Experiment& x) {
+  const auto& c = x.c;
+  ReportInputs in;
+  in.title = "OMLA on " + c.suite + " (" + c.name + ")";
+  in.suite = c.suite;
+  in.preset = c.preset;
+  in.config = c.to_json();
+  add_method_tables(x, in);
+  add_representation_maps(x, in);
+  const std::string base_line = add_base_results(x, in);
+  add_stage_times(x, in);
+  const std::string report_dir = c.out + "/report";
+  write_report(in, report_dir);
+
+  ExperimentReport rep;
+  rep.report_md = report_dir + "/report.md";
+  rep.report_html = report_dir + "/report.html";
+  rep.table = markdown_table(transfer_table(in.methods));
+  rep.verdict = verdict(in.methods) + "\n" + base_line;
+  rep.stage_seconds = x.stages.seconds;
+  return rep;
+}
+
+}  // namespace
+
+ExperimentReport run_experiment(const ExperimentConfig& c) {
+  Experiment x = start_experiment(c);
+  record_demos(x);
+  ingest_demos(x);
+  for (auto& enc : c.encoders) {
+    const nlohmann::json pkey = pretrain_base(x, enc);
+    evaluate_base(x, enc, pkey);
+    cache_base_features(x, enc, pkey);
+    adapt_and_evaluate(x, enc, pkey);
+  }
+  return write_experiment_report(x);
+}
+
+}  // namespace omla::pipeline

@@ -1,0 +1,2 @@
+omla_add_test(pipeline_test SOURCES experiment_test.cpp LIBS omla_pipeline)
+target_precompile_headers(pipeline_test REUSE_FROM omla_model)
