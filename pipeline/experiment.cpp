@@ -11,6 +11,7 @@
 #include "core/file_io.h"
 #include "core/run_layout.h"
 #include "core/sha256.h"
+#include "core/task_split.h"
 #include "core/version.h"
 #include "eval/continual.h"
 #include "eval/plots.h"
@@ -244,10 +245,10 @@ Experiment start_experiment(const ExperimentConfig& c) {
   x.image_size = model::PolicyConfig::make(c.preset).image_size;
   x.recorded = std::max(c.pretrain_demos, *std::max_element(c.demo_counts.begin(), c.demo_counts.end()));
   for (auto& t : x.suite.tasks) x.all_tasks.push_back(t.index);
-  x.pretrain_tasks = {0, 1, 2, 3, 4};
-  x.adapt_tasks = {5, 6, 7, 8, 9};
-  // S1 pretrains on the other suite's first five tasks: they become store tasks 10-14
-  if (c.scenario == "S1") x.pretrain_tasks = {10, 11, 12, 13, 14};
+  x.pretrain_tasks = pretrain_task_indices();
+  x.adapt_tasks = adapt_task_indices();
+  // S1 pretrains on the other suite's pretraining tasks: the store holds them after the suite's own (10-14)
+  if (c.scenario == "S1") x.pretrain_tasks = pretrain_task_indices(int64_t(x.suite.tasks.size()));
   return x;
 }
 
@@ -277,7 +278,8 @@ void record_demos(Experiment& x) {
   record_suite(x, x.suite, x.all_tasks, x.c.out + "/demos/" + x.suite.name);
   if (x.c.scenario == "S1") {
     const auto& other = sim::get_suite(x.c.other_suite);
-    record_suite(x, other, {0, 1, 2, 3, 4}, x.c.out + "/demos/" + other.name);
+    const auto first = pretrain_task_indices();
+    record_suite(x, other, std::vector<int>(first.begin(), first.end()), x.c.out + "/demos/" + other.name);
   }
 }
 

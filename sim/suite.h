@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "core/task_split.h"
 #include "sim/shapes.h"
 
 namespace omla::sim {
@@ -38,7 +39,7 @@ struct SuiteSpec {
   std::vector<ObjectSpec> objects;   // (n_objects,) bodies obj0..obj{n-1} in the model
   std::vector<TaskSpec> tasks;       // (10,)
   int objects_per_scene = 5;         // objects on the table in one scene; the others are parked out of sight
-  int pretrain_tasks = 5;            // tasks [0, pretrain_tasks) pretrain, the rest are adaptation tasks
+  int pretrain_tasks = kPretrainTaskCount;  // tasks [0, pretrain_tasks) pretrain, the rest are adaptation tasks (core/task_split.h)
 };
 
 // The suites by name; throws omla::Error listing the known names for an unknown one.

@@ -5,6 +5,7 @@
 #include "core/check.h"
 #include "core/progress.h"
 #include "core/run_folder.h"
+#include "core/task_split.h"
 #include "model/config.h"
 #include "tools/cli.h"
 #include "tools/train_flags.h"
@@ -28,8 +29,8 @@ OMLA_VERB(adapt, 61) {
   cmd->add_option("--features-id", o->encoder, "feature cache id (default: the cache made by --base)");
   omla::cli::add_renamed_flag(cmd, "--encoder", "--features-id (the feature cache's id; --encoder is the A0/A1 architecture of pretrain and model)");
   // tasks as users number them (1-based); the options hold store indices
-  auto tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{"6-10"});
-  auto pretrain_tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{"1-5"});
+  auto tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{omla::adapt_task_numbers()});
+  auto pretrain_tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{omla::pretrain_task_numbers()});
   cmd->add_option("--tasks", *tasks, "adaptation order, tasks numbered from 1 as `omla info` lists them: 6 7 8 or 6-10");
   cmd->add_option("--pretrain-tasks", *pretrain_tasks, "pretraining tasks (numbered from 1): the first D of meta-learning and replay");
   cmd->add_option("--demos", o->demos, "episodes per adaptation task (5, 10, 20)")->check(omla::cli::AtLeast(1));

@@ -7,6 +7,7 @@
 #include "core/file_io.h"
 #include "core/progress.h"
 #include "core/run_folder.h"
+#include "core/task_split.h"
 #include "eval/continual.h"
 #include "eval/rollout.h"
 #include "formats/episode_store.h"
@@ -32,7 +33,7 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_option("--gmm-modes", o->gmm_modes, "mixture components of the action head (0 = the preset's)")
       ->check(omla::cli::AtLeast(0));
   // tasks as users number them (1-based); the options hold store indices
-  auto tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{"1-5"});
+  auto tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{omla::pretrain_task_numbers()});
   cmd->add_option("--tasks", *tasks, "pretraining tasks, numbered from 1 as `omla info` lists them: 1 2 3 or 1-5");
   cmd->add_option("--demos", o->demos, "episodes per task (0 = all)")->check(omla::cli::AtLeast(0));
   cmd->add_option("--steps", o->steps, "phase 1: optimizer steps end to end from images")->check(omla::cli::AtLeast(1));

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "core/task_split.h"
 #include "model/config.h"
 
 namespace omla::train {
@@ -45,7 +46,7 @@ struct PretrainOptions {
   bool text_film = false;                            // A0: FiLM of the patch tokens by the task (PolicyConfig::text_film)
   int history = 0;                                   // steps the policy sees (PolicyConfig::history; 0 = the preset's 10)
   int gmm_modes = 0;                                 // mixture components of the action head (PolicyConfig::gmm_modes; 0 = the preset's 5)
-  std::vector<int64_t> tasks = {0, 1, 2, 3, 4};      // store task indices
+  std::vector<int64_t> tasks = pretrain_task_indices();  // store task indices
   int64_t demos = 0;                                 // episodes per task (first N of the train set), 0 = all
   int64_t steps = 300;                               // phase 1: optimizer steps end to end from images
   int window = 0;                                    // phase 1: steps per training window (0 = the policy's history; 1 = frame-level)
@@ -103,8 +104,8 @@ struct AdaptOptions {
   std::string base;                                 // base checkpoint
   std::string out;                                  // run folder (core/run_layout.h)
   std::string encoder;                              // feature cache id (empty: the cache made by `base`)
-  std::vector<int64_t> tasks = {5, 6, 7, 8, 9};     // adaptation order (store task indices)
-  std::vector<int64_t> pretrain_tasks = {0, 1, 2, 3, 4};
+  std::vector<int64_t> tasks = adapt_task_indices();  // adaptation order (store task indices)
+  std::vector<int64_t> pretrain_tasks = pretrain_task_indices();
   int64_t demos = 20;                               // episodes per adaptation task (5, 10, 20)
   int64_t pretrain_demos = 0;                       // episodes per pretraining task in D (0 = all)
   std::string meta_tasks = "all";                   // all: D grows with each task; pretrain: S2 (pretraining only)

@@ -67,6 +67,18 @@ TEST(Suite, TaskListsParse) {
   EXPECT_EQ(find_task(s, "Pick up the red star block and place it in the bowl"), 4);
 }
 
+// every suite has the split core/task_split.h defines, which the training defaults and the CLI use
+TEST(Suite, EverySuiteHasTheOnePretrainAdaptSplit) {
+  for (const auto& name : suite_names()) {
+    const auto& s = get_suite(name);
+    EXPECT_EQ(s.pretrain_tasks, kPretrainTaskCount) << name;
+    EXPECT_EQ(s.tasks.size(), size_t(kPretrainTaskCount + kAdaptTaskCount)) << name;
+    const auto pretrain = pretrain_task_indices(), adapt = adapt_task_indices();
+    EXPECT_EQ(parse_task_list(s, "pretrain"), std::vector<int>(pretrain.begin(), pretrain.end())) << name;
+    EXPECT_EQ(parse_task_list(s, "adapt"), std::vector<int>(adapt.begin(), adapt.end())) << name;
+  }
+}
+
 TEST(Suite, TrainingAndEvaluationSeedsNeverOverlap) {
   for (uint64_t i : {0ull, 1ull, 1000ull, (1ull << 39)}) {
     EXPECT_FALSE(is_eval_seed(train_seed(i)));
