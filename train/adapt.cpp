@@ -160,13 +160,13 @@ bool AdaptRun::run_meta(int64_t ki, int64_t task, int64_t start, bool load_opt) 
       report_.meta_seconds += since(t0);
       return false;
     }
-    Rng rng(o_.run.seed, stream_id({4, uint64_t(task), uint64_t(s)}));
+    Rng rng(o_.run.seed, stream_id(Stream::kMetaDraw, {uint64_t(task), uint64_t(s)}));
     std::vector<MetaDraw> draws;
     for (int k = 0; k < m.meta_batch; ++k) draws.push_back(meta_sampler_->draw(rng));
     auto [k0, k1] = rank_slice(m.meta_batch, rank_, world_);
     std::vector<MetaTask> tasks;
     for (int64_t k = k0; k < k1; ++k) tasks.push_back(MetaTask{cached_->batch(draws[size_t(k)].train), cached_->batch({draws[size_t(k)].val})});
-    seed_torch_for_step(o_.run.seed, stream_id({5, uint64_t(task), uint64_t(rank_)}), s);
+    seed_torch_for_step(o_.run.seed, stream_id(Stream::kMetaTorch, {uint64_t(task), uint64_t(rank_)}), s);
     opt.zero_grad();
     auto mg = meta_gradient(*base_, adapter_, phi, inner_lrs_, tasks, m, 1.0 / m.meta_batch, m.threads);
     {
@@ -240,7 +240,7 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
     std::vector<formats::Window> global;
     for (int64_t i = pos * B; i < std::min(N, (pos + 1) * B); ++i) global.push_back(sampler.window(order[size_t(i)]));
     if (!replay.empty()) {
-      Rng rr(o_.run.seed, stream_id({3, uint64_t(task), uint64_t(s)}));
+      Rng rr(o_.run.seed, stream_id(Stream::kReplayDraw, {uint64_t(task), uint64_t(s)}));
       for (int i = 0; i < o_.replay_batch; ++i) global.push_back(replay[rr.below(replay.size())]);
     }
     const int64_t G = int64_t(global.size());
@@ -251,7 +251,7 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
     auto [b0, b1] = rank_slice(G, rank_, world_);
     double lr = o_.optim.cosine ? cosine_lr(lr0, o_.optim.lr_min, s, total) : lr0;
     set_lr(opt, lr);
-    seed_torch_for_step(o_.run.seed, stream_id({6, uint64_t(task), uint64_t(rank_)}), s);
+    seed_torch_for_step(o_.run.seed, stream_id(Stream::kFinetuneTorch, {uint64_t(task), uint64_t(rank_)}), s);
     opt.zero_grad();
     torch::Tensor loss;
     if (b1 > b0) {
@@ -262,7 +262,7 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
         loss = model::bc_loss(g, b.actions, b.pad) * (double(b.real_steps()) / double(global_real));
       } else {
         auto b = images_->batch(global.data() + b0, b1 - b0);
-        Rng rng(o_.run.seed, stream_id({7, uint64_t(task), uint64_t(s), uint64_t(rank_)}));
+        Rng rng(o_.run.seed, stream_id(Stream::kFinetuneAugment, {uint64_t(task), uint64_t(s), uint64_t(rank_)}));
         auto g = forward_images(*base_, b, &aug, rng);
         loss = model::bc_loss(g, b.actions.to(device_), b.pad.to(device_)) *
                (double(b.pad.sum().item<int64_t>()) / double(global_real));

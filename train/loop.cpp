@@ -21,8 +21,8 @@ void set_lr(torch::optim::Optimizer& opt, double lr) {
   for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
 }
 
-uint64_t stream_id(std::initializer_list<uint64_t> parts) {
-  uint64_t h = 0x1234567;
+uint64_t stream_id(Stream stream, std::initializer_list<uint64_t> parts) {
+  uint64_t h = mix64(0x1234567 ^ mix64(uint64_t(stream)));
   for (auto p : parts) h = mix64(h ^ mix64(p));
   return h;
 }

@@ -58,7 +58,24 @@ struct StepResult {
 StepResult reduce_clip_check(const std::vector<torch::Tensor>& params, const torch::Tensor& loss, double clip,
                              double explode, Distributed* dist, const std::string& where);
 
-// A deterministic pseudo-random stream id from parts (task, phase, ...).
-uint64_t stream_id(std::initializer_list<uint64_t> parts);
+// What a random stream of a training run feeds: the first part of its stream_id. The values are part of every
+// run's results (the same seed gives the same run), so a stream never changes its value; a new one takes a new
+// value. Pretraining's and adaptation's streams are of different runs and may share values.
+enum class Stream : uint64_t {
+  // omla pretrain
+  kPretrainTorch = 1,    // phase 1: torch's randomness of a step (dropout), per rank
+  kPretrainAugment = 2,  // phase 1: image augmentation of a step, per rank
+  kSequenceOrder = 3,    // phase 2: the epoch order of the windows on the frozen tokens
+  kSequenceTorch = 4,    // phase 2: torch's randomness of a step
+  // omla adapt
+  kReplayDraw = 3,       // er: which replay windows join a fine-tuning step's batch, per task
+  kMetaDraw = 4,         // omla: the tasks and windows of a meta-iteration, per task
+  kMetaTorch = 5,        // omla: torch's randomness of a meta-iteration, per task and rank
+  kFinetuneTorch = 6,    // torch's randomness of a fine-tuning step, per task and rank
+  kFinetuneAugment = 7,  // image augmentation of a fine-tuning step from images, per task and rank
+};
+
+// A deterministic pseudo-random stream id from the stream and its parts (task, step, rank, ...).
+uint64_t stream_id(Stream stream, std::initializer_list<uint64_t> parts = {});
 
 }  // namespace omla::train

@@ -184,8 +184,8 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     for (auto m : mask) global_real += m;
     auto [b0, b1] = rank_slice(B, rank, world);
     auto batch = data.batch(global.data() + b0, b1 - b0);
-    seed_torch_for_step(o.run.seed, stream_id({1, uint64_t(rank)}), step);
-    Rng rng(o.run.seed, stream_id({2, uint64_t(step), uint64_t(rank)}));
+    seed_torch_for_step(o.run.seed, stream_id(Stream::kPretrainTorch, {uint64_t(rank)}), step);
+    Rng rng(o.run.seed, stream_id(Stream::kPretrainAugment, {uint64_t(step), uint64_t(rank)}));
     double lr = o.optim.cosine ? cosine_lr(o.optim.lr, o.optim.lr_min, step, o.steps) : o.optim.lr;
     set_lr(opt, lr);
     opt.zero_grad();
@@ -253,13 +253,13 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     std::vector<formats::Window> windows;
     for (int64_t k = seq_start; k < seq_total; ++k) {
       const int64_t epoch = k / seq_per_epoch, first = (k % seq_per_epoch) * o.sequence_batch;
-      if (epoch != seq_order_epoch) seq_order = seq_sampler.epoch_order(o.run.seed ^ stream_id({3}), seq_order_epoch = epoch);
+      if (epoch != seq_order_epoch) seq_order = seq_sampler.epoch_order(o.run.seed ^ stream_id(Stream::kSequenceOrder), seq_order_epoch = epoch);
       windows.clear();
       for (int64_t i = first; i < std::min(NS, first + o.sequence_batch); ++i)
         windows.push_back(seq_sampler.window(seq_order[size_t(i)]));
       auto batch = cached.batch(windows);
       const int64_t global_step = o.steps + k + 1;
-      seed_torch_for_step(o.run.seed, stream_id({4}), k);
+      seed_torch_for_step(o.run.seed, stream_id(Stream::kSequenceTorch), k);
       double lr = cosine_lr(seq_lr, seq_lr / 10, k, seq_total);
       set_lr(seq_opt, lr);
       seq_opt.zero_grad();

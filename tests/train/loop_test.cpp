@@ -6,9 +6,31 @@
 #include <sstream>
 
 #include "core/file_io.h"
+#include "core/random.h"
 #include "tests/formats/test_util.h"
 
 namespace omla::train {
+
+// the named streams seed exactly what the numbered ids did: the same seed still gives the same run
+TEST(StreamId, NamedStreamsKeepTheIdsRunsWereSeededWith) {
+  auto numbered = [](std::initializer_list<uint64_t> parts) {  // stream_id before the streams had names
+    uint64_t h = 0x1234567;
+    for (auto p : parts) h = mix64(h ^ mix64(p));
+    return h;
+  };
+  EXPECT_EQ(stream_id(Stream::kPretrainTorch, {1}), numbered({1, 1}));
+  EXPECT_EQ(stream_id(Stream::kPretrainAugment, {12, 1}), numbered({2, 12, 1}));
+  EXPECT_EQ(stream_id(Stream::kSequenceOrder), numbered({3}));
+  EXPECT_EQ(stream_id(Stream::kSequenceTorch), numbered({4}));
+  EXPECT_EQ(stream_id(Stream::kReplayDraw, {5, 9}), numbered({3, 5, 9}));
+  EXPECT_EQ(stream_id(Stream::kMetaDraw, {5, 9}), numbered({4, 5, 9}));
+  EXPECT_EQ(stream_id(Stream::kMetaTorch, {5, 0}), numbered({5, 5, 0}));
+  EXPECT_EQ(stream_id(Stream::kFinetuneTorch, {5, 0}), numbered({6, 5, 0}));
+  EXPECT_EQ(stream_id(Stream::kFinetuneAugment, {5, 9, 0}), numbered({7, 5, 9, 0}));
+  // within one run the streams are apart
+  EXPECT_NE(stream_id(Stream::kMetaDraw, {5, 9}), stream_id(Stream::kReplayDraw, {5, 9}));
+  EXPECT_NE(stream_id(Stream::kMetaTorch, {5, 0}), stream_id(Stream::kFinetuneTorch, {5, 0}));
+}
 
 TEST(MetricsLog, EveryLineIsWholeJsonAlsoAfterAKill) {
   formats::testing::ScratchDir dir("metrics_log");
