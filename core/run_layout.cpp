@@ -5,8 +5,6 @@
 
 namespace omla {
 
-bool method_writes_adapters(const std::string& method) { return method == "lora" || method == "omla"; }
-
 std::map<int64_t, std::string> RunLayout::epoch_files(int64_t task, bool adapters) const {
   namespace fs = std::filesystem;
   const std::string prefix = adapters ? "adapter_epoch_" : "model_epoch_", suffix = ".safetensors";

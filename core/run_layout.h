@@ -19,9 +19,6 @@
 
 namespace omla {
 
-// True for the methods whose per-task output is an adapter file (lora, omla); false for er, seqft.
-bool method_writes_adapters(const std::string& method);
-
 class RunLayout {
  public:
   explicit RunLayout(std::string dir) : dir_(std::move(dir)) {}

@@ -7,6 +7,7 @@
 
 #include "core/check.h"
 #include "core/file_io.h"
+#include "core/methods.h"
 #include "core/run_layout.h"
 #include "formats/episode_store.h"
 #include "model/policy.h"
@@ -45,7 +46,7 @@ MethodResults evaluate_run(const std::string& run_dir, const ContinualEvalOption
   MethodResults r;
   r.method = run["method"].get<std::string>();
   r.run_dir = run_dir;
-  const bool adapters = method_writes_adapters(r.method);
+  const bool adapters = find_method(r.method, layout.run_json()).adapters;
   auto tasks = run["tasks"].get<std::vector<int64_t>>();
   auto done = run.value("tasks_done", std::vector<int64_t>());
   OMLA_CHECK(done.size() == tasks.size(), layout.run_json(),

@@ -6,6 +6,7 @@
 
 #include "core/check.h"
 #include "core/file_io.h"
+#include "core/methods.h"
 #include "core/version.h"
 #include "eval/plots.h"
 
@@ -19,12 +20,16 @@ std::string fmt2(double v) {
   return b;
 }
 
+// a registered method's label; results of a method no longer registered keep its name
 std::string label(const std::string& method) {
-  if (method == "omla") return "OMLA";
-  if (method == "lora") return "LoRA";
-  if (method == "er") return "ER";
-  if (method == "seqft") return "SeqFT";
-  return method;
+  const MethodSpec* m = registered_method(method);
+  return m ? m->label : method;
+}
+
+// whether the transfer table has a BWT column for the method (the ones that share weights across tasks)
+bool bwt_column(const std::string& method) {
+  const MethodSpec* m = registered_method(method);
+  return m && m->reports_bwt;
 }
 
 const MethodResults* find(const std::vector<MethodResults>& ms, const std::string& name) {
@@ -78,7 +83,7 @@ ReportTable transfer_table(const std::vector<MethodResults>& methods) {
   t.columns = {"Task"};
   for (auto& m : methods) {
     t.columns.push_back(label(m.method) + " FWT");
-    if (m.method == "er" || m.method == "seqft") t.columns.push_back(label(m.method) + " BWT");
+    if (bwt_column(m.method)) t.columns.push_back(label(m.method) + " BWT");
   }
   const auto& tasks = methods[0].record.tasks;
   for (size_t k = 0; k < tasks.size(); ++k) {
@@ -86,21 +91,21 @@ ReportTable transfer_table(const std::vector<MethodResults>& methods) {
     for (auto& m : methods) {
       OMLA_CHECK(m.record.tasks == tasks, m.run_dir, "methods were run on different task sequences");
       row.push_back(fmt2(m.metrics.fwt[k]));
-      if (m.method == "er" || m.method == "seqft") row.push_back(k == 0 ? "-" : fmt2(m.metrics.bwt[k]));
+      if (bwt_column(m.method)) row.push_back(k == 0 ? "-" : fmt2(m.metrics.bwt[k]));
     }
     t.rows.push_back(row);
   }
   std::vector<std::string> avg = {"**Average**"};
   for (auto& m : methods) {
     avg.push_back("**" + fmt2(m.metrics.fwt_mean) + "**");
-    if (m.method == "er" || m.method == "seqft") avg.push_back(fmt2(m.metrics.bwt_mean));
+    if (bwt_column(m.method)) avg.push_back(fmt2(m.metrics.bwt_mean));
   }
   t.rows.push_back(avg);
   // BWT of the adapter methods, measured
   std::vector<std::string> bwt = {"BWT (measured)"};
   for (auto& m : methods) {
     bwt.push_back(fmt2(m.metrics.bwt_mean));
-    if (m.method == "er" || m.method == "seqft") bwt.push_back("");
+    if (bwt_column(m.method)) bwt.push_back("");
   }
   t.rows.push_back(bwt);
   // several training seeds: the mean and its 95% interval (Student's t) per method
@@ -111,7 +116,7 @@ ReportTable transfer_table(const std::vector<MethodResults>& methods) {
     for (auto& m : methods) {
       ci.push_back(interval(m.seed_fwt_means));
       bci.push_back(interval(m.seed_bwt_means));
-      if (m.method == "er" || m.method == "seqft") {
+      if (bwt_column(m.method)) {
         ci.push_back("");
         bci.push_back("");
       }

@@ -9,6 +9,7 @@
 
 #include "core/check.h"
 #include "core/file_io.h"
+#include "core/methods.h"
 #include "core/run_layout.h"
 #include "core/sha256.h"
 #include "core/task_split.h"
@@ -114,8 +115,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   }
   OMLA_CHECK(!c.methods.empty() && !c.encoders.empty() && !c.demo_counts.empty() && !c.seeds.empty(), "config",
              "methods, encoders, demo_counts and seeds need at least one value each");
-  for (auto& m : c.methods)
-    OMLA_CHECK(m == "omla" || m == "lora" || m == "er" || m == "seqft", "methods", "unknown method '" << m << "'");
+  for (auto& m : c.methods) find_method(m, "methods");
   OMLA_CHECK(c.scenario == "default" || c.scenario == "S1" || c.scenario == "S2", "scenario", "scenario is default, S1 or S2");
   return c;
 }
@@ -477,9 +477,10 @@ void add_method_tables(const Experiment& x, ReportInputs& in) {
 // the representation maps: the base before, the base + the meta-learned adapter of the last task after
 void add_representation_maps(const Experiment& x, ReportInputs& in) {
   const auto& c = x.c;
-  const bool has_omla = std::find(c.methods.begin(), c.methods.end(), "omla") != c.methods.end();
-  if (!c.maps || !has_omla) return;
-  const std::string meta_init = RunLayout(run_dir(c, c.encoders[0], "omla", c.demo_counts[0], c.seeds[0])).meta_init_file(x.adapt_tasks.back());
+  // the first method that meta-learns an adapter init (omla)
+  auto meta = std::find_if(c.methods.begin(), c.methods.end(), [](const std::string& m) { return find_method(m, "methods").meta_learns; });
+  if (!c.maps || meta == c.methods.end()) return;
+  const std::string meta_init = RunLayout(run_dir(c, c.encoders[0], *meta, c.demo_counts[0], c.seeds[0])).meta_init_file(x.adapt_tasks.back());
   if (!path_exists(meta_init)) return;
   auto st = formats::EpisodeStore::open(x.store);
   auto base = model::Policy::load(x.bases.at(c.encoders[0]));

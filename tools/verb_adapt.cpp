@@ -3,6 +3,7 @@
 #include <optional>
 
 #include "core/check.h"
+#include "core/methods.h"
 #include "core/progress.h"
 #include "core/run_folder.h"
 #include "core/task_split.h"
@@ -22,7 +23,7 @@ OMLA_VERB(adapt, 61) {
     bool paper = false;
   };
   auto l = std::make_shared<Lora>();
-  cmd->add_option("--method", o->method, "omla | lora | er | seqft")->check(CLI::IsMember({"omla", "lora", "er", "seqft"}));
+  cmd->add_option("--method", o->method, omla::method_names_text() + " (core/methods.h)")->check(CLI::IsMember(omla::method_names()));
   cmd->add_option("--store", o->store, "episode store (with the base's feature cache)")->required();
   cmd->add_option("--base", o->base, "base checkpoint")->required();
   cmd->add_option("--out", o->out, "run folder (docs/train.md: layout)")->required();

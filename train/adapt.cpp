@@ -6,6 +6,7 @@
 
 #include "core/check.h"
 #include "core/file_io.h"
+#include "core/methods.h"
 #include "core/progress.h"
 #include "core/sha256.h"
 #include "core/version.h"
@@ -65,6 +66,7 @@ class AdaptRun {
 
   const AdaptOptions& o_;
   RunLayout layout_;
+  const MethodSpec* method_ = nullptr;  // the registered method of o_.method (set first in run)
   bool adapters_ = false;
   std::unique_ptr<Distributed> dist_;
   int rank_ = 0, world_ = 1;
@@ -221,7 +223,7 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
   if (load_opt) load_optimizers(layout_.state_file(), {&opt});
   // ER: the first replay_windows windows of every earlier task
   std::vector<formats::Window> replay;
-  if (o_.method == "er") replay = replay_buffer(*store_, D_, C, o_.replay_windows);
+  if (method_->replays) replay = replay_buffer(*store_, D_, C, o_.replay_windows);
   base_->train();
   if (!adapters_ && o_.scope == "sequence") base_->frame()->eval();
   model::AugmentOptions aug;
@@ -301,7 +303,7 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
       tasks_done_.push_back(task);
       if (o_.meta_tasks != "pretrain") D_[task] = eps;
       write_run_json();
-      save(counters(ki + 1, o_.method == "omla" ? "meta" : "finetune", 0), {}, /*with_adapter*/ false);
+      save(counters(ki + 1, method_->meta_learns ? "meta" : "finetune", 0), {}, /*with_adapter*/ false);
     } else if (epoch_end || (s + 1) % o_.run.checkpoint_every == 0) {
       save(counters(ki, "finetune", s + 1), {&opt});
     }
@@ -314,15 +316,14 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
 AdaptReport AdaptRun::run() {
   const auto t0 = Clock::now();
   const auto& o = o_;
-  OMLA_CHECK(o.method == "omla" || o.method == "lora" || o.method == "er" || o.method == "seqft", "--method",
-             "unknown method '" << o.method << "'; use omla, lora, er or seqft");
+  method_ = &find_method(o.method, "--method");
   OMLA_CHECK(o.scope == "sequence" || o.scope == "all", "--scope", "use sequence or all");
   OMLA_CHECK(o.meta_tasks == "all" || o.meta_tasks == "pretrain", "--meta-tasks", "use all or pretrain");
   OMLA_CHECK(!o.out.empty(), "--out", "name the run folder");
   OMLA_CHECK(!o.tasks.empty(), "--tasks", "no adaptation task");
   OMLA_CHECK(o.optim.batch > 0 && o.epochs > 0, "--batch", "batch and epochs must be > 0");
   OMLA_CHECK(o.meta.meta_batch > 0 && o.meta.iterations >= 0, "--meta-batch", "meta batch must be > 0");
-  adapters_ = method_writes_adapters(o.method);
+  adapters_ = method_->adapters;
   const double lr0 = finetune_lr(o.optim, adapters_);
   OMLA_CHECK(std::isfinite(o.optim.lr) && o.optim.lr >= 0, "--lr", "must be a finite rate >= 0, got " << o.optim.lr);
   OMLA_CHECK(!o.optim.cosine || o.optim.lr_min <= lr0, "--lr-min",
@@ -361,7 +362,7 @@ AdaptReport AdaptRun::run() {
   if (!need_cache)
     images_ = std::make_unique<ImageData>(*store_, o.cameras, o.proprio, store_task_embeddings(*store_, text), cfg.history,
                                           cfg.image_size, cfg.proprio_dim);
-  if (o.method == "omla") meta_sampler_ = std::make_unique<MetaSampler>(*store_, f_ve_, o.meta);
+  if (method_->meta_learns) meta_sampler_ = std::make_unique<MetaSampler>(*store_, f_ve_, o.meta);
   for (auto t : o.pretrain_tasks) D_[t] = task_episodes(*store_, t, o.pretrain_demos);
   for (auto t : o.tasks) task_episodes(*store_, t, o.demos);  // checks every task has enough demos now
   if (adapters_) {
@@ -374,7 +375,7 @@ AdaptReport AdaptRun::run() {
   // resume
   make_dirs(layout_.dir());
   int64_t ki0 = 0, step0 = 0, metrics_bytes = 0;
-  std::string phase0 = o.method == "omla" ? "meta" : "finetune";
+  std::string phase0 = method_->meta_learns ? "meta" : "finetune";
   bool has_opt = false, has_adapter = false;
   if (load_state(layout_.state_file(), resume_)) {
     auto& c = resume_.counters;
@@ -416,7 +417,7 @@ AdaptReport AdaptRun::run() {
           inner_lrs_[i].copy_(find_tensor(resume_, "inner_lr." + std::to_string(i), layout_.state_file()));
       }
     }
-    if (o.method == "omla" && !(here && phase0 == "finetune")) {
+    if (method_->meta_learns && !(here && phase0 == "finetune")) {
       int64_t start = here && phase0 == "meta" ? step0 : 0;
       if (o.meta.iterations > 0) {
         if (!run_meta(ki, task, start, here && has_opt && start > 0)) break;

@@ -99,7 +99,7 @@ inline double finetune_lr(const OptimOptions& optim, bool adapters) { return opt
 
 // `omla adapt`: continual adaptation over a task sequence.
 struct AdaptOptions {
-  std::string method = "omla";                      // omla | lora | er | seqft
+  std::string method = "omla";                      // a registered method: omla | lora | er | seqft (core/methods.h)
   std::string store;
   std::string base;                                 // base checkpoint
   std::string out;                                  // run folder (core/run_layout.h)

@@ -20,6 +20,7 @@
 #include "bench/bench_cli.h"
 #include "bench/torch_bench.h"
 #include "core/thread_pool.h"
+#include "core/methods.h"
 #include "core/progress.h"
 #include "core/random.h"
 #include "core/version.h"
@@ -466,7 +467,7 @@ int main(int argc, char** argv) {
     std::cout << "\n## Whole continual run (5 adaptation tasks x 20 demos, small preset, defaults: 10 epochs, 200 meta "
                  "iterations x 4 tasks)\n\nOn a synthetic store of the tabletop-object shape (10 tasks x 20 demos x ~150 "
                  "steps); feature caching took " << fmt(cache_s) << " s.\n\n| method | threads | wall | meta | fine-tune |\n|---|---:|---:|---:|---:|\n";
-    for (std::string m : {"lora", "omla", "er", "seqft"}) {
+    for (const std::string& m : omla::method_names()) {
       int t = a.continual_threads;
       auto r = run_case("continual --method " + m + " --store " + dir + "/s.zarr --base " + dir + "/base.safetensors --out " +
                             dir + "/run_" + m + " --torch-threads " + std::to_string(t),

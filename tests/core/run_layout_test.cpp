@@ -30,8 +30,6 @@ TEST(RunLayout, EpochFilesAreTheNamesEpochFileWrites) {
   ASSERT_EQ(models.size(), 1u);
   EXPECT_EQ(models.begin()->first, 4);
   EXPECT_TRUE(layout.epoch_files(6, true).empty());  // no folder: none
-  EXPECT_TRUE(method_writes_adapters("omla") && method_writes_adapters("lora"));
-  EXPECT_FALSE(method_writes_adapters("er") || method_writes_adapters("seqft"));
 }
 
 }  // namespace omla
