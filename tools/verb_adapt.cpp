@@ -3,8 +3,10 @@
 #include <optional>
 
 #include "core/check.h"
+#include "core/methods.h"
 #include "core/progress.h"
 #include "core/run_folder.h"
+#include "core/task_split.h"
 #include "model/config.h"
 #include "tools/cli.h"
 #include "tools/train_flags.h"
@@ -21,15 +23,15 @@ OMLA_VERB(adapt, 61) {
     bool paper = false;
   };
   auto l = std::make_shared<Lora>();
-  cmd->add_option("--method", o->method, "omla | lora | er | seqft")->check(CLI::IsMember({"omla", "lora", "er", "seqft"}));
+  cmd->add_option("--method", o->method, omla::method_names_text() + " (core/methods.h)")->check(CLI::IsMember(omla::method_names()));
   cmd->add_option("--store", o->store, "episode store (with the base's feature cache)")->required();
   cmd->add_option("--base", o->base, "base checkpoint")->required();
   cmd->add_option("--out", o->out, "run folder (docs/train.md: layout)")->required();
   cmd->add_option("--features-id", o->encoder, "feature cache id (default: the cache made by --base)");
   omla::cli::add_renamed_flag(cmd, "--encoder", "--features-id (the feature cache's id; --encoder is the A0/A1 architecture of pretrain and model)");
   // tasks as users number them (1-based); the options hold store indices
-  auto tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{"6-10"});
-  auto pretrain_tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{"1-5"});
+  auto tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{omla::adapt_task_numbers()});
+  auto pretrain_tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{omla::pretrain_task_numbers()});
   cmd->add_option("--tasks", *tasks, "adaptation order, tasks numbered from 1 as `omla info` lists them: 6 7 8 or 6-10");
   cmd->add_option("--pretrain-tasks", *pretrain_tasks, "pretraining tasks (numbered from 1): the first D of meta-learning and replay");
   cmd->add_option("--demos", o->demos, "episodes per adaptation task (5, 10, 20)")->check(omla::cli::AtLeast(1));

@@ -7,6 +7,7 @@
 #include "core/file_io.h"
 #include "core/progress.h"
 #include "core/run_folder.h"
+#include "core/task_split.h"
 #include "eval/continual.h"
 #include "eval/rollout.h"
 #include "formats/episode_store.h"
@@ -32,7 +33,7 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_option("--gmm-modes", o->gmm_modes, "mixture components of the action head (0 = the preset's)")
       ->check(omla::cli::AtLeast(0));
   // tasks as users number them (1-based); the options hold store indices
-  auto tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{"1-5"});
+  auto tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{omla::pretrain_task_numbers()});
   cmd->add_option("--tasks", *tasks, "pretraining tasks, numbered from 1 as `omla info` lists them: 1 2 3 or 1-5");
   cmd->add_option("--demos", o->demos, "episodes per task (0 = all)")->check(omla::cli::AtLeast(0));
   cmd->add_option("--steps", o->steps, "phase 1: optimizer steps end to end from images")->check(omla::cli::AtLeast(1));
@@ -76,7 +77,7 @@ OMLA_VERB(pretrain, 60) {
     // outputs checked before any work: a folder at --out, or a file another run wrote, fails now, not after training
     OMLA_CHECK(!std::filesystem::is_directory(o->out), "--out", o->out << " is a folder; --out names the base checkpoint file to write");
     omla::check_can_create(o->out, "the base checkpoint");
-    auto layout = omla::train::pretrain_layout(o->out);
+    auto layout = omla::pretrain_layout(o->out);
     // rank 0 (or a run alone) owns the folder: the other ranks of a data-parallel run write nothing there
     std::optional<omla::RunFolder> folder;
     if (omla::train::Distributed::lead_from_env()) {

@@ -1,11 +1,9 @@
-#include "train/run_layout.h"
+#include "core/run_layout.h"
 
 #include <filesystem>
 #include <system_error>
 
-namespace omla::train {
-
-bool method_writes_adapters(const std::string& method) { return method == "lora" || method == "omla"; }
+namespace omla {
 
 std::map<int64_t, std::string> RunLayout::epoch_files(int64_t task, bool adapters) const {
   namespace fs = std::filesystem;
@@ -27,4 +25,4 @@ std::map<int64_t, std::string> RunLayout::epoch_files(int64_t task, bool adapter
   return out;
 }
 
-}  // namespace omla::train
+}  // namespace omla

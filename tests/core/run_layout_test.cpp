@@ -1,4 +1,4 @@
-#include "train/run_layout.h"
+#include "core/run_layout.h"
 
 #include <gtest/gtest.h>
 
@@ -7,7 +7,7 @@
 
 #include "tests/scratch_dir.h"
 
-namespace omla::train {
+namespace omla {
 
 TEST(RunLayout, EpochFilesAreTheNamesEpochFileWrites) {
   namespace fs = std::filesystem;
@@ -30,8 +30,6 @@ TEST(RunLayout, EpochFilesAreTheNamesEpochFileWrites) {
   ASSERT_EQ(models.size(), 1u);
   EXPECT_EQ(models.begin()->first, 4);
   EXPECT_TRUE(layout.epoch_files(6, true).empty());  // no folder: none
-  EXPECT_TRUE(method_writes_adapters("omla") && method_writes_adapters("lora"));
-  EXPECT_FALSE(method_writes_adapters("er") || method_writes_adapters("seqft"));
 }
 
-}  // namespace omla::train
+}  // namespace omla
