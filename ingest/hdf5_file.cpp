@@ -179,12 +179,12 @@ template std::vector<int64_t> H5File::read<int64_t>(const std::string&) const;
 
 std::optional<std::string> H5File::string_attr(const std::string& object, const std::string& name) const {
   if (!exists(object)) return std::nullopt;
-  if (H5Aexists_by_name(hid_t(id_), object.c_str(), name.c_str(), H5P_DEFAULT) <= 0) return std::nullopt;
-  Handle a(H5Aopen_by_name(hid_t(id_), object.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
-  if (a < 0) return std::nullopt;
-  Handle type(H5Aget_type(a), H5Tclose);
-  if (H5Tget_class(type) != H5T_STRING) return std::nullopt;
-  return read_string_attr(a);
+  // read through attrs_json's child process: libhdf5 1.10.8 also reads past a heap buffer in
+  // H5Aexists_by_name (H5O__attr_exists) on a corrupt attribute message (ASan, tests/ingest/hdf5_fuzz.cpp)
+  auto attrs = nlohmann::json::parse(attrs_json(object));
+  auto it = attrs.find(name);
+  if (it == attrs.end() || !it->is_string()) return std::nullopt;
+  return it->get<std::string>();
 }
 
 namespace {

@@ -6,8 +6,9 @@ omla_add_fuzz(hdf5_fuzz SOURCES hdf5_fuzz.cpp LIBS omla_ingest)
 omla_add_fuzz(ros_bag_fuzz SOURCES ros_bag_fuzz.cpp LIBS omla_ingest)
 omla_add_fuzz(robot_log_fuzz SOURCES robot_log_fuzz.cpp LIBS omla_ingest)
 # inputs the fuzzers found crashing, replayed in every run: a non-UTF-8 attribute (JSON could not hold it),
-# a corrupt attribute table (libhdf5 1.10 dereferences null enumerating it; read in a child process now)
-foreach(input hdf5_non_utf8_attribute hdf5_corrupt_attribute_table)
+# a corrupt attribute table (libhdf5 1.10 dereferences null enumerating it; read in a child process now),
+# a corrupt attribute message (libhdf5 reads past a heap buffer in H5Aexists_by_name under ASan; the same)
+foreach(input hdf5_non_utf8_attribute hdf5_corrupt_attribute_table hdf5_attr_exists_overflow)
   add_test(NAME hdf5_fuzz_regression_${input}
            COMMAND hdf5_fuzz_smoke --input ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_regressions/${input}.hdf5.bin
                    --crash-file ${CMAKE_BINARY_DIR}/tests/${input}-crash.bin)
