@@ -285,7 +285,7 @@ void record_demos(Experiment& x) {
 
 // 2. the episode store (tasks in suite order, images at the policy's size)
 void ingest_demos(Experiment& x) {
-  x.stages.run("ingest", {{"files", x.demo_files}, {"image_size", x.image_size}, {"demos", x.recorded}}, [&] {
+  x.stages.run("ingest", {{"files", x.demo_files}, {"image_size", x.image_size}, {"demos", x.recorded}, {"expert", sim::kExpertVersion}}, [&] {
     ingest::LiberoOptions lo;
     lo.image_size = x.image_size;
     lo.order = x.demo_files;
