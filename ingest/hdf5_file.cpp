@@ -11,6 +11,7 @@
 
 #include "core/check.h"
 #include "core/file_io.h"
+#include "core/hdf5_lock.h"
 
 namespace omla::ingest {
 
@@ -75,6 +76,7 @@ std::string read_string_attr(hid_t attr) {
 }  // namespace
 
 H5File::H5File(const std::string& path) : path_(path) {
+  Hdf5Lock lock(hdf5_mutex());
   silence_hdf5();
   OMLA_CHECK(path_exists(path), path, "no such HDF5 file");
   htri_t is = H5Fis_hdf5(path.c_str());
@@ -84,12 +86,17 @@ H5File::H5File(const std::string& path) : path_(path) {
 }
 
 H5File::~H5File() {
+  Hdf5Lock lock(hdf5_mutex());
   if (id_ >= 0) H5Fclose(hid_t(id_));
 }
 
-bool H5File::exists(const std::string& object) const { return link_exists(hid_t(id_), object); }
+bool H5File::exists(const std::string& object) const {
+  Hdf5Lock lock(hdf5_mutex());
+  return link_exists(hid_t(id_), object);
+}
 
 bool H5File::is_group(const std::string& object) const {
+  Hdf5Lock lock(hdf5_mutex());
   if (!exists(object)) return false;
   H5O_info_t info;
   if (H5Oget_info_by_name(hid_t(id_), object.c_str(), &info, H5P_DEFAULT) < 0) return false;
@@ -97,6 +104,7 @@ bool H5File::is_group(const std::string& object) const {
 }
 
 std::vector<std::string> H5File::children(const std::string& group) const {
+  Hdf5Lock lock(hdf5_mutex());
   OMLA_CHECK(is_group(group), path_, "group " << group << " is missing");
   Handle g(H5Gopen2(hid_t(id_), group.c_str(), H5P_DEFAULT), H5Gclose);
   OMLA_CHECK(g >= 0, path_, "cannot open group " << group << " (corrupt file?)");
@@ -114,6 +122,7 @@ std::vector<std::string> H5File::children(const std::string& group) const {
 }
 
 std::vector<int64_t> H5File::shape(const std::string& dataset) const {
+  Hdf5Lock lock(hdf5_mutex());
   OMLA_CHECK(exists(dataset), path_, "dataset " << dataset << " is missing");
   Handle d(H5Dopen2(hid_t(id_), dataset.c_str(), H5P_DEFAULT), H5Dclose);
   OMLA_CHECK(d >= 0, path_, "cannot open dataset " << dataset << " (corrupt file?)");
@@ -126,6 +135,7 @@ std::vector<int64_t> H5File::shape(const std::string& dataset) const {
 }
 
 H5Type H5File::type(const std::string& dataset) const {
+  Hdf5Lock lock(hdf5_mutex());
   OMLA_CHECK(exists(dataset), path_, "dataset " << dataset << " is missing");
   Handle d(H5Dopen2(hid_t(id_), dataset.c_str(), H5P_DEFAULT), H5Dclose);
   OMLA_CHECK(d >= 0, path_, "cannot open dataset " << dataset << " (corrupt file?)");
@@ -143,6 +153,7 @@ H5Type H5File::type(const std::string& dataset) const {
 }
 
 void H5File::read_raw(const std::string& dataset, int64_t mem_type, void* dst, size_t bytes) const {
+  Hdf5Lock lock(hdf5_mutex());
   Handle d(H5Dopen2(hid_t(id_), dataset.c_str(), H5P_DEFAULT), H5Dclose);
   OMLA_CHECK(d >= 0, path_, "cannot open dataset " << dataset << " (corrupt file?)");
   herr_t rc = H5Dread(d, hid_t(mem_type), H5S_ALL, H5S_ALL, H5P_DEFAULT, dst);
@@ -230,6 +241,9 @@ std::string H5File::attrs_json(const std::string& object) const {
   // libhdf5 1.10 dereferences null enumerating a corrupt attribute table (H5A__attr_release_table, found by
   // tests/ingest/hdf5_fuzz.cpp): the enumeration runs in a child process, so such a file is an error naming
   // it, not a crash of omla
+  // the lock is held from the fork to the child's exit: a thread inside libhdf5 at the fork would leave the
+  // child a half-updated library (and locks it waits on forever), and no other fork inherits the pipe
+  Hdf5Lock lock(hdf5_mutex());
   int fds[2];
   OMLA_CHECK(::pipe(fds) == 0, path_, "cannot read the attributes of " << object << ": " << std::strerror(errno));
   const pid_t pid = ::fork();
@@ -266,6 +280,7 @@ std::string H5File::attrs_json(const std::string& object) const {
 }
 
 std::vector<std::string> H5File::read_strings(const std::string& dataset) const {
+  Hdf5Lock lock(hdf5_mutex());
   OMLA_CHECK(exists(dataset), path_, "dataset " << dataset << " is missing");
   Handle d(H5Dopen2(hid_t(id_), dataset.c_str(), H5P_DEFAULT), H5Dclose);
   OMLA_CHECK(d >= 0, path_, "cannot open dataset " << dataset);

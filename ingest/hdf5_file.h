@@ -1,5 +1,5 @@
 // A small read-only view of an HDF5 file through the HDF5 C library: groups, datasets, attributes.
-// Not thread-safe (Debian's serial HDF5 is not): use one file from one thread at a time.
+// Thread-safe through one process-wide lock (core/hdf5_lock.h): Debian's libhdf5 is serial, so calls do not overlap.
 #pragma once
 
 #include <cstdint>

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "core/check.h"
+#include "core/hdf5_lock.h"
 #include "core/random.h"
 
 namespace omla::ingest {
@@ -69,6 +70,7 @@ void write_strings(hid_t loc, const char* name, const std::vector<std::string>& 
 }  // namespace
 
 void write_synthetic_libero_file(const std::string& path, const SynthLiberoOptions& o) {
+  Hdf5Lock lock(hdf5_mutex());
   hid_t f = H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
   OMLA_CHECK(f >= 0, path, "cannot create the HDF5 file");
   hid_t data = H5Gcreate2(f, "data", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);

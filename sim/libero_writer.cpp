@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "core/check.h"
+#include "core/hdf5_lock.h"
 
 namespace omla::sim {
 
@@ -103,6 +104,7 @@ struct LiberoWriter::Impl {
 
 LiberoWriter::LiberoWriter(const std::string& path, const SuiteSpec& suite, const TaskSpec& task, const LiberoWriterOptions& options)
     : impl_(new Impl) {
+  Hdf5Lock lock(hdf5_mutex());
   OMLA_CHECK(options.gzip >= 0 && options.gzip <= 9, "--gzip", "gzip level must be 0-9, got " << options.gzip);
   auto& s = *impl_;
   s.path = path;
@@ -118,6 +120,7 @@ LiberoWriter::LiberoWriter(const std::string& path, const SuiteSpec& suite, cons
 }
 
 LiberoWriter::~LiberoWriter() {
+  Hdf5Lock lock(hdf5_mutex());
   auto& s = *impl_;
   if (s.data >= 0) H5Gclose(s.data);
   if (s.file >= 0) H5Fclose(s.file);
@@ -127,6 +130,7 @@ LiberoWriter::~LiberoWriter() {
 int LiberoWriter::num_demos() const { return impl_->demos; }
 
 void LiberoWriter::add_demo(const Episode& e) {
+  Hdf5Lock lock(hdf5_mutex());
   auto& s = *impl_;
   OMLA_CHECK(!s.finished, s.path, "add_demo after finish");
   const hsize_t T = hsize_t(e.steps()), H = hsize_t(e.height), W = hsize_t(e.width);
@@ -187,6 +191,7 @@ void LiberoWriter::add_demo(const Episode& e) {
 }
 
 void LiberoWriter::finish() {
+  Hdf5Lock lock(hdf5_mutex());
   auto& s = *impl_;
   if (s.finished) return;
   nlohmann::json problem = {{"problem_name", s.suite->name},
