@@ -166,7 +166,7 @@ int PolicyConfig::visual_dim() const { return image_tokens() * embed; }
   X(image_size) X(cameras) X(proprio_dim) X(action_dim) X(text_dim) X(embed) X(history) X(temporal_layers) \
   X(temporal_heads) X(temporal_head_dim) X(temporal_mlp) X(dropout) X(proprio_hidden) X(patch_stem_channels) \
   X(patch_size) X(spatial_embed) X(spatial_layers) X(spatial_heads) X(spatial_head_dim) X(spatial_mlp)       \
-  X(text_film) X(goal_head) X(resnet_width) X(gmm_modes) X(head_hidden) X(head_layers) X(min_std)
+  X(text_film) X(goal_head) X(resnet_film) X(resnet_width) X(gmm_modes) X(head_hidden) X(head_layers) X(min_std)
 
 nlohmann::json PolicyConfig::to_json() const {
   nlohmann::json j;

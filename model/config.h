@@ -43,7 +43,9 @@ struct PolicyConfig {
   int spatial_head_dim = 120;
   int spatial_mlp = 256;
   bool text_film = false;        // A0: FiLM of every patch token by the task (language-conditioned patches)
-  bool goal_head = false;        // a linear head f_ve -> the grasp point (3), trained as pretraining's auxiliary loss
+  bool goal_head = false;        // a head f_ve -> the grasp point (3), trained as pretraining's auxiliary loss
+  bool resnet_film = true;       // A1: FiLM of the ResNet blocks by the task; false: task-agnostic visual features (the
+                                 // task enters the sequence part only, where adapters can re-select for a new task)
   // A1: ResNet-18 stem + layer1 (width) + layer2 (2*width), FiLM, spatial softmax (width keypoints)
   int resnet_width = 64;
   // GMM head

@@ -128,8 +128,12 @@ void ResNetFilmEncoderImpl::reset() {
   blocks->push_back(BasicBlock(w, w, 1));
   blocks->push_back(BasicBlock(w, 2 * w, 2));
   blocks->push_back(BasicBlock(2 * w, 2 * w, 1));
-  film = register_module("film", torch::nn::ModuleList());
-  for (int64_t ch : {w, w, 2 * w, 2 * w}) film->push_back(torch::nn::Linear(config.text_dim, 2 * ch));
+  if (config.resnet_film) {
+    film = register_module("film", torch::nn::ModuleList());
+    for (int64_t ch : {w, w, 2 * w, 2 * w}) film->push_back(torch::nn::Linear(config.text_dim, 2 * ch));
+  } else {
+    film = nullptr;
+  }
   keypoints = register_module("keypoints", torch::nn::Conv2d(torch::nn::Conv2dOptions(2 * w, w, 1)));
   out = register_module("out", torch::nn::Linear(2 * w, config.embed));
 }
@@ -138,6 +142,7 @@ torch::Tensor ResNetFilmEncoderImpl::forward(const torch::Tensor& image, const t
   h = torch::max_pool2d(h, 3, 2, 1);
   for (size_t i = 0; i < blocks->size(); ++i) {
     h = blocks[i]->as<BasicBlockImpl>()->forward(h);
+    if (!film) continue;
     auto gb = lora_linear(task, torch::nn::Linear(film->ptr<torch::nn::LinearImpl>(i)), -1, nullptr);  // (N, 2 ch)
     auto parts = gb.chunk(2, 1);
     h = (1 + parts[0].unsqueeze(-1).unsqueeze(-1)) * h + parts[1].unsqueeze(-1).unsqueeze(-1);
@@ -168,7 +173,10 @@ void PerFrameEncoderImpl::reset() {
     for (int c = 0; c < config.cameras; ++c) resnets->push_back(ResNetFilmEncoder(config));
   }
   proprio = register_module("proprio", Mlp(config.proprio_dim, config.proprio_hidden, config.embed));
-  goal = config.goal_head ? register_module("goal", torch::nn::Linear(config.visual_dim(), 3)) : nullptr;
+  // task-agnostic features hold every object: which one is the target takes the task, and a product (an MLP)
+  const bool agnostic = config.encoder == Encoder::A1 && !config.resnet_film;
+  goal = config.goal_head && !agnostic ? register_module("goal", torch::nn::Linear(config.visual_dim(), 3)) : nullptr;
+  goal_mlp = config.goal_head && agnostic ? register_module("goal_mlp", Mlp(config.visual_dim() + config.text_dim, 256, 3)) : nullptr;
   proprio_mean = register_buffer("proprio_mean", torch::zeros({config.proprio_dim}));
   proprio_std = register_buffer("proprio_std", torch::ones({config.proprio_dim}));
   task_mean = register_buffer("task_mean", torch::zeros({config.text_dim}));
@@ -178,6 +186,13 @@ void PerFrameEncoderImpl::reset() {
 torch::TensorOptions PerFrameEncoderImpl::tensor_options() const {
   const auto& p = proprio->fc1->weight;
   return torch::TensorOptions().dtype(p.dtype()).device(p.device());
+}
+
+torch::Tensor PerFrameEncoderImpl::predict_goal(const torch::Tensor& visual, const torch::Tensor& task_in) {
+  OMLA_CHECK(goal || goal_mlp, "goal_head", "this policy has no grasp-point head (pretrain with --goal-loss)");
+  if (goal) return goal(visual);
+  auto task = standardize_task(task_in.to(tensor_options()), task_mean, task_scale);
+  return goal_mlp(torch::cat({visual, task}, 1));
 }
 
 FrameFeatures PerFrameEncoderImpl::forward(const std::vector<torch::Tensor>& images, const torch::Tensor& proprio_in,

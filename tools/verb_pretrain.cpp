@@ -25,11 +25,15 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_option("--preset", o->preset, "policy sizes")->check(CLI::IsMember({"small", "paper"}));
   cmd->add_option("--encoder", o->encoder, "visual encoder")->check(CLI::IsMember({"A0", "A1"}));
   omla::cli::add_bool_flag(cmd, "text-film", o->text_film, "A0: FiLM of the patch tokens by the task");
+  omla::cli::add_bool_flag(cmd, "resnet-film", o->resnet_film,
+                           "A1: FiLM of the ResNet blocks by the task (--no-resnet-film: task-agnostic visual features)");
   cmd->add_option("--history", o->history, "steps of history the policy sees (0 = the preset's)")->check(omla::cli::AtLeast(0));
   cmd->add_option("--goal-loss", o->goal_loss,
                   "phase 1: weight of the auxiliary grasp-point loss on the visual features (0 = none)")
       ->check(omla::cli::AtLeast(0.0));
   cmd->add_option("--goal-key", o->goal_key, "gripper position column the grasp points are read from");
+  cmd->add_option("--init", o->init, "start from this checkpoint: its sizes, weights and statistics (--preset/--encoder are ignored)");
+  cmd->add_option("--train-only", o->train_only, "phase 1 trains only parameters whose name contains one of these (e.g. film goal)");
   cmd->add_option("--gmm-modes", o->gmm_modes, "mixture components of the action head (0 = the preset's)")
       ->check(omla::cli::AtLeast(0));
   // tasks as users number them (1-based); the options hold store indices

@@ -44,6 +44,7 @@ struct PretrainOptions {
   std::string preset = "small";                      // model preset: small or paper
   std::string encoder = "A0";                        // A0 (ViLT) or A1 (ResNet)
   bool text_film = false;                            // A0: FiLM of the patch tokens by the task (PolicyConfig::text_film)
+  bool resnet_film = true;                           // A1: FiLM of the ResNet blocks by the task (PolicyConfig::resnet_film)
   int history = 0;                                   // steps the policy sees (PolicyConfig::history; 0 = the preset's 10)
   int gmm_modes = 0;                                 // mixture components of the action head (PolicyConfig::gmm_modes; 0 = the preset's 5)
   std::vector<int64_t> tasks = pretrain_task_indices();  // store task indices
@@ -57,6 +58,8 @@ struct PretrainOptions {
   int64_t eval_every = 0;                            // closed-loop evaluation of the base every n steps of either phase (0 = never; needs a hook)
   double goal_loss = 0;                              // phase 1: weight of the grasp-point loss on f_ve (0 = none; ImageData::use_grasp_goals)
   std::string goal_key = "observation.state.ee_pos"; // the gripper position column the grasp points come from
+  std::string init;                                  // start from this checkpoint (its sizes, weights and statistics); "" = fresh
+  std::vector<std::string> train_only;               // phase 1 trains only parameters whose name contains one of these ("" = all)
   double jitter = 0.3;                               // colour jitter
   int shift = 4;                                     // random shift (pad + crop), pixels
   std::vector<std::string> cameras = {"observation.images.agentview", "observation.images.eye_in_hand"};

@@ -25,6 +25,33 @@ std::vector<torch::Tensor> all_parameters(model::Policy& p) {
   for (auto& t : p.sequence()->parameters()) a.push_back(t);
   return a;
 }
+
+// Phase 1's trained parameters: all, or those whose full name ("frame.resnets.0.film.1.weight") contains one
+// of `only`; the others are frozen (no gradient is computed for them).
+std::vector<torch::Tensor> trained_parameters(model::Policy& p, const std::vector<std::string>& only) {
+  if (only.empty()) return all_parameters(p);
+  std::vector<torch::Tensor> out;
+  auto pick = [&](torch::nn::Module& m, const std::string& prefix) {
+    for (auto& item : m.named_parameters()) {
+      const std::string name = prefix + item.key();
+      bool keep = false;
+      for (auto& o : only) keep = keep || name.find(o) != std::string::npos;
+      item.value().set_requires_grad(keep);
+      if (keep) out.push_back(item.value());
+    }
+  };
+  pick(*p.frame(), "frame.");
+  pick(*p.sequence(), "sequence.");
+  OMLA_CHECK(!out.empty(), "--train-only", "no parameter name contains any of the given parts (see `omla model --parameters`)");
+  return out;
+}
+
+// Frozen batch norms keep their running statistics (train mode would re-measure them on the new data).
+void freeze_frozen_batch_norms(model::Policy& p) {
+  for (auto& m : p.frame()->modules(false))
+    if (auto* bn = m->as<torch::nn::BatchNorm2dImpl>())
+      if (bn->weight.defined() && !bn->weight.requires_grad()) bn->eval();
+}
 }  // namespace
 
 PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
@@ -47,12 +74,22 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   OMLA_CHECK(o.optim.batch >= world, "--batch", "the global batch must have at least one window per rank");
 
   auto store = formats::EpisodeStore::open(o.store);
-  auto config = model::PolicyConfig::make(o.preset, model::parse_encoder(o.encoder));
-  config.text_film = o.text_film;
-  if (o.history > 0) config.history = o.history;
-  if (o.gmm_modes > 0) config.gmm_modes = o.gmm_modes;
+  auto device = model::parse_device(o.run.device);
   OMLA_CHECK(o.goal_loss >= 0, "--goal-loss", "the grasp-point loss weight must be at least 0, got " << o.goal_loss);
-  config.goal_head = o.goal_loss > 0;
+  // --init: fine-tune a checkpoint; its sizes and its action, proprio and task statistics are kept
+  auto fresh_config = [&] {
+    auto c = model::PolicyConfig::make(o.preset, model::parse_encoder(o.encoder));
+    c.text_film = o.text_film;
+    c.resnet_film = o.resnet_film;
+    if (o.history > 0) c.history = o.history;
+    if (o.gmm_modes > 0) c.gmm_modes = o.gmm_modes;
+    c.goal_head = o.goal_loss > 0;
+    return c;
+  };
+  model::Policy policy = o.init.empty() ? model::Policy(fresh_config(), device, torch::kFloat32, o.run.seed)
+                                        : model::Policy::load(o.init, device);
+  const model::PolicyConfig config = policy.config();
+  OMLA_CHECK(o.goal_loss == 0 || config.goal_head, "--goal-loss", "the --init checkpoint " << o.init << " has no grasp-point head");
   OMLA_CHECK(o.window >= 0 && o.window <= config.history, "--window",
              "a training window has 1 to " << config.history << " steps (0 = " << config.history << "), got " << o.window);
   const int window = o.window > 0 ? o.window : config.history;
@@ -61,20 +98,20 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
                                          << o.shift);
   model::TextEncoderOptions text = o.text;
   text.dim = config.text_dim;
-  auto device = model::parse_device(o.run.device);
-  model::Policy policy(config, device, torch::kFloat32, o.run.seed);
   std::vector<int64_t> episodes;
   for (auto t : o.tasks)
     for (auto e : task_episodes(*store, t, o.demos)) episodes.push_back(e);
   formats::WindowSampler sampler(training_window_spec(window), store->episode_ends(), episodes);
   // each dimension learned on its own scale: constants are output, switches are Bernoulli (no NLL without a floor)
-  const model::ActionSpec action_spec = find_action_spec(*store, episodes);
-  policy.set_action_spec(action_spec);
+  const model::ActionSpec action_spec = o.init.empty() ? find_action_spec(*store, episodes) : policy.action_spec();
+  if (o.init.empty()) policy.set_action_spec(action_spec);
   if (lead) std::cerr << "pretrain: action dimensions: " << action_spec.describe() << "\n";
   const torch::Tensor task_embeddings = store_task_embeddings(*store, text);
   ImageData data(*store, o.cameras, o.proprio, task_embeddings, window, config.image_size, config.proprio_dim);
-  const auto [proprio_mean, proprio_std] = data.proprio_stats(episodes);
-  policy.set_proprio_stats(proprio_mean, proprio_std);
+  if (o.init.empty()) {
+    const auto [proprio_mean, proprio_std] = data.proprio_stats(episodes);
+    policy.set_proprio_stats(proprio_mean, proprio_std);
+  }
   if (o.goal_loss > 0) {
     // the visual features learn where the instructed object lies from where each demo grasped: a dense,
     // noiseless target at every frame of the approach, where the actions say only which way to move
@@ -86,7 +123,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     if (lead) std::cerr << "pretrain: grasp-point loss on " << labelled << " frames before a grasp (weight " << o.goal_loss << ")\n";
   }
   // what tells the pretraining tasks apart, at unit scale (the shared words of the instructions cancel)
-  policy.set_task_stats(task_embeddings.index_select(0, torch::tensor(o.tasks, torch::kLong)));
+  if (o.init.empty()) policy.set_task_stats(task_embeddings.index_select(0, torch::tensor(o.tasks, torch::kLong)));
   const int64_t N = sampler.num_windows();
   OMLA_CHECK(N > 0, "--tasks", "the pretraining tasks have no windows");
   // phase 2: every full-history window of the pretraining episodes, sequence_epochs times
@@ -97,7 +134,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
 
   RunLayout layout = pretrain_layout(o.out);
   make_dirs(layout.dir());
-  auto params = all_parameters(policy);
+  auto params = trained_parameters(policy, o.train_only);
   auto seq_params = policy.sequence()->parameters();
   torch::optim::AdamW opt(params, torch::optim::AdamWOptions(o.optim.lr).weight_decay(o.optim.weight_decay));
   torch::optim::AdamW seq_opt(seq_params, torch::optim::AdamWOptions(seq_lr).weight_decay(o.optim.weight_decay));
@@ -155,6 +192,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     nlohmann::json line = hooks.evaluate(policy);
     policy.frame()->train(frame_training);
     policy.sequence()->train(seq_training);
+    if (frame_training) freeze_frozen_batch_norms(policy);
     line["phase"] = "eval";
     line["step"] = global_step;
     line["seconds"] = since(t0);
@@ -163,6 +201,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   };
 
   policy.train();
+  freeze_frozen_batch_norms(policy);
   model::AugmentOptions aug;
   aug.jitter(o.jitter).shift(o.shift);
   const int64_t B = o.optim.batch;
@@ -196,7 +235,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     double goal_value = 0;
     if (o.goal_loss > 0 && batch.goal_valid.any().item<bool>()) {
       auto valid = batch.goal_valid.to(device);
-      auto goal = policy.frame()->goal(visual.index({valid}));
+      auto goal = policy.frame()->predict_goal(visual.index({valid}), batch.frame_task.to(device).index({valid}));
       auto goal_mse = (goal - batch.goal.to(device).index({valid})).pow(2).mean();
       goal_value = goal_mse.item<double>();
       loss = loss + o.goal_loss * goal_mse;
@@ -247,6 +286,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
                       torch::kFloat32, device);
     policy.frame()->eval();
     policy.sequence()->train();
+    for (auto& t : seq_params) t.set_requires_grad(true);
     const int64_t NS = seq_sampler.num_windows();
     std::vector<int64_t> seq_order;  // phase 2's own epoch order (not phase 1's sampler)
     int64_t seq_order_epoch = -1;

@@ -503,4 +503,36 @@ TEST(Policy, TextFilmConditionsThePatchesAndStartsAsTheIdentity) {
   EXPECT_GT(film->weight.grad().abs().sum().item<double>(), 0.0);
 }
 
+// --no-resnet-film: the visual features are the same whatever the task (a new task's adapters re-select in
+// the sequence part); the grasp-point head then takes the task beside them
+TEST(Policy, TaskAgnosticResNetFeaturesIgnoreTheTaskAndItsGoalHeadDoesNot) {
+  auto c = tiny_config(Encoder::A1);
+  c.resnet_film = false;
+  c.goal_head = true;
+  Policy p(c, torch::kCPU, torch::kFloat32, 3);
+  for (auto& item : p.state()) EXPECT_EQ(item.first.find("film"), std::string::npos) << item.first;
+  p.eval();
+  auto x = random_batch(c, 1, 11);
+  std::vector<torch::Tensor> frames;
+  for (auto& cam : x.images) frames.push_back(cam[0]);  // (C, H, W, 3)
+  auto proprio = x.proprio[0];
+  auto task_a = torch::randn({c.history, c.text_dim}), task_b = torch::randn({c.history, c.text_dim});
+  torch::NoGradGuard ng;
+  auto fa = p.encode_frames(frames, proprio, task_a), fb = p.encode_frames(frames, proprio, task_b);
+  EXPECT_TRUE(torch::equal(fa.visual, fb.visual));
+  auto ga = p.frame()->predict_goal(fa.visual, task_a), gb = p.frame()->predict_goal(fb.visual, task_b);
+  EXPECT_EQ(ga.sizes(), (std::vector<int64_t>{c.history, 3}));
+  EXPECT_GT((ga - gb).abs().max().item<double>(), 1e-6);
+  // the FiLM'd encoder's features do depend on the task
+  c.resnet_film = true;
+  Policy film(c, torch::kCPU, torch::kFloat32, 3);
+  film.eval();
+  auto ha = film.encode_frames(frames, proprio, task_a), hb = film.encode_frames(frames, proprio, task_b);
+  EXPECT_FALSE(torch::equal(ha.visual, hb.visual));
+  // a config without the key (an older checkpoint) keeps FiLM
+  auto j = c.to_json();
+  j.erase("resnet_film");
+  EXPECT_TRUE(PolicyConfig::from_json(j).resnet_film);
+}
+
 }  // namespace omla::model

@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include "core/check.h"
+#include "tests/expect_error.h"
 #include "tests/train/train_test_util.h"
 #include "train/data.h"
 
@@ -41,6 +42,50 @@ TEST(Pretrain, WritesABaseAndResumesExactly) {
   EXPECT_FALSE(path_exists(b.out));
   b.run.stop_after_steps = -1;
   EXPECT_EQ(pretrain(b).checksum, r.checksum);
+}
+
+// --init fine-tunes a checkpoint with its own statistics; --train-only leaves every other parameter as it was
+TEST(Pretrain, InitFineTunesACheckpointAndTrainOnlyFreezesTheRest) {
+  TinyRun run("init");
+  auto o = quick(run, "base.safetensors");
+  pretrain(o);
+  auto base = model::Policy::load(o.out);
+  auto f = quick(run, "tuned.safetensors");
+  f.init = o.out;
+  f.tasks = {1};  // statistics measured on task 2 alone would differ from the base's
+  f.preset = "paper";  // ignored: the checkpoint's sizes are kept
+  f.train_only = {"sequence.head"};
+  pretrain(f);
+  auto tuned = model::Policy::load(f.out);
+  EXPECT_EQ(tuned.config().to_json(), base.config().to_json());
+  EXPECT_EQ(tuned.action_spec().describe(), base.action_spec().describe());
+  int changed = 0, frozen = 0;
+  auto compare = [&](torch::nn::Module& a, torch::nn::Module& b, const std::string& prefix) {
+    auto pb = b.named_parameters();
+    for (auto& item : a.named_parameters()) {
+      const bool same = torch::equal(item.value(), pb[item.key()]);
+      if ((prefix + item.key()).find("sequence.head") != std::string::npos) {
+        changed += !same;
+      } else {
+        ++frozen;
+        EXPECT_TRUE(same) << prefix << item.key() << " changed";
+      }
+    }
+    auto bb = b.named_buffers();
+    for (auto& item : a.named_buffers())
+      if (item.key().find("_mean") != std::string::npos || item.key().find("_std") != std::string::npos ||
+          item.key().find("_scale") != std::string::npos)
+        EXPECT_TRUE(torch::equal(item.value(), bb[item.key()])) << prefix << item.key() << " re-measured";
+  };
+  compare(*tuned.frame(), *base.frame(), "frame.");
+  compare(*tuned.sequence(), *base.sequence(), "sequence.");
+  EXPECT_GT(changed, 0);
+  EXPECT_GT(frozen, 0);
+  // a part no parameter name contains is an error naming the flag
+  auto bad = quick(run, "bad.safetensors");
+  bad.init = o.out;
+  bad.train_only = {"no_such_module"};
+  omla::test::expect_error([&] { pretrain(bad); }, "--train-only");
 }
 
 TEST(Pretrain, TwoPhasesWithALearningCurveResumeExactly) {
