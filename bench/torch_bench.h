@@ -2,8 +2,10 @@
 // peak every FLOP fraction is taken against.
 #pragma once
 
+#include <ATen/record_function.h>
 #include <torch/torch.h>
 
+#include <atomic>
 #include <chrono>
 #include <sstream>
 #include <string>
@@ -37,6 +39,22 @@ double time_steps(F&& step, double min_s, int min_steps = 3) {
     ++n;
   }
   return seconds_since(t0) / n;
+}
+
+// Operator calls through libtorch's dispatcher during one `step()` (forward, backward, optimizer; the calls
+// composite ops make inside included): the per-op overhead the small presets' steps are bound by.
+template <class F>
+int64_t count_ops(F&& step) {
+  static std::atomic<int64_t> calls{0};
+  calls = 0;
+  auto handle = at::addGlobalCallback(
+      at::RecordFunctionCallback([](const at::RecordFunction&) -> std::unique_ptr<at::ObserverContext> {
+        calls.fetch_add(1, std::memory_order_relaxed);
+        return nullptr;
+      }).scopes({at::RecordScope::FUNCTION}));
+  step();
+  at::removeCallback(handle);
+  return calls.load();
 }
 
 // What every "% of peak" is against: "2048^3 torch::mm in this run, OpenBLAS kernel SkylakeX".

@@ -2,6 +2,8 @@
 #include "model/modules.h"
 
 #include <atomic>
+#include <limits>
+#include <memory>
 #include <cmath>
 #include <sstream>
 
@@ -29,29 +31,74 @@ std::string shape_str(const torch::Tensor& t) {
   return s.str();
 }
 
-torch::Tensor lora_linear(const torch::Tensor& x, const torch::nn::Linear& base, int slot, const LoraView* lora) {
-  const auto& w = base->weight;  // (out, in)
+namespace {
+// The adapter tensors of `slot` when `lora` adapts it: A (r, in) and B (out, r), or stacked (G, r, in) and (G, out, r).
+struct SlotAdapter {
+  const torch::Tensor* a = nullptr;  // null: the slot is not adapted
+  const torch::Tensor* b = nullptr;
+};
+
+SlotAdapter slot_adapter(int slot, const LoraView* lora) {
+  if (!lora || slot < 0 || slot >= static_cast<int>(lora->slot_to_param.size())) return {};
+  const int i = lora->slot_to_param[size_t(slot)];
+  if (i < 0) return {};
+  return {&(*lora->params)[size_t(i)], &(*lora->params)[size_t(i) + 1]};
+}
+
+// with dropout on the branch's input the branch cannot be folded into the weight
+bool branch_has_dropout(const LoraView* lora) { return lora && lora->training && lora->dropout > 0; }
+
+// W + scaling * B A: w (out, in) -> (out, in), or (G, out, in) for stacked adapters. One small product instead of
+// two over every row of the input (the step is bound by per-op overhead at these sizes, not by FLOPs).
+torch::Tensor merged_weight(const torch::Tensor& w, const SlotAdapter& s, double scaling) {
+  const auto& a = *s.a;
+  const auto& b = *s.b;
+  flops_add(2 * (a.dim() == 3 ? a.size(0) : 1) * b.size(-2) * a.size(-2) * a.size(-1));
+  if (a.dim() == 3) return torch::baddbmm(w, b, a, 1.0, scaling);  // w broadcasts over the G adapters
+  return torch::addmm(w, b, a, 1.0, scaling);
+}
+
+// x W^T + bias for w (out, in), or group g of x's rows times w[g]^T for w (G, out, in). x (..., in) -> (..., out).
+torch::Tensor apply_weight(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& bias) {
   const int64_t rows = x.numel() / std::max<int64_t>(1, x.size(-1));
-  flops_add(2 * rows * w.size(0) * w.size(1));
-  auto y = torch::linear(x, w, base->bias);
-  if (lora && slot >= 0 && slot < static_cast<int>(lora->slot_to_param.size())) {
-    int i = lora->slot_to_param[slot];
-    if (i >= 0) {
-      const auto& a = (*lora->params)[i];      // (r, in)
-      const auto& b = (*lora->params)[i + 1];  // (out, r)
-      auto xa = (lora->training && lora->dropout > 0) ? torch::dropout(x, lora->dropout, true) : x;
-      flops_add(2 * rows * a.size(-2) * (a.size(-1) + b.size(-2)));
-      if (a.dim() == 3) {
-        // G stacked adapters: group g of the batch's rows goes through adapter g (bmm over the groups)
-        auto xg = xa.reshape({a.size(0), -1, a.size(2)});                             // (G, rows / G, in)
-        auto d = torch::bmm(torch::bmm(xg, a.transpose(1, 2)), b.transpose(1, 2));  // (G, rows / G, out)
-        y = y + d.view(y.sizes()) * lora->scaling;
-      } else {
-        y = y + torch::linear(torch::linear(xa, a), b) * lora->scaling;
-      }
-    }
+  flops_add(2 * rows * w.size(-2) * w.size(-1));
+  if (w.dim() == 2) return torch::linear(x, w, bias);
+  auto xg = x.reshape({w.size(0), -1, w.size(2)});  // (G, rows / G, in)
+  auto wt = w.transpose(1, 2);                        // (G, in, out)
+  auto y = bias.defined() ? torch::baddbmm(bias, xg, wt) : torch::bmm(xg, wt);  // (G, rows / G, out)
+  auto shape = x.sizes().vec();
+  shape.back() = w.size(1);
+  return y.view(shape);
+}
+
+// The weight a slot's linear applies: the base's, or merged with the slot's adapter; undefined when the adapter's
+// branch has dropout (then only lora_linear's two-product form is right).
+torch::Tensor slot_weight(const torch::nn::Linear& base, int slot, const LoraView* lora) {
+  auto s = slot_adapter(slot, lora);
+  if (!s.a) return base->weight;
+  if (branch_has_dropout(lora)) return {};
+  return merged_weight(base->weight, s, lora->scaling);
+}
+}  // namespace
+
+torch::Tensor lora_linear(const torch::Tensor& x, const torch::nn::Linear& base, int slot, const LoraView* lora) {
+  auto w = slot_weight(base, slot, lora);
+  if (w.defined()) return apply_weight(x, w, base->bias);
+  // the branch with dropout on its input: x W^T + b + scaling * B A dropout(x)
+  auto s = slot_adapter(slot, lora);
+  const auto& a = *s.a;  // (r, in) or (G, r, in)
+  const auto& b = *s.b;  // (out, r) or (G, out, r)
+  const int64_t rows = x.numel() / std::max<int64_t>(1, x.size(-1));
+  auto y = apply_weight(x, base->weight, base->bias);
+  auto xa = torch::dropout(x, lora->dropout, true);
+  flops_add(2 * rows * a.size(-2) * (a.size(-1) + b.size(-2)));
+  if (a.dim() == 3) {
+    // G stacked adapters: group g of the batch's rows goes through adapter g (bmm over the groups)
+    auto xg = xa.reshape({a.size(0), -1, a.size(2)});                             // (G, rows / G, in)
+    auto d = torch::bmm(torch::bmm(xg, a.transpose(1, 2)), b.transpose(1, 2));  // (G, rows / G, out)
+    return y + d.view(y.sizes()) * lora->scaling;
   }
-  return y;
+  return y + torch::linear(torch::linear(xa, a), b) * lora->scaling;
 }
 
 // ---- transformer layer --------------------------------------------------------------------------
@@ -81,6 +128,28 @@ torch::nn::Linear& TransformerLayerImpl::slot_linear(int which) {
   }
 }
 
+namespace {
+// q, k and v of every token in one product: (..., 3 * inner) with the three weights stacked (3 inner, in), each
+// merged with its adapter; stacked adapters (G, ...) make the stack (G, 3 inner, in).
+torch::Tensor qkv_projection(TransformerLayerImpl& layer, const torch::Tensor& x, int slot_base, const LoraView* lora) {
+  auto slot = [&](int i) { return slot_base < 0 ? -1 : slot_base + i; };
+  if (branch_has_dropout(lora))  // adapters cannot be merged: three products
+    return torch::cat({lora_linear(x, layer.q, slot(0), lora), lora_linear(x, layer.k, slot(1), lora),
+                       lora_linear(x, layer.v, slot(2), lora)},
+                      -1);
+  std::vector<torch::Tensor> ws;
+  int64_t groups = 0;
+  for (int i = 0; i < 3; ++i) {
+    ws.push_back(slot_weight(layer.slot_linear(i), slot(i), lora));
+    if (ws.back().dim() == 3) groups = ws.back().size(0);
+  }
+  if (groups > 0)
+    for (auto& w : ws)
+      if (w.dim() == 2) w = w.expand({groups, w.size(0), w.size(1)});
+  return apply_weight(x, torch::cat(ws, -2), {});
+}
+}  // namespace
+
 torch::Tensor TransformerLayerImpl::forward(const torch::Tensor& x, const torch::Tensor& allowed, const LoraView* lora) {
   const int64_t b = x.size(0), l = x.size(1), h = options.heads(), dh = options.head_dim();
   const int sb = options.slot_base();
@@ -88,16 +157,26 @@ torch::Tensor TransformerLayerImpl::forward(const torch::Tensor& x, const torch:
   const double p = options.dropout();
   const bool train = is_training() && p > 0;
 
-  auto hn = ln1(x);
-  auto qh = lora_linear(hn, q, slot(0), lora).view({b, l, h, dh}).transpose(1, 2);  // (B, H, L, dh)
-  auto kh = lora_linear(hn, k, slot(1), lora).view({b, l, h, dh}).transpose(1, 2);
-  auto vh = lora_linear(hn, v, slot(2), lora).view({b, l, h, dh}).transpose(1, 2);
-  auto scores = torch::matmul(qh, kh.transpose(-2, -1)) * (1.0 / std::sqrt(static_cast<double>(dh)));  // (B, H, L, L)
+  auto qkv = qkv_projection(*this, ln1(x), sb, lora).view({b, l, 3, h, dh}).permute({2, 0, 3, 1, 4});  // (3, B, H, L, dh)
+  auto heads = qkv.unbind(0);
+  auto qh = heads[0].reshape({b * h, l, dh});
+  auto kt = heads[1].reshape({b * h, l, dh}).transpose(1, 2);  // (B*H, dh, L)
+  auto vh = heads[2].reshape({b * h, l, dh});
+  const double inv_sqrt_dh = 1.0 / std::sqrt(static_cast<double>(dh));
   flops_add(2 * 2 * b * h * l * l * dh);
-  if (allowed.defined()) scores = scores.masked_fill(allowed.logical_not(), -std::numeric_limits<double>::infinity());
+  torch::Tensor scores;  // (B*H, L, L)
+  if (allowed.defined()) {
+    // the mask as an additive bias (0 or -inf) folded into the product: one op instead of a product, a scaling
+    // and a masked fill
+    auto bias = torch::zeros(allowed.sizes(), x.options()).masked_fill_(allowed.logical_not(), -std::numeric_limits<double>::infinity());
+    bias = allowed.size(0) == 1 ? bias.view({l, l}) : bias.expand({b, h, l, l}).reshape({b * h, l, l});
+    scores = torch::baddbmm(bias, qh, kt, 1.0, inv_sqrt_dh);
+  } else {
+    scores = torch::bmm(qh, kt) * inv_sqrt_dh;
+  }
   auto attn = torch::softmax(scores, -1);
   if (train) attn = torch::dropout(attn, p, true);
-  auto ctx = torch::matmul(attn, vh).transpose(1, 2).reshape({b, l, h * dh});  // (B, L, H*dh)
+  auto ctx = torch::bmm(attn, vh).view({b, h, l, dh}).transpose(1, 2).reshape({b, l, h * dh});  // (B, L, H*dh)
   auto y = lora_linear(ctx, out, slot(3), lora);
   if (train) y = torch::dropout(y, p, true);
   auto xr = x + y;
@@ -126,6 +205,7 @@ void GmmHeadImpl::reset() {
   action_kind = register_buffer("action_kind", torch::zeros({A}));
   action_low = register_buffer("action_low", torch::full({A}, -1.0));
   action_high = register_buffer("action_high", torch::full({A}, 1.0));
+  std::atomic_store(&spec_cache_, std::shared_ptr<const SpecTensors>());
 }
 
 torch::nn::Linear GmmHeadImpl::trunk_linear(int j) { return torch::nn::Linear(trunk->ptr<torch::nn::LinearImpl>(j)); }
@@ -134,6 +214,40 @@ namespace {
 // continuous dimensions are normalised with a 10% margin, so the demos' extremes stay inside tanh's range
 constexpr double kRangeMargin = 1.1;
 }  // namespace
+
+std::shared_ptr<const GmmHeadImpl::SpecTensors> GmmHeadImpl::spec_tensors(torch::Dtype dtype) {
+  const torch::Tensor* buffers[3] = {&action_kind, &action_low, &action_high};
+  auto cached = std::atomic_load(&spec_cache_);
+  bool fresh = cached && cached->dtype == dtype;
+  bool cacheable = true;
+  for (int i = 0; i < 3; ++i) {
+    cacheable = cacheable && !buffers[i]->is_inference();
+    fresh = fresh && cacheable && cached->data[i] == buffers[i]->data_ptr() && cached->version[i] == buffers[i]->_version();
+  }
+  if (fresh) return cached;
+  torch::NoGradGuard no_grad;
+  auto s = std::make_shared<SpecTensors>();
+  s->dtype = dtype;
+  for (int i = 0; i < 3; ++i) {
+    s->data[i] = buffers[i]->data_ptr();
+    s->version[i] = cacheable ? buffers[i]->_version() : 0;
+  }
+  auto is_fixed = action_kind == float(ActionSpec::kFixed);
+  auto is_binary = action_kind == float(ActionSpec::kBinary);
+  // copies: a GmmParams handed out earlier keeps its values when the spec is set again
+  auto low = action_low.to(dtype, false, true), high = action_high.to(dtype, false, true);
+  s->continuous = action_kind == float(ActionSpec::kContinuous);
+  s->fixed = is_fixed.to(dtype);
+  s->binary = is_binary.to(dtype);
+  s->center = 0.5 * (low + high);
+  s->scale = (0.5 * kRangeMargin * (high - low)).clamp_min(ActionSpec::kFixedTolerance);
+  s->low = low;
+  s->high_where_binary = torch::where(is_binary, high, low);
+  s->binary_values = torch::stack({low, high});
+  s->min_std = torch::full({}, options.min_std(), low.options());
+  if (cacheable) std::atomic_store(&spec_cache_, std::shared_ptr<const SpecTensors>(s));
+  return s;
+}
 
 GmmParams GmmHeadImpl::forward(const torch::Tensor& x, const LoraView* lora) {
   const int sb = options.slot_base();
@@ -149,27 +263,26 @@ GmmParams GmmHeadImpl::forward(const torch::Tensor& x, const LoraView* lora) {
   ka.push_back(options.modes());
   ka.push_back(options.action_dim());
   k.push_back(options.modes());
-  // per-dimension masks and range (A,), broadcast over (..., K, A)
-  auto fixed = (action_kind == float(ActionSpec::kFixed)).to(h.dtype());
-  auto is_binary = (action_kind == float(ActionSpec::kBinary)).to(h.dtype());
-  auto center = 0.5 * (action_low + action_high);
-  auto scale = (0.5 * kRangeMargin * (action_high - action_low)).clamp_min(ActionSpec::kFixedTolerance);
+  const auto spec = spec_tensors(h.scalar_type());
+  // the four output linears as one product over h: means (K*A), log-stds (K*A), mixture logits (K), binary (A)
+  const int64_t kas = options.modes() * options.action_dim();
+  auto outputs = apply_weight(h, torch::cat({mean->weight, logstd->weight, logits->weight, binary->weight}),
+                              torch::cat({mean->bias, logstd->bias, logits->bias, binary->bias}))
+                     .split_with_sizes({kas, kas, options.modes(), options.action_dim()}, -1);
   GmmParams p;
-  auto unit_means = torch::tanh(lora_linear(h, mean, -1, nullptr)).view(ka);
-  auto unit_stds = (torch::softplus(lora_linear(h, logstd, -1, nullptr)) + options.min_std()).view(ka);
-  auto means = center + scale * unit_means;
-  auto stds = scale * unit_stds;
-  p.binary_logits = lora_linear(h, binary, -1, nullptr);  // (..., A)
-  // a binary dimension's mean is its likelier value (for the mode); it has no Gaussian term
-  auto likely = torch::where(p.binary_logits > 0, action_high, action_low).unsqueeze(-2).detach();
-  means = means + is_binary * (likely - means);
-  // fixed dimensions: the value and min_std, with zero gradient
-  p.means = means + fixed * (action_low - means);
-  p.stds = stds + (fixed + is_binary) * (options.min_std() - stds);
-  p.fixed = fixed;
-  p.binary = is_binary;
-  p.binary_values = torch::stack({action_low, action_high});
-  p.logits = lora_linear(h, logits, -1, nullptr).view(k);
+  p.binary_logits = outputs[3];  // (..., A)
+  // continuous dimensions: center + scale * tanh, scale * (softplus + min_std) (the distribution per (..., K, A))
+  auto means = torch::addcmul(spec->center, spec->scale, torch::tanh(outputs[0]).view(ka));
+  auto stds = spec->scale * (torch::softplus(outputs[1]) + options.min_std()).view(ka);
+  // a binary dimension's mean is its likelier value (for the mode), a fixed one's its value; both without
+  // gradient and with min_std (no Gaussian term)
+  auto values = torch::where(p.binary_logits > 0, spec->high_where_binary, spec->low).unsqueeze(-2);  // (..., 1, A)
+  p.means = torch::where(spec->continuous, means, values);
+  p.stds = torch::where(spec->continuous, stds, spec->min_std);
+  p.fixed = spec->fixed;
+  p.binary = spec->binary;
+  p.binary_values = spec->binary_values;
+  p.logits = outputs[2].view(k);
   return p;
 }
 
@@ -189,6 +302,7 @@ torch::Tensor gaussian_terms(const GmmParams& p, const torch::Tensor& a) {
   const double half_log_2pi = 0.5 * std::log(2.0 * M_PI);
   auto terms = -0.5 * z * z - torch::log(p.stds) - half_log_2pi;
   // a fixed or binary dimension adds no Gaussian term (its terms are finite, so the product has no NaN gradient)
+  if (p.fixed.defined() && p.binary.defined()) return terms * (1 - (p.fixed + p.binary).to(terms.dtype()));  // disjoint
   if (p.fixed.defined()) terms = terms * (1 - p.fixed.to(terms.dtype()));
   if (p.binary.defined()) terms = terms * (1 - p.binary.to(terms.dtype()));
   return terms;
@@ -196,10 +310,10 @@ torch::Tensor gaussian_terms(const GmmParams& p, const torch::Tensor& a) {
 
 // the Bernoulli log-likelihood (..., A) of each binary dimension, zero elsewhere
 torch::Tensor bernoulli_terms(const GmmParams& p, const torch::Tensor& actions) {
-  auto mid = 0.5 * (p.binary_values[0] + p.binary_values[1]);
-  auto high = (actions.to(p.binary_logits.dtype()) > mid).to(p.binary_logits.dtype());
-  auto l = p.binary_logits;
-  auto terms = high * torch::log_sigmoid(l) + (1 - high) * torch::log_sigmoid(-l);
+  const auto& l = p.binary_logits;
+  auto mid = p.binary_values.mean(0);  // (A,) the midpoint of the low and the high value
+  // log sigmoid(l) where the target is high, log sigmoid(-l) where it is low
+  auto terms = torch::log_sigmoid(torch::where(actions.to(l.dtype()) > mid, l, -l));
   return terms * p.binary.to(terms.dtype());
 }
 

@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -121,6 +122,23 @@ class GmmHeadImpl : public torch::nn::Cloneable<GmmHeadImpl> {
   torch::Tensor action_kind;  // (A,) ActionSpec kind per dimension: 0 continuous, 1 fixed, 2 binary (buffer)
   torch::Tensor action_low;   // (A,) the demos' minimum (a fixed dimension's value) (buffer)
   torch::Tensor action_high;  // (A,) the demos' maximum (buffer)
+
+ private:
+  // the forward's per-dimension constants from the three buffers, in one dtype; rebuilt when a buffer is
+  // replaced or written (set_action_spec, a checkpoint load), so forward does not recompute them every call
+  struct SpecTensors {
+    torch::Dtype dtype;
+    const void* data[3];  // action_kind, action_low, action_high when built
+    int64_t version[3];   // their version counters then
+    torch::Tensor continuous;                   // (A,) bool
+    torch::Tensor fixed, binary;                // (A,) 1 or 0
+    torch::Tensor center, scale, low;           // (A,)
+    torch::Tensor high_where_binary;            // (A,) the high value of a binary dimension, else the low one
+    torch::Tensor binary_values;                // (2, A)
+    torch::Tensor min_std;                      // () options.min_std
+  };
+  std::shared_ptr<const SpecTensors> spec_tensors(torch::Dtype dtype);
+  std::shared_ptr<const SpecTensors> spec_cache_;  // atomic access: forward may run on several threads
 };
 TORCH_MODULE(GmmHead);
 

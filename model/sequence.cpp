@@ -1,6 +1,8 @@
 // The temporal transformer with [ACT] tokens, block-causal mask and per-step positions, and the BC loss.
 #include "model/sequence.h"
 
+#include <atomic>
+
 #include "core/check.h"
 
 namespace omla::model {
@@ -55,6 +57,17 @@ torch::nn::Linear SequencePolicyImpl::slot_linear(int slot) {
   return head->trunk_linear(slot - nl);
 }
 
+torch::Tensor SequencePolicyImpl::positions(int64_t steps) {
+  const auto opts = tensor_options();
+  auto cached = std::atomic_load(&positions_);
+  if (cached && cached->size(0) == steps && cached->dtype() == opts.dtype() && cached->device() == opts.device())
+    return *cached;
+  torch::NoGradGuard no_grad;
+  auto fresh = std::make_shared<const torch::Tensor>(sinusoidal_positions(steps, config.embed, opts));
+  std::atomic_store(&positions_, fresh);
+  return *fresh;
+}
+
 torch::TensorOptions SequencePolicyImpl::tensor_options() const {
   return torch::TensorOptions().dtype(act_token.dtype()).device(act_token.device());
 }
@@ -65,7 +78,8 @@ torch::Tensor block_causal_mask(int64_t steps, int64_t s, const torch::Tensor& p
   auto qs = step.view({l, 1}), ks = step.view({1, l});
   auto causal = ks <= qs;  // (L, L)
   if (!pad.defined()) return causal.view({1, 1, l, l});
-  auto valid_k = pad.to(device).to(torch::kBool).repeat_interleave(s, 1);  // (B, L)
+  const int64_t b = pad.size(0);
+  auto valid_k = pad.to(device).to(torch::kBool).unsqueeze(2).expand({b, steps, s}).reshape({b, l});  // (B, L)
   auto same = ks == qs;
   return (causal.unsqueeze(0) & (valid_k.unsqueeze(1) | same.unsqueeze(0))).unsqueeze(1);  // (B, 1, L, L)
 }
@@ -100,7 +114,7 @@ torch::Tensor SequencePolicyImpl::readout(const torch::Tensor& tokens_in, const 
   auto task_tok = lora_linear(task, task_proj, -1, nullptr).view({b, 1, 1, d}).expand({b, c, 1, d});
   auto act = act_token.view({1, 1, 1, d}).expand({b, c, 1, d});
   auto x = torch::cat({act, task_tok, tokens}, 2);                  // (B, C, S, D)
-  x = x + sinusoidal_positions(c, d, opts).view({1, c, 1, d});       // same position for a step's tokens
+  x = x + positions(c).view({1, c, 1, d});                           // same position for a step's tokens
   x = x.reshape({b, c * s, d});
   auto allowed = block_causal_mask(c, s, pad_in, opts.device());
   for (size_t i = 0; i < layers->size(); ++i) x = layers[i]->as<TransformerLayerImpl>()->forward(x, allowed, lora);

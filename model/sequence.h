@@ -3,6 +3,7 @@
 
 #include <torch/torch.h>
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -52,7 +53,9 @@ class SequencePolicyImpl : public torch::nn::Cloneable<SequencePolicyImpl> {
   GmmHead head{nullptr};                  // trunk linears are slots 6 L + j
 
  private:
+  torch::Tensor positions(int64_t steps);  // sinusoidal_positions(steps, D), kept for the next call
   std::vector<LoraSlot> slots_;
+  std::shared_ptr<const torch::Tensor> positions_;  // (C, D); atomic access: forward may run on several threads
 };
 TORCH_MODULE(SequencePolicy);
 

@@ -121,7 +121,8 @@ json case_finetune(const Args& a) {
     opt.step();
   };
   double s = time_steps(step, a.seconds);
-  return {{"windows_per_s", double(B) / s}, {"gflops", fl / s / 1e9}, {"gflop_per_step", fl / 1e9}};
+  return {{"windows_per_s", double(B) / s}, {"gflops", fl / s / 1e9}, {"gflop_per_step", fl / 1e9},
+          {"ops_per_step", bench::count_ops(step)}};
 }
 
 // One OMLA meta-iteration: meta_batch tasks, b anchor windows or a whole trajectory each, second order
@@ -155,7 +156,7 @@ json case_meta(const Args& a) {
     opt.step();
   };
   double s = time_steps(step, a.seconds);
-  return {{"iters_per_s", 1.0 / s}, {"peak_mb", peak_rss_mb() - rss0}};
+  return {{"iters_per_s", 1.0 / s}, {"peak_mb", peak_rss_mb() - rss0}, {"ops_per_step", bench::count_ops(step)}};
 }
 
 // One pretraining step as `omla pretrain` runs it (train/pretrain.cpp, phase 1): B windows of `window` steps in
@@ -348,7 +349,7 @@ int main(int argc, char** argv) {
   // fine-tuning (LoRA r32, batch 32) from the cache vs from images, and the Python peer
   if (a.part("finetune")) {
   std::cout << "## Fine-tuning step (LoRA rank 32 on q v ff1 ff2, batch 32 windows of C = 10)\n\n"
-            << "| preset | source | threads | windows/s | GFLOP/s (fwd x3) | of sgemm peak | vs Python | target |\n|---|---|---:|---:|---:|---:|---:|---|\n";
+            << "| preset | source | threads | windows/s | GFLOP/s (fwd x3) | of sgemm peak | torch ops/step | vs Python | target |\n|---|---|---:|---:|---:|---:|---:|---:|---|\n";
   for (auto& preset : presets) {
     auto c = model::PolicyConfig::make(preset);
     std::map<int, double> py_rate;
@@ -361,24 +362,24 @@ int main(int argc, char** argv) {
       double frac = r.value("gflops", 0.0) / peak[t], w = r.value("windows_per_s", 0.0);
       double vs = py_rate[t] > 0 ? w / py_rate[t] : 0;
       std::cout << "| " << preset << " | cache | " << t << " | " << fmt(w) << " | " << fmt(r.value("gflops", 0.0), 2) << " | "
-                << fmt(100 * frac) << "% | " << fmt(vs, 2) << "x | >= 2x Python: " << (vs >= 2 ? "met" : "**not met**")
+                << fmt(100 * frac) << "% | " << r.value("ops_per_step", int64_t(0)) << " | " << fmt(vs, 2) << "x | >= 2x Python: " << (vs >= 2 ? "met" : "**not met**")
                 << "; >= 60% of peak: " << (frac >= 0.6 ? "met" : "**not met**") << " |\n";
     }
     for (int t : threads) {
       auto r = run_case("finetune --preset " + preset + " --source images --seconds " + secs, t);
       std::cout << "| " << preset << " | images (frozen encoder each step) | " << t << " | "
-                << fmt(r.value("windows_per_s", 0.0)) << " | | | | |\n";
+                << fmt(r.value("windows_per_s", 0.0)) << " | | | " << r.value("ops_per_step", int64_t(0)) << " | | |\n";
     }
     for (int t : threads)
-      std::cout << "| " << preset << " | cache, Python peer | " << t << " | " << fmt(py_rate[t]) << " | | | | |\n";
+      std::cout << "| " << preset << " | cache, Python peer | " << t << " | " << fmt(py_rate[t]) << " | | | | | |\n";
   }
   }
   // meta-iterations: anchor vs trajectory, batched vs per task, threads, and the Python peer
   if (a.part("meta")) {
   std::cout << "\n## OMLA meta-iteration (4 meta tasks, second order, one inner step; anchor: b = 5 windows, "
                "trajectory: 150 windows; batched: the 4 tasks in one forward, per task: one forward each)\n\n"
-            << "| preset | meta-train data | tasks | torch threads | meta threads | iterations/s | peak memory (MiB over start) | vs best Python |\n"
-            << "|---|---|---|---:|---:|---:|---:|---|\n";
+            << "| preset | meta-train data | tasks | torch threads | meta threads | iterations/s | peak memory (MiB over start) | torch ops/step | vs best Python |\n"
+            << "|---|---|---|---:|---:|---:|---:|---:|---|\n";
   for (auto& preset : presets) {
     auto c = model::PolicyConfig::make(preset);
     std::map<int, double> py_at;  // Python's iterations/s per thread count
@@ -387,7 +388,7 @@ int main(int argc, char** argv) {
       auto r = run_child(py + " " + peer + " --case meta --threads " + std::to_string(t) + " --seconds " + secs + py_dims(c), t);
       py_at[t] = r.value("iters_per_s", 0.0);
       py_rows.push_back("| " + preset + " | anchor, Python peer | per task | " + std::to_string(t) + " | 1 | " +
-                        fmt(r.value("iters_per_s", 0.0), 2) + " | | |\n");
+                        fmt(r.value("iters_per_s", 0.0), 2) + " | | | |\n");
     }
     struct Cfg { std::string data; bool per_task; int t, mt; };
     std::vector<Cfg> cfgs;
@@ -408,7 +409,8 @@ int main(int argc, char** argv) {
                            ? fmt(ips / ref, 2) + "x (>= 2x at equal cores: " + (ips >= 2 * ref ? "met" : "**not met**") + ")"
                            : "";
       std::cout << "| " << preset << " | " << g.data << " | " << (g.per_task ? "per task" : "batched") << " | " << g.t << " | "
-                << g.mt << " | " << fmt(ips, 2) << " | " << fmt(r.value("peak_mb", 0.0)) << " | " << vs << " |\n" << std::flush;
+                << g.mt << " | " << fmt(ips, 2) << " | " << fmt(r.value("peak_mb", 0.0)) << " | "
+                << r.value("ops_per_step", int64_t(0)) << " | " << vs << " |\n" << std::flush;
     }
     for (auto& row : py_rows) std::cout << row;
   }
