@@ -2,10 +2,13 @@
 
 #include <hdf5.h>
 
+#include <poll.h>
+#include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
+#include <chrono>
 #include <cstring>
 #include <nlohmann/json.hpp>
 
@@ -263,19 +266,40 @@ std::string H5File::attrs_json(const std::string& object) const {
     ::_exit(0);  // no exit handlers: the parent owns the file
   }
   ::close(fds[1]);
+  // a child that never finishes is killed: libhdf5 looping on a corrupt file, or (ASan builds) a child that
+  // inherited the sanitizer allocator's lock from a thread allocating at the fork (GCC 12's libasan takes no
+  // lock around fork) waits forever; either way the file is what cannot be read, not a hang of omla
+  constexpr int kChildSeconds = 60;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(kChildSeconds);
+  bool timed_out = false;
   std::string text;
   char buf[65536];
-  for (ssize_t n; (n = ::read(fds[0], buf, sizeof buf)) != 0;) {
+  while (pid > 0) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    pollfd p{fds[0], POLLIN, 0};
+    const int ready = left.count() > 0 ? ::poll(&p, 1, int(left.count())) : 0;
+    if (ready < 0 && errno == EINTR) continue;
+    if (ready == 0) {
+      timed_out = true;
+      ::kill(pid, SIGKILL);
+      break;
+    }
+    const ssize_t n = ready < 0 ? -1 : ::read(fds[0], buf, sizeof buf);
     if (n < 0 && errno == EINTR) continue;
-    if (n < 0) break;
+    if (n <= 0) break;
     text.append(buf, size_t(n));
   }
   ::close(fds[0]);
   int status = 0;
   while (pid > 0 && ::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
   }
+  OMLA_CHECK(!timed_out, path_,
+             "cannot read the attributes of " << object << ": libhdf5 did not finish reading them in " << kChildSeconds
+                                              << " s (the HDF5 file is corrupt)");
+  // a crash of the child (a signal, or a sanitizer's abort) is libhdf5's on this file: the same error, saying so
   OMLA_CHECK(pid > 0 && WIFEXITED(status) && WEXITSTATUS(status) == 0, path_,
-             "cannot read the attributes of " << object << ": the HDF5 file is corrupt (libhdf5 failed reading them)");
+             "cannot read the attributes of " << object << ": the HDF5 file is corrupt (libhdf5 "
+                                              << (WIFSIGNALED(status) ? "crashed" : "failed") << " reading them)");
   return text;
 }
 

@@ -29,10 +29,17 @@ namespace {
 
 const std::vector<uint8_t>* g_current = nullptr;  // the input being run
 std::string g_crash_file = "fuzz-crash.bin";
+pid_t g_driver_pid = 0;  // the process that runs the inputs (set first in main)
 
-// async-signal-safe: write the input, say where, die with the signal
+// async-signal-safe: write the input, say where, die with the signal. A process the target forked (ingest's
+// HDF5 attribute reader) inherits these handlers: its crash is contained (the parent turns it into an
+// omla::Error naming the file), so it leaves no crash file and is no failure of the run
 void save_and_die(int sig) {
-  if (g_current) {
+  if (::getpid() != g_driver_pid) {
+    const char note[] = "fuzz: a child process of the target crashed (contained: its parent reports an error)\n";
+    ssize_t ignored = ::write(2, note, sizeof note - 1);
+    (void)ignored;
+  } else if (g_current) {
     int fd = ::open(g_crash_file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     if (fd >= 0) {
       ssize_t ignored = ::write(fd, g_current->data(), g_current->size());
@@ -76,6 +83,7 @@ int main(int argc, char** argv) {
   double seconds = 5;
   uint64_t seed = 1;
   std::string input;
+  g_driver_pid = ::getpid();
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--help") || !std::strcmp(argv[i], "-h")) {
       std::printf("usage: %s [--seconds N] [--seed S] [--crash-file PATH] [--input FILE]\n"

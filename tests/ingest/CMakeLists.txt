@@ -7,9 +7,14 @@ omla_add_fuzz(ros_bag_fuzz SOURCES ros_bag_fuzz.cpp LIBS omla_ingest)
 omla_add_fuzz(robot_log_fuzz SOURCES robot_log_fuzz.cpp LIBS omla_ingest)
 # inputs the fuzzers found crashing, replayed in every run: a non-UTF-8 attribute (JSON could not hold it),
 # a corrupt attribute table (libhdf5 1.10 dereferences null enumerating it; read in a child process now),
-# a corrupt attribute message (libhdf5 reads past a heap buffer in H5Aexists_by_name under ASan; the same)
-foreach(input hdf5_non_utf8_attribute hdf5_corrupt_attribute_table hdf5_attr_exists_overflow)
+# a corrupt attribute message (libhdf5 reads past a heap buffer in H5Aexists_by_name under ASan; the same),
+# a corrupt variable-length string attribute (libhdf5's H5HG_read memcpys overlapping ranges under ASan; the same)
+foreach(input hdf5_non_utf8_attribute hdf5_corrupt_attribute_table hdf5_attr_exists_overflow hdf5_global_heap_overlap)
+  # passes when the input runs to its end and leaves no crash file: a crash contained in the attribute reader's
+  # child process is an error of the parent, not a crash of the run
+  set(crash_file ${CMAKE_BINARY_DIR}/tests/${input}-crash.bin)
   add_test(NAME hdf5_fuzz_regression_${input}
-           COMMAND hdf5_fuzz_smoke --input ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_regressions/${input}.hdf5.bin
-                   --crash-file ${CMAKE_BINARY_DIR}/tests/${input}-crash.bin)
+           COMMAND sh -c "rm -f \"$1\" && \"$0\" --input \"$2\" --crash-file \"$1\" && test ! -e \"$1\""
+                   $<TARGET_FILE:hdf5_fuzz_smoke> ${crash_file}
+                   ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_regressions/${input}.hdf5.bin)
 endforeach()
