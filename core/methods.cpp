@@ -4,13 +4,25 @@
 
 namespace omla {
 
-const std::vector<MethodSpec>& method_registry() {
-  //                                        name     label    adapters meta   replay reports_bwt
-  static const std::vector<MethodSpec> methods = {{"omla", "OMLA", true, true, false, false},
-                                                  {"lora", "LoRA", true, false, false, false},
-                                                  {"er", "ER", false, false, true, true},
-                                                  {"seqft", "SeqFT", false, false, false, true}};
-  return methods;
+namespace {
+
+std::deque<MethodSpec>& methods() {
+  //                                    name     label    adapters meta  reports_bwt
+  static std::deque<MethodSpec> table = {{"omla", "OMLA", true, true, false},
+                                         {"lora", "LoRA", true, false, false},
+                                         {"er", "ER", false, false, true},
+                                         {"seqft", "SeqFT", false, false, true}};
+  return table;
+}
+
+}  // namespace
+
+const std::deque<MethodSpec>& method_registry() { return methods(); }
+
+void add_method(const MethodSpec& spec) {
+  OMLA_CHECK(!spec.name.empty() && registered_method(spec.name) == nullptr, spec.name,
+             "a method of this name is already registered (" << method_names_text() << ")");
+  methods().push_back(spec);  // a deque: pointers to the others stay valid
 }
 
 const MethodSpec* registered_method(const std::string& name) {

@@ -2,9 +2,11 @@
 // measured. Torch-free, so the CLI, the run layout, eval's report, the experiment and training all ask this
 // registry rather than spelling the method names again. train/adapt.cpp runs a method by these traits.
 //
-// Adding a method: one line in core/methods.cpp's table (and, for new behaviour, its phase in train/adapt.cpp).
+// Adding a method: its traits here (one line in core/methods.cpp's table, or add_method()), its behaviour in
+// train/method.h (one file and one registration line).
 #pragma once
 
+#include <deque>
 #include <string>
 #include <vector>
 
@@ -15,12 +17,15 @@ struct MethodSpec {
   std::string label;     // in reports and tables: "OMLA"
   bool adapters;         // trains a LoRA adapter per task on the frozen base, written per task (else the whole policy)
   bool meta_learns;      // a meta-learning phase before each task's fine-tuning, from the anchors (OMLA)
-  bool replays;          // fine-tuning batches add windows of the earlier tasks (ER)
   bool reports_bwt;      // shares its weights across tasks, so forgetting (BWT) is a column of the transfer table
 };
 
-// Every method, in the order reports list them: omla, lora, er, seqft.
-const std::vector<MethodSpec>& method_registry();
+// Every method, in the order reports list them: omla, lora, er, seqft, then those add_method() registered.
+const std::deque<MethodSpec>& method_registry();
+
+// Registers a method beyond the built-in table (train::register_method adds its behaviour too); throws
+// omla::Error for a name already registered. Not thread-safe against readers: register before running.
+void add_method(const MethodSpec& spec);
 
 // The registered method of that name, or null.
 const MethodSpec* registered_method(const std::string& name);

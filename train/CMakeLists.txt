@@ -7,6 +7,9 @@ add_library(omla_train
   meta.cpp
   pretrain.cpp
   adapt.cpp
+  method.cpp
+  method_omla.cpp
+  method_er.cpp
 )
 target_link_libraries(omla_train PUBLIC omla_features omla_index omla_model omla_formats)
 target_precompile_headers(omla_train REUSE_FROM omla_model)

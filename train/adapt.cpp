@@ -6,24 +6,19 @@
 
 #include "core/check.h"
 #include "core/file_io.h"
-#include "core/methods.h"
 #include "core/progress.h"
 #include "core/sha256.h"
 #include "core/version.h"
 #include "formats/zarr_group.h"
 #include "model/augment.h"
 #include "model/policy.h"
-#include "train/data.h"
-#include "train/loop.h"
-#include "train/meta.h"
-#include "train/train.h"
+#include "train/adapt_run.h"
 
 namespace omla::train {
 
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 std::string find_cache(const formats::EpisodeStore& store, const std::string& base_checksum, const std::string& base,
                        const std::string& requested, bool required = true) {
@@ -45,51 +40,7 @@ std::string fingerprint(const AdaptOptions& o) {
   return sha256_hex(j.dump()).substr(0, 16);
 }
 
-class AdaptRun {
- public:
-  explicit AdaptRun(const AdaptOptions& o) : o_(o), layout_(o.out) {}
-  AdaptReport run();
-
- private:
-  bool uses_cache() const { return adapters_ || o_.scope == "sequence"; }
-  std::string where(const char* phase, int64_t task, int64_t step) const {
-    return "task " + std::to_string(task + 1) + " " + phase + " step " + std::to_string(step);
-  }
-  void save(const nlohmann::json& counters, const std::vector<torch::optim::Optimizer*>& opts, bool with_adapter = true);
-  nlohmann::json counters(int64_t ki, const std::string& phase, int64_t step) const;
-  void write_run_json() const;
-  bool stop_now() const { return o_.run.stop_after_steps > 0 && report_.steps >= o_.run.stop_after_steps; }
-  bool run_meta(int64_t ki, int64_t task, int64_t start, bool load_opt);
-  bool run_finetune(int64_t ki, int64_t task, int64_t start, bool load_opt);
-  std::vector<torch::Tensor> trainable_model_params();
-  void write_epoch_file(int64_t task, const std::string& path);
-
-  const AdaptOptions& o_;
-  RunLayout layout_;
-  const MethodSpec* method_ = nullptr;  // the registered method of o_.method (set first in run)
-  bool adapters_ = false;
-  std::unique_ptr<Distributed> dist_;
-  int rank_ = 0, world_ = 1;
-  bool lead_ = true;
-  torch::Device device_ = torch::kCPU;
-  std::shared_ptr<formats::EpisodeStore> store_;
-  std::unique_ptr<model::Policy> base_;   // frozen base (lora, omla); the working model (er, seqft)
-  std::string base_checksum_;
-  std::string encoder_id_;
-  std::unique_ptr<CachedData> cached_;
-  std::unique_ptr<ImageData> images_;
-  std::shared_ptr<index::FeatureMatrix> f_ve_;
-  std::unique_ptr<MetaSampler> meta_sampler_;
-  std::map<int64_t, std::vector<int64_t>> D_;  // earlier tasks -> episodes (meta-learning and replay data)
-  std::vector<int64_t> tasks_done_;
-  model::Adapter adapter_;
-  std::vector<torch::Tensor> inner_lrs_;
-  std::unique_ptr<MetricsLog> metrics_;
-  ResumeState resume_;
-  std::string fingerprint_;
-  AdaptReport report_;
-  int64_t global_step_ = 0;
-};
+}  // namespace
 
 nlohmann::json AdaptRun::counters(int64_t ki, const std::string& phase, int64_t step) const {
   return {{"kind", "adapt"}, {"fingerprint", fingerprint_}, {"task_index", ki}, {"phase", phase}, {"step", step},
@@ -139,76 +90,6 @@ void AdaptRun::write_epoch_file(int64_t task, const std::string& path) {
   }
 }
 
-bool AdaptRun::run_meta(int64_t ki, int64_t task, int64_t start, bool load_opt) {
-  const auto& m = o_.meta;
-  const auto t0 = Clock::now();
-  auto& phi = adapter_.params();
-  std::vector<torch::optim::OptimizerParamGroup> groups;
-  groups.emplace_back(phi, std::make_unique<torch::optim::AdamWOptions>(
-                               torch::optim::AdamWOptions(m.outer_lr).weight_decay(m.outer_weight_decay)));
-  if (m.learn_inner_lr)
-    groups.emplace_back(inner_lrs_, std::make_unique<torch::optim::AdamWOptions>(torch::optim::AdamWOptions(m.outer_lr).weight_decay(0)));
-  torch::optim::AdamW opt(std::move(groups), torch::optim::AdamWOptions(m.outer_lr));
-  if (load_opt) load_optimizers(layout_.state_file(), {&opt});
-  std::vector<torch::Tensor> reduced = phi;
-  if (m.learn_inner_lr) reduced.insert(reduced.end(), inner_lrs_.begin(), inner_lrs_.end());
-  meta_sampler_->set_tasks(D_);
-  base_->train();
-  Progress progress("task " + std::to_string(task + 1) + " meta", m.iterations - start, "it");
-  auto t_log = Clock::now();
-  int64_t log_n = 0;
-  for (int64_t s = start; s < m.iterations; ++s) {
-    if (stop_now()) {
-      report_.meta_seconds += since(t0);
-      return false;
-    }
-    Rng rng(o_.run.seed, stream_id(Stream::kMetaDraw, {uint64_t(task), uint64_t(s)}));
-    std::vector<MetaDraw> draws;
-    for (int k = 0; k < m.meta_batch; ++k) draws.push_back(meta_sampler_->draw(rng));
-    auto [k0, k1] = rank_slice(m.meta_batch, rank_, world_);
-    std::vector<MetaTask> tasks;
-    for (int64_t k = k0; k < k1; ++k) tasks.push_back(MetaTask{cached_->batch(draws[size_t(k)].train), cached_->batch({draws[size_t(k)].val})});
-    seed_torch_for_step(o_.run.seed, stream_id(Stream::kMetaTorch, {uint64_t(task), uint64_t(rank_)}), s);
-    opt.zero_grad();
-    auto mg = meta_gradient(*base_, adapter_, phi, inner_lrs_, tasks, m, 1.0 / m.meta_batch, m.threads);
-    {
-      torch::NoGradGuard ng;
-      for (size_t i = 0; i < phi.size(); ++i) phi[i].mutable_grad() = mg.d_params[i];
-      for (size_t i = 0; i < mg.d_lrs.size(); ++i) inner_lrs_[i].mutable_grad() = mg.d_lrs[i];
-    }
-    double ml = global_step_ == o_.run.inject_nan_at_step ? std::nan("") : mg.meta_loss;
-    auto r = reduce_clip_check(reduced, torch::tensor(ml, torch::kFloat64), m.grad_clip, o_.run.explode_grad_norm, dist_.get(),
-                               where("meta", task, s));
-    opt.step();
-    ++global_step_;
-    ++report_.steps;
-    log_n += m.meta_batch;
-    progress.advance();
-    if ((s + 1) % o_.run.log_every == 0 || s + 1 == m.iterations) {
-      double dt = since(t_log), lr_mean = 0;
-      for (auto& l : inner_lrs_) lr_mean += l.item<double>() / double(inner_lrs_.size());
-      metrics_->write({{"task", task}, {"phase", "meta"}, {"step", s + 1}, {"global_step", global_step_},
-                       {"meta_loss", r.loss}, {"inner_loss", mg.inner_loss}, {"grad_norm", r.grad_norm}, {"lr", m.outer_lr},
-                       {"inner_lr", lr_mean}, {"samples_per_s", dt > 0 ? log_n / dt : 0.0}});
-      char note[160];
-      std::snprintf(note, sizeof note, "it:%s meta-loss:%.3f grdn:%.2f alpha:%.3f tasks/s:%.1f", humanize(double(s + 1)).c_str(),
-                    r.loss, r.grad_norm, lr_mean, dt > 0 ? log_n / dt : 0.0);
-      progress.set_note(note);
-      t_log = Clock::now();
-      log_n = 0;
-    }
-    if (s + 1 == m.iterations) {
-      write_epoch_file(task, layout_.meta_init_file(task));
-      save(counters(ki, "finetune", 0), {});
-    } else if ((s + 1) % o_.run.checkpoint_every == 0) {
-      save(counters(ki, "meta", s + 1), {&opt});
-    }
-  }
-  progress.finish();
-  report_.meta_seconds += since(t0);
-  return true;
-}
-
 bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_opt) {
   const auto t0 = Clock::now();
   const int C = base_->config().history;
@@ -221,9 +102,7 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
   std::vector<torch::Tensor> params = adapters_ ? adapter_.params() : trainable_model_params();
   torch::optim::AdamW opt(params, torch::optim::AdamWOptions(lr0).weight_decay(o_.optim.weight_decay));
   if (load_opt) load_optimizers(layout_.state_file(), {&opt});
-  // ER: the first replay_windows windows of every earlier task
-  std::vector<formats::Window> replay;
-  if (method_->replays) replay = replay_buffer(*store_, D_, C, o_.replay_windows);
+  method_->start_finetune(*this, task);
   base_->train();
   if (!adapters_ && o_.scope == "sequence") base_->frame()->eval();
   model::AugmentOptions aug;
@@ -234,17 +113,14 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
   int64_t log_n = 0;
   for (int64_t s = start; s < total; ++s) {
     if (stop_now()) {
-      report_.finetune_seconds += since(t0);
+      report_.finetune_seconds += seconds_since(t0);
       return false;
     }
     const int64_t epoch = s / spe, pos = s % spe;
     if (epoch != order_epoch) order = sampler.epoch_order(mix64(o_.run.seed ^ mix64(uint64_t(task))), order_epoch = epoch);
     std::vector<formats::Window> global;
     for (int64_t i = pos * B; i < std::min(N, (pos + 1) * B); ++i) global.push_back(sampler.window(order[size_t(i)]));
-    if (!replay.empty()) {
-      Rng rr(o_.run.seed, stream_id(Stream::kReplayDraw, {uint64_t(task), uint64_t(s)}));
-      for (int i = 0; i < o_.replay_batch; ++i) global.push_back(replay[rr.below(replay.size())]);
-    }
+    method_->add_to_batch(*this, task, s, global);
     const int64_t G = int64_t(global.size());
     std::vector<uint8_t> mask(size_t(G * C));
     sampler.pad_mask(global.data(), G, mask.data());
@@ -283,7 +159,7 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
     log_n += G;
     progress.advance();
     if ((s + 1) % o_.run.log_every == 0 || s + 1 == total) {
-      double dt = since(t_log);
+      double dt = seconds_since(t_log);
       metrics_->write({{"task", task}, {"phase", "finetune"}, {"step", s + 1}, {"global_step", global_step_},
                        {"epoch", epoch + 1}, {"loss", r.loss}, {"grad_norm", r.grad_norm}, {"lr", lr},
                        {"samples_per_s", dt > 0 ? log_n / dt : 0.0}});
@@ -303,27 +179,27 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
       tasks_done_.push_back(task);
       if (o_.meta_tasks != "pretrain") D_[task] = eps;
       write_run_json();
-      save(counters(ki + 1, method_->meta_learns ? "meta" : "finetune", 0), {}, /*with_adapter*/ false);
+      save(counters(ki + 1, method_->first_phase(), 0), {}, /*with_adapter*/ false);
     } else if (epoch_end || (s + 1) % o_.run.checkpoint_every == 0) {
       save(counters(ki, "finetune", s + 1), {&opt});
     }
   }
   progress.finish();
-  report_.finetune_seconds += since(t0);
+  report_.finetune_seconds += seconds_since(t0);
   return true;
 }
 
 AdaptReport AdaptRun::run() {
   const auto t0 = Clock::now();
   const auto& o = o_;
-  method_ = &find_method(o.method, "--method");
+  method_ = make_method(o.method, "--method");
   OMLA_CHECK(o.scope == "sequence" || o.scope == "all", "--scope", "use sequence or all");
   OMLA_CHECK(o.meta_tasks == "all" || o.meta_tasks == "pretrain", "--meta-tasks", "use all or pretrain");
   OMLA_CHECK(!o.out.empty(), "--out", "name the run folder");
   OMLA_CHECK(!o.tasks.empty(), "--tasks", "no adaptation task");
   OMLA_CHECK(o.optim.batch > 0 && o.epochs > 0, "--batch", "batch and epochs must be > 0");
   OMLA_CHECK(o.meta.meta_batch > 0 && o.meta.iterations >= 0, "--meta-batch", "meta batch must be > 0");
-  adapters_ = method_->adapters;
+  adapters_ = method_->trains_adapters();
   const double lr0 = finetune_lr(o.optim, adapters_);
   OMLA_CHECK(std::isfinite(o.optim.lr) && o.optim.lr >= 0, "--lr", "must be a finite rate >= 0, got " << o.optim.lr);
   OMLA_CHECK(!o.optim.cosine || o.optim.lr_min <= lr0, "--lr-min",
@@ -362,7 +238,7 @@ AdaptReport AdaptRun::run() {
   if (!need_cache)
     images_ = std::make_unique<ImageData>(*store_, o.cameras, o.proprio, store_task_embeddings(*store_, text), cfg.history,
                                           cfg.image_size, cfg.proprio_dim);
-  if (method_->meta_learns) meta_sampler_ = std::make_unique<MetaSampler>(*store_, f_ve_, o.meta);
+  method_->prepare(*this);
   for (auto t : o.pretrain_tasks) D_[t] = task_episodes(*store_, t, o.pretrain_demos);
   for (auto t : o.tasks) task_episodes(*store_, t, o.demos);  // checks every task has enough demos now
   if (adapters_) {
@@ -375,7 +251,7 @@ AdaptReport AdaptRun::run() {
   // resume
   make_dirs(layout_.dir());
   int64_t ki0 = 0, step0 = 0, metrics_bytes = 0;
-  std::string phase0 = method_->meta_learns ? "meta" : "finetune";
+  std::string phase0 = method_->first_phase();
   bool has_opt = false, has_adapter = false;
   if (load_state(layout_.state_file(), resume_)) {
     auto& c = resume_.counters;
@@ -417,13 +293,9 @@ AdaptReport AdaptRun::run() {
           inner_lrs_[i].copy_(find_tensor(resume_, "inner_lr." + std::to_string(i), layout_.state_file()));
       }
     }
-    if (method_->meta_learns && !(here && phase0 == "finetune")) {
-      int64_t start = here && phase0 == "meta" ? step0 : 0;
-      if (o.meta.iterations > 0) {
-        if (!run_meta(ki, task, start, here && has_opt && start > 0)) break;
-      } else {
-        write_epoch_file(task, layout_.meta_init_file(task));
-      }
+    if (!(here && phase0 == "finetune")) {
+      int64_t start = here ? step0 : 0;
+      if (!method_->before_task(*this, ki, task, start, here && has_opt && start > 0)) break;
     }
     int64_t start = here && phase0 == "finetune" ? step0 : 0;
     bool load_opt = here && phase0 == "finetune" && has_opt && start > 0;
@@ -433,11 +305,9 @@ AdaptReport AdaptRun::run() {
   report_.stopped = int64_t(tasks_done_.size()) < int64_t(o.tasks.size());
   report_.tasks_done = tasks_done_;
   if (dist_) dist_->barrier();
-  report_.seconds = since(t0);
+  report_.seconds = seconds_since(t0);
   return report_;
 }
-
-}  // namespace
 
 AdaptReport adapt(const AdaptOptions& options) { return AdaptRun(options).run(); }
 

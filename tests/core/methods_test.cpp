@@ -18,11 +18,20 @@ TEST(Methods, TheRegistryHoldsEachMethodOnceWithItsTraits) {
   }
   EXPECT_TRUE(find_method("omla").meta_learns && find_method("omla").adapters);
   EXPECT_TRUE(find_method("lora").adapters && !find_method("lora").meta_learns);
-  EXPECT_TRUE(find_method("er").replays && !find_method("er").adapters);
-  EXPECT_FALSE(find_method("seqft").replays || find_method("seqft").adapters);
+  EXPECT_FALSE(find_method("er").adapters || find_method("er").meta_learns);
+  EXPECT_FALSE(find_method("seqft").adapters || find_method("seqft").meta_learns);
   EXPECT_EQ(find_method("lora").label, "LoRA");
   EXPECT_EQ(registered_method("maml"), nullptr);
   test::expect_error([] { find_method("maml", "methods"); }, "methods", "unknown method 'maml'; use omla, lora, er or seqft");
+}
+
+TEST(Methods, AnAddedMethodJoinsTheRegistryOnceAndKeepsTheOthersInPlace) {
+  const MethodSpec* omla = registered_method("omla");
+  add_method({"core_test_toy", "Toy", false, false, true});
+  EXPECT_EQ(method_names().back(), "core_test_toy");
+  EXPECT_EQ(find_method("core_test_toy").label, "Toy");
+  EXPECT_EQ(registered_method("omla"), omla);  // earlier specs are not moved
+  test::expect_error([] { add_method({"lora", "LoRA 2", true, false, false}); }, "lora", "already registered");
 }
 
 }  // namespace omla

@@ -10,6 +10,9 @@
 #include <thread>
 
 #include "core/check.h"
+#include "core/methods.h"
+#include "core/sha256.h"
+#include "model/checkpoint.h"
 #include "tests/train/train_test_util.h"
 #include "train/loop.h"
 
@@ -165,6 +168,29 @@ TEST(Adapt, ErAndSeqftTrainTheWholeSequencePart) {
   bool changed = false;
   for (size_t i = 0; i < fs.size(); ++i) changed |= !torch::equal(fs[i].second, fb[i].second);
   EXPECT_TRUE(changed);
+}
+
+// The checksum of what a run trained for a task: its adapter's tensors, or the whole policy's.
+std::string trained_checksum(const TinyRun& run, const AdaptOptions& o, int64_t task) {
+  const std::string path = RunLayout(o.out).final_file(task);
+  auto base = model::Policy::load(run.base);
+  if (!find_method(o.method).adapters) return model::tensors_checksum(model::Policy::load(path).state());
+  auto flat = adapter_flat(base, path).contiguous();  // (adapter parameters,)
+  return sha256_hex(flat.data_ptr(), size_t(flat.numel()) * flat.element_size());
+}
+
+TEST(Adapt, EveryMethodTrainsTheSameTensorsForTheSameSeed) {
+  // the checksums are printed so that two builds (before and after a change of the loop) can be compared
+  TinyRun run("method_determinism");
+  for (const auto& method : method_names()) {
+    auto a = run.options(method, method + "_a"), b = run.options(method, method + "_b");
+    a.tasks = b.tasks = {2};
+    adapt(a);
+    adapt(b);
+    const std::string sum = trained_checksum(run, a, 2);
+    EXPECT_EQ(sum, trained_checksum(run, b, 2)) << method;
+    std::printf("trained checksum %s: %s\n", method.c_str(), sum.c_str());
+  }
 }
 
 TEST(Adapt, DeterministicForASeed) {
