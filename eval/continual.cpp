@@ -17,6 +17,10 @@ namespace omla::eval {
 
 namespace fs = std::filesystem;
 
+nlohmann::json ContinualEvalOptions::to_json() const {
+  return {{"rollout", rollout.to_json()}, {"epochs", epochs}, {"device", device}};
+}
+
 nlohmann::json MethodResults::to_json() const {
   return {{"method", method}, {"run_dir", run_dir}, {"record", record.to_json()}, {"metrics", metrics.to_json()}, {"evaluations", evaluations}};
 }

@@ -16,6 +16,8 @@ struct ContinualEvalOptions {
   RolloutOptions rollout;
   std::vector<int64_t> epochs;  // checkpoints to evaluate (empty = every one saved)
   std::string device = "cpu";
+
+  nlohmann::json to_json() const;  // every field
 };
 
 struct MethodResults {

@@ -32,6 +32,14 @@ namespace fs = std::filesystem;
 
 namespace omla::ingest {
 
+nlohmann::json LiberoOptions::to_json() const {
+  return {{"keep_convention", keep_convention}, {"image_size", image_size}, {"keys", keys},
+          {"demos", demos}, {"filter_keys", filter_keys}, {"order", order},
+          {"image_codec", image_codec}, {"lowdim_codec", lowdim_codec}, {"fps", fps},
+          {"depth", depth}, {"threads", threads}, {"max_abs", max_abs},
+          {"skip_bad_demos", skip_bad_demos}};
+}
+
 namespace {
 
 enum class Kind { image, depth, lowdim, reward, done };

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <vector>
 
@@ -22,6 +23,8 @@ struct LiberoOptions {
   int threads = 2;                    // reader thread overlaps HDF5 reads and image work with store writes
   double max_abs = 1e6;               // a low-dim value beyond this magnitude is garbage, like NaN/Inf (0 = no limit)
   bool skip_bad_demos = false;        // skip (and report) demos with such values instead of failing
+
+  nlohmann::json to_json() const;  // every field (keep it so when adding one)
 };
 
 struct IngestFileReport {

@@ -152,22 +152,54 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
 
 namespace {
 
-// a stage's record: done with these settings (key) -> skipped next time
+// a stage's key without what never changes a result: the experiment folder (paths are relative to it) and
+// thread counts (runs are deterministic for any)
+nlohmann::json result_settings(const nlohmann::json& j, const std::string& out) {
+  if (j.is_string()) {
+    const std::string v = j;
+    return v == out || v.rfind(out + "/", 0) == 0 ? nlohmann::json("<out>" + v.substr(out.size())) : j;
+  }
+  nlohmann::json r = j;
+  if (j.is_object()) {
+    r.erase("threads");
+    for (auto it = r.begin(); it != r.end(); ++it) it.value() = result_settings(it.value(), out);
+  } else if (j.is_array()) {
+    for (auto& v : r) v = result_settings(v, out);
+  }
+  return r;
+}
+
+// The stages' records: a stage done before with the same key is skipped. A stage's key is its complete
+// resolved options (to_json()) and the keys of the stages it reads, so that changing a setting re-runs its
+// stage and every stage after it, and nothing before. A plan runs nothing: it only derives the keys.
 struct Stages {
-  std::string dir;
+  std::string dir, out;  // <out>/stages, <out>
+  bool plan = false;
+  std::vector<StageKey> keys;  // in run order
   std::vector<std::pair<std::string, double>> seconds;
 
   std::string path(const std::string& stage) const { return dir + "/" + stage + ".json"; }
+  const nlohmann::json& key_of(const std::string& stage) const {
+    for (const auto& k : keys)
+      if (k.stage == stage) return k.key;
+    OMLA_FAIL(stage, "internal: a stage reads a stage that has not run before it");
+  }
   bool done(const std::string& stage, const nlohmann::json& key) const {
     std::vector<uint8_t> bytes;
     if (!read_file_if_exists(path(stage), bytes)) return false;
     auto j = nlohmann::json::parse(bytes.begin(), bytes.end(), nullptr, false);
     return j.is_object() && j.value("key", nlohmann::json()) == key;
   }
-  // `outputs`: what the stage writes; when it last ran with other settings they are that run's and are removed
-  // first (an interrupted run with the same settings keeps them, to resume)
+  // `options`: the stage's resolved options; `inputs`: the stages whose results it reads; `outputs`: what the
+  // stage writes; when it last ran with other settings they are that run's and are removed first (an
+  // interrupted run with the same settings keeps them, to resume)
   template <typename Fn>
-  void run(const std::string& stage, const nlohmann::json& key, Fn&& fn, const std::vector<std::string>& outputs = {}) {
+  void run(const std::string& stage, const nlohmann::json& options, const std::vector<std::string>& inputs, Fn&& fn,
+           const std::vector<std::string>& outputs = {}) {
+    nlohmann::json key = {{"options", result_settings(options, out)}, {"inputs", nlohmann::json::object()}};
+    for (const auto& i : inputs) key["inputs"][i] = key_of(i);
+    keys.push_back({stage, key, inputs});
+    if (plan) return;
     if (done(stage, key)) {
       std::cerr << "omla experiment: " << stage << ": done before with the same settings, reused\n";
       auto j = nlohmann::json::parse(read_text_file(path(stage)), nullptr, false);
@@ -232,15 +264,19 @@ struct Experiment {
   std::vector<int> all_tasks;                        // the suite's tasks
   std::vector<int64_t> pretrain_tasks, adapt_tasks;  // store task indices
   std::vector<std::string> demo_files;               // in store task order
+  std::vector<std::string> demo_stages;              // the stages that record them
   std::map<std::string, std::string> bases;          // encoder -> base checkpoint
   std::map<std::string, nlohmann::json> base_evals;  // encoder -> the base's results on its pretraining tasks
   std::vector<Run> runs;
 };
 
-Experiment start_experiment(const ExperimentConfig& c) {
-  Experiment x{c, sim::get_suite(c.suite), Stages{c.out + "/stages", {}}};
-  make_dirs(c.out + "/stages");
-  write_file_atomic(c.out + "/experiment.json", c.to_json().dump(2));
+// `plan`: only the stages' keys are derived; nothing is run or written
+Experiment start_experiment(const ExperimentConfig& c, bool plan) {
+  Experiment x{c, sim::get_suite(c.suite), Stages{c.out + "/stages", c.out, plan, {}, {}}};
+  if (!plan) {
+    make_dirs(c.out + "/stages");
+    write_file_atomic(c.out + "/experiment.json", c.to_json().dump(2));
+  }
   x.store = c.out + "/store.zarr";
   x.image_size = model::PolicyConfig::make(c.preset).image_size;
   x.recorded = std::max(c.pretrain_demos, *std::max_element(c.demo_counts.begin(), c.demo_counts.end()));
@@ -264,11 +300,11 @@ std::vector<int> base_tasks(const Experiment& x) {
 
 void record_suite(Experiment& x, const sim::SuiteSpec& s, const std::vector<int>& tasks, const std::string& dir) {
   for (int t : tasks) x.demo_files.push_back(dir + "/" + s.tasks[size_t(t)].name + "_demo.hdf5");
-  nlohmann::json key = {{"suite", s.name}, {"tasks", tasks}, {"demos", x.recorded}, {"size", 128}, {"expert", sim::kExpertVersion}};
-  x.stages.run("demos-" + s.name, key, [&] {
-    sim::RecordOptions ro;
-    ro.demos = int(x.recorded);
-    ro.threads = x.c.threads;
+  sim::RecordOptions ro;
+  ro.demos = int(x.recorded);
+  ro.threads = x.c.threads;
+  x.demo_stages.push_back("demos-" + s.name);
+  x.stages.run(x.demo_stages.back(), {{"suite", s.name}, {"tasks", tasks}, {"record", ro.to_json()}}, {}, [&] {
     for (int t : tasks) sim::record_task(s, t, ro, dir);
   });
 }
@@ -285,12 +321,11 @@ void record_demos(Experiment& x) {
 
 // 2. the episode store (tasks in suite order, images at the policy's size)
 void ingest_demos(Experiment& x) {
-  x.stages.run("ingest", {{"files", x.demo_files}, {"image_size", x.image_size}, {"demos", x.recorded}, {"expert", sim::kExpertVersion}}, [&] {
-    ingest::LiberoOptions lo;
-    lo.image_size = x.image_size;
-    lo.order = x.demo_files;
-    ingest::ingest_libero(x.demo_files, x.store, lo);
-  });
+  ingest::LiberoOptions lo;
+  lo.image_size = x.image_size;
+  lo.order = x.demo_files;
+  x.stages.run("ingest", {{"files", x.demo_files}, {"store", x.store}, {"ingest", lo.to_json()}}, x.demo_stages,
+               [&] { ingest::ingest_libero(x.demo_files, x.store, lo); });
 }
 
 train::PretrainOptions pretrain_options(const Experiment& x, const std::string& enc) {
@@ -330,37 +365,40 @@ RolloutOptions rollout_options(const ExperimentConfig& c, const std::string& sui
   return ro;
 }
 
-// 3. pretraining, with the base's learning curve; returns the stage's key, which the stages built on the base extend
-nlohmann::json pretrain_base(Experiment& x, const std::string& enc) {
+std::string pretrain_stage(const std::string& enc) { return "pretrain-" + enc; }
+std::string features_stage(const std::string& enc) { return "features-" + enc; }
+
+// 3. pretraining, with the base's learning curve (evaluated every curve_every steps; its points are results)
+void pretrain_base(Experiment& x, const std::string& enc) {
   const auto& c = x.c;
   const std::string base = c.out + "/base_" + enc + ".safetensors";
   x.bases[enc] = base;
   const train::PretrainOptions po = pretrain_options(x, enc);
-  // the stage is keyed by every pretraining setting and the curve's evaluation
-  nlohmann::json pkey = {{"options", po.to_json()}, {"curve_scenes", c.curve_scenes}, {"max_steps", c.max_steps}};
-  x.stages.run("pretrain-" + enc, pkey, [&] {
+  RolloutOptions curve = rollout_options(c, base_suite(c), c.curve_scenes);
+  curve.seeds = {0};
+  const nlohmann::json options = {{"pretrain", po.to_json()},
+                                  {"curve", c.curve_every > 0 ? curve.to_json() : nlohmann::json()},
+                                  {"curve_tasks", base_tasks(x)}};
+  x.stages.run(pretrain_stage(enc), options, {"ingest"}, [&] {
     train::PretrainHooks hooks;
     if (c.curve_every > 0)
       hooks.evaluate = [&](const model::Policy& policy) {
-        RolloutOptions ro = rollout_options(c, base_suite(c), c.curve_scenes);
-        ro.seeds = {0};
-        auto summary = summarize(evaluate_tasks(policy, base_tasks(x), ro));
+        auto summary = summarize(evaluate_tasks(policy, base_tasks(x), curve));
         std::cerr << "omla experiment: base at this step: " << describe_summary(summary) << "\n";
         return summary;
       };
     train::pretrain(po, hooks);
   }, {base, pretrain_layout(base).dir()});
-  return pkey;
 }
 
 // the base on its own pretraining tasks: whether it learned them says how to read the adaptation table
-void evaluate_base(Experiment& x, const std::string& enc, const nlohmann::json& pkey) {
+void evaluate_base(Experiment& x, const std::string& enc) {
   const auto& c = x.c;
   const std::string base = x.bases.at(enc), base_eval = c.out + "/base_" + enc + "_eval.json";
-  x.stages.run("eval-base-" + enc, {{"base", pkey}, {"scenes", c.scenes}, {"eval_seeds", c.eval_seeds}, {"max_steps", c.max_steps}}, [&] {
-    RolloutOptions ro = rollout_options(c, base_suite(c), c.scenes);
-    ro.videos = 1;
-    ro.video_dir = c.out + "/base_" + enc + "_videos";
+  RolloutOptions ro = rollout_options(c, base_suite(c), c.scenes);
+  ro.videos = 1;
+  ro.video_dir = c.out + "/base_" + enc + "_videos";
+  x.stages.run("eval-base-" + enc, {{"rollout", ro.to_json()}, {"tasks", base_tasks(x)}}, {pretrain_stage(enc)}, [&] {
     auto policy = model::Policy::load(base);
     auto all = evaluate_tasks(policy, base_tasks(x), ro);
     nlohmann::json results = nlohmann::json::array();
@@ -368,74 +406,72 @@ void evaluate_base(Experiment& x, const std::string& enc, const nlohmann::json& 
     write_file_atomic(base_eval, nlohmann::json{{"base", base}, {"rollout", ro.to_json()}, {"tasks", results},
                                                 {"summary", summarize(all)}}.dump(2));
   });
-  x.base_evals[enc] = nlohmann::json::parse(read_text_file(base_eval));
+  if (!x.stages.plan) x.base_evals[enc] = nlohmann::json::parse(read_text_file(base_eval));
 }
 
 // 4. the feature cache of the base
-void cache_base_features(Experiment& x, const std::string& enc, const nlohmann::json& pkey) {
-  x.stages.run("features-" + enc, {{"base", pkey}}, [&] {
-    features::FeatureCacheOptions fo;
-    fo.checkpoint = x.bases.at(enc);
-    features::cache_features(x.store, fo);
-  });
+void cache_base_features(Experiment& x, const std::string& enc) {
+  features::FeatureCacheOptions fo;
+  fo.checkpoint = x.bases.at(enc);
+  x.stages.run(features_stage(enc), {{"store", x.store}, {"features", fo.to_json()}}, {pretrain_stage(enc)},
+               [&] { features::cache_features(x.store, fo); });
 }
 
 std::string run_dir(const ExperimentConfig& c, const std::string& enc, const std::string& method, int64_t demos, uint64_t seed) {
   return c.out + "/runs/" + enc + "_" + method + "_d" + std::to_string(demos) + "_s" + std::to_string(seed);
 }
 
-// 5. continual adaptation of the base with one method, demo count and seed; returns the stage's key
-nlohmann::json adapt_base(Experiment& x, const Run& r, const nlohmann::json& pkey, const std::string& tag) {
+train::AdaptOptions adapt_options(const Experiment& x, const Run& r) {
   const auto& c = x.c;
-  nlohmann::json akey = {{"base", pkey}, {"method", r.method}, {"demos", r.demos}, {"seed", r.seed}, {"epochs", c.epochs},
-                         {"save_every", c.save_every}, {"meta_iterations", c.meta_iterations}, {"rank", c.lora_rank},
-                         {"scenario", c.scenario}, {"tasks", x.adapt_tasks}, {"pretrain_tasks", x.pretrain_tasks}};
-  x.stages.run("adapt-" + tag, akey, [&] {
-    train::AdaptOptions ao;
-    ao.method = r.method;
-    ao.store = x.store;
-    ao.base = x.bases.at(r.encoder);
-    ao.out = r.dir;
-    ao.tasks = x.adapt_tasks;
-    ao.pretrain_tasks = x.pretrain_tasks;
-    ao.demos = r.demos;
-    ao.pretrain_demos = c.pretrain_demos;
-    ao.epochs = c.epochs;
-    ao.save_every = c.save_every;
-    ao.meta.iterations = c.meta_iterations;
-    ao.lora.rank(c.lora_rank).alpha(c.lora_rank);
-    ao.meta_tasks = c.scenario == "S2" ? "pretrain" : "all";
-    ao.run.seed = r.seed;
-    train::adapt(ao);
-  }, {r.dir});
-  return akey;
+  train::AdaptOptions ao;
+  ao.method = r.method;
+  ao.store = x.store;
+  ao.base = x.bases.at(r.encoder);
+  ao.out = r.dir;
+  ao.tasks = x.adapt_tasks;
+  ao.pretrain_tasks = x.pretrain_tasks;
+  ao.demos = r.demos;
+  ao.pretrain_demos = c.pretrain_demos;
+  ao.epochs = c.epochs;
+  ao.save_every = c.save_every;
+  ao.meta.iterations = c.meta_iterations;
+  ao.lora.rank(c.lora_rank).alpha(c.lora_rank);
+  ao.meta_tasks = c.scenario == "S2" ? "pretrain" : "all";
+  ao.run.seed = r.seed;
+  return ao;
+}
+
+// 5. continual adaptation of the base with one method, demo count and seed
+void adapt_base(Experiment& x, const Run& r, const std::string& tag) {
+  const train::AdaptOptions ao = adapt_options(x, r);
+  x.stages.run("adapt-" + tag, ao.to_json(), {pretrain_stage(r.encoder), features_stage(r.encoder)},
+               [&] { train::adapt(ao); }, {r.dir});
 }
 
 // 6. the run's closed-loop evaluation after every saved epoch: its success record and transfer metrics
-MethodResults evaluate_adapted(Experiment& x, const Run& r, const nlohmann::json& akey, const std::string& tag) {
+MethodResults evaluate_adapted(Experiment& x, const Run& r, const std::string& tag) {
   const auto& c = x.c;
-  nlohmann::json ekey = {{"adapt", akey}, {"scenes", c.scenes}, {"eval_seeds", c.eval_seeds}, {"max_steps", c.max_steps}};
   const std::string eval_file = r.dir + "/eval.json";
-  x.stages.run("eval-" + tag, ekey, [&] {
-    ContinualEvalOptions eo;
-    eo.rollout = rollout_options(c, c.suite, c.scenes);
-    eo.rollout.videos = 2;
-    eo.rollout.video_dir = r.dir + "/videos";
-    write_file_atomic(eval_file, evaluate_run(r.dir, eo).to_json().dump(2));
-  });
+  ContinualEvalOptions eo;
+  eo.rollout = rollout_options(c, c.suite, c.scenes);
+  eo.rollout.videos = 2;
+  eo.rollout.video_dir = r.dir + "/videos";
+  x.stages.run("eval-" + tag, eo.to_json(), {"adapt-" + tag},
+               [&] { write_file_atomic(eval_file, evaluate_run(r.dir, eo).to_json().dump(2)); });
+  if (x.stages.plan) return {};
   return MethodResults::from_json(nlohmann::json::parse(read_text_file(eval_file)));
 }
 
 // 5 and 6 for every method, demo count and seed of the encoder
-void adapt_and_evaluate(Experiment& x, const std::string& enc, const nlohmann::json& pkey) {
+void adapt_and_evaluate(Experiment& x, const std::string& enc) {
   const auto& c = x.c;
   for (auto demos : c.demo_counts)
     for (auto seed : c.seeds)
       for (auto& method : c.methods) {
         Run r{enc, method, demos, seed, run_dir(c, enc, method, demos, seed), {}};
         const std::string tag = enc + "-" + method + "-d" + std::to_string(demos) + "-s" + std::to_string(seed);
-        const nlohmann::json akey = adapt_base(x, r, pkey, tag);
-        r.results = evaluate_adapted(x, r, akey, tag);
+        adapt_base(x, r, tag);
+        r.results = evaluate_adapted(x, r, tag);
         x.runs.push_back(r);
       }
 }
@@ -585,19 +621,29 @@ ExperimentReport write_experiment_report(const Experiment& x) {
   return rep;
 }
 
+void run_stages(Experiment& x) {
+  record_demos(x);
+  ingest_demos(x);
+  for (auto& enc : x.c.encoders) {
+    pretrain_base(x, enc);
+    evaluate_base(x, enc);
+    cache_base_features(x, enc);
+    adapt_and_evaluate(x, enc);
+  }
+}
+
 }  // namespace
 
 ExperimentReport run_experiment(const ExperimentConfig& c) {
-  Experiment x = start_experiment(c);
-  record_demos(x);
-  ingest_demos(x);
-  for (auto& enc : c.encoders) {
-    const nlohmann::json pkey = pretrain_base(x, enc);
-    evaluate_base(x, enc, pkey);
-    cache_base_features(x, enc, pkey);
-    adapt_and_evaluate(x, enc, pkey);
-  }
+  Experiment x = start_experiment(c, /*plan*/ false);
+  run_stages(x);
   return write_experiment_report(x);
+}
+
+std::vector<StageKey> experiment_stage_keys(const ExperimentConfig& c) {
+  Experiment x = start_experiment(c, /*plan*/ true);
+  run_stages(x);
+  return x.stages.keys;
 }
 
 }  // namespace omla::pipeline

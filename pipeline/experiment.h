@@ -63,4 +63,15 @@ struct ExperimentReport {
 // Runs (or continues) the experiment; throws omla::Error naming the stage and file on failure.
 ExperimentReport run_experiment(const ExperimentConfig& config);
 
+// A stage of an experiment and the key that decides whether its last result is reused: its complete resolved
+// options (to_json(); paths relative to the experiment's out, thread counts left out) and the keys of the
+// stages it reads.
+struct StageKey {
+  std::string stage;                // "ingest", "pretrain-A0", "adapt-A0-omla-d20-s0", ...
+  nlohmann::json key;               // {"options": ..., "inputs": {stage: key}}
+  std::vector<std::string> inputs;  // the stages it reads
+};
+// The stages run_experiment runs for `config`, in order, with their keys; runs and writes nothing.
+std::vector<StageKey> experiment_stage_keys(const ExperimentConfig& config);
+
 }  // namespace omla::pipeline

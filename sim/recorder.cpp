@@ -17,6 +17,23 @@
 
 namespace omla::sim {
 
+nlohmann::json RecordOptions::to_json() const {
+  const EnvOptions& e = env;
+  const ExpertOptions& x = expert;
+  return {{"demos", demos},
+          {"first_seed", first_seed},
+          {"max_failures", max_failures},
+          {"threads", threads},
+          {"gzip", gzip},
+          {"write_hdf5", write_hdf5},
+          {"env", {{"width", e.width}, {"height", e.height}, {"depth", e.depth}, {"render", e.render},
+                   {"max_steps", e.max_steps}, {"control_hz", e.control_hz}, {"timestep", e.timestep},
+                   {"multisamples", e.multisamples}, {"max_translation", e.max_translation}, {"max_yaw", e.max_yaw}}},
+          {"expert", {{"waypoint_noise", x.waypoint_noise}, {"action_noise", x.action_noise},
+                      {"max_extra_wait", x.max_extra_wait}, {"max_retries", x.max_retries}, {"target", x.target},
+                      {"version", kExpertVersion}}}};
+}
+
 Episode run_expert_episode(Env& env, int task, uint64_t seed, const ExpertOptions& options) {
   Episode e;
   e.task = task;

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <nlohmann/json_fwd.hpp>
 #include <string>
 
 #include "sim/env.h"
@@ -22,6 +23,8 @@ struct RecordOptions {
   bool write_hdf5 = true;      // false: only run and hand demos to the sink
   EnvOptions env;              // image size, depth, step limit, ...
   ExpertOptions expert;
+
+  nlohmann::json to_json() const;  // every field, env and expert included (keep it so when adding one)
 };
 
 struct RecordStats {

@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <map>
+#include <set>
+
 #include "core/check.h"
 #include "tests/scratch_dir.h"
 
@@ -24,6 +27,105 @@ TEST(Experiment, ConfigsParseWithDefaultsAndRejectMistakes) {
   EXPECT_THROW(ExperimentConfig::from_json(nlohmann::json::parse(R"({"scenes": "many"})")), Error);
   EXPECT_THROW(ExperimentConfig::from_json(nlohmann::json::parse(R"({"scenario": "S3"})")), Error);
   EXPECT_THROW(ExperimentConfig::builtin("nope"), Error);
+}
+
+namespace {
+
+// stage -> key
+std::map<std::string, nlohmann::json> keys_by_stage(const ExperimentConfig& c) {
+  std::map<std::string, nlohmann::json> keys;
+  for (const auto& k : experiment_stage_keys(c)) {
+    EXPECT_TRUE(keys.emplace(k.stage, k.key).second) << "stage " << k.stage << " twice";
+  }
+  return keys;
+}
+
+bool starts_with_any(const std::string& stage, const std::vector<std::string>& prefixes) {
+  for (const auto& p : prefixes)
+    if (stage.rfind(p, 0) == 0) return true;
+  return false;
+}
+
+}  // namespace
+
+TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothingBefore) {
+  ExperimentConfig c;
+  c.out = "/tmp/omla_experiment_keys";
+  c.methods = {"er", "omla"};
+  c.curve_every = 100;  // the base's learning curve is a result of pretraining
+  const auto plan = experiment_stage_keys(c);
+  const auto before = keys_by_stage(c);
+  // every setting (a new one fails here until it is listed): a changed value, and the stages it changes
+  // itself (prefixes); the stages reading those change with them, all others must not
+  const std::map<std::string, std::pair<nlohmann::json, std::vector<std::string>>> changes = {
+      {"name", {"renamed", {}}},
+      {"out", {"/tmp/omla_experiment_keys_moved", {}}},  // paths are relative to it: a moved folder is reused
+      {"suite", {"tabletop-spatial", {"demos-", "ingest", "pretrain-", "eval-"}}},
+      {"preset", {"paper", {"ingest", "pretrain-"}}},
+      {"encoders", {{"A0", "A1"}, {}}},  // adds A1's stages
+      {"methods", {{"er", "omla", "lora"}, {}}},
+      {"demo_counts", {{20, 10}, {}}},
+      {"seeds", {{0, 1}, {}}},
+      {"scenario", {"S2", {"adapt-"}}},
+      {"other_suite", {"tabletop-object", {}}},  // only S1 records it
+      {"history", {4, {"pretrain-"}}},
+      {"gmm_modes", {3, {"pretrain-"}}},
+      {"goal_loss", {1.0, {"pretrain-"}}},
+      {"text_film", {true, {"pretrain-"}}},
+      {"pretrain_demos", {30, {"demos-", "pretrain-", "adapt-"}}},
+      {"pretrain_steps", {10, {"pretrain-"}}},
+      {"pretrain_lr", {1e-4, {"pretrain-"}}},
+      {"pretrain_batch", {8, {"pretrain-"}}},
+      {"pretrain_window", {1, {"pretrain-"}}},
+      {"sequence_epochs", {2, {"pretrain-"}}},
+      {"sequence_lr", {1e-4, {"pretrain-"}}},
+      {"curve_every", {50, {"pretrain-"}}},
+      {"curve_scenes", {2, {"pretrain-"}}},
+      {"epochs", {3, {"adapt-"}}},
+      {"save_every", {1, {"adapt-"}}},
+      {"meta_iterations", {5, {"adapt-"}}},
+      {"lora_rank", {4, {"adapt-"}}},
+      {"scenes", {3, {"eval-"}}},
+      {"eval_seeds", {{0}, {"eval-"}}},
+      {"max_steps", {100, {"pretrain-", "eval-"}}},
+      {"threads", {1, {}}},  // results are the same for any thread count
+      {"maps", {false, {}}},  // the report's figure only
+  };
+  const nlohmann::json settings = c.to_json();
+  for (auto it = settings.begin(); it != settings.end(); ++it) {
+    const std::string setting = it.key();
+    auto change = changes.find(setting);
+    ASSERT_NE(change, changes.end()) << "setting " << setting << ": say which stages a change of it re-runs";
+    nlohmann::json j = settings;
+    j[setting] = change->second.first;
+    const auto changed_plan = experiment_stage_keys(ExperimentConfig::from_json(j));
+    // changed: a stage that is new, or whose key differs
+    std::set<std::string> changed;
+    for (const auto& k : changed_plan)
+      if (!before.count(k.stage) || before.at(k.stage) != k.key) changed.insert(k.stage);
+    for (const auto& k : changed_plan) {
+      if (!before.count(k.stage)) continue;  // a stage only the new settings run
+      bool reads_changed = false;
+      for (const auto& i : k.inputs) reads_changed |= changed.count(i) > 0;
+      const bool changes_itself = starts_with_any(k.stage, change->second.second);
+      EXPECT_EQ(changed.count(k.stage) > 0, reads_changed || changes_itself)
+          << setting << ": stage " << k.stage << (reads_changed ? " reads a changed stage" : "")
+          << (changes_itself ? " is one the setting changes" : "");
+      if (changes_itself && !reads_changed) {
+        EXPECT_NE(before.at(k.stage)["options"], k.key["options"]) << setting << ": stage " << k.stage;
+      }
+    }
+  }
+  // the stages read what they are built on
+  auto inputs_of = [&](const std::string& stage) {
+    for (const auto& k : plan)
+      if (k.stage == stage) return k.inputs;
+    ADD_FAILURE() << "no stage " << stage;
+    return std::vector<std::string>();
+  };
+  EXPECT_EQ(inputs_of("ingest"), std::vector<std::string>({"demos-tabletop-object"}));
+  EXPECT_EQ(inputs_of("adapt-A0-omla-d20-s0"), std::vector<std::string>({"pretrain-A0", "features-A0"}));
+  EXPECT_EQ(inputs_of("eval-A0-omla-d20-s0"), std::vector<std::string>({"adapt-A0-omla-d20-s0"}));
 }
 
 }  // namespace omla::pipeline
