@@ -298,6 +298,17 @@ std::string resolved_config(const CLI::App* verb) {
   const std::string name = verb_path(verb);
   std::string body = verb->config_to_str(true, false);
   if (!body.empty() && body.back() != '\n') body += '\n';
+  // an empty list (a default like --train-only's) is written as the text "[]", which would read back as a list
+  // of one "[]": left out, the option keeps its empty default
+  std::string kept;
+  for (size_t pos = 0; pos < body.size();) {
+    const size_t end = body.find('\n', pos);
+    const std::string line = body.substr(pos, end - pos);
+    const bool empty_list = line.size() > 5 && (line.compare(line.size() - 5, 5, "=\"[]\"") == 0 || line.compare(line.size() - 3, 3, "=[]") == 0);
+    if (!empty_list) kept += line + "\n";
+    pos = end == std::string::npos ? body.size() : end + 1;
+  }
+  body = kept;
   return "# omla " + name + ": resolved settings\n" + body;
 }
 
