@@ -10,7 +10,7 @@
 //   <out>/task_<k>/model_epoch_<e>.safetensors     er / seqft: the whole policy after epoch e
 //   <out>/task_<k>/meta_init.safetensors           omla: the meta-learned adapter before fine-tuning
 //   <out>/task_<k>/final.safetensors               the last epoch's adapter (lora / omla) or policy (er / seqft)
-// k is the store task index (tasks of a store are in store order), e the 1-based epoch.
+// k is the suite's 1-based task number, as the user types it (store task index + 1), e the 1-based epoch.
 #pragma once
 
 #include <cstdint>
@@ -28,7 +28,8 @@ class RunLayout {
   std::string metrics() const { return dir_ + "/metrics.jsonl"; }
   std::string state_dir() const { return dir_ + "/state"; }
   std::string state_file() const { return state_dir() + "/state.pt"; }
-  std::string task_dir(int64_t task) const { return dir_ + "/task_" + std::to_string(task); }
+  // `task` is the store task index; the folder is named by the user's 1-based number
+  std::string task_dir(int64_t task) const { return dir_ + "/task_" + std::to_string(task + 1); }
   // lora/omla: adapter_epoch_<e>.safetensors; er/seqft: model_epoch_<e>.safetensors
   std::string epoch_file(int64_t task, int64_t epoch, bool adapters) const {
     return task_dir(task) + (adapters ? "/adapter_epoch_" : "/model_epoch_") + std::to_string(epoch) + ".safetensors";

@@ -15,6 +15,7 @@ TEST(RunLayout, EpochFilesAreTheNamesEpochFileWrites) {
   const std::string dir = scratch.path();
   RunLayout layout(dir);
   fs::create_directories(layout.task_dir(5));
+  EXPECT_EQ(layout.task_dir(5), dir + "/task_6");  // store index 5 is task 6, as the user numbers it
   auto touch = [](const std::string& p) { std::ofstream(p) << "x"; };
   touch(layout.epoch_file(5, 3, true));
   touch(layout.epoch_file(5, 10, true));
