@@ -42,7 +42,7 @@ std::vector<torch::Tensor> trained_parameters(model::Policy& p, const std::vecto
   };
   pick(*p.frame(), "frame.");
   pick(*p.sequence(), "sequence.");
-  OMLA_CHECK(!out.empty(), "--train-only", "no parameter name contains any of the given parts (see `omla model --parameters`)");
+  OMLA_CHECK(!out.empty(), "--train-only", "no parameter name contains any of the given parts (names read like frame.resnets.0.film.1.weight or sequence.head.trunk.0.weight)");
   return out;
 }
 
@@ -86,8 +86,8 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     c.goal_head = o.goal_loss > 0;
     return c;
   };
-  model::Policy policy = o.init.empty() ? model::Policy(fresh_config(), device, torch::kFloat32, o.run.seed)
-                                        : model::Policy::load(o.init, device);
+  const bool fresh = o.init.empty();  // else the checkpoint's statistics are kept, not re-measured
+  model::Policy policy = fresh ? model::Policy(fresh_config(), device, torch::kFloat32, o.run.seed) : model::Policy::load(o.init, device);
   const model::PolicyConfig config = policy.config();
   OMLA_CHECK(o.goal_loss == 0 || config.goal_head, "--goal-loss", "the --init checkpoint " << o.init << " has no grasp-point head");
   OMLA_CHECK(o.window >= 0 && o.window <= config.history, "--window",
@@ -103,12 +103,12 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     for (auto e : task_episodes(*store, t, o.demos)) episodes.push_back(e);
   formats::WindowSampler sampler(training_window_spec(window), store->episode_ends(), episodes);
   // each dimension learned on its own scale: constants are output, switches are Bernoulli (no NLL without a floor)
-  const model::ActionSpec action_spec = o.init.empty() ? find_action_spec(*store, episodes) : policy.action_spec();
-  if (o.init.empty()) policy.set_action_spec(action_spec);
+  const model::ActionSpec action_spec = fresh ? find_action_spec(*store, episodes) : policy.action_spec();
+  if (fresh) policy.set_action_spec(action_spec);
   if (lead) std::cerr << "pretrain: action dimensions: " << action_spec.describe() << "\n";
   const torch::Tensor task_embeddings = store_task_embeddings(*store, text);
   ImageData data(*store, o.cameras, o.proprio, task_embeddings, window, config.image_size, config.proprio_dim);
-  if (o.init.empty()) {
+  if (fresh) {
     const auto [proprio_mean, proprio_std] = data.proprio_stats(episodes);
     policy.set_proprio_stats(proprio_mean, proprio_std);
   }
@@ -123,7 +123,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     if (lead) std::cerr << "pretrain: grasp-point loss on " << labelled << " frames before a grasp (weight " << o.goal_loss << ")\n";
   }
   // what tells the pretraining tasks apart, at unit scale (the shared words of the instructions cancel)
-  if (o.init.empty()) policy.set_task_stats(task_embeddings.index_select(0, torch::tensor(o.tasks, torch::kLong)));
+  if (fresh) policy.set_task_stats(task_embeddings.index_select(0, torch::tensor(o.tasks, torch::kLong)));
   const int64_t N = sampler.num_windows();
   OMLA_CHECK(N > 0, "--tasks", "the pretraining tasks have no windows");
   // phase 2: every full-history window of the pretraining episodes, sequence_epochs times
