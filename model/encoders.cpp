@@ -72,13 +72,15 @@ void ViltEncoderImpl::reset() {
   ln = register_module("ln", torch::nn::LayerNorm(torch::nn::LayerNormOptions({e})));
   out = register_module("out", torch::nn::Linear(e, config.embed));
 }
-torch::Tensor ViltEncoderImpl::forward(const std::vector<torch::Tensor>& images, const torch::Tensor& task) {
+torch::Tensor ViltEncoderImpl::forward(const std::vector<torch::Tensor>& images, const torch::Tensor& task,
+                                       const LoraView* lora, int slot_base) {
+  auto slot = [&](int i) { return slot_base < 0 ? -1 : slot_base + i; };
   const int64_t n = task.size(0), e = config.spatial_embed, cams = config.cameras;
   std::vector<torch::Tensor> seq;
   seq.push_back((spatial_token + modality[0]).expand({n, 1, e}));
   torch::Tensor gamma, beta;  // (N, 1, E) each
   if (film) {
-    auto gb = lora_linear(task, film, -1, nullptr).unsqueeze(1).chunk(2, 2);
+    auto gb = lora_linear(task, film, slot(0), lora).unsqueeze(1).chunk(2, 2);
     gamma = gb[0];
     beta = gb[1];
   }
@@ -92,7 +94,7 @@ torch::Tensor ViltEncoderImpl::forward(const std::vector<torch::Tensor>& images,
   torch::Tensor none;
   for (size_t i = 0; i < layers->size(); ++i) x = layers[i]->as<TransformerLayerImpl>()->forward(x, none);
   auto s = ln(x.select(1, 0));                            // (N, E)
-  return lora_linear(s, out, -1, nullptr).unsqueeze(1);  // (N, 1, D)
+  return lora_linear(s, out, slot(film ? 1 : 0), lora).unsqueeze(1);  // (N, 1, D)
 }
 
 // ---- A1 -----------------------------------------------------------------------------------------
@@ -137,13 +139,15 @@ void ResNetFilmEncoderImpl::reset() {
   keypoints = register_module("keypoints", torch::nn::Conv2d(torch::nn::Conv2dOptions(2 * w, w, 1)));
   out = register_module("out", torch::nn::Linear(2 * w, config.embed));
 }
-torch::Tensor ResNetFilmEncoderImpl::forward(const torch::Tensor& image, const torch::Tensor& task) {
+torch::Tensor ResNetFilmEncoderImpl::forward(const torch::Tensor& image, const torch::Tensor& task, const LoraView* lora,
+                                             int slot_base) {
+  auto slot = [&](int i) { return slot_base < 0 ? -1 : slot_base + i; };
   auto h = torch::relu(bn1(conv(conv1, image)));
   h = torch::max_pool2d(h, 3, 2, 1);
   for (size_t i = 0; i < blocks->size(); ++i) {
     h = blocks[i]->as<BasicBlockImpl>()->forward(h);
     if (!film) continue;
-    auto gb = lora_linear(task, torch::nn::Linear(film->ptr<torch::nn::LinearImpl>(i)), -1, nullptr);  // (N, 2 ch)
+    auto gb = lora_linear(task, torch::nn::Linear(film->ptr<torch::nn::LinearImpl>(i)), slot(int(i)), lora);  // (N, 2 ch)
     auto parts = gb.chunk(2, 1);
     h = (1 + parts[0].unsqueeze(-1).unsqueeze(-1)) * h + parts[1].unsqueeze(-1).unsqueeze(-1);
   }
@@ -154,7 +158,7 @@ torch::Tensor ResNetFilmEncoderImpl::forward(const torch::Tensor& image, const t
   auto xs = torch::linspace(-1, 1, ww, f.options()).view({1, 1, 1, ww});
   auto ex = (attn * xs).sum({2, 3}), ey = (attn * ys).sum({2, 3});  // (N, K)
   auto kp = torch::stack({ex, ey}, -1).view({n, 2 * k});             // (N, 2K)
-  return lora_linear(kp, out, -1, nullptr);                          // (N, D)
+  return lora_linear(kp, out, slot(4), lora);                        // (N, D)
 }
 
 // ---- the per-frame part -------------------------------------------------------------------------
@@ -181,6 +185,42 @@ void PerFrameEncoderImpl::reset() {
   proprio_std = register_buffer("proprio_std", torch::ones({config.proprio_dim}));
   task_mean = register_buffer("task_mean", torch::zeros({config.text_dim}));
   task_scale = register_buffer("task_scale", torch::ones({1}));
+  slots_.clear();
+  if (vilt) {
+    if (vilt->film) slots_.push_back({"frame.vilt.film", "film", config.text_dim, vilt->film->weight.size(0)});
+    slots_.push_back({"frame.vilt.out", "visual_out", config.spatial_embed, config.embed});
+  } else {
+    for (int c = 0; c < config.cameras; ++c) {
+      auto* r = resnets[c]->as<ResNetFilmEncoderImpl>();
+      const std::string p = "frame.resnets." + std::to_string(c) + ".";
+      for (size_t i = 0; r->film && i < r->film->size(); ++i) {
+        const auto& w = r->film->ptr<torch::nn::LinearImpl>(i)->weight;
+        slots_.push_back({p + "film." + std::to_string(i), "film", w.size(1), w.size(0)});
+      }
+      slots_.push_back({p + "out", "visual_out", r->out->weight.size(1), r->out->weight.size(0)});
+    }
+  }
+}
+
+int PerFrameEncoderImpl::slot_index(const std::string& name) const {
+  for (size_t i = 0; i < slots_.size(); ++i)
+    if (slots_[i].name == name) return static_cast<int>(i);
+  return -1;
+}
+
+torch::nn::Linear PerFrameEncoderImpl::slot_linear(int slot) {
+  OMLA_CHECK(slot >= 0 && slot < static_cast<int>(slots_.size()), "slot", "no per-frame slot " << slot);
+  if (vilt) return slot == 0 && vilt->film ? vilt->film : vilt->out;
+  // per camera: its FiLM generators, then its out
+  int s = slot;
+  for (int c = 0; c < config.cameras; ++c) {
+    auto* r = resnets[c]->as<ResNetFilmEncoderImpl>();
+    const int films = r->film ? static_cast<int>(r->film->size()) : 0;
+    if (s < films) return torch::nn::Linear(r->film->ptr<torch::nn::LinearImpl>(size_t(s)));
+    if (s == films) return r->out;
+    s -= films + 1;
+  }
+  OMLA_FAIL("slot", "no per-frame slot " << slot);
 }
 
 torch::TensorOptions PerFrameEncoderImpl::tensor_options() const {
@@ -196,7 +236,7 @@ torch::Tensor PerFrameEncoderImpl::predict_goal(const torch::Tensor& visual, con
 }
 
 FrameFeatures PerFrameEncoderImpl::forward(const std::vector<torch::Tensor>& images, const torch::Tensor& proprio_in,
-                                           const torch::Tensor& task_in) {
+                                           const torch::Tensor& task_in, const LoraView* lora) {
   const auto opts = tensor_options();
   OMLA_CHECK(static_cast<int>(images.size()) == config.cameras, "images",
              "expected " << config.cameras << " camera image tensors, got " << images.size());
@@ -219,12 +259,20 @@ FrameFeatures PerFrameEncoderImpl::forward(const std::vector<torch::Tensor>& ima
   // standardised like the demos: positions of a few cm and finger gaps of mm become unit-scale inputs
   auto prop = (proprio_in.to(opts) - proprio_mean) / proprio_std;
 
+  if (lora)
+    OMLA_CHECK(lora->slot_to_param.size() == slots_.size() && lora->params, "adapter",
+               "adapter binding does not belong to this per-frame part");
   torch::Tensor img_tokens;  // (N, image_tokens, D)
   if (config.encoder == Encoder::A0) {
-    img_tokens = vilt->forward(imgs, task);
+    img_tokens = vilt->forward(imgs, task, lora, 0);
   } else {
     std::vector<torch::Tensor> per_cam;
-    for (int c = 0; c < config.cameras; ++c) per_cam.push_back(resnets[c]->as<ResNetFilmEncoderImpl>()->forward(imgs[c], task));
+    int slot_base = 0;
+    for (int c = 0; c < config.cameras; ++c) {
+      auto* r = resnets[c]->as<ResNetFilmEncoderImpl>();
+      per_cam.push_back(r->forward(imgs[c], task, lora, slot_base));
+      slot_base += (r->film ? static_cast<int>(r->film->size()) : 0) + 1;
+    }
     img_tokens = torch::stack(per_cam, 1);
   }
   FrameFeatures f;

@@ -41,8 +41,10 @@ class ViltEncoderImpl : public torch::nn::Cloneable<ViltEncoderImpl> {
  public:
   explicit ViltEncoderImpl(const PolicyConfig& c);
   void reset() override;
-  // images: one (N, 3, H, W) float per camera; task (N, E). Returns image tokens (N, 1, D).
-  torch::Tensor forward(const std::vector<torch::Tensor>& images, const torch::Tensor& task);
+  // images: one (N, 3, H, W) float per camera; task (N, E). Returns image tokens (N, 1, D). `lora` adapts
+  // film (slot slot_base) and out (slot_base + 1).
+  torch::Tensor forward(const std::vector<torch::Tensor>& images, const torch::Tensor& task,
+                        const LoraView* lora = nullptr, int slot_base = -1);
   PolicyConfig config;
   torch::nn::ModuleList patches{nullptr};  // of PatchEncoder, one per camera
   torch::nn::Linear text_proj{nullptr};    // E -> spatial_embed
@@ -74,7 +76,9 @@ class ResNetFilmEncoderImpl : public torch::nn::Cloneable<ResNetFilmEncoderImpl>
  public:
   explicit ResNetFilmEncoderImpl(const PolicyConfig& c);
   void reset() override;
-  torch::Tensor forward(const torch::Tensor& image, const torch::Tensor& task);  // (N,3,H,W), (N,E) -> (N, D)
+  // (N,3,H,W), (N,E) -> (N, D); `lora` adapts the FiLM generators (slots slot_base + 0..3) and out (+ 4).
+  torch::Tensor forward(const torch::Tensor& image, const torch::Tensor& task, const LoraView* lora = nullptr,
+                        int slot_base = -1);
   PolicyConfig config;
   torch::nn::Conv2d conv1{nullptr}, keypoints{nullptr};
   torch::nn::BatchNorm2d bn1{nullptr};
@@ -91,8 +95,16 @@ class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
   void reset() override;
   // images: one per camera (see prepare_images; uint8 (N,H,W,3) or float (N,3,H,W)); proprio (N, proprio_dim);
   // task (N, E) or (E) for all frames. Inputs are moved to this module's device. Returns FrameFeatures.
+  // `lora` (bound by Adapter::bind_frame) adapts the slots below.
   FrameFeatures forward(const std::vector<torch::Tensor>& images, const torch::Tensor& proprio,
-                        const torch::Tensor& task);
+                        const torch::Tensor& task, const LoraView* lora = nullptr);
+  // The adaptable linears, in slot order: per A1 camera c its FiLM generators "frame.resnets.<c>.film.<i>"
+  // (kind film, i = 0..3) and its output "frame.resnets.<c>.out" (kind visual_out); A0 "frame.vilt.film"
+  // (when text_film) and "frame.vilt.out". Adapting them from images lets a new task's words steer the visual
+  // features, which a frozen per-frame part (the feature cache) cannot.
+  const std::vector<LoraSlot>& slots() const { return slots_; }
+  int slot_index(const std::string& name) const;  // -1 when there is no such slot
+  torch::nn::Linear slot_linear(int slot);        // the base linear of a slot
   torch::TensorOptions tensor_options() const;  // the dtype and device of this module's parameters
   // The standardised grasp point (N, 3) from f_ve (N, F) and the raw task embedding (N, E) (config.goal_head).
   torch::Tensor predict_goal(const torch::Tensor& visual, const torch::Tensor& task);
@@ -107,6 +119,9 @@ class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
   torch::Tensor proprio_std;               // (proprio_dim,) divided by after it (buffer; the demos' std, floored)
   torch::Tensor task_mean;                 // (text_dim,) subtracted from the task embedding (buffer; see standardize_task)
   torch::Tensor task_scale;                // (1,) divided by after it (buffer)
+
+ private:
+  std::vector<LoraSlot> slots_;
 };
 TORCH_MODULE(PerFrameEncoder);
 

@@ -2,6 +2,7 @@
 #include "model/lora.h"
 
 #include <cmath>
+#include <functional>
 
 #include "core/check.h"
 #include "model/checkpoint.h"
@@ -16,32 +17,74 @@ bool matches(const LoraSlot& s, const std::vector<std::string>& targets) {
   return false;
 }
 
-std::vector<int> target_slots(const SequencePolicyImpl& seq, const LoraOptions& o) {
-  const auto& slots = seq.slots();
-  for (const auto& t : o.targets()) {
-    bool any = false;
-    for (const auto& s : slots) any = any || t == s.kind || t == s.name;
-    OMLA_CHECK(any, "targets", "LoRA target '" << t << "' names no linear of the sequence part; use q, k, v, out, "
-                                               "ff1, ff2, head or a slot name like temporal.0.q / head.trunk.0");
-  }
+bool is_frame_slot(const std::string& name) { return name.rfind("frame.", 0) == 0; }
+
+// The slots of one part that `o` targets.
+std::vector<int> part_slots(const std::vector<LoraSlot>& slots, const LoraOptions& o) {
   std::vector<int> out;
   for (size_t i = 0; i < slots.size(); ++i)
     if (matches(slots[i], o.targets())) out.push_back(static_cast<int>(i));
   return out;
 }
 
+// every target names a slot of the sequence part or (when given) of the per-frame part
+void check_targets(const SequencePolicyImpl& seq, const PerFrameEncoderImpl* frame, const LoraOptions& o) {
+  for (const auto& t : o.targets()) {
+    bool any = false;
+    for (const auto& s : seq.slots()) any = any || t == s.kind || t == s.name;
+    for (size_t i = 0; frame && i < frame->slots().size(); ++i)
+      any = any || t == frame->slots()[i].kind || t == frame->slots()[i].name;
+    OMLA_CHECK(any, "targets", "LoRA target '" << t << "' names no linear of the "
+                                               << (frame ? "policy" : "sequence part")
+                                               << "; use q, k, v, out, ff1, ff2, head, a slot name like temporal.0.q / "
+                                                  "head.trunk.0, or (adapting the per-frame part) film, visual_out");
+  }
+}
+
+// Binds `names` (those of one part) to `slots`: the shared half of bind and bind_frame.
+LoraView bind_slots(const std::vector<LoraSlot>& slots, const std::function<int(const std::string&)>& index_of,
+                    const std::vector<std::string>& names, bool frame_part, const std::vector<torch::Tensor>* p,
+                    const LoraOptions& options, bool training) {
+  LoraView v;
+  v.slot_to_param.assign(slots.size(), -1);
+  v.params = p;
+  v.scaling = options.scaling();
+  v.dropout = options.dropout();
+  v.training = training;
+  for (size_t i = 0; i < names.size(); ++i) {
+    if (is_frame_slot(names[i]) != frame_part) continue;
+    int s = index_of(names[i]);
+    OMLA_CHECK(s >= 0, "adapter", "adapter slot " << names[i] << " is not in this model");
+    const auto& slot = slots[size_t(s)];
+    const auto& A = (*p)[2 * i];
+    const auto& B = (*p)[2 * i + 1];
+    // (r, in) and (out, r), or G stacked adapters (G, r, in) and (G, out, r) (modules.h LoraView)
+    const bool stacked = A.dim() == 3 && B.dim() == 3 && A.size(0) == B.size(0);
+    OMLA_CHECK((stacked || (A.dim() == 2 && B.dim() == 2)) && A.size(-1) == slot.in && B.size(-2) == slot.out &&
+                   A.size(-2) == B.size(-1),
+               "adapter", "adapter tensors of " << names[i] << " are A " << shape_str(A) << ", B " << shape_str(B)
+                                                << "; the slot is " << slot.in << " -> " << slot.out);
+    v.slot_to_param[size_t(s)] = static_cast<int>(2 * i);
+  }
+  return v;
+}
+
 }  // namespace
 
 Adapter Adapter::create(const SequencePolicyImpl& seq, const LoraOptions& options, const std::string& base_checksum,
-                        uint64_t seed) {
+                        uint64_t seed, const PerFrameEncoderImpl* frame) {
   options.validate();
+  check_targets(seq, frame, options);
   Adapter a;
   a.options_ = options;
   a.base_checksum_ = base_checksum;
   auto cpu = torch::Generator(at::detail::createCPUGenerator(seed));
   const auto opts = seq.tensor_options();
-  for (int s : target_slots(seq, options)) {
-    const auto& slot = seq.slots()[s];
+  std::vector<LoraSlot> slots;
+  for (int s : part_slots(seq.slots(), options)) slots.push_back(seq.slots()[size_t(s)]);
+  if (frame)
+    for (int s : part_slots(frame->slots(), options)) slots.push_back(frame->slots()[size_t(s)]);
+  for (const auto& slot : slots) {
     a.slots_.push_back(slot.name);
     // kaiming_uniform(a = sqrt 5) on (r, in): bound = sqrt(6 / ((1 + a^2) fan_in)) = 1 / sqrt(in)
     const double bound = 1.0 / std::sqrt(static_cast<double>(slot.in));
@@ -67,10 +110,39 @@ int64_t Adapter::num_parameters() const {
   return n;
 }
 
-int64_t adapter_size(const SequencePolicyImpl& seq, const LoraOptions& options) {
+bool Adapter::adapts_frame() const {
+  for (const auto& s : slots_)
+    if (is_frame_slot(s)) return true;
+  return false;
+}
+
+std::vector<size_t> Adapter::sequence_param_indices() const {
+  std::vector<size_t> idx;
+  for (size_t i = 0; i < slots_.size(); ++i)
+    if (!is_frame_slot(slots_[i])) idx.insert(idx.end(), {2 * i, 2 * i + 1});
+  return idx;
+}
+
+Adapter Adapter::sequence_part() const {
+  Adapter a = *this;
+  a.slots_.clear();
+  a.params_.clear();
+  for (size_t i = 0; i < slots_.size(); ++i) {
+    if (is_frame_slot(slots_[i])) continue;
+    a.slots_.push_back(slots_[i]);
+    a.params_.insert(a.params_.end(), {params_[2 * i], params_[2 * i + 1]});
+  }
+  return a;
+}
+
+int64_t adapter_size(const SequencePolicyImpl& seq, const LoraOptions& options, const PerFrameEncoderImpl* frame) {
   options.validate();
+  check_targets(seq, frame, options);
   int64_t n = 0;
-  for (int s : target_slots(seq, options)) n += options.rank() * (seq.slots()[s].in + seq.slots()[s].out);
+  for (int s : part_slots(seq.slots(), options)) n += options.rank() * (seq.slots()[size_t(s)].in + seq.slots()[size_t(s)].out);
+  if (frame)
+    for (int s : part_slots(frame->slots(), options))
+      n += options.rank() * (frame->slots()[size_t(s)].in + frame->slots()[size_t(s)].out);
   return n;
 }
 
@@ -78,27 +150,16 @@ LoraView Adapter::bind(const SequencePolicyImpl& seq, const std::vector<torch::T
   const auto* p = params ? params : &params_;
   OMLA_CHECK(p->size() == 2 * slots_.size(), "adapter params",
              "expected " << 2 * slots_.size() << " adapter tensors (A, B per slot), got " << p->size());
-  LoraView v;
-  v.slot_to_param.assign(seq.slots().size(), -1);
-  v.params = p;
-  v.scaling = options_.scaling();
-  v.dropout = options_.dropout();
-  v.training = training;
-  for (size_t i = 0; i < slots_.size(); ++i) {
-    int s = seq.slot_index(slots_[i]);
-    OMLA_CHECK(s >= 0, "adapter", "adapter slot " << slots_[i] << " is not in this model");
-    const auto& slot = seq.slots()[s];
-    const auto& A = (*p)[2 * i];
-    const auto& B = (*p)[2 * i + 1];
-    // (r, in) and (out, r), or G stacked adapters (G, r, in) and (G, out, r) (modules.h LoraView)
-    const bool stacked = A.dim() == 3 && B.dim() == 3 && A.size(0) == B.size(0);
-    OMLA_CHECK((stacked || (A.dim() == 2 && B.dim() == 2)) && A.size(-1) == slot.in && B.size(-2) == slot.out &&
-                   A.size(-2) == B.size(-1),
-               "adapter", "adapter tensors of " << slots_[i] << " are A " << shape_str(A) << ", B " << shape_str(B)
-                                                << "; the slot is " << slot.in << " -> " << slot.out);
-    v.slot_to_param[s] = static_cast<int>(2 * i);
-  }
-  return v;
+  return bind_slots(seq.slots(), [&](const std::string& n) { return seq.slot_index(n); }, slots_, false, p, options_, training);
+}
+
+LoraView Adapter::bind_frame(const PerFrameEncoderImpl& frame, const std::vector<torch::Tensor>* params,
+                             bool training) const {
+  const auto* p = params ? params : &params_;
+  OMLA_CHECK(p->size() == 2 * slots_.size(), "adapter params",
+             "expected " << 2 * slots_.size() << " adapter tensors (A, B per slot), got " << p->size());
+  return bind_slots(frame.slots(), [&](const std::string& n) { return frame.slot_index(n); }, slots_, true, p, options_,
+                    training);
 }
 
 void Adapter::save(const std::string& path, const nlohmann::json& policy_config, const std::string& note_in) const {
@@ -170,20 +231,34 @@ void Adapter::set_requires_grad(bool on) {
   for (auto& p : params_) p.requires_grad_(on);
 }
 
+namespace {
+// W += (alpha / r) B A for every slot `view` binds; slot_linear(s) is the copy's linear of slot s
+template <class Part>
+void add_bound_slots(Part& part, const LoraView& view, const Adapter& adapter) {
+  torch::NoGradGuard ng;
+  for (size_t s = 0; s < view.slot_to_param.size(); ++s) {
+    const int i = view.slot_to_param[s];
+    if (i < 0) continue;
+    auto lin = part.slot_linear(static_cast<int>(s));
+    const auto& A = adapter.params()[size_t(i)];
+    const auto& B = adapter.params()[size_t(i) + 1];
+    lin->weight.add_(torch::matmul(B, A).to(lin->weight.options()) * view.scaling);
+  }
+}
+}  // namespace
+
 SequencePolicy merge_adapter(const SequencePolicyImpl& seq, const Adapter& adapter) {
   auto merged = std::dynamic_pointer_cast<SequencePolicyImpl>(seq.clone());
   OMLA_CHECK(merged, "adapter", "could not copy the sequence part");
-  auto view = adapter.bind(*merged);
-  torch::NoGradGuard ng;
-  for (size_t s = 0; s < view.slot_to_param.size(); ++s) {
-    int i = view.slot_to_param[s];
-    if (i < 0) continue;
-    auto lin = merged->slot_linear(static_cast<int>(s));
-    const auto& A = adapter.params()[i];
-    const auto& B = adapter.params()[i + 1];
-    lin->weight.add_(torch::matmul(B, A).to(lin->weight.options()) * view.scaling);
-  }
+  add_bound_slots(*merged, adapter.bind(*merged), adapter);
   return SequencePolicy(merged);
+}
+
+PerFrameEncoder merge_frame_adapter(const PerFrameEncoderImpl& frame, const Adapter& adapter) {
+  auto merged = std::dynamic_pointer_cast<PerFrameEncoderImpl>(frame.clone());
+  OMLA_CHECK(merged, "adapter", "could not copy the per-frame part");
+  add_bound_slots(*merged, adapter.bind_frame(*merged), adapter);
+  return PerFrameEncoder(merged);
 }
 
 }  // namespace omla::model

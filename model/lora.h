@@ -1,4 +1,4 @@
-// LoRA adapters for the sequence part: creation (exactly the base at init), binding for the functional
+// LoRA adapters for the sequence part (and optionally the per-frame part's FiLM and output linears): creation (exactly the base at init), binding for the functional
 // forward, adapter files (with the base checksum), and merging into the base weights.
 #pragma once
 
@@ -10,20 +10,22 @@
 #include <vector>
 
 #include "model/config.h"
+#include "model/encoders.h"
 #include "model/sequence.h"
 
 namespace omla::model {
 
-// One adapter: for each adapted slot (in the sequence part's slot order) A (r, in) and B (out, r);
-// delta W = (alpha / r) B A. Cheap to copy (tensors are shared); clone() for a deep copy.
+// One adapter: for each adapted slot (the sequence part's slots in their order, then the per-frame part's, whose
+// names start with "frame.") A (r, in) and B (out, r); delta W = (alpha / r) B A. Cheap to copy (tensors are
+// shared); clone() for a deep copy.
 class Adapter {
  public:
   Adapter() = default;
-  // A new adapter on `seq`'s slots matching options.targets(): A kaiming-uniform(a = sqrt 5), B zero, so
-  // the adapted model equals the base exactly. Tensors get seq's dtype and device, requires_grad on.
-  // Deterministic for `seed`. `base_checksum` is Policy::checksum() of the base it belongs to.
+  // A new adapter on the slots of `seq` (and of `frame`, when given) matching options.targets(): A
+  // kaiming-uniform(a = sqrt 5), B zero, so the adapted model equals the base exactly. Tensors get seq's dtype
+  // and device, requires_grad on. Deterministic for `seed`. `base_checksum` is Policy::checksum() of the base.
   static Adapter create(const SequencePolicyImpl& seq, const LoraOptions& options, const std::string& base_checksum,
-                        uint64_t seed = 0);
+                        uint64_t seed = 0, const PerFrameEncoderImpl* frame = nullptr);
 
   const LoraOptions& options() const { return options_; }
   const std::string& base_checksum() const { return base_checksum_; }
@@ -33,6 +35,13 @@ class Adapter {
   std::vector<torch::Tensor>& params() { return params_; }
   const std::vector<torch::Tensor>& params() const { return params_; }
   int64_t num_parameters() const;
+  // Whether it adapts per-frame slots: then the feature cache (the base's frozen per-frame outputs) does not
+  // hold its features, and it trains from images.
+  bool adapts_frame() const;
+  // The positions in params() of the sequence part's tensors (all of them unless adapts_frame()).
+  std::vector<size_t> sequence_param_indices() const;
+  // This adapter's sequence-part slots alone, sharing their tensors (what trains from the feature cache).
+  Adapter sequence_part() const;
 
   // Binds tensors to `seq`'s slots for SequencePolicyImpl::forward: this adapter's own params(), or
   // `params` laid out like params() (the functional forward: e.g. phi - lr * grad, built with create_graph),
@@ -40,6 +49,10 @@ class Adapter {
   // `training` enables the LoRA dropout. Throws omla::Error if the slots or shapes do not fit `seq`.
   LoraView bind(const SequencePolicyImpl& seq, const std::vector<torch::Tensor>* params = nullptr,
                 bool training = false) const;
+  // The same for the per-frame part's slots (PerFrameEncoderImpl::forward); an adapter without per-frame slots
+  // binds none of them (the base's per-frame part).
+  LoraView bind_frame(const PerFrameEncoderImpl& frame, const std::vector<torch::Tensor>* params = nullptr,
+                      bool training = false) const;
 
   // Writes the adapter file (safetensors layout, atomic): tensors + metadata format "omla-adapter", base
   // checksum, LoRA options, the policy config, and `note` (free text, e.g. the task).
@@ -66,7 +79,11 @@ class Adapter {
 // forward(..., adapter.bind(seq)) at the cost of the base alone (inference; dropout off).
 SequencePolicy merge_adapter(const SequencePolicyImpl& seq, const Adapter& adapter);
 
-// Number of parameters an adapter with `options` would have on `seq` (without creating it).
-int64_t adapter_size(const SequencePolicyImpl& seq, const LoraOptions& options);
+// A deep copy of `frame` with the adapter's per-frame slots merged into its weights (a copy of the base's
+// per-frame part when the adapter has none).
+PerFrameEncoder merge_frame_adapter(const PerFrameEncoderImpl& frame, const Adapter& adapter);
+
+// Number of parameters an adapter with `options` would have on `seq` (and `frame`; without creating it).
+int64_t adapter_size(const SequencePolicyImpl& seq, const LoraOptions& options, const PerFrameEncoderImpl* frame = nullptr);
 
 }  // namespace omla::model

@@ -13,13 +13,20 @@
 
 namespace omla::model {
 
-// Adapter tensors bound to the adaptable linears ("slots") of a sequence part for one forward call.
+// One adaptable linear ("slot") of a part of the policy: its name, its kind (what a LoRA target names) and sizes.
+struct LoraSlot {
+  std::string name;  // "temporal.<i>.<kind>", "head.trunk.<j>", "frame.resnets.<c>.film.<i>", "frame.vilt.out", ...
+  std::string kind;  // q, k, v, out, ff1, ff2, head (sequence part); film, visual_out (per-frame part)
+  int64_t in = 0, out = 0;
+};
+
+// Adapter tensors bound to the adaptable linears ("slots") of one part (sequence or per-frame) for one forward call.
 // Slot s is adapted when slot_to_param[s] >= 0: then A = (*params)[i] (r, in), B = (*params)[i + 1] (out, r).
 // Stacked adapters A (G, r, in), B (G, out, r) adapt the batch in G equal consecutive groups of rows, each with
 // its own adapter, in one batched product (OMLA's meta tasks of an iteration in one forward).
 // Built by Adapter::bind; the tensors may be any differentiable expressions (functional forward).
 struct LoraView {
-  std::vector<int> slot_to_param;                    // one entry per slot of the sequence part
+  std::vector<int> slot_to_param;                    // one entry per slot of the part it is bound to
   const std::vector<torch::Tensor>* params = nullptr;  // not owned
   double scaling = 1.0;                              // alpha / rank
   double dropout = 0.0;                              // on the LoRA branch's input, training only

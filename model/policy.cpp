@@ -85,7 +85,17 @@ void Policy::train(bool on) {
 
 FrameFeatures Policy::encode_frames(const std::vector<torch::Tensor>& images, const torch::Tensor& proprio,
                                     const torch::Tensor& task) {
-  return frame_->forward(images, proprio, task);
+  if (!adapter_ || !adapter_->adapts_frame()) return frame_->forward(images, proprio, task);
+  auto view = adapter_->bind_frame(*frame_, nullptr, frame_->is_training());
+  return frame_->forward(images, proprio, task, &view);
+}
+
+FrameFeatures Policy::encode_frames(const std::vector<torch::Tensor>& images, const torch::Tensor& proprio,
+                                    const torch::Tensor& task, const Adapter& adapter,
+                                    const std::vector<torch::Tensor>& params) {
+  if (!adapter.adapts_frame()) return frame_->forward(images, proprio, task);
+  auto view = adapter.bind_frame(*frame_, &params, frame_->is_training());
+  return frame_->forward(images, proprio, task, &view);
 }
 
 GmmParams Policy::forward_tokens(const torch::Tensor& tokens, const torch::Tensor& task, const torch::Tensor& pad) {
@@ -117,7 +127,7 @@ GmmParams Policy::forward(const std::vector<torch::Tensor>& images, const torch:
     OMLA_CHECK(task.size(0) == b, "task", "task embedding must be (B=" << b << ", E) or (E), got " << shape_str(task));
     task_f = task.repeat_interleave(c, 0);
   }
-  auto f = frame_->forward(flat, proprio.flatten(0, 1), task_f);
+  auto f = encode_frames(flat, proprio.flatten(0, 1), task_f);
   auto tokens = f.tokens.view({b, c, config_.frame_tokens(), config_.embed});
   return forward_tokens(tokens, task, pad);
 }
@@ -128,13 +138,14 @@ torch::Tensor Policy::loss(const std::vector<torch::Tensor>& images, const torch
 }
 
 Adapter Policy::new_adapter(const LoraOptions& options, uint64_t seed) const {
-  return Adapter::create(*sequence_, options, checksum(), seed);
+  return Adapter::create(*sequence_, options, checksum(), seed, frame_.get());
 }
 
 Adapter Policy::load_adapter(const std::string& path) const {
   auto a = Adapter::load(path, checksum(), device());
   a.to(device(), dtype());
   a.bind(*sequence_);  // throws if its slots or shapes do not fit
+  a.bind_frame(*frame_);
   return a;
 }
 
@@ -146,14 +157,17 @@ void Policy::save_adapter(const Adapter& adapter, const std::string& path) const
 }
 
 void Policy::set_adapter(std::shared_ptr<const Adapter> adapter) {
-  if (adapter) adapter->bind(*sequence_);  // shape check now rather than at the first forward
+  if (adapter) {  // shape check now rather than at the first forward
+    adapter->bind(*sequence_);
+    adapter->bind_frame(*frame_);
+  }
   adapter_ = std::move(adapter);
 }
 
 Policy Policy::merged(const Adapter& adapter) const {
   Policy p;
   p.config_ = config_;
-  p.frame_ = frame_;
+  p.frame_ = adapter.adapts_frame() ? merge_frame_adapter(*frame_, adapter) : frame_;
   p.sequence_ = merge_adapter(*sequence_, adapter);
   return p;
 }

@@ -42,8 +42,12 @@ class Policy {
 
   // The per-frame part on N frames: images one per camera, uint8 (N, H, W, 3) or float (N, 3, H, W);
   // proprio (N, proprio_dim); task (N, E) or (E). Returns tokens (N, frame_tokens, D) and f_ve (N, F).
+  // The active adapter's per-frame slots (if any) apply.
   FrameFeatures encode_frames(const std::vector<torch::Tensor>& images, const torch::Tensor& proprio,
                               const torch::Tensor& task);
+  // The functional form: `adapter`'s per-frame slots bound to `params` (laid out like adapter.params()).
+  FrameFeatures encode_frames(const std::vector<torch::Tensor>& images, const torch::Tensor& proprio,
+                              const torch::Tensor& task, const Adapter& adapter, const std::vector<torch::Tensor>& params);
   // The sequence part on tokens (B, C, frame_tokens, D), task (B, E) or (E), pad (B, C) bool (true = real
   // step; undefined = all real) with the active adapter (if any). Returns GMM params (B, C, K, A).
   GmmParams forward_tokens(const torch::Tensor& tokens, const torch::Tensor& task, const torch::Tensor& pad = {});
@@ -66,8 +70,8 @@ class Policy {
   void set_adapter(std::shared_ptr<const Adapter> adapter);  // null = the base alone
   void clear_adapter() { set_adapter(nullptr); }
   const Adapter* adapter() const { return adapter_.get(); }
-  // A policy sharing this one's per-frame part whose sequence part has `adapter` merged into its weights,
-  // no adapter active: the adapted outputs at the base's inference cost.
+  // A policy whose sequence part (and per-frame part, when the adapter adapts it; else shared with this one)
+  // has `adapter` merged into its weights, no adapter active: the adapted outputs at the base's inference cost.
   Policy merged(const Adapter& adapter) const;
   Policy clone() const;  // deep copy (no adapter active)
 

@@ -13,11 +13,6 @@
 namespace omla::model {
 
 // An adaptable linear of the sequence part (a LoRA target).
-struct LoraSlot {
-  std::string name;  // "temporal.<i>.<kind>" or "head.trunk.<j>"
-  std::string kind;  // q, k, v, out, ff1, ff2 or head
-  int64_t in = 0, out = 0;
-};
 
 // The sequence part. Per step the temporal transformer sees [ACT, task, frame tokens...] (step_tokens),
 // each plus the sinusoidal position of its step; attention is block-causal (a step's tokens see each

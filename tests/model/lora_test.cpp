@@ -1,5 +1,6 @@
 // LoRA adapters: exact at init, functional forward and the second-order meta-gradient, files, merging, swapping.
 #include <gtest/gtest.h>
+#include <algorithm>
 #include <torch/torch.h>
 
 #include "core/check.h"
@@ -175,6 +176,73 @@ TEST(Lora, MergedEqualsUnmerged) {
     EXPECT_FALSE(torch::allclose(base.means, merged.means, 1e-6, 1e-6));
     // the base itself is untouched by merging
     EXPECT_EQ(p.checksum(), p.checksum());
+  }
+}
+
+// An adapter on the per-frame part's FiLM generators and visual outputs: exact at init, changes the visual
+// features, trains from images, merges exactly, and round-trips through its file; its sequence part alone is
+// what OMLA meta-learns from the cache.
+TEST(Lora, PerFrameSlotsAdaptTheVisualFeaturesAndMergeExactly) {
+  for (auto enc : {Encoder::A0, Encoder::A1}) {
+    auto c = PolicyConfig::make("small", enc);
+    Policy p(c, torch::kCPU, torch::kFloat64, 71);
+    p.eval();
+    std::vector<std::string> targets = {"q", "v", "visual_out"};
+    if (enc == Encoder::A1 || c.text_film) targets.push_back("film");
+    auto a = std::make_shared<Adapter>(p.new_adapter(LoraOptions().rank(4).targets(targets), 72));
+    ASSERT_TRUE(a->adapts_frame());
+    const auto& names = a->slot_names();
+    const std::string first_frame = enc == Encoder::A1 ? "frame.resnets.0.film.0" : "frame.vilt.out";
+    EXPECT_NE(std::find(names.begin(), names.end(), first_frame), names.end()) << first_frame;
+    EXPECT_NE(std::find(names.begin(), names.end(), enc == Encoder::A1 ? "frame.resnets.1.out" : "frame.vilt.out"), names.end());
+    EXPECT_EQ(a->num_parameters(), adapter_size(*p.sequence(), a->options(), p.frame().get()));
+    // its sequence part: the sequence slots alone, the same tensors
+    auto seq = a->sequence_part();
+    EXPECT_FALSE(seq.adapts_frame());
+    EXPECT_EQ(seq.slot_names().size(), 2u * size_t(c.temporal_layers));
+    EXPECT_EQ(seq.params()[0].data_ptr(), a->params()[a->sequence_param_indices()[0]].data_ptr());
+
+    auto x = testing::random_batch(c, 2, 73, torch::kFloat64);
+    auto base = p.forward(x.images, x.proprio, x.task);
+    p.set_adapter(a);
+    auto at_init = p.forward(x.images, x.proprio, x.task);
+    EXPECT_TRUE(torch::equal(base.means, at_init.means));
+    randomize_b(*a, 74, 0.3);
+    // only the per-frame slots random: the visual features change
+    auto cams = std::vector<torch::Tensor>{x.images[0].flatten(0, 1), x.images[1].flatten(0, 1)};
+    auto adapted_visual = p.encode_frames(cams, x.proprio.flatten(0, 1), x.task.repeat_interleave(c.history, 0)).visual;
+    p.clear_adapter();
+    auto base_visual = p.encode_frames(cams, x.proprio.flatten(0, 1), x.task.repeat_interleave(c.history, 0)).visual;
+    EXPECT_FALSE(torch::allclose(adapted_visual, base_visual, 1e-6, 1e-6));
+    p.set_adapter(a);
+    auto unmerged = p.forward(x.images, x.proprio, x.task);
+    auto m = p.merged(*a);
+    m.eval();
+    auto merged = m.forward(x.images, x.proprio, x.task);
+    EXPECT_TRUE(torch::allclose(unmerged.means, merged.means, 1e-9, 1e-10));
+    EXPECT_TRUE(torch::allclose(unmerged.logits, merged.logits, 1e-9, 1e-10));
+    EXPECT_NE(m.frame().get(), p.frame().get());  // a merged copy; the base's per-frame part is untouched
+    p.clear_adapter();
+    EXPECT_TRUE(torch::equal(p.forward(x.images, x.proprio, x.task).means, base.means));
+
+    // the loss on images reaches every per-frame slot (the functional form, as adapt trains it)
+    auto tokens = p.encode_frames(cams, x.proprio.flatten(0, 1), x.task.repeat_interleave(c.history, 0), *a, a->params())
+                      .tokens.view({2, c.history, c.frame_tokens(), c.embed});
+    bc_loss(p.forward_tokens(tokens, x.task, {}, *a, a->params()), x.actions).backward();
+    for (size_t i = 0; i < names.size(); ++i) {
+      const auto& grad_b = a->params()[2 * i + 1].grad();
+      ASSERT_TRUE(grad_b.defined()) << names[i];
+      EXPECT_GT(grad_b.abs().max().item<double>(), 0.0) << names[i];
+    }
+
+    // the file keeps the per-frame slots
+    const auto path = temp_path("frame_adapter.safetensors");
+    p.save_adapter(*a, path);
+    auto back = std::make_shared<Adapter>(p.load_adapter(path));
+    EXPECT_EQ(back->slot_names(), names);
+    p.set_adapter(back);
+    EXPECT_TRUE(torch::allclose(p.forward(x.images, x.proprio, x.task).means, unmerged.means, 1e-12, 1e-12));
+    p.clear_adapter();
   }
 }
 
