@@ -58,6 +58,10 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"save_every", save_every},
           {"meta_iterations", meta_iterations},
           {"lora_rank", lora_rank},
+          {"adapt_scope", adapt_scope},
+          {"adapt_goal_loss", adapt_goal_loss},
+          {"adapt_lr", adapt_lr},
+          {"adapt_batch", adapt_batch},
           {"scenes", scenes},
           {"eval_seeds", eval_seeds},
           {"max_steps", max_steps},
@@ -105,6 +109,10 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.save_every = merged["save_every"];
     c.meta_iterations = merged["meta_iterations"];
     c.lora_rank = merged["lora_rank"];
+    c.adapt_scope = merged["adapt_scope"];
+    c.adapt_goal_loss = merged["adapt_goal_loss"];
+    c.adapt_lr = merged["adapt_lr"];
+    c.adapt_batch = merged["adapt_batch"];
     c.scenes = merged["scenes"];
     c.eval_seeds = merged["eval_seeds"].get<std::vector<uint64_t>>();
     c.max_steps = merged["max_steps"];
@@ -116,6 +124,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   OMLA_CHECK(!c.methods.empty() && !c.encoders.empty() && !c.demo_counts.empty() && !c.seeds.empty(), "config",
              "methods, encoders, demo_counts and seeds need at least one value each");
   for (auto& m : c.methods) find_method(m, "methods");
+  OMLA_CHECK(c.adapt_scope == "sequence" || c.adapt_scope == "all", "adapt_scope", "adapt_scope is sequence or all");
   OMLA_CHECK(c.scenario == "default" || c.scenario == "S1" || c.scenario == "S2", "scenario", "scenario is default, S1 or S2");
   return c;
 }
@@ -436,6 +445,10 @@ train::AdaptOptions adapt_options(const Experiment& x, const Run& r) {
   ao.save_every = c.save_every;
   ao.meta.iterations = c.meta_iterations;
   ao.lora.rank(c.lora_rank).alpha(c.lora_rank);
+  ao.scope = c.adapt_scope;
+  ao.goal_loss = c.adapt_goal_loss;
+  ao.optim.lr = c.adapt_lr;
+  ao.optim.batch = c.adapt_batch;
   ao.meta_tasks = c.scenario == "S2" ? "pretrain" : "all";
   ao.run.seed = r.seed;
   return ao;

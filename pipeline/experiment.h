@@ -39,6 +39,10 @@ struct ExperimentConfig {
   int64_t save_every = 5;                   // epochs between evaluated checkpoints
   int64_t meta_iterations = 200;
   int lora_rank = 32;
+  std::string adapt_scope = "sequence";     // sequence (from the feature cache) or all (from images; adapt --scope)
+  double adapt_goal_loss = 0;               // adapt_scope all: weight of the grasp-point loss while adapting
+  double adapt_lr = 0;                      // fine-tuning rate (0 = the method's default)
+  int adapt_batch = 32;                     // fine-tuning windows per step
   // evaluation
   int scenes = 20;
   std::vector<uint64_t> eval_seeds = {0, 1, 2};

@@ -38,7 +38,8 @@ OMLA_VERB(adapt, 61) {
   cmd->add_option("--pretrain-demos", o->pretrain_demos, "episodes per pretraining task in D (0 = all)");
   cmd->add_option("--meta-tasks", o->meta_tasks, "all (D grows with each task) or pretrain (S2)")
       ->check(CLI::IsMember({"all", "pretrain"}));
-  cmd->add_option("--scope", o->scope, "er/seqft: sequence (from the cache) or all (visual encoders too, from images)")
+  cmd->add_option("--scope", o->scope, "sequence (from the feature cache) or all (from images: er/seqft train the visual encoders too, "
+                   "lora/omla adapters also cover the per-frame part's film and visual_out linears)")
       ->check(CLI::IsMember({"sequence", "all"}));
   cmd->add_option("--rank", l->rank, "LoRA rank")->check(omla::cli::AtLeast(1));
   cmd->add_option("--alpha", l->alpha, "LoRA alpha (scaling alpha / rank)");
@@ -65,6 +66,9 @@ OMLA_VERB(adapt, 61) {
       ->check(omla::cli::AtLeast(1));
   cmd->add_option("--replay-windows", o->replay_windows, "er: first windows kept per earlier task");
   cmd->add_option("--replay-batch", o->replay_batch, "er: replay windows per step");
+  cmd->add_option("--goal-loss", o->goal_loss, "--scope all: weight of the grasp-point loss on f_ve (0 = none; the base needs "
+                                             "its grasp-point head, pretrain --goal-loss)");
+  cmd->add_option("--goal-key", o->goal_key, "--scope all: the gripper position column the grasp points come from");
   cmd->add_option("--cameras", o->cameras, "--scope all: camera columns");
   cmd->add_option("--proprio", o->proprio, "--scope all: proprio columns");
   cmd->add_flag("--paper", l->paper, "the paper's values: 50 epochs, 10,000 meta iterations, 20 demos (unless given)");

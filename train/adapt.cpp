@@ -104,7 +104,8 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
   if (load_opt) load_optimizers(layout_.state_file(), {&opt});
   method_->start_finetune(*this, task);
   base_->train();
-  if (!adapters_ && o_.scope == "sequence") base_->frame()->eval();
+  // a frozen per-frame part keeps its batch-norm statistics (adapters never change the base)
+  if (adapters_ || o_.scope == "sequence") base_->frame()->eval();
   model::AugmentOptions aug;
   std::vector<int64_t> order;
   int64_t order_epoch = -1;
@@ -132,6 +133,7 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
     seed_torch_for_step(o_.run.seed, stream_id(Stream::kFinetuneTorch, {uint64_t(task), uint64_t(rank_)}), s);
     opt.zero_grad();
     torch::Tensor loss;
+    double goal_value = 0;
     if (b1 > b0) {
       if (uses_cache()) {
         auto b = cached_->batch(global.data() + b0, b1 - b0);
@@ -141,9 +143,14 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
       } else {
         auto b = images_->batch(global.data() + b0, b1 - b0);
         Rng rng(o_.run.seed, stream_id(Stream::kFinetuneAugment, {uint64_t(task), uint64_t(s), uint64_t(rank_)}));
-        auto g = forward_images(*base_, b, &aug, rng);
-        loss = model::bc_loss(g, b.actions.to(device_), b.pad.to(device_)) *
-               (double(b.pad.sum().item<int64_t>()) / double(global_real));
+        torch::Tensor visual;  // (N, F)
+        auto g = forward_images(*base_, b, &aug, rng, o_.goal_loss > 0 ? &visual : nullptr, adapters_ ? &adapter_ : nullptr);
+        loss = model::bc_loss(g, b.actions.to(device_), b.pad.to(device_));
+        if (auto goal_mse = o_.goal_loss > 0 ? grasp_point_loss(*base_, b, visual) : torch::Tensor(); goal_mse.defined()) {
+          goal_value = goal_mse.item<double>();
+          loss = loss + o_.goal_loss * goal_mse;
+        }
+        loss = loss * (double(b.pad.sum().item<int64_t>()) / double(global_real));
       }
       if (global_step_ == o_.run.inject_nan_at_step) loss = loss * std::nan("");
       loss.backward();
@@ -161,7 +168,7 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
     if ((s + 1) % o_.run.log_every == 0 || s + 1 == total) {
       double dt = seconds_since(t_log);
       metrics_->write({{"task", task}, {"phase", "finetune"}, {"step", s + 1}, {"global_step", global_step_},
-                       {"epoch", epoch + 1}, {"loss", r.loss}, {"grad_norm", r.grad_norm}, {"lr", lr},
+                       {"epoch", epoch + 1}, {"loss", r.loss}, {"goal_mse", goal_value}, {"grad_norm", r.grad_norm}, {"lr", lr},
                        {"samples_per_s", dt > 0 ? log_n / dt : 0.0}});
       char note[160];
       std::snprintf(note, sizeof note, "ep:%lld loss:%.3f grdn:%.2f lr:%.1e smpl/s:%.0f", (long long)(epoch + 1), r.loss,
@@ -221,7 +228,8 @@ AdaptReport AdaptRun::run() {
   // data: the feature cache (tokens, f_ve) and the task embeddings its text encoder gives
   model::TextEncoderOptions text;
   text.dim = cfg.text_dim;
-  const bool need_cache = adapters_ || o.scope == "sequence";
+  // from images, OMLA still meta-learns its sequence-part init from the cache
+  const bool need_cache = uses_cache() || std::string(method_->first_phase()) == "meta";
   encoder_id_ = find_cache(*store_, base_checksum_, o.base, o.encoder, need_cache);
   if (!encoder_id_.empty()) {
     auto cache = features::load_feature_cache(*store_, encoder_id_, cfg.embed, cfg.visual_dim());
@@ -235,9 +243,21 @@ AdaptReport AdaptRun::run() {
       cached_ = std::make_unique<CachedData>(*store_, std::move(cache), store_task_embeddings(*store_, text), cfg.history,
                                              base_->dtype(), device_);
   }
-  if (!need_cache)
+  if (!uses_cache()) {
     images_ = std::make_unique<ImageData>(*store_, o.cameras, o.proprio, store_task_embeddings(*store_, text), cfg.history,
                                           cfg.image_size, cfg.proprio_dim);
+    OMLA_CHECK(o.goal_loss >= 0, "--goal-loss", "the grasp-point loss weight must be at least 0, got " << o.goal_loss);
+    if (o.goal_loss > 0) {
+      OMLA_CHECK(cfg.goal_head, "--goal-loss", "the base " << o.base << " has no grasp-point head (pretrain it with --goal-loss)");
+      // standardised as pretraining did: over the pretraining tasks' episodes (the adaptation tasks' without them)
+      std::vector<int64_t> episodes;
+      for (auto t : o.pretrain_tasks.empty() ? o.tasks : o.pretrain_tasks)
+        for (auto e : task_episodes(*store_, t, o.pretrain_tasks.empty() ? o.demos : o.pretrain_demos)) episodes.push_back(e);
+      enable_grasp_goals(*images_, *store_, base_->action_spec(), o.goal_key, episodes);
+    }
+  } else {
+    OMLA_CHECK(o.goal_loss == 0, "--goal-loss", "the grasp-point loss trains the visual features: use it with --scope all");
+  }
   method_->prepare(*this);
   for (auto t : o.pretrain_tasks) D_[t] = task_episodes(*store_, t, o.pretrain_demos);
   for (auto t : o.tasks) task_episodes(*store_, t, o.demos);  // checks every task has enough demos now
@@ -281,7 +301,9 @@ AdaptReport AdaptRun::run() {
     const int64_t task = o.tasks[size_t(ki)];
     const bool here = ki == ki0;
     if (adapters_) {
-      adapter_ = base_->new_adapter(o.lora, mix64(o.run.seed ^ mix64(uint64_t(task) + 11)));
+      adapter_ = base_->new_adapter(adapter_lora_options(o, *base_->frame()), mix64(o.run.seed ^ mix64(uint64_t(task) + 11)));
+      OMLA_CHECK(!adapter_.adapts_frame() || !uses_cache(), "--targets",
+                 "film and visual_out adapt the per-frame part, which trains from images: add --scope all");
       inner_lrs_.clear();
       for (size_t i = 0; i < adapter_.params().size(); ++i)
         inner_lrs_.push_back(torch::full({}, o.meta.inner_lr, base_->sequence()->tensor_options()).set_requires_grad(o.meta.learn_inner_lr));

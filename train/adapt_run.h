@@ -68,7 +68,7 @@ class AdaptRun {
   int64_t global_step_ = 0;
 
  private:
-  bool uses_cache() const { return adapters_ || o_.scope == "sequence"; }
+  bool uses_cache() const { return o_.scope == "sequence"; }
   void write_run_json() const;
   bool run_finetune(int64_t ki, int64_t task, int64_t start, bool load_opt);
   std::vector<torch::Tensor> trainable_model_params();

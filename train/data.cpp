@@ -328,7 +328,7 @@ features::FeatureCache encode_episodes(model::Policy& policy, const formats::Epi
 }
 
 model::GmmParams forward_images(model::Policy& policy, const ImageBatch& b, const model::AugmentOptions* augment, Rng& rng,
-                                torch::Tensor* visual) {
+                                torch::Tensor* visual, const model::Adapter* adapter) {
   const auto& cfg = policy.config();
   auto opts = policy.frame()->tensor_options();
   std::vector<torch::Tensor> cams;
@@ -337,11 +337,32 @@ model::GmmParams forward_images(model::Policy& policy, const ImageBatch& b, cons
     if (augment) x = model::augment_images(x, *augment, rng);
     cams.push_back(x);
   }
-  auto f = policy.encode_frames(cams, b.proprio.to(opts), b.frame_task.to(opts));
+  auto f = adapter ? policy.encode_frames(cams, b.proprio.to(opts), b.frame_task.to(opts), *adapter, adapter->params())
+                   : policy.encode_frames(cams, b.proprio.to(opts), b.frame_task.to(opts));
   if (visual) *visual = f.visual;
   auto tokens = f.tokens.index_select(0, b.frame_index.to(opts.device()))
                     .view({b.windows, b.steps, cfg.frame_tokens(), cfg.embed});
+  if (adapter) return policy.forward_tokens(tokens, b.task.to(opts), b.pad.to(opts.device()), *adapter, adapter->params());
   return policy.sequence()->forward(tokens, b.task.to(opts), b.pad.to(opts.device()), nullptr);
+}
+
+int64_t enable_grasp_goals(ImageData& data, const formats::EpisodeStore& store, const model::ActionSpec& spec,
+                           const std::string& goal_key, const std::vector<int64_t>& episodes) {
+  // the visual features learn where the instructed object lies from where each demo grasped: a dense,
+  // noiseless target at every frame of the approach, where the actions say only which way to move
+  auto binary = spec.dims(model::ActionSpec::kBinary);
+  OMLA_CHECK(!binary.empty(), "--goal-loss", "the grasp points need a gripper action (a binary dimension); the actions have none");
+  OMLA_CHECK(store.spec().find(goal_key) != nullptr, "--goal-key",
+             "the store has no column '" << goal_key << "' for the grasp points (use --goal-loss 0)");
+  return data.use_grasp_goals(goal_key, int(binary.back()), episodes);
+}
+
+torch::Tensor grasp_point_loss(model::Policy& policy, const ImageBatch& batch, const torch::Tensor& visual) {
+  if (!batch.goal_valid.defined() || !batch.goal_valid.any().item<bool>()) return {};
+  const auto device = visual.device();
+  auto valid = batch.goal_valid.to(device);
+  auto goal = policy.frame()->predict_goal(visual.index({valid}), batch.frame_task.to(device).index({valid}));
+  return (goal - batch.goal.to(device).index({valid})).pow(2).mean();
 }
 
 }  // namespace omla::train

@@ -118,8 +118,18 @@ features::FeatureCache encode_episodes(model::Policy& policy, const formats::Epi
 
 // The whole policy on an image batch: augment (when `augment`), encode the distinct frames once, then the
 // sequence part on the windows. Returns GMM params (B, C, K, A); `visual`, when given, receives the distinct
-// frames' visual features f_ve (N, F).
+// frames' visual features f_ve (N, F). With `adapter`, both parts run adapted by its own params() (trainable).
 model::GmmParams forward_images(model::Policy& policy, const ImageBatch& batch, const model::AugmentOptions* augment,
-                                Rng& rng, torch::Tensor* visual = nullptr);
+                                Rng& rng, torch::Tensor* visual = nullptr, const model::Adapter* adapter = nullptr);
+
+// Turns on the grasp-point labels of `data` (ImageData::use_grasp_goals) for the `--goal-loss` of pretrain and
+// adapt: the gripper is the last binary dimension of `spec`; `episodes` give the standardisation. Checks the
+// store has `goal_key`, naming `flag`. Returns the number of labelled frames.
+int64_t enable_grasp_goals(ImageData& data, const formats::EpisodeStore& store, const model::ActionSpec& spec,
+                           const std::string& goal_key, const std::vector<int64_t>& episodes);
+
+// The grasp-point loss: the MSE of the policy's grasp-point head on the batch's frames' f_ve `visual` (N, F)
+// against their standardised grasp points, over the frames before a grasp; undefined when the batch has none.
+torch::Tensor grasp_point_loss(model::Policy& policy, const ImageBatch& batch, const torch::Tensor& visual);
 
 }  // namespace omla::train

@@ -31,16 +31,20 @@ bool OmlaMethod::before_task(AdaptRun& r, int64_t ki, int64_t task, int64_t star
   }
   const auto& m = r.o_.meta;
   const auto t0 = std::chrono::steady_clock::now();
-  auto& phi = r.adapter_.params();
+  // the init of the sequence part's slots, learned from the cache (per-frame slots start at the base)
+  model::Adapter seq_adapter = r.adapter_.sequence_part();
+  auto& phi = seq_adapter.params();
+  std::vector<torch::Tensor> inner_lrs;
+  for (auto i : r.adapter_.sequence_param_indices()) inner_lrs.push_back(r.inner_lrs_[i]);
   std::vector<torch::optim::OptimizerParamGroup> groups;
   groups.emplace_back(phi, std::make_unique<torch::optim::AdamWOptions>(
                                torch::optim::AdamWOptions(m.outer_lr).weight_decay(m.outer_weight_decay)));
   if (m.learn_inner_lr)
-    groups.emplace_back(r.inner_lrs_, std::make_unique<torch::optim::AdamWOptions>(torch::optim::AdamWOptions(m.outer_lr).weight_decay(0)));
+    groups.emplace_back(inner_lrs, std::make_unique<torch::optim::AdamWOptions>(torch::optim::AdamWOptions(m.outer_lr).weight_decay(0)));
   torch::optim::AdamW opt(std::move(groups), torch::optim::AdamWOptions(m.outer_lr));
   if (load_opt) load_optimizers(r.layout_.state_file(), {&opt});
   std::vector<torch::Tensor> reduced = phi;
-  if (m.learn_inner_lr) reduced.insert(reduced.end(), r.inner_lrs_.begin(), r.inner_lrs_.end());
+  if (m.learn_inner_lr) reduced.insert(reduced.end(), inner_lrs.begin(), inner_lrs.end());
   sampler_->set_tasks(r.D_);
   r.base_->train();
   Progress progress("task " + std::to_string(task + 1) + " meta", m.iterations - start, "it");
@@ -59,11 +63,11 @@ bool OmlaMethod::before_task(AdaptRun& r, int64_t ki, int64_t task, int64_t star
     for (int64_t k = k0; k < k1; ++k) tasks.push_back(MetaTask{r.cached_->batch(draws[size_t(k)].train), r.cached_->batch({draws[size_t(k)].val})});
     seed_torch_for_step(r.o_.run.seed, stream_id(Stream::kMetaTorch, {uint64_t(task), uint64_t(r.rank_)}), s);
     opt.zero_grad();
-    auto mg = meta_gradient(*r.base_, r.adapter_, phi, r.inner_lrs_, tasks, m, 1.0 / m.meta_batch, m.threads);
+    auto mg = meta_gradient(*r.base_, seq_adapter, phi, inner_lrs, tasks, m, 1.0 / m.meta_batch, m.threads);
     {
       torch::NoGradGuard ng;
       for (size_t i = 0; i < phi.size(); ++i) phi[i].mutable_grad() = mg.d_params[i];
-      for (size_t i = 0; i < mg.d_lrs.size(); ++i) r.inner_lrs_[i].mutable_grad() = mg.d_lrs[i];
+      for (size_t i = 0; i < mg.d_lrs.size(); ++i) inner_lrs[i].mutable_grad() = mg.d_lrs[i];
     }
     double ml = r.global_step_ == r.o_.run.inject_nan_at_step ? std::nan("") : mg.meta_loss;
     auto step = reduce_clip_check(reduced, torch::tensor(ml, torch::kFloat64), m.grad_clip, r.o_.run.explode_grad_norm, r.dist_.get(),
@@ -75,7 +79,7 @@ bool OmlaMethod::before_task(AdaptRun& r, int64_t ki, int64_t task, int64_t star
     progress.advance();
     if ((s + 1) % r.o_.run.log_every == 0 || s + 1 == m.iterations) {
       double dt = seconds_since(t_log), lr_mean = 0;
-      for (auto& l : r.inner_lrs_) lr_mean += l.item<double>() / double(r.inner_lrs_.size());
+      for (auto& l : inner_lrs) lr_mean += l.item<double>() / double(inner_lrs.size());
       r.metrics_->write({{"task", task}, {"phase", "meta"}, {"step", s + 1}, {"global_step", r.global_step_},
                        {"meta_loss", step.loss}, {"inner_loss", mg.inner_loss}, {"grad_norm", step.grad_norm}, {"lr", m.outer_lr},
                        {"inner_lr", lr_mean}, {"samples_per_s", dt > 0 ? log_n / dt : 0.0}});

@@ -1,5 +1,7 @@
 #include "train/options.h"
 
+#include "model/encoders.h"
+
 namespace omla::train {
 
 nlohmann::json OptimOptions::to_json() const {
@@ -33,8 +35,24 @@ nlohmann::json AdaptOptions::to_json() const {
           {"pretrain_tasks", pretrain_tasks}, {"demos", demos}, {"pretrain_demos", pretrain_demos},
           {"meta_tasks", meta_tasks}, {"scope", scope}, {"lora", lora.to_json()}, {"epochs", epochs},
           {"save_every", save_every}, {"optim", optim.to_json()}, {"meta", meta.to_json()},
-          {"replay_windows", replay_windows}, {"replay_batch", replay_batch}, {"cameras", cameras},
+          {"replay_windows", replay_windows}, {"replay_batch", replay_batch}, {"goal_loss", goal_loss},
+          {"goal_key", goal_key}, {"cameras", cameras},
           {"proprio", proprio}, {"run", run.to_json()}};
+}
+
+model::LoraOptions adapter_lora_options(const AdaptOptions& o, const model::PerFrameEncoderImpl& frame) {
+  auto targets = o.lora.targets();
+  bool names_frame = false;
+  for (const auto& t : targets)
+    for (const auto& s : frame.slots()) names_frame = names_frame || t == s.kind || t == s.name;
+  if (o.scope != "all" || names_frame) return o.lora;
+  // from images the new task's words can steer the visual features: the FiLM generators and the visual readout
+  for (const char* kind : {"film", "visual_out"}) {
+    bool has = false;
+    for (const auto& s : frame.slots()) has = has || s.kind == kind;
+    if (has) targets.push_back(kind);
+  }
+  return model::LoraOptions(o.lora).targets(targets);
 }
 
 void apply_paper_values(AdaptOptions& o) {

@@ -10,6 +10,10 @@
 #include "core/task_split.h"
 #include "model/config.h"
 
+namespace omla::model {
+class PerFrameEncoderImpl;
+}
+
 namespace omla::train {
 
 // Optimizer and schedule of one training phase: AdamW, cosine from lr to lr_min, gradient clipping.
@@ -112,7 +116,8 @@ struct AdaptOptions {
   int64_t demos = 20;                               // episodes per adaptation task (5, 10, 20)
   int64_t pretrain_demos = 0;                       // episodes per pretraining task in D (0 = all)
   std::string meta_tasks = "all";                   // all: D grows with each task; pretrain: S2 (pretraining only)
-  std::string scope = "sequence";                   // er/seqft: sequence (from the cache) or all (from images)
+  std::string scope = "sequence";                   // sequence (from the cache) or all (from images; adapters also on
+                                                    // the per-frame part's film and visual_out linears)
   model::LoraOptions lora = model::LoraOptions().rank(32).alpha(32).dropout(0).targets({"q", "v", "ff1", "ff2"});
   int64_t epochs = 10;                              // fine-tuning epochs per task (paper: 50)
   int64_t save_every = 5;                           // epochs between epoch files (the last epoch is always saved)
@@ -120,11 +125,17 @@ struct AdaptOptions {
   MetaOptions meta;
   int64_t replay_windows = 1000;                    // ER: first windows kept per earlier task
   int replay_batch = 32;                            // ER: replay windows per step (beside optim.batch new ones)
+  double goal_loss = 0;                             // scope all: weight of the grasp-point loss (pretrain --goal-loss)
+  std::string goal_key = "observation.state.ee_pos"; // scope all: the gripper position column of the grasp points
   std::vector<std::string> cameras = {"observation.images.agentview", "observation.images.eye_in_hand"};  // scope all
   std::vector<std::string> proprio = {"observation.state.joint", "observation.state.gripper"};
   RunOptions run;
   nlohmann::json to_json() const;
 };
+
+// The LoRA options the adapters of `o` get: o.lora, with --scope all also on the film and visual_out linears
+// `frame` has (unless the targets already name a per-frame slot).
+model::LoraOptions adapter_lora_options(const AdaptOptions& o, const model::PerFrameEncoderImpl& frame);
 
 // The paper's / authors' values (50 fine-tune epochs, 10,000 meta iterations); --paper in the verbs.
 void apply_paper_values(AdaptOptions& o);

@@ -113,13 +113,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     policy.set_proprio_stats(proprio_mean, proprio_std);
   }
   if (o.goal_loss > 0) {
-    // the visual features learn where the instructed object lies from where each demo grasped: a dense,
-    // noiseless target at every frame of the approach, where the actions say only which way to move
-    auto binary = action_spec.dims(model::ActionSpec::kBinary);
-    OMLA_CHECK(!binary.empty(), "--goal-loss", "the grasp points need a gripper action (a binary dimension); the actions have none");
-    OMLA_CHECK(store->spec().find(o.goal_key) != nullptr, "--goal-key",
-               "the store has no column '" << o.goal_key << "' for the grasp points (use --goal-loss 0)");
-    int64_t labelled = data.use_grasp_goals(o.goal_key, int(binary.back()), episodes);
+    int64_t labelled = enable_grasp_goals(data, *store, action_spec, o.goal_key, episodes);
     if (lead) std::cerr << "pretrain: grasp-point loss on " << labelled << " frames before a grasp (weight " << o.goal_loss << ")\n";
   }
   // what tells the pretraining tasks apart, at unit scale (the shared words of the instructions cancel)
@@ -233,10 +227,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     int64_t local_real = batch.pad.sum().item<int64_t>();
     auto loss = model::bc_loss(g, batch.actions.to(device), batch.pad.to(device));
     double goal_value = 0;
-    if (o.goal_loss > 0 && batch.goal_valid.any().item<bool>()) {
-      auto valid = batch.goal_valid.to(device);
-      auto goal = policy.frame()->predict_goal(visual.index({valid}), batch.frame_task.to(device).index({valid}));
-      auto goal_mse = (goal - batch.goal.to(device).index({valid})).pow(2).mean();
+    if (auto goal_mse = o.goal_loss > 0 ? grasp_point_loss(policy, batch, visual) : torch::Tensor(); goal_mse.defined()) {
       goal_value = goal_mse.item<double>();
       loss = loss + o.goal_loss * goal_mse;
     }

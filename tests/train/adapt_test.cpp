@@ -170,6 +170,57 @@ TEST(Adapt, ErAndSeqftTrainTheWholeSequencePart) {
   EXPECT_TRUE(changed);
 }
 
+// LoRA and OMLA from images (--scope all): the adapters also cover the per-frame part's FiLM generators and
+// visual outputs, which train (OMLA meta-learns only the sequence slots, from the cache); the base never changes.
+TEST(Adapt, AdaptersFromImagesAlsoAdaptThePerFrameFilmAndVisualOutputs) {
+  TinyRun run("frame_adapters");
+  run.config = model::PolicyConfig::make("small", model::Encoder::A1);
+  const std::string base_path = run.dir.path("a1.safetensors");
+  run.add_base(base_path, 0.0, 11);
+  auto base = model::Policy::load(base_path);
+  const auto base_before = bytes(base_path);
+  for (std::string method : {"lora", "omla"}) {
+    auto o = run.options(method, method + "_all");
+    o.base = base_path;
+    o.scope = "all";
+    o.tasks = {2};
+    o.epochs = 1;
+    adapt(o);
+    RunLayout L(o.out);
+    auto a = base.load_adapter(L.final_file(2));
+    ASSERT_TRUE(a.adapts_frame()) << method;
+    double frame_b = 0, seq_b = 0;
+    for (size_t i = 0; i < a.slot_names().size(); ++i)
+      (a.slot_names()[i].rfind("frame.", 0) == 0 ? frame_b : seq_b) += a.params()[2 * i + 1].abs().sum().item<double>();
+    EXPECT_GT(frame_b, 0) << method;  // the visual slots trained
+    EXPECT_GT(seq_b, 0) << method;
+    if (method == "omla") {
+      // the meta-learned init moved the sequence slots only: the per-frame ones start at the base
+      auto init = base.load_adapter(L.meta_init_file(2));
+      double init_frame = 0, init_seq = 0;
+      for (size_t i = 0; i < init.slot_names().size(); ++i)
+        (init.slot_names()[i].rfind("frame.", 0) == 0 ? init_frame : init_seq) += init.params()[2 * i + 1].abs().sum().item<double>();
+      EXPECT_EQ(init_frame, 0);
+      EXPECT_GT(init_seq, 0);
+    }
+  }
+  EXPECT_EQ(bytes(base_path), base_before);
+  // per-frame targets from the cache, and a grasp-point loss without the base's head, are errors that say so
+  auto o = run.options("lora", "lora_bad");
+  o.base = base_path;
+  o.lora = model::LoraOptions().rank(4).targets({"q", "film"});
+  EXPECT_THROW(adapt(o), Error);
+  o.lora = model::LoraOptions().rank(4);
+  o.scope = "all";
+  o.goal_loss = 1;
+  try {
+    adapt(o);
+    ADD_FAILURE() << "a grasp-point loss on a base without its head ran";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("grasp-point head"), std::string::npos) << e.what();
+  }
+}
+
 // The checksum of what a run trained for a task: its adapter's tensors, or the whole policy's.
 std::string trained_checksum(const TinyRun& run, const AdaptOptions& o, int64_t task) {
   const std::string path = RunLayout(o.out).final_file(task);
