@@ -60,7 +60,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"lora_rank", lora_rank},
           {"adapt_scope", adapt_scope},
           {"adapt_goal_loss", adapt_goal_loss},
-          {"adapt_lr", adapt_lr},
+          {"adapter_lr", adapter_lr},
           {"adapt_batch", adapt_batch},
           {"scenes", scenes},
           {"eval_seeds", eval_seeds},
@@ -111,7 +111,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.lora_rank = merged["lora_rank"];
     c.adapt_scope = merged["adapt_scope"];
     c.adapt_goal_loss = merged["adapt_goal_loss"];
-    c.adapt_lr = merged["adapt_lr"];
+    c.adapter_lr = merged["adapter_lr"];
     c.adapt_batch = merged["adapt_batch"];
     c.scenes = merged["scenes"];
     c.eval_seeds = merged["eval_seeds"].get<std::vector<uint64_t>>();
@@ -134,19 +134,23 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
   static const std::map<std::string, const char*> builtins = {
       // small and fast: a few minutes on 2 cores. A1 (ResNet + FiLM + spatial softmax: keypoints localise the
       // instructed object far better than the small A0's 4x4 patches) with the grasp-point loss, frame-level
-      // (history 1: with 10 steps it copies the last motion); docs/train.md, "Recipes tried"
+      // (history 1: with 10 steps it copies the last motion); docs/train.md, "Recipes tried". Adaptation from
+      // images with the adapters also on FiLM and the visual outputs and the grasp-point loss: the frozen
+      // per-frame part cannot find an object it was never asked for (docs/train.md, session 7)
       {"quickstart", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 20,
                          "demo_counts": [10], "pretrain_steps": 1500, "pretrain_batch": 64,
-                         "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 500, "curve_scenes": 2, "epochs": 6,
-                         "save_every": 3, "meta_iterations": 60, "lora_rank": 8, "scenes": 4, "eval_seeds": [0],
+                         "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 500, "curve_scenes": 2, "epochs": 8,
+                         "save_every": 8, "meta_iterations": 60, "lora_rank": 8, "adapt_scope": "all",
+                         "adapt_goal_loss": 1, "adapter_lr": 1e-3, "adapt_batch": 64, "scenes": 4, "eval_seeds": [0],
                          "max_steps": 150})"},
       // the same recipe with enough training to compare the methods on closed-loop success: 6,000 frame-level
       // steps end to end from images, then the sequence part 5 epochs on the frozen tokens; 300 steps is 3-5x
       // the expert's 53-90, like LIBERO's limit
       {"standard", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 50,
                        "demo_counts": [20], "pretrain_steps": 6000, "pretrain_batch": 64,
-                       "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 2000, "curve_scenes": 4, "epochs": 10,
-                       "save_every": 5, "meta_iterations": 100, "scenes": 20, "seeds": [0, 1, 2], "eval_seeds": [0],
+                       "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 2000, "curve_scenes": 4, "epochs": 20,
+                       "save_every": 10, "meta_iterations": 100, "adapt_scope": "all", "adapt_goal_loss": 1,
+                       "adapter_lr": 1e-3, "adapt_batch": 64, "scenes": 20, "seeds": [0, 1, 2], "eval_seeds": [0],
                        "max_steps": 300})"},
       {"paper", R"({"encoders": ["A0", "A1"], "demo_counts": [20, 10, 5], "pretrain_demos": 50, "pretrain_steps": 20000,
                     "epochs": 50, "save_every": 5, "meta_iterations": 2000})"},
@@ -276,6 +280,7 @@ struct Experiment {
   std::vector<std::string> demo_stages;              // the stages that record them
   std::map<std::string, std::string> bases;          // encoder -> base checkpoint
   std::map<std::string, nlohmann::json> base_evals;  // encoder -> the base's results on its pretraining tasks
+  std::map<std::string, nlohmann::json> zero_shot;   // encoder -> the base's results on the adaptation tasks
   std::vector<Run> runs;
 };
 
@@ -418,6 +423,23 @@ void evaluate_base(Experiment& x, const std::string& enc) {
   if (!x.stages.plan) x.base_evals[enc] = nlohmann::json::parse(read_text_file(base_eval));
 }
 
+// the base on the adaptation tasks before any adapting: a method's FWT above it is what the method learned
+void evaluate_zero_shot(Experiment& x, const std::string& enc) {
+  const auto& c = x.c;
+  const std::string base = x.bases.at(enc), out = c.out + "/base_" + enc + "_zero_shot.json";
+  RolloutOptions ro = rollout_options(c, c.suite, c.scenes);
+  const std::vector<int> tasks(x.adapt_tasks.begin(), x.adapt_tasks.end());
+  x.stages.run("eval-zero-shot-" + enc, {{"rollout", ro.to_json()}, {"tasks", tasks}}, {pretrain_stage(enc)}, [&] {
+    auto policy = model::Policy::load(base);
+    auto all = evaluate_tasks(policy, tasks, ro);
+    nlohmann::json results = nlohmann::json::array();
+    for (auto& r : all) results.push_back(r.to_json());
+    write_file_atomic(out, nlohmann::json{{"base", base}, {"rollout", ro.to_json()}, {"tasks", results},
+                                          {"summary", summarize(all)}}.dump(2));
+  });
+  if (!x.stages.plan) x.zero_shot[enc] = nlohmann::json::parse(read_text_file(out));
+}
+
 // 4. the feature cache of the base
 void cache_base_features(Experiment& x, const std::string& enc) {
   features::FeatureCacheOptions fo;
@@ -447,7 +469,7 @@ train::AdaptOptions adapt_options(const Experiment& x, const Run& r) {
   ao.lora.rank(c.lora_rank).alpha(c.lora_rank);
   ao.scope = c.adapt_scope;
   ao.goal_loss = c.adapt_goal_loss;
-  ao.optim.lr = c.adapt_lr;
+  ao.optim.lr = find_method(r.method).adapters ? c.adapter_lr : 0;  // whole-model methods keep their own rate
   ao.optim.batch = c.adapt_batch;
   ao.meta_tasks = c.scenario == "S2" ? "pretrain" : "all";
   ao.run.seed = r.seed;
@@ -594,6 +616,25 @@ std::string add_base_results(const Experiment& x, ReportInputs& in) {
       base_line = "The base (" + enc + ") reaches " + fmt2(mean) + " average success on its own pretraining tasks" +
                   (mean < 0.05 ? ": it has not learned them, so the adaptation table cannot separate the methods." : ".");
   }
+  // the base on the adaptation tasks, unadapted: the floor each method's FWT is read against
+  ReportTable z{"The base on the adaptation tasks before adapting (zero-shot: what FWT is read against)", {"Encoder"}, {}};
+  for (auto t : x.adapt_tasks) z.columns.push_back("Task " + std::to_string(t + 1));
+  z.columns.push_back("Average");
+  for (auto& enc : c.encoders) {
+    std::vector<std::string> row = {enc};
+    double sum = 0;
+    const auto& tasks = x.zero_shot.at(enc)["tasks"];
+    for (auto& task : tasks) {
+      row.push_back(fmt2(task.value("success_rate", 0.0)));
+      sum += task.value("success_rate", 0.0);
+    }
+    const double mean = tasks.empty() ? 0.0 : sum / double(tasks.size());
+    row.push_back(fmt2(mean));
+    z.rows.push_back(row);
+    if (enc == c.encoders.front())
+      base_line += " Unadapted, it reaches " + fmt2(mean) + " on the adaptation tasks (zero-shot): a method's FWT above that is what it learned.";
+  }
+  in.extra_tables.insert(in.extra_tables.begin(), z);
   in.extra_tables.insert(in.extra_tables.begin(), t);
   in.notes = base_line;
   return base_line;
@@ -640,6 +681,7 @@ void run_stages(Experiment& x) {
   for (auto& enc : x.c.encoders) {
     pretrain_base(x, enc);
     evaluate_base(x, enc);
+    evaluate_zero_shot(x, enc);
     cache_base_features(x, enc);
     adapt_and_evaluate(x, enc);
   }

@@ -41,7 +41,7 @@ struct ExperimentConfig {
   int lora_rank = 32;
   std::string adapt_scope = "sequence";     // sequence (from the feature cache) or all (from images; adapt --scope)
   double adapt_goal_loss = 0;               // adapt_scope all: weight of the grasp-point loss while adapting
-  double adapt_lr = 0;                      // fine-tuning rate (0 = the method's default)
+  double adapter_lr = 0;                    // the adapter methods' fine-tuning rate (0 = adapt's default, 3e-4)
   int adapt_batch = 32;                     // fine-tuning windows per step
   // evaluation
   int scenes = 20;

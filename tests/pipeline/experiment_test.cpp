@@ -87,7 +87,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"lora_rank", {4, {"adapt-"}}},
       {"adapt_scope", {"all", {"adapt-"}}},
       {"adapt_goal_loss", {0.5, {"adapt-"}}},
-      {"adapt_lr", {1e-3, {"adapt-"}}},
+      {"adapter_lr", {1e-3, {"adapt-A0-omla"}}},  // the adapter methods only (er keeps its own rate)
       {"adapt_batch", {16, {"adapt-"}}},
       {"scenes", {3, {"eval-"}}},
       {"eval_seeds", {{0}, {"eval-"}}},
