@@ -134,18 +134,19 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
   static const std::map<std::string, const char*> builtins = {
       // small and fast: a few minutes on 2 cores. A1 (ResNet + FiLM + spatial softmax: keypoints localise the
       // instructed object far better than the small A0's 4x4 patches) with the grasp-point loss, frame-level
-      // (history 1: with 10 steps it copies the last motion); docs/train.md, "Recipes tried". Adaptation from
-      // images with the adapters also on FiLM and the visual outputs and the grasp-point loss: the frozen
-      // per-frame part cannot find an object it was never asked for (docs/train.md, session 7)
+      // (history 1: with 10 steps it copies the last motion); docs/train.md, "Recipes tried". It adapts from
+      // the cache: adapting from images (standard) learned nothing more on this weaker base and took 2-3 more
+      // minutes (docs/train.md, session 7)
       {"quickstart", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 20,
                          "demo_counts": [10], "pretrain_steps": 1500, "pretrain_batch": 64,
-                         "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 500, "curve_scenes": 2, "epochs": 8,
-                         "save_every": 8, "meta_iterations": 60, "lora_rank": 8, "adapt_scope": "all",
-                         "adapt_goal_loss": 1, "adapter_lr": 1e-3, "adapt_batch": 64, "scenes": 4, "eval_seeds": [0],
+                         "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 500, "curve_scenes": 2, "epochs": 6,
+                         "save_every": 3, "meta_iterations": 60, "lora_rank": 8, "scenes": 4, "eval_seeds": [0],
                          "max_steps": 150})"},
       // the same recipe with enough training to compare the methods on closed-loop success: 6,000 frame-level
       // steps end to end from images, then the sequence part 5 epochs on the frozen tokens; 300 steps is 3-5x
-      // the expert's 53-90, like LIBERO's limit
+      // the expert's 53-90, like LIBERO's limit. Adaptation from images, the adapters also on FiLM and the
+      // visual outputs, with the grasp-point loss: the frozen per-frame part does not find an object it was
+      // never asked for (docs/train.md, session 7)
       {"standard", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 50,
                        "demo_counts": [20], "pretrain_steps": 6000, "pretrain_batch": 64,
                        "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 2000, "curve_scenes": 4, "epochs": 20,
