@@ -10,6 +10,7 @@
 
 #include "features/feature_store.h"
 #include "formats/episode_store.h"
+#include "formats/store_spec.h"
 #include "model/config.h"
 
 namespace omla::features {
@@ -17,8 +18,8 @@ namespace omla::features {
 // Settings of `omla features`.
 struct FeatureCacheOptions {
   std::string checkpoint;  // base policy checkpoint (model::Policy::save)
-  std::vector<std::string> cameras = {"observation.images.agentview", "observation.images.eye_in_hand"};
-  std::vector<std::string> proprio = {"observation.state.joint", "observation.state.gripper"};  // concatenated
+  std::vector<std::string> cameras = formats::default_camera_keys();
+  std::vector<std::string> proprio = formats::default_proprio_keys();  // concatenated
   model::TextEncoderOptions text;  // how instructions become task embeddings (dim = the policy's text_dim)
   std::string tokens_dtype = "float16";  // storage of the tokens: float16 or float32 (f_ve is float32)
   int batch = 64;            // frames per forward pass

@@ -18,6 +18,11 @@ constexpr int kStoreFormatVersion = 1;
 // (int64) and timestamp (float64 seconds; frame_index / fps unless the episode provides it).
 extern const char* const kAutoColumns[4];
 
+// The camera and proprio columns of a LIBERO-style store (what ingest, `store synth` and the simulator write),
+// the default inputs of the feature cache and of training; proprio columns are concatenated in this order.
+const std::vector<std::string>& default_camera_keys();   // agent view, then wrist
+const std::vector<std::string>& default_proprio_keys();  // joint, then gripper
+
 // One per-step column of the store: data/<key> with shape (steps, *shape).
 struct FeatureSpec {
   std::string key;                 // dotted name: "observation.images.agentview", "action"

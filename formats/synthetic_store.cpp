@@ -30,11 +30,13 @@ void write_synthetic_store(const std::string& path, const SyntheticStoreOptions&
   StoreSpec spec;
   spec.fps = 20;
   const int S = o.image_size;
-  for (const char* cam : {"observation.images.agentview", "observation.images.eye_in_hand"})
+  const auto& cameras = default_camera_keys();  // agent view, wrist
+  const auto& proprio = default_proprio_keys();  // joint (7), gripper (2)
+  for (const auto& cam : cameras)
     spec.features.push_back({cam, dtype_u8(), {S, S, 3}, {"height", "width", "channel"}, Compressor::parse(o.image_codec, "--image-codec")});
   Compressor low = Compressor::parse(o.lowdim_codec, "--lowdim-codec");
-  spec.features.push_back({"observation.state.joint", dtype_f32(), {7}, {}, low});
-  spec.features.push_back({"observation.state.gripper", dtype_f32(), {2}, {}, low});
+  spec.features.push_back({proprio[0], dtype_f32(), {7}, {}, low});
+  spec.features.push_back({proprio[1], dtype_f32(), {2}, {}, low});
   spec.features.push_back({"action", dtype_f32(), {7}, {}, low});
   // written aside and moved into place at the end: a killed run leaves the old store (or none), never a part
   auto writer = EpisodeWriter::create_staged(path, spec, overwrite);
@@ -58,10 +60,10 @@ void write_synthetic_store(const std::string& path, const SyntheticStoreOptions&
     }
     EpisodeData ep(T);
     ep.task = tasks[size_t(e % o.tasks)];
-    ep.set("observation.images.agentview", agent);
-    ep.set("observation.images.eye_in_hand", wrist);
-    ep.set("observation.state.joint", joint);
-    ep.set("observation.state.gripper", grip);
+    ep.set(cameras[0], agent);
+    ep.set(cameras[1], wrist);
+    ep.set(proprio[0], joint);
+    ep.set(proprio[1], grip);
     ep.set("action", action);
     writer->append(ep);
     writer->commit();

@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "model/config.h"
+
 namespace omla::pipeline {
 
 struct ExperimentConfig {
@@ -38,7 +40,7 @@ struct ExperimentConfig {
   int64_t epochs = 10;                      // fine-tuning epochs per adaptation task
   int64_t save_every = 5;                   // epochs between evaluated checkpoints
   int64_t meta_iterations = 200;
-  int lora_rank = 32;
+  int lora_rank = model::LoraOptions().rank();  // alpha = rank
   // evaluation
   int scenes = 20;
   std::vector<uint64_t> eval_seeds = {0, 1, 2};

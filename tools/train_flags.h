@@ -4,6 +4,7 @@
 #include <string>
 #include <vector>
 
+#include "model/config.h"
 #include "tools/cli.h"
 #include "train/options.h"
 
@@ -31,6 +32,17 @@ inline void add_optim_flags(CLI::App* v, omla::train::OptimOptions& o, const cha
   v->add_option("--batch", o.batch, "windows per step (global over ranks)")->check(AtLeast(1));
   v->add_option("--grad-clip", o.grad_clip, "max gradient norm (0 = none)")->check(AtLeast(0));
 }
+
+// The values of the LoRA flags (--rank --alpha --lora-dropout --targets), defaulting to model::LoraOptions's.
+struct LoraFlags {
+  int rank = omla::model::LoraOptions().rank();
+  double alpha = omla::model::LoraOptions().alpha();
+  double dropout = omla::model::LoraOptions().dropout();
+  std::vector<std::string> targets = omla::model::LoraOptions().targets();
+  omla::model::LoraOptions options() const {
+    return omla::model::LoraOptions().rank(rank).alpha(alpha).dropout(dropout).targets(targets);
+  }
+};
 
 // settings a resumed run may change: how fast and how often it logs, not what it computes
 inline const std::vector<std::string> kResumeMayChange = {"threads", "meta-threads", "log-every", "checkpoint-every",

@@ -16,10 +16,7 @@
 OMLA_VERB(adapt, 61) {
   auto* cmd = app.add_subcommand("adapt", "continual adaptation over a task sequence: omla, lora, er or seqft");
   auto o = std::make_shared<omla::train::AdaptOptions>();
-  struct Lora {
-    int rank = 32;
-    double alpha = 32, dropout = 0;
-    std::vector<std::string> targets = {"q", "v", "ff1", "ff2"};
+  struct Lora : omla::cli::LoraFlags {
     bool paper = false;
   };
   auto l = std::make_shared<Lora>();
@@ -80,7 +77,7 @@ OMLA_VERB(adapt, 61) {
       if (cmd->count("--meta-iters") == 0) o->meta.iterations = 10000;
       if (cmd->count("--demos") == 0) o->demos = 20;
     }
-    o->lora = omla::model::LoraOptions().rank(l->rank).alpha(l->alpha).dropout(l->dropout).targets(l->targets);
+    o->lora = l->options();
     omla::cli::print_resolved_config(cmd);
     std::optional<omla::RunFolder> folder;
     if (omla::train::Distributed::lead_from_env())

@@ -8,15 +8,14 @@
 #include "model/config.h"
 #include "model/info.h"
 #include "tools/cli.h"
+#include "tools/train_flags.h"
 
 namespace {
 
 struct ModelArgs {
   std::string preset = "paper";
   std::string encoder = "A0";
-  int rank = 32;
-  double alpha = 32;
-  std::vector<std::string> targets = {"q", "v", "ff1", "ff2"};
+  omla::cli::LoraFlags lora;  // --rank --alpha --targets of `model info`
   uint64_t seed = 0;
   std::string out;
   std::string base;
@@ -42,17 +41,16 @@ OMLA_VERB(model, 40) {
 
   auto* info = model->add_subcommand("info", "print the parameters per part of the policy and per adapter (markdown)");
   add_common(info, args);
-  info->add_option("--rank", args.rank, "LoRA rank of the adapter to count")->check(omla::cli::AtLeast(1));
-  info->add_option("--alpha", args.alpha, "LoRA alpha (scaling alpha / rank; does not change the count)");
-  info->add_option("--targets", args.targets,
+  info->add_option("--rank", args.lora.rank, "LoRA rank of the adapter to count")->check(omla::cli::AtLeast(1));
+  info->add_option("--alpha", args.lora.alpha, "LoRA alpha (scaling alpha / rank; does not change the count)");
+  info->add_option("--targets", args.lora.targets,
                    "LoRA targets: q k v out ff1 ff2 head, or slot names like head.trunk.0 (paper's 0.23M: q v ff1 ff2 head.trunk.0)");
   info->add_option("--base", args.base, "also verify and describe this base checkpoint");
   omla::cli::add_renamed_flag(info, "--checkpoint", "--base (the base checkpoint, as in every verb)");
   omla::cli::add_config_flag(info);
   info->callback([info] {
     omla::cli::print_resolved_config(info);
-    auto lora = omla::model::LoraOptions().rank(args.rank).alpha(args.alpha).targets(args.targets);
-    std::cout << omla::model::parameter_report(make_config(args), lora);
+    std::cout << omla::model::parameter_report(make_config(args), args.lora.options());
     if (!args.base.empty()) std::cout << "\n" << omla::model::describe_checkpoint(args.base) << "\n";
   });
 

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "core/task_split.h"
+#include "formats/store_spec.h"
 #include "model/config.h"
 
 namespace omla::train {
@@ -62,8 +63,8 @@ struct PretrainOptions {
   std::vector<std::string> train_only;               // phase 1 trains only parameters whose name contains one of these ("" = all)
   double jitter = 0.3;                               // colour jitter
   int shift = 4;                                     // random shift (pad + crop), pixels
-  std::vector<std::string> cameras = {"observation.images.agentview", "observation.images.eye_in_hand"};
-  std::vector<std::string> proprio = {"observation.state.joint", "observation.state.gripper"};
+  std::vector<std::string> cameras = formats::default_camera_keys();
+  std::vector<std::string> proprio = formats::default_proprio_keys();
   model::TextEncoderOptions text;                    // dim = the preset's text_dim
   int64_t save_every = 0;                            // also write <out>.step_<n>.safetensors every n steps (0 = no)
   RunOptions run;
@@ -113,15 +114,15 @@ struct AdaptOptions {
   int64_t pretrain_demos = 0;                       // episodes per pretraining task in D (0 = all)
   std::string meta_tasks = "all";                   // all: D grows with each task; pretrain: S2 (pretraining only)
   std::string scope = "sequence";                   // er/seqft: sequence (from the cache) or all (from images)
-  model::LoraOptions lora = model::LoraOptions().rank(32).alpha(32).dropout(0).targets({"q", "v", "ff1", "ff2"});
+  model::LoraOptions lora;                          // rank 32, alpha 32, q v ff1 ff2 (model/config.h)
   int64_t epochs = 10;                              // fine-tuning epochs per task (paper: 50)
   int64_t save_every = 5;                           // epochs between epoch files (the last epoch is always saved)
   OptimOptions optim = adapt_optim();               // lr 0 = the method's default (3e-4 adapters, 1e-4 whole model)
   MetaOptions meta;
   int64_t replay_windows = 1000;                    // ER: first windows kept per earlier task
   int replay_batch = 32;                            // ER: replay windows per step (beside optim.batch new ones)
-  std::vector<std::string> cameras = {"observation.images.agentview", "observation.images.eye_in_hand"};  // scope all
-  std::vector<std::string> proprio = {"observation.state.joint", "observation.state.gripper"};
+  std::vector<std::string> cameras = formats::default_camera_keys();  // scope all
+  std::vector<std::string> proprio = formats::default_proprio_keys();
   RunOptions run;
   nlohmann::json to_json() const;
 };
