@@ -139,12 +139,19 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
                        "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 2000, "curve_scenes": 4, "epochs": 10,
                        "save_every": 5, "meta_iterations": 100, "scenes": 20, "seeds": [0, 1, 2], "eval_seeds": [0],
                        "max_steps": 300})"},
-      {"paper", R"({"encoders": ["A0", "A1"], "demo_counts": [20, 10, 5], "pretrain_demos": 50, "pretrain_steps": 20000,
-                    "epochs": 50, "save_every": 5, "meta_iterations": 2000})"},
+      // the adaptation settings (epochs, save_every, meta_iterations, lora_rank) are train::PaperValues, below
+      {"paper", R"({"encoders": ["A0", "A1"], "demo_counts": [20, 10, 5], "pretrain_demos": 50, "pretrain_steps": 20000})"},
   };
   auto it = builtins.find(name);
   OMLA_CHECK(it != builtins.end(), name, "unknown built-in experiment (quickstart, standard or paper), and no such config file");
   auto j = nlohmann::json::parse(it->second);
+  if (name == "paper") {  // one definition with `omla adapt --paper`
+    const train::PaperValues paper;
+    j["epochs"] = paper.epochs;
+    j["save_every"] = paper.save_every;
+    j["meta_iterations"] = paper.meta_iterations;
+    j["lora_rank"] = paper.lora_rank;
+  }
   j["name"] = name;
   j["out"] = "out/" + name;
   return from_json(j);

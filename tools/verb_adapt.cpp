@@ -64,7 +64,12 @@ OMLA_VERB(adapt, 61) {
   cmd->add_option("--replay-batch", o->replay_batch, "er: replay windows per step");
   cmd->add_option("--cameras", o->cameras, "--scope all: camera columns");
   cmd->add_option("--proprio", o->proprio, "--scope all: proprio columns");
-  cmd->add_flag("--paper", l->paper, "the paper's values: 50 epochs, 10,000 meta iterations, 20 demos (unless given)");
+  const omla::train::PaperValues paper;
+  cmd->add_flag("--paper", l->paper,
+                "the paper's values (docs/train.md), unless given: " + std::to_string(paper.demos) + " demos, " +
+                    std::to_string(paper.epochs) + " epochs saved every " + std::to_string(paper.save_every) + ", " +
+                    std::to_string(paper.meta_iterations) + " meta iterations, LoRA rank and alpha " +
+                    std::to_string(paper.lora_rank));
   auto overwrite = std::make_shared<bool>(false);
   cmd->add_flag("--overwrite", *overwrite, "start afresh: delete the run in --out (another run's settings)");
   omla::cli::add_run_flags(cmd, o->run);
@@ -72,12 +77,17 @@ OMLA_VERB(adapt, 61) {
   cmd->callback([o, l, cmd, overwrite, tasks, pretrain_tasks] {
     o->tasks = omla::cli::task_indices(*tasks, "--tasks");
     o->pretrain_tasks = omla::cli::task_indices(*pretrain_tasks, "--pretrain-tasks");
-    if (l->paper) {
-      if (cmd->count("--epochs") == 0) o->epochs = 50;
-      if (cmd->count("--meta-iters") == 0) o->meta.iterations = 10000;
-      if (cmd->count("--demos") == 0) o->demos = 20;
-    }
     o->lora = l->options();
+    if (l->paper) {
+      // the flags given win over the paper's values: (flag, the AdaptOptions setting it keeps)
+      const std::pair<const char*, const char*> kept_by[] = {{"--demos", "demos"},           {"--epochs", "epochs"},
+                                                             {"--save-every", "save_every"}, {"--meta-iters", "meta_iterations"},
+                                                             {"--rank", "lora"},             {"--alpha", "lora"}};
+      std::vector<std::string> given;
+      for (const auto& [flag, field] : kept_by)
+        if (cmd->count(flag) > 0) given.push_back(field);
+      omla::train::apply_paper_values(*o, given);
+    }
     omla::cli::print_resolved_config(cmd);
     std::optional<omla::RunFolder> folder;
     if (omla::train::Distributed::lead_from_env())

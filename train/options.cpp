@@ -1,5 +1,7 @@
 #include "train/options.h"
 
+#include <algorithm>
+
 namespace omla::train {
 
 nlohmann::json OptimOptions::to_json() const {
@@ -37,10 +39,14 @@ nlohmann::json AdaptOptions::to_json() const {
           {"proprio", proprio}, {"run", run.to_json()}};
 }
 
-void apply_paper_values(AdaptOptions& o) {
-  o.epochs = 50;
-  o.meta.iterations = 10000;
-  o.demos = 20;
+void apply_paper_values(AdaptOptions& o, const std::vector<std::string>& keep) {
+  auto given = [&](const char* field) { return std::find(keep.begin(), keep.end(), field) != keep.end(); };
+  const PaperValues paper;
+  if (!given("demos")) o.demos = paper.demos;
+  if (!given("epochs")) o.epochs = paper.epochs;
+  if (!given("save_every")) o.save_every = paper.save_every;
+  if (!given("meta_iterations")) o.meta.iterations = paper.meta_iterations;
+  if (!given("lora")) o.lora.rank(paper.lora_rank).alpha(paper.lora_rank);
 }
 
 }  // namespace omla::train

@@ -1,5 +1,5 @@
 // Settings of `omla pretrain` and `omla adapt` (torch-free; the verbs bind every field to a flag).
-// Defaults make the small-preset quickstart feasible on 2 CPU cores; `paper_values()` gives the paper's.
+// Defaults make the small-preset quickstart feasible on 2 CPU cores; `PaperValues` are the paper's.
 #pragma once
 
 #include <cstdint>
@@ -127,7 +127,18 @@ struct AdaptOptions {
   nlohmann::json to_json() const;
 };
 
-// The paper's / authors' values (50 fine-tune epochs, 10,000 meta iterations); --paper in the verbs.
-void apply_paper_values(AdaptOptions& o);
+// The paper's adaptation protocol, the one definition behind `omla adapt --paper` and `omla experiment paper`
+// (docs/train.md, "The paper's values", says where each comes from).
+struct PaperValues {
+  int64_t demos = 20;                // episodes per adaptation task (paper, "Experiment Setup")
+  int64_t epochs = 50;               // fine-tuning epochs per task (LIBERO's default, which the paper follows)
+  int64_t save_every = 5;            // evaluated every 5 epochs (LIBERO)
+  int64_t meta_iterations = 10000;   // meta iterations per task (the authors' code; the paper gives no number)
+  int lora_rank = 32;                // rank 32, alpha 32 (paper, "Implementation Details": 0.23M parameters per adapter)
+};
+
+// Sets the PaperValues fields of `o` except those named in `keep` ("demos", "epochs", "save_every",
+// "meta_iterations", "lora": the settings a user gave, which win).
+void apply_paper_values(AdaptOptions& o, const std::vector<std::string>& keep = {});
 
 }  // namespace omla::train

@@ -2,10 +2,12 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <map>
 #include <set>
 
 #include "core/check.h"
+#include "train/options.h"
 #include "tests/scratch_dir.h"
 
 namespace omla::pipeline {
@@ -17,6 +19,14 @@ TEST(Experiment, ConfigsParseWithDefaultsAndRejectMistakes) {
   auto p = ExperimentConfig::builtin("paper");
   EXPECT_EQ(p.encoders, std::vector<std::string>({"A0", "A1"}));
   EXPECT_EQ(p.demo_counts, std::vector<int64_t>({20, 10, 5}));
+  // its adaptation settings are those of `omla adapt --paper` (train::PaperValues)
+  train::AdaptOptions paper;
+  train::apply_paper_values(paper);
+  EXPECT_EQ(p.epochs, paper.epochs);
+  EXPECT_EQ(p.save_every, paper.save_every);
+  EXPECT_EQ(p.meta_iterations, paper.meta.iterations);
+  EXPECT_EQ(p.lora_rank, paper.lora.rank());
+  EXPECT_NE(std::find(p.demo_counts.begin(), p.demo_counts.end(), paper.demos), p.demo_counts.end());
   auto c = ExperimentConfig::from_json(nlohmann::json::parse(R"({"name": "x", "methods": ["lora", "omla"], "scenes": 3})"));
   EXPECT_EQ(c.methods, std::vector<std::string>({"lora", "omla"}));
   EXPECT_EQ(c.scenes, 3);
