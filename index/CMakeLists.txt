@@ -1,6 +1,6 @@
 # exact anchor lookup (BLAS sgemm), per-task anchor tables and the faiss global index
-if(NOT TARGET omla_feature_store)
-  message(FATAL_ERROR "index/ reads the feature caches through omla_feature_store (features/): "
+if(NOT TARGET omla_cache_reader)
+  message(FATAL_ERROR "index/ reads the feature caches through omla_cache_reader (features/): "
                       "leave features out of OMLA_SKIP_STAGES, or skip index too")
 endif()
 find_package(OpenMP REQUIRED)  # before faiss: its exported target needs OpenMP::OpenMP_CXX
@@ -14,4 +14,4 @@ add_library(omla_index
   global_index.cpp
 )
 # faiss's link interface carries the BLAS (libblas.so) that exact_search.cpp's sgemm_ calls
-target_link_libraries(omla_index PUBLIC omla_formats omla_feature_store PRIVATE faiss OpenMP::OpenMP_CXX ${CMAKE_DL_LIBS})
+target_link_libraries(omla_index PUBLIC omla_formats omla_cache_reader PRIVATE faiss OpenMP::OpenMP_CXX ${CMAKE_DL_LIBS})

@@ -2,7 +2,7 @@
 
 #include "core/check.h"
 #include "core/thread_pool.h"
-#include "features/feature_store.h"
+#include "features/cache_reader.h"
 #include "formats/episode_store.h"
 
 namespace omla::index {

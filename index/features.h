@@ -1,5 +1,5 @@
 // The frozen-encoder feature cache of a store as one float32 matrix: features/<encoder-id>/f_ve.
-// Which caches there are, and reading them, is features/feature_store.h (torch-free).
+// Which caches there are, and reading them, is features/cache_reader.h (torch-free).
 #pragma once
 
 #include <cstdint>

@@ -24,7 +24,7 @@
 #include "core/random.h"
 #include "core/sha256.h"
 #include "core/thread_pool.h"
-#include "features/feature_store.h"
+#include "features/cache_reader.h"
 #include "formats/episode_store.h"
 #include "formats/zarr_group.h"
 #include "index/blas_threads.h"

@@ -18,7 +18,7 @@
 #include "eval/plots.h"
 #include "eval/report.h"
 #include "eval/representations.h"
-#include "features/feature_cache.h"
+#include "features/cache_writer.h"
 #include "formats/episode_store.h"
 #include "ingest/libero_ingest.h"
 #include "model/policy.h"
@@ -528,7 +528,7 @@ void add_representation_maps(const Experiment& x, ReportInputs& in) {
   auto st = formats::EpisodeStore::open(x.store);
   auto base = model::Policy::load(x.bases.at(c.encoders[0]));
   // the cache of this base: the store may hold others of earlier bases
-  auto cache = features::load_feature_cache(*st, features::cache_for_base(*st, base.checksum()));
+  auto cache = features::load_feature_cache(*st, features::resolve_cache_for_base(*st, "", base.checksum(), x.bases.at(c.encoders[0])));
   std::vector<int64_t> shown(x.all_tasks.begin(), x.all_tasks.end());
   model::TextEncoderOptions text;
   in.before = representation_map(base, *st, frame_tokens_of(cache), shown, text, 40);

@@ -40,7 +40,7 @@ import zarr
 __all__ = ["Store", "WindowSpec", "Windows", "FeatureCache", "feature_cache", "torch_dataset", "FORMAT_VERSION"]
 
 FORMAT_VERSION = 1  # formats/store_spec.h kStoreFormatVersion
-CACHE_FORMAT_VERSION = 1  # features/feature_store.h kCacheFormatVersion
+CACHE_FORMAT_VERSION = 1  # features/cache_reader.h kCacheFormatVersion
 AUTO_COLUMNS = ("episode_index", "frame_index", "task_index", "timestamp")
 
 

@@ -5,7 +5,7 @@
 #include "core/file_io.h"
 #include "eval/offline.h"
 #include "eval/rollout.h"
-#include "features/feature_cache.h"
+#include "features/cache_reader.h"
 #include "formats/episode_store.h"
 #include "model/policy.h"
 #include "tools/cli.h"

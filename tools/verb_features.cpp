@@ -1,7 +1,7 @@
 // omla features --store <store> --base <base>: the frozen-encoder feature cache.
 #include <iostream>
 
-#include "features/feature_cache.h"
+#include "features/cache_writer.h"
 #include "tools/cli.h"
 
 OMLA_VERB(features, 50) {

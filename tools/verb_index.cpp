@@ -7,7 +7,7 @@
 #include "core/check.h"
 #include "core/file_io.h"
 #include "core/progress.h"
-#include "features/feature_store.h"
+#include "features/cache_reader.h"
 #include "formats/episode_store.h"
 #include "index/exact_search.h"
 #include "index/features.h"

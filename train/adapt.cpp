@@ -20,15 +20,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-std::string find_cache(const formats::EpisodeStore& store, const std::string& base_checksum, const std::string& base,
-                       const std::string& requested, bool required = true) {
-  if (!requested.empty()) return requested;
-  if (auto id = features::cache_for_base(store, base_checksum); !id.empty()) return id;
-  if (!required) return "";
-  OMLA_FAIL(store.path() + "/features", "the store has no feature cache made by this base; run `omla features --store "
-                                            << store.path() << " --base " << base << "` first (or name one with --features-id)");
-}
-
 // What a resumed run must share with the run that wrote the state.
 std::string fingerprint(const AdaptOptions& o) {
   nlohmann::json j = o.to_json();
@@ -222,7 +213,7 @@ AdaptReport AdaptRun::run() {
   model::TextEncoderOptions text;
   text.dim = cfg.text_dim;
   const bool need_cache = adapters_ || o.scope == "sequence";
-  encoder_id_ = find_cache(*store_, base_checksum_, o.base, o.encoder, need_cache);
+  encoder_id_ = features::resolve_cache_for_base(*store_, o.encoder, base_checksum_, o.base, need_cache);
   if (!encoder_id_.empty()) {
     auto cache = features::load_feature_cache(*store_, encoder_id_, cfg.embed, cfg.visual_dim());
     text = cache_text_encoder(cache);

@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "features/feature_cache.h"
+#include "features/cache_reader.h"
 #include "formats/episode_store.h"
 #include "formats/window_sampler.h"
 #include "model/augment.h"

@@ -8,5 +8,5 @@ add_library(omla_view
   viewer_page.cpp
 )
 target_include_directories(omla_view SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(omla_view PUBLIC omla_formats omla_index omla_feature_store nlohmann_json::nlohmann_json
+target_link_libraries(omla_view PUBLIC omla_formats omla_index omla_cache_reader nlohmann_json::nlohmann_json
                       PRIVATE opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio)

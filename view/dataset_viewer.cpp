@@ -14,7 +14,7 @@
 #include "core/file_io.h"
 #include "core/progress.h"
 #include "core/thread_pool.h"
-#include "features/feature_store.h"
+#include "features/cache_reader.h"
 #include "formats/episode_store.h"
 #include "index/anchor_table.h"
 #include "index/features.h"

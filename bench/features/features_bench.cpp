@@ -19,7 +19,7 @@
 #include "core/progress.h"
 #include "core/thread_pool.h"
 #include "core/version.h"
-#include "features/feature_cache.h"
+#include "features/cache_writer.h"
 #include "formats/episode_store.h"
 #include "formats/synthetic_store.h"
 #include "model/policy.h"

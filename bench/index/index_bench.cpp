@@ -18,7 +18,7 @@
 #include "core/random.h"
 #include "core/thread_pool.h"
 #include "core/version.h"
-#include "features/feature_store.h"
+#include "features/cache_reader.h"
 #include "formats/episode_store.h"
 #include "formats/episode_writer.h"
 #include "formats/zarr_array.h"

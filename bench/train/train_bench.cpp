@@ -24,7 +24,7 @@
 #include "core/progress.h"
 #include "core/random.h"
 #include "core/version.h"
-#include "features/feature_cache.h"
+#include "features/cache_writer.h"
 #include "formats/synthetic_store.h"
 #include "model/policy.h"
 #include "train/data.h"

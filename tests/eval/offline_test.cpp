@@ -4,7 +4,7 @@
 
 #include "core/check.h"
 #include "core/progress.h"
-#include "features/feature_cache.h"
+#include "features/cache_writer.h"
 #include "formats/episode_writer.h"
 #include "formats/synthetic_store.h"
 #include "model/policy.h"

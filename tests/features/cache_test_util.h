@@ -10,7 +10,7 @@
 #include <vector>
 
 #include "core/check.h"
-#include "features/feature_store.h"
+#include "features/cache_reader.h"
 #include "formats/dtype.h"
 #include "formats/episode_store.h"
 #include "formats/zarr_array.h"

@@ -5,8 +5,8 @@ omla_add_test(formats_test
   LIBS omla_formats)
 # python/omla_store.py is checked against the C++ reader (window_sampler_check.py, /usr/bin/python3);
 # its feature-cache part too when the torch-free cache reader is built
-if(TARGET omla_feature_store)
-  target_link_libraries(formats_test PRIVATE omla_feature_store)
+if(TARGET omla_cache_reader)
+  target_link_libraries(formats_test PRIVATE omla_cache_reader)
   target_compile_definitions(formats_test PRIVATE OMLA_TEST_FEATURE_CACHE)
 endif()
 

@@ -20,7 +20,7 @@
 #include "tests/expect_error.h"
 #include "tests/formats/test_util.h"
 #ifdef OMLA_TEST_FEATURE_CACHE
-#include "features/feature_store.h"
+#include "features/cache_reader.h"
 #include "tests/features/cache_test_util.h"
 #endif
 

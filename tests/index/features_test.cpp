@@ -4,7 +4,7 @@
 
 #include <limits>
 
-#include "features/feature_store.h"
+#include "features/cache_reader.h"
 #include "formats/episode_store.h"
 #include "tests/index/index_test_util.h"
 

@@ -2,7 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include "features/feature_cache.h"
+#include "features/cache_writer.h"
 #include "formats/store_spec.h"
 
 namespace omla::train {

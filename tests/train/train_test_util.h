@@ -7,7 +7,7 @@
 
 #include "core/file_io.h"
 #include "core/progress.h"
-#include "features/feature_cache.h"
+#include "features/cache_writer.h"
 #include "formats/synthetic_store.h"
 #include "model/policy.h"
 #include "tests/formats/test_util.h"

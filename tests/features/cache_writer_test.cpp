@@ -1,4 +1,4 @@
-#include "features/feature_cache.h"
+#include "features/cache_writer.h"
 
 #include <gtest/gtest.h>
 
@@ -44,7 +44,7 @@ struct Fixture {
 
 }  // namespace
 
-TEST(FeatureCache, CachedFeaturesEqualTheEncoderOnImages) {
+TEST(CacheWriter, CachedFeaturesEqualTheEncoderOnImages) {
   Fixture f;
   auto r = cache_features(f.store, f.options);
   EXPECT_EQ(r.episodes_cached, 3);
@@ -77,7 +77,7 @@ TEST(FeatureCache, CachedFeaturesEqualTheEncoderOnImages) {
   EXPECT_TRUE(torch::allclose(cached_fve, out.visual, 1e-5, 1e-5));
 }
 
-TEST(FeatureCache, IncrementalResumedAndStale) {
+TEST(CacheWriter, IncrementalResumedAndStale) {
   Fixture f;
   auto first = cache_features(f.store, f.options);
   auto store = formats::EpisodeStore::open(f.store);
@@ -133,7 +133,7 @@ TEST(FeatureCache, IncrementalResumedAndStale) {
   EXPECT_EQ(after.episodes_cached, 3);
 }
 
-TEST(FeatureCache, AnotherEncoderGetsItsOwnCache) {
+TEST(CacheWriter, AnotherEncoderGetsItsOwnCache) {
   Fixture f;
   auto a = cache_features(f.store, f.options);
   std::string other = f.dir.path("other.safetensors");
@@ -148,7 +148,7 @@ TEST(FeatureCache, AnotherEncoderGetsItsOwnCache) {
   EXPECT_EQ(load_feature_cache(*store, b.encoder_id).encoder_id, b.encoder_id);
 }
 
-TEST(FeatureCache, BadInputIsAClearError) {
+TEST(CacheWriter, BadInputIsAClearError) {
   Fixture f;
   auto expect_subject = [](const std::function<void()>& fn, const std::string& part) {
     try {

@@ -1,5 +1,5 @@
-// The torch-free cache reader: this test links omla_feature_store and GoogleTest only.
-#include "features/feature_store.h"
+// The torch-free cache reader: this test links omla_cache_reader and GoogleTest only.
+#include "features/cache_reader.h"
 
 #include <gtest/gtest.h>
 
@@ -61,8 +61,8 @@ struct Fixture {
 
 }  // namespace
 
-TEST(FeatureStore, ReadsFloat16AndFloat32) {
-  Fixture f("feature_store_read");
+TEST(CacheReader, ReadsFloat16AndFloat32) {
+  Fixture f("cache_reader_read");
   f.write_cache("enc16", /*fve_f16=*/true);
   auto store = f.store();
   EXPECT_EQ(list_caches(*store), (std::vector<std::string>{"enc", "enc16"}));
@@ -82,8 +82,8 @@ TEST(FeatureStore, ReadsFloat16AndFloat32) {
   for (size_t i = 0; i < half.size(); ++i) EXPECT_NEAR(half[i], f.f_ve[i], 2e-3 * (1 + std::abs(f.f_ve[i])));
 }
 
-TEST(FeatureStore, RowRanges) {
-  Fixture f("feature_store_range");
+TEST(CacheReader, RowRanges) {
+  Fixture f("cache_reader_range");
   auto store = f.store();
   auto c = open_cache(*store, "");
   const int64_t w = kTokens * kEmbed;
@@ -97,8 +97,8 @@ TEST(FeatureStore, RowRanges) {
   expect_error([&] { read_cache_rows(*store, c, "actions", 0, 1); }, "features/enc/actions", "tokens and f_ve only");
 }
 
-TEST(FeatureStore, NaNIsAnErrorNamingTheArrayEpisodeAndStep) {
-  Fixture f("feature_store_nan");
+TEST(CacheReader, NaNIsAnErrorNamingTheArrayEpisodeAndStep) {
+  Fixture f("cache_reader_nan");
   f.tokens[size_t(13 * kTokens * kEmbed + 4)] = std::numeric_limits<float>::quiet_NaN();
   f.f_ve[size_t(6 * kF + 1)] = std::numeric_limits<float>::infinity();
   f.write_cache("enc");
@@ -111,8 +111,8 @@ TEST(FeatureStore, NaNIsAnErrorNamingTheArrayEpisodeAndStep) {
   EXPECT_NO_THROW(read_cache_rows(*store, c, "f_ve", 0, 6));
 }
 
-TEST(FeatureStore, MissingCacheIsAnErrorNamingTheFolder) {
-  Fixture f("feature_store_missing");
+TEST(CacheReader, MissingCacheIsAnErrorNamingTheFolder) {
+  Fixture f("cache_reader_missing");
   std::filesystem::remove_all(f.path + "/features");
   auto store = f.store();
   EXPECT_TRUE(list_caches(*store).empty());
@@ -127,8 +127,8 @@ TEST(FeatureStore, MissingCacheIsAnErrorNamingTheFolder) {
   expect_error([&] { read_cache_rows(*again, c, "tokens", 0, 1); }, "features/enc/tokens", "no array 'tokens'");
 }
 
-TEST(FeatureStore, SeveralCachesNeedAChoice) {
-  Fixture f("feature_store_several");
+TEST(CacheReader, SeveralCachesNeedAChoice) {
+  Fixture f("cache_reader_several");
   f.write_cache("other");
   auto store = f.store();
   expect_error([&] { resolve_cache(*store, ""); }, "s.zarr/features", "2 feature caches (enc, other); choose one with --features-id");
@@ -136,8 +136,28 @@ TEST(FeatureStore, SeveralCachesNeedAChoice) {
   EXPECT_EQ(open_cache(*store, "other").encoder_id, "other");
 }
 
-TEST(FeatureStore, StaleOrIncompleteCacheIsAnError) {
-  Fixture f("feature_store_stale");
+TEST(CacheReader, ACacheIsFoundByTheBaseThatMadeIt) {
+  Fixture f("cache_reader_by_base");
+  f.write_cache("other");
+  // the writer records the base's content checksum in the cache's attributes
+  for (auto [id, checksum] : {std::pair{"enc", "base-a"}, {"other", "base-b"}}) {
+    auto attrs = formats::read_attrs(f.path + "/" + cache_path(id));
+    attrs["checkpoint_checksum"] = checksum;
+    formats::write_attrs(f.path + "/" + cache_path(id), attrs);
+  }
+  auto store = f.store();
+  EXPECT_EQ(resolve_cache_for_base(*store, "", "base-a", "a.safetensors"), "enc");
+  EXPECT_EQ(resolve_cache_for_base(*store, "", "base-b", "b.safetensors"), "other");
+  EXPECT_EQ(resolve_cache_for_base(*store, "enc", "base-b", "b.safetensors"), "enc");  // a named cache wins
+  EXPECT_EQ(resolve_cache_for_base(*store, "", "base-c", "c.safetensors", false), "");
+  expect_error([&] { resolve_cache_for_base(*store, "", "base-c", "c.safetensors"); }, "s.zarr/features",
+               "no feature cache made by this base; run `omla features --store " + f.path + " --base c.safetensors`");
+  expect_error([&] { resolve_cache_for_base(*store, "dino", "base-a", "a.safetensors"); }, "features/dino",
+               "caches present: enc, other");
+}
+
+TEST(CacheReader, StaleOrIncompleteCacheIsAnError) {
+  Fixture f("cache_reader_stale");
   // fewer episodes done than the store has: incomplete, but its rows are still the store's
   write_cache_header(f.path, "enc", kTokens, kEmbed, kF, 2);
   auto store = f.store();
@@ -172,8 +192,8 @@ TEST(FeatureStore, StaleOrIncompleteCacheIsAnError) {
   expect_error([&] { open_cache(*store3, "enc"); }, "features/enc/.zattrs", "format version");
 }
 
-TEST(FeatureStore, HeaderSizesMustMatchTheArrays) {
-  Fixture f("feature_store_shape");
+TEST(CacheReader, HeaderSizesMustMatchTheArrays) {
+  Fixture f("cache_reader_shape");
   write_cache_header(f.path, "enc", kTokens, kEmbed, kF + 1);
   auto store = f.store();
   auto c = open_cache(*store, "enc");
@@ -186,8 +206,8 @@ TEST(FeatureStore, HeaderSizesMustMatchTheArrays) {
   expect_error([&] { read_cache_rows(*store2, c2, "f_ve", 0, f.rows); }, "features/enc/f_ve", "has 15 rows");
 }
 
-TEST(FeatureStore, StoreWithoutEpisodes) {
-  Fixture f("feature_store_empty", {});
+TEST(CacheReader, StoreWithoutEpisodes) {
+  Fixture f("cache_reader_empty", {});
   auto store = f.store();
   EXPECT_EQ(store->num_episodes(), 0);
   auto c = open_cache(*store, "enc");

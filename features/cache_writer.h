@@ -1,5 +1,6 @@
-// The frozen-encoder feature cache: per-frame tokens and f_ve for every frame of a store, kept in the
-// store under features/<encoder-id>/, computed once per (store, encoder), incrementally.
+// Writing the frozen-encoder feature cache (`omla features`): per-frame tokens and f_ve for every frame of a
+// store, kept in the store under features/<encoder-id>/, computed once per (store, encoder), incrementally.
+// Reading it is features/cache_reader.h.
 #pragma once
 
 #include <cstdint>
@@ -8,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "features/feature_store.h"
+#include "features/cache_reader.h"
 #include "formats/episode_store.h"
 #include "formats/store_spec.h"
 #include "model/config.h"
@@ -48,17 +49,5 @@ std::string encoder_id(const std::string& checkpoint_checksum, const nlohmann::j
 // Computes the features of every episode not yet cached; resumes an interrupted run; rebuilds a cache
 // whose store episodes changed since it was made. Throws omla::Error naming the array or file.
 FeatureCacheReport cache_features(const std::string& store_path, const FeatureCacheOptions& options);
-
-// A complete feature cache, loaded for training and anchor search: its header and both arrays.
-struct FeatureCache : CacheHeader {
-  std::vector<float> tokens;     // (steps, frame_tokens, D) float32
-  std::vector<float> f_ve;       // (steps, F)
-};
-
-// Loads features/<id> (id empty = the only cache present) through open_cache and read_cache_rows;
-// throws naming the cache or array when it is missing, stale or incomplete for the store's episodes,
-// of another size than `expect_*` (when > 0), or not finite.
-FeatureCache load_feature_cache(const formats::EpisodeStore& store, const std::string& id = "", int64_t expect_embed = 0,
-                                int64_t expect_visual_dim = 0);
 
 }  // namespace omla::features

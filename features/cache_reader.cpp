@@ -1,4 +1,4 @@
-#include "features/feature_store.h"
+#include "features/cache_reader.h"
 
 #include <algorithm>
 #include <cmath>
@@ -75,10 +75,18 @@ std::string resolve_cache(const formats::EpisodeStore& store, const std::string&
   return ids[0];
 }
 
-std::string cache_for_base(const formats::EpisodeStore& store, const std::string& base_checksum) {
+std::string resolve_cache_for_base(const formats::EpisodeStore& store, const std::string& requested,
+                                   const std::string& base_checksum, const std::string& base, bool required) {
+  if (!requested.empty()) {
+    check_present(store, requested);
+    return requested;
+  }
   for (auto& id : list_caches(store))
-    if (formats::read_attrs(store.path() + "/features/" + id).value("checkpoint_checksum", std::string()) == base_checksum)
+    if (formats::read_attrs(store.path() + "/" + cache_path(id)).value("checkpoint_checksum", std::string()) == base_checksum)
       return id;
+  OMLA_CHECK(!required, store.path() + "/features",
+             "the store has no feature cache made by this base; run `omla features --store "
+                 << store.path() << " --base " << base << "` first (or name one with --features-id)");
   return "";
 }
 
@@ -193,6 +201,18 @@ std::vector<float> read_cache_rows(const formats::EpisodeStore& store, const Cac
   }
   check_finite_rows(out.data(), n, width, row0, store.episode_ends(), dir);
   return out;
+}
+
+FeatureCache load_feature_cache(const formats::EpisodeStore& store, const std::string& id, int64_t expect_embed, int64_t expect_visual_dim) {
+  FeatureCache c;
+  static_cast<CacheHeader&>(c) = open_cache(store, id);
+  OMLA_CHECK(expect_embed <= 0 || c.embed == expect_embed, c.group,
+             "the cache's token size is " << c.embed << " but the policy's is " << expect_embed);
+  OMLA_CHECK(expect_visual_dim <= 0 || c.visual_dim == expect_visual_dim, c.group,
+             "the cache's f_ve size is " << c.visual_dim << " but " << expect_visual_dim << " is expected");
+  c.tokens = read_cache_rows(store, c, "tokens", 0, store.num_steps(), 2);
+  c.f_ve = read_cache_rows(store, c, "f_ve", 0, store.num_steps(), 2);
+  return c;
 }
 
 }  // namespace omla::features

@@ -1,6 +1,7 @@
 // Reading a store's feature caches (features/<encoder-id>/{tokens, f_ve}) without torch: which caches
-// there are, their header, whether one is complete and current for the store, and their rows as
-// float32. The one reader shared by features/ (training data) and index/ (anchors, the global index).
+// there are, which one a base made, their header, whether one is complete and current for the store, and
+// their rows as float32. The one reader shared by train/ (training data) and index/ (anchors, the global
+// index); features/cache_writer.h writes them.
 #pragma once
 
 #include <cstdint>
@@ -31,9 +32,11 @@ std::vector<std::string> list_caches(const formats::EpisodeStore& store);
 // features folder (or the requested cache) and listing the caches present.
 std::string resolve_cache(const formats::EpisodeStore& store, const std::string& requested);
 
-// The id of the cache made by the base whose content checksum is `base_checksum` ("" when the store has none):
-// the one lookup of a cache by checkpoint.
-std::string cache_for_base(const formats::EpisodeStore& store, const std::string& base_checksum);
+// The one resolver of a cache by base checkpoint: `requested` when given (it must exist), else the cache made by
+// the base whose content checksum is `base_checksum`. Without one, "" when not `required`, else throws naming
+// the features folder with the `omla features` command for `base` (the checkpoint's path).
+std::string resolve_cache_for_base(const formats::EpisodeStore& store, const std::string& requested,
+                                   const std::string& base_checksum, const std::string& base, bool required = true);
 
 // The attributes of a cache that its readers rely on (written by features::cache_features).
 struct CacheHeader {
@@ -66,6 +69,18 @@ void check_cache_current(const formats::EpisodeStore& store, const CacheHeader& 
 
 // resolve_cache + read_cache_header + check_cache_current: a cache whose every row may be read.
 CacheHeader open_cache(const formats::EpisodeStore& store, const std::string& requested);
+
+// A complete feature cache, loaded for training and anchor search: its header and both arrays.
+struct FeatureCache : CacheHeader {
+  std::vector<float> tokens;     // (steps, frame_tokens, D) float32
+  std::vector<float> f_ve;       // (steps, F)
+};
+
+// Loads features/<id> (id empty = the only cache present) through open_cache and read_cache_rows;
+// throws naming the cache or array when it is missing, stale or incomplete for the store's episodes,
+// of another size than `expect_*` (when > 0), or not finite.
+FeatureCache load_feature_cache(const formats::EpisodeStore& store, const std::string& id = "", int64_t expect_embed = 0,
+                                int64_t expect_visual_dim = 0);
 
 // Store rows [row0, row0 + n) of the cache's `array` ("tokens" or "f_ve", stored float16 or float32)
 // as float32 (n, F) or (n, frame_tokens * D); throws naming the array when its shape disagrees with the header,

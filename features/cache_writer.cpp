@@ -1,4 +1,4 @@
-#include "features/feature_cache.h"
+#include "features/cache_writer.h"
 
 #include <torch/torch.h>
 
@@ -211,18 +211,6 @@ FeatureCacheReport cache_features(const std::string& store_path, const FeatureCa
   progress.finish();
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   return report;
-}
-
-FeatureCache load_feature_cache(const EpisodeStore& store, const std::string& id, int64_t expect_embed, int64_t expect_visual_dim) {
-  FeatureCache c;
-  static_cast<CacheHeader&>(c) = open_cache(store, id);
-  OMLA_CHECK(expect_embed <= 0 || c.embed == expect_embed, c.group,
-             "the cache's token size is " << c.embed << " but the policy's is " << expect_embed);
-  OMLA_CHECK(expect_visual_dim <= 0 || c.visual_dim == expect_visual_dim, c.group,
-             "the cache's f_ve size is " << c.visual_dim << " but " << expect_visual_dim << " is expected");
-  c.tokens = read_cache_rows(store, c, "tokens", 0, store.num_steps(), 2);
-  c.f_ve = read_cache_rows(store, c, "f_ve", 0, store.num_steps(), 2);
-  return c;
 }
 
 }  // namespace omla::features
