@@ -8,6 +8,7 @@
 #include "formats/synthetic_store.h"
 #include "formats/zarr_group.h"
 #include "model/policy.h"
+#include "tests/expect_error.h"
 #include "tests/formats/test_util.h"
 
 namespace omla::features {
@@ -150,29 +151,21 @@ TEST(CacheWriter, AnotherEncoderGetsItsOwnCache) {
 
 TEST(CacheWriter, BadInputIsAClearError) {
   Fixture f;
-  auto expect_subject = [](const std::function<void()>& fn, const std::string& part) {
-    try {
-      fn();
-      ADD_FAILURE() << "expected an error naming " << part;
-    } catch (const Error& e) {
-      EXPECT_NE(e.message().find(part), std::string::npos) << e.message();
-    }
-  };
   auto store = formats::EpisodeStore::open(f.store);
-  expect_subject([&] { load_feature_cache(*store); }, "no feature cache");
+  omla::test::expect_error([&] { load_feature_cache(*store); }, {"no feature cache"});
   auto o = f.options;
   o.cameras = {"observation.images.agentview", "observation.images.nope"};
-  expect_subject([&] { cache_features(f.store, o); }, "observation.images.nope");
+  omla::test::expect_error([&] { cache_features(f.store, o); }, {"observation.images.nope"});
   o = f.options;
   o.proprio = {"observation.state.joint"};
-  expect_subject([&] { cache_features(f.store, o); }, "--proprio");
+  omla::test::expect_error([&] { cache_features(f.store, o); }, {"--proprio"});
   // images of another size than the encoder's
   formats::SyntheticStoreOptions s;
   s.episodes = 1;
   s.steps = 5;
   s.image_size = 32;
   formats::write_synthetic_store(f.dir.path("small.zarr"), s, false);
-  expect_subject([&] { cache_features(f.dir.path("small.zarr"), f.options); }, "observation.images.agentview");
+  omla::test::expect_error([&] { cache_features(f.dir.path("small.zarr"), f.options); }, {"observation.images.agentview"});
   o = f.options;
   o.checkpoint = f.dir.path("missing.safetensors");
   EXPECT_THROW(cache_features(f.store, o), Error);

@@ -5,6 +5,7 @@
 #include "core/check.h"
 #include "core/file_io.h"
 #include "formats/zarr_array.h"
+#include "tests/expect_error.h"
 #include "tests/formats/test_util.h"
 
 namespace omla::formats {
@@ -24,12 +25,7 @@ std::string make_store(const ScratchDir& dir, const std::string& name, int episo
 }
 
 void expect_open_error(const std::string& path, const std::string& subject_part) {
-  try {
-    EpisodeStore::open(path);
-    ADD_FAILURE() << "store opened";
-  } catch (const Error& e) {
-    EXPECT_NE(e.subject().find(subject_part), std::string::npos) << e.message();
-  }
+  omla::test::expect_error([&] { EpisodeStore::open(path); }, subject_part);
 }
 }  // namespace
 

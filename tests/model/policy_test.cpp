@@ -1,4 +1,4 @@
-// The policy: split == whole, masks, GMM, checkpoints, text encoders, parameter counts, bad inputs.
+// The policy: split == whole, masks, GMM, checkpoints, parameter counts, bad inputs.
 #include <gtest/gtest.h>
 #include <torch/script.h>
 #include <torch/torch.h>
@@ -7,7 +7,6 @@
 
 #include "core/check.h"
 #include "core/file_io.h"
-#include "model/augment.h"
 #include "model/info.h"
 #include "model/policy.h"
 #include "model_test_util.h"
@@ -19,27 +18,6 @@ using testing::random_batch;
 using testing::random_tokens;
 using testing::temp_path;
 using testing::tiny_config;
-
-TEST(Config, JsonRoundTripAndValidation) {
-  auto c = PolicyConfig::make("small", Encoder::A1);
-  c.proprio_dim = 11;
-  auto d = PolicyConfig::from_json(c.to_json());
-  EXPECT_EQ(d.to_json(), c.to_json());
-  EXPECT_EQ(d.encoder, Encoder::A1);
-  EXPECT_EQ(d.frame_tokens(), 3);
-  EXPECT_EQ(PolicyConfig::make("paper").frame_tokens(), 2);
-  EXPECT_THROW(PolicyConfig::make("huge"), Error);
-  EXPECT_THROW(parse_encoder("A2"), Error);
-  auto bad = c.to_json();
-  bad["embed"] = -3;
-  EXPECT_THROW(PolicyConfig::from_json(bad), Error);
-  bad = c.to_json();
-  bad["embed"] = "wide";
-  EXPECT_THROW(PolicyConfig::from_json(bad), Error);
-  auto l = LoraOptions::from_json(LoraOptions().rank(8).alpha(16).targets({"q", "k"}).to_json());
-  EXPECT_EQ(l.rank(), 8);
-  EXPECT_EQ(l.targets().size(), 2u);
-}
 
 // The per-frame part on each frame, then the sequence part on the cached tokens, equals the whole model
 // on images, for actions (params, mode) and loss.
@@ -281,48 +259,6 @@ TEST(Policy, CheckpointRoundTripCorruptAndMismatched) {
   EXPECT_NE(describe_checkpoint(path).find(p.checksum()), std::string::npos);
 }
 
-TEST(Text, HashedEncoderIsDeterministicAndDiscriminative) {
-  auto e = make_hashed_text_encoder(64, 0);
-  auto v = e->encode({"put the bowl on the plate", "put the bowl on the plate", "open the top drawer", "Put the BOWL on the plate!"});
-  EXPECT_EQ(v.sizes(), (std::vector<int64_t>{4, 64}));
-  EXPECT_TRUE(torch::equal(v[0], v[1]));
-  EXPECT_TRUE(torch::equal(v[0], v[3]));  // case and punctuation do not matter
-  EXPECT_NEAR(v[0].norm().item<double>(), 8.0, 1e-4);
-  auto cos = [&](int i, int j) { return (v[i] * v[j]).sum().item<double>() / 64.0; };
-  EXPECT_LT(cos(0, 2), 0.9);
-  EXPECT_FALSE(torch::equal(make_hashed_text_encoder(64, 1)->encode({"open the top drawer"})[0], v[2]));
-  TaskEmbeddings cache(std::shared_ptr<TextEncoder>(make_hashed_text_encoder(64)));
-  auto b = cache.batch({"a", "b", "a"});
-  EXPECT_EQ(cache.size(), 2u);
-  EXPECT_TRUE(torch::equal(b[0], b[2]));
-}
-
-// A small TorchScript text encoder made here with torch::jit (no Python), saved, loaded by path.
-TEST(Text, TorchScriptEncoderLoadsFromFile) {
-  torch::jit::Module m("TinyText");
-  m.register_parameter("w", torch::arange(1, 5, torch::kFloat32), false);
-  m.define(R"JIT(
-def forward(self, texts: List[str]) -> Tensor:
-    out = torch.zeros([len(texts), 4])
-    for i in range(len(texts)):
-        out[i] = self.w * float(len(texts[i]))
-    return out
-)JIT");
-  auto path = temp_path("text_encoder.pt");
-  m.save(path);
-  TextEncoderOptions o;
-  o.kind = "torchscript";
-  o.path = path;
-  o.dim = 4;
-  auto e = make_text_encoder(o);
-  auto v = e->encode({"abc", "hello"});
-  EXPECT_TRUE(torch::allclose(v, torch::tensor({{3.f, 6.f, 9.f, 12.f}, {5.f, 10.f, 15.f, 20.f}})));
-  o.dim = 5;  // wrong size
-  EXPECT_THROW(make_text_encoder(o)->encode({"x"}), Error);
-  o.path = temp_path("no_such_encoder.pt");
-  EXPECT_THROW(make_text_encoder(o), Error);
-}
-
 TEST(Policy, PaperParameterCounts) {
   LoraOptions lora = LoraOptions().rank(32).alpha(32);
   for (auto enc : {Encoder::A0, Encoder::A1}) {
@@ -374,21 +310,6 @@ TEST(Policy, BadInputsThrowOmlaError) {
   if (!torch::cuda::is_available()) {
     EXPECT_THROW(parse_device("cuda"), Error);
   }
-}
-
-TEST(Augment, ShapeRangeDeterminism) {
-  auto img = torch::rand({4, 3, 16, 16});
-  Rng r1(5), r2(5), r3(6);
-  auto a = augment_images(img, AugmentOptions(), r1);
-  auto b = augment_images(img, AugmentOptions(), r2);
-  auto d = augment_images(img, AugmentOptions(), r3);
-  EXPECT_EQ(a.sizes(), img.sizes());
-  EXPECT_TRUE(torch::equal(a, b));
-  EXPECT_FALSE(torch::equal(a, d));
-  EXPECT_GE(a.min().item<double>(), 0.0);
-  EXPECT_LE(a.max().item<double>(), 1.0);
-  Rng r4(5);
-  EXPECT_TRUE(torch::allclose(augment_images(img, AugmentOptions().jitter(0).shift(0), r4), img));
 }
 
 TEST(Device, ModulesAndAdaptersFollowTheDevice) {

@@ -1,0 +1,88 @@
+// The policy's configuration, the action spec and the LoRA options (model/config.cpp).
+#include "model/config.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "core/check.h"
+#include "tests/expect_error.h"
+
+namespace omla::model {
+namespace {
+
+using omla::test::expect_error;
+
+TEST(Config, JsonRoundTripAndValidation) {
+  auto c = PolicyConfig::make("small", Encoder::A1);
+  c.proprio_dim = 11;
+  auto d = PolicyConfig::from_json(c.to_json());
+  EXPECT_EQ(d.to_json(), c.to_json());
+  EXPECT_EQ(d.encoder, Encoder::A1);
+  EXPECT_EQ(d.frame_tokens(), 3);
+  EXPECT_EQ(PolicyConfig::make("paper").frame_tokens(), 2);
+  EXPECT_THROW(PolicyConfig::make("huge"), Error);
+  EXPECT_THROW(parse_encoder("A2"), Error);
+  auto bad = c.to_json();
+  bad["embed"] = -3;
+  EXPECT_THROW(PolicyConfig::from_json(bad), Error);
+  bad = c.to_json();
+  bad["embed"] = "wide";
+  EXPECT_THROW(PolicyConfig::from_json(bad), Error);
+  auto l = LoraOptions::from_json(LoraOptions().rank(8).alpha(16).targets({"q", "k"}).to_json());
+  EXPECT_EQ(l.rank(), 8);
+  EXPECT_EQ(l.targets().size(), 2u);
+}
+
+TEST(Config, PresetsAndEncoderNames) {
+  EXPECT_EQ(encoder_name(parse_encoder("resnet")), "A1");
+  EXPECT_EQ(encoder_name(parse_encoder("vit")), "A0");
+  expect_error([] { parse_encoder("A2"); }, "encoder", "unknown encoder 'A2'");
+  expect_error([] { PolicyConfig::make("huge"); }, "preset", "unknown preset 'huge'");
+  auto paper = PolicyConfig::make("paper");
+  auto small = PolicyConfig::make("small", Encoder::A1);
+  EXPECT_EQ(paper.image_size, 128);
+  EXPECT_EQ(paper.history, 10);  // C = 10 (reference.md)
+  EXPECT_EQ(paper.gmm_modes, 5);
+  EXPECT_EQ(small.image_size, 64);
+  EXPECT_EQ(small.encoder, Encoder::A1);
+  // A0: one spatial token per frame; A1: one per camera; f_ve is the image tokens' embedding
+  EXPECT_EQ(paper.image_tokens(), 1);
+  EXPECT_EQ(small.image_tokens(), small.cameras);
+  EXPECT_EQ(paper.patches_per_camera(), (128 / 2 / paper.patch_size) * (128 / 2 / paper.patch_size));
+  EXPECT_EQ(small.visual_dim(), small.image_tokens() * small.embed);
+  EXPECT_EQ(small.step_tokens(), 2 + small.frame_tokens());
+}
+
+TEST(Config, ActionSpecMeasuresFixedBinaryAndContinuousDimensions) {
+  // (steps 4, A 3): dimension 0 continuous, 1 fixed at 0.5, 2 a gripper switching -1/+1
+  std::vector<float> actions = {0.1f, 0.5f, -1.f, 0.7f, 0.5f, 1.f, -0.3f, 0.5f, 1.f, 0.2f, 0.5f, -1.f};
+  auto s = ActionSpec::measure(actions, 3);
+  EXPECT_EQ(s.kind, std::vector<int>({ActionSpec::kContinuous, ActionSpec::kFixed, ActionSpec::kBinary}));
+  EXPECT_FLOAT_EQ(s.low[0], -0.3f);
+  EXPECT_FLOAT_EQ(s.high[0], 0.7f);
+  EXPECT_EQ(s.dims(ActionSpec::kBinary), std::vector<int64_t>({2}));
+  EXPECT_EQ(s.describe(), "fixed 1 (at 0.5); binary 2 (-1/1)");
+  EXPECT_EQ(ActionSpec::uniform(3).describe(), "all continuous");
+  EXPECT_NO_THROW(s.validate(3));
+  expect_error([&] { s.validate(4); }, "actions", "needs 4 entries");
+  expect_error([&] { ActionSpec::measure(actions, 5); }, "actions", "(steps, 5) rows");
+  actions[4] = NAN;
+  expect_error([&] { ActionSpec::measure(actions, 3); }, "actions", "dimension 1 is not finite at step 1");
+}
+
+TEST(Config, LoraOptionsValidateNamingTheField) {
+  EXPECT_DOUBLE_EQ(LoraOptions().rank(8).alpha(16).scaling(), 2.0);
+  EXPECT_NO_THROW(LoraOptions().validate());
+  expect_error([] { LoraOptions().rank(0).validate(); }, "rank", "positive");
+  expect_error([] { LoraOptions().alpha(-1).validate(); }, "alpha", "positive");
+  expect_error([] { LoraOptions().dropout(1).validate(); }, "dropout", "[0, 1)");
+  expect_error([] { LoraOptions().targets({}).validate(); }, "targets", "at least one");
+  auto l = LoraOptions::from_json({{"rank", 4}});  // missing keys keep the defaults
+  EXPECT_EQ(l.rank(), 4);
+  EXPECT_EQ(l.alpha(), LoraOptions().alpha());
+  EXPECT_EQ(l.targets(), LoraOptions().targets());
+}
+
+}  // namespace
+}  // namespace omla::model
