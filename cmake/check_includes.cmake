@@ -1,8 +1,19 @@
-# cmake -DSTAGE_DIR=<folder> -DFORBIDDEN="<prefix>;<prefix>..." -P check_includes.cmake
-# Fails, naming the file, line and include, when a source or header of the folder includes a header whose
-# path starts with one of the prefixes ("train/", "sim/recorder.h"): what keeps a stage's arrows as
-# docs/architecture.md draws them.
-file(GLOB sources ${STAGE_DIR}/*.cpp ${STAGE_DIR}/*.h)
+# cmake -DSTAGE_DIR=<folder> -DFORBIDDEN="<prefix>;<prefix>..." [-DFILES="<name>;..."] -P check_includes.cmake
+# Fails, naming the file, line and include, when a source or header of the folder (or only <name>.cpp and
+# <name>.h of it, with FILES) includes a header whose path starts with one of the prefixes ("train/",
+# "sim/recorder.h"): what keeps a stage's arrows as docs/architecture.md draws them.
+if(DEFINED FILES)
+  set(sources "")
+  foreach(name ${FILES})
+    file(GLOB named ${STAGE_DIR}/${name}.cpp ${STAGE_DIR}/${name}.h)
+    if(NOT named)
+      message(FATAL_ERROR "${STAGE_DIR}: no ${name}.cpp or ${name}.h to check")
+    endif()
+    list(APPEND sources ${named})
+  endforeach()
+else()
+  file(GLOB sources ${STAGE_DIR}/*.cpp ${STAGE_DIR}/*.h)
+endif()
 set(bad "")
 foreach(source ${sources})
   file(STRINGS ${source} lines REGEX "^[ \t]*#[ \t]*include[ \t]*[\"<]")

@@ -13,3 +13,8 @@ endif()
 
 # the fuzz target of .zarray metadata and chunks (cmake/OmlaHelpers.cmake: omla_add_fuzz)
 omla_add_fuzz(zarr_fuzz SOURCES zarr_fuzz.cpp LIBS omla_formats SECONDS 10)
+# formats/ builds on core/ alone: no header of another stage (docs/architecture.md, "No upward arrows")
+add_test(NAME FormatsIncludes.CoreOnly
+         COMMAND ${CMAKE_COMMAND} -DSTAGE_DIR=${CMAKE_SOURCE_DIR}/formats
+                 "-DFORBIDDEN=ingest/;sim/;model/;features/;index/;train/;eval/;view/;pipeline/;serve/;tools/"
+                 -P ${CMAKE_SOURCE_DIR}/cmake/check_includes.cmake)
