@@ -18,7 +18,7 @@
 #include "eval/plots.h"
 #include "eval/report.h"
 #include "eval/representations.h"
-#include "features/feature_cache.h"
+#include "features/cache_writer.h"
 #include "formats/episode_store.h"
 #include "ingest/libero_ingest.h"
 #include "model/policy.h"
@@ -153,12 +153,19 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
                        "save_every": 10, "meta_iterations": 100, "adapt_scope": "all", "adapt_goal_loss": 1,
                        "adapter_lr": 1e-3, "adapt_batch": 64, "scenes": 20, "seeds": [0, 1, 2], "eval_seeds": [0],
                        "max_steps": 300})"},
-      {"paper", R"({"encoders": ["A0", "A1"], "demo_counts": [20, 10, 5], "pretrain_demos": 50, "pretrain_steps": 20000,
-                    "epochs": 50, "save_every": 5, "meta_iterations": 2000})"},
+      // the adaptation settings (epochs, save_every, meta_iterations, lora_rank) are train::PaperValues, below
+      {"paper", R"({"encoders": ["A0", "A1"], "demo_counts": [20, 10, 5], "pretrain_demos": 50, "pretrain_steps": 20000})"},
   };
   auto it = builtins.find(name);
   OMLA_CHECK(it != builtins.end(), name, "unknown built-in experiment (quickstart, standard or paper), and no such config file");
   auto j = nlohmann::json::parse(it->second);
+  if (name == "paper") {  // one definition with `omla adapt --paper`
+    const train::PaperValues paper;
+    j["epochs"] = paper.epochs;
+    j["save_every"] = paper.save_every;
+    j["meta_iterations"] = paper.meta_iterations;
+    j["lora_rank"] = paper.lora_rank;
+  }
   j["name"] = name;
   j["out"] = "out/" + name;
   return from_json(j);
@@ -557,7 +564,7 @@ void add_representation_maps(const Experiment& x, ReportInputs& in) {
   auto st = formats::EpisodeStore::open(x.store);
   auto base = model::Policy::load(x.bases.at(c.encoders[0]));
   // the cache of this base: the store may hold others of earlier bases
-  auto cache = features::load_feature_cache(*st, features::cache_for_base(*st, base.checksum()));
+  auto cache = features::load_feature_cache(*st, features::resolve_cache_for_base(*st, "", base.checksum(), x.bases.at(c.encoders[0])));
   std::vector<int64_t> shown(x.all_tasks.begin(), x.all_tasks.end());
   model::TextEncoderOptions text;
   in.before = representation_map(base, *st, frame_tokens_of(cache), shown, text, 40);

@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "model/config.h"
+
 namespace omla::pipeline {
 
 struct ExperimentConfig {
@@ -38,7 +40,7 @@ struct ExperimentConfig {
   int64_t epochs = 10;                      // fine-tuning epochs per adaptation task
   int64_t save_every = 5;                   // epochs between evaluated checkpoints
   int64_t meta_iterations = 200;
-  int lora_rank = 32;
+  int lora_rank = model::LoraOptions().rank();  // alpha = rank
   std::string adapt_scope = "sequence";     // sequence (from the feature cache) or all (from images; adapt --scope)
   double adapt_goal_loss = 0;               // adapt_scope all: weight of the grasp-point loss while adapting
   double adapter_lr = 0;                    // the adapter methods' fine-tuning rate (0 = adapt's default, 3e-4)

@@ -1,5 +1,7 @@
 #include "train/options.h"
 
+#include <algorithm>
+
 #include "model/encoders.h"
 
 namespace omla::train {
@@ -55,10 +57,14 @@ model::LoraOptions adapter_lora_options(const AdaptOptions& o, const model::PerF
   return model::LoraOptions(o.lora).targets(targets);
 }
 
-void apply_paper_values(AdaptOptions& o) {
-  o.epochs = 50;
-  o.meta.iterations = 10000;
-  o.demos = 20;
+void apply_paper_values(AdaptOptions& o, const std::vector<std::string>& keep) {
+  auto given = [&](const char* field) { return std::find(keep.begin(), keep.end(), field) != keep.end(); };
+  const PaperValues paper;
+  if (!given("demos")) o.demos = paper.demos;
+  if (!given("epochs")) o.epochs = paper.epochs;
+  if (!given("save_every")) o.save_every = paper.save_every;
+  if (!given("meta_iterations")) o.meta.iterations = paper.meta_iterations;
+  if (!given("lora")) o.lora.rank(paper.lora_rank).alpha(paper.lora_rank);
 }
 
 }  // namespace omla::train

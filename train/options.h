@@ -1,5 +1,5 @@
 // Settings of `omla pretrain` and `omla adapt` (torch-free; the verbs bind every field to a flag).
-// Defaults make the small-preset quickstart feasible on 2 CPU cores; `paper_values()` gives the paper's.
+// Defaults make the small-preset quickstart feasible on 2 CPU cores; `PaperValues` are the paper's.
 #pragma once
 
 #include <cstdint>
@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "core/task_split.h"
+#include "formats/store_spec.h"
 #include "model/config.h"
 
 namespace omla::model {
@@ -66,8 +67,8 @@ struct PretrainOptions {
   std::vector<std::string> train_only;               // phase 1 trains only parameters whose name contains one of these ("" = all)
   double jitter = 0.3;                               // colour jitter
   int shift = 4;                                     // random shift (pad + crop), pixels
-  std::vector<std::string> cameras = {"observation.images.agentview", "observation.images.eye_in_hand"};
-  std::vector<std::string> proprio = {"observation.state.joint", "observation.state.gripper"};
+  std::vector<std::string> cameras = formats::default_camera_keys();
+  std::vector<std::string> proprio = formats::default_proprio_keys();
   model::TextEncoderOptions text;                    // dim = the preset's text_dim
   int64_t save_every = 0;                            // also write <out>.step_<n>.safetensors every n steps (0 = no)
   RunOptions run;
@@ -118,7 +119,7 @@ struct AdaptOptions {
   std::string meta_tasks = "all";                   // all: D grows with each task; pretrain: S2 (pretraining only)
   std::string scope = "sequence";                   // sequence (from the cache) or all (from images; adapters also on
                                                     // the per-frame part's film and visual_out linears)
-  model::LoraOptions lora = model::LoraOptions().rank(32).alpha(32).dropout(0).targets({"q", "v", "ff1", "ff2"});
+  model::LoraOptions lora;                          // rank 32, alpha 32, q v ff1 ff2 (model/config.h)
   int64_t epochs = 10;                              // fine-tuning epochs per task (paper: 50)
   int64_t save_every = 5;                           // epochs between epoch files (the last epoch is always saved)
   OptimOptions optim = adapt_optim();               // lr 0 = the method's default (3e-4 adapters, 1e-4 whole model)
@@ -127,8 +128,8 @@ struct AdaptOptions {
   int replay_batch = 32;                            // ER: replay windows per step (beside optim.batch new ones)
   double goal_loss = 0;                             // scope all: weight of the grasp-point loss (pretrain --goal-loss)
   std::string goal_key = "observation.state.ee_pos"; // scope all: the gripper position column of the grasp points
-  std::vector<std::string> cameras = {"observation.images.agentview", "observation.images.eye_in_hand"};  // scope all
-  std::vector<std::string> proprio = {"observation.state.joint", "observation.state.gripper"};
+  std::vector<std::string> cameras = formats::default_camera_keys();  // scope all
+  std::vector<std::string> proprio = formats::default_proprio_keys();
   RunOptions run;
   nlohmann::json to_json() const;
 };
@@ -137,7 +138,18 @@ struct AdaptOptions {
 // `frame` has (unless the targets already name a per-frame slot).
 model::LoraOptions adapter_lora_options(const AdaptOptions& o, const model::PerFrameEncoderImpl& frame);
 
-// The paper's / authors' values (50 fine-tune epochs, 10,000 meta iterations); --paper in the verbs.
-void apply_paper_values(AdaptOptions& o);
+// The paper's adaptation protocol, the one definition behind `omla adapt --paper` and `omla experiment paper`
+// (docs/train.md, "The paper's values", says where each comes from).
+struct PaperValues {
+  int64_t demos = 20;                // episodes per adaptation task (paper, "Experiment Setup")
+  int64_t epochs = 50;               // fine-tuning epochs per task (LIBERO's default, which the paper follows)
+  int64_t save_every = 5;            // evaluated every 5 epochs (LIBERO)
+  int64_t meta_iterations = 10000;   // meta iterations per task (the authors' code; the paper gives no number)
+  int lora_rank = 32;                // rank 32, alpha 32 (paper, "Implementation Details": 0.23M parameters per adapter)
+};
+
+// Sets the PaperValues fields of `o` except those named in `keep` ("demos", "epochs", "save_every",
+// "meta_iterations", "lora": the settings a user gave, which win).
+void apply_paper_values(AdaptOptions& o, const std::vector<std::string>& keep = {});
 
 }  // namespace omla::train

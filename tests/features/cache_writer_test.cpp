@@ -1,4 +1,4 @@
-#include "features/feature_cache.h"
+#include "features/cache_writer.h"
 
 #include <gtest/gtest.h>
 
@@ -8,6 +8,7 @@
 #include "formats/synthetic_store.h"
 #include "formats/zarr_group.h"
 #include "model/policy.h"
+#include "tests/expect_error.h"
 #include "tests/formats/test_util.h"
 
 namespace omla::features {
@@ -44,7 +45,7 @@ struct Fixture {
 
 }  // namespace
 
-TEST(FeatureCache, CachedFeaturesEqualTheEncoderOnImages) {
+TEST(CacheWriter, CachedFeaturesEqualTheEncoderOnImages) {
   Fixture f;
   auto r = cache_features(f.store, f.options);
   EXPECT_EQ(r.episodes_cached, 3);
@@ -77,7 +78,7 @@ TEST(FeatureCache, CachedFeaturesEqualTheEncoderOnImages) {
   EXPECT_TRUE(torch::allclose(cached_fve, out.visual, 1e-5, 1e-5));
 }
 
-TEST(FeatureCache, IncrementalResumedAndStale) {
+TEST(CacheWriter, IncrementalResumedAndStale) {
   Fixture f;
   auto first = cache_features(f.store, f.options);
   auto store = formats::EpisodeStore::open(f.store);
@@ -133,7 +134,7 @@ TEST(FeatureCache, IncrementalResumedAndStale) {
   EXPECT_EQ(after.episodes_cached, 3);
 }
 
-TEST(FeatureCache, AnotherEncoderGetsItsOwnCache) {
+TEST(CacheWriter, AnotherEncoderGetsItsOwnCache) {
   Fixture f;
   auto a = cache_features(f.store, f.options);
   std::string other = f.dir.path("other.safetensors");
@@ -148,31 +149,23 @@ TEST(FeatureCache, AnotherEncoderGetsItsOwnCache) {
   EXPECT_EQ(load_feature_cache(*store, b.encoder_id).encoder_id, b.encoder_id);
 }
 
-TEST(FeatureCache, BadInputIsAClearError) {
+TEST(CacheWriter, BadInputIsAClearError) {
   Fixture f;
-  auto expect_subject = [](const std::function<void()>& fn, const std::string& part) {
-    try {
-      fn();
-      ADD_FAILURE() << "expected an error naming " << part;
-    } catch (const Error& e) {
-      EXPECT_NE(e.message().find(part), std::string::npos) << e.message();
-    }
-  };
   auto store = formats::EpisodeStore::open(f.store);
-  expect_subject([&] { load_feature_cache(*store); }, "no feature cache");
+  omla::test::expect_error([&] { load_feature_cache(*store); }, {"no feature cache"});
   auto o = f.options;
   o.cameras = {"observation.images.agentview", "observation.images.nope"};
-  expect_subject([&] { cache_features(f.store, o); }, "observation.images.nope");
+  omla::test::expect_error([&] { cache_features(f.store, o); }, {"observation.images.nope"});
   o = f.options;
   o.proprio = {"observation.state.joint"};
-  expect_subject([&] { cache_features(f.store, o); }, "--proprio");
+  omla::test::expect_error([&] { cache_features(f.store, o); }, {"--proprio"});
   // images of another size than the encoder's
   formats::SyntheticStoreOptions s;
   s.episodes = 1;
   s.steps = 5;
   s.image_size = 32;
   formats::write_synthetic_store(f.dir.path("small.zarr"), s, false);
-  expect_subject([&] { cache_features(f.dir.path("small.zarr"), f.options); }, "observation.images.agentview");
+  omla::test::expect_error([&] { cache_features(f.dir.path("small.zarr"), f.options); }, {"observation.images.agentview"});
   o = f.options;
   o.checkpoint = f.dir.path("missing.safetensors");
   EXPECT_THROW(cache_features(f.store, o), Error);
