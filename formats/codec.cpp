@@ -4,6 +4,8 @@
 #include <zstd.h>
 
 #include <cstring>
+#include <memory>
+#include <vector>
 
 #include "core/check.h"
 
@@ -17,6 +19,20 @@ const char* blosc_cname_or_throw(const std::string& cname, const std::string& su
   for (const char* k : known)
     if (cname == k) return k;
   OMLA_FAIL(subject, "unknown blosc cname '" << cname << "' (expected blosclz, lz4, lz4hc, zlib or zstd)");
+}
+
+// one zstd context per thread, reused: ZSTD_compress/ZSTD_decompress allocate (and page-fault) a fresh
+// ~1 MiB workspace per chunk; a reused context gives the same bytes
+ZSTD_CCtx* thread_compression_context() {
+  thread_local std::unique_ptr<ZSTD_CCtx, size_t (*)(ZSTD_CCtx*)> ctx(ZSTD_createCCtx(), ZSTD_freeCCtx);
+  OMLA_CHECK(ctx != nullptr, "zstd", "cannot allocate a compression context");
+  return ctx.get();
+}
+
+ZSTD_DCtx* thread_decompression_context() {
+  thread_local std::unique_ptr<ZSTD_DCtx, size_t (*)(ZSTD_DCtx*)> ctx(ZSTD_createDCtx(), ZSTD_freeDCtx);
+  OMLA_CHECK(ctx != nullptr, "zstd", "cannot allocate a decompression context");
+  return ctx.get();
 }
 
 }  // namespace
@@ -94,10 +110,12 @@ std::vector<uint8_t> encode_chunk(const Compressor& c, const void* src, size_t s
     out.resize(size);
     if (size) std::memcpy(out.data(), src, size);
   } else if (c.id == "zstd") {
-    out.resize(ZSTD_compressBound(size));
-    size_t n = ZSTD_compress(out.data(), out.size(), src, size, c.level);
+    // compressed into a per-thread scratch buffer, so the result is neither over-allocated nor zero-filled
+    thread_local std::vector<uint8_t> scratch;
+    if (scratch.size() < ZSTD_compressBound(size)) scratch.resize(ZSTD_compressBound(size));
+    size_t n = ZSTD_compressCCtx(thread_compression_context(), scratch.data(), scratch.size(), src, size, c.level);
     OMLA_CHECK(!ZSTD_isError(n), "zstd", "compression failed: " << ZSTD_getErrorName(n));
-    out.resize(n);
+    out.assign(scratch.begin(), scratch.begin() + std::ptrdiff_t(n));
   } else if (c.id == "blosc") {
     out.resize(size + BLOSC_MAX_OVERHEAD);
     int shuffle = c.shuffle < 0 ? (typesize > 1 ? BLOSC_SHUFFLE : BLOSC_BITSHUFFLE) : c.shuffle;
@@ -121,7 +139,7 @@ void decode_chunk(const Compressor& c, const uint8_t* src, size_t size, void* ds
     OMLA_CHECK(content != ZSTD_CONTENTSIZE_ERROR, subject, "chunk is not zstd data (corrupt or truncated)");
     OMLA_CHECK(content == ZSTD_CONTENTSIZE_UNKNOWN || content == expected, subject,
                "zstd chunk holds " << content << " bytes, expected " << expected);
-    size_t n = ZSTD_decompress(dst, expected, src, size);
+    size_t n = ZSTD_decompressDCtx(thread_decompression_context(), dst, expected, src, size);
     OMLA_CHECK(!ZSTD_isError(n), subject, "corrupt zstd chunk: " << ZSTD_getErrorName(n));
     OMLA_CHECK(n == expected, subject, "zstd chunk decoded to " << n << " bytes, expected " << expected);
   } else if (c.id == "blosc") {

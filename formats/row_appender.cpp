@@ -46,7 +46,15 @@ void RowAppender::load_tail() {
 }
 
 void RowAppender::write_tail() {
-  ChunkRecord r = array_.write_chunk(tail_index_vec(), tail_.data(), false);
+  // rows past the end of a partly filled chunk read as the fill value (the tail is not refilled per chunk)
+  const int64_t filled = rows_ - tail_index_ * chunk_rows_;
+  if (filled < chunk_rows_)
+    array_.meta().fill(tail_.data() + size_t(filled) * row_bytes_, size_t(chunk_rows_ - filled) * size_t(array_.meta().row_elements()));
+  write_chunk_at_tail(tail_.data());
+}
+
+void RowAppender::write_chunk_at_tail(const void* chunk) {
+  ChunkRecord r = array_.write_chunk(tail_index_vec(), chunk, false);
   if (!manifest_) return;
   if (records_.size() <= size_t(tail_index_)) records_.resize(size_t(tail_index_) + 1);
   records_[size_t(tail_index_)] = r;
@@ -56,6 +64,16 @@ void RowAppender::append(const void* rows, int64_t n) {
   const uint8_t* src = static_cast<const uint8_t*>(rows);
   while (n > 0) {
     int64_t offset = rows_ - tail_index_ * chunk_rows_;
+    if (offset == 0 && n >= chunk_rows_) {
+      // a whole chunk of input is encoded from where it lies, without a copy into the tail
+      write_chunk_at_tail(src);
+      ++tail_index_;
+      rows_ += chunk_rows_;
+      src += size_t(chunk_rows_) * row_bytes_;
+      n -= chunk_rows_;
+      dirty_ = false;
+      continue;
+    }
     int64_t take = std::min(n, chunk_rows_ - offset);
     std::memcpy(tail_.data() + size_t(offset) * row_bytes_, src, size_t(take) * row_bytes_);
     rows_ += take;
@@ -65,7 +83,6 @@ void RowAppender::append(const void* rows, int64_t n) {
     if (offset + take == chunk_rows_) {
       write_tail();
       ++tail_index_;
-      array_.meta().fill(tail_.data(), size_t(array_.meta().chunk_elements()));
       dirty_ = false;
     }
   }

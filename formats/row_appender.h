@@ -42,6 +42,8 @@ class RowAppender {
  private:
   void load_tail();
   void write_tail();
+  // Encodes and writes `chunk` (chunk_bytes) as chunk tail_index_ and records it in the manifest.
+  void write_chunk_at_tail(const void* chunk);
   std::vector<int64_t> tail_index_vec() const;
 
   ZarrArray array_;

@@ -5,6 +5,8 @@
 #include <atomic>
 #include <cmath>
 #include <filesystem>
+#include <map>
+#include <nlohmann/json.hpp>
 #include <thread>
 
 #include "core/file_io.h"
@@ -237,6 +239,47 @@ TEST(LiberoIngest, TwoRunsCreatingOneStoreLoseNothing) {
     ASSERT_GE(ok.load(), 1);
     EXPECT_EQ(formats::EpisodeStore::open(out)->num_episodes(), 3 * ok.load()) << "attempt " << attempt;
   }
+}
+
+// Every file of a store under `root`, by path relative to it.
+std::map<std::string, std::vector<uint8_t>> store_files(const std::string& root) {
+  std::map<std::string, std::vector<uint8_t>> files;
+  for (auto& e : std::filesystem::recursive_directory_iterator(root))
+    if (e.is_regular_file()) files[std::filesystem::relative(e.path(), root).string()] = read_file(e.path().string());
+  return files;
+}
+
+TEST(LiberoIngest, OneAndTwoThreadsWriteByteIdenticalStores) {
+  TempDir dir("threads");
+  // 200 steps of 32x32 images: whole chunks straight from a demo, chunks spanning two demos and a partly filled tail
+  for (int task = 0; task < 2; ++task) {
+    SynthLiberoOptions so = small("task " + std::to_string(task), uint64_t(task + 3));
+    so.steps = 200;
+    write_synthetic_libero_file(dir / ("t" + std::to_string(task) + "_demo.hdf5"), so);
+  }
+  std::map<std::string, std::vector<uint8_t>> stores[2];
+  for (int threads : {1, 2}) {
+    LiberoOptions o;
+    o.threads = threads;
+    const std::string out = dir / ("store-" + std::to_string(threads));
+    ingest_libero({dir / "t0_demo.hdf5", dir / "t1_demo.hdf5"}, out, o);
+    stores[threads - 1] = store_files(out);
+  }
+  ASSERT_EQ(stores[0].size(), stores[1].size());
+  size_t chunks = 0;
+  for (auto& [path, bytes] : stores[0]) {
+    ASSERT_TRUE(stores[1].count(path)) << path;
+    if (path == ".zattrs") continue;  // the creation time differs; compared below without it
+    EXPECT_TRUE(bytes == stores[1][path]) << path << " differs between 1 and 2 threads";
+    chunks += path.rfind("data/", 0) == 0;
+  }
+  EXPECT_GT(chunks, 20u);
+  auto attrs = [&](int i) {
+    auto j = nlohmann::json::parse(std::string(stores[i][".zattrs"].begin(), stores[i][".zattrs"].end()));
+    j["omla"].erase("created");
+    return j;
+  };
+  EXPECT_EQ(attrs(0), attrs(1));
 }
 
 }  // namespace
