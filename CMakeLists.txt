@@ -48,7 +48,7 @@ include_directories(${CMAKE_CURRENT_SOURCE_DIR})
 # stages in pipeline order; a stage is built once its folder has a CMakeLists.txt
 # (OMLA_SKIP_STAGES="sim;model" leaves some out, e.g. while they are being written)
 set(OMLA_SKIP_STAGES "" CACHE STRING "stages not to build")
-set(OMLA_ALL_STAGES core formats ingest sim model features index train eval serve view pipeline)
+set(OMLA_ALL_STAGES core formats record ingest sim model features index train eval serve view pipeline)
 set(OMLA_STAGES "")
 foreach(stage ${OMLA_ALL_STAGES})
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${stage}/CMakeLists.txt AND NOT stage IN_LIST OMLA_SKIP_STAGES)

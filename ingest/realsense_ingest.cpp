@@ -32,7 +32,7 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-void transform(const RsExtrinsics& e, const float p[3], float out[3]) {
+void transform(const record::RsExtrinsics& e, const float p[3], float out[3]) {
   for (int i = 0; i < 3; ++i)
     out[i] = float(e.rotation[size_t(i * 3)] * p[0] + e.rotation[size_t(i * 3 + 1)] * p[1] + e.rotation[size_t(i * 3 + 2)] * p[2] +
                    e.translation[size_t(i)]);
@@ -40,12 +40,12 @@ void transform(const RsExtrinsics& e, const float p[3], float out[3]) {
 
 // Pixel -> point at depth z (distortion: none and Brown-Conrady with zero coefficients are exact;
 // other models are treated as pinhole, as librealsense does for depth of D400 cameras).
-inline void deproject(const RsIntrinsics& k, float u, float v, float z, float p[3]) {
+inline void deproject(const record::RsIntrinsics& k, float u, float v, float z, float p[3]) {
   p[0] = float((u - k.ppx) / k.fx) * z;
   p[1] = float((v - k.ppy) / k.fy) * z;
   p[2] = z;
 }
-inline void project(const RsIntrinsics& k, const float p[3], float& u, float& v) {
+inline void project(const record::RsIntrinsics& k, const float p[3], float& u, float& v) {
   u = float(p[0] / p[2] * k.fx + k.ppx);
   v = float(p[1] / p[2] * k.fy + k.ppy);
 }
@@ -53,20 +53,20 @@ inline void project(const RsIntrinsics& k, const float p[3], float& u, float& v)
 struct Camera {
   std::string name;
   size_t rec = 0;  // index into the episode's recordings
-  const RsStream* color = nullptr;
-  const RsStream* depth = nullptr;
-  RsExtrinsics depth_to_color;
+  const record::RsStream* color = nullptr;
+  const record::RsStream* depth = nullptr;
+  record::RsExtrinsics depth_to_color;
   std::vector<size_t> color_frame, depth_frame;  // (T,) chosen frame per step
 };
 
-double frame_time(const RsFrame& f, const std::string& clock) {
+double frame_time(const record::RsFrame& f, const std::string& clock) {
   if (clock == "bag") return f.bag_time;
   if (clock == "system") return f.system_time;
   return f.timestamp;
 }
 
 // Nearest frame of `s` for every step; refuses steps farther than the tolerance, naming where.
-std::vector<size_t> match_frames(const RsRecording& rec, const RsStream& s, const std::vector<double>& steps, const RealSenseOptions& o,
+std::vector<size_t> match_frames(const record::RsRecording& rec, const record::RsStream& s, const std::vector<double>& steps, const RealSenseOptions& o,
                                  RealSenseEpisodeReport& rep, size_t cam, bool count_stats) {
   const std::string subject = rec.path + ": " + s.prefix + "/image/data";
   OMLA_CHECK(!s.frames.empty(), subject, "the stream has no frames");
@@ -116,8 +116,8 @@ std::vector<size_t> match_frames(const RsRecording& rec, const RsStream& s, cons
 
 }  // namespace
 
-std::vector<uint16_t> align_depth_to_color(const std::vector<uint16_t>& depth, const RsIntrinsics& di, const RsIntrinsics& ci,
-                                           const RsExtrinsics& d2c, float units) {
+std::vector<uint16_t> align_depth_to_color(const std::vector<uint16_t>& depth, const record::RsIntrinsics& di, const record::RsIntrinsics& ci,
+                                           const record::RsExtrinsics& d2c, float units) {
   const int DW = di.width, DH = di.height, CW = ci.width, CH = ci.height;
   std::vector<uint16_t> out(size_t(CW) * size_t(CH), 0);
   for (int v = 0; v < DH; ++v)
@@ -148,7 +148,7 @@ std::vector<uint16_t> align_depth_to_color(const std::vector<uint16_t>& depth, c
   return out;
 }
 
-std::vector<float> depth_point_cloud(const std::vector<uint16_t>& depth, const RsIntrinsics& di, const RsExtrinsics& d2c, float units,
+std::vector<float> depth_point_cloud(const std::vector<uint16_t>& depth, const record::RsIntrinsics& di, const record::RsExtrinsics& d2c, float units,
                                      const std::array<float, 6>& crop, float voxel) {
   pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
   cloud->reserve(depth.size());
@@ -233,9 +233,9 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
       continue;
     }
     auto t_read = Clock::now();
-    std::vector<RsRecording> recs;
-    for (auto& p : groups[g]) recs.push_back(read_realsense_bag(p));
-    RobotLog log = read_robot_log(logs[g], o.mapping);
+    std::vector<record::RsRecording> recs;
+    for (auto& p : groups[g]) recs.push_back(record::read_realsense_bag(p));
+    record::RobotLog log = record::read_robot_log(logs[g], o.mapping);
     report.timings.read += since(t_read);
     std::vector<double> steps(log.t.size());
     for (size_t k = 0; k < steps.size(); ++k) steps[k] = log.t[k] + o.time_offset;
@@ -250,7 +250,7 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
       std::sort(devices.begin(), devices.end());
       bool any = false;
       for (int d : devices) {
-        const RsStream* c = recs[r].find("Color", d);
+        const record::RsStream* c = recs[r].find("Color", d);
         if (!c) continue;
         any = true;
         Camera cam;
@@ -269,7 +269,7 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
           OMLA_CHECK(cam.depth->has_intrinsics, dw + "/info/camera_info", "depth stream has no camera_info");
           OMLA_CHECK(cam.depth->depth_units > 0, recs[r].path, "depth stream " << cam.depth->prefix << " has no 'Depth Units' option");
           // tf/<ref>: stream -> reference; depth -> colour = (colour -> ref)^-1 after (depth -> ref)
-          RsExtrinsics d2r = cam.depth->to_reference, c2r = cam.color->to_reference;
+          record::RsExtrinsics d2r = cam.depth->to_reference, c2r = cam.color->to_reference;
           if (o.invert_extrinsics) {
             d2r = d2r.inverse();
             c2r = c2r.inverse();
@@ -333,13 +333,13 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
       RealSenseTimings local;
       for (size_t c = 0; c < cams.size(); ++c) {
         const Camera& cam = cams[c];
-        const RsRecording& rec = recs[cam.rec];
+        const record::RsRecording& rec = recs[cam.rec];
         auto t0 = Clock::now();
-        RsImage ci = decode_frame(rec, *cam.color, cam.color_frame[size_t(k)]);
+        record::RsImage ci = record::decode_frame(rec, *cam.color, cam.color_frame[size_t(k)]);
         OMLA_CHECK(ci.channels == 3, rec.path + ": " + cam.color->prefix, "not a colour stream");
-        RsImage di;
+        record::RsImage di;
         if (cam.depth) {
-          di = decode_frame(rec, *cam.depth, cam.depth_frame[size_t(k)]);
+          di = record::decode_frame(rec, *cam.depth, cam.depth_frame[size_t(k)]);
           OMLA_CHECK(di.channels == 1, rec.path + ": " + cam.depth->prefix + "/image/data",
                      "unsupported depth encoding '" << di.encoding << "' (mono16 expected)");
           OMLA_CHECK(di.width == cam.depth->intrinsics.width && di.height == cam.depth->intrinsics.height,
@@ -352,7 +352,7 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
         local.resize += since(t0);
         if (o.depth) {
           t0 = Clock::now();
-          RsIntrinsics cint = cam.color->intrinsics;
+          record::RsIntrinsics cint = cam.color->intrinsics;
           cint.width = ci.width;
           cint.height = ci.height;
           auto aligned = align_depth_to_color(di.depth, cam.depth->intrinsics, cint, cam.depth_to_color, cam.depth->depth_units);
@@ -410,8 +410,8 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
           ep.set_ragged("observation.pointcloud." + cam.name, cloud_values[c].data(), cloud_values[c].size() * 4, cloud_counts[c]);
         }
         // camera metadata: raw and training-resolution intrinsics, extrinsics, depth unit, device
-        const RsIntrinsics& ci = cam.color->intrinsics;
-        RsIntrinsics scaled = ci;
+        const record::RsIntrinsics& ci = cam.color->intrinsics;
+        record::RsIntrinsics scaled = ci;
         scaled.width = W;
         scaled.height = H;
         scaled.fx = ci.fx * W / ci.width;

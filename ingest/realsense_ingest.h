@@ -7,8 +7,8 @@
 #include <vector>
 
 #include "ingest/libero_ingest.h"
-#include "ingest/realsense_bag.h"
-#include "ingest/robot_log.h"
+#include "record/realsense_bag.h"
+#include "record/robot_log.h"
 
 namespace omla::ingest {
 
@@ -27,7 +27,7 @@ struct RealSenseOptions {
   double fps = 0;                     // store control rate; 0 = from the robot log's median step
   std::string image_codec = "zstd:3";
   std::string lowdim_codec = "zstd:3";
-  RobotLogMapping mapping;
+  record::RobotLogMapping mapping;
   int threads = 2;
 };
 
@@ -58,11 +58,11 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
                                  const RealSenseOptions& options);
 
 // Depth (depth camera, depth units) aligned to the colour camera's pixels: (colour H, W) uint16, 0 = no depth.
-std::vector<uint16_t> align_depth_to_color(const std::vector<uint16_t>& depth, const RsIntrinsics& di, const RsIntrinsics& ci,
-                                           const RsExtrinsics& depth_to_color, float depth_units);
+std::vector<uint16_t> align_depth_to_color(const std::vector<uint16_t>& depth, const record::RsIntrinsics& di, const record::RsIntrinsics& ci,
+                                           const record::RsExtrinsics& depth_to_color, float depth_units);
 
 // Points (N, 3) in the colour camera frame from a depth image (depth camera), cropped and voxel-downsampled (PCL).
-std::vector<float> depth_point_cloud(const std::vector<uint16_t>& depth, const RsIntrinsics& di, const RsExtrinsics& depth_to_color,
+std::vector<float> depth_point_cloud(const std::vector<uint16_t>& depth, const record::RsIntrinsics& di, const record::RsExtrinsics& depth_to_color,
                                      float depth_units, const std::array<float, 6>& crop, float voxel);
 
 }  // namespace omla::ingest

@@ -1,15 +1,15 @@
 #include "sim/bag_export.h"
 
 #include "core/check.h"
-#include "ingest/realsense_bag_writer.h"
-#include "ingest/robot_log.h"
+#include "record/realsense_bag_writer.h"
+#include "record/robot_log.h"
 
 namespace omla::sim {
 
 void export_realsense_episode(const Episode& e, const std::string& stem, const std::string& camera) {
   OMLA_CHECK(e.steps() > 0, stem, "an empty episode cannot be exported");
   const Intrinsics& in = camera == "agentview" ? e.agentview_intrinsics : e.eye_in_hand_intrinsics;
-  ingest::RsIntrinsics rs;
+  record::RsIntrinsics rs;
   rs.width = in.width;
   rs.height = in.height;
   rs.fx = in.fx;
@@ -19,7 +19,7 @@ void export_realsense_episode(const Episode& e, const std::string& stem, const s
   rs.model = "Brown Conrady";
   rs.coeffs = {0, 0, 0, 0, 0};
   // a simulated camera: colour and depth share one optical centre, so the extrinsics are the identity
-  ingest::RealSenseBagWriter bag(stem + ".bag");
+  record::RealSenseBagWriter bag(stem + ".bag");
   int color = bag.add_stream({"Color", 1, 0, 20, "rgb8", rs, {}, 0.f});
   int depth = bag.add_stream({"Depth", 0, 0, 20, "mono16", rs, {}, 0.001f});
   for (int t = 0; t < e.steps(); ++t) {
@@ -30,7 +30,7 @@ void export_realsense_episode(const Episode& e, const std::string& stem, const s
   }
   bag.close();
 
-  ingest::RobotLog log;
+  record::RobotLog log;
   log.path = stem + ".csv";
   log.joint_dim = 7;
   log.gripper_dim = 2;
@@ -42,7 +42,7 @@ void export_realsense_episode(const Episode& e, const std::string& stem, const s
   for (double v : e.joint_states) log.joint.push_back(float(v));
   for (double v : e.gripper_states) log.gripper.push_back(float(v));
   for (double v : e.actions) log.action.push_back(float(v));
-  ingest::write_robot_log_csv(log.path, log);
+  record::write_robot_log_csv(log.path, log);
 }
 
 }  // namespace omla::sim

@@ -115,7 +115,7 @@ OMLA_VERB(ingest, 20) {
     omla::cli::print_resolved_config(rs);
     double scale = ra->o.mapping.time_scale;
     if (!ra->mapping_file.empty()) {
-      ra->o.mapping = omla::ingest::RobotLogMapping::from_file(ra->mapping_file);
+      ra->o.mapping = omla::record::RobotLogMapping::from_file(ra->mapping_file);
       if (scale != 1.0) ra->o.mapping.time_scale = scale;
     }
     auto split = [](const std::string& s) {

@@ -15,13 +15,14 @@
 #include "core/version.h"
 #include "formats/store_info.h"
 #include "ingest/libero_ingest.h"
-#include "ingest/libero_synth.h"
-#include "ingest/realsense_bag.h"
-#include "ingest/realsense_bag_writer.h"
+#include "record/libero_synth.h"
+#include "record/realsense_bag.h"
+#include "record/realsense_bag_writer.h"
 #include "ingest/realsense_ingest.h"
 
 namespace fs = std::filesystem;
 using namespace omla::ingest;
+using namespace omla::record;
 
 namespace {
 

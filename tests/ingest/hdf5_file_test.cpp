@@ -14,7 +14,7 @@
 #include <sstream>
 #include <thread>
 
-#include "ingest/libero_synth.h"
+#include "record/libero_synth.h"
 #include "test_util.h"
 
 namespace omla::ingest {
@@ -38,9 +38,9 @@ void kill_children() {
 
 TEST(H5File, ReadsTheAttributesAndDatasetsOfALiberoFile) {
   TempDir dir("h5file");
-  SynthLiberoOptions o;
+  record::SynthLiberoOptions o;
   o.instruction = "pick up the red cube";
-  write_synthetic_libero_file(dir / "f.hdf5", o);
+  record::write_synthetic_libero_file(dir / "f.hdf5", o);
   H5File f(dir / "f.hdf5");
   EXPECT_TRUE(f.is_group("data"));
   EXPECT_EQ(f.children("data").size(), 3u);
@@ -57,8 +57,8 @@ TEST(H5File, ReadsTheAttributesAndDatasetsOfALiberoFile) {
 // threads, one forking and one reading, must finish; a hang fails the test instead of stalling ctest.
 TEST(H5File, AThreadReadingBesideAForkingOneNeverHangs) {
   TempDir dir("h5file-fork");
-  write_synthetic_libero_file(dir / "a.hdf5", SynthLiberoOptions{});
-  write_synthetic_libero_file(dir / "b.hdf5", SynthLiberoOptions{});
+  record::write_synthetic_libero_file(dir / "a.hdf5", record::SynthLiberoOptions{});
+  record::write_synthetic_libero_file(dir / "b.hdf5", record::SynthLiberoOptions{});
   auto work = std::async(std::launch::async, [&] {
     H5File a(dir / "a.hdf5"), b(dir / "b.hdf5");
     std::thread reader([&] {

@@ -15,7 +15,7 @@
 #include "core/progress.h"
 #include "ingest/hdf5_file.h"
 #include "ingest/libero_ingest.h"
-#include "ingest/libero_synth.h"
+#include "record/libero_synth.h"
 
 using namespace omla;
 using namespace omla::ingest;
@@ -76,7 +76,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
 std::vector<std::vector<uint8_t>> fuzz_seed_corpus() {
   std::vector<std::vector<uint8_t>> corpus;
   for (int k = 0; k < 3; ++k) {
-    SynthLiberoOptions o;
+    record::SynthLiberoOptions o;
     o.demos = 2;
     o.steps = 3;
     o.image_size = 8;
@@ -85,7 +85,7 @@ std::vector<std::vector<uint8_t>> fuzz_seed_corpus() {
     o.compress = k == 2;
     o.seed = uint64_t(k);
     const std::string path = scratch() + "/seed.hdf5";
-    write_synthetic_libero_file(path, o);
+    record::write_synthetic_libero_file(path, o);
     corpus.push_back(read_file(path));
   }
   return corpus;

@@ -11,7 +11,7 @@
 
 #include "core/file_io.h"
 #include "formats/episode_store.h"
-#include "ingest/libero_synth.h"
+#include "record/libero_synth.h"
 #include "test_util.h"
 
 namespace omla::ingest {
@@ -20,8 +20,8 @@ namespace {
 using test::expect_error;
 using test::TempDir;
 
-SynthLiberoOptions small(const std::string& instruction, uint64_t seed = 1) {
-  SynthLiberoOptions o;
+record::SynthLiberoOptions small(const std::string& instruction, uint64_t seed = 1) {
+  record::SynthLiberoOptions o;
   o.demos = 3;
   o.steps = 20;
   o.image_size = 32;
@@ -33,8 +33,8 @@ SynthLiberoOptions small(const std::string& instruction, uint64_t seed = 1) {
 TEST(LiberoIngest, SuiteFolderBecomesEpisodesTasksAndMetadata) {
   TempDir dir("libero");
   std::filesystem::create_directories(dir / "suite");
-  write_synthetic_libero_file(dir / "suite/b_task_demo.hdf5", small("put the bowl on the plate"));
-  write_synthetic_libero_file(dir / "suite/a_task_demo.hdf5", small("open the drawer", 2));
+  record::write_synthetic_libero_file(dir / "suite/b_task_demo.hdf5", small("put the bowl on the plate"));
+  record::write_synthetic_libero_file(dir / "suite/a_task_demo.hdf5", small("open the drawer", 2));
   LiberoOptions o;
   o.order = {"b_task"};  // a user-given order: b first, then the rest by name
   IngestReport r = ingest_libero({dir / "suite"}, dir / "store", o);
@@ -76,14 +76,14 @@ TEST(LiberoIngest, SuiteFolderBecomesEpisodesTasksAndMetadata) {
 
 TEST(LiberoIngest, RerunAddsNothingAndANewFileAppendsOnlyItsEpisodes) {
   TempDir dir("libero-rerun");
-  write_synthetic_libero_file(dir / "t1_demo.hdf5", small("task one"));
+  record::write_synthetic_libero_file(dir / "t1_demo.hdf5", small("task one"));
   LiberoOptions o;
   ingest_libero({dir / "t1_demo.hdf5"}, dir / "store", o);
   IngestReport again = ingest_libero({dir / "t1_demo.hdf5"}, dir / "store", o);
   EXPECT_EQ(again.episodes, 0);
   ASSERT_EQ(again.files.size(), 1u);
   EXPECT_TRUE(again.files[0].skipped);
-  write_synthetic_libero_file(dir / "t2_demo.hdf5", small("task two", 5));
+  record::write_synthetic_libero_file(dir / "t2_demo.hdf5", small("task two", 5));
   IngestReport more = ingest_libero({dir / "t1_demo.hdf5", dir / "t2_demo.hdf5"}, dir / "store", o);
   EXPECT_EQ(more.episodes, 3);
   auto s = formats::EpisodeStore::open(dir / "store");
@@ -95,7 +95,7 @@ TEST(LiberoIngest, KeepConventionResizeSelectAndFallbackInstruction) {
   TempDir dir("libero-opts");
   auto so = small("");
   so.depth = true;
-  write_synthetic_libero_file(dir / "KITCHEN_SCENE3_turn_on_the_stove_demo.hdf5", so);
+  record::write_synthetic_libero_file(dir / "KITCHEN_SCENE3_turn_on_the_stove_demo.hdf5", so);
   LiberoOptions o;
   o.keep_convention = true;
   o.image_size = 16;
@@ -121,7 +121,7 @@ TEST(LiberoIngest, RobomimicMasksBecomeEpisodeSets) {
   so.demos = 10;
   so.steps = 5;
   so.robomimic_masks = true;
-  write_synthetic_libero_file(dir / "lift.hdf5", so);
+  record::write_synthetic_libero_file(dir / "lift.hdf5", so);
   ingest_libero({dir / "lift.hdf5"}, dir / "store", {});
   auto s = formats::EpisodeStore::open(dir / "store");
   EXPECT_EQ(s->episode_set("train").size(), 8u);
@@ -130,16 +130,16 @@ TEST(LiberoIngest, RobomimicMasksBecomeEpisodeSets) {
 
 TEST(LiberoIngest, BadFilesLeaveTheStoreAsItWas) {
   TempDir dir("libero-bad");
-  write_synthetic_libero_file(dir / "good_demo.hdf5", small("good"));
+  record::write_synthetic_libero_file(dir / "good_demo.hdf5", small("good"));
   ingest_libero({dir / "good_demo.hdf5"}, dir / "store", {});
   auto so = small("bad");
   so.short_actions_demo = 1;
-  write_synthetic_libero_file(dir / "libero_task_demo.hdf5", so);
+  record::write_synthetic_libero_file(dir / "libero_task_demo.hdf5", so);
   expect_error([&] { ingest_libero({dir / "libero_task_demo.hdf5"}, dir / "store", {}); },
                {"dataset data/demo_1/actions has 19 rows but obs has 20", "libero_task_demo.hdf5"});
   // truncated and junk files
   auto bytes = read_file(dir / "good_demo.hdf5");
-  write_synthetic_libero_file(dir / "other_demo.hdf5", small("other", 9));
+  record::write_synthetic_libero_file(dir / "other_demo.hdf5", small("other", 9));
   auto other = read_file(dir / "other_demo.hdf5");
   write_file_atomic(dir / "cut_demo.hdf5", other.data(), other.size() / 2);
   expect_error([&] { ingest_libero({dir / "cut_demo.hdf5"}, dir / "store", {}); }, {"cut_demo.hdf5"});
@@ -170,12 +170,12 @@ TEST(LiberoIngest, EveryDemoNeedsTheSameColumns) {
   TempDir dir("libero-columns");
   auto so = small("no actions first");
   so.no_actions_demo = 0;
-  write_synthetic_libero_file(dir / "first_demo.hdf5", so);
+  record::write_synthetic_libero_file(dir / "first_demo.hdf5", so);
   expect_error([&] { ingest_libero({dir / "first_demo.hdf5"}, dir / "store", {}); },
                {"first_demo.hdf5", "data/demo_0 has no actions but data/demo_1 has"});
   EXPECT_FALSE(std::filesystem::exists(dir / "store"));
   so.no_actions_demo = 2;  // a later demo: the same rule
-  write_synthetic_libero_file(dir / "later_demo.hdf5", so);
+  record::write_synthetic_libero_file(dir / "later_demo.hdf5", so);
   expect_error([&] { ingest_libero({dir / "later_demo.hdf5"}, dir / "store", {}); },
                {"later_demo.hdf5", "data/demo_2/actions is missing"});
 }
@@ -187,11 +187,11 @@ TEST(LiberoIngest, NonFiniteOrAbsurdValuesAreNamedOrSkipped) {
   auto so = small("nan actions");
   so.bad_action_demo = 1;
   so.bad_action = std::nan("");
-  write_synthetic_libero_file(dir / "nan_demo.hdf5", so);
+  record::write_synthetic_libero_file(dir / "nan_demo.hdf5", so);
   expect_error([&] { ingest_libero({dir / "nan_demo.hdf5"}, dir / "store", {}); },
                {"nan_demo.hdf5", "data/demo_1/actions step 2 element 3 is nan", "--skip-bad-demos"});
   so.bad_action = 3.5e37;
-  write_synthetic_libero_file(dir / "huge_demo.hdf5", so);
+  record::write_synthetic_libero_file(dir / "huge_demo.hdf5", so);
   expect_error([&] { ingest_libero({dir / "huge_demo.hdf5"}, dir / "store", {}); },
                {"huge_demo.hdf5", "data/demo_1/actions step 2 element 3 is 3.5e+37, beyond --max-abs 1e+06"});
   EXPECT_FALSE(std::filesystem::exists(dir / "store"));
@@ -213,15 +213,15 @@ TEST(LiberoIngest, NonFiniteOrAbsurdValuesAreNamedOrSkipped) {
 TEST(LiberoIngest, AFileNameThatIsNotUtf8IsNamed) {
   TempDir dir("libero-utf8");
   const std::string bad = dir / std::string("caf\xe9_demo.hdf5");
-  write_synthetic_libero_file(bad, small("cafe"));
+  record::write_synthetic_libero_file(bad, small("cafe"));
   expect_error([&] { ingest_libero({bad}, dir / "store", {}); }, {"not valid UTF-8", "rename it"});
 }
 
 // defect 2: two runs creating the same new store at once: both files end up in it, or one run fails loudly
 TEST(LiberoIngest, TwoRunsCreatingOneStoreLoseNothing) {
   TempDir dir("libero-race");
-  write_synthetic_libero_file(dir / "a_demo.hdf5", small("task a", 1));
-  write_synthetic_libero_file(dir / "b_demo.hdf5", small("task b", 2));
+  record::write_synthetic_libero_file(dir / "a_demo.hdf5", small("task a", 1));
+  record::write_synthetic_libero_file(dir / "b_demo.hdf5", small("task b", 2));
   for (int attempt = 0; attempt < 4; ++attempt) {
     const std::string out = dir / ("store" + std::to_string(attempt));
     std::atomic<int> ok{0};
@@ -253,9 +253,9 @@ TEST(LiberoIngest, OneAndTwoThreadsWriteByteIdenticalStores) {
   TempDir dir("threads");
   // 200 steps of 32x32 images: whole chunks straight from a demo, chunks spanning two demos and a partly filled tail
   for (int task = 0; task < 2; ++task) {
-    SynthLiberoOptions so = small("task " + std::to_string(task), uint64_t(task + 3));
+    record::SynthLiberoOptions so = small("task " + std::to_string(task), uint64_t(task + 3));
     so.steps = 200;
-    write_synthetic_libero_file(dir / ("t" + std::to_string(task) + "_demo.hdf5"), so);
+    record::write_synthetic_libero_file(dir / ("t" + std::to_string(task) + "_demo.hdf5"), so);
   }
   std::map<std::string, std::vector<uint8_t>> stores[2];
   for (int threads : {1, 2}) {

@@ -7,7 +7,7 @@
 
 #include "core/file_io.h"
 #include "formats/episode_store.h"
-#include "ingest/realsense_bag_writer.h"
+#include "record/realsense_bag_writer.h"
 #include "test_util.h"
 
 namespace omla::ingest {
@@ -19,15 +19,15 @@ using test::TempDir;
 // A synthetic RGB-D recording: a plane at 1 m with a box at 0.6 m, colour and depth at `fps`.
 // Frames whose number is in `skip` are not written (dropped by the camera).
 void make_recording(const std::string& path, double t0, double seconds, int fps, const std::vector<int>& skip, int W = 64, int H = 48) {
-  RealSenseBagWriter w(path);
-  RsStreamConfig c;
+  record::RealSenseBagWriter w(path);
+  record::RsStreamConfig c;
   c.name = "Color";
   c.sensor = 1;
   c.fps = uint32_t(fps);
   c.encoding = "rgb8";
   c.intrinsics = {W, H, 0.9 * W, 0.9 * W, W / 2.0, H / 2.0, "Inverse Brown Conrady", {0, 0, 0, 0, 0}};
   c.to_reference.translation = {-0.015, 0, 0};
-  RsStreamConfig d = c;
+  record::RsStreamConfig d = c;
   d.name = "Depth";
   d.sensor = 0;
   d.encoding = "mono16";
@@ -58,7 +58,7 @@ void make_recording(const std::string& path, double t0, double seconds, int fps,
 }
 
 void make_log(const std::string& path, double t0, int steps, double dt) {
-  RobotLog log;
+  record::RobotLog log;
   log.joint_dim = 7;
   log.gripper_dim = 1;
   log.action_dim = 7;
@@ -68,7 +68,7 @@ void make_log(const std::string& path, double t0, int steps, double dt) {
     log.gripper.push_back(k > steps / 2 ? 1.f : 0.f);
     for (int j = 0; j < 7; ++j) log.action.push_back(float(std::cos(0.1 * k + j)));
   }
-  write_robot_log_csv(path, log);
+  record::write_robot_log_csv(path, log);
 }
 
 RealSenseOptions base_options() {
@@ -156,8 +156,8 @@ TEST(RealSenseIngest, GapsBeyondToleranceRefuseTheEpisode) {
 TEST(RealSenseIngest, MissingDepthTopicIsNamed) {
   TempDir dir("rs-nodepth");
   {
-    RealSenseBagWriter w(dir / "color_only.bag");
-    RsStreamConfig c;
+    record::RealSenseBagWriter w(dir / "color_only.bag");
+    record::RsStreamConfig c;
     c.intrinsics = {8, 6, 7, 7, 4, 3, "Brown Conrady", {}};
     int ci = w.add_stream(c);
     std::vector<uint8_t> rgb(8 * 6 * 3, 9);
@@ -174,9 +174,9 @@ TEST(RealSenseIngest, MissingDepthTopicIsNamed) {
 TEST(RealSenseIngest, RealFixtureIngestsWithAGeneratedLog) {
   OMLA_SKIP_WITHOUT_FIXTURE_BAG();
   TempDir dir("rs-fixture");
-  RsRecording rec = read_realsense_bag(test::fixture_bag());
-  const RsStream* depth = rec.find("Depth");
-  const RsStream* color = rec.find("Color");
+  record::RsRecording rec = record::read_realsense_bag(test::fixture_bag());
+  const record::RsStream* depth = rec.find("Depth");
+  const record::RsStream* color = rec.find("Color");
   ASSERT_TRUE(depth && color);
   // two robot steps between the colour frame (360.714 s) and the depth frames (360.815, 360.982 s)
   make_log(dir / "log.csv", 360.75, 2, 0.1);

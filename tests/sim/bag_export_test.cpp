@@ -9,7 +9,7 @@
 #include "core/check.h"
 #include "core/progress.h"
 #include "formats/episode_store.h"
-#include "ingest/realsense_bag.h"
+#include "record/realsense_bag.h"
 #include "ingest/realsense_ingest.h"
 #include "sim/recorder.h"
 #include "tests/scratch_dir.h"
@@ -29,7 +29,7 @@ TEST(BagExport, SimulatedDemoIngestsAsARealSenseRecording) {
   ASSERT_TRUE(e.success);
   std::string stem = (dir / "demo0").string();
   export_realsense_episode(e, stem);
-  auto rec = ingest::read_realsense_bag(stem + ".bag");
+  auto rec = record::read_realsense_bag(stem + ".bag");
   ASSERT_EQ(rec.streams.size(), 2u);
   ingest::RealSenseOptions o;
   o.task = suite.tasks[0].instruction;

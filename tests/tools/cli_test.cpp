@@ -294,12 +294,12 @@ TEST(Cli, EveryFlagAMessageNamesExistsOnItsVerb) {
       {"tools/verb_view.cpp", {"view"}},
       {"ingest/hdf5_file.cpp", {"ingest libero"}},
       {"ingest/libero_ingest.cpp", {"ingest libero"}},
-      {"ingest/libero_synth.cpp", {"ingest libero"}},
-      {"ingest/realsense_bag.cpp", {"ingest realsense"}},
-      {"ingest/realsense_bag_writer.cpp", {"ingest realsense", "sim record"}},
+      {"record/libero_synth.cpp", {"ingest libero"}},
+      {"record/realsense_bag.cpp", {"ingest realsense"}},
+      {"record/realsense_bag_writer.cpp", {"ingest realsense", "sim record"}},
       {"ingest/realsense_ingest.cpp", {"ingest realsense"}},
-      {"ingest/robot_log.cpp", {"ingest realsense"}},
-      {"ingest/ros_bag.cpp", {"ingest realsense"}},
+      {"record/robot_log.cpp", {"ingest realsense"}},
+      {"record/ros_bag.cpp", {"ingest realsense"}},
       {"ingest/zarr_ingest.cpp", {"ingest zarr"}},
   };
   // a new source file must say which verbs its messages speak for

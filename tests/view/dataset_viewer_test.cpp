@@ -17,7 +17,7 @@
 #include "index/anchor_table.h"
 #include "index/features.h"
 #include "ingest/realsense_ingest.h"
-#include "ingest/robot_log.h"
+#include "record/robot_log.h"
 #include "tests/formats/dp_store_util.h"
 #include "tests/ingest/test_util.h"
 #include "tests/screenshot_util.h"
@@ -133,7 +133,7 @@ TEST(DatasetViewer, SimulatorDemosWithAnchorsFromTheFeatureCache) {
 TEST(DatasetViewer, RealSenseFixtureShowsDepthAsAColourMap) {
   OMLA_SKIP_WITHOUT_FIXTURE_BAG();
   TempDir dir("view_rs");
-  ingest::RobotLog log;
+  record::RobotLog log;
   log.joint_dim = 7;
   log.gripper_dim = 1;
   log.action_dim = 7;
@@ -143,7 +143,7 @@ TEST(DatasetViewer, RealSenseFixtureShowsDepthAsAColourMap) {
     log.gripper.push_back(float(k));
     for (int j = 0; j < 7; ++j) log.action.push_back(float(std::cos(0.3 * k + j)));
   }
-  ingest::write_robot_log_csv(dir / "log.csv", log);
+  record::write_robot_log_csv(dir / "log.csv", log);
   ingest::RealSenseOptions o;
   o.task = "pick up the red block";
   o.tolerance = 0.2;

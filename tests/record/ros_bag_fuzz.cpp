@@ -11,12 +11,12 @@
 #include "core/check.h"
 #include "core/file_io.h"
 #include "tests/fuzz_target.h"
-#include "ingest/realsense_bag.h"
-#include "ingest/realsense_bag_writer.h"
-#include "ingest/ros_bag.h"
+#include "record/realsense_bag.h"
+#include "record/realsense_bag_writer.h"
+#include "record/ros_bag.h"
 
 using namespace omla;
-using namespace omla::ingest;
+using namespace omla::record;
 
 namespace {
 

@@ -1,21 +1,21 @@
-#include "ingest/realsense_bag.h"
+#include "record/realsense_bag.h"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
 
-#include "ingest/realsense_bag_writer.h"
-#include "test_util.h"
+#include "record/realsense_bag_writer.h"
+#include "tests/ingest/test_util.h"
 
-namespace omla::ingest {
+namespace omla::record {
 namespace {
 
 using test::expect_error;
-using test::TempDir;
+using ingest::test::TempDir;
 
 TEST(RealSenseBag, FixtureHasItsRealProperties) {
   OMLA_SKIP_WITHOUT_FIXTURE_BAG();
-  RsRecording rec = read_realsense_bag(test::fixture_bag());
+  RsRecording rec = read_realsense_bag(::omla::ingest::test::fixture_bag());
   EXPECT_EQ(rec.file_version, 3u);
   EXPECT_EQ(rec.device_info[0]["Name"], "Intel RealSense D435");
   const RsStream* depth = rec.find("Depth");
@@ -152,4 +152,4 @@ TEST(RealSenseBag, UnsupportedEncodingNamesTheTopic) {
 }
 
 }  // namespace
-}  // namespace omla::ingest
+}  // namespace omla::record

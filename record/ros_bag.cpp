@@ -1,4 +1,4 @@
-#include "ingest/ros_bag.h"
+#include "record/ros_bag.h"
 
 #include <bzlib.h>
 #include <lz4frame.h>
@@ -10,7 +10,7 @@
 #include "core/check.h"
 #include "core/file_io.h"
 
-namespace omla::ingest {
+namespace omla::record {
 
 namespace {
 
@@ -487,4 +487,4 @@ void BagWriter::close() {
   OMLA_CHECK(std::rename(tmp_path_.c_str(), path_.c_str()) == 0, path_, "cannot rename the finished bag into place");
 }
 
-}  // namespace omla::ingest
+}  // namespace omla::record

@@ -10,9 +10,9 @@
 #include <string>
 #include <vector>
 
-#include "ingest/ros_bag.h"
+#include "record/ros_bag.h"
 
-namespace omla::ingest {
+namespace omla::record {
 
 // Pinhole intrinsics of a stream (librealsense rs2_intrinsics from sensor_msgs/CameraInfo).
 struct RsIntrinsics {
@@ -89,4 +89,4 @@ struct RsImage {
 // depth mono16/16UC1/z16 stays uint16. Throws naming the bag and topic for other encodings or bad sizes.
 RsImage decode_frame(const RsRecording& rec, const RsStream& stream, size_t i);
 
-}  // namespace omla::ingest
+}  // namespace omla::record

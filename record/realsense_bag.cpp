@@ -1,4 +1,4 @@
-#include "ingest/realsense_bag.h"
+#include "record/realsense_bag.h"
 
 #include <algorithm>
 #include <cmath>
@@ -7,7 +7,7 @@
 
 #include "core/check.h"
 
-namespace omla::ingest {
+namespace omla::record {
 
 nlohmann::json RsIntrinsics::to_json() const {
   return {{"width", width}, {"height", height}, {"fx", fx}, {"fy", fy}, {"ppx", ppx}, {"ppy", ppy},
@@ -288,4 +288,4 @@ RsImage decode_frame(const RsRecording& rec, const RsStream& s, size_t i) {
   return img;
 }
 
-}  // namespace omla::ingest
+}  // namespace omla::record

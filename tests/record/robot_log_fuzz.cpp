@@ -11,10 +11,10 @@
 #include "core/check.h"
 #include "core/file_io.h"
 #include "tests/fuzz_target.h"
-#include "ingest/robot_log.h"
+#include "record/robot_log.h"
 
 using namespace omla;
-using namespace omla::ingest;
+using namespace omla::record;
 
 namespace {
 

@@ -16,10 +16,10 @@
 #include <string>
 #include <vector>
 
-#include "ingest/realsense_bag.h"
-#include "ingest/ros_bag.h"
+#include "record/realsense_bag.h"
+#include "record/ros_bag.h"
 
-namespace omla::ingest {
+namespace omla::record {
 
 // A stream of the recording: /device_0/sensor_<sensor>/<name>_<index>/...
 struct RsStreamConfig {
@@ -62,4 +62,4 @@ class RealSenseBagWriter {
   bool frames_started_ = false;
 };
 
-}  // namespace omla::ingest
+}  // namespace omla::record

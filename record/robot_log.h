@@ -5,7 +5,7 @@
 #include <string>
 #include <vector>
 
-namespace omla::ingest {
+namespace omla::record {
 
 // Which log columns hold what. A field lists column names, or one name that expands: an exact
 // column, a glob with '*' ("joint_*", numeric order), JSON Lines arrays ("joint" -> joint[0..]) or
@@ -43,4 +43,4 @@ RobotLog read_robot_log(const std::string& path, const RobotLogMapping& mapping)
 // Writes a CSV log: timestamp, joint_0.., gripper_0.., action_0.. (the default mapping reads it back).
 void write_robot_log_csv(const std::string& path, const RobotLog& log);
 
-}  // namespace omla::ingest
+}  // namespace omla::record

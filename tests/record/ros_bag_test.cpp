@@ -1,21 +1,21 @@
-#include "ingest/ros_bag.h"
+#include "record/ros_bag.h"
 
 #include <gtest/gtest.h>
 
 #include <fstream>
 
 #include "core/file_io.h"
-#include "test_util.h"
+#include "tests/ingest/test_util.h"
 
-namespace omla::ingest {
+namespace omla::record {
 namespace {
 
 using test::expect_error;
-using test::TempDir;
+using ingest::test::TempDir;
 
 TEST(RosBag, ReadsTheRealFixture) {
   OMLA_SKIP_WITHOUT_FIXTURE_BAG();
-  BagContents b = read_bag(test::fixture_bag());
+  BagContents b = read_bag(::omla::ingest::test::fixture_bag());
   EXPECT_EQ(b.connections.size(), 70u);
   EXPECT_EQ(b.chunks, 2);
   EXPECT_EQ(b.chunk_compressions["lz4"], 2);
@@ -71,7 +71,7 @@ TEST(RosBag, UnclosedWriterLeavesNoFile) {
 TEST(RosBag, TruncatedAndCorruptFilesNameTheFile) {
   OMLA_SKIP_WITHOUT_FIXTURE_BAG();
   TempDir dir("rosbag-bad");
-  auto bytes = read_file(test::fixture_bag());
+  auto bytes = read_file(::omla::ingest::test::fixture_bag());
   std::string cut = dir / "cut.bag";
   write_file_atomic(cut, bytes.data(), bytes.size() / 2);
   expect_error([&] { read_bag(cut); }, {"cut.bag", "truncated"});
@@ -88,4 +88,4 @@ TEST(RosBag, TruncatedAndCorruptFilesNameTheFile) {
 }
 
 }  // namespace
-}  // namespace omla::ingest
+}  // namespace omla::record

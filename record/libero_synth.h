@@ -4,7 +4,7 @@
 #include <cstdint>
 #include <string>
 
-namespace omla::ingest {
+namespace omla::record {
 
 struct SynthLiberoOptions {
   int demos = 3;
@@ -27,4 +27,4 @@ struct SynthLiberoOptions {
 // scene's top-left corner so tests can check the flip.
 void write_synthetic_libero_file(const std::string& path, const SynthLiberoOptions& options);
 
-}  // namespace omla::ingest
+}  // namespace omla::record

@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-namespace omla::ingest {
+namespace omla::record {
 
 // A ROS time: seconds and nanoseconds.
 struct RosTime {
@@ -128,4 +128,4 @@ class BagWriter {
   std::vector<ChunkInfo> chunk_infos_;
 };
 
-}  // namespace omla::ingest
+}  // namespace omla::record

@@ -1,11 +1,11 @@
-#include "ingest/realsense_bag_writer.h"
+#include "record/realsense_bag_writer.h"
 
 #include <cmath>
 #include <cstring>
 
 #include "core/check.h"
 
-namespace omla::ingest {
+namespace omla::record {
 
 namespace {
 
@@ -214,4 +214,4 @@ void RealSenseBagWriter::close() {
   bag_.reset();
 }
 
-}  // namespace omla::ingest
+}  // namespace omla::record

@@ -1,15 +1,15 @@
-#include "ingest/robot_log.h"
+#include "record/robot_log.h"
 
 #include <gtest/gtest.h>
 
 #include "core/file_io.h"
-#include "test_util.h"
+#include "tests/ingest/test_util.h"
 
-namespace omla::ingest {
+namespace omla::record {
 namespace {
 
 using test::expect_error;
-using test::TempDir;
+using ingest::test::TempDir;
 
 TEST(RobotLog, CsvRoundTripWithDefaultMapping) {
   TempDir dir("log");
@@ -64,4 +64,4 @@ TEST(RobotLog, BadLogsNameFileAndField) {
 }
 
 }  // namespace
-}  // namespace omla::ingest
+}  // namespace omla::record

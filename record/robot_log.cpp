@@ -1,4 +1,4 @@
-#include "ingest/robot_log.h"
+#include "record/robot_log.h"
 
 #include <algorithm>
 #include <cmath>
@@ -10,7 +10,7 @@
 #include "core/check.h"
 #include "core/file_io.h"
 
-namespace omla::ingest {
+namespace omla::record {
 
 namespace {
 
@@ -265,4 +265,4 @@ void write_robot_log_csv(const std::string& path, const RobotLog& log) {
   write_file_atomic(path, o.str());
 }
 
-}  // namespace omla::ingest
+}  // namespace omla::record
