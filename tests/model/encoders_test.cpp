@@ -1,0 +1,83 @@
+// The per-frame part (model/encoders.cpp): image preparation, output shapes, the adaptable slots and their
+// linears, and FiLM making the visual features depend on the task.
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include "core/check.h"
+#include "model/encoders.h"
+
+namespace omla::model {
+namespace {
+
+TEST(Encoders, PrepareImagesTakesTheStoresUint8LayoutAndRejectsOtherShapes) {
+  const auto opts = torch::TensorOptions().dtype(torch::kFloat64);
+  auto u8 = torch::arange(2 * 4 * 4 * 3, torch::kLong).remainder(256).to(torch::kUInt8).view({2, 4, 4, 3});
+  auto x = prepare_images(u8, 4, opts, "images");
+  ASSERT_EQ(x.sizes(), (std::vector<int64_t>{2, 3, 4, 4}));
+  // channel c of pixel (i, j) is the store's byte (i, j, c) / 255
+  EXPECT_DOUBLE_EQ(x[1][2][3][1].item<double>(), u8[1][3][1][2].item<int>() / 255.0);
+  EXPECT_EQ(x.scalar_type(), torch::kFloat64);
+  EXPECT_THROW(prepare_images(u8, 8, opts, "images"), Error);                            // another size
+  EXPECT_THROW(prepare_images(u8.permute({0, 3, 1, 2}), 4, opts, "images"), Error);    // uint8 channels first
+  EXPECT_THROW(prepare_images(torch::zeros({2, 4, 4, 3}), 4, opts, "images"), Error);  // float channels last
+  EXPECT_THROW(prepare_images(torch::Tensor(), 4, opts, "images"), Error);
+}
+
+TEST(Encoders, TheSlotsNameTheirLinearsInOrder) {
+  auto c = PolicyConfig::make("small", Encoder::A1);
+  PerFrameEncoder f(c);
+  // per camera four FiLM generators (text -> 2 x channels) and the visual output (2 x keypoints -> D)
+  ASSERT_EQ(f->slots().size(), size_t(5 * c.cameras));
+  EXPECT_EQ(f->slots()[0].name, "frame.resnets.0.film.0");
+  EXPECT_EQ(f->slots()[4].name, "frame.resnets.0.out");
+  EXPECT_EQ(f->slots()[5].name, "frame.resnets.1.film.0");
+  EXPECT_EQ(f->slots()[0].kind, "film");
+  EXPECT_EQ(f->slots()[4].kind, "visual_out");
+  for (size_t s = 0; s < f->slots().size(); ++s) {
+    const auto& slot = f->slots()[s];
+    EXPECT_EQ(f->slot_index(slot.name), int(s));
+    auto lin = f->slot_linear(int(s));
+    EXPECT_EQ(lin->weight.size(0), slot.out) << slot.name;
+    EXPECT_EQ(lin->weight.size(1), slot.in) << slot.name;
+  }
+  // the slot's linear is the module's own (a merge writes into it)
+  auto* r0 = f->resnets[1]->as<ResNetFilmEncoderImpl>();
+  EXPECT_EQ(f->slot_linear(f->slot_index("frame.resnets.1.out"))->weight.data_ptr(), r0->out->weight.data_ptr());
+  EXPECT_EQ(f->slot_index("frame.resnets.2.out"), -1);
+  EXPECT_THROW(f->slot_linear(int(f->slots().size())), Error);
+  // without FiLM only the outputs are adaptable; A0 adapts its output (and its FiLM when it has one)
+  c.resnet_film = false;
+  EXPECT_EQ(PerFrameEncoder(c)->slots().size(), size_t(c.cameras));
+  auto a0 = PolicyConfig::make("small", Encoder::A0);
+  PerFrameEncoder v(a0);
+  EXPECT_EQ(v->slots().back().name, "frame.vilt.out");
+  EXPECT_EQ(v->slots().size(), a0.text_film ? 2u : 1u);
+}
+
+TEST(Encoders, FilmMakesTheVisualFeaturesDependOnTheTask) {
+  for (bool film : {true, false}) {
+    auto c = PolicyConfig::make("small", Encoder::A1);
+    c.resnet_film = film;
+    torch::manual_seed(3);
+    PerFrameEncoder f(c);
+    f->eval();
+    // FiLM generators start at zero in some inits: give them weight so the task acts
+    {
+      torch::NoGradGuard ng;
+      for (const auto& p : f->named_parameters())
+        if (p.key().find("film") != std::string::npos) p.value().normal_(0, 0.3);
+    }
+    std::vector<torch::Tensor> images;
+    for (int cam = 0; cam < c.cameras; ++cam)
+      images.push_back(torch::randint(0, 256, {3, c.image_size, c.image_size, 3}, torch::kLong).to(torch::kUInt8));
+    auto proprio = torch::randn({3, c.proprio_dim});
+    auto a = f->forward(images, proprio, torch::randn({c.text_dim}));
+    auto b = f->forward(images, proprio, torch::randn({c.text_dim}));
+    ASSERT_EQ(a.tokens.sizes(), (std::vector<int64_t>{3, c.frame_tokens(), c.embed}));
+    ASSERT_EQ(a.visual.sizes(), (std::vector<int64_t>{3, c.visual_dim()}));
+    EXPECT_EQ(torch::allclose(a.visual, b.visual), !film) << (film ? "with" : "without") << " FiLM";
+  }
+}
+
+}  // namespace
+}  // namespace omla::model
