@@ -7,6 +7,7 @@
 
 #include "model/config.h"
 #include "model/info.h"
+#include "model/policy.h"
 #include "tools/cli.h"
 #include "tools/train_flags.h"
 
@@ -45,12 +46,16 @@ OMLA_VERB(model, 40) {
   info->add_option("--alpha", args.lora.alpha, "LoRA alpha (scaling alpha / rank; does not change the count)");
   info->add_option("--targets", args.lora.targets,
                    "LoRA targets: q k v out ff1 ff2 head, or slot names like head.trunk.0 (paper's 0.23M: q v ff1 ff2 head.trunk.0)");
-  info->add_option("--base", args.base, "also verify and describe this base checkpoint");
+  info->add_option("--base", args.base, "also verify and describe this base checkpoint; its sizes are counted unless "
+                                        "--preset or --encoder is given");
   omla::cli::add_renamed_flag(info, "--checkpoint", "--base (the base checkpoint, as in every verb)");
   omla::cli::add_config_flag(info);
   info->callback([info] {
     omla::cli::print_resolved_config(info);
-    std::cout << omla::model::parameter_report(make_config(args), args.lora.options());
+    // a base's own sizes, unless the user asked for a preset or an encoder
+    const bool base_sizes = !args.base.empty() && info->count("--preset") == 0 && info->count("--encoder") == 0;
+    const auto config = base_sizes ? omla::model::Policy::load(args.base).config() : make_config(args);
+    std::cout << omla::model::parameter_report(config, args.lora.options());
     if (!args.base.empty()) std::cout << "\n" << omla::model::describe_checkpoint(args.base) << "\n";
   });
 

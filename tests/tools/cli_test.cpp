@@ -363,6 +363,21 @@ namespace omla::cli {
 
 // `sim record --bag` records depth for the bags: its saved config says so, and re-running the verb from that
 // file (into other folders) records the same demos and bags
+// `omla model info --base B` counts B's own sizes; --preset or --encoder beside it counts those instead
+TEST(Cli, ModelInfoCountsTheBasesOwnSizes) {
+  formats::testing::ScratchDir dir("cli_model_info");
+  const std::string omla = "'" + std::string(OMLA_BINARY_DIR) + "/omla' -q ";
+  auto run = [&](const std::string& args) {
+    const int rc = std::system((omla + args + " > '" + dir.path("log.txt") + "' 2>&1").c_str());
+    EXPECT_EQ(rc, 0) << args << "\n" << read_text_file(dir.path("log.txt"));
+    return read_text_file(dir.path("log.txt"));
+  };
+  const std::string base = dir.path("a1.safetensors");
+  run("model init --preset small --encoder A1 --out " + base);
+  EXPECT_NE(run("model info --base " + base).find("policy: preset small, encoder A1"), std::string::npos);
+  EXPECT_NE(run("model info --base " + base + " --preset paper").find("policy: preset paper, encoder A0"), std::string::npos);
+}
+
 TEST(Cli, SimRecordWithBagsSavesTheSettingsItRan) {
   formats::testing::ScratchDir dir("cli_sim_bag");
   const std::string omla = "'" + std::string(OMLA_BINARY_DIR) + "/omla' -q ";
