@@ -40,9 +40,13 @@ std::vector<OfflineResult> evaluate_offline(model::Policy& policy, const formats
   const auto& cfg = policy.config();
   check_frame_tokens(tokens, store.num_steps(), cfg.frame_tokens(), cfg.embed);
   OMLA_CHECK(store.has_array("action"), store.path(), "the store has no action column");
-  const int A = cfg.action_dim, C = cfg.history;
+  const int C = cfg.history;
   auto actions = store.array("action").read_all_as<float>();
-  OMLA_CHECK(int64_t(actions.size()) == store.num_steps() * A, store.path() + "/data/action", "actions must be (steps, " << A << ")");
+  OMLA_CHECK(int64_t(actions.size()) == store.num_steps() * cfg.action_dim, store.path() + "/data/action",
+             "actions must be (steps, " << cfg.action_dim << ")");
+  // a chunking policy is scored on each step's whole chunk of actions
+  const int A = cfg.head_dim();
+  actions = model::chunk_actions(actions, cfg.action_dim, store.episode_ends(), cfg.chunk);
   model::TextEncoderOptions text = o.text;
   text.dim = cfg.text_dim;
   model::TaskEmbeddings embeddings(model::make_text_encoder(text));

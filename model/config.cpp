@@ -133,6 +133,8 @@ void PolicyConfig::validate() const {
   positive(gmm_modes, "gmm_modes");
   positive(head_hidden, "head_hidden");
   positive(head_layers, "head_layers");
+  positive(chunk, "chunk");
+  OMLA_CHECK(chunk_decay >= 0, "chunk_decay", "chunk_decay must be at least 0, got " << chunk_decay);
   OMLA_CHECK(dropout >= 0 && dropout < 1, "dropout", "dropout must be in [0, 1), got " << dropout);
   OMLA_CHECK(min_std > 0, "min_std", "min_std must be positive, got " << min_std);
   OMLA_CHECK(embed % 2 == 0, "embed", "embed must be even (sinusoidal position encoding), got " << embed);
@@ -161,12 +163,14 @@ int PolicyConfig::image_tokens() const { return encoder == Encoder::A0 ? 1 : cam
 int PolicyConfig::frame_tokens() const { return image_tokens() + 1; }
 int PolicyConfig::step_tokens() const { return 2 + frame_tokens(); }
 int PolicyConfig::visual_dim() const { return image_tokens() * embed; }
+int PolicyConfig::head_dim() const { return chunk * action_dim; }
 
 #define OMLA_CONFIG_FIELDS(X)                                                                             \
   X(image_size) X(cameras) X(proprio_dim) X(action_dim) X(text_dim) X(embed) X(history) X(temporal_layers) \
   X(temporal_heads) X(temporal_head_dim) X(temporal_mlp) X(dropout) X(proprio_hidden) X(patch_stem_channels) \
   X(patch_size) X(spatial_embed) X(spatial_layers) X(spatial_heads) X(spatial_head_dim) X(spatial_mlp)       \
-  X(text_film) X(goal_head) X(resnet_film) X(resnet_width) X(gmm_modes) X(head_hidden) X(head_layers) X(min_std)
+  X(text_film) X(goal_head) X(resnet_film) X(resnet_width) X(gmm_modes) X(head_hidden) X(head_layers) X(min_std) \
+  X(chunk) X(chunk_decay)
 
 nlohmann::json PolicyConfig::to_json() const {
   nlohmann::json j;
@@ -193,6 +197,40 @@ PolicyConfig PolicyConfig::from_json(const nlohmann::json& j) {
   }
   c.validate();
   return c;
+}
+
+ActionSpec ActionSpec::tiled(int times) const {
+  OMLA_CHECK(times > 0, "chunk", "a chunk has at least one action, got " << times);
+  ActionSpec t;
+  for (int i = 0; i < times; ++i) {
+    t.kind.insert(t.kind.end(), kind.begin(), kind.end());
+    t.low.insert(t.low.end(), low.begin(), low.end());
+    t.high.insert(t.high.end(), high.begin(), high.end());
+  }
+  return t;
+}
+
+std::vector<float> chunk_actions(const std::vector<float>& actions, int64_t action_dim,
+                                 const std::vector<int64_t>& episode_ends, int chunk) {
+  OMLA_CHECK(chunk > 0, "chunk", "a chunk has at least one action, got " << chunk);
+  OMLA_CHECK(action_dim > 0 && actions.size() % size_t(action_dim) == 0, "actions",
+             actions.size() << " action values are not whole steps of " << action_dim);
+  const int64_t steps = int64_t(actions.size()) / action_dim;
+  OMLA_CHECK(!episode_ends.empty() && episode_ends.back() == steps, "actions",
+             "the episodes end at row " << (episode_ends.empty() ? 0 : episode_ends.back()) << ", not at the "
+                                        << steps << " action rows");
+  if (chunk == 1) return actions;
+  std::vector<float> out(size_t(steps * chunk * action_dim));
+  int64_t start = 0;
+  for (int64_t end : episode_ends) {
+    OMLA_CHECK(end >= start, "actions", "episode ends must ascend");
+    for (int64_t s = start; s < end; ++s)
+      for (int j = 0; j < chunk; ++j)
+        std::copy_n(actions.data() + std::min(s + j, end - 1) * action_dim, action_dim,
+                    out.data() + (s * chunk + j) * action_dim);
+    start = end;
+  }
+  return out;
 }
 
 void LoraOptions::validate() const {

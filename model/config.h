@@ -53,6 +53,10 @@ struct PolicyConfig {
   int head_hidden = 1024;
   int head_layers = 2;     // hidden layers of the trunk: Linear(D,h)-ReLU-[Linear(h,h)-ReLU]x(layers-1)-Linear(h,h)
   double min_std = 0.1;    // std = scale * (softplus(.) + min_std), scale = each action dimension's half range
+  // action chunking (ACT): each step predicts the next `chunk` actions as one distribution over (chunk * A);
+  // control executes their temporal ensemble, weight exp(-chunk_decay * i) for the i-th oldest prediction
+  int chunk = 1;
+  double chunk_decay = 0.01;
 
   // "paper" or "small" with the given encoder; throws omla::Error for another name.
   static PolicyConfig make(const std::string& preset, Encoder encoder = Encoder::A0);
@@ -63,6 +67,7 @@ struct PolicyConfig {
   int frame_tokens() const;        // per-frame tokens cached for the sequence part: image tokens + 1 proprio
   int step_tokens() const;         // tokens per step in the temporal transformer: [ACT, task] + frame tokens
   int visual_dim() const;          // F, size of f_ve = image_tokens() * embed
+  int head_dim() const;            // what the head predicts per step: chunk * action_dim
 
   nlohmann::json to_json() const;
   static PolicyConfig from_json(const nlohmann::json& j);  // missing keys keep the paper defaults
@@ -83,7 +88,14 @@ struct ActionSpec {
   std::vector<int64_t> dims(Kind k) const;  // the dimensions of that kind, ascending
   std::string describe() const;  // "fixed 3 4 (at 0 0); binary 6 (-1/1)" or "all continuous"
   void validate(int action_dim) const;  // throws omla::Error naming "actions"
+  ActionSpec tiled(int times) const;    // the spec of `times` consecutive actions (a chunk): (times * A,)
 };
+
+// The training targets of action chunking: row s of `actions` (steps, A) followed by the next chunk - 1 rows
+// of its episode, the episode's last action repeated past its end (the robot holds still): (steps, chunk * A).
+// `episode_ends` are the exclusive end rows of the episodes, ascending, the last one = steps.
+std::vector<float> chunk_actions(const std::vector<float>& actions, int64_t action_dim,
+                                 const std::vector<int64_t>& episode_ends, int chunk);
 
 // LoRA adapter options: LoraOptions().rank(32).alpha(32).dropout(0).targets({"q", "v", "ff1", "ff2"}).
 // A target is a kind ("q", "k", "v", "out", "ff1", "ff2" of every temporal layer; "head" = every trunk

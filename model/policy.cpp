@@ -184,10 +184,12 @@ void Policy::set_action_spec(const ActionSpec& spec) {
   spec.validate(config_.action_dim);
   torch::NoGradGuard no_grad;
   auto& head = *sequence_->head;
-  std::vector<float> kind(spec.kind.begin(), spec.kind.end());
+  // the head predicts a chunk of actions, each with the same spec
+  const ActionSpec chunk = spec.tiled(config_.chunk);
+  std::vector<float> kind(chunk.kind.begin(), chunk.kind.end());
   head.action_kind.copy_(torch::tensor(kind).to(head.action_kind.device(), head.action_kind.dtype()));
-  head.action_low.copy_(torch::tensor(spec.low).to(head.action_low.device(), head.action_low.dtype()));
-  head.action_high.copy_(torch::tensor(spec.high).to(head.action_high.device(), head.action_high.dtype()));
+  head.action_low.copy_(torch::tensor(chunk.low).to(head.action_low.device(), head.action_low.dtype()));
+  head.action_high.copy_(torch::tensor(chunk.high).to(head.action_high.device(), head.action_high.dtype()));
   checksum_cache_.clear();
 }
 
@@ -239,6 +241,11 @@ ActionSpec Policy::action_spec() const {
   for (float k : read(head.action_kind)) s.kind.push_back(int(std::lround(k)));
   s.low = read(head.action_low);
   s.high = read(head.action_high);
+  // the first action of the chunk (every one has the same spec)
+  const size_t A = size_t(config_.action_dim);
+  s.kind.resize(A);
+  s.low.resize(A);
+  s.high.resize(A);
   return s;
 }
 

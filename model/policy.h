@@ -23,6 +23,8 @@ namespace omla::model {
 //   params  = policy.forward_tokens(tokens, task, pad)             // sequence part on (cached) tokens
 //   loss    = bc_loss(params, actions, pad)
 //   action  = gmm_sample(params.last_step(), rng)                  // control
+// A in the GMM's shapes is config().head_dim(): with action chunking (config().chunk = k) the next k actions
+// of A each, flattened (the targets: model::chunk_actions); eval::PolicyStep ensembles them in control.
 class Policy {
  public:
   // A randomly initialised policy (deterministic for `seed`: weights are made on the CPU, then moved).

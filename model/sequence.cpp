@@ -35,7 +35,7 @@ void SequencePolicyImpl::reset() {
     slots_.push_back({p + "ff2", "ff2", config.temporal_mlp, d});
   }
   ln = register_module("ln", torch::nn::LayerNorm(torch::nn::LayerNormOptions({d})));
-  head = register_module("head", GmmHead(GmmHeadOptions(d, config.head_hidden, config.action_dim, config.gmm_modes)
+  head = register_module("head", GmmHead(GmmHeadOptions(d, config.head_hidden, config.head_dim(), config.gmm_modes)
                                              .layers(config.head_layers)
                                              .min_std(config.min_std)
                                              .slot_base(6 * config.temporal_layers)));

@@ -43,6 +43,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"other_suite", other_suite},
           {"history", history},
           {"gmm_modes", gmm_modes},
+          {"chunk", chunk},
           {"goal_loss", goal_loss},
           {"text_film", text_film},
           {"pretrain_demos", pretrain_demos},
@@ -94,6 +95,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.other_suite = merged["other_suite"];
     c.history = merged["history"];
     c.gmm_modes = merged["gmm_modes"];
+    c.chunk = merged["chunk"];
     c.goal_loss = merged["goal_loss"];
     c.text_film = merged["text_film"];
     c.pretrain_demos = merged["pretrain_demos"];
@@ -124,6 +126,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   OMLA_CHECK(!c.methods.empty() && !c.encoders.empty() && !c.demo_counts.empty() && !c.seeds.empty(), "config",
              "methods, encoders, demo_counts and seeds need at least one value each");
   for (auto& m : c.methods) find_method(m, "methods");
+  OMLA_CHECK(c.chunk >= 1, "chunk", "chunk is at least 1 (actions predicted per step), got " << c.chunk);
   OMLA_CHECK(c.adapt_scope == "sequence" || c.adapt_scope == "all", "adapt_scope", "adapt_scope is sequence or all");
   OMLA_CHECK(c.scenario == "default" || c.scenario == "S1" || c.scenario == "S2", "scenario", "scenario is default, S1 or S2");
   return c;
@@ -359,6 +362,7 @@ train::PretrainOptions pretrain_options(const Experiment& x, const std::string& 
   po.encoder = enc;
   po.history = c.history;
   po.gmm_modes = c.gmm_modes;
+  po.chunk = c.chunk;
   po.goal_loss = c.goal_loss;
   po.text_film = c.text_film;
   po.tasks = x.pretrain_tasks;

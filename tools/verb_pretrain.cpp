@@ -36,6 +36,8 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_option("--train-only", o->train_only, "phase 1 trains only parameters whose name contains one of these (e.g. film goal)");
   cmd->add_option("--gmm-modes", o->gmm_modes, "mixture components of the action head (0 = the preset's)")
       ->check(omla::cli::AtLeast(0));
+  cmd->add_option("--chunk", o->chunk, "actions predicted per step (ACT chunking); control executes their temporal ensemble")
+      ->check(omla::cli::AtLeast(1));
   // tasks as users number them (1-based); the options hold store indices
   auto tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{omla::pretrain_task_numbers()});
   cmd->add_option("--tasks", *tasks, "pretraining tasks, numbered from 1 as `omla info` lists them: 1 2 3 or 1-5");

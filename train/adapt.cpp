@@ -232,11 +232,11 @@ AdaptReport AdaptRun::run() {
     f_ve_->source = o.store + "/features/" + encoder_id_ + "/f_ve";
     if (need_cache)
       cached_ = std::make_unique<CachedData>(*store_, std::move(cache), store_task_embeddings(*store_, text), cfg.history,
-                                             base_->dtype(), device_);
+                                             cfg.chunk, base_->dtype(), device_);
   }
   if (!uses_cache()) {
     images_ = std::make_unique<ImageData>(*store_, o.cameras, o.proprio, store_task_embeddings(*store_, text), cfg.history,
-                                          cfg.image_size, cfg.proprio_dim);
+                                          cfg.chunk, cfg.image_size, cfg.proprio_dim);
     OMLA_CHECK(o.goal_loss >= 0, "--goal-loss", "the grasp-point loss weight must be at least 0, got " << o.goal_loss);
     if (o.goal_loss > 0) {
       OMLA_CHECK(cfg.goal_head, "--goal-loss", "the base " << o.base << " has no grasp-point head (pretrain it with --goal-loss)");

@@ -75,6 +75,15 @@ std::vector<float> read_floats(const formats::EpisodeStore& store, const std::st
   return store.array(key).read_all_as<float>(2);
 }
 
+// the store's actions as chunking targets (steps, chunk * A); *dim = chunk * A
+std::vector<float> chunked_actions(const formats::EpisodeStore& store, int chunk, int64_t* dim) {
+  int64_t A = 0;
+  auto steps = read_floats(store, "action", &A);
+  auto actions = model::chunk_actions(steps, A, store.episode_ends(), chunk);
+  *dim = A * chunk;
+  return actions;
+}
+
 }  // namespace
 
 model::ActionSpec find_action_spec(const formats::EpisodeStore& store, const std::vector<int64_t>& episodes) {
@@ -88,14 +97,14 @@ model::ActionSpec find_action_spec(const formats::EpisodeStore& store, const std
 }
 
 CachedData::CachedData(const formats::EpisodeStore& store, features::FeatureCache cache, torch::Tensor task_embeddings,
-                       int history, torch::Dtype dtype, torch::Device device)
+                       int history, int chunk, torch::Dtype dtype, torch::Device device)
     : store_(store),
       cache_(std::move(cache)),
       all_(training_window_spec(history), store.episode_ends()),
       task_embeddings_(std::move(task_embeddings)),
       dtype_(dtype),
       device_(device) {
-  actions_ = read_floats(store, "action", &action_dim_);
+  actions_ = chunked_actions(store, chunk, &action_dim_);
   OMLA_CHECK(int64_t(cache_.tokens.size()) == store.num_steps() * cache_.frame_tokens * cache_.embed,
              "features/" + cache_.encoder_id, "the cache does not cover every store step");
   for (int64_t e = 0; e < store.num_episodes(); ++e) episode_task_.push_back(store.episode_task(e));
@@ -127,7 +136,7 @@ Batch CachedData::batch(const formats::Window* w, int64_t n) const {
 }
 
 ImageData::ImageData(const formats::EpisodeStore& store, std::vector<std::string> cameras, std::vector<std::string> proprio,
-                     torch::Tensor task_embeddings, int history, int image_size, int proprio_dim)
+                     torch::Tensor task_embeddings, int history, int chunk, int image_size, int proprio_dim)
     : store_(store),
       cameras_(std::move(cameras)),
       all_(training_window_spec(history), store.episode_ends()),
@@ -160,7 +169,8 @@ ImageData::ImageData(const formats::EpisodeStore& store, std::vector<std::string
       off += dims[c];
     }
   }
-  actions_ = read_floats(store, "action", &action_dim_);
+  actions_ = chunked_actions(store, chunk, &action_dim_);
+  chunk_ = chunk;
 }
 
 std::pair<std::vector<float>, std::vector<float>> ImageData::proprio_stats(const std::vector<int64_t>& episodes) const {
@@ -187,7 +197,7 @@ int64_t ImageData::use_grasp_goals(const std::string& position_key, int gripper_
   int64_t pd = 0;
   auto pos = read_floats(store_, position_key, &pd);
   OMLA_CHECK(pd >= 3, position_key, "the grasp goals need a position column of at least 3 values per step, it has " << pd);
-  OMLA_CHECK(gripper_dim >= 0 && gripper_dim < action_dim_, "action", "no gripper dimension " << gripper_dim << " in the actions");
+  OMLA_CHECK(gripper_dim >= 0 && gripper_dim < action_dim_ / chunk_, "action", "no gripper dimension " << gripper_dim << " in the actions");
   const int64_t N = store_.num_steps();
   goals_.assign(size_t(N * 3), 0.f);
   goal_valid_.assign(size_t(N), 0);

@@ -35,7 +35,7 @@ std::vector<formats::Window> replay_buffer(const formats::EpisodeStore& store, c
 struct Batch {
   torch::Tensor tokens;   // (B, C, frame_tokens, D)
   torch::Tensor task;     // (B, E) task embeddings
-  torch::Tensor actions;  // (B, C, A)
+  torch::Tensor actions;  // (B, C, chunk * A)
   torch::Tensor pad;      // (B, C) bool, true = real step
   int64_t size() const { return tokens.defined() ? tokens.size(0) : 0; }
   int64_t real_steps() const;  // number of true entries of pad
@@ -48,8 +48,9 @@ model::TextEncoderOptions cache_text_encoder(const features::FeatureCache& cache
 // The cache's tokens, the store's actions and the task embeddings, in memory; windows -> batches.
 class CachedData {
  public:
+  // `chunk`: each step's target is its action and the next chunk - 1 of its episode (model::chunk_actions)
   CachedData(const formats::EpisodeStore& store, features::FeatureCache cache, torch::Tensor task_embeddings, int history,
-             torch::Dtype dtype, torch::Device device);
+             int chunk, torch::Dtype dtype, torch::Device device);
   const formats::WindowSampler& windows() const { return all_; }  // every store episode (for gather)
   const features::FeatureCache& cache() const { return cache_; }
   // The batch of `windows` on the device, in the model's dtype.
@@ -61,7 +62,7 @@ class CachedData {
   const formats::EpisodeStore& store_;
   features::FeatureCache cache_;
   formats::WindowSampler all_;
-  std::vector<float> actions_;     // (steps, A)
+  std::vector<float> actions_;     // (steps, chunk * A)
   std::vector<int64_t> episode_task_;  // (episodes,)
   int64_t action_dim_ = 0;
   torch::Tensor task_embeddings_;  // (tasks, E)
@@ -76,7 +77,7 @@ struct ImageBatch {
   torch::Tensor frame_task;           // (N, E)
   torch::Tensor frame_index;          // (B * C) int64: window step -> distinct frame
   torch::Tensor task;                 // (B, E)
-  torch::Tensor actions;              // (B, C, A)
+  torch::Tensor actions;              // (B, C, chunk * A)
   torch::Tensor pad;                  // (B, C) bool
   torch::Tensor goal;                 // (N, 3) standardised grasp point of each frame's episode (with use_grasp_goals)
   torch::Tensor goal_valid;           // (N,) bool: the frame comes before the grasp (the target is still where it lies)
@@ -87,7 +88,7 @@ struct ImageBatch {
 class ImageData {
  public:
   ImageData(const formats::EpisodeStore& store, std::vector<std::string> cameras, std::vector<std::string> proprio,
-            torch::Tensor task_embeddings, int history, int image_size, int proprio_dim);
+            torch::Tensor task_embeddings, int history, int chunk, int image_size, int proprio_dim);
   const formats::WindowSampler& windows() const { return all_; }
   ImageBatch batch(const formats::Window* windows, int64_t n) const;  // CPU tensors (float32 / uint8)
   // The mean and std (P,) of the proprio over every step of `episodes`.
@@ -102,10 +103,11 @@ class ImageData {
   std::vector<std::string> cameras_;
   formats::WindowSampler all_;
   std::vector<float> proprio_;  // (steps, P)
-  std::vector<float> actions_;  // (steps, A)
+  std::vector<float> actions_;  // (steps, chunk * A): a step's own action first
   std::vector<float> goals_;    // (steps, 3) standardised grasp points, empty without use_grasp_goals
   std::vector<uint8_t> goal_valid_;  // (steps,)
-  int64_t proprio_dim_ = 0, action_dim_ = 0;
+  int64_t proprio_dim_ = 0, action_dim_ = 0;  // action_dim_: chunk * A
+  int64_t chunk_ = 1;
   int image_size_;
   torch::Tensor task_embeddings_;  // (tasks, E)
 };

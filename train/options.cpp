@@ -17,7 +17,7 @@ nlohmann::json RunOptions::to_json() const {
 
 nlohmann::json PretrainOptions::to_json() const {
   return {{"store", store}, {"out", out}, {"preset", preset}, {"encoder", encoder}, {"text_film", text_film}, {"resnet_film", resnet_film}, {"history", history},
-          {"gmm_modes", gmm_modes}, {"tasks", tasks}, {"demos", demos}, {"steps", steps}, {"window", window}, {"optim", optim.to_json()},
+          {"gmm_modes", gmm_modes}, {"chunk", chunk}, {"tasks", tasks}, {"demos", demos}, {"steps", steps}, {"window", window}, {"optim", optim.to_json()},
           {"sequence_epochs", sequence_epochs}, {"sequence_batch", sequence_batch}, {"sequence_lr", sequence_lr},
           {"eval_every", eval_every}, {"goal_loss", goal_loss}, {"goal_key", goal_key}, {"init", init}, {"train_only", train_only}, {"jitter", jitter}, {"shift", shift},
           {"cameras", cameras}, {"proprio", proprio}, {"text", text.to_json()}, {"save_every", save_every},

@@ -83,6 +83,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     c.resnet_film = o.resnet_film;
     if (o.history > 0) c.history = o.history;
     if (o.gmm_modes > 0) c.gmm_modes = o.gmm_modes;
+    c.chunk = o.chunk;
     c.goal_head = o.goal_loss > 0;
     return c;
   };
@@ -107,7 +108,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   if (fresh) policy.set_action_spec(action_spec);
   if (lead) std::cerr << "pretrain: action dimensions: " << action_spec.describe() << "\n";
   const torch::Tensor task_embeddings = store_task_embeddings(*store, text);
-  ImageData data(*store, o.cameras, o.proprio, task_embeddings, window, config.image_size, config.proprio_dim);
+  ImageData data(*store, o.cameras, o.proprio, task_embeddings, window, config.chunk, config.image_size, config.proprio_dim);
   if (fresh) {
     const auto [proprio_mean, proprio_std] = data.proprio_stats(episodes);
     policy.set_proprio_stats(proprio_mean, proprio_std);
@@ -272,9 +273,9 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
 
   // phase 2: the per-frame part frozen, the sequence part trained many epochs on its tokens (25x cheaper a window)
   if (seq_start < seq_total) {
-    ImageData frames(*store, o.cameras, o.proprio, task_embeddings, 1, config.image_size, config.proprio_dim);
+    ImageData frames(*store, o.cameras, o.proprio, task_embeddings, 1, config.chunk, config.image_size, config.proprio_dim);
     CachedData cached(*store, encode_episodes(policy, *store, frames, episodes, 256), task_embeddings, config.history,
-                      torch::kFloat32, device);
+                      config.chunk, torch::kFloat32, device);
     policy.frame()->eval();
     policy.sequence()->train();
     for (auto& t : seq_params) t.set_requires_grad(true);

@@ -173,7 +173,7 @@ json case_pretrain(const Args& a) {
   formats::WindowSampler sampler(train::training_window_spec(window), store->episode_ends(), episodes);
   model::TextEncoderOptions text = po.text;
   text.dim = c.text_dim;
-  train::ImageData data(*store, po.cameras, po.proprio, train::store_task_embeddings(*store, text), window, c.image_size,
+  train::ImageData data(*store, po.cameras, po.proprio, train::store_task_embeddings(*store, text), window, c.chunk, c.image_size,
                         c.proprio_dim);
   model::Policy p(c, torch::kCPU, torch::kFloat32, 1);
   p.set_action_spec(train::find_action_spec(*store, episodes));

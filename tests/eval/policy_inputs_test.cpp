@@ -134,7 +134,7 @@ TEST(PolicyInputs, NoActionDimensionTakesMostOfTheGradientOnTheDemos) {
   model::TextEncoderOptions text;
   text.dim = cfg.text_dim;
   train::ImageData data(*store, po.cameras, po.proprio, train::store_task_embeddings(*store, text), cfg.history,
-                        cfg.image_size, cfg.proprio_dim);
+                        cfg.chunk, cfg.image_size, cfg.proprio_dim);
   std::vector<formats::Window> windows;
   for (int64_t i = 0; i < data.windows().num_windows(); i += 3) windows.push_back(data.windows().window(i));
   auto batch = data.batch(windows.data(), int64_t(windows.size()));

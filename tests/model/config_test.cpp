@@ -71,6 +71,37 @@ TEST(Config, ActionSpecMeasuresFixedBinaryAndContinuousDimensions) {
   expect_error([&] { ActionSpec::measure(actions, 3); }, "actions", "dimension 1 is not finite at step 1");
 }
 
+TEST(Config, ChunkTargetsAreTheNextActionsOfTheEpisodeHeldAtItsEnd) {
+  // two episodes of (3, 2) and (2, 2) actions, the value of step s dimension d is 10 s + d
+  std::vector<float> actions;
+  for (int s = 0; s < 5; ++s) actions.insert(actions.end(), {float(10 * s), float(10 * s + 1)});
+  auto chunked = chunk_actions(actions, 2, {3, 5}, 3);
+  ASSERT_EQ(chunked.size(), size_t(5 * 3 * 2));
+  auto row = [&](int s) { return std::vector<float>(chunked.begin() + s * 6, chunked.begin() + (s + 1) * 6); };
+  EXPECT_EQ(row(0), (std::vector<float>{0, 1, 10, 11, 20, 21}));
+  EXPECT_EQ(row(1), (std::vector<float>{10, 11, 20, 21, 20, 21}));  // the last action held, not the next episode's
+  EXPECT_EQ(row(2), (std::vector<float>{20, 21, 20, 21, 20, 21}));
+  EXPECT_EQ(row(3), (std::vector<float>{30, 31, 40, 41, 40, 41}));
+  EXPECT_EQ(row(4), (std::vector<float>{40, 41, 40, 41, 40, 41}));
+  EXPECT_EQ(chunk_actions(actions, 2, {3, 5}, 1), actions);
+  expect_error([&] { chunk_actions(actions, 2, {3, 4}, 2); }, "actions", "not at the 5 action rows");
+  expect_error([&] { chunk_actions(actions, 2, {3, 5}, 0); }, "chunk", "at least one action");
+  // a chunk's spec is the action's, once per action
+  ActionSpec spec = ActionSpec::measure({0.1f, -1.f, 0.7f, 1.f, 0.3f, 1.f}, 2);
+  auto tiled = spec.tiled(3);
+  EXPECT_EQ(tiled.kind, (std::vector<int>{0, 2, 0, 2, 0, 2}));
+  EXPECT_EQ(tiled.high, (std::vector<float>{0.7f, 1.f, 0.7f, 1.f, 0.7f, 1.f}));
+  PolicyConfig c;
+  c.chunk = 0;
+  expect_error([&] { c.validate(); }, "chunk", "chunk must be positive");
+  c.chunk = 4;
+  EXPECT_EQ(c.head_dim(), 4 * c.action_dim);
+  EXPECT_EQ(PolicyConfig::from_json(c.to_json()).chunk, 4);
+  auto old = c.to_json();
+  old.erase("chunk");
+  EXPECT_EQ(PolicyConfig::from_json(old).chunk, 1);  // checkpoints made before chunking predict one action
+}
+
 TEST(Config, LoraOptionsValidateNamingTheField) {
   EXPECT_DOUBLE_EQ(LoraOptions().rank(8).alpha(16).scaling(), 2.0);
   EXPECT_NO_THROW(LoraOptions().validate());

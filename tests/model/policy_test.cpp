@@ -10,10 +10,12 @@
 #include "model/info.h"
 #include "model/policy.h"
 #include "model_test_util.h"
+#include "tests/expect_error.h"
 
 namespace omla::model {
 namespace {
 
+using omla::test::expect_error;
 using testing::random_batch;
 using testing::random_tokens;
 using testing::temp_path;
@@ -126,6 +128,34 @@ TEST(Policy, ControlStepShapes) {
   auto f = u8.permute({0, 3, 1, 2}).to(torch::kFloat32) / 255.0;
   auto opts = torch::TensorOptions().dtype(torch::kFloat32);
   EXPECT_TRUE(torch::allclose(prepare_images(u8, c.image_size, opts, "x"), prepare_images(f, c.image_size, opts, "x")));
+}
+
+TEST(Policy, AChunkingHeadPredictsTheNextActionsWithTheActionsSpecEach) {
+  auto c = tiny_config();
+  c.chunk = 3;
+  Policy p(c, torch::kCPU, torch::kFloat32, 4);
+  p.eval();
+  ActionSpec spec = ActionSpec::uniform(c.action_dim);
+  spec.kind[3] = ActionSpec::kFixed;
+  spec.low[3] = spec.high[3] = 0.25f;
+  p.set_action_spec(spec);
+  EXPECT_EQ(p.action_spec().describe(), spec.describe());  // one action's spec, as given
+  auto x = random_batch(c, 2, 5);
+  auto g = p.forward(x.images, x.proprio, x.task);
+  EXPECT_EQ(g.means.sizes(), (std::vector<int64_t>{2, c.history, c.gmm_modes, 3 * c.action_dim}));
+  // every action of the chunk has dimension 3 fixed
+  for (int j = 0; j < 3; ++j)
+    EXPECT_TRUE(torch::allclose(g.means.select(-1, j * c.action_dim + 3), torch::full_like(g.means.select(-1, 0), 0.25)));
+  auto actions = torch::rand({2, c.history, 3 * c.action_dim}) * 2 - 1;
+  auto loss = bc_loss(g, actions);
+  EXPECT_TRUE(std::isfinite(loss.item<double>()));
+  expect_error([&] { bc_loss(g, actions.narrow(-1, 0, c.action_dim)); }, "actions", "actions must be (B=2, C=3, 21)");
+  auto path = temp_path("chunk.safetensors");
+  p.save(path);
+  auto back = Policy::load(path);
+  back.eval();
+  EXPECT_EQ(back.config().chunk, 3);
+  EXPECT_TRUE(torch::allclose(back.forward(x.images, x.proprio, x.task).means, g.means));
 }
 
 TEST(Policy, FixedActionDimensionsAreOutputAndNotLearned) {

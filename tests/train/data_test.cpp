@@ -56,7 +56,7 @@ TEST(Data, GraspGoalsLabelTheFramesBeforeTheGraspWithItsPosition) {
   auto store = formats::EpisodeStore::open(write_grasp_store(dir));
   auto emb = torch::zeros({1, 128});
   ImageData data(*store, {"observation.images.agentview", "observation.images.eye_in_hand"},
-                 {"observation.state.joint", "observation.state.gripper"}, emb, 1, 64, 9);
+                 {"observation.state.joint", "observation.state.gripper"}, emb, 1, 1, 64, 9);
   // steps 0..3 of episode 0 (up to and with the first closing step) and 0..1 of episode 2
   EXPECT_EQ(data.use_grasp_goals("observation.state.ee_pos", 6, {0, 1, 2}), 6);
   std::vector<formats::Window> w;
@@ -82,6 +82,24 @@ TEST(Data, GraspGoalsLabelTheFramesBeforeTheGraspWithItsPosition) {
   EXPECT_THROW(data.use_grasp_goals("observation.state.gripper", 6, {0, 1}), Error);  // 2 values per step
   EXPECT_THROW(data.use_grasp_goals("observation.state.ee_pos", 9, {0, 1}), Error);   // no such dimension
   EXPECT_THROW(data.use_grasp_goals("observation.state.ee_pos", 6, {1}), Error);      // no grasp in the episodes
+}
+
+TEST(Data, ChunkedTargetsAreEachStepsNextActionsAndTheGraspGoalsStillReadTheStepsOwn) {
+  formats::testing::ScratchDir dir("train_chunk_targets");
+  auto store = formats::EpisodeStore::open(write_grasp_store(dir));
+  ImageData data(*store, {"observation.images.agentview", "observation.images.eye_in_hand"},
+                 {"observation.state.joint", "observation.state.gripper"}, torch::zeros({1, 128}), 1, 3, 64, 9);
+  // episode 0 closes from step 3 on: the chunk at step 1 is steps 1, 2, 3; at step 5 the last step, held
+  std::vector<formats::Window> w = {{0, 1}, {0, 5}};
+  auto b = data.batch(w.data(), 2);
+  ASSERT_EQ(b.actions.sizes(), (std::vector<int64_t>{2, 1, 21}));
+  EXPECT_EQ(b.actions[0][0][6].item<float>(), -1.f);
+  EXPECT_EQ(b.actions[0][0][13].item<float>(), -1.f);
+  EXPECT_EQ(b.actions[0][0][20].item<float>(), 1.f);
+  for (int j = 0; j < 3; ++j) EXPECT_EQ(b.actions[1][0][7 * j + 6].item<float>(), 1.f);
+  // the same frames are labelled as without chunking, and a dimension beyond one action is refused
+  EXPECT_EQ(data.use_grasp_goals("observation.state.ee_pos", 6, {0, 1, 2}), 6);
+  EXPECT_THROW(data.use_grasp_goals("observation.state.ee_pos", 13, {0, 1, 2}), Error);
 }
 
 }  // namespace omla::train

@@ -202,7 +202,7 @@ TEST(Pretrain, ImageBatchesHoldEachDistinctFrameOnce) {
   auto store = formats::EpisodeStore::open(run.store);
   auto emb = store_task_embeddings(*store, model::TextEncoderOptions{"hashed", "", 128, 0});
   ImageData data(*store, {"observation.images.agentview", "observation.images.eye_in_hand"},
-                 {"observation.state.joint", "observation.state.gripper"}, emb, 10, 64, 9);
+                 {"observation.state.joint", "observation.state.gripper"}, emb, 10, 1, 64, 9);
   std::vector<formats::Window> w = {{0, 0}, {0, 3}, {1, 10}};
   auto b = data.batch(w.data(), 3);
   // episode 0 steps 0..12, episode 1 steps 10..T-1 (the rest repeats the last frame)
