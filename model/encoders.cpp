@@ -185,19 +185,26 @@ void PerFrameEncoderImpl::reset() {
   proprio_std = register_buffer("proprio_std", torch::ones({config.proprio_dim}));
   task_mean = register_buffer("task_mean", torch::zeros({config.text_dim}));
   task_scale = register_buffer("task_scale", torch::ones({1}));
+  // the slot layout, once: each slot's name and where its base linear is (A1: per camera its FiLM generators,
+  // then out). Where, not the linear itself: clone() replaces the modules of a ModuleList after reset()
   slots_.clear();
+  slot_places_.clear();
+  camera_slot_base_.clear();
+  auto add_slot = [&](const std::string& name, const char* kind, int camera, int film) {
+    slot_places_.push_back({camera, film});
+    auto linear = slot_linear(int(slot_places_.size()) - 1);
+    slots_.push_back({name, kind, linear->weight.size(1), linear->weight.size(0)});
+  };
   if (vilt) {
-    if (vilt->film) slots_.push_back({"frame.vilt.film", "film", config.text_dim, vilt->film->weight.size(0)});
-    slots_.push_back({"frame.vilt.out", "visual_out", config.spatial_embed, config.embed});
+    if (vilt->film) add_slot("frame.vilt.film", "film", -1, 0);
+    add_slot("frame.vilt.out", "visual_out", -1, -1);
   } else {
     for (int c = 0; c < config.cameras; ++c) {
       auto* r = resnets[c]->as<ResNetFilmEncoderImpl>();
       const std::string p = "frame.resnets." + std::to_string(c) + ".";
-      for (size_t i = 0; r->film && i < r->film->size(); ++i) {
-        const auto& w = r->film->ptr<torch::nn::LinearImpl>(i)->weight;
-        slots_.push_back({p + "film." + std::to_string(i), "film", w.size(1), w.size(0)});
-      }
-      slots_.push_back({p + "out", "visual_out", r->out->weight.size(1), r->out->weight.size(0)});
+      camera_slot_base_.push_back(int(slots_.size()));
+      for (size_t i = 0; r->film && i < r->film->size(); ++i) add_slot(p + "film." + std::to_string(i), "film", c, int(i));
+      add_slot(p + "out", "visual_out", c, -1);
     }
   }
 }
@@ -209,18 +216,11 @@ int PerFrameEncoderImpl::slot_index(const std::string& name) const {
 }
 
 torch::nn::Linear PerFrameEncoderImpl::slot_linear(int slot) {
-  OMLA_CHECK(slot >= 0 && slot < static_cast<int>(slots_.size()), "slot", "no per-frame slot " << slot);
-  if (vilt) return slot == 0 && vilt->film ? vilt->film : vilt->out;
-  // per camera: its FiLM generators, then its out
-  int s = slot;
-  for (int c = 0; c < config.cameras; ++c) {
-    auto* r = resnets[c]->as<ResNetFilmEncoderImpl>();
-    const int films = r->film ? static_cast<int>(r->film->size()) : 0;
-    if (s < films) return torch::nn::Linear(r->film->ptr<torch::nn::LinearImpl>(size_t(s)));
-    if (s == films) return r->out;
-    s -= films + 1;
-  }
-  OMLA_FAIL("slot", "no per-frame slot " << slot);
+  OMLA_CHECK(slot >= 0 && slot < static_cast<int>(slot_places_.size()), "slot", "no per-frame slot " << slot);
+  const SlotPlace& at = slot_places_[size_t(slot)];
+  if (at.camera < 0) return at.film >= 0 ? vilt->film : vilt->out;
+  auto* r = resnets[at.camera]->as<ResNetFilmEncoderImpl>();
+  return at.film >= 0 ? torch::nn::Linear(r->film->ptr<torch::nn::LinearImpl>(size_t(at.film))) : r->out;
 }
 
 torch::TensorOptions PerFrameEncoderImpl::tensor_options() const {
@@ -267,12 +267,8 @@ FrameFeatures PerFrameEncoderImpl::forward(const std::vector<torch::Tensor>& ima
     img_tokens = vilt->forward(imgs, task, lora, 0);
   } else {
     std::vector<torch::Tensor> per_cam;
-    int slot_base = 0;
-    for (int c = 0; c < config.cameras; ++c) {
-      auto* r = resnets[c]->as<ResNetFilmEncoderImpl>();
-      per_cam.push_back(r->forward(imgs[c], task, lora, slot_base));
-      slot_base += (r->film ? static_cast<int>(r->film->size()) : 0) + 1;
-    }
+    for (int c = 0; c < config.cameras; ++c)
+      per_cam.push_back(resnets[c]->as<ResNetFilmEncoderImpl>()->forward(imgs[c], task, lora, camera_slot_base_[size_t(c)]));
     img_tokens = torch::stack(per_cam, 1);
   }
   FrameFeatures f;

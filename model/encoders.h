@@ -122,6 +122,12 @@ class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
 
  private:
   std::vector<LoraSlot> slots_;
+  struct SlotPlace {
+    int camera;  // A1's camera, -1 = A0's spatial transformer
+    int film;    // its FiLM generator, -1 = its out
+  };
+  std::vector<SlotPlace> slot_places_;  // (slots,) where each slot's base linear is
+  std::vector<int> camera_slot_base_;            // A1: each camera's first slot
 };
 TORCH_MODULE(PerFrameEncoder);
 
