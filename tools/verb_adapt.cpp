@@ -1,6 +1,7 @@
 // omla adapt --method M --store S --base BASE --out DIR: continual adaptation over a task sequence.
 #include <iostream>
 #include <optional>
+#include <sstream>
 
 #include "core/check.h"
 #include "core/methods.h"
@@ -91,6 +92,16 @@ OMLA_VERB(adapt, 61) {
       for (const auto& [flag, field] : kept_by)
         if (cmd->count(flag) > 0) given.push_back(field);
       omla::train::apply_paper_values(*o, given);
+      // the resolved config shows the values applied (as defaults: the flags given stay given), so the saved
+      // file reads as the run it was and re-runs it
+      std::ostringstream alpha;
+      alpha << o->lora.alpha();
+      const std::pair<const char*, std::string> applied[] = {
+          {"--demos", std::to_string(o->demos)},   {"--epochs", std::to_string(o->epochs)},
+          {"--save-every", std::to_string(o->save_every)}, {"--meta-iters", std::to_string(o->meta.iterations)},
+          {"--rank", std::to_string(o->lora.rank())},     {"--alpha", alpha.str()}};
+      for (const auto& [flag, value] : applied)
+        if (cmd->count(flag) == 0) cmd->get_option(flag)->default_str(value);
     }
     omla::cli::print_resolved_config(cmd);
     std::optional<omla::RunFolder> folder;

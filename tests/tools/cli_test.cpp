@@ -14,6 +14,7 @@
 #include "core/file_io.h"
 #include "tests/expect_error.h"
 #include "tests/formats/test_util.h"
+#include "train/options.h"
 
 namespace omla::cli {
 
@@ -145,6 +146,14 @@ TEST(Cli, EveryVerbFamilyReadsItsConfig) {
   ASSERT_TRUE(path_exists(dir.path("r/config.toml")));
   EXPECT_NE(adapt("--config " + dir.path("r/config.toml") + " --out " + dir.path("r2")), 0);
   EXPECT_NE(read_text_file(log).find("the cosine schedule ends at --lr-min 1"), std::string::npos) << read_text_file(log);
+  // --paper: the saved config shows the paper's values it applied, and the flags given beside it
+  EXPECT_NE(adapt("--out " + dir.path("p") + " --paper --epochs 7 --lr-min 1"), 0);
+  const std::string paper_config = read_text_file(dir.path("p/config.toml"));
+  const train::PaperValues paper;
+  for (const std::string& line : {std::string("epochs=7"), "meta-iters=" + std::to_string(paper.meta_iterations),
+                                  "demos=" + std::to_string(paper.demos), "rank=" + std::to_string(paper.lora_rank),
+                                  "save-every=" + std::to_string(paper.save_every)})
+    EXPECT_NE(paper_config.find("\n" + line + "\n"), std::string::npos) << line << " in\n" << paper_config;
   // a bad key fails the verb
   auto bad = write(dir, "bad.toml", "stepz = 2\n");
   EXPECT_NE(run("pretrain --store x --out y --config " + bad), 0);
