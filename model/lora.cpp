@@ -31,9 +31,8 @@ std::vector<int> part_slots(const std::vector<LoraSlot>& slots, const LoraOption
 void check_targets(const SequencePolicyImpl& seq, const PerFrameEncoderImpl* frame, const LoraOptions& o) {
   for (const auto& t : o.targets()) {
     bool any = false;
-    for (const auto& s : seq.slots()) any = any || t == s.kind || t == s.name;
-    for (size_t i = 0; frame && i < frame->slots().size(); ++i)
-      any = any || t == frame->slots()[i].kind || t == frame->slots()[i].name;
+    for (const auto& s : seq.slots()) any = any || matches(s, {t});
+    for (size_t i = 0; frame && i < frame->slots().size(); ++i) any = any || matches(frame->slots()[i], {t});
     OMLA_CHECK(any, "targets", "LoRA target '" << t << "' names no linear of the "
                                                << (frame ? "policy" : "sequence part")
                                                << "; use q, k, v, out, ff1, ff2, head, a slot name like temporal.0.q / "
@@ -127,10 +126,10 @@ Adapter Adapter::sequence_part() const {
   Adapter a = *this;
   a.slots_.clear();
   a.params_.clear();
-  for (size_t i = 0; i < slots_.size(); ++i) {
-    if (is_frame_slot(slots_[i])) continue;
-    a.slots_.push_back(slots_[i]);
-    a.params_.insert(a.params_.end(), {params_[2 * i], params_[2 * i + 1]});
+  const auto idx = sequence_param_indices();
+  for (size_t k = 0; k < idx.size(); k += 2) {
+    a.slots_.push_back(slots_[idx[k] / 2]);
+    a.params_.insert(a.params_.end(), {params_[idx[k]], params_[idx[k + 1]]});
   }
   return a;
 }
