@@ -1,6 +1,6 @@
 omla_add_test(formats_test
-  SOURCES codec_test.cpp dtype_test.cpp episode_store_test.cpp episode_writer_test.cpp foreign_store_test.cpp
-          image_preprocess_test.cpp
+  SOURCES chunk_cache_test.cpp chunk_manifest_test.cpp codec_test.cpp dtype_test.cpp episode_store_test.cpp
+          episode_writer_test.cpp foreign_store_test.cpp image_preprocess_test.cpp row_appender_test.cpp
           store_info_test.cpp store_spec_test.cpp store_verify_test.cpp synthetic_store_test.cpp window_sampler_test.cpp window_sampler_py_test.cpp zarr_array_test.cpp
           zarr_group_test.cpp zarr_interop_test.cpp
   LIBS omla_formats)
