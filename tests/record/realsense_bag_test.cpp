@@ -4,7 +4,7 @@
 
 #include <algorithm>
 
-#include "record/realsense_bag_writer.h"
+#include "record/ros_bag.h"
 #include "tests/ingest/test_util.h"
 
 namespace omla::record {
@@ -70,60 +70,6 @@ TEST(RealSenseBag, FixtureHasItsRealProperties) {
   long sum = 0;
   for (auto v : c.rgb) sum += v;
   EXPECT_GT(sum, 0) << "colour image is not black";
-}
-
-RsStreamConfig color_config(int w, int h) {
-  RsStreamConfig c;
-  c.name = "Color";
-  c.sensor = 1;
-  c.fps = 30;
-  c.encoding = "rgb8";
-  c.intrinsics = {w, h, 0.9 * w, 0.9 * w, w / 2.0, h / 2.0, "Brown Conrady", {0, 0, 0, 0, 0}};
-  c.to_reference.translation = {0.015, 0, 0};
-  return c;
-}
-
-TEST(RealSenseBag, WriterRoundTrips) {
-  TempDir dir("rsbag");
-  std::string p = dir / "rec.bag";
-  const int W = 16, H = 12;
-  {
-    RealSenseBagWriter w(p);
-    int c = w.add_stream(color_config(W, H));
-    RsStreamConfig dc = color_config(W, H);
-    dc.name = "Depth";
-    dc.sensor = 0;
-    dc.encoding = "mono16";
-    dc.depth_units = 0.001f;
-    dc.to_reference = {};
-    int d = w.add_stream(dc);
-    std::vector<uint8_t> rgb(W * H * 3);
-    std::vector<uint16_t> depth(W * H);
-    for (int i = 0; i < 5; ++i) {
-      std::fill(rgb.begin(), rgb.end(), uint8_t(10 * i));
-      std::fill(depth.begin(), depth.end(), uint16_t(1000 + i));
-      w.write_color(c, 100.0 + i / 30.0, 7 + i, rgb.data());
-      w.write_depth(d, 100.0 + i / 30.0 + 0.001, 3 + i, depth.data());
-    }
-    w.close();
-  }
-  RsRecording rec = read_realsense_bag(p);
-  const RsStream* c = rec.find("Color");
-  const RsStream* d = rec.find("Depth");
-  ASSERT_TRUE(c && d);
-  EXPECT_EQ(c->frames.size(), 5u);
-  EXPECT_EQ(c->frames[2].frame_number, 9);
-  EXPECT_NEAR(c->frames[2].timestamp, 100.0 + 2 / 30.0, 1e-6);
-  EXPECT_NEAR(c->frames[2].system_time, 100.0 + 2 / 30.0, 1e-6);
-  EXPECT_FLOAT_EQ(d->depth_units, 0.001f);
-  EXPECT_NEAR(c->to_reference.translation[0], 0.015, 1e-12);
-  EXPECT_NEAR(c->to_reference.rotation[0], 1.0, 1e-12);
-  EXPECT_EQ(c->intrinsics.width, W);
-  RsImage di = decode_frame(rec, *d, 4);
-  EXPECT_EQ(di.depth[5], 1004);
-  RsImage ci = decode_frame(rec, *c, 3);
-  EXPECT_EQ(ci.rgb[7], 30);
-  EXPECT_EQ(rec.device_info[0]["Name"], "OMLA simulated RealSense");
 }
 
 TEST(RealSenseBag, UnsupportedEncodingNamesTheTopic) {
