@@ -239,13 +239,14 @@ const char* kScript = R"JS(
 })();
 )JS";
 
-// JSON inside a <script> element: "</" would end it
+// JSON inside a <script> element: "</" would end it, and "<!--" then "<script" would keep the page's own
+// "</script>" from ending it, so no '<' is left (it can stand only inside JSON strings, where \u003c means it)
 std::string script_safe(const std::string& json) {
   std::string out;
   out.reserve(json.size());
-  for (size_t i = 0; i < json.size(); ++i) {
-    out += json[i];
-    if (json[i] == '<' && i + 1 < json.size() && json[i + 1] == '/') out += "\\";
+  for (char c : json) {
+    if (c == '<') out += "\\u003c";
+    else out += c;
   }
   return out;
 }

@@ -55,14 +55,24 @@ TEST(ViewerPage, TheEmbeddedIndexReadsBackAsGivenEvenWhenItHoldsMarkup) {
   index["notes"] = {"a <b> & \"c\""};
   index["store"] = "<my store>";
   std::string html = viewer_page_html(index);
-  // the one </script> in the index cannot end the page's script early: only the page's own closing tags remain
+  // the </script> in the index cannot end the page's script early
   const std::string json = embedded_json(html);
   EXPECT_EQ(json.find("</"), std::string::npos);
-  EXPECT_EQ(nlohmann::json::parse(json), index);  // "<\/" is JSON for "</"
+  EXPECT_EQ(nlohmann::json::parse(json), index);
   // text shown as markup is escaped
   EXPECT_NE(html.find("<h1>&lt;my store&gt;</h1>"), std::string::npos);
   EXPECT_NE(html.find("<div>a &lt;b&gt; &amp; &quot;c&quot;</div>"), std::string::npos);
   EXPECT_EQ(html.substr(0, html.find("<script>const OMLA_INDEX")).find("<my store>"), std::string::npos);
+}
+
+TEST(ViewerPage, AnIndexThatOpensACommentAndAScriptCannotStopThePagesScript) {
+  // in a <script>, "<!--" then "<script" makes the parser skip the next "</script>": the page's own end tag
+  // would no longer end the index, and the page's script would not run (an empty episode list in chromium)
+  auto index = small_index();
+  index["tasks"][0] = "open the <!--<script> drawer";
+  const std::string json = embedded_json(viewer_page_html(index));
+  EXPECT_EQ(json.find('<'), std::string::npos) << json;
+  EXPECT_EQ(nlohmann::json::parse(json), index);
 }
 
 TEST(ViewerPage, ThePageNeedsNoNetwork) {
