@@ -139,7 +139,7 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
       // instructed object far better than the small A0's 4x4 patches) with the grasp-point loss, frame-level
       // (history 1: with 10 steps it copies the last motion); docs/train.md, "Recipes tried". It adapts from
       // the cache: adapting from images (standard) learned nothing more on this weaker base and took 2-3 more
-      // minutes (docs/train.md, session 7)
+      // minutes (docs/train.md, session 7). Both built-ins predict chunks of 5 actions (the `chunk` default; session 8)
       {"quickstart", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 20,
                          "demo_counts": [10], "pretrain_steps": 1500, "pretrain_batch": 64,
                          "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 500, "curve_scenes": 2, "epochs": 6,

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "model/config.h"
+#include "train/options.h"
 
 namespace omla::pipeline {
 
@@ -26,7 +27,7 @@ struct ExperimentConfig {
   std::string other_suite = "tabletop-spatial";  // S1's pretraining suite
   int history = 0;                          // steps of history the policy sees (0 = the preset's 10)
   int gmm_modes = 0;                        // mixture components of the action head (0 = the preset's 5)
-  int chunk = 1;                            // actions predicted per step, executed temporally ensembled
+  int chunk = train::PretrainOptions().chunk;  // actions predicted per step, executed temporally ensembled
   double goal_loss = 0;                     // weight of pretraining's auxiliary grasp-point loss (0 = none)
   bool text_film = false;                   // A0: FiLM of the patch tokens by the task
   int64_t pretrain_demos = 20;              // demos per pretraining task

@@ -52,7 +52,8 @@ struct PretrainOptions {
   bool resnet_film = true;                           // A1: FiLM of the ResNet blocks by the task (PolicyConfig::resnet_film)
   int history = 0;                                   // steps the policy sees (PolicyConfig::history; 0 = the preset's 10)
   int gmm_modes = 0;                                 // mixture components of the action head (PolicyConfig::gmm_modes; 0 = the preset's 5)
-  int chunk = 1;                                     // actions predicted per step, executed temporally ensembled (PolicyConfig::chunk)
+  int chunk = 5;                                     // actions predicted per step, executed temporally ensembled (PolicyConfig::chunk;
+                                                     // 5 measured best of 1, 5, 10, 20: docs/train.md, session 8)
   std::vector<int64_t> tasks = pretrain_task_indices();  // store task indices
   int64_t demos = 0;                                 // episodes per task (first N of the train set), 0 = all
   int64_t steps = 300;                               // phase 1: optimizer steps end to end from images

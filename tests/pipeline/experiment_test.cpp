@@ -80,7 +80,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"other_suite", {"tabletop-object", {}}},  // only S1 records it
       {"history", {4, {"pretrain-"}}},
       {"gmm_modes", {3, {"pretrain-"}}},
-      {"chunk", {5, {"pretrain-"}}},
+      {"chunk", {10, {"pretrain-"}}},
       {"goal_loss", {1.0, {"pretrain-"}}},
       {"text_film", {true, {"pretrain-"}}},
       {"pretrain_demos", {30, {"demos-", "pretrain-", "adapt-"}}},
