@@ -9,7 +9,6 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
-
 #include <cstdlib>
 #include <string>
 
@@ -40,7 +39,9 @@ class Cli {
 
   // "BLAS: OpenBLAS 0.3.21 ... kernel SkylakeX (chosen by omla from the CPU's flags); OpenMP: OMP_WAIT_POLICY=passive
   // (set by omla)": every header prints it, and the sgemm peak of "% of peak" figures ran with this kernel.
-  static std::string blas_line() { return "BLAS: " + omla::blas_description() + "; OpenMP: " + omla::omp_wait_description(); }
+  static std::string blas_line() {
+    return "BLAS: " + omla::blas_description() + "; OpenMP: " + omla::omp_wait_description();
+  }
 
   CLI::App app;
 

@@ -44,13 +44,13 @@ namespace detail {
 // OMLA_CHECK(cond, subject, message-stream): throws omla::Error naming `subject` (a file or field)
 // with the streamed message, the condition text and the location.
 //   OMLA_CHECK(n == want, path, "chunk " << key << " has " << n << " bytes, expected " << want);
-#define OMLA_CHECK(cond, subject, msg)                                                 \
-  do {                                                                                 \
-    if (!(cond)) {                                                                     \
-      std::ostringstream omla_check_stream_;                                           \
-      omla_check_stream_ << msg;                                                       \
+#define OMLA_CHECK(cond, subject, msg)                                                      \
+  do {                                                                                      \
+    if (!(cond)) {                                                                          \
+      std::ostringstream omla_check_stream_;                                                \
+      omla_check_stream_ << msg;                                                            \
       ::omla::detail::fail(#cond, __FILE__, __LINE__, (subject), omla_check_stream_.str()); \
-    }                                                                                  \
+    }                                                                                       \
   } while (0)
 
 // OMLA_FAIL(subject, message-stream): an unconditional OMLA_CHECK.

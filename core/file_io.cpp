@@ -8,8 +8,8 @@
 
 #include <atomic>
 #include <cerrno>
-#include <cstring>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 
 #include "core/check.h"
@@ -39,7 +39,8 @@ bool read_file_if_exists(const std::string& path, std::vector<uint8_t>& out) {
     if (n <= 0) {
       int e = errno;
       ::close(fd);
-      OMLA_FAIL(path, "short read: " << got << " of " << out.size() << " bytes" << (n < 0 ? std::string(": ") + std::strerror(e) : ""));
+      OMLA_FAIL(path, "short read: " << got << " of " << out.size() << " bytes"
+                                     << (n < 0 ? std::string(": ") + std::strerror(e) : ""));
     }
     got += size_t(n);
   }
@@ -122,9 +123,11 @@ void check_can_create(const std::string& path, const std::string& what) {
   fs::path p(path), up = fs::path(path).parent_path();
   while (!up.empty() && !fs::exists(up, ec)) up = up.parent_path();
   if (up.empty()) up = ".";
-  OMLA_CHECK(fs::is_directory(up, ec), path, "cannot create " << what << ": " << up.string() << " is a file, not a folder");
+  OMLA_CHECK(fs::is_directory(up, ec), path,
+             "cannot create " << what << ": " << up.string() << " is a file, not a folder");
   OMLA_CHECK(::access(up.c_str(), W_OK) == 0, path,
-             "cannot create " << what << ": the folder " << up.string() << " is not writable (" << std::strerror(errno) << ")");
+             "cannot create " << what << ": the folder " << up.string() << " is not writable (" << std::strerror(errno)
+                              << ")");
   long max = ::pathconf(up.c_str(), _PC_NAME_MAX);
   if (max <= 0) max = 255;
   for (const auto& part : p)

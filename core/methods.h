@@ -13,11 +13,11 @@
 namespace omla {
 
 struct MethodSpec {
-  std::string name;      // the name users type and run.json records: "omla"
-  std::string label;     // in reports and tables: "OMLA"
-  bool adapters;         // trains a LoRA adapter per task on the frozen base, written per task (else the whole policy)
-  bool meta_learns;      // a meta-learning phase before each task's fine-tuning, from the anchors (OMLA)
-  bool reports_bwt;      // shares its weights across tasks, so forgetting (BWT) is a column of the transfer table
+  std::string name;   // the name users type and run.json records: "omla"
+  std::string label;  // in reports and tables: "OMLA"
+  bool adapters;      // trains a LoRA adapter per task on the frozen base, written per task (else the whole policy)
+  bool meta_learns;   // a meta-learning phase before each task's fine-tuning, from the anchors (OMLA)
+  bool reports_bwt;   // shares its weights across tasks, so forgetting (BWT) is a column of the transfer table
 };
 
 // Every method, in the order reports list them: omla, lora, er, seqft, then those add_method() registered.

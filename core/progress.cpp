@@ -21,22 +21,17 @@ std::string humanize(double value) {
     ++i;
   }
   char buf[32];
-  if (i == 0 && value == std::floor(value))
-    std::snprintf(buf, sizeof buf, "%.0f", value);
-  else
-    std::snprintf(buf, sizeof buf, value < 10 ? "%.2f%s" : (value < 100 ? "%.1f%s" : "%.0f%s"), value, suffix[i]);
+  if (i == 0 && value == std::floor(value)) std::snprintf(buf, sizeof buf, "%.0f", value);
+  else std::snprintf(buf, sizeof buf, value < 10 ? "%.2f%s" : (value < 100 ? "%.1f%s" : "%.0f%s"), value, suffix[i]);
   return buf;
 }
 
 std::string humanize_seconds(double s) {
   char buf[32];
   if (!std::isfinite(s) || s < 0) return "?";
-  if (s < 60)
-    std::snprintf(buf, sizeof buf, "%.1fs", s);
-  else if (s < 3600)
-    std::snprintf(buf, sizeof buf, "%dm%02ds", int(s) / 60, int(s) % 60);
-  else
-    std::snprintf(buf, sizeof buf, "%dh%02dm", int(s) / 3600, (int(s) % 3600) / 60);
+  if (s < 60) std::snprintf(buf, sizeof buf, "%.1fs", s);
+  else if (s < 3600) std::snprintf(buf, sizeof buf, "%dm%02ds", int(s) / 60, int(s) % 60);
+  else std::snprintf(buf, sizeof buf, "%dh%02dm", int(s) / 3600, (int(s) % 3600) / 60);
   return buf;
 }
 
@@ -102,15 +97,11 @@ void Progress::draw(bool final) {
     line += humanize(double(done_));
   }
   line += " " + unit_ + "  " + humanize(rate) + " " + unit_ + "/s";
-  if (final)
-    line += "  in " + humanize_seconds(elapsed);
-  else if (total_ > 0 && rate > 0)
-    line += "  eta " + humanize_seconds((total_ - done_) / rate);
+  if (final) line += "  in " + humanize_seconds(elapsed);
+  else if (total_ > 0 && rate > 0) line += "  eta " + humanize_seconds((total_ - done_) / rate);
   if (!note_.empty()) line += "  " + note_;
-  if (tty_)
-    std::fprintf(stderr, "\r\033[K%s%s", line.c_str(), final ? "\n" : "");
-  else
-    std::fprintf(stderr, "%s\n", line.c_str());
+  if (tty_) std::fprintf(stderr, "\r\033[K%s%s", line.c_str(), final ? "\n" : "");
+  else std::fprintf(stderr, "%s\n", line.c_str());
   std::fflush(stderr);
 }
 

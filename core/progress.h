@@ -17,9 +17,9 @@ class Progress {
   Progress(const Progress&) = delete;
   Progress& operator=(const Progress&) = delete;
 
-  void advance(int64_t n = 1);           // add n done units; redraws at most every 100 ms (tty) or 10 s
-  void set_note(const std::string& s);   // a short suffix, e.g. "loss 0.123"
-  void finish();                         // final line with the total time; idempotent
+  void advance(int64_t n = 1);          // add n done units; redraws at most every 100 ms (tty) or 10 s
+  void set_note(const std::string& s);  // a short suffix, e.g. "loss 0.123"
+  void finish();                        // final line with the total time; idempotent
 
   int64_t done() const { return done_; }
 

@@ -45,7 +45,8 @@ bool holds_outputs(const std::string& dir, const std::string& record) {
 }  // namespace
 
 std::vector<std::string> differing_settings(const std::string& there, const std::string& here,
-                                            const std::vector<std::string>& may_change, const std::vector<std::string>& given) {
+                                            const std::vector<std::string>& may_change,
+                                            const std::vector<std::string>& given) {
   auto a = parse_settings(there), b = parse_settings(here);
   auto in = [](const std::vector<std::string>& keys, const std::string& key) {
     return std::find(keys.begin(), keys.end(), key) != keys.end();
@@ -54,13 +55,15 @@ std::vector<std::string> differing_settings(const std::string& there, const std:
   for (auto& [key, value] : b) {
     if (in(may_change, key)) continue;
     auto it = a.find(key);
-    if (it != a.end() && it->second != value) out.push_back("--" + key + " " + it->second + " there, " + value + " here");
+    if (it != a.end() && it->second != value)
+      out.push_back("--" + key + " " + it->second + " there, " + value + " here");
     // a setting the recorded run did not have (a flag added since) keeps the old behaviour only at its default
     if (it == a.end() && in(given, key)) out.push_back("--" + key + " not a setting there, " + value + " here");
   }
   // a recorded setting this run lacks (a flag renamed or removed since) would change what the run computes
   for (auto& [key, value] : a)
-    if (!in(may_change, key) && b.find(key) == b.end()) out.push_back("--" + key + " " + value + " there, not a setting here");
+    if (!in(may_change, key) && b.find(key) == b.end())
+      out.push_back("--" + key + " " + value + " there, not a setting here");
   return out;
 }
 
@@ -72,8 +75,9 @@ RunFolder::RunFolder(const std::string& dir, const std::string& record, const st
   std::error_code ec;
   OMLA_CHECK(!fs::exists(dir, ec) || fs::is_directory(dir, ec), dir, "the run folder is a file; choose another --out");
   make_dirs(dir);
-  lock_ = std::make_unique<FileLock>(dir + "/" + kLockFile,
-                                     "another run is writing to this run folder; wait for it to finish or use another --out", dir);
+  lock_ = std::make_unique<FileLock>(
+      dir + "/" + kLockFile, "another run is writing to this run folder; wait for it to finish or use another --out",
+      dir);
   const std::string path = dir + "/" + record;
   std::vector<uint8_t> had;
   if (overwrite) {
@@ -87,8 +91,8 @@ RunFolder::RunFolder(const std::string& dir, const std::string& record, const st
     std::string list;
     for (auto& d : diff) list += (list.empty() ? "" : "; ") + d;
     OMLA_CHECK(diff.empty(), dir,
-               "the run folder holds a run with other settings (" << list << "; see " << path
-                                                                  << "): use another --out, or --overwrite to start afresh");
+               "the run folder holds a run with other settings ("
+                   << list << "; see " << path << "): use another --out, or --overwrite to start afresh");
   }
   write_file_atomic(path, settings);
 }

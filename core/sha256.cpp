@@ -31,10 +31,10 @@ inline uint32_t rotr(uint32_t x, int n) { return (x >> n) | (x << (32 - n)); }
 // source file: 29% of `omla ingest libero`'s CPU time with the portable code, bench/ingest). state = H0..H7.
 __attribute__((target("sha,sse4.1,ssse3"))) void blocks_shani(uint32_t* state, const uint8_t* p, size_t n) {
   const __m128i byte_swap = _mm_set_epi64x(0x0c0d0e0f08090a0bULL, 0x0405060700010203ULL);
-  __m128i tmp = _mm_shuffle_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(state)), 0xB1);  // CDAB
+  __m128i tmp = _mm_shuffle_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(state)), 0xB1);     // CDAB
   __m128i s1 = _mm_shuffle_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(state + 4)), 0x1B);  // EFGH
-  __m128i s0 = _mm_alignr_epi8(tmp, s1, 8);  // ABEF
-  s1 = _mm_blend_epi16(s1, tmp, 0xF0);       // CDGH
+  __m128i s0 = _mm_alignr_epi8(tmp, s1, 8);                                                            // ABEF
+  s1 = _mm_blend_epi16(s1, tmp, 0xF0);                                                                 // CDGH
   for (; n > 0; --n, p += 64) {
     const __m128i abef = s0, cdgh = s1;
     __m128i w[4];  // message words 4g .. 4g + 3 of group g, kept for the next four groups
@@ -56,8 +56,8 @@ __attribute__((target("sha,sse4.1,ssse3"))) void blocks_shani(uint32_t* state, c
     s0 = _mm_add_epi32(s0, abef);
     s1 = _mm_add_epi32(s1, cdgh);
   }
-  tmp = _mm_shuffle_epi32(s0, 0x1B);   // FEBA
-  s1 = _mm_shuffle_epi32(s1, 0xB1);    // DCHG
+  tmp = _mm_shuffle_epi32(s0, 0x1B);    // FEBA
+  s1 = _mm_shuffle_epi32(s1, 0xB1);     // DCHG
   s0 = _mm_blend_epi16(tmp, s1, 0xF0);  // DCBA
   s1 = _mm_alignr_epi8(s1, tmp, 8);     // HGFE
   _mm_storeu_si128(reinterpret_cast<__m128i*>(state), s0);
@@ -76,8 +76,7 @@ bool have_shani() {
 #endif
 }  // namespace
 
-Sha256::Sha256()
-    : h_{0x6a09e667, 0xbb67ae85, 0x3c6ef372, 0xa54ff53a, 0x510e527f, 0x9b05688c, 0x1f83d9ab, 0x5be0cd19} {}
+Sha256::Sha256() : h_{0x6a09e667, 0xbb67ae85, 0x3c6ef372, 0xa54ff53a, 0x510e527f, 0x9b05688c, 0x1f83d9ab, 0x5be0cd19} {}
 
 void Sha256::block(const uint8_t* p) {
   uint32_t w[64];

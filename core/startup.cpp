@@ -73,12 +73,9 @@ std::string blas_description() {
   std::string source;
   if (chosen.rfind("fallback:", 0) == 0)
     source = "OpenBLAS's own choice: " + chosen.substr(9) + " failed the sgemm check";
-  else if (!chosen.empty() && env_or("OPENBLAS_CORETYPE", "") == chosen)
-    source = "chosen by omla from the CPU's flags";
-  else if (env_set("OPENBLAS_CORETYPE"))
-    source = "OPENBLAS_CORETYPE from the environment";
-  else
-    source = "OpenBLAS's own detection";
+  else if (!chosen.empty() && env_or("OPENBLAS_CORETYPE", "") == chosen) source = "chosen by omla from the CPU's flags";
+  else if (env_set("OPENBLAS_CORETYPE")) source = "OPENBLAS_CORETYPE from the environment";
+  else source = "OpenBLAS's own detection";
   return std::string(config()) + ", kernel " + corename() + " (" + source + ")";
 }
 

@@ -22,7 +22,11 @@ nlohmann::json ContinualEvalOptions::to_json() const {
 }
 
 nlohmann::json MethodResults::to_json() const {
-  return {{"method", method}, {"run_dir", run_dir}, {"record", record.to_json()}, {"metrics", metrics.to_json()}, {"evaluations", evaluations}};
+  return {{"method", method},
+          {"run_dir", run_dir},
+          {"record", record.to_json()},
+          {"metrics", metrics.to_json()},
+          {"evaluations", evaluations}};
 }
 
 MethodResults MethodResults::from_json(const nlohmann::json& j) {
@@ -46,7 +50,8 @@ MethodResults evaluate_run(const std::string& run_dir, const ContinualEvalOption
   RunLayout layout(run_dir);
   OMLA_CHECK(path_exists(layout.run_json()), layout.run_json(), "not a training run (no run.json)");
   auto run = nlohmann::json::parse(read_text_file(layout.run_json()), nullptr, false);
-  OMLA_CHECK(run.is_object() && run.contains("method") && run.contains("tasks"), layout.run_json(), "run.json is malformed");
+  OMLA_CHECK(run.is_object() && run.contains("method") && run.contains("tasks"), layout.run_json(),
+             "run.json is malformed");
   MethodResults r;
   r.method = run["method"].get<std::string>();
   r.run_dir = run_dir;
@@ -54,7 +59,8 @@ MethodResults evaluate_run(const std::string& run_dir, const ContinualEvalOption
   auto tasks = run["tasks"].get<std::vector<int64_t>>();
   auto done = run.value("tasks_done", std::vector<int64_t>());
   OMLA_CHECK(done.size() == tasks.size(), layout.run_json(),
-             "the run finished " << done.size() << " of its " << tasks.size() << " tasks; run `omla adapt` again to complete it");
+             "the run finished " << done.size() << " of its " << tasks.size()
+                                 << " tasks; run `omla adapt` again to complete it");
   auto store = formats::EpisodeStore::open(run["store"].get<std::string>());
   auto device = model::parse_device(o.device);
   auto base = model::Policy::load(run["base"].get<std::string>(), device);
@@ -79,7 +85,8 @@ MethodResults evaluate_run(const std::string& run_dir, const ContinualEvalOption
     e["epoch"] = epoch;
     e["role"] = role;
     r.evaluations.push_back(e);
-    std::cerr << r.method << ": task " << suite_task + 1 << " " << role << " epoch " << epoch << ": success " << res.success_rate() << "\n";
+    std::cerr << r.method << ": task " << suite_task + 1 << " " << role << " epoch " << epoch << ": success "
+              << res.success_rate() << "\n";
     return res.success_rate();
   };
 
@@ -110,7 +117,8 @@ MethodResults evaluate_run(const std::string& run_dir, const ContinualEvalOption
     // unchanged base (plug-and-play); for er / seqft, task k's kept policy
     for (size_t j = 0; j < k; ++j) {
       const std::string& file = adapters ? kept_file[j] : kept_file[k];
-      r.record.kept[k].push_back(evaluate(file, tasks[j], adapters ? kept_epoch[j] : kept_epoch[k], "after task " + std::to_string(r.record.tasks[k] + 1)));
+      r.record.kept[k].push_back(evaluate(file, tasks[j], adapters ? kept_epoch[j] : kept_epoch[k],
+                                          "after task " + std::to_string(r.record.tasks[k] + 1)));
     }
     r.record.kept[k].push_back(curve[best]);
   }

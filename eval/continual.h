@@ -21,13 +21,13 @@ struct ContinualEvalOptions {
 };
 
 struct MethodResults {
-  std::string method;   // "omla", "lora", "er", "seqft"
+  std::string method;  // "omla", "lora", "er", "seqft"
   std::string run_dir;
   SuccessRecord record;
   TransferMetrics metrics;
   nlohmann::json evaluations = nlohmann::json::array();  // every closed-loop evaluation with its raw successes
-  std::vector<double> seed_fwt_means, seed_bwt_means;  // (seeds,) when these results average several training seeds
-  std::vector<std::vector<double>> seed_fwt;           // (seeds, tasks) each seed's FWT per adaptation task
+  std::vector<double> seed_fwt_means, seed_bwt_means;    // (seeds,) when these results average several training seeds
+  std::vector<std::vector<double>> seed_fwt;             // (seeds, tasks) each seed's FWT per adaptation task
 
   nlohmann::json to_json() const;
   static MethodResults from_json(const nlohmann::json& j);

@@ -28,8 +28,16 @@ SuccessRecord SuccessRecord::from_json(const nlohmann::json& j) {
 }
 
 nlohmann::json TransferMetrics::to_json() const {
-  return {{"fwt", fwt}, {"bwt", bwt}, {"fwt_mean", fwt_mean}, {"bwt_mean", bwt_mean}, {"libero_fwt", libero_fwt},
-          {"nbt", nbt}, {"auc", auc}, {"libero_fwt_mean", libero_fwt_mean}, {"nbt_mean", nbt_mean}, {"auc_mean", auc_mean}};
+  return {{"fwt", fwt},
+          {"bwt", bwt},
+          {"fwt_mean", fwt_mean},
+          {"bwt_mean", bwt_mean},
+          {"libero_fwt", libero_fwt},
+          {"nbt", nbt},
+          {"auc", auc},
+          {"libero_fwt_mean", libero_fwt_mean},
+          {"nbt_mean", nbt_mean},
+          {"auc_mean", auc_mean}};
 }
 
 TransferMetrics compute_metrics(const SuccessRecord& r) {
@@ -39,7 +47,8 @@ TransferMetrics compute_metrics(const SuccessRecord& r) {
   for (size_t k = 0; k < K; ++k) {
     OMLA_CHECK(!r.curve[k].empty() && r.curve[k].size() == r.epochs[k].size(), "success record",
                "task " << r.tasks[k] + 1 << " has no evaluated checkpoint (or epochs and curve disagree)");
-    OMLA_CHECK(r.kept[k].size() >= k + 1, "success record", "kept[" << k << "] needs the success of tasks 1.." << k + 1);
+    OMLA_CHECK(r.kept[k].size() >= k + 1, "success record",
+               "kept[" << k << "] needs the success of tasks 1.." << k + 1);
   }
   TransferMetrics m;
   m.fwt.resize(K);

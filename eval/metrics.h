@@ -9,10 +9,10 @@ namespace omla::eval {
 
 // What a continual run's evaluation measured. K adaptation tasks, in the order they were learned.
 struct SuccessRecord {
-  std::vector<int> tasks;                    // (K,) suite tasks (0-based) in adaptation order
-  std::vector<std::vector<int>> epochs;      // (K, checkpoints_k) epoch of each evaluated checkpoint of task k
-  std::vector<std::vector<double>> curve;    // (K, checkpoints_k) success on task k at each checkpoint while learning it
-  std::vector<std::vector<double>> kept;     // (K, K) kept[t][k], k <= t: success on task k of the model kept after task t
+  std::vector<int> tasks;                  // (K,) suite tasks (0-based) in adaptation order
+  std::vector<std::vector<int>> epochs;    // (K, checkpoints_k) epoch of each evaluated checkpoint of task k
+  std::vector<std::vector<double>> curve;  // (K, checkpoints_k) success on task k at each checkpoint while learning it
+  std::vector<std::vector<double>> kept;  // (K, K) kept[t][k], k <= t: success on task k of the model kept after task t
 
   nlohmann::json to_json() const;
   static SuccessRecord from_json(const nlohmann::json& j);

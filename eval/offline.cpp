@@ -12,9 +12,15 @@
 namespace omla::eval {
 
 nlohmann::json OfflineResult::to_json() const {
-  return {{"task", task}, {"instruction", instruction}, {"episodes", episodes}, {"windows", windows},
-          {"nll", nll},   {"action_mse", action_mse},   {"action_mae", action_mae},
-          {"nll_other_instruction", nll_other_instruction}, {"instruction_nats", instruction_nats()}};
+  return {{"task", task},
+          {"instruction", instruction},
+          {"episodes", episodes},
+          {"windows", windows},
+          {"nll", nll},
+          {"action_mse", action_mse},
+          {"action_mae", action_mae},
+          {"nll_other_instruction", nll_other_instruction},
+          {"instruction_nats", instruction_nats()}};
 }
 
 std::vector<int64_t> heldout_episodes(const formats::EpisodeStore& store, int64_t task, const OfflineOptions& o) {
@@ -30,7 +36,8 @@ std::vector<int64_t> heldout_episodes(const formats::EpisodeStore& store, int64_
     return out;
   }
   int64_t n = std::max<int64_t>(1, int64_t(double(of_task.size()) * o.holdout_fraction + 0.5));
-  OMLA_CHECK(n < int64_t(of_task.size()) || of_task.size() == 1, "--holdout", "the hold-out takes every episode of task " << task);
+  OMLA_CHECK(n < int64_t(of_task.size()) || of_task.size() == 1, "--holdout",
+             "the hold-out takes every episode of task " << task);
   return std::vector<int64_t>(of_task.end() - n, of_task.end());
 }
 
@@ -85,8 +92,10 @@ std::vector<OfflineResult> evaluate_offline(model::Policy& policy, const formats
       auto params = policy.forward_tokens(tok_d, emb, pad_d);
       double steps = pad.sum().item<double>();
       nll_sum += model::bc_loss(params, act_d, pad_d).item<double>() * steps;
-      nll_other_sum += model::bc_loss(policy.forward_tokens(tok_d, other_emb, pad_d), act_d, pad_d).item<double>() * steps;
-      auto err = (model::gmm_mode(params).to(torch::kCPU, torch::kFloat32) - act) * pad.unsqueeze(-1).to(torch::kFloat32);
+      nll_other_sum +=
+          model::bc_loss(policy.forward_tokens(tok_d, other_emb, pad_d), act_d, pad_d).item<double>() * steps;
+      auto err =
+          (model::gmm_mode(params).to(torch::kCPU, torch::kFloat32) - act) * pad.unsqueeze(-1).to(torch::kFloat32);
       se += err.pow(2).sum().item<double>();
       ae += err.abs().sum().item<double>();
       real_steps += steps;

@@ -29,11 +29,11 @@ struct OfflineOptions {
 struct OfflineResult {
   int64_t task = 0;
   std::string instruction;
-  int64_t episodes = 0;      // held-out episodes
-  int64_t windows = 0;       // windows evaluated (one per held-out step)
-  double nll = 0;            // mean -log p(action) over real steps (the BC loss)
-  double action_mse = 0;     // mean squared error of the most likely mode's mean, per action dimension
-  double action_mae = 0;     // mean absolute error, per action dimension
+  int64_t episodes = 0;   // held-out episodes
+  int64_t windows = 0;    // windows evaluated (one per held-out step)
+  double nll = 0;         // mean -log p(action) over real steps (the BC loss)
+  double action_mse = 0;  // mean squared error of the most likely mode's mean, per action dimension
+  double action_mae = 0;  // mean absolute error, per action dimension
   // the same windows under the next task's instruction (cyclic over the tasks evaluated; equal to nll
   // with one task): how many nats per step the instruction is worth to the sequence part. Near 0 = the
   // policy ignores what it is told (the cache's tokens keep their own task, so FiLM'd patches are not probed)

@@ -23,8 +23,10 @@ StepInputs step_inputs(const sim::Observation& obs, const model::PolicyConfig& c
   in.cameras = {camera_input(obs.agentview_rgb.data(), obs.height, obs.width, cfg.image_size),
                 camera_input(obs.eye_in_hand_rgb.data(), obs.height, obs.width, cfg.image_size)};
   std::vector<float> p = sim_proprio(obs);
-  OMLA_CHECK(cfg.proprio_dim <= int(p.size()), "policy", "proprio_dim " << cfg.proprio_dim << " exceeds the simulator's " << p.size());
-  in.proprio = torch::from_blob(p.data(), {1, int64_t(p.size())}, torch::kFloat32).narrow(1, 0, cfg.proprio_dim).clone();
+  OMLA_CHECK(cfg.proprio_dim <= int(p.size()), "policy",
+             "proprio_dim " << cfg.proprio_dim << " exceeds the simulator's " << p.size());
+  in.proprio =
+      torch::from_blob(p.data(), {1, int64_t(p.size())}, torch::kFloat32).narrow(1, 0, cfg.proprio_dim).clone();
   return in;
 }
 

@@ -11,9 +11,11 @@ torch::Tensor PolicyStep::act(model::Policy& policy, const StepInputs& in, const
   auto frame = policy.encode_frames(in.cameras, in.proprio, task);
   history_.push_back(frame.tokens[0]);
   if (int(history_.size()) > policy.config().history) history_.pop_front();
-  auto tokens = torch::stack(std::vector<torch::Tensor>(history_.begin(), history_.end())).unsqueeze(0);  // (1, C', T, D)
+  auto tokens =
+      torch::stack(std::vector<torch::Tensor>(history_.begin(), history_.end())).unsqueeze(0);  // (1, C', T, D)
   auto last = policy.forward_tokens(tokens, task).last_step();
-  auto out = (rng ? model::gmm_sample(last, *rng) : model::gmm_mode(last))[0].to(torch::kCPU).contiguous();  // (chunk * A,)
+  auto out =
+      (rng ? model::gmm_sample(last, *rng) : model::gmm_mode(last))[0].to(torch::kCPU).contiguous();  // (chunk * A,)
   const auto& cfg = policy.config();
   if (cfg.chunk == 1) return out;
   chunks_.push_back(out.view({cfg.chunk, cfg.action_dim}));
@@ -23,8 +25,9 @@ torch::Tensor PolicyStep::act(model::Policy& policy, const StepInputs& in, const
       .to(out.scalar_type());
 }
 
-torch::Tensor temporal_ensemble(const std::deque<torch::Tensor>& chunks, double decay, const std::vector<int64_t>& binary,
-                                const std::vector<float>& low, const std::vector<float>& high) {
+torch::Tensor temporal_ensemble(const std::deque<torch::Tensor>& chunks, double decay,
+                                const std::vector<int64_t>& binary, const std::vector<float>& low,
+                                const std::vector<float>& high) {
   OMLA_CHECK(!chunks.empty(), "chunk", "no chunk to ensemble");
   const int64_t n = int64_t(chunks.size());
   OMLA_CHECK(n <= chunks.front().size(0), "chunk", n << " pending chunks of " << chunks.front().size(0) << " actions");

@@ -30,8 +30,9 @@ class PolicyStep {
   // steps are kept) and runs the sequence part with the policy's active adapter on task (E). Returns the
   // action (A,) on the CPU in the policy's dtype: a GMM sample drawn with `rng`, or the most likely mode's
   // mean when `rng` is null. A chunking policy (config().chunk > 1) predicts the next chunk actions; the
-  // action is the temporal ensemble of every pending chunk's prediction for this step (temporal_ensemble). Call under torch::NoGradGuard with the policy in eval mode; a PolicyStep is
-  // used by one thread at a time, the policy may be shared.
+  // action is the temporal ensemble of every pending chunk's prediction for this step (temporal_ensemble). Call under
+  // torch::NoGradGuard with the policy in eval mode; a PolicyStep is used by one thread at a time, the policy may be
+  // shared.
   torch::Tensor act(model::Policy& policy, const StepInputs& in, const torch::Tensor& task, Rng* rng);
 
  private:
@@ -43,7 +44,8 @@ class PolicyStep {
 // each hold a prediction for this step (the chunk made i steps ago at its row i); their mean with weight
 // exp(-decay * j) for the j-th oldest (decay 0 = a plain mean). Dimensions listed in `binary` (with their low
 // and high values, (A,) each) are snapped to the nearer value. Returns (A,) float64.
-torch::Tensor temporal_ensemble(const std::deque<torch::Tensor>& chunks, double decay, const std::vector<int64_t>& binary = {},
-                                const std::vector<float>& low = {}, const std::vector<float>& high = {});
+torch::Tensor temporal_ensemble(const std::deque<torch::Tensor>& chunks, double decay,
+                                const std::vector<int64_t>& binary = {}, const std::vector<float>& low = {},
+                                const std::vector<float>& high = {});
 
 }  // namespace omla::eval

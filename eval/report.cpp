@@ -1,7 +1,7 @@
 #include "eval/report.h"
 
-#include <cstdio>
 #include <cmath>
+#include <cstdio>
 #include <sstream>
 
 #include "core/check.h"
@@ -63,7 +63,7 @@ std::string html_table(const ReportTable& t) {
 
 std::string markdown_table(const ReportTable& t) {
   std::ostringstream s;
-  s << "| " ;
+  s << "| ";
   for (size_t i = 0; i < t.columns.size(); ++i) s << t.columns[i] << " | ";
   s << "\n|";
   for (size_t i = 0; i < t.columns.size(); ++i) s << (i ? "---:|" : "---|");
@@ -162,18 +162,19 @@ std::string verdict(const std::vector<MethodResults>& methods) {
   }
   size_t K = omla->metrics.fwt.size();
   if (d > 0)
-    s << "OMLA's average FWT is " << fmt2(omla->metrics.fwt_mean) << " against LoRA's " << fmt2(lora->metrics.fwt_mean) << " (+"
-      << fmt2(d) << "); it is higher on " << wins << " of " << K << " tasks.";
+    s << "OMLA's average FWT is " << fmt2(omla->metrics.fwt_mean) << " against LoRA's " << fmt2(lora->metrics.fwt_mean)
+      << " (+" << fmt2(d) << "); it is higher on " << wins << " of " << K << " tasks.";
   else if (d < 0)
-    s << "OMLA does not beat LoRA on this run: average FWT " << fmt2(omla->metrics.fwt_mean) << " against " << fmt2(lora->metrics.fwt_mean)
-      << " (" << fmt2(d) << "); it is higher on " << wins << " of " << K << " tasks.";
+    s << "OMLA does not beat LoRA on this run: average FWT " << fmt2(omla->metrics.fwt_mean) << " against "
+      << fmt2(lora->metrics.fwt_mean) << " (" << fmt2(d) << "); it is higher on " << wins << " of " << K << " tasks.";
   else
     s << "OMLA and LoRA reach the same average FWT (" << fmt2(d) << " apart); OMLA is higher on " << wins << " of " << K
       << " tasks and equal on " << ties << ".";
   if (const auto* er = find(methods, "er"))
     s << " ER reaches " << fmt2(er->metrics.fwt_mean) << " FWT with BWT " << fmt2(er->metrics.bwt_mean)
       << (er->metrics.bwt_mean < 0 ? " (it forgets earlier tasks)." : ".");
-  s << " Adapter methods measure BWT " << fmt2(omla->metrics.bwt_mean) << " (OMLA) and " << fmt2(lora->metrics.bwt_mean) << " (LoRA) by re-evaluation.";
+  s << " Adapter methods measure BWT " << fmt2(omla->metrics.bwt_mean) << " (OMLA) and " << fmt2(lora->metrics.bwt_mean)
+    << " (LoRA) by re-evaluation.";
   return s.str();
 }
 
@@ -202,10 +203,11 @@ void write_report(const ReportInputs& in, const std::string& dir) {
     }
     task_halves.push_back(halves);
   }
-  figures.push_back({"fwt.svg", svg_grouped_bars(several_seeds ? "FWT per adaptation task, with 95% intervals over seeds"
-                                                               : "FWT per adaptation task",
-                                                 groups, series, values, "best success rate", 1.0,
-                                                 several_seeds ? task_halves : std::vector<std::vector<double>>{})});
+  figures.push_back(
+      {"fwt.svg", svg_grouped_bars(several_seeds ? "FWT per adaptation task, with 95% intervals over seeds"
+                                                 : "FWT per adaptation task",
+                                   groups, series, values, "best success rate", 1.0,
+                                   several_seeds ? task_halves : std::vector<std::vector<double>>{})});
   // and each method's mean FWT with its interval
   if (several_seeds) {
     std::vector<std::vector<double>> means(1), halves(1);
@@ -216,8 +218,8 @@ void write_report(const ReportInputs& in, const std::string& dir) {
       means[0].push_back(mean);
       halves[0].push_back(half);
     }
-    figures.push_back({"seeds.svg", svg_grouped_bars("Mean FWT over training seeds, with 95% intervals", method_names, {"FWT"}, means,
-                                                     "best success rate", 1.0, halves)});
+    figures.push_back({"seeds.svg", svg_grouped_bars("Mean FWT over training seeds, with 95% intervals", method_names,
+                                                     {"FWT"}, means, "best success rate", 1.0, halves)});
   }
   // success against epochs: one small-multiples figure, a panel per task and a line per method
   std::vector<Panel> panels;
@@ -233,41 +235,57 @@ void write_report(const ReportInputs& in, const std::string& dir) {
     }
     panels.push_back(panel);
   }
-  figures.push_back({"curves.svg", svg_small_multiples("Success while adapting to each task", "fine-tuning epoch", "success rate", panels)});
+  figures.push_back({"curves.svg", svg_small_multiples("Success while adapting to each task", "fine-tuning epoch",
+                                                       "success rate", panels)});
   if (in.has_maps) {
-    figures.push_back({"tsne_before.svg", svg_scatter("Before meta-learning (agreement " + fmt2(in.before.agreement) + ")", in.before.xy,
-                                                      in.before.labels, in.before.task_names)});
-    figures.push_back({"tsne_after.svg", svg_scatter("After meta-learning (agreement " + fmt2(in.after.agreement) + ")", in.after.xy,
-                                                     in.after.labels, in.after.task_names)});
+    figures.push_back(
+        {"tsne_before.svg", svg_scatter("Before meta-learning (agreement " + fmt2(in.before.agreement) + ")",
+                                        in.before.xy, in.before.labels, in.before.task_names)});
+    figures.push_back({"tsne_after.svg", svg_scatter("After meta-learning (agreement " + fmt2(in.after.agreement) + ")",
+                                                     in.after.xy, in.after.labels, in.after.task_names)});
   }
   for (auto& f : in.extra_figures) figures.push_back(f);
   for (auto& [name, svg] : figures) write_file_atomic(dir + "/figures/" + name, svg);
 
   std::string v = verdict(in.methods) + (in.notes.empty() ? "" : " " + in.notes);
   std::ostringstream md, html;
-  md << "# " << in.title << "\n\n" << "Suite `" << in.suite << "`, preset `" << in.preset << "`; omla " << version() << " (" << git_version()
-     << ").\n\n" << "**What the runs show.** " << v << "\n\n## " << table.title << "\n\n" << markdown_table(table) << "\n";
+  md << "# " << in.title << "\n\n"
+     << "Suite `" << in.suite << "`, preset `" << in.preset << "`; omla " << version() << " (" << git_version()
+     << ").\n\n"
+     << "**What the runs show.** " << v << "\n\n## " << table.title << "\n\n"
+     << markdown_table(table) << "\n";
   md << "![FWT per task](figures/fwt.svg)\n\n";
   if (several_seeds) md << "![Mean over training seeds](figures/seeds.svg)\n\n";
   md << "## Success against adaptation epochs\n\n![Success while adapting to each task](figures/curves.svg)\n";
   if (in.has_maps)
-    md << "\n## Representations before and after meta-learning\n\nt-SNE of the temporal transformer's readout for windows of "
-       << in.after.task_names.size() << " tasks (nearest-neighbour label agreement: " << fmt2(in.before.agreement) << " before, "
-       << fmt2(in.after.agreement) << " after).\n\n![before](figures/tsne_before.svg) ![after](figures/tsne_after.svg)\n";
+    md << "\n## Representations before and after meta-learning\n\nt-SNE of the temporal transformer's readout for "
+          "windows of "
+       << in.after.task_names.size() << " tasks (nearest-neighbour label agreement: " << fmt2(in.before.agreement)
+       << " before, " << fmt2(in.after.agreement)
+       << " after).\n\n![before](figures/tsne_before.svg) ![after](figures/tsne_after.svg)\n";
   for (auto& t : in.extra_tables) md << "\n## " << t.title << "\n\n" << markdown_table(t);
   for (auto& [name, svg] : in.extra_figures) md << "\n![" << name << "](figures/" << name << ")\n";
-  html << "<!doctype html><html><head><meta charset=\"utf-8\"><title>" << in.title << "</title><style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}"
-       << "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}td:first-child{text-align:left}"
-       << "</style></head><body>\n<h1>" << in.title << "</h1>\n<p>Suite <code>" << in.suite << "</code>, preset <code>" << in.preset
-       << "</code>; omla " << version() << " (" << git_version() << ").</p>\n<p><b>What the runs show.</b> " << v << "</p>\n" << html_table(table);
+  html << "<!doctype html><html><head><meta charset=\"utf-8\"><title>" << in.title
+       << "</title><style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}"
+       << "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:4px "
+          "8px;text-align:right}td:first-child{text-align:left}"
+       << "</style></head><body>\n<h1>" << in.title << "</h1>\n<p>Suite <code>" << in.suite << "</code>, preset <code>"
+       << in.preset << "</code>; omla " << version() << " (" << git_version()
+       << ").</p>\n<p><b>What the runs show.</b> " << v << "</p>\n"
+       << html_table(table);
   for (auto& [name, svg] : figures) html << "<div>" << svg << "</div>\n";
   for (auto& t : in.extra_tables) html << html_table(t);
   html << "</body></html>\n";
   write_file_atomic(dir + "/report.md", md.str());
   write_file_atomic(dir + "/report.html", html.str());
-  nlohmann::json results = {{"suite", in.suite}, {"preset", in.preset}, {"verdict", v}, {"config", in.config}, {"methods", nlohmann::json::array()}};
+  nlohmann::json results = {{"suite", in.suite},
+                            {"preset", in.preset},
+                            {"verdict", v},
+                            {"config", in.config},
+                            {"methods", nlohmann::json::array()}};
   for (auto& m : in.methods) results["methods"].push_back(m.to_json());
-  if (in.has_maps) results["representation_agreement"] = {{"before", in.before.agreement}, {"after", in.after.agreement}};
+  if (in.has_maps)
+    results["representation_agreement"] = {{"before", in.before.agreement}, {"after", in.after.agreement}};
   write_file_atomic(dir + "/results.json", results.dump(2));
 }
 

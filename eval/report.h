@@ -22,12 +22,12 @@ struct ReportTable {
 struct ReportInputs {
   std::string title = "OMLA continual adaptation";
   std::string suite, preset;
-  std::vector<MethodResults> methods;  // Table I: er, lora, omla (and seqft) on the same tasks
+  std::vector<MethodResults> methods;     // Table I: er, lora, omla (and seqft) on the same tasks
   std::vector<ReportTable> extra_tables;  // the demo-count table, the A0/A1 table, stage times ...
   bool has_maps = false;
-  RepresentationMap before, after;     // t-SNE of the policy's representations before / after meta-learning
-  nlohmann::json config;               // the experiment's resolved settings
-  std::string notes;                   // more sentences after the verdict (how to read the tables)
+  RepresentationMap before, after;  // t-SNE of the policy's representations before / after meta-learning
+  nlohmann::json config;            // the experiment's resolved settings
+  std::string notes;                // more sentences after the verdict (how to read the tables)
   std::vector<std::pair<std::string, std::string>> extra_figures;  // (file name, SVG), e.g. the base's learning curve
 };
 

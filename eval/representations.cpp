@@ -49,7 +49,8 @@ RepresentationMap representation_map(model::Policy& policy, const formats::Episo
     }
     // the representation of a window: the readout at its last real step
     auto last = pad.to(torch::kLong).sum(1).sub(1).clamp_min(0);  // (n,)
-    auto rows = out.to(torch::kCPU, torch::kFloat32).index({torch::arange(windows_per_task), last}).contiguous();  // (n, D)
+    auto rows =
+        out.to(torch::kCPU, torch::kFloat32).index({torch::arange(windows_per_task), last}).contiguous();  // (n, D)
     points.insert(points.end(), rows.data_ptr<float>(), rows.data_ptr<float>() + rows.numel());
     for (int i = 0; i < windows_per_task; ++i) map.labels.push_back(int(k));
   }

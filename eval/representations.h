@@ -19,10 +19,10 @@ class Policy;
 namespace omla::eval {
 
 struct RepresentationMap {
-  std::vector<double> xy;          // (n, 2) t-SNE coordinates
-  std::vector<int> labels;         // (n,) index into task_names
+  std::vector<double> xy;   // (n, 2) t-SNE coordinates
+  std::vector<int> labels;  // (n,) index into task_names
   std::vector<std::string> task_names;
-  double agreement = 0;            // neighbour_agreement: how well the tasks separate
+  double agreement = 0;  // neighbour_agreement: how well the tasks separate
 };
 
 // `windows_per_task` windows of each store task (deterministic for the seed), through `policy` with its

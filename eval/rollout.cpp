@@ -4,9 +4,9 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <chrono>
 #include <exception>
 #include <mutex>
 #include <opencv2/imgcodecs.hpp>
@@ -28,7 +28,6 @@ namespace omla::eval {
 namespace {
 std::atomic<double> g_steps_per_second{0.0};
 
-
 }  // namespace
 
 Stage current_stage(const sim::Env& env, double start_z, bool success) {
@@ -37,7 +36,8 @@ Stage current_stage(const sim::Env& env, double start_z, bool success) {
   auto obj = env.object_center(target), tcp = env.tcp_pos(), bowl = env.bowl_pos();
   const double lift = obj[2] - start_z;
   const bool held = env.gripper_touches(target) && lift >= 0.02;
-  if (held && std::hypot(obj[0] - bowl[0], obj[1] - bowl[1]) < sim::kBowlInnerRadius && obj[2] > bowl[2] + sim::kBowlHeight)
+  if (held && std::hypot(obj[0] - bowl[0], obj[1] - bowl[1]) < sim::kBowlInnerRadius &&
+      obj[2] > bowl[2] + sim::kBowlHeight)
     return Stage::kCarried;
   if (held) return Stage::kGrasped;
   if (std::hypot(std::hypot(obj[0] - tcp[0], obj[1] - tcp[1]), obj[2] - tcp[2]) < 0.03) return Stage::kReached;
@@ -48,7 +48,8 @@ bool holds_wrong_object(const sim::Env& env, const std::vector<double>& start_z)
   const int target = env.suite().tasks[size_t(env.task())].target;
   const auto& active = env.scene().active;
   for (int j = 0; j < int(active.size()) && j < int(start_z.size()); ++j)
-    if (j != target && active[size_t(j)] && env.gripper_touches(j) && env.object_center(j)[2] - start_z[size_t(j)] >= 0.02)
+    if (j != target && active[size_t(j)] && env.gripper_touches(j) &&
+        env.object_center(j)[2] - start_z[size_t(j)] >= 0.02)
       return true;
   return false;
 }
@@ -65,7 +66,8 @@ EpisodeOutcome run_episode(Controller& controller, sim::Env& env, int task, uint
   const double start_z = start_zs[size_t(env.suite().tasks[size_t(task)].target)];
   for (int t = 0; t < o.max_steps; ++t) {
     std::vector<double> action = controller.act(obs);
-    if (strip && t % 15 == 0) strip->push_back(cv::Mat(obs.height, obs.width, CV_8UC3, obs.agentview_rgb.data()).clone());
+    if (strip && t % 15 == 0)
+      strip->push_back(cv::Mat(obs.height, obs.width, CV_8UC3, obs.agentview_rgb.data()).clone());
     sim::StepResult r = env.step(action.data(), action.size());
     out.steps = t + 1;
     obs = std::move(r.obs);
@@ -97,8 +99,13 @@ void write_strip(const std::vector<cv::Mat>& frames, const std::string& path, bo
 }  // namespace
 
 nlohmann::json RolloutOptions::to_json() const {
-  return {{"suite", suite},   {"scenes", scenes}, {"seeds", seeds},           {"max_steps", max_steps},
-          {"sample", sample}, {"sim_image_size", sim_image_size}, {"text_encoder", text.to_json()}};
+  return {{"suite", suite},
+          {"scenes", scenes},
+          {"seeds", seeds},
+          {"max_steps", max_steps},
+          {"sample", sample},
+          {"sim_image_size", sim_image_size},
+          {"text_encoder", text.to_json()}};
 }
 
 const char* stage_name(int stage) {
@@ -135,8 +142,8 @@ nlohmann::json summarize(const std::vector<TaskResult>& results) {
       st[stage_name(k)] = r.stage_rate(k);
       stage_sum[size_t(k)] += r.stage_rate(k);
     }
-    tasks.push_back({{"task", r.task + 1}, {"success", r.success_rate()}, {"stages", st},
-                     {"wrong_object", r.wrong_object_rate()}});
+    tasks.push_back(
+        {{"task", r.task + 1}, {"success", r.success_rate()}, {"stages", st}, {"wrong_object", r.wrong_object_rate()}});
     success += r.success_rate();
     wrong += r.wrong_object_rate();
   }
@@ -153,7 +160,8 @@ std::string describe_summary(const nlohmann::json& summary) {
   };
   std::string out = "success " + two(summary.value("success", 0.0));
   auto stages = summary.value("stages", nlohmann::json::object());
-  for (int k = 1; k < kNumStages; ++k) out += std::string(", ") + stage_name(k) + " " + two(stages.value(stage_name(k), 0.0));
+  for (int k = 1; k < kNumStages; ++k)
+    out += std::string(", ") + stage_name(k) + " " + two(stages.value(stage_name(k), 0.0));
   return out + ", wrong object " + two(summary.value("wrong_object", 0.0));
 }
 
@@ -162,9 +170,11 @@ double TaskResult::success_rate() const { return rate_of(successes); }
 nlohmann::json TaskResult::to_json() const {
   nlohmann::json rates = nlohmann::json::object();
   for (int k = 1; k <= kNumStages; ++k) rates[stage_name(k)] = stage_rate(k);
-  return {{"task", task},   {"instruction", instruction}, {"seeds", seeds},   {"successes", successes},
-          {"steps", steps}, {"stages", stages},           {"stage_rates", rates}, {"success_rate", success_rate()},
-          {"wrong", wrong}, {"wrong_object_rate", wrong_object_rate()}};
+  return {{"task", task},         {"instruction", instruction},
+          {"seeds", seeds},       {"successes", successes},
+          {"steps", steps},       {"stages", stages},
+          {"stage_rates", rates}, {"success_rate", success_rate()},
+          {"wrong", wrong},       {"wrong_object_rate", wrong_object_rate()}};
 }
 
 uint64_t scene_seed(uint64_t seed, int scene) { return sim::eval_seed(seed * 100000 + uint64_t(scene)); }
@@ -209,7 +219,8 @@ class InProcessController : public Controller {
   std::vector<double> act(const sim::Observation& obs) override {
     torch::NoGradGuard no_grad;
     auto action = step_.act(policy_, step_inputs(obs, policy_.config()), task_, sample_ ? &rng_ : nullptr)
-                      .to(torch::kFloat64).contiguous();  // (A,)
+                      .to(torch::kFloat64)
+                      .contiguous();  // (A,)
     return std::vector<double>(action.data_ptr<double>(), action.data_ptr<double>() + action.numel());
   }
 
@@ -230,10 +241,12 @@ ControllerFactory in_process_controllers(const model::Policy& base, const Rollou
   text.dim = base.config().text_dim;
   auto embeddings = std::make_shared<model::TaskEmbeddings>(model::make_text_encoder(text));
   // the factory holds its own reference to the base's modules (a Policy copy shares them)
-  return [base, embeddings, sample = o.sample] { return std::make_unique<InProcessController>(base, embeddings, sample); };
+  return
+      [base, embeddings, sample = o.sample] { return std::make_unique<InProcessController>(base, embeddings, sample); };
 }
 
-EpisodeOutcome run_scene(const model::Policy& base, int task, uint64_t env_seed, const RolloutOptions& o, uint64_t sample_seed) {
+EpisodeOutcome run_scene(const model::Policy& base, int task, uint64_t env_seed, const RolloutOptions& o,
+                         uint64_t sample_seed) {
   const sim::SuiteSpec& suite = checked_suite(task, o);
   auto controller = in_process_controllers(base, o)();
   sim::Env env(suite, env_options(o));
@@ -241,7 +254,8 @@ EpisodeOutcome run_scene(const model::Policy& base, int task, uint64_t env_seed,
   return run_episode(*controller, env, task, env_seed, o, nullptr);
 }
 
-std::vector<TaskResult> evaluate_tasks(const model::Policy& policy, const std::vector<int>& tasks, const RolloutOptions& o) {
+std::vector<TaskResult> evaluate_tasks(const model::Policy& policy, const std::vector<int>& tasks,
+                                       const RolloutOptions& o) {
   std::vector<TaskResult> results;
   for (int t : tasks) results.push_back(evaluate_task(policy, t, o));
   return results;
@@ -295,8 +309,9 @@ TaskResult evaluate_task(const ControllerFactory& controllers, int task, const R
         total_steps += r.steps;
         if (video) {
           make_dirs(o.video_dir);
-          write_strip(strip, o.video_dir + "/task" + std::to_string(task + 1) + "_seed" + std::to_string(seed) + "_scene" +
-                                 std::to_string(scene) + (r.success ? "_success" : "_failure") + ".png",
+          write_strip(strip,
+                      o.video_dir + "/task" + std::to_string(task + 1) + "_seed" + std::to_string(seed) + "_scene" +
+                          std::to_string(scene) + (r.success ? "_success" : "_failure") + ".png",
                       r.success);
         }
         progress.advance();

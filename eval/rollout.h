@@ -17,22 +17,22 @@ class Policy;
 namespace omla::sim {
 class Env;
 struct Observation;
-}
+}  // namespace omla::sim
 
 namespace omla::eval {
 
 // Settings of one closed-loop evaluation (every field is a flag of `omla eval`).
 struct RolloutOptions {
   std::string suite = "tabletop-object";
-  int scenes = 20;                        // unseen initial scenes per seed
+  int scenes = 20;                          // unseen initial scenes per seed
   std::vector<uint64_t> seeds = {0, 1, 2};  // evaluation seeds: scenes and action sampling differ per seed
-  int max_steps = 300;                    // step limit of an episode
-  int threads = 0;                        // parallel episodes (0 = all cores); torch runs 1 thread each
-  bool sample = true;                     // sample the GMM (LIBERO) or take its most likely mode's mean
-  int sim_image_size = 128;               // render size; images are resized (area) to the policy's size
-  model::TextEncoderOptions text;         // task embeddings (dim = the policy's text_dim)
-  int videos = 0;                         // episodes per task written as frame strips (PNG) for inspection
-  std::string video_dir;                  // where frame strips go
+  int max_steps = 300;                      // step limit of an episode
+  int threads = 0;                          // parallel episodes (0 = all cores); torch runs 1 thread each
+  bool sample = true;                       // sample the GMM (LIBERO) or take its most likely mode's mean
+  int sim_image_size = 128;                 // render size; images are resized (area) to the policy's size
+  model::TextEncoderOptions text;           // task embeddings (dim = the policy's text_dim)
+  int videos = 0;                           // episodes per task written as frame strips (PNG) for inspection
+  std::string video_dir;                    // where frame strips go
 
   nlohmann::json to_json() const;
 };
@@ -41,8 +41,8 @@ struct RolloutOptions {
 // 3 cm of the target's centre; grasped: the gripper holds the target lifted >= 2 cm; carried: held and
 // lifted above the bowl's opening; placed: success (at rest in the bowl, gripper open).
 enum class Stage : uint8_t { kNone = 0, kReached = 1, kGrasped = 2, kCarried = 3, kPlaced = 4 };
-constexpr int kNumStages = 4;                 // reached .. placed
-const char* stage_name(int stage);            // 1 "reached" .. 4 "placed"
+constexpr int kNumStages = 4;       // reached .. placed
+const char* stage_name(int stage);  // 1 "reached" .. 4 "placed"
 // The stage the episode in `env` is at now (privileged simulator state): `start_z` is the height of the
 // target's centre at reset, `success` the last step's success.
 Stage current_stage(const sim::Env& env, double start_z, bool success);
@@ -53,24 +53,25 @@ bool holds_wrong_object(const sim::Env& env, const std::vector<double>& start_z)
 
 // The outcome of every episode of one task.
 struct TaskResult {
-  int task = 0;                      // 0-based suite task
+  int task = 0;  // 0-based suite task
   std::string instruction;
-  std::vector<uint64_t> seeds;       // (seeds,)
-  std::vector<uint8_t> successes;    // (seeds, scenes) 1 = success
-  std::vector<int> steps;            // (seeds, scenes) steps taken
-  std::vector<uint8_t> stages;       // (seeds, scenes) furthest Stage
-  std::vector<uint8_t> wrong;        // (seeds, scenes) 1 = lifted an object other than the target
+  std::vector<uint64_t> seeds;     // (seeds,)
+  std::vector<uint8_t> successes;  // (seeds, scenes) 1 = success
+  std::vector<int> steps;          // (seeds, scenes) steps taken
+  std::vector<uint8_t> stages;     // (seeds, scenes) furthest Stage
+  std::vector<uint8_t> wrong;      // (seeds, scenes) 1 = lifted an object other than the target
   double success_rate() const;
-  double wrong_object_rate() const;  // fraction of episodes that lifted a wrong object
+  double wrong_object_rate() const;    // fraction of episodes that lifted a wrong object
   double stage_rate(int stage) const;  // fraction of episodes that got at least that far (1..4)
-  nlohmann::json to_json() const;    // every raw success and stage, so tables can be recomputed
+  nlohmann::json to_json() const;      // every raw success and stage, so tables can be recomputed
 };
 
 // The mean success and stage rates over several tasks' results, with each task's own:
 // {"success": m, "stages": {"reached": r, ...}, "wrong_object": w,
 //  "tasks": [{"task": 1-based, "success": s, "stages": {...}, "wrong_object": w}]}.
 nlohmann::json summarize(const std::vector<TaskResult>& results);
-// One line of a summary (or one task's entry of it): "success 0.05, reached 0.11, grasped 0.08, ..., wrong object 0.40".
+// One line of a summary (or one task's entry of it): "success 0.05, reached 0.11, grasped 0.08, ..., wrong object
+// 0.40".
 std::string describe_summary(const nlohmann::json& summary);
 
 // The scene seed of scene i under evaluation seed s: never a training seed (sim::eval_seed).
@@ -114,7 +115,8 @@ TaskResult evaluate_task(const model::Policy& policy, int task, const RolloutOpt
 TaskResult evaluate_task(const ControllerFactory& controllers, int task, const RolloutOptions& options);
 
 // evaluate_task for each of `tasks` (0-based suite tasks), in order.
-std::vector<TaskResult> evaluate_tasks(const model::Policy& policy, const std::vector<int>& tasks, const RolloutOptions& options);
+std::vector<TaskResult> evaluate_tasks(const model::Policy& policy, const std::vector<int>& tasks,
+                                       const RolloutOptions& options);
 
 // Environment steps per second of the last evaluate_task calls in this process (policy included).
 double last_steps_per_second();

@@ -30,8 +30,8 @@ std::string rerun_hint(const formats::EpisodeStore& store) {
 void check_present(const formats::EpisodeStore& store, const std::string& id) {
   auto ids = list_caches(store);
   OMLA_CHECK(std::find(ids.begin(), ids.end(), id) != ids.end(), store.path() + "/" + cache_path(id),
-             "the store has no feature cache '" << id << "' (caches present: " << join(ids) << "); " << rerun_hint(store)
-                                                << " first");
+             "the store has no feature cache '" << id << "' (caches present: " << join(ids) << "); "
+                                                << rerun_hint(store) << " first");
 }
 
 }  // namespace
@@ -82,7 +82,8 @@ std::string resolve_cache_for_base(const formats::EpisodeStore& store, const std
     return requested;
   }
   for (auto& id : list_caches(store))
-    if (formats::read_attrs(store.path() + "/" + cache_path(id)).value("checkpoint_checksum", std::string()) == base_checksum)
+    if (formats::read_attrs(store.path() + "/" + cache_path(id)).value("checkpoint_checksum", std::string()) ==
+        base_checksum)
       return id;
   OMLA_CHECK(!required, store.path() + "/features",
              "the store has no feature cache made by this base; run `omla features --store "
@@ -94,8 +95,9 @@ nlohmann::json cache_header_attrs(const formats::EpisodeStore& store, int64_t ep
                                   int64_t embed, int64_t visual_dim) {
   return {{"format", "omla.feature_cache"},
           {"format_version", kCacheFormatVersion},
-          {"arrays", {{"tokens", "(steps, frame_tokens, D): the sequence part's per-frame input"},
-                      {"f_ve", "(steps, F): the frozen visual feature used for anchors"}}},
+          {"arrays",
+           {{"tokens", "(steps, frame_tokens, D): the sequence part's per-frame input"},
+            {"f_ve", "(steps, F): the frozen visual feature used for anchors"}}},
           {"frame_tokens", frame_tokens},
           {"embed", embed},
           {"visual_dim", visual_dim},
@@ -126,12 +128,12 @@ bool cache_prefix_matches(const formats::EpisodeStore& store, const CacheHeader&
 
 void check_cache_current(const formats::EpisodeStore& store, const CacheHeader& c) {
   OMLA_CHECK(c.format_version == kCacheFormatVersion, c.group + "/.zattrs",
-             "the cache has format version " << c.format_version << " but this omla reads version " << kCacheFormatVersion
-                                             << "; " << rerun_hint(store) << " to rebuild it");
+             "the cache has format version " << c.format_version << " but this omla reads version "
+                                             << kCacheFormatVersion << "; " << rerun_hint(store) << " to rebuild it");
   OMLA_CHECK(cache_prefix_matches(store, c), c.group,
-             "the store's episodes changed since the cache was made (it covers " << c.episodes_done << " episodes, the store has "
-                                                                            << store.num_episodes() << "); "
-                                                                            << rerun_hint(store) << " to rebuild it");
+             "the store's episodes changed since the cache was made (it covers "
+                 << c.episodes_done << " episodes, the store has " << store.num_episodes() << "); " << rerun_hint(store)
+                 << " to rebuild it");
   OMLA_CHECK(c.episodes_done == store.num_episodes(), c.group,
              "the cache covers " << c.episodes_done << " of the store's " << store.num_episodes() << " episodes; "
                                  << rerun_hint(store) << " to complete it");
@@ -143,8 +145,8 @@ CacheHeader open_cache(const formats::EpisodeStore& store, const std::string& re
   return c;
 }
 
-void check_finite_rows(const float* values, int64_t n, int64_t width, int64_t row0,
-                       const std::vector<int64_t>& ends, const std::string& subject) {
+void check_finite_rows(const float* values, int64_t n, int64_t width, int64_t row0, const std::vector<int64_t>& ends,
+                       const std::string& subject) {
   const int64_t total = n * width;
   int64_t i = 0;
   while (i < total && std::isfinite(values[i])) ++i;
@@ -171,19 +173,21 @@ std::vector<float> read_cache_rows(const formats::EpisodeStore& store, const Cac
              "the cache's attributes give " << array << " rows of shape " << nlohmann::json(row_shape).dump()
                                             << " (frame_tokens, embed and visual_dim must be positive)");
   const std::string rel = cache_path(c.encoder_id, array), dir = store.path() + "/" + rel;
-  OMLA_CHECK(store.has_array(rel), dir, "the cache has no array '" << array << "'; " << rerun_hint(store) << " to rebuild it");
+  OMLA_CHECK(store.has_array(rel), dir,
+             "the cache has no array '" << array << "'; " << rerun_hint(store) << " to rebuild it");
   const auto& a = store.array(rel);
   const auto& m = a.meta();
-  OMLA_CHECK(m.ndim() == int(row_shape.size()) + 1 && std::equal(row_shape.begin(), row_shape.end(), m.shape.begin() + 1), dir,
-             "array shape " << nlohmann::json(m.shape).dump() << " does not match the cache's attributes (steps, "
-                            << nlohmann::json(row_shape).dump() << ")");
+  OMLA_CHECK(
+      m.ndim() == int(row_shape.size()) + 1 && std::equal(row_shape.begin(), row_shape.end(), m.shape.begin() + 1), dir,
+      "array shape " << nlohmann::json(m.shape).dump() << " does not match the cache's attributes (steps, "
+                     << nlohmann::json(row_shape).dump() << ")");
   OMLA_CHECK(m.dtype == formats::dtype_f16() || m.dtype == formats::dtype_f32(), dir,
              "features must be float16 or float32, are " << m.dtype.name());
   OMLA_CHECK(row0 >= 0 && n >= 0 && row0 + n <= store.num_steps(), dir,
              "rows [" << row0 << ", " << row0 + n << ") are outside the store's " << store.num_steps() << " steps");
   OMLA_CHECK(row0 + n <= a.rows(), dir,
-             "has " << a.rows() << " rows, fewer than the " << row0 + n << " the store's steps need (a truncated cache?); "
-                    << rerun_hint(store) << " to rebuild it");
+             "has " << a.rows() << " rows, fewer than the " << row0 + n
+                    << " the store's steps need (a truncated cache?); " << rerun_hint(store) << " to rebuild it");
   const int64_t width = m.row_elements();
   std::vector<float> out(size_t(n * width));
   if (m.dtype == formats::dtype_f32()) {
@@ -203,7 +207,8 @@ std::vector<float> read_cache_rows(const formats::EpisodeStore& store, const Cac
   return out;
 }
 
-FeatureCache load_feature_cache(const formats::EpisodeStore& store, const std::string& id, int64_t expect_embed, int64_t expect_visual_dim) {
+FeatureCache load_feature_cache(const formats::EpisodeStore& store, const std::string& id, int64_t expect_embed,
+                                int64_t expect_visual_dim) {
   FeatureCache c;
   static_cast<CacheHeader&>(c) = open_cache(store, id);
   OMLA_CHECK(expect_embed <= 0 || c.embed == expect_embed, c.group,

@@ -41,14 +41,14 @@ std::string resolve_cache_for_base(const formats::EpisodeStore& store, const std
 // The attributes of a cache that its readers rely on (written by features::cache_features).
 struct CacheHeader {
   std::string encoder_id;
-  std::string group;                // <store>/features/<id>, the subject of its errors
-  nlohmann::json attrs;             // all of the group's attributes (config, preprocessing, ...)
+  std::string group;     // <store>/features/<id>, the subject of its errors
+  nlohmann::json attrs;  // all of the group's attributes (config, preprocessing, ...)
   int format_version = 0;
-  int64_t episodes_done = 0;        // the store's first episodes whose rows are complete
-  std::string store_fingerprint;    // store_fingerprint(store, episodes_done) when it was written
-  int64_t frame_tokens = 0;         // tokens per frame
-  int64_t embed = 0;                // D
-  int64_t visual_dim = 0;           // F
+  int64_t episodes_done = 0;      // the store's first episodes whose rows are complete
+  std::string store_fingerprint;  // store_fingerprint(store, episodes_done) when it was written
+  int64_t frame_tokens = 0;       // tokens per frame
+  int64_t embed = 0;              // D
+  int64_t visual_dim = 0;         // F
 };
 
 // The attributes read_cache_header reads (format, version, sizes, episodes_done and the store's
@@ -72,21 +72,21 @@ CacheHeader open_cache(const formats::EpisodeStore& store, const std::string& re
 
 // A complete feature cache, loaded for training and anchor search: its header and both arrays.
 struct FeatureCache : CacheHeader {
-  std::vector<float> tokens;     // (steps, frame_tokens, D) float32
-  std::vector<float> f_ve;       // (steps, F)
+  std::vector<float> tokens;  // (steps, frame_tokens, D) float32
+  std::vector<float> f_ve;    // (steps, F)
 };
 
 // Loads features/<id> (id empty = the only cache present) through open_cache and read_cache_rows;
 // throws naming the cache or array when it is missing, stale or incomplete for the store's episodes,
 // of another size than `expect_*` (when > 0), or not finite.
-FeatureCache load_feature_cache(const formats::EpisodeStore& store, const std::string& id = "", int64_t expect_embed = 0,
-                                int64_t expect_visual_dim = 0);
+FeatureCache load_feature_cache(const formats::EpisodeStore& store, const std::string& id = "",
+                                int64_t expect_embed = 0, int64_t expect_visual_dim = 0);
 
 // Store rows [row0, row0 + n) of the cache's `array` ("tokens" or "f_ve", stored float16 or float32)
 // as float32 (n, F) or (n, frame_tokens * D); throws naming the array when its shape disagrees with the header,
 // the rows are outside it or the store, or a value is not finite (first bad row, episode and step).
-std::vector<float> read_cache_rows(const formats::EpisodeStore& store, const CacheHeader& cache, const std::string& array,
-                                   int64_t row0, int64_t n, int threads = 1);
+std::vector<float> read_cache_rows(const formats::EpisodeStore& store, const CacheHeader& cache,
+                                   const std::string& array, int64_t row0, int64_t n, int threads = 1);
 
 // Throws naming `subject` and the first row (store row row0 + i, with its episode and step when
 // `episode_ends` is given) of the (n, width) values holding a NaN or infinity.

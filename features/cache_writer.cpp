@@ -45,8 +45,8 @@ ZarrArray create_rows_array(const std::string& dir, std::vector<int64_t> row_sha
 }  // namespace
 
 nlohmann::json FeatureCacheOptions::to_json() const {
-  return {{"checkpoint", checkpoint}, {"cameras", cameras},     {"proprio", proprio},   {"text_encoder", text.to_json()},
-          {"tokens_dtype", tokens_dtype}, {"batch", batch}, {"threads", threads}, {"device", device}};
+  return {{"checkpoint", checkpoint},     {"cameras", cameras}, {"proprio", proprio}, {"text_encoder", text.to_json()},
+          {"tokens_dtype", tokens_dtype}, {"batch", batch},     {"threads", threads}, {"device", device}};
 }
 
 std::string encoder_id(const std::string& checkpoint_checksum, const nlohmann::json& preprocessing) {
@@ -57,7 +57,8 @@ FeatureCacheReport cache_features(const std::string& store_path, const FeatureCa
   auto t_start = std::chrono::steady_clock::now();
   OMLA_CHECK(!o.checkpoint.empty(), "--base", "a base checkpoint is needed to compute features");
   OMLA_CHECK(o.batch > 0, "--batch", "batch must be positive");
-  OMLA_CHECK(o.tokens_dtype == "float16" || o.tokens_dtype == "float32", "--dtype", "tokens are stored as float16 or float32");
+  OMLA_CHECK(o.tokens_dtype == "float16" || o.tokens_dtype == "float32", "--dtype",
+             "tokens are stored as float16 or float32");
   auto store = EpisodeStore::open(store_path);
   OMLA_CHECK(!store->foreign(), store_path,
              "a store written by others (diffusion_policy layout) is read-only here: convert it with omla ingest zarr "
@@ -74,10 +75,11 @@ FeatureCacheReport cache_features(const std::string& store_path, const FeatureCa
   for (auto& cam : o.cameras) {
     const auto* f = store->spec().find(cam);
     OMLA_CHECK(f != nullptr, store_path, "the store has no camera column '" << cam << "'");
-    OMLA_CHECK(f->dtype == formats::dtype_u8() && f->shape.size() == 3 && f->shape[2] == 3, cam, "a camera column must be uint8 (H, W, 3)");
+    OMLA_CHECK(f->dtype == formats::dtype_u8() && f->shape.size() == 3 && f->shape[2] == 3, cam,
+               "a camera column must be uint8 (H, W, 3)");
     OMLA_CHECK(f->shape[0] == cfg.image_size && f->shape[1] == cfg.image_size, cam,
-               "images are " << f->shape[0] << "x" << f->shape[1] << " but the encoder expects " << cfg.image_size << "x"
-                             << cfg.image_size << " (re-ingest with --image-size " << cfg.image_size << ")");
+               "images are " << f->shape[0] << "x" << f->shape[1] << " but the encoder expects " << cfg.image_size
+                             << "x" << cfg.image_size << " (re-ingest with --image-size " << cfg.image_size << ")");
   }
   int64_t proprio_dim = 0;
   for (auto& key : o.proprio) {
@@ -86,24 +88,28 @@ FeatureCacheReport cache_features(const std::string& store_path, const FeatureCa
     OMLA_CHECK(f->dtype == formats::dtype_f32() && f->shape.size() == 1, key, "a proprio column must be float32 (n,)");
     proprio_dim += f->shape[0];
   }
-  OMLA_CHECK(proprio_dim == cfg.proprio_dim, "--proprio",
-             "the proprio columns give " << proprio_dim << " values per step but the policy expects " << cfg.proprio_dim);
+  OMLA_CHECK(
+      proprio_dim == cfg.proprio_dim, "--proprio",
+      "the proprio columns give " << proprio_dim << " values per step but the policy expects " << cfg.proprio_dim);
   model::TextEncoderOptions text = o.text;
   text.dim = cfg.text_dim;
   model::TaskEmbeddings embeddings(model::make_text_encoder(text));
 
-  nlohmann::json preprocessing = {{"cameras", o.cameras},
-                                  {"proprio", o.proprio},
-                                  {"image_size", cfg.image_size},
-                                  {"image_convention", store->attrs().value("metadata", nlohmann::json::object()).value("images", nlohmann::json())},
-                                  {"text_encoder", text.to_json()},
-                                  {"tokens_dtype", o.tokens_dtype}};
+  nlohmann::json preprocessing = {
+      {"cameras", o.cameras},
+      {"proprio", o.proprio},
+      {"image_size", cfg.image_size},
+      {"image_convention",
+       store->attrs().value("metadata", nlohmann::json::object()).value("images", nlohmann::json())},
+      {"text_encoder", text.to_json()},
+      {"tokens_dtype", o.tokens_dtype}};
   FeatureCacheReport report;
   report.encoder_id = encoder_id(policy.checksum(), preprocessing);
   report.group = cache_path(report.encoder_id);
   const std::string group = store_path + "/" + report.group;
   for (auto& other : list_caches(*store))
-    if (other != report.encoder_id) report.notes.push_back("another encoder's cache is present and left alone: " + cache_path(other));
+    if (other != report.encoder_id)
+      report.notes.push_back("another encoder's cache is present and left alone: " + cache_path(other));
 
   // one run at a time writes a cache (a second would interleave its rows): the lock sits beside it
   formats::create_group(store_path + "/features");
@@ -116,7 +122,8 @@ FeatureCacheReport cache_features(const std::string& store_path, const FeatureCa
     if (cache_prefix_matches(*store, had)) {
       done = had.episodes_done;
     } else {
-      report.notes.push_back("stale cache " + report.group + " (the store's episodes changed since it was made): rebuilt");
+      report.notes.push_back("stale cache " + report.group +
+                             " (the store's episodes changed since it was made): rebuilt");
       fs::remove_all(group);
     }
   }
@@ -132,8 +139,8 @@ FeatureCacheReport cache_features(const std::string& store_path, const FeatureCa
   const int64_t rows_done = done ? store->episode_ends()[size_t(done - 1)] : 0;
   RowAppender tokens_out(ZarrArray::open(group + "/tokens"), rows_done);
   RowAppender fve_out(ZarrArray::open(group + "/f_ve"), rows_done);
-  OMLA_CHECK(tokens_out.row_bytes() == size_t(T_tok * D * tokens_dtype.size) && fve_out.row_bytes() == size_t(F * 4), group,
-             "the cache's arrays have another size than this encoder's output");
+  OMLA_CHECK(tokens_out.row_bytes() == size_t(T_tok * D * tokens_dtype.size) && fve_out.row_bytes() == size_t(F * 4),
+             group, "the cache's arrays have another size than this encoder's output");
   report.episodes_reused = done;
 
   auto write_attrs = [&](int64_t episodes_done) {
@@ -181,12 +188,13 @@ FeatureCacheReport cache_features(const std::string& store_path, const FeatureCa
       auto out = policy.encode_frames(cams, torch::from_blob(proprio.data(), {n, proprio_dim}, torch::kFloat32), task);
       auto tok = out.tokens.to(torch::kCPU, torch::kFloat32).contiguous();
       auto vis = out.visual.to(torch::kCPU, torch::kFloat32).contiguous();
-      OMLA_CHECK(tok.sizes() == torch::IntArrayRef({n, T_tok, D}) && vis.sizes() == torch::IntArrayRef({n, F}), o.checkpoint,
-                 "the encoder returned tokens " << tok.sizes() << " and f_ve " << vis.sizes() << ", expected (" << n << ", "
-                                                << T_tok << ", " << D << ") and (" << n << ", " << F << ")");
+      OMLA_CHECK(tok.sizes() == torch::IntArrayRef({n, T_tok, D}) && vis.sizes() == torch::IntArrayRef({n, F}),
+                 o.checkpoint,
+                 "the encoder returned tokens " << tok.sizes() << " and f_ve " << vis.sizes() << ", expected (" << n
+                                                << ", " << T_tok << ", " << D << ") and (" << n << ", " << F << ")");
       OMLA_CHECK(torch::isfinite(tok).all().item<bool>() && torch::isfinite(vis).all().item<bool>(), group,
-                 "the encoder produced NaN or infinite features for episode " << e << " steps " << b0 << ".." << b0 + n - 1
-                                                                              << " (a broken checkpoint?)");
+                 "the encoder produced NaN or infinite features for episode "
+                     << e << " steps " << b0 << ".." << b0 + n - 1 << " (a broken checkpoint?)");
       if (o.tokens_dtype == "float16") {
         auto half = tok.to(torch::kFloat16).contiguous();
         tokens_out.append(half.data_ptr(), n);

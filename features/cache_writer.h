@@ -21,10 +21,10 @@ struct FeatureCacheOptions {
   std::string checkpoint;  // base policy checkpoint (model::Policy::save)
   std::vector<std::string> cameras = formats::default_camera_keys();
   std::vector<std::string> proprio = formats::default_proprio_keys();  // concatenated
-  model::TextEncoderOptions text;  // how instructions become task embeddings (dim = the policy's text_dim)
+  model::TextEncoderOptions text;        // how instructions become task embeddings (dim = the policy's text_dim)
   std::string tokens_dtype = "float16";  // storage of the tokens: float16 or float32 (f_ve is float32)
-  int batch = 64;            // frames per forward pass
-  int threads = 0;           // torch intra-op threads (0 = all cores)
+  int batch = 64;                        // frames per forward pass
+  int threads = 0;                       // torch intra-op threads (0 = all cores)
   std::string device = "cpu";
   int64_t commit_every = 8;  // episodes per commit (the resume granularity)
 
@@ -34,10 +34,10 @@ struct FeatureCacheOptions {
 // What a run did.
 struct FeatureCacheReport {
   std::string encoder_id;
-  std::string group;             // "features/<encoder-id>"
-  int64_t episodes_cached = 0;   // computed in this run
-  int64_t episodes_reused = 0;   // already in the cache
-  int64_t frames = 0;            // computed in this run
+  std::string group;            // "features/<encoder-id>"
+  int64_t episodes_cached = 0;  // computed in this run
+  int64_t episodes_reused = 0;  // already in the cache
+  int64_t frames = 0;           // computed in this run
   double seconds = 0;
   std::vector<std::string> notes;  // stale caches found, other encoders present
 };

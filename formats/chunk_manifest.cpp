@@ -47,17 +47,19 @@ std::optional<ChunkManifest> ChunkManifest::read(const std::string& dir) {
   const std::string path = dir + "/" + kFile;
   std::vector<uint8_t> b;
   if (!read_file_if_exists(path, b)) return std::nullopt;
-  OMLA_CHECK(b.size() >= kHeader && std::memcmp(b.data(), kMagic, 8) == 0, path, "not an omla chunk manifest (bad header)");
+  OMLA_CHECK(b.size() >= kHeader && std::memcmp(b.data(), kMagic, 8) == 0, path,
+             "not an omla chunk manifest (bad header)");
   ChunkManifest m;
   m.rows = get<int64_t>(b.data() + 8);
   m.chunk_rows = get<int64_t>(b.data() + 16);
   m.tail_crc = get<uint32_t>(b.data() + 24);
   const uint64_t count = get<uint64_t>(b.data() + 32);
-  OMLA_CHECK(m.rows >= 0 && m.chunk_rows > 0, path, "chunk manifest has " << m.rows << " rows of " << m.chunk_rows << " per chunk");
+  OMLA_CHECK(m.rows >= 0 && m.chunk_rows > 0, path,
+             "chunk manifest has " << m.rows << " rows of " << m.chunk_rows << " per chunk");
   const uint64_t want = uint64_t((m.rows + m.chunk_rows - 1) / m.chunk_rows);
   OMLA_CHECK(count == want && b.size() == kHeader + count * kRecord, path,
-             "chunk manifest lists " << count << " chunks in " << b.size() << " bytes; " << m.rows << " rows need " << want
-                                     << " (truncated?)");
+             "chunk manifest lists " << count << " chunks in " << b.size() << " bytes; " << m.rows << " rows need "
+                                     << want << " (truncated?)");
   m.chunks.resize(count);
   for (uint64_t i = 0; i < count; ++i) {
     const uint8_t* r = b.data() + kHeader + i * kRecord;

@@ -23,10 +23,10 @@ uint32_t crc32_of(const void* data, size_t size);
 struct ChunkManifest {
   static constexpr const char* kFile = ".omla-chunks";
 
-  int64_t rows = 0;                  // first-axis rows the publish covered
-  int64_t chunk_rows = 1;            // rows per chunk
-  std::vector<ChunkRecord> chunks;   // (ceil(rows / chunk_rows),) by first-axis chunk index
-  uint32_t tail_crc = 0;             // CRC-32 of the decoded rows of a partly filled last chunk
+  int64_t rows = 0;                 // first-axis rows the publish covered
+  int64_t chunk_rows = 1;           // rows per chunk
+  std::vector<ChunkRecord> chunks;  // (ceil(rows / chunk_rows),) by first-axis chunk index
+  uint32_t tail_crc = 0;            // CRC-32 of the decoded rows of a partly filled last chunk
 
   // Chunks whose rows are all covered: no later publish rewrites them, so their size is final. The last,
   // partly filled chunk grows with later appends; only its covered rows (tail_crc) stay fixed.

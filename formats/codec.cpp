@@ -84,8 +84,9 @@ Compressor Compressor::parse(const std::string& text, const std::string& subject
     OMLA_CHECK(!s.empty() && s.size() < 6 && s.find_first_not_of("-0123456789") == std::string::npos, subject,
                "compression level '" << s << "' is not a number");
     int level = std::stoi(s);
-    OMLA_CHECK(level >= lo && level <= hi, subject,
-               "codec '" << text << "': the " << parts[0] << " level must be " << lo << " to " << hi << ", got " << level);
+    OMLA_CHECK(
+        level >= lo && level <= hi, subject,
+        "codec '" << text << "': the " << parts[0] << " level must be " << lo << " to " << hi << ", got " << level);
     return level;
   };
   if (parts[0] == "none" && parts.size() == 1) return none();

@@ -19,7 +19,8 @@ DType DType::parse(const std::string& text, const std::string& subject) {
     OMLA_CHECK(text[i] >= '0' && text[i] <= '9' && size < 100, subject, "dtype '" << text << "' has a bad size");
     size = size * 10 + (text[i] - '0');
   }
-  bool ok = (kind == 'b' && size == 1) || ((kind == 'i' || kind == 'u') && (size == 1 || size == 2 || size == 4 || size == 8)) ||
+  bool ok = (kind == 'b' && size == 1) ||
+            ((kind == 'i' || kind == 'u') && (size == 1 || size == 2 || size == 4 || size == 8)) ||
             (kind == 'f' && (size == 2 || size == 4 || size == 8));
   OMLA_CHECK(ok, subject, "dtype '" << text << "' has an unsupported size");
   OMLA_CHECK(size == 1 || order != '|', subject, "dtype '" << text << "' needs a byte order");
@@ -53,17 +54,50 @@ DType DType::from_name(const std::string& name, const std::string& subject) {
   OMLA_FAIL(subject, "unknown dtype name '" << name << "'");
 }
 
-template <> DType dtype_of<bool>() { return {'b', 1, false}; }
-template <> DType dtype_of<uint8_t>() { return {'u', 1, false}; }
-template <> DType dtype_of<int8_t>() { return {'i', 1, false}; }
-template <> DType dtype_of<uint16_t>() { return {'u', 2, false}; }
-template <> DType dtype_of<int16_t>() { return {'i', 2, false}; }
-template <> DType dtype_of<uint32_t>() { return {'u', 4, false}; }
-template <> DType dtype_of<int32_t>() { return {'i', 4, false}; }
-template <> DType dtype_of<uint64_t>() { return {'u', 8, false}; }
-template <> DType dtype_of<int64_t>() { return {'i', 8, false}; }
-template <> DType dtype_of<float>() { return {'f', 4, false}; }
-template <> DType dtype_of<double>() { return {'f', 8, false}; }
+template <>
+DType dtype_of<bool>() {
+  return {'b', 1, false};
+}
+template <>
+DType dtype_of<uint8_t>() {
+  return {'u', 1, false};
+}
+template <>
+DType dtype_of<int8_t>() {
+  return {'i', 1, false};
+}
+template <>
+DType dtype_of<uint16_t>() {
+  return {'u', 2, false};
+}
+template <>
+DType dtype_of<int16_t>() {
+  return {'i', 2, false};
+}
+template <>
+DType dtype_of<uint32_t>() {
+  return {'u', 4, false};
+}
+template <>
+DType dtype_of<int32_t>() {
+  return {'i', 4, false};
+}
+template <>
+DType dtype_of<uint64_t>() {
+  return {'u', 8, false};
+}
+template <>
+DType dtype_of<int64_t>() {
+  return {'i', 8, false};
+}
+template <>
+DType dtype_of<float>() {
+  return {'f', 4, false};
+}
+template <>
+DType dtype_of<double>() {
+  return {'f', 8, false};
+}
 
 void byteswap(void* data, size_t count, int size) {
   uint8_t* p = static_cast<uint8_t*>(data);

@@ -19,7 +19,8 @@ void note_foreign_store(const std::string& path, const std::vector<std::string>&
   static std::set<std::string> printed;
   std::lock_guard<std::mutex> lock(mutex);
   if (!printed.insert(path).second) return;
-  std::cerr << "omla: note: " << path << " has no omla attributes; read in place (read-only) as a diffusion_policy replay buffer:\n";
+  std::cerr << "omla: note: " << path
+            << " has no omla attributes; read in place (read-only) as a diffusion_policy replay buffer:\n";
   for (auto& n : notes) std::cerr << "  " << n << "\n";
 }
 }  // namespace
@@ -155,14 +156,17 @@ void EpisodeStore::load() {
     note_foreign_store(path_, foreign_notes_);
   }
   OMLA_CHECK(root.contains("omla") && root["omla"].is_object(), path_ + "/.zattrs",
-             "not an omla episode store (no \"omla\" attributes, and no data/ + meta/episode_ends of a diffusion_policy replay buffer)");
+             "not an omla episode store (no \"omla\" attributes, and no data/ + meta/episode_ends of a "
+             "diffusion_policy replay buffer)");
   attrs_ = root["omla"];
   int version = attrs_.value("format_version", 0);
   OMLA_CHECK(version == kStoreFormatVersion, path_ + "/.zattrs",
-             "store format version " << version << " is not supported (this omla reads version " << kStoreFormatVersion << ")");
+             "store format version " << version << " is not supported (this omla reads version " << kStoreFormatVersion
+                                     << ")");
   spec_ = StoreSpec();
   spec_.fps = attrs_.value("fps", 20.0);
-  OMLA_CHECK(attrs_.contains("features") && attrs_["features"].is_object(), path_ + "/.zattrs", "omla.features is missing");
+  OMLA_CHECK(attrs_.contains("features") && attrs_["features"].is_object(), path_ + "/.zattrs",
+             "omla.features is missing");
   for (auto it = attrs_["features"].begin(); it != attrs_["features"].end(); ++it) {
     bool is_auto = false;
     for (const char* k : kAutoColumns) is_auto = is_auto || it.key() == k;
@@ -177,7 +181,7 @@ void EpisodeStore::load() {
   for (int64_t e = 0; e < episodes; ++e)
     OMLA_CHECK(ends_[e] > (e ? ends_[e - 1] : 0), ends_array.dir(),
                "episode_ends is not strictly increasing at episode " << e << " (" << (e ? ends_[e - 1] : 0) << " then "
-                                                                        << ends_[e] << ")");
+                                                                     << ends_[e] << ")");
   auto read_meta = [&](const char* name, std::vector<int64_t>& out) {
     auto a = ZarrArray::open(path_ + "/meta/" + name);
     OMLA_CHECK(a.meta().ndim() == 1 && a.meta().dtype == dtype_i64() && a.meta().shape[0] >= episodes, a.dir(),
@@ -194,8 +198,9 @@ void EpisodeStore::load() {
     read_meta("episode_source", episode_source_);
   }
   for (int64_t e = 0; e < episodes; ++e)
-    OMLA_CHECK(episode_task_[e] >= 0 && episode_task_[e] < int64_t(tasks_.size()), path_ + "/meta/episode_task",
-               "episode " << e << " names task " << episode_task_[e] << " but the store has " << tasks_.size() << " tasks");
+    OMLA_CHECK(
+        episode_task_[e] >= 0 && episode_task_[e] < int64_t(tasks_.size()), path_ + "/meta/episode_task",
+        "episode " << e << " names task " << episode_task_[e] << " but the store has " << tasks_.size() << " tasks");
   {
     std::lock_guard<std::mutex> lock(arrays_mutex_);
     arrays_.clear();
@@ -208,7 +213,8 @@ void EpisodeStore::load() {
 void EpisodeStore::refresh() { load(); }
 
 int64_t EpisodeStore::episode_start(int64_t e) const {
-  OMLA_CHECK(e >= 0 && e < num_episodes(), "episode", "episode " << e << " is out of range (store has " << num_episodes() << ")");
+  OMLA_CHECK(e >= 0 && e < num_episodes(), "episode",
+             "episode " << e << " is out of range (store has " << num_episodes() << ")");
   return e ? ends_[size_t(e - 1)] : 0;
 }
 

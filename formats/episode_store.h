@@ -72,7 +72,7 @@ class ArrayReader : public RowSource {
 
 // Reader options.
 struct ReaderOptions {
-  size_t cache_bytes = size_t(256) << 20;  // decoded-chunk cache shared by all arrays
+  size_t cache_bytes = size_t(256) << 20;              // decoded-chunk cache shared by all arrays
   ForeignOptions foreign = default_foreign_options();  // how a store without omla attributes is read
 };
 
@@ -85,8 +85,8 @@ class EpisodeStore {
 
   const std::string& path() const { return path_; }
   double fps() const { return spec_.fps; }
-  const StoreSpec& spec() const { return spec_; }               // user features
-  const nlohmann::json& attrs() const { return attrs_; }        // root .zattrs "omla" object
+  const StoreSpec& spec() const { return spec_; }         // user features
+  const nlohmann::json& attrs() const { return attrs_; }  // root .zattrs "omla" object
   const std::vector<std::string>& tasks() const { return tasks_; }
   // A foreign store (diffusion_policy layout), its features inferred; notes say what was inferred.
   bool foreign() const { return foreign_; }
@@ -127,9 +127,9 @@ class EpisodeStore {
   StoreSpec spec_;
   nlohmann::json attrs_;
   std::vector<std::string> tasks_;
-  std::vector<int64_t> ends_;           // (episodes,)
-  std::vector<int64_t> episode_task_;   // (episodes,)
-  std::vector<int64_t> episode_source_; // (episodes,)
+  std::vector<int64_t> ends_;            // (episodes,)
+  std::vector<int64_t> episode_task_;    // (episodes,)
+  std::vector<int64_t> episode_source_;  // (episodes,)
   bool foreign_ = false;
   std::vector<std::string> foreign_notes_;
   std::map<std::string, std::string> key_paths_;  // foreign stores: store key -> array path ("data/img")

@@ -105,13 +105,15 @@ void remove_abandoned_staging(const std::string& path) {
 
 }  // namespace
 
-std::unique_ptr<EpisodeWriter> EpisodeWriter::build(const std::string& path, const StoreSpec& spec, bool overwrite, bool for_append) {
+std::unique_ptr<EpisodeWriter> EpisodeWriter::build(const std::string& path, const StoreSpec& spec, bool overwrite,
+                                                    bool for_append) {
   OMLA_CHECK(spec.fps > 0, "fps", "fps must be positive");
   for (auto& f : spec.features) {
     OMLA_CHECK(!f.key.empty() && f.key[0] != '.' && f.key.find('/') == std::string::npos, f.key,
                "feature keys must be non-empty names without '/' that do not start with '.'");
     OMLA_CHECK(!is_auto_column(f.key), f.key, "this column is filled by the store itself; do not declare it");
-    int same = int(std::count_if(spec.features.begin(), spec.features.end(), [&](const FeatureSpec& g) { return g.key == f.key; }));
+    int same = int(std::count_if(spec.features.begin(), spec.features.end(),
+                                 [&](const FeatureSpec& g) { return g.key == f.key; }));
     OMLA_CHECK(same == 1, f.key, "feature declared twice");
   }
   check_can_create(path, "the store");
@@ -167,7 +169,8 @@ std::unique_ptr<EpisodeWriter> EpisodeWriter::build(const std::string& path, con
     }
     FeatureSpec meta_column;
     meta_column.dtype = dtype_i64();
-    for (const char* name : {"episode_ends", "episode_task", "episode_source"}) make(std::string("meta/") + name, meta_column, kMetaChunkRows);
+    for (const char* name : {"episode_ends", "episode_task", "episode_source"})
+      make(std::string("meta/") + name, meta_column, kMetaChunkRows);
     write_attrs(tmp, w->root_attrs());
     w->load_state();
   } catch (const Error& e) {
@@ -189,14 +192,16 @@ bool EpisodeWriter::move_into_place() {
   std::string replaced;
   std::unique_ptr<FileLock> old_lock;
   if (path_exists(path) && overwrite_) {
-    old_lock = std::make_unique<FileLock>(path + "/.omla-writer.lock", "another process is writing to the store being replaced", path);
+    old_lock = std::make_unique<FileLock>(path + "/.omla-writer.lock",
+                                          "another process is writing to the store being replaced", path);
     replaced = staging_path(path, kOldPrefix);
     fs::rename(path, replaced, ec);
     OMLA_CHECK(!ec, path, "cannot move the old store aside: " << ec.message());
   }
   // no-replace: of two writers creating the same store at once, the second learns it lost the race
   int rc = ::renameat2(AT_FDCWD, staging_.c_str(), AT_FDCWD, path.c_str(), RENAME_NOREPLACE);
-  if (rc != 0 && errno == EINVAL && !path_exists(path)) rc = ::rename(staging_.c_str(), path.c_str());  // no renameat2 here
+  if (rc != 0 && errno == EINVAL && !path_exists(path))
+    rc = ::rename(staging_.c_str(), path.c_str());  // no renameat2 here
   const int err = rc == 0 ? 0 : errno;
   if (err != 0) {
     if (!replaced.empty()) fs::rename(replaced, path, ec);
@@ -212,18 +217,21 @@ bool EpisodeWriter::move_into_place() {
 
 std::unique_ptr<EpisodeWriter> EpisodeWriter::create(const std::string& path, const StoreSpec& spec, bool overwrite) {
   auto w = build(path, spec, overwrite, false);
-  OMLA_CHECK(w->move_into_place(), path, "another run created a store here at the same moment; run again to append to it");
+  OMLA_CHECK(w->move_into_place(), path,
+             "another run created a store here at the same moment; run again to append to it");
   return w;
 }
 
-std::unique_ptr<EpisodeWriter> EpisodeWriter::create_staged(const std::string& path, const StoreSpec& spec, bool overwrite) {
+std::unique_ptr<EpisodeWriter> EpisodeWriter::create_staged(const std::string& path, const StoreSpec& spec,
+                                                            bool overwrite) {
   return build(path, spec, overwrite, false);
 }
 
 void EpisodeWriter::finish() {
   if (staging_.empty()) return;
   OMLA_CHECK(pending_episodes() == 0, final_path_, "internal: commit before finish");
-  OMLA_CHECK(move_into_place(), final_path_, "another run created a store here while this one was being written; nothing was replaced");
+  OMLA_CHECK(move_into_place(), final_path_,
+             "another run created a store here while this one was being written; nothing was replaced");
 }
 
 std::unique_ptr<EpisodeWriter> EpisodeWriter::open(const std::string& path) {
@@ -248,10 +256,12 @@ std::unique_ptr<EpisodeWriter> EpisodeWriter::open_or_create(const std::string& 
     OMLA_CHECK(have != nullptr, path, "the store has no feature '" << f.key << "'; write to a new store");
     OMLA_CHECK(have->dtype == f.dtype && have->shape == f.shape && have->ragged == f.ragged, path,
                "feature '" << f.key << "' is " << have->dtype.name() << " " << nlohmann::json(have->shape).dump()
-                           << " in the store but " << f.dtype.name() << " " << nlohmann::json(f.shape).dump() << " here");
+                           << " in the store but " << f.dtype.name() << " " << nlohmann::json(f.shape).dump()
+                           << " here");
   }
   for (auto& f : w->spec().features)
-    OMLA_CHECK(spec.find(f.key) != nullptr, path, "the store has feature '" << f.key << "' that this writer does not fill");
+    OMLA_CHECK(spec.find(f.key) != nullptr, path,
+               "the store has feature '" << f.key << "' that this writer does not fill");
   return w;
 }
 
@@ -259,16 +269,19 @@ void EpisodeWriter::open_existing(const std::string& path) {
   path_ = path;
   OMLA_CHECK(path_exists(path + "/.zgroup"), path, "not an episode store (no .zgroup)");
   auto attrs = read_attrs(path);
-  OMLA_CHECK(attrs.contains("omla") && attrs["omla"].is_object(), path + "/.zattrs", "not an omla episode store (no \"omla\" attributes)");
+  OMLA_CHECK(attrs.contains("omla") && attrs["omla"].is_object(), path + "/.zattrs",
+             "not an omla episode store (no \"omla\" attributes)");
   auto& o = attrs["omla"];
   int version = o.value("format_version", 0);
   OMLA_CHECK(version == kStoreFormatVersion, path + "/.zattrs",
-             "store format version " << version << " is not supported (this omla reads version " << kStoreFormatVersion << ")");
+             "store format version " << version << " is not supported (this omla reads version " << kStoreFormatVersion
+                                     << ")");
   lock_ = std::make_unique<FileLock>(path + "/.omla-writer.lock");
   spec_.fps = o.value("fps", 20.0);
   OMLA_CHECK(o.contains("features") && o["features"].is_object(), path + "/.zattrs", "omla.features is missing");
   for (auto it = o["features"].begin(); it != o["features"].end(); ++it)
-    if (!is_auto_column(it.key())) spec_.features.push_back(FeatureSpec::from_json(it.key(), it.value(), path + "/.zattrs"));
+    if (!is_auto_column(it.key()))
+      spec_.features.push_back(FeatureSpec::from_json(it.key(), it.value(), path + "/.zattrs"));
   tasks_ = task_instructions(o, path + "/.zattrs");
   sources_ = o.value("sources", nlohmann::json::array());
   episode_sets_ = o.value("episode_sets", nlohmann::json::object());
@@ -368,7 +381,9 @@ void EpisodeWriter::add_to_episode_set(const std::string& name, int64_t episode)
   episode_sets_[name].push_back(episode);
 }
 
-void EpisodeWriter::set_metadata(const std::string& section, const nlohmann::json& value) { metadata_[section] = value; }
+void EpisodeWriter::set_metadata(const std::string& section, const nlohmann::json& value) {
+  metadata_[section] = value;
+}
 
 nlohmann::json EpisodeWriter::metadata(const std::string& section) const {
   return metadata_.contains(section) ? metadata_[section] : nlohmann::json();
@@ -383,12 +398,14 @@ int64_t EpisodeWriter::append(const EpisodeData& ep) {
   const int64_t e = int64_t(episode_ends_.size());
   std::string where = "episode " + std::to_string(e);
   OMLA_CHECK(T > 0, where, "an episode needs at least one step");
-  OMLA_CHECK(ep.task >= 0 && ep.task < int64_t(tasks_.size()), where, "episode has no valid task index (add_task first)");
+  OMLA_CHECK(ep.task >= 0 && ep.task < int64_t(tasks_.size()), where,
+             "episode has no valid task index (add_task first)");
   OMLA_CHECK(ep.source >= -1 && ep.source < int64_t(sources_.size()), where, "episode has an unknown source index");
   // validate everything before writing anything
   for (auto& [key, col] : ep.columns()) {
     if (key == "timestamp") {
-      OMLA_CHECK(col.bytes == size_t(T) * 8 && col.counts.empty(), key, where << ": timestamp must be (steps,) float64");
+      OMLA_CHECK(col.bytes == size_t(T) * 8 && col.counts.empty(), key,
+                 where << ": timestamp must be (steps,) float64");
       continue;
     }
     const FeatureSpec* f = spec_.find(key);
@@ -400,12 +417,14 @@ int64_t EpisodeWriter::append(const EpisodeData& ep) {
         OMLA_CHECK(c >= 0, key, where << ": negative ragged count");
         total += c;
       }
-      OMLA_CHECK(col.bytes == size_t(total) * f->row_bytes(), key,
-                 where << ": ragged column has " << col.bytes << " bytes, counts say " << size_t(total) * f->row_bytes());
+      OMLA_CHECK(
+          col.bytes == size_t(total) * f->row_bytes(), key,
+          where << ": ragged column has " << col.bytes << " bytes, counts say " << size_t(total) * f->row_bytes());
     } else {
       OMLA_CHECK(col.counts.empty(), key, where << ": not a ragged feature");
       OMLA_CHECK(col.bytes == size_t(T) * f->row_bytes(), key,
-                 where << ": column has " << col.bytes << " bytes, expected " << T << " steps x " << f->row_bytes() << " bytes");
+                 where << ": column has " << col.bytes << " bytes, expected " << T << " steps x " << f->row_bytes()
+                       << " bytes");
     }
   }
   for (auto& f : spec_.features) OMLA_CHECK(ep.columns().count(f.key) == 1, f.key, where << ": column is missing");
@@ -438,8 +457,7 @@ int64_t EpisodeWriter::append(const EpisodeData& ep) {
   for (int64_t t = 0; t < T; ++t) frame_index[t] = t;
   std::vector<double> stamps(static_cast<size_t>(T));
   auto ts = ep.columns().find("timestamp");
-  if (ts != ep.columns().end())
-    std::memcpy(stamps.data(), ts->second.data, size_t(T) * 8);
+  if (ts != ep.columns().end()) std::memcpy(stamps.data(), ts->second.data, size_t(T) * 8);
   else
     for (int64_t t = 0; t < T; ++t) stamps[t] = double(t) / spec_.fps;
   jobs.push_back({by_key_["episode_index"], episode_index.data(), T});
@@ -449,7 +467,8 @@ int64_t EpisodeWriter::append(const EpisodeData& ep) {
   std::stable_sort(jobs.begin(), jobs.end(), [](const Job& a, const Job& b) {
     return a.rows * int64_t(a.column->rows.row_bytes()) > b.rows * int64_t(b.column->rows.row_bytes());
   });
-  parallel_for(0, int64_t(jobs.size()), threads_, [&](int64_t i) { jobs[size_t(i)].column->rows.append(jobs[size_t(i)].data, jobs[size_t(i)].rows); });
+  parallel_for(0, int64_t(jobs.size()), threads_,
+               [&](int64_t i) { jobs[size_t(i)].column->rows.append(jobs[size_t(i)].data, jobs[size_t(i)].rows); });
 
   int64_t end = (e > 0 ? episode_ends_.back() : 0) + T;
   episode_ends_.push_back(end);
@@ -458,10 +477,8 @@ int64_t EpisodeWriter::append(const EpisodeData& ep) {
   episode_source_->rows.append(&ep.source, 1);
   if (ep.source >= 0) {
     auto& s = sources_[size_t(ep.source)];
-    if (!s.contains("episodes"))
-      s["episodes"] = {e, e + 1};
-    else
-      s["episodes"][1] = e + 1;
+    if (!s.contains("episodes")) s["episodes"] = {e, e + 1};
+    else s["episodes"][1] = e + 1;
   }
   return e;
 }
@@ -472,16 +489,18 @@ nlohmann::json EpisodeWriter::root_attrs() const {
   for (auto& f : auto_features()) features[f.key] = f.to_json();
   nlohmann::json tasks = nlohmann::json::array();
   for (size_t i = 0; i < tasks_.size(); ++i) tasks.push_back({{"index", i}, {"instruction", tasks_[i]}});
-  nlohmann::json o = {{"format", "omla.episode_store"},
-                      {"format_version", kStoreFormatVersion},
-                      {"layout", "data/<key>: (steps, ...) all episodes concatenated; meta/episode_ends: exclusive end row of each episode"},
-                      {"fps", spec_.fps},
-                      {"features", features},
-                      {"tasks", tasks},
-                      {"sources", sources_},
-                      {"episode_sets", episode_sets_},
-                      {"metadata", metadata_},
-                      {"created", created_}};
+  nlohmann::json o = {
+      {"format", "omla.episode_store"},
+      {"format_version", kStoreFormatVersion},
+      {"layout",
+       "data/<key>: (steps, ...) all episodes concatenated; meta/episode_ends: exclusive end row of each episode"},
+      {"fps", spec_.fps},
+      {"features", features},
+      {"tasks", tasks},
+      {"sources", sources_},
+      {"episode_sets", episode_sets_},
+      {"metadata", metadata_},
+      {"created", created_}};
   return {{"omla", o}};
 }
 
@@ -509,7 +528,8 @@ void EpisodeWriter::rollback() {
   nlohmann::json kept = nlohmann::json::array();
   for (size_t i = 0; i < committed_sources_; ++i) {
     auto s = sources_[i];
-    if (s.contains("episodes") && s["episodes"][1].get<int64_t>() > committed_episodes_) s["episodes"][1] = committed_episodes_;
+    if (s.contains("episodes") && s["episodes"][1].get<int64_t>() > committed_episodes_)
+      s["episodes"][1] = committed_episodes_;
     kept.push_back(s);
   }
   sources_ = kept;

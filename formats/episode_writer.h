@@ -59,7 +59,8 @@ class EpisodeWriter {
   // Like create, but the store is written aside and only finish() puts it at `path` (replacing an old one
   // when `overwrite`): until then readers see the old store or none, and a run that fails or is killed
   // leaves no partial store (what kill -9 leaves aside is removed by the next create beside it).
-  static std::unique_ptr<EpisodeWriter> create_staged(const std::string& path, const StoreSpec& spec, bool overwrite = false);
+  static std::unique_ptr<EpisodeWriter> create_staged(const std::string& path, const StoreSpec& spec,
+                                                      bool overwrite = false);
   // Opens an existing store to append, repairing what an interrupted writer left beyond the last commit.
   static std::unique_ptr<EpisodeWriter> open(const std::string& path);
   // Opens the store if it exists (its features must equal `spec`'s), else creates it.
@@ -108,25 +109,26 @@ class EpisodeWriter {
  private:
   struct Column;
   EpisodeWriter() = default;
-  static std::unique_ptr<EpisodeWriter> build(const std::string& path, const StoreSpec& spec, bool overwrite, bool for_append);
+  static std::unique_ptr<EpisodeWriter> build(const std::string& path, const StoreSpec& spec, bool overwrite,
+                                              bool for_append);
   // Renames the store built aside to final_path_; false when another writer created it meanwhile.
   bool move_into_place();
   void open_existing(const std::string& path);
   void load_state();
   nlohmann::json root_attrs() const;
 
-  std::string path_;         // where the store's files are now
-  std::string staging_;      // the folder a new store is built in until it is moved into place (else empty)
-  std::string final_path_;   // where a new store goes
-  bool overwrite_ = false;   // a new store replaces an old one at final_path_
+  std::string path_;        // where the store's files are now
+  std::string staging_;     // the folder a new store is built in until it is moved into place (else empty)
+  std::string final_path_;  // where a new store goes
+  bool overwrite_ = false;  // a new store replaces an old one at final_path_
   StoreSpec spec_;
   std::unique_ptr<FileLock> lock_;
   std::vector<std::unique_ptr<Column>> columns_;  // data/, ragged/ and meta/ arrays
   std::map<std::string, Column*> by_key_;
-  Column* ends_ = nullptr;                         // meta/episode_ends
-  Column* episode_task_ = nullptr;                 // meta/episode_task
-  Column* episode_source_ = nullptr;               // meta/episode_source
-  std::vector<int64_t> episode_ends_;              // (episodes,) committed + pending
+  Column* ends_ = nullptr;             // meta/episode_ends
+  Column* episode_task_ = nullptr;     // meta/episode_task
+  Column* episode_source_ = nullptr;   // meta/episode_source
+  std::vector<int64_t> episode_ends_;  // (episodes,) committed + pending
   int64_t committed_episodes_ = 0;
   std::vector<std::string> tasks_;
   size_t committed_tasks_ = 0;
@@ -136,7 +138,7 @@ class EpisodeWriter {
   nlohmann::json committed_sets_ = nlohmann::json::object();
   nlohmann::json metadata_ = nlohmann::json::object();
   nlohmann::json committed_metadata_ = nlohmann::json::object();
-  nlohmann::json created_;                         // creation record kept in the attrs
+  nlohmann::json created_;  // creation record kept in the attrs
   int threads_ = 0;
 };
 

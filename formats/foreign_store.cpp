@@ -37,13 +37,15 @@ std::string trim(const std::string& s) {
 
 std::string unquote(const std::string& s) {
   std::string t = trim(s);
-  if (t.size() >= 2 && (t.front() == '"' || t.front() == '\'') && t.back() == t.front()) return t.substr(1, t.size() - 2);
+  if (t.size() >= 2 && (t.front() == '"' || t.front() == '\'') && t.back() == t.front())
+    return t.substr(1, t.size() - 2);
   return t;
 }
 
 // camera name of an image array: robomimic's robot0_eye_in_hand_image -> eye_in_hand, agentview_rgb -> agentview
 std::string camera_name(std::string name, const char* suffix) {
-  if (ends_with(name, suffix) && name.size() > std::string(suffix).size()) name = name.substr(0, name.size() - std::string(suffix).size());
+  if (ends_with(name, suffix) && name.size() > std::string(suffix).size())
+    name = name.substr(0, name.size() - std::string(suffix).size());
   if (starts_with(name, "robot0_") && name.size() > 7) name = name.substr(7);
   return name;
 }
@@ -77,7 +79,8 @@ std::string role_of_key(const std::string& key) {
 std::string key_of_role(const std::string& array, const std::string& role, const std::string& subject) {
   auto colon = role.find(':');
   std::string kind = role.substr(0, colon), name = colon == std::string::npos ? "" : role.substr(colon + 1);
-  OMLA_CHECK(colon == std::string::npos || !name.empty(), subject, "role '" << role << "' of array '" << array << "' has an empty name");
+  OMLA_CHECK(colon == std::string::npos || !name.empty(), subject,
+             "role '" << role << "' of array '" << array << "' has an empty name");
   if (kind == "camera") return "observation.images." + (name.empty() ? camera_name(array, "_image") : name);
   if (kind == "depth") return "observation.depth." + (name.empty() ? camera_name(array, "_depth") : name);
   if (kind == "proprio" || kind == "state") return name.empty() ? "observation.state" : "observation.state." + name;
@@ -85,9 +88,10 @@ std::string key_of_role(const std::string& array, const std::string& role, const
   if (kind == "action" && name.empty()) return "action";
   if (kind == "ignore") return "";
   OMLA_CHECK(role.find('.') != std::string::npos && colon == std::string::npos, subject,
-             "unknown role '" << role << "' for array '" << array
-                              << "': use camera[:name], depth[:name], proprio[:name], lowdim[:name], action, ignore or a store key "
-                                 "such as observation.images.front");
+             "unknown role '"
+                 << role << "' for array '" << array
+                 << "': use camera[:name], depth[:name], proprio[:name], lowdim[:name], action, ignore or a store key "
+                    "such as observation.images.front");
   return role;
 }
 
@@ -97,7 +101,8 @@ std::string inferred_key(const std::string& array, const ArrayMeta& m) {
   if (starts_with(array, "observation.")) return array;
   if (m.dtype.kind == 'u' && m.dtype.size == 1 && m.ndim() == 4 && m.shape[3] == 3)
     return "observation.images." + camera_name(camera_name(array, "_image"), "_rgb");
-  if (m.dtype.kind == 'u' && m.dtype.size == 2 && m.ndim() == 3) return "observation.depth." + camera_name(array, "_depth");
+  if (m.dtype.kind == 'u' && m.dtype.size == 2 && m.ndim() == 3)
+    return "observation.depth." + camera_name(array, "_depth");
   auto known = known_state_keys().find(array);
   if (known != known_state_keys().end()) return known->second;
   return "observation." + array;
@@ -123,7 +128,8 @@ void set_default_foreign_options(const ForeignOptions& options) {
   defaults() = options;
 }
 
-std::vector<std::pair<std::string, std::string>> parse_foreign_map(const std::vector<std::string>& values, const std::string& subject) {
+std::vector<std::pair<std::string, std::string>> parse_foreign_map(const std::vector<std::string>& values,
+                                                                   const std::string& subject) {
   std::vector<std::pair<std::string, std::string>> out;
   auto add = [&](const std::string& array, const std::string& role, const std::string& where) {
     OMLA_CHECK(!array.empty() && !role.empty(), where, "a mapping is ARRAY=ROLE, got '" << array << "=" << role << "'");
@@ -160,7 +166,8 @@ std::vector<std::pair<std::string, std::string>> parse_foreign_map(const std::ve
       line = trim(line);
       if (line.empty() || line[0] == '#' || line == "[map]") continue;
       auto e = line.find('=');
-      OMLA_CHECK(e != std::string::npos, v + ":" + std::to_string(line_no), "expected array = \"role\", got '" << line << "'");
+      OMLA_CHECK(e != std::string::npos, v + ":" + std::to_string(line_no),
+                 "expected array = \"role\", got '" << line << "'");
       add(unquote(line.substr(0, e)), unquote(line.substr(e + 1)), v + ":" + std::to_string(line_no));
     }
   }
@@ -178,7 +185,8 @@ ForeignLayout infer_foreign_layout(const std::string& path, int64_t num_steps, c
   layout.spec.fps = o.fps;
   std::vector<std::string> arrays;
   for (auto& entry : fs::directory_iterator(path + "/data"))
-    if (entry.is_directory() && fs::exists(entry.path() / ".zarray")) arrays.push_back(entry.path().filename().string());
+    if (entry.is_directory() && fs::exists(entry.path() / ".zarray"))
+      arrays.push_back(entry.path().filename().string());
   std::sort(arrays.begin(), arrays.end());
   std::map<std::string, std::string> explicit_role;
   for (auto& [array, role] : o.map) {
@@ -192,21 +200,23 @@ ForeignLayout infer_foreign_layout(const std::string& path, int64_t num_steps, c
     std::string rel = "data/" + array;
     auto meta = ZarrArray::open(path + "/" + rel).meta();
     auto given = explicit_role.find(array);
-    std::string key = given != explicit_role.end() ? key_of_role(array, given->second, "--map") : inferred_key(array, meta);
+    std::string key =
+        given != explicit_role.end() ? key_of_role(array, given->second, "--map") : inferred_key(array, meta);
     if (key.empty()) {
       layout.notes.push_back(rel + ": ignored (--map)");
       continue;
     }
     if (meta.ndim() < 1 || meta.shape[0] < num_steps) {
       OMLA_CHECK(given == explicit_role.end(), rel,
-                 "--map names this array but it has " << (meta.ndim() ? meta.shape[0] : 0) << " rows, fewer than the " << num_steps
-                                                      << " steps of meta/episode_ends");
+                 "--map names this array but it has " << (meta.ndim() ? meta.shape[0] : 0) << " rows, fewer than the "
+                                                      << num_steps << " steps of meta/episode_ends");
       layout.notes.push_back(rel + ": skipped (not one row per step)");
       continue;
     }
     auto clash = source_of_key.find(key);
     OMLA_CHECK(clash == source_of_key.end(), "--map",
-               "arrays '" << clash->second << "' and '" << array << "' would both be '" << key << "'; name one with --map ARRAY=ROLE");
+               "arrays '" << clash->second << "' and '" << array << "' would both be '" << key
+                          << "'; name one with --map ARRAY=ROLE");
     source_of_key[key] = array;
     FeatureSpec f;
     f.key = key;
@@ -242,12 +252,14 @@ ForeignLayout infer_foreign_layout(const std::string& path, int64_t num_steps, c
   fps << "fps " << o.fps << " assumed (the store does not record its rate)";
   layout.notes.push_back(fps.str());
   std::string source = fs::absolute(path).lexically_normal().string();
-  layout.attrs = {{"format_version", kStoreFormatVersion},
-                  {"fps", o.fps},
-                  {"features", features},
-                  {"tasks", nlohmann::json::array({{{"instruction", layout.task}}})},
-                  {"sources", nlohmann::json::array({{{"path", source}, {"converter", "read in place (foreign store)"}}})},
-                  {"foreign", {{"layout", "diffusion_policy ReplayBuffer"}, {"arrays", layout.array_paths}, {"notes", layout.notes}}}};
+  layout.attrs = {
+      {"format_version", kStoreFormatVersion},
+      {"fps", o.fps},
+      {"features", features},
+      {"tasks", nlohmann::json::array({{{"instruction", layout.task}}})},
+      {"sources", nlohmann::json::array({{{"path", source}, {"converter", "read in place (foreign store)"}}})},
+      {"foreign",
+       {{"layout", "diffusion_policy ReplayBuffer"}, {"arrays", layout.array_paths}, {"notes", layout.notes}}}};
   return layout;
 }
 

@@ -11,7 +11,8 @@ RowAppender::RowAppender(ZarrArray array, int64_t committed_rows) : array_(std::
   const auto& m = array_.meta();
   OMLA_CHECK(m.ndim() >= 1, array_.dir(), "appendable arrays need a first (row) axis");
   for (int d = 1; d < m.ndim(); ++d)
-    OMLA_CHECK(m.chunks[d] == std::max<int64_t>(1, m.shape[d]), array_.dir(), "appendable arrays must be chunked along the first axis only");
+    OMLA_CHECK(m.chunks[d] == std::max<int64_t>(1, m.shape[d]), array_.dir(),
+               "appendable arrays must be chunked along the first axis only");
   OMLA_CHECK(m.shape[0] >= committed_rows, array_.dir(),
              "array has " << m.shape[0] << " rows but " << committed_rows << " are committed (truncated array?)");
   row_bytes_ = size_t(m.row_elements()) * size_t(m.dtype.size);
@@ -22,7 +23,8 @@ RowAppender::RowAppender(ZarrArray array, int64_t committed_rows) : array_(std::
   if (have) manifest_rows_ = have->rows;
   if (manifest_ && have) {
     // chunks complete at the commit never change; the partly filled one is rewritten at the next publish
-    records_.assign(have->chunks.begin(), have->chunks.begin() + std::min<int64_t>(int64_t(have->chunks.size()), committed_rows / chunk_rows_));
+    records_.assign(have->chunks.begin(), have->chunks.begin() + std::min<int64_t>(int64_t(have->chunks.size()),
+                                                                                   committed_rows / chunk_rows_));
   }
   load_tail();
 }
@@ -36,10 +38,8 @@ std::vector<int64_t> RowAppender::tail_index_vec() const {
 void RowAppender::load_tail() {
   tail_index_ = rows_ / chunk_rows_;
   tail_.assign(array_.meta().chunk_bytes(), 0);
-  if (rows_ % chunk_rows_ != 0)
-    array_.read_chunk(tail_index_vec(), tail_.data());
-  else
-    array_.meta().fill(tail_.data(), size_t(array_.meta().chunk_elements()));
+  if (rows_ % chunk_rows_ != 0) array_.read_chunk(tail_index_vec(), tail_.data());
+  else array_.meta().fill(tail_.data(), size_t(array_.meta().chunk_elements()));
   // a partly filled chunk is written again at the next publish, so its record is that write's
   dirty_ = rows_ % chunk_rows_ != 0;
   if (manifest_) records_.resize(size_t(tail_index_));
@@ -49,7 +49,8 @@ void RowAppender::write_tail() {
   // rows past the end of a partly filled chunk read as the fill value (the tail is not refilled per chunk)
   const int64_t filled = rows_ - tail_index_ * chunk_rows_;
   if (filled < chunk_rows_)
-    array_.meta().fill(tail_.data() + size_t(filled) * row_bytes_, size_t(chunk_rows_ - filled) * size_t(array_.meta().row_elements()));
+    array_.meta().fill(tail_.data() + size_t(filled) * row_bytes_,
+                       size_t(chunk_rows_ - filled) * size_t(array_.meta().row_elements()));
   write_chunk_at_tail(tail_.data());
 }
 
@@ -95,7 +96,8 @@ void RowAppender::flush_chunks() {
 
 bool RowAppender::published() const {
   // an empty array needs no manifest until its first publish
-  return array_.meta().shape[0] == rows_ && (!manifest_ || manifest_rows_ == rows_ || (rows_ == 0 && manifest_rows_ < 0));
+  return array_.meta().shape[0] == rows_ &&
+         (!manifest_ || manifest_rows_ == rows_ || (rows_ == 0 && manifest_rows_ < 0));
 }
 
 void RowAppender::write_shape(bool sync) {

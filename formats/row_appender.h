@@ -47,8 +47,8 @@ class RowAppender {
   std::vector<int64_t> tail_index_vec() const;
 
   ZarrArray array_;
-  size_t row_bytes_ = 0;       // bytes per first-axis row
-  int64_t chunk_rows_ = 1;     // rows per chunk
+  size_t row_bytes_ = 0;    // bytes per first-axis row
+  int64_t chunk_rows_ = 1;  // rows per chunk
   int64_t rows_ = 0;
   int64_t committed_ = 0;
   int64_t tail_index_ = 0;     // chunk holding row rows_

@@ -46,7 +46,8 @@ StoreSummary summarize_store(const std::string& path) {
   // the size on disk counts every file: arrays, metadata and non-array files such as faiss indexes
   for (auto& f : fs::recursive_directory_iterator(path))
     if (f.is_regular_file()) s.bytes_on_disk += f.file_size();
-  std::sort(s.arrays.begin(), s.arrays.end(), [](const ArraySummary& a, const ArraySummary& b) { return a.path < b.path; });
+  std::sort(s.arrays.begin(), s.arrays.end(),
+            [](const ArraySummary& a, const ArraySummary& b) { return a.path < b.path; });
   return s;
 }
 
@@ -70,22 +71,24 @@ void print_store_summary(const StoreSummary& s, std::ostream& out) {
   }
   out << "tasks      : " << s.tasks.size() << " (numbered from 1, as --tasks takes them)\n";
   for (size_t t = 0; t < s.tasks.size(); ++t)
-    out << "  " << std::setw(3) << t + 1 << "  " << std::setw(4) << s.episodes_per_task[t] << " episodes  " << s.tasks[t] << "\n";
+    out << "  " << std::setw(3) << t + 1 << "  " << std::setw(4) << s.episodes_per_task[t] << " episodes  "
+        << s.tasks[t] << "\n";
   out << "arrays     : " << s.arrays.size() << "\n";
   size_t w = 5;
   for (auto& a : s.arrays) w = std::max(w, a.path.size());
-  out << "  " << std::left << std::setw(int(w)) << "array" << "  " << std::setw(6) << "dtype" << std::setw(22) << "shape"
-      << std::setw(18) << "chunks" << std::setw(14) << "codec" << std::right << std::setw(11) << "on disk" << std::setw(8)
-      << "ratio" << "\n";
+  out << "  " << std::left << std::setw(int(w)) << "array"
+      << "  " << std::setw(6) << "dtype" << std::setw(22) << "shape" << std::setw(18) << "chunks" << std::setw(14)
+      << "codec" << std::right << std::setw(11) << "on disk" << std::setw(8) << "ratio"
+      << "\n";
   for (auto& a : s.arrays) {
     char ratio[16];
     if (a.bytes_on_disk > 0)
       std::snprintf(ratio, sizeof ratio, "%.2fx", double(a.bytes_decoded) / double(a.bytes_on_disk));
-    else
-      std::snprintf(ratio, sizeof ratio, "-");
-    out << "  " << std::left << std::setw(int(w)) << a.path << "  " << std::setw(6) << a.meta.dtype.str() << std::setw(22)
-        << shape_str(a.meta.shape) << std::setw(18) << shape_str(a.meta.chunks) << std::setw(14) << a.meta.compressor.str()
-        << std::right << std::setw(11) << humanize_bytes(double(a.bytes_on_disk)) << std::setw(8) << ratio << "\n";
+    else std::snprintf(ratio, sizeof ratio, "-");
+    out << "  " << std::left << std::setw(int(w)) << a.path << "  " << std::setw(6) << a.meta.dtype.str()
+        << std::setw(22) << shape_str(a.meta.shape) << std::setw(18) << shape_str(a.meta.chunks) << std::setw(14)
+        << a.meta.compressor.str() << std::right << std::setw(11) << humanize_bytes(double(a.bytes_on_disk))
+        << std::setw(8) << ratio << "\n";
   }
 }
 

@@ -11,10 +11,10 @@
 namespace omla::formats {
 
 struct ArraySummary {
-  std::string path;              // relative to the store root: "data/action"
+  std::string path;  // relative to the store root: "data/action"
   ArrayMeta meta;
-  uint64_t bytes_on_disk = 0;    // chunk files
-  uint64_t bytes_decoded = 0;    // elements * itemsize
+  uint64_t bytes_on_disk = 0;  // chunk files
+  uint64_t bytes_decoded = 0;  // elements * itemsize
   int64_t chunk_files = 0;
 };
 
@@ -27,7 +27,7 @@ struct StoreSummary {
   std::vector<int64_t> episodes_per_task;  // (tasks,)
   int64_t min_length = 0, max_length = 0;
   int64_t sources = 0;
-  std::vector<ArraySummary> arrays;        // every array under the root, sorted by path
+  std::vector<ArraySummary> arrays;  // every array under the root, sorted by path
   uint64_t bytes_on_disk = 0;
   std::vector<std::string> foreign_notes;  // a foreign store (diffusion_policy layout): what was inferred
 };

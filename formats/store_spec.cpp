@@ -56,8 +56,10 @@ FeatureSpec FeatureSpec::from_json(const std::string& key, const nlohmann::json&
   if (j.contains("names") && j["names"].is_array())
     for (auto& n : j["names"])
       if (n.is_string()) f.names.push_back(n.get<std::string>());
-  if (j.contains("codec") && j["codec"].is_string()) f.compressor = Compressor::parse(j["codec"].get<std::string>(), subject);
-  if (j.contains("chunk_steps") && j["chunk_steps"].is_number_integer()) f.chunk_steps = j["chunk_steps"].get<int64_t>();
+  if (j.contains("codec") && j["codec"].is_string())
+    f.compressor = Compressor::parse(j["codec"].get<std::string>(), subject);
+  if (j.contains("chunk_steps") && j["chunk_steps"].is_number_integer())
+    f.chunk_steps = j["chunk_steps"].get<int64_t>();
   f.ragged = j.value("ragged", false);
   return f;
 }
@@ -72,11 +74,13 @@ std::vector<std::string> task_instructions(const nlohmann::json& o, const std::s
   std::vector<std::string> out;
   if (!o.contains("tasks")) return out;
   const auto& tasks = o["tasks"];
-  OMLA_CHECK(tasks.is_array(), subject, "field omla.tasks must be a list of {\"instruction\": ...} objects, not " << tasks.type_name());
+  OMLA_CHECK(tasks.is_array(), subject,
+             "field omla.tasks must be a list of {\"instruction\": ...} objects, not " << tasks.type_name());
   for (size_t i = 0; i < tasks.size(); ++i) {
     const auto& t = tasks[i];
-    OMLA_CHECK(t.is_object() && t.contains("instruction") && t["instruction"].is_string(), subject,
-               "field omla.tasks[" << i << "] must be an object with a text \"instruction\", not " << t.dump().substr(0, 60));
+    OMLA_CHECK(
+        t.is_object() && t.contains("instruction") && t["instruction"].is_string(), subject,
+        "field omla.tasks[" << i << "] must be an object with a text \"instruction\", not " << t.dump().substr(0, 60));
     out.push_back(t["instruction"].get<std::string>());
   }
   return out;

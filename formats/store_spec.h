@@ -30,10 +30,10 @@ struct FeatureSpec {
   std::vector<int64_t> shape;      // per-step shape: (128, 128, 3) or (7,)
   std::vector<std::string> names;  // optional element names (LeRobot "names")
   Compressor compressor = Compressor::zstd(3);
-  int64_t chunk_steps = 0;         // steps per chunk; 0 = chosen from the row size
-  bool ragged = false;             // a variable number of `shape` rows per step (point clouds)
+  int64_t chunk_steps = 0;  // steps per chunk; 0 = chosen from the row size
+  bool ragged = false;      // a variable number of `shape` rows per step (point clouds)
 
-  int64_t row_elements() const;    // product of shape
+  int64_t row_elements() const;  // product of shape
   size_t row_bytes() const { return size_t(row_elements()) * size_t(dtype.size); }
   // Steps per chunk: as given, or about 256 KiB per chunk (images: a few frames; low-dim: many).
   int64_t resolved_chunk_steps() const;
@@ -55,7 +55,7 @@ struct StoreSpec {
 std::vector<std::string> task_instructions(const nlohmann::json& omla_attrs, const std::string& subject);
 
 // Layout names (relative to the store root).
-std::string data_array_path(const std::string& key);    // "data/<key>"
+std::string data_array_path(const std::string& key);     // "data/<key>"
 std::string ragged_values_path(const std::string& key);  // "ragged/<key>/values"
 std::string ragged_ends_path(const std::string& key);    // "ragged/<key>/step_ends"
 

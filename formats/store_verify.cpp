@@ -58,7 +58,8 @@ VerifyReport verify_store(const std::string& path, int threads) {
   }
   std::vector<std::string> arrays;
   for (auto it = fs::recursive_directory_iterator(path); it != fs::recursive_directory_iterator(); ++it)
-    if (it->is_directory() && fs::exists(it->path() / ".zarray")) arrays.push_back(fs::relative(it->path(), path).string());
+    if (it->is_directory() && fs::exists(it->path() / ".zarray"))
+      arrays.push_back(fs::relative(it->path(), path).string());
   std::sort(arrays.begin(), arrays.end());
   std::mutex m;
   auto problem = [&](const std::string& line) {
@@ -85,7 +86,8 @@ VerifyReport verify_store(const std::string& path, int threads) {
     r.arrays++;
     const ChunkManifest* manifest = a.manifest();
     if (!manifest && rows > 0)
-      r.notes.push_back(rel + ": no chunk manifest (a foreign store, or written by an older omla): missing chunks read as " +
+      r.notes.push_back(rel +
+                        ": no chunk manifest (a foreign store, or written by an older omla): missing chunks read as " +
                         meta.fill_value.dump() + ", sizes and checksums unknown");
     const int64_t per = meta.chunks[0], n = (rows + per - 1) / per;
     if (manifest && int64_t(manifest->chunks.size()) < n)
@@ -110,15 +112,16 @@ VerifyReport verify_store(const std::string& path, int threads) {
       }
       const bool listed = manifest && i < int64_t(manifest->chunks.size());
       if (!exists) {
-        problem(chunk + ": missing (rows " + std::to_string(i * per) + ".." + std::to_string(std::min(rows, (i + 1) * per) - 1) +
+        problem(chunk + ": missing (rows " + std::to_string(i * per) + ".." +
+                std::to_string(std::min(rows, (i + 1) * per) - 1) +
                 (listed ? " were written by a commit" : " read as fill values") + ")");
         return;
       }
       if (listed && i < manifest->complete()) {
         const ChunkRecord& want = manifest->chunks[size_t(i)];
         if (bytes.size() != want.size) {
-          problem(chunk + ": " + std::to_string(bytes.size()) + " bytes, the commit wrote " + std::to_string(want.size) +
-                  " (altered or truncated)");
+          problem(chunk + ": " + std::to_string(bytes.size()) + " bytes, the commit wrote " +
+                  std::to_string(want.size) + " (altered or truncated)");
           return;
         }
         if (crc32_of(bytes.data(), bytes.size()) != want.crc) {
@@ -135,14 +138,14 @@ VerifyReport verify_store(const std::string& path, int threads) {
       }
       if (meta.dtype.big_endian) byteswap(decoded.data(), size_t(meta.chunk_elements()), meta.dtype.size);
       if (listed && i == manifest->complete() && manifest->tail_rows() > 0 &&
-          crc32_of(decoded.data(), size_t(manifest->tail_rows()) * size_t(meta.row_elements()) * size_t(meta.dtype.size)) !=
-              manifest->tail_crc)
+          crc32_of(decoded.data(), size_t(manifest->tail_rows()) * size_t(meta.row_elements()) *
+                                       size_t(meta.dtype.size)) != manifest->tail_crc)
         problem(chunk + ": its committed rows differ from what the commit wrote (CRC-32 mismatch: altered)");
       const int64_t used_rows = std::min(rows, (i + 1) * per) - i * per;
       int64_t bad = count_non_finite(meta, decoded.data(), used_rows * meta.row_elements());
       if (bad > 0)
-        problem(chunk + ": " + std::to_string(bad) + " non-finite values (NaN or infinite) in rows " + std::to_string(i * per) + ".." +
-                std::to_string(i * per + used_rows - 1));
+        problem(chunk + ": " + std::to_string(bad) + " non-finite values (NaN or infinite) in rows " +
+                std::to_string(i * per) + ".." + std::to_string(i * per + used_rows - 1));
     });
   }
   std::sort(r.problems.begin(), r.problems.end());

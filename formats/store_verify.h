@@ -9,9 +9,9 @@ namespace omla::formats {
 
 struct VerifyReport {
   std::string path;
-  int64_t arrays = 0;               // arrays checked
-  int64_t chunks = 0;               // chunk files read
-  uint64_t bytes = 0;               // bytes read
+  int64_t arrays = 0;                 // arrays checked
+  int64_t chunks = 0;                 // chunk files read
+  uint64_t bytes = 0;                 // bytes read
   std::vector<std::string> problems;  // one line each, naming the array or chunk file; empty = sound
   std::vector<std::string> notes;     // what could not be checked (no manifest: a foreign or older store)
 };

@@ -30,10 +30,14 @@ void write_synthetic_store(const std::string& path, const SyntheticStoreOptions&
   StoreSpec spec;
   spec.fps = 20;
   const int S = o.image_size;
-  const auto& cameras = default_camera_keys();  // agent view, wrist
+  const auto& cameras = default_camera_keys();   // agent view, wrist
   const auto& proprio = default_proprio_keys();  // joint (7), gripper (2)
   for (const auto& cam : cameras)
-    spec.features.push_back({cam, dtype_u8(), {S, S, 3}, {"height", "width", "channel"}, Compressor::parse(o.image_codec, "--image-codec")});
+    spec.features.push_back({cam,
+                             dtype_u8(),
+                             {S, S, 3},
+                             {"height", "width", "channel"},
+                             Compressor::parse(o.image_codec, "--image-codec")});
   Compressor low = Compressor::parse(o.lowdim_codec, "--lowdim-codec");
   spec.features.push_back({proprio[0], dtype_f32(), {7}, {}, low});
   spec.features.push_back({proprio[1], dtype_f32(), {2}, {}, low});
@@ -41,7 +45,8 @@ void write_synthetic_store(const std::string& path, const SyntheticStoreOptions&
   // written aside and moved into place at the end: a killed run leaves the old store (or none), never a part
   auto writer = EpisodeWriter::create_staged(path, spec, overwrite);
   std::vector<int64_t> tasks;
-  for (int64_t t = 0; t < o.tasks; ++t) tasks.push_back(writer->add_task("synthetic task " + std::to_string(t) + ": move the block"));
+  for (int64_t t = 0; t < o.tasks; ++t)
+    tasks.push_back(writer->add_task("synthetic task " + std::to_string(t) + ": move the block"));
   Progress progress("synth", o.episodes, "episodes");
   Rng rng(o.seed);
   for (int64_t e = 0; e < o.episodes; ++e) {

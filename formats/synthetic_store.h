@@ -11,10 +11,10 @@
 namespace omla::formats {
 
 struct SyntheticStoreOptions {
-  int64_t episodes = 20;          // episodes to write
-  int64_t steps = 150;            // steps per episode (each episode varies by up to +-10%)
-  int64_t tasks = 2;              // tasks, round-robin over episodes
-  int image_size = 128;           // images are (image_size, image_size, 3) uint8, two cameras
+  int64_t episodes = 20;  // episodes to write
+  int64_t steps = 150;    // steps per episode (each episode varies by up to +-10%)
+  int64_t tasks = 2;      // tasks, round-robin over episodes
+  int image_size = 128;   // images are (image_size, image_size, 3) uint8, two cameras
   std::string image_codec = "blosc:zstd:5";
   std::string lowdim_codec = "zstd:3";
   uint64_t seed = 0;

@@ -8,11 +8,12 @@
 
 namespace omla::formats {
 
-WindowSampler::WindowSampler(const WindowSpec& spec, const std::vector<int64_t>& episode_ends, std::vector<int64_t> episodes)
+WindowSampler::WindowSampler(const WindowSpec& spec, const std::vector<int64_t>& episode_ends,
+                             std::vector<int64_t> episodes)
     : spec_(spec), episodes_(std::move(episodes)) {
   OMLA_CHECK(spec.length >= 1, "window length", "windows need at least one step");
-  OMLA_CHECK(spec.pad_before >= 0 && spec.pad_before < spec.length && spec.resolved_pad_after() < spec.length, "window padding",
-             "padding must be between 0 and length - 1");
+  OMLA_CHECK(spec.pad_before >= 0 && spec.pad_before < spec.length && spec.resolved_pad_after() < spec.length,
+             "window padding", "padding must be between 0 and length - 1");
   starts_.resize(episode_ends.size());
   lengths_.resize(episode_ends.size());
   for (size_t e = 0; e < episode_ends.size(); ++e) {
@@ -33,7 +34,8 @@ WindowSampler::WindowSampler(const WindowSpec& spec, const std::vector<int64_t>&
 }
 
 Window WindowSampler::window(int64_t i) const {
-  OMLA_CHECK(i >= 0 && i < num_windows(), "window", "window " << i << " is out of range (" << num_windows() << " windows)");
+  OMLA_CHECK(i >= 0 && i < num_windows(), "window",
+             "window " << i << " is out of range (" << num_windows() << " windows)");
   size_t k = size_t(std::upper_bound(cumulative_.begin(), cumulative_.end(), i) - cumulative_.begin());
   int64_t before = k ? cumulative_[k - 1] : 0;
   return Window{episodes_[k], i - before - spec_.pad_before};

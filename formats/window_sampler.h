@@ -11,10 +11,10 @@ namespace omla::formats {
 
 // How windows are formed and drawn.
 struct WindowSpec {
-  int length = 10;          // C, steps per window
-  int pad_before = 0;       // steps a window may start before its episode (repeating the first frame)
-  int pad_after = -1;       // steps it may run past the end (repeating the last frame); -1 = length - 1
-  bool per_episode = false; // draw uniformly over episodes (then a window within), not over windows
+  int length = 10;           // C, steps per window
+  int pad_before = 0;        // steps a window may start before its episode (repeating the first frame)
+  int pad_after = -1;        // steps it may run past the end (repeating the last frame); -1 = length - 1
+  bool per_episode = false;  // draw uniformly over episodes (then a window within), not over windows
 
   int resolved_pad_after() const { return pad_after < 0 ? length - 1 : pad_after; }
 };

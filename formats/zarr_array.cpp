@@ -51,11 +51,13 @@ double fill_as_double(const nlohmann::json& f) {
 
 ArrayMeta ArrayMeta::from_json(const nlohmann::json& j, const std::string& subject) {
   OMLA_CHECK(j.is_object(), subject, ".zarray is not a JSON object");
-  OMLA_CHECK(j.contains("zarr_format") && j["zarr_format"] == 2, subject, "not a Zarr v2 array (zarr_format must be 2)");
+  OMLA_CHECK(j.contains("zarr_format") && j["zarr_format"] == 2, subject,
+             "not a Zarr v2 array (zarr_format must be 2)");
   ArrayMeta m;
   m.shape = int_list(j, "shape", subject);
   m.chunks = int_list(j, "chunks", subject);
-  OMLA_CHECK(m.shape.size() <= size_t(kMaxRank), subject, "array has " << m.shape.size() << " dimensions (at most " << kMaxRank << ")");
+  OMLA_CHECK(m.shape.size() <= size_t(kMaxRank), subject,
+             "array has " << m.shape.size() << " dimensions (at most " << kMaxRank << ")");
   OMLA_CHECK(m.shape.size() == m.chunks.size(), subject,
              "shape has " << m.shape.size() << " dimensions but chunks has " << m.chunks.size());
   for (size_t d = 0; d < m.shape.size(); ++d) {
@@ -70,13 +72,14 @@ ArrayMeta ArrayMeta::from_json(const nlohmann::json& j, const std::string& subje
     bytes *= c;
   }
   m.compressor = Compressor::from_json(j.value("compressor", nlohmann::json()), subject);
-  OMLA_CHECK(!j.contains("filters") || j["filters"].is_null() || (j["filters"].is_array() && j["filters"].empty()), subject,
-             "filters are not supported");
+  OMLA_CHECK(!j.contains("filters") || j["filters"].is_null() || (j["filters"].is_array() && j["filters"].empty()),
+             subject, "filters are not supported");
   std::string order = j.value("order", std::string("C"));
   OMLA_CHECK(order == "C", subject, "order '" << order << "' is not supported (only C order)");
   m.fill_value = j.value("fill_value", nlohmann::json());
   OMLA_CHECK(m.fill_value.is_null() || m.fill_value.is_number() || m.fill_value.is_boolean() ||
-                 (m.fill_value.is_string() && (m.fill_value == "NaN" || m.fill_value == "Infinity" || m.fill_value == "-Infinity")),
+                 (m.fill_value.is_string() &&
+                  (m.fill_value == "NaN" || m.fill_value == "Infinity" || m.fill_value == "-Infinity")),
              subject, "fill_value " << m.fill_value.dump() << " is not a number");
   m.separator = j.value("dimension_separator", std::string("."));
   OMLA_CHECK(m.separator == "." || m.separator == "/", subject, "dimension_separator must be \".\" or \"/\"");
@@ -170,14 +173,12 @@ ZarrArray ZarrArray::create(const std::string& dir, const ArrayMeta& meta) {
   ZarrArray a;
   a.dir_ = dir;
   a.meta_ = ArrayMeta::from_json(meta.to_json(), dir + "/.zarray");  // validates
-  std::remove((dir + "/" + ChunkManifest::kFile).c_str());  // a replaced array's record no longer holds
+  std::remove((dir + "/" + ChunkManifest::kFile).c_str());           // a replaced array's record no longer holds
   a.write_meta(true);
   return a;
 }
 
-void ZarrArray::write_meta(bool sync) const {
-  write_file_atomic(dir_ + "/.zarray", meta_.to_json().dump(4), sync);
-}
+void ZarrArray::write_meta(bool sync) const { write_file_atomic(dir_ + "/.zarray", meta_.to_json().dump(4), sync); }
 
 void ZarrArray::set_shape(const std::vector<int64_t>& shape, bool sync) {
   OMLA_CHECK(shape.size() == meta_.shape.size(), dir_, "new shape has another rank");
@@ -203,8 +204,8 @@ void ZarrArray::check_against_manifest(const std::vector<int64_t>& index, bool e
   if (i < 0 || i >= int64_t(manifest_->chunks.size())) return;
   const auto& want = manifest_->chunks[size_t(i)];
   OMLA_CHECK(exists, chunk_path(index),
-             "chunk file is missing, but a commit wrote it (" << want.size << " bytes): the store is damaged (`omla verify "
-                                                               << dir_ << "` lists what)");
+             "chunk file is missing, but a commit wrote it ("
+                 << want.size << " bytes): the store is damaged (`omla verify " << dir_ << "` lists what)");
   OMLA_CHECK(i >= manifest_->complete() || size == want.size, chunk_path(index),
              "chunk file has " << size << " bytes, but the commit wrote " << want.size
                                << ": altered or truncated (`omla verify` checks every chunk)");
@@ -250,10 +251,8 @@ void copy_chunk_to_box(const uint8_t* chunk, const std::vector<int64_t>& chunk_s
                        const std::vector<int64_t>& box_count, size_t itemsize, bool to_chunk) {
   int nd = int(chunk_shape.size());
   if (nd == 0) {
-    if (to_chunk)
-      std::memcpy(const_cast<uint8_t*>(chunk), box, itemsize);
-    else
-      std::memcpy(box, chunk, itemsize);
+    if (to_chunk) std::memcpy(const_cast<uint8_t*>(chunk), box, itemsize);
+    else std::memcpy(box, chunk, itemsize);
     return;
   }
   // intersection in absolute coordinates
@@ -287,10 +286,8 @@ void copy_chunk_to_box(const uint8_t* chunk, const std::vector<int64_t>& chunk_s
     }
     coff += (lo[inner] - chunk_start[inner]) * cstride[inner];
     boff += (lo[inner] - box_start[inner]) * bstride[inner];
-    if (to_chunk)
-      std::memcpy(const_cast<uint8_t*>(chunk) + coff * itemsize, box + boff * itemsize, run_bytes);
-    else
-      std::memcpy(box + boff * itemsize, chunk + coff * itemsize, run_bytes);
+    if (to_chunk) std::memcpy(const_cast<uint8_t*>(chunk) + coff * itemsize, box + boff * itemsize, run_bytes);
+    else std::memcpy(box + boff * itemsize, chunk + coff * itemsize, run_bytes);
     int d = inner - 1;
     while (d >= 0) {
       if (++pos[d] < hi[d]) break;
@@ -301,13 +298,14 @@ void copy_chunk_to_box(const uint8_t* chunk, const std::vector<int64_t>& chunk_s
   }
 }
 
-void ZarrArray::read(const std::vector<int64_t>& start, const std::vector<int64_t>& count, void* dst, int threads) const {
+void ZarrArray::read(const std::vector<int64_t>& start, const std::vector<int64_t>& count, void* dst,
+                     int threads) const {
   int nd = meta_.ndim();
   OMLA_CHECK(int(start.size()) == nd && int(count.size()) == nd, dir_, "read region has the wrong rank");
   for (int d = 0; d < nd; ++d)
     OMLA_CHECK(start[d] >= 0 && count[d] >= 0 && start[d] + count[d] <= meta_.shape[d], dir_,
-               "read region [" << start[d] << ", " << start[d] + count[d] << ") is outside dimension " << d << " of size "
-                               << meta_.shape[d]);
+               "read region [" << start[d] << ", " << start[d] + count[d] << ") is outside dimension " << d
+                               << " of size " << meta_.shape[d]);
   for (int d = 0; d < nd; ++d)
     if (count[d] == 0) return;
   // the chunk grid box that covers the region

@@ -15,24 +15,24 @@ namespace omla::formats {
 
 // The contents of a .zarray file (C order, no filters).
 struct ArrayMeta {
-  std::vector<int64_t> shape;           // (d0, d1, ...) elements per dimension
-  std::vector<int64_t> chunks;          // (c0, c1, ...) chunk shape, same rank as shape
-  DType dtype;                          // element type
-  Compressor compressor;                // chunk codec
-  nlohmann::json fill_value = 0;        // value of missing chunks: number, "NaN", "Infinity", null, bool
-  std::string separator = ".";          // dimension_separator: "." or "/"
+  std::vector<int64_t> shape;     // (d0, d1, ...) elements per dimension
+  std::vector<int64_t> chunks;    // (c0, c1, ...) chunk shape, same rank as shape
+  DType dtype;                    // element type
+  Compressor compressor;          // chunk codec
+  nlohmann::json fill_value = 0;  // value of missing chunks: number, "NaN", "Infinity", null, bool
+  std::string separator = ".";    // dimension_separator: "." or "/"
 
   // Parses and validates .zarray JSON; throws naming `subject` (the .zarray path) and the field.
   static ArrayMeta from_json(const nlohmann::json& j, const std::string& subject);
   nlohmann::json to_json() const;
 
   int ndim() const { return int(shape.size()); }
-  int64_t chunk_elements() const;               // product of chunks
+  int64_t chunk_elements() const;  // product of chunks
   size_t chunk_bytes() const { return size_t(chunk_elements()) * size_t(dtype.size); }
-  int64_t grid(int d) const;                    // number of chunks along dimension d
-  int64_t num_chunks() const;                   // product of grid(d)
-  int64_t elements() const;                     // product of shape
-  int64_t row_elements() const;                 // product of shape[1:]
+  int64_t grid(int d) const;     // number of chunks along dimension d
+  int64_t num_chunks() const;    // product of grid(d)
+  int64_t elements() const;      // product of shape
+  int64_t row_elements() const;  // product of shape[1:]
   // Writes `count` copies of the fill value (native byte order) to dst.
   void fill(void* dst, size_t count) const;
 };

@@ -28,7 +28,8 @@ void write_attrs(const std::string& dir, const nlohmann::json& attrs, bool sync)
   try {
     text = attrs.dump(2);
   } catch (const nlohmann::json::type_error& e) {
-    OMLA_FAIL(dir + "/.zattrs", "cannot write the attributes: a text in them (a file name?) is not valid UTF-8 (" << e.what() << ")");
+    OMLA_FAIL(dir + "/.zattrs",
+              "cannot write the attributes: a text in them (a file name?) is not valid UTF-8 (" << e.what() << ")");
   }
   write_file_atomic(dir + "/.zattrs", text, sync);
 }

@@ -14,19 +14,19 @@ namespace omla::index {
 
 struct AnchorTable::State {
   std::shared_ptr<const FeatureMatrix> f;
-  std::vector<int64_t> ends;          // (store episodes,) exclusive row ends
-  std::vector<int64_t> episodes;      // (E,) store episode ids
-  std::vector<int32_t> local;         // (store episodes,) position in `episodes`, -1 if absent
-  std::vector<int64_t> start, length; // (E,) first row and steps of each episode
-  std::vector<float> norms;           // (num_steps,) squared norms, filled for the table's episodes
+  std::vector<int64_t> ends;           // (store episodes,) exclusive row ends
+  std::vector<int64_t> episodes;       // (E,) store episode ids
+  std::vector<int32_t> local;          // (store episodes,) position in `episodes`, -1 if absent
+  std::vector<int64_t> start, length;  // (E,) first row and steps of each episode
+  std::vector<float> norms;            // (num_steps,) squared norms, filled for the table's episodes
   int64_t E = 0;
   size_t budget = 0;
   size_t total_bytes = 0;
   bool full = false;
-  std::vector<int32_t> table;                                  // full mode: every pair, (sum_j T_j * E,)
-  std::unique_ptr<std::atomic<const int32_t*>[]> slots;        // (E * E,) anchors of pair (j, i) or null
+  std::vector<int32_t> table;                            // full mode: every pair, (sum_j T_j * E,)
+  std::unique_ptr<std::atomic<const int32_t*>[]> slots;  // (E * E,) anchors of pair (j, i) or null
   std::mutex memo_mutex;
-  std::vector<std::unique_ptr<int32_t[]>> memo;                // lazy mode: owned pair arrays
+  std::vector<std::unique_ptr<int32_t[]>> memo;  // lazy mode: owned pair arrays
   std::atomic<size_t> memo_bytes{0};
   std::atomic<int64_t> direct{0};
 
@@ -104,10 +104,10 @@ AnchorTable::AnchorTable(std::shared_ptr<const FeatureMatrix> features, std::vec
     for (int64_t b = 0; b < s.E; ++b) offset[size_t(a * s.E + b)] = off, off += s.length[size_t(a)];
   std::optional<BlasThreadsScope> one_blas_thread;  // we parallelise over pairs; BLAS does not
   if (resolve_threads(options.threads) > 1) one_blas_thread.emplace(1);
-  parallel_for(0, s.E * s.E, options.threads, [&](int64_t p) {
-    s.compute_pair(p / s.E, p % s.E, s.table.data() + offset[size_t(p)]);
-  });
-  for (int64_t p = 0; p < s.E * s.E; ++p) s.slots[size_t(p)].store(s.table.data() + offset[size_t(p)], std::memory_order_release);
+  parallel_for(0, s.E * s.E, options.threads,
+               [&](int64_t p) { s.compute_pair(p / s.E, p % s.E, s.table.data() + offset[size_t(p)]); });
+  for (int64_t p = 0; p < s.E * s.E; ++p)
+    s.slots[size_t(p)].store(s.table.data() + offset[size_t(p)], std::memory_order_release);
 }
 
 std::unique_ptr<AnchorTable> AnchorTable::for_task(const formats::EpisodeStore& store,
@@ -115,7 +115,8 @@ std::unique_ptr<AnchorTable> AnchorTable::for_task(const formats::EpisodeStore& 
                                                    const AnchorTableOptions& options) {
   OMLA_CHECK(task >= 0 && task < int64_t(store.tasks().size()), "task",
              "task " << task << " is outside the store's " << store.tasks().size() << " tasks");
-  return std::make_unique<AnchorTable>(std::move(features), store.episode_ends(), store.episodes_of_task(task), options);
+  return std::make_unique<AnchorTable>(std::move(features), store.episode_ends(), store.episodes_of_task(task),
+                                       options);
 }
 
 AnchorTable::~AnchorTable() = default;
@@ -139,7 +140,8 @@ int64_t AnchorTable::anchor(int64_t query_episode, int64_t step, int64_t candida
              "step " << step << " is outside episode " << query_episode << "'s " << s.length[size_t(a)] << " steps");
   if (const int32_t* p = s.pair(a, b)) return p[step];
   int64_t label;
-  nearest_exact(s.f->row(s.start[size_t(a)] + step), 1, s.f->row(s.start[size_t(b)]), s.length[size_t(b)], s.f->d, &label);
+  nearest_exact(s.f->row(s.start[size_t(a)] + step), 1, s.f->row(s.start[size_t(b)]), s.length[size_t(b)], s.f->d,
+                &label);
   s.direct.fetch_add(1, std::memory_order_relaxed);
   return label;
 }

@@ -16,7 +16,7 @@ namespace omla::index {
 
 struct AnchorTableOptions {
   size_t memory_budget = size_t(1) << 30;  // bytes for anchors: precompute all pairs if they fit, else memoise lazily
-  int threads = 0;                          // threads of the precompute (0 = all cores)
+  int threads = 0;                         // threads of the precompute (0 = all cores)
 };
 
 // The anchor of the paper's Eq. (anchor), m = argmin_m' ||f(o_m'^i) - f(o_n^j)||_2, for every

@@ -42,13 +42,13 @@ inline float l2sqr_inline(const float* a, const float* b, int64_t d) {
 
 // dist[r] = l2sqr(q, base_r) for r in [0, nb).
 __attribute__((target_clones("avx2", "default"))) void scan_distances(const float* q, const float* base, int64_t nb,
-                                                                       int64_t d, float* dist) {
+                                                                      int64_t d, float* dist) {
   for (int64_t r = 0; r < nb; ++r) dist[r] = l2sqr_inline(q, base + r * d, d);
 }
 
 // The nearest row of base to q (lowest index on ties).
 __attribute__((target_clones("avx2", "default"))) int64_t scan_nearest(const float* q, const float* base, int64_t nb,
-                                                                        int64_t d, float* best_out) {
+                                                                       int64_t d, float* best_out) {
   float best = std::numeric_limits<float>::infinity();
   int64_t arg = -1;
   for (int64_t r = 0; r < nb; ++r) {
@@ -161,8 +161,8 @@ void squared_norms(const float* x, int64_t n, int64_t d, float* norms) {
   }
 }
 
-void knn_exact(const float* queries, int64_t nq, const float* base, int64_t nb, int64_t d, int64_t k,
-               float* distances, int64_t* labels, const float* base_norms, int threads) {
+void knn_exact(const float* queries, int64_t nq, const float* base, int64_t nb, int64_t d, int64_t k, float* distances,
+               int64_t* labels, const float* base_norms, int threads) {
   if (nq <= 0 || k <= 0) return;
   if (nb <= 0 || d <= 0) {
     for (int64_t i = 0; i < nq * k; ++i) distances[i] = std::numeric_limits<float>::infinity(), labels[i] = -1;
@@ -171,7 +171,8 @@ void knn_exact(const float* queries, int64_t nq, const float* base, int64_t nb, 
   if (nq < kGemmMinQueries) {
     std::vector<float> scratch;
     std::vector<Cand> cands;
-    for (int64_t a = 0; a < nq; ++a) knn_scan(queries + a * d, base, nb, d, k, distances + a * k, labels + a * k, scratch, cands);
+    for (int64_t a = 0; a < nq; ++a)
+      knn_scan(queries + a * d, base, nb, d, k, distances + a * k, labels + a * k, scratch, cands);
     return;
   }
   std::vector<float> own_norms;

@@ -24,8 +24,8 @@ void squared_norms(const float* x, int64_t n, int64_t d, float* norms);
 // rounding-error bound of the k-th with l2sqr, which makes the result exact and deterministic.
 // base_norms (nb,) = squared_norms(base) may be passed to save recomputing them per call.
 // `threads` split the queries (0 = all cores); a single query or small batch runs on one thread.
-void knn_exact(const float* queries, int64_t nq, const float* base, int64_t nb, int64_t d, int64_t k,
-               float* distances, int64_t* labels, const float* base_norms = nullptr, int threads = 1);
+void knn_exact(const float* queries, int64_t nq, const float* base, int64_t nb, int64_t d, int64_t k, float* distances,
+               int64_t* labels, const float* base_norms = nullptr, int threads = 1);
 
 // The nearest base vector of each query: knn_exact with k = 1 (distances may be null).
 void nearest_exact(const float* queries, int64_t nq, const float* base, int64_t nb, int64_t d, int64_t* labels,

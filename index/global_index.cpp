@@ -2,10 +2,10 @@
 
 #include <faiss/AutoTune.h>
 #include <faiss/IVFlib.h>
+#include <faiss/Index.h>
 #include <faiss/IndexIVFPQ.h>
 #include <faiss/IndexPQ.h>
 #include <faiss/IndexPreTransform.h>
-#include <faiss/Index.h>
 #include <faiss/impl/FaissException.h>
 #include <faiss/impl/io.h>
 #include <faiss/index_factory.h>
@@ -37,16 +37,25 @@ std::string index_dir(const std::string& encoder) { return "index/" + encoder; }
 
 std::string default_index_name(const std::string& factory) {
   std::string s;
-  for (char c : factory) s += std::isalnum(static_cast<unsigned char>(c)) ? char(std::tolower(static_cast<unsigned char>(c))) : '_';
+  for (char c : factory)
+    s += std::isalnum(static_cast<unsigned char>(c)) ? char(std::tolower(static_cast<unsigned char>(c))) : '_';
   return s.empty() ? "index" : s;
 }
 
 nlohmann::json IndexInfo::to_json() const {
-  return {{"encoder", encoder},         {"factory", factory},       {"metric", metric},
-          {"features", features},       {"file", file},             {"d", d},
-          {"ntotal", ntotal},           {"train_rows", train_rows}, {"build_seconds", build_seconds},
-          {"file_bytes", file_bytes},   {"features_sha256", features_sha256},
-          {"features_stamp", features_stamp}, {"created", created}};
+  return {{"encoder", encoder},
+          {"factory", factory},
+          {"metric", metric},
+          {"features", features},
+          {"file", file},
+          {"d", d},
+          {"ntotal", ntotal},
+          {"train_rows", train_rows},
+          {"build_seconds", build_seconds},
+          {"file_bytes", file_bytes},
+          {"features_sha256", features_sha256},
+          {"features_stamp", features_stamp},
+          {"created", created}};
 }
 
 IndexInfo IndexInfo::from_json(const std::string& name, const nlohmann::json& j, const std::string& subject) {
@@ -171,7 +180,8 @@ GlobalIndex GlobalIndex::build(const formats::EpisodeStore& store, const std::st
   OMLA_CHECK(features.n == store.num_steps(), feat_dir,
              "has " << features.n << " rows but the store has " << store.num_steps() << " steps");
   OMLA_CHECK(features.n > 0 && features.d > 0, feat_dir, "is empty: nothing to index");
-  omla::features::check_finite_rows(features.data.data(), features.n, features.d, 0, store.episode_ends(), features.source);
+  omla::features::check_finite_rows(features.data.data(), features.n, features.d, 0, store.episode_ends(),
+                                    features.source);
   std::string name = options.name.empty() ? default_index_name(options.factory) : options.name;
   for (char c : name)
     OMLA_CHECK(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.', "--name",
@@ -207,7 +217,8 @@ GlobalIndex GlobalIndex::build(const formats::EpisodeStore& store, const std::st
         std::vector<int64_t> idx(size_t(features.n));
         for (int64_t i = 0; i < features.n; ++i) idx[size_t(i)] = i;
         Rng rng(options.seed, 0x1de7);
-        for (int64_t i = 0; i < train_rows; ++i) std::swap(idx[size_t(i)], idx[size_t(i + int64_t(rng.below(uint64_t(features.n - i))))]);
+        for (int64_t i = 0; i < train_rows; ++i)
+          std::swap(idx[size_t(i)], idx[size_t(i + int64_t(rng.below(uint64_t(features.n - i))))]);
         std::sort(idx.begin(), idx.begin() + train_rows);
         sample.resize(size_t(train_rows * features.d));
         for (int64_t i = 0; i < train_rows; ++i)
@@ -300,9 +311,9 @@ GlobalIndex GlobalIndex::load(const formats::EpisodeStore& store, const std::str
              "the features index '" << pick << "' was built on are missing from the store");
   const auto& meta = store.array(s->info.features).meta();
   OMLA_CHECK(meta.ndim() == 2 && meta.shape[1] == s->info.d, feat_dir,
-             "dimension mismatch: the features have " << (meta.ndim() == 2 ? meta.shape[1] : -1) << " columns but index '"
-                                                      << pick << "' was built on d = " << s->info.d
-                                                      << "; rebuild it with omla index build");
+             "dimension mismatch: the features have "
+                 << (meta.ndim() == 2 ? meta.shape[1] : -1) << " columns but index '" << pick
+                 << "' was built on d = " << s->info.d << "; rebuild it with omla index build");
   s->load_store(store);
   return GlobalIndex(std::move(s));
 }
@@ -328,8 +339,8 @@ Freshness check_fresh(const formats::EpisodeStore& store, const IndexInfo& info,
   const auto& a = store.array(info.features);
   if (a.meta().ndim() != 2 || a.meta().shape[1] != info.d)
     return {false, "dimension mismatch: " + info.features + " has " +
-                       std::to_string(a.meta().ndim() == 2 ? a.meta().shape[1] : -1) + " columns, the index d = " +
-                       std::to_string(info.d)};
+                       std::to_string(a.meta().ndim() == 2 ? a.meta().shape[1] : -1) +
+                       " columns, the index d = " + std::to_string(info.d)};
   if (a.rows() != info.ntotal || store.num_steps() != info.ntotal)
     return {false, info.features + " has " + std::to_string(a.rows()) + " rows and the store " +
                        std::to_string(store.num_steps()) + " steps, the index " + std::to_string(info.ntotal)};
@@ -358,7 +369,8 @@ std::vector<std::vector<Hit>> GlobalIndex::query(const float* queries, int64_t n
   auto& s = *s_;
   const int64_t d = s.info.d, ntotal = s.index->ntotal;
   auto pass = [&](const Hit& h) {
-    return (filter.only_task < 0 || h.task == filter.only_task) && (filter.exclude_task < 0 || h.task != filter.exclude_task) &&
+    return (filter.only_task < 0 || h.task == filter.only_task) &&
+           (filter.exclude_task < 0 || h.task != filter.exclude_task) &&
            (filter.exclude_episode < 0 || h.episode != filter.exclude_episode);
   };
   std::vector<std::vector<Hit>> out(static_cast<size_t>(nq));

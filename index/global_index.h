@@ -33,14 +33,14 @@ struct GlobalIndexOptions {
 struct IndexInfo {
   std::string name, encoder, factory;
   std::string metric = "L2";
-  std::string features;           // array path, "features/<encoder-id>/f_ve"
-  std::string file;               // path relative to the store, "index/<encoder-id>/<name>.faiss"
+  std::string features;  // array path, "features/<encoder-id>/f_ve"
+  std::string file;      // path relative to the store, "index/<encoder-id>/<name>.faiss"
   int64_t d = 0, ntotal = 0, train_rows = 0;
   double build_seconds = 0;
   uint64_t file_bytes = 0;
-  std::string features_sha256;    // of the float32 feature matrix the index was built on
-  std::string features_stamp;     // cheap fingerprint of the array files (.zarray, chunk names, sizes, mtimes)
-  std::string created;            // UTC time of the build
+  std::string features_sha256;  // of the float32 feature matrix the index was built on
+  std::string features_stamp;   // cheap fingerprint of the array files (.zarray, chunk names, sizes, mtimes)
+  std::string created;          // UTC time of the build
   nlohmann::json to_json() const;
   static IndexInfo from_json(const std::string& name, const nlohmann::json& j, const std::string& subject);
 };
@@ -76,15 +76,15 @@ std::string feature_checksum(const FeatureMatrix& m);
 std::string array_stamp(const std::string& array_dir);
 // Compares an index with the store's current features: shape, then the cheap stamp; when the stamp
 // differs, `verify_content` hashes the features (`features`, or loaded when null), else reports stale.
-Freshness check_fresh(const formats::EpisodeStore& store, const IndexInfo& info, const FeatureMatrix* features = nullptr,
-                      bool verify_content = true);
+Freshness check_fresh(const formats::EpisodeStore& store, const IndexInfo& info,
+                      const FeatureMatrix* features = nullptr, bool verify_content = true);
 
 class GlobalIndex {
  public:
   // Trains (on a deterministic sample, when the factory needs it), adds every row of `features`
   // (the store's cache of `encoder`) and writes the index and its attributes atomically.
-  static GlobalIndex build(const formats::EpisodeStore& store, const std::string& encoder, const FeatureMatrix& features,
-                           const GlobalIndexOptions& options);
+  static GlobalIndex build(const formats::EpisodeStore& store, const std::string& encoder,
+                           const FeatureMatrix& features, const GlobalIndexOptions& options);
   // Loads index `name` of `encoder` (the only one there when name is empty).
   static GlobalIndex load(const formats::EpisodeStore& store, const std::string& encoder, const std::string& name = "");
 

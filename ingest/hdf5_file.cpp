@@ -1,7 +1,6 @@
 #include "ingest/hdf5_file.h"
 
 #include <hdf5.h>
-
 #include <poll.h>
 #include <signal.h>
 #include <sys/wait.h>
@@ -146,11 +145,20 @@ H5Type H5File::type(const std::string& dataset) const {
   H5Type out;
   out.size = int(H5Tget_size(t));
   switch (H5Tget_class(t)) {
-    case H5T_INTEGER: out.kind = H5Tget_sign(t) == H5T_SGN_NONE ? 'u' : 'i'; break;
-    case H5T_FLOAT: out.kind = 'f'; break;
-    case H5T_STRING: out.kind = 's'; break;
-    case H5T_ENUM: out.kind = 'u'; break;  // h5py bools
-    default: out.kind = '?';
+    case H5T_INTEGER:
+      out.kind = H5Tget_sign(t) == H5T_SGN_NONE ? 'u' : 'i';
+      break;
+    case H5T_FLOAT:
+      out.kind = 'f';
+      break;
+    case H5T_STRING:
+      out.kind = 's';
+      break;
+    case H5T_ENUM:
+      out.kind = 'u';
+      break;  // h5py bools
+    default:
+      out.kind = '?';
   }
   return out;
 }
@@ -160,7 +168,8 @@ void H5File::read_raw(const std::string& dataset, int64_t mem_type, void* dst, s
   Handle d(H5Dopen2(hid_t(id_), dataset.c_str(), H5P_DEFAULT), H5Dclose);
   OMLA_CHECK(d >= 0, path_, "cannot open dataset " << dataset << " (corrupt file?)");
   herr_t rc = H5Dread(d, hid_t(mem_type), H5S_ALL, H5S_ALL, H5P_DEFAULT, dst);
-  OMLA_CHECK(rc >= 0, path_, "cannot read dataset " << dataset << ": truncated or corrupt data, or a type that does not convert");
+  OMLA_CHECK(rc >= 0, path_,
+             "cannot read dataset " << dataset << ": truncated or corrupt data, or a type that does not convert");
   (void)bytes;
 }
 
@@ -275,7 +284,8 @@ std::string H5File::attrs_json(const std::string& object) const {
   std::string text;
   char buf[65536];
   while (pid > 0) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    const auto left =
+        std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
     pollfd p{fds[0], POLLIN, 0};
     const int ready = left.count() > 0 ? ::poll(&p, 1, int(left.count())) : 0;
     if (ready < 0 && errno == EINTR) continue;
@@ -327,7 +337,8 @@ std::vector<std::string> H5File::read_strings(const std::string& dataset) const 
     Handle mem(H5Tcopy(H5T_C_S1), H5Tclose);
     H5Tset_size(mem, sz);
     OMLA_CHECK(H5Dread(d, mem, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf.data()) >= 0, path_, "cannot read " << dataset);
-    for (hssize_t i = 0; i < n; ++i) out.emplace_back(buf.data() + size_t(i) * sz, strnlen(buf.data() + size_t(i) * sz, sz));
+    for (hssize_t i = 0; i < n; ++i)
+      out.emplace_back(buf.data() + size_t(i) * sz, strnlen(buf.data() + size_t(i) * sz, sz));
   }
   return out;
 }

@@ -25,7 +25,7 @@ class H5File {
   H5File& operator=(const H5File&) = delete;
 
   const std::string& path() const { return path_; }
-  bool exists(const std::string& object) const;    // a group or dataset at this path
+  bool exists(const std::string& object) const;  // a group or dataset at this path
   bool is_group(const std::string& object) const;
   std::vector<std::string> children(const std::string& group) const;  // names, in name order
   // Dataset shape (throws naming the dataset if missing).

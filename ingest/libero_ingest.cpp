@@ -4,11 +4,11 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
-#include <future>
 #include <cstring>
 #include <deque>
 #include <exception>
 #include <filesystem>
+#include <future>
 #include <map>
 #include <mutex>
 #include <nlohmann/json.hpp>
@@ -33,10 +33,18 @@ namespace fs = std::filesystem;
 namespace omla::ingest {
 
 nlohmann::json LiberoOptions::to_json() const {
-  return {{"keep_convention", keep_convention}, {"image_size", image_size}, {"keys", keys},
-          {"demos", demos}, {"filter_keys", filter_keys}, {"order", order},
-          {"image_codec", image_codec}, {"lowdim_codec", lowdim_codec}, {"fps", fps},
-          {"depth", depth}, {"threads", threads}, {"max_abs", max_abs},
+  return {{"keep_convention", keep_convention},
+          {"image_size", image_size},
+          {"keys", keys},
+          {"demos", demos},
+          {"filter_keys", filter_keys},
+          {"order", order},
+          {"image_codec", image_codec},
+          {"lowdim_codec", lowdim_codec},
+          {"fps", fps},
+          {"depth", depth},
+          {"threads", threads},
+          {"max_abs", max_abs},
           {"skip_bad_demos", skip_bad_demos}};
 }
 
@@ -46,8 +54,8 @@ enum class Kind { image, depth, lowdim, reward, done };
 
 // One store column and where it comes from in a demo group.
 struct Column {
-  std::string key;       // store key
-  std::string dataset;   // relative to data/demo_i: "obs/agentview_rgb", "actions"
+  std::string key;      // store key
+  std::string dataset;  // relative to data/demo_i: "obs/agentview_rgb", "actions"
   Kind kind;
   std::vector<int64_t> file_shape;  // per-step shape in the file
 };
@@ -64,13 +72,17 @@ bool ends_with(const std::string& s, const std::string& e) {
 
 // Store key of an obs dataset name, or "" when it is not one we know.
 std::pair<std::string, Kind> obs_key(const std::string& name) {
-  static const std::map<std::string, std::string> lowdim = {
-      {"joint_states", "observation.state.joint"},   {"robot0_joint_pos", "observation.state.joint"},
-      {"gripper_states", "observation.state.gripper"}, {"robot0_gripper_qpos", "observation.state.gripper"},
-      {"ee_states", "observation.state.ee"},         {"ee_pos", "observation.state.ee_pos"},
-      {"robot0_eef_pos", "observation.state.ee_pos"}, {"ee_ori", "observation.state.ee_ori"},
-      {"robot0_eef_quat", "observation.state.ee_quat"}, {"robot0_joint_vel", "observation.state.joint_vel"},
-      {"object", "observation.state.object"}};
+  static const std::map<std::string, std::string> lowdim = {{"joint_states", "observation.state.joint"},
+                                                            {"robot0_joint_pos", "observation.state.joint"},
+                                                            {"gripper_states", "observation.state.gripper"},
+                                                            {"robot0_gripper_qpos", "observation.state.gripper"},
+                                                            {"ee_states", "observation.state.ee"},
+                                                            {"ee_pos", "observation.state.ee_pos"},
+                                                            {"robot0_eef_pos", "observation.state.ee_pos"},
+                                                            {"ee_ori", "observation.state.ee_ori"},
+                                                            {"robot0_eef_quat", "observation.state.ee_quat"},
+                                                            {"robot0_joint_vel", "observation.state.joint_vel"},
+                                                            {"object", "observation.state.object"}};
   auto it = lowdim.find(name);
   if (it != lowdim.end()) return {it->second, Kind::lowdim};
   if (ends_with(name, "_depth")) return {"observation.depth." + base_name(name, "_depth"), Kind::depth};
@@ -101,7 +113,8 @@ std::vector<std::string> list_demos(const H5File& f) {
   return demos;
 }
 
-std::vector<std::string> select_demos(const std::vector<std::string>& all, const std::string& sel, const std::string& path) {
+std::vector<std::string> select_demos(const std::vector<std::string>& all, const std::string& sel,
+                                      const std::string& path) {
   if (sel.empty()) return all;
   std::set<std::string> want;
   size_t pos = 0;
@@ -156,12 +169,12 @@ std::vector<Column> discover_columns(const H5File& f, const std::string& demo, c
   for (auto& k : o.keys) {
     bool found = false;
     for (auto& c : cols) found |= c.key == k;
-    OMLA_CHECK(found, f.path(), "selected key '" << k << "' is not in " << g << " (keys: "
-                                                 << [&] {
-                                                      std::string s;
-                                                      for (auto& c : cols) s += (s.empty() ? "" : ", ") + c.key;
-                                                      return s;
-                                                    }() << ")");
+    OMLA_CHECK(
+        found, f.path(), "selected key '" << k << "' is not in " << g << " (keys: " << [&] {
+          std::string s;
+          for (auto& c : cols) s += (s.empty() ? "" : ", ") + c.key;
+          return s;
+        }() << ")");
   }
   return cols;
 }
@@ -221,8 +234,8 @@ std::vector<uint8_t> as_bytes(const std::vector<T>& v) {
 // Resizes (area) and flips (vertical) T frames of (H, W, C) elements of type T: the one preprocessing of
 // policy inputs (formats/image_preprocess.h), frame by frame.
 template <typename T>
-std::vector<uint8_t> convert_frames(const std::vector<T>& src, int64_t steps, const std::vector<int64_t>& shape, bool flip,
-                                    int out_size) {
+std::vector<uint8_t> convert_frames(const std::vector<T>& src, int64_t steps, const std::vector<int64_t>& shape,
+                                    bool flip, int out_size) {
   int H = int(shape[0]), W = int(shape[1]), C = shape.size() > 2 ? int(shape[2]) : 1;
   int oh = out_size > 0 ? out_size : H, ow = out_size > 0 ? out_size : W;
   std::vector<uint8_t> out(size_t(steps) * size_t(oh) * size_t(ow) * size_t(C) * sizeof(T));
@@ -257,7 +270,8 @@ Demo read_demo(const H5File& f, const std::string& demo, const std::vector<Colum
     std::vector<int64_t> row(s.begin() + 1, s.end());
     OMLA_CHECK(row == c.file_shape, f.path(), "dataset " << ds << " has another per-step shape than in the first demo");
     H5Type type = f.type(ds);
-    OMLA_CHECK(type.kind == 'u' || type.kind == 'i' || type.kind == 'f', f.path(), "dataset " << ds << " is not numeric");
+    OMLA_CHECK(type.kind == 'u' || type.kind == 'i' || type.kind == 'f', f.path(),
+               "dataset " << ds << " is not numeric");
     switch (c.kind) {
       case Kind::image: {
         OMLA_CHECK(type.kind == 'u' && type.size == 1 && c.file_shape.size() == 3, f.path(),
@@ -271,8 +285,12 @@ Demo read_demo(const H5File& f, const std::string& demo, const std::vector<Colum
         break;
       }
       case Kind::lowdim:
-      case Kind::reward: d.bytes[c.key] = as_bytes(f.read<float>(ds)); break;
-      case Kind::done: d.bytes[c.key] = as_bytes(f.read<uint8_t>(ds)); break;
+      case Kind::reward:
+        d.bytes[c.key] = as_bytes(f.read<float>(ds));
+        break;
+      case Kind::done:
+        d.bytes[c.key] = as_bytes(f.read<uint8_t>(ds));
+        break;
     }
   }
   return d;
@@ -319,7 +337,8 @@ nlohmann::json parse_json_or_string(const std::optional<std::string>& s) {
 // Reads demos on a second thread while the caller appends: a bounded queue of converted demos.
 class DemoPipeline {
  public:
-  DemoPipeline(const H5File& f, std::vector<std::string> demos, std::vector<Column> cols, bool flip, int size, bool threaded)
+  DemoPipeline(const H5File& f, std::vector<std::string> demos, std::vector<Column> cols, bool flip, int size,
+               bool threaded)
       : f_(f), demos_(std::move(demos)), cols_(std::move(cols)), flip_(flip), size_(size), threaded_(threaded) {
     if (threaded_) worker_ = std::thread([this] { run(); });
   }
@@ -391,7 +410,8 @@ std::string stem_of(const std::string& path) {
 
 }  // namespace
 
-std::vector<std::string> expand_libero_inputs(const std::vector<std::string>& inputs, const std::vector<std::string>& order) {
+std::vector<std::string> expand_libero_inputs(const std::vector<std::string>& inputs,
+                                              const std::vector<std::string>& order) {
   std::vector<std::string> files;
   for (auto& in : inputs) {
     OMLA_CHECK(fs::exists(in), in, "no such file or folder");
@@ -481,21 +501,23 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
       for (auto& c : discover_columns(f, demos[i], o)) {
         bool in_first = false;
         for (auto& first : cols) in_first |= first.key == c.key;
-        OMLA_CHECK(in_first, path, "data/" << demos.front() << " has no " << c.dataset << " but data/" << demos[i]
-                                           << " has: every demo needs the same datasets (--keys names the columns to keep)");
+        OMLA_CHECK(in_first, path,
+                   "data/" << demos.front() << " has no " << c.dataset << " but data/" << demos[i]
+                           << " has: every demo needs the same datasets (--keys names the columns to keep)");
       }
     OMLA_CHECK(!cols.empty(), path, "data/" << demos.front() << " has no dataset this converter knows");
     // the image convention: LIBERO renders with OpenGL (upside down); robomimic/opencv files are upright
     auto conv_attr = f.string_attr("data", "macros_image_convention");
     std::string source_conv = conv_attr ? *conv_attr : "opengl";
     bool flip = !o.keep_convention && source_conv == "opengl";
-    nlohmann::json images = {{"convention", o.keep_convention ? source_conv : std::string("upright")},
-                             {"row_order", (flip || source_conv != "opengl") ? "first row is the top of the scene"
-                                                                              : "first row is the bottom of the scene (OpenGL)"},
-                             {"source_convention", source_conv},
-                             {"flipped_on_ingest", flip},
-                             {"flip", flip ? "vertical" : "none"},
-                             {"interpolation", o.image_size > 0 ? "area" : "none"}};
+    nlohmann::json images = {
+        {"convention", o.keep_convention ? source_conv : std::string("upright")},
+        {"row_order", (flip || source_conv != "opengl") ? "first row is the top of the scene"
+                                                        : "first row is the bottom of the scene (OpenGL)"},
+        {"source_convention", source_conv},
+        {"flipped_on_ingest", flip},
+        {"flip", flip ? "vertical" : "none"},
+        {"interpolation", o.image_size > 0 ? "area" : "none"}};
     if (!writer) {
       formats::StoreSpec spec;
       spec.fps = o.fps;
@@ -506,8 +528,9 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
       for (auto& feat : writer->spec().features) {
         bool have = false;
         for (auto& c : cols) have |= c.key == feat.key;
-        OMLA_CHECK(have, path, "the store has feature '" << feat.key << "' that data/" << demos.front()
-                                                         << " does not provide (field " << feat.key << ")");
+        OMLA_CHECK(have, path,
+                   "the store has feature '" << feat.key << "' that data/" << demos.front()
+                                             << " does not provide (field " << feat.key << ")");
       }
       std::vector<Column> kept;
       for (auto& c : cols)
@@ -517,19 +540,22 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
         auto want = feature_of(c, o);
         const auto* have = writer->spec().find(c.key);
         OMLA_CHECK(have->shape == want.shape, path,
-                   "field " << c.key << " of data/" << demos.front() << " has another shape than the store's (use the same --image-size)");
+                   "field " << c.key << " of data/" << demos.front()
+                            << " has another shape than the store's (use the same --image-size)");
       }
     }
     auto prev_images = writer->metadata("images");
     if (!prev_images.is_null() && prev_images.contains("convention") && writer->committed_episodes() > 0)
       OMLA_CHECK(prev_images["convention"] == images["convention"], path,
-                 "the store holds images in the '" << prev_images["convention"].get<std::string>() << "' convention; this file would be '"
-                                                   << images["convention"].get<std::string>() << "' (use the same --keep-convention)");
+                 "the store holds images in the '"
+                     << prev_images["convention"].get<std::string>() << "' convention; this file would be '"
+                     << images["convention"].get<std::string>() << "' (use the same --keep-convention)");
     try {
       // the task and the raw attributes
       auto problem = parse_json_or_string(f.string_attr("data", "problem_info"));
       std::string instruction;
-      if (problem.is_object() && problem.contains("language_instruction") && problem["language_instruction"].is_string())
+      if (problem.is_object() && problem.contains("language_instruction") &&
+          problem["language_instruction"].is_string())
         instruction = problem["language_instruction"].get<std::string>();
       if (instruction.empty()) instruction = libero_instruction_fallback(path);
       int64_t task = writer->add_task(instruction);
@@ -542,9 +568,12 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
                              {"demos", demos},
                              {"image_convention", images}};
       nlohmann::json raw = nlohmann::json::object();
-      for (const char* a : {"env_name", "env_args", "bddl_file_name", "bddl_file_content", "problem_info", "macros_image_convention"}) {
+      for (const char* a :
+           {"env_name", "env_args", "bddl_file_name", "bddl_file_content", "problem_info", "macros_image_convention"}) {
         auto v = f.string_attr("data", a);
-        if (v) raw[a] = (std::string(a) == "env_args" || std::string(a) == "problem_info") ? parse_json_or_string(v) : nlohmann::json(*v);
+        if (v)
+          raw[a] = (std::string(a) == "env_args" || std::string(a) == "problem_info") ? parse_json_or_string(v)
+                                                                                      : nlohmann::json(*v);
       }
       try {
         raw["data_attrs"] = nlohmann::json::parse(f.attrs_json("data"));
@@ -556,7 +585,8 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
       std::map<std::string, std::set<std::string>> masks;
       if (f.is_group("mask"))
         for (auto& k : f.children("mask")) {
-          if (!o.filter_keys.empty() && std::find(o.filter_keys.begin(), o.filter_keys.end(), k) == o.filter_keys.end()) continue;
+          if (!o.filter_keys.empty() && std::find(o.filter_keys.begin(), o.filter_keys.end(), k) == o.filter_keys.end())
+            continue;
           auto names = f.read_strings("mask/" + k);
           masks[k] = std::set<std::string>(names.begin(), names.end());
         }
@@ -584,7 +614,8 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
         progress.advance();
       }
       progress.finish();
-      OMLA_CHECK(fr.episodes > 0, path, "every demo was left out for bad values (first: " << fr.bad_demos.front() << ")");
+      OMLA_CHECK(fr.episodes > 0, path,
+                 "every demo was left out for bad values (first: " << fr.bad_demos.front() << ")");
       // metadata: image convention, raw attributes per task file
       writer->set_metadata("images", images);
       if (sha.empty()) sha = hashing.get();

@@ -1,5 +1,4 @@
 #include "ingest/realsense_ingest.h"
-#include "ingest/new_store_guard.h"
 
 #include <pcl/filters/crop_box.h>
 #include <pcl/filters/voxel_grid.h>
@@ -22,6 +21,7 @@
 #include "core/version.h"
 #include "formats/episode_writer.h"
 #include "formats/image_preprocess.h"
+#include "ingest/new_store_guard.h"
 
 namespace fs = std::filesystem;
 
@@ -34,8 +34,8 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 
 void transform(const record::RsExtrinsics& e, const float p[3], float out[3]) {
   for (int i = 0; i < 3; ++i)
-    out[i] = float(e.rotation[size_t(i * 3)] * p[0] + e.rotation[size_t(i * 3 + 1)] * p[1] + e.rotation[size_t(i * 3 + 2)] * p[2] +
-                   e.translation[size_t(i)]);
+    out[i] = float(e.rotation[size_t(i * 3)] * p[0] + e.rotation[size_t(i * 3 + 1)] * p[1] +
+                   e.rotation[size_t(i * 3 + 2)] * p[2] + e.translation[size_t(i)]);
 }
 
 // Pixel -> point at depth z (distortion: none and Brown-Conrady with zero coefficients are exact;
@@ -66,14 +66,16 @@ double frame_time(const record::RsFrame& f, const std::string& clock) {
 }
 
 // Nearest frame of `s` for every step; refuses steps farther than the tolerance, naming where.
-std::vector<size_t> match_frames(const record::RsRecording& rec, const record::RsStream& s, const std::vector<double>& steps, const RealSenseOptions& o,
+std::vector<size_t> match_frames(const record::RsRecording& rec, const record::RsStream& s,
+                                 const std::vector<double>& steps, const RealSenseOptions& o,
                                  RealSenseEpisodeReport& rep, size_t cam, bool count_stats) {
   const std::string subject = rec.path + ": " + s.prefix + "/image/data";
   OMLA_CHECK(!s.frames.empty(), subject, "the stream has no frames");
   std::vector<double> ft(s.frames.size());
   for (size_t i = 0; i < ft.size(); ++i) {
     ft[i] = frame_time(s.frames[i], o.clock);
-    OMLA_CHECK(ft[i] >= 0, subject, "frame " << i << " has no '" << o.clock << "' time (metadata system_time missing?)");
+    OMLA_CHECK(ft[i] >= 0, subject,
+               "frame " << i << " has no '" << o.clock << "' time (metadata system_time missing?)");
   }
   std::vector<size_t> out(steps.size());
   int64_t bad = 0, first_bad = -1;
@@ -81,7 +83,8 @@ std::vector<size_t> match_frames(const record::RsRecording& rec, const record::R
   for (size_t k = 0; k < steps.size(); ++k) {
     auto it = std::lower_bound(ft.begin(), ft.end(), steps[k]);
     size_t j = size_t(it - ft.begin());
-    if (j == ft.size() || (j > 0 && std::abs(ft[j - 1] - steps[k]) <= std::abs(ft[j] - steps[k]))) j = j - (j > 0 ? 1 : 0);
+    if (j == ft.size() || (j > 0 && std::abs(ft[j - 1] - steps[k]) <= std::abs(ft[j] - steps[k])))
+      j = j - (j > 0 ? 1 : 0);
     if (j >= ft.size()) j = ft.size() - 1;
     double gap = std::abs(ft[j] - steps[k]);
     if (gap > o.tolerance) {
@@ -93,10 +96,11 @@ std::vector<size_t> match_frames(const record::RsRecording& rec, const record::R
     out[k] = j;
   }
   OMLA_CHECK(bad == 0, subject,
-             "episode refused: " << bad << " of " << steps.size() << " steps have no frame within " << o.tolerance << " s; first at step "
-                                 << first_bad << " (t=" << steps[size_t(first_bad)] << " s, nearest frame " << worst
-                                 << " s away at worst; frames span " << ft.front() << ".." << ft.back()
-                                 << " s, clock '" << o.clock << "'; check --time-offset/--clock or raise --tolerance)");
+             "episode refused: " << bad << " of " << steps.size() << " steps have no frame within " << o.tolerance
+                                 << " s; first at step " << first_bad << " (t=" << steps[size_t(first_bad)]
+                                 << " s, nearest frame " << worst << " s away at worst; frames span " << ft.front()
+                                 << ".." << ft.back() << " s, clock '" << o.clock
+                                 << "'; check --time-offset/--clock or raise --tolerance)");
   if (count_stats) {
     int64_t rep_n = 0, drop = 0, used = 1;
     for (size_t k = 1; k < out.size(); ++k) {
@@ -116,8 +120,9 @@ std::vector<size_t> match_frames(const record::RsRecording& rec, const record::R
 
 }  // namespace
 
-std::vector<uint16_t> align_depth_to_color(const std::vector<uint16_t>& depth, const record::RsIntrinsics& di, const record::RsIntrinsics& ci,
-                                           const record::RsExtrinsics& d2c, float units) {
+std::vector<uint16_t> align_depth_to_color(const std::vector<uint16_t>& depth, const record::RsIntrinsics& di,
+                                           const record::RsIntrinsics& ci, const record::RsExtrinsics& d2c,
+                                           float units) {
   const int DW = di.width, DH = di.height, CW = ci.width, CH = ci.height;
   std::vector<uint16_t> out(size_t(CW) * size_t(CH), 0);
   for (int v = 0; v < DH; ++v)
@@ -135,8 +140,10 @@ std::vector<uint16_t> align_depth_to_color(const std::vector<uint16_t>& depth, c
       float cu0, cv0, cu1, cv1;
       project(ci, q0, cu0, cv0);
       project(ci, q1, cu1, cv1);
-      int x0 = std::max(0, int(std::lround(std::min(cu0, cu1) + 0.5f))), x1 = std::min(CW - 1, int(std::lround(std::max(cu0, cu1) - 0.5f)));
-      int y0 = std::max(0, int(std::lround(std::min(cv0, cv1) + 0.5f))), y1 = std::min(CH - 1, int(std::lround(std::max(cv0, cv1) - 0.5f)));
+      int x0 = std::max(0, int(std::lround(std::min(cu0, cu1) + 0.5f))),
+          x1 = std::min(CW - 1, int(std::lround(std::max(cu0, cu1) - 0.5f)));
+      int y0 = std::max(0, int(std::lround(std::min(cv0, cv1) + 0.5f))),
+          y1 = std::min(CH - 1, int(std::lround(std::max(cv0, cv1) - 0.5f)));
       float zc = 0.5f * (q0[2] + q1[2]);
       uint16_t dc = uint16_t(std::min(65535.f, std::max(1.f, std::round(zc / units))));
       for (int y = y0; y <= y1; ++y)
@@ -148,8 +155,9 @@ std::vector<uint16_t> align_depth_to_color(const std::vector<uint16_t>& depth, c
   return out;
 }
 
-std::vector<float> depth_point_cloud(const std::vector<uint16_t>& depth, const record::RsIntrinsics& di, const record::RsExtrinsics& d2c, float units,
-                                     const std::array<float, 6>& crop, float voxel) {
+std::vector<float> depth_point_cloud(const std::vector<uint16_t>& depth, const record::RsIntrinsics& di,
+                                     const record::RsExtrinsics& d2c, float units, const std::array<float, 6>& crop,
+                                     float voxel) {
   pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
   cloud->reserve(depth.size());
   for (int v = 0; v < di.height; ++v)
@@ -186,13 +194,15 @@ std::vector<float> depth_point_cloud(const std::vector<uint16_t>& depth, const r
   return out;
 }
 
-RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std::vector<std::string>& logs, const std::string& out,
-                                 const RealSenseOptions& o) {
+RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std::vector<std::string>& logs,
+                                 const std::string& out, const RealSenseOptions& o) {
   RealSenseReport report;
   OMLA_CHECK(!bags.empty(), "bags", "no .bag files given");
   OMLA_CHECK(!logs.empty(), "--robot-log", "a robot log per episode is required");
-  OMLA_CHECK(logs.size() == bags.size() || logs.size() == 1, "--robot-log",
-             logs.size() << " robot logs for " << bags.size() << " bags: give one log per bag (one episode each) or one log (the bags are cameras of one episode)");
+  OMLA_CHECK(
+      logs.size() == bags.size() || logs.size() == 1, "--robot-log",
+      logs.size() << " robot logs for " << bags.size()
+                  << " bags: give one log per bag (one episode each) or one log (the bags are cameras of one episode)");
   OMLA_CHECK(!o.task.empty(), "--task", "give the episodes' language instruction");
   OMLA_CHECK(o.tolerance > 0, "--tolerance", "must be positive");
   OMLA_CHECK(o.clock == "stamp" || o.clock == "system" || o.clock == "bag", "--clock", "must be stamp, system or bag");
@@ -203,8 +213,7 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
   std::vector<std::vector<std::string>> groups;
   if (logs.size() == bags.size())
     for (auto& b : bags) groups.push_back({b});
-  else
-    groups.push_back(bags);
+  else groups.push_back(bags);
 
   std::unique_ptr<formats::EpisodeWriter> writer;
   NewStoreGuard guard(out, writer);
@@ -224,7 +233,10 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
     }
     std::string lh = sha256_file(logs[g]);
     combined += lh;
-    files.push_back({{"path", fs::absolute(logs[g]).string()}, {"size", file_size(logs[g])}, {"sha256", lh}, {"kind", "robot_log"}});
+    files.push_back({{"path", fs::absolute(logs[g]).string()},
+                     {"size", file_size(logs[g])},
+                     {"sha256", lh},
+                     {"kind", "robot_log"}});
     std::string sha = sha256_hex(combined);
     if (writer && writer->find_source(sha)) {
       rep.skipped = true;
@@ -263,11 +275,13 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
         if (o.depth || o.point_cloud) {
           cam.depth = recs[r].find("Depth", d);
           OMLA_CHECK(cam.depth != nullptr, recs[r].path,
-                     "device " << d << " has no depth stream (topic /device_" << d << "/sensor_<s>/Depth_0/image/data); use --no-depth"
-                                      << (o.point_cloud ? " --no-point-cloud" : ""));
+                     "device " << d << " has no depth stream (topic /device_" << d
+                               << "/sensor_<s>/Depth_0/image/data); use --no-depth"
+                               << (o.point_cloud ? " --no-point-cloud" : ""));
           const std::string dw = recs[r].path + ": " + cam.depth->prefix;
           OMLA_CHECK(cam.depth->has_intrinsics, dw + "/info/camera_info", "depth stream has no camera_info");
-          OMLA_CHECK(cam.depth->depth_units > 0, recs[r].path, "depth stream " << cam.depth->prefix << " has no 'Depth Units' option");
+          OMLA_CHECK(cam.depth->depth_units > 0, recs[r].path,
+                     "depth stream " << cam.depth->prefix << " has no 'Depth Units' option");
           // tf/<ref>: stream -> reference; depth -> colour = (colour -> ref)^-1 after (depth -> ref)
           record::RsExtrinsics d2r = cam.depth->to_reference, c2r = cam.color->to_reference;
           if (o.invert_extrinsics) {
@@ -281,7 +295,8 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
       OMLA_CHECK(any, recs[r].path, "the bag has no colour stream (topic /device_<d>/sensor_<s>/Color_0/image/data)");
     }
     OMLA_CHECK(o.cameras.size() <= cams.size(), "--cameras",
-               o.cameras.size() << " camera names for " << cams.size() << " camera(s) in the recording: name each camera once");
+               o.cameras.size() << " camera names for " << cams.size()
+                                << " camera(s) in the recording: name each camera once");
     rep.dropped.assign(cams.size(), 0);
     rep.repeated.assign(cams.size(), 0);
     rep.unused.assign(cams.size(), 0);
@@ -304,20 +319,30 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
     formats::StoreSpec spec;
     spec.fps = fps;
     for (auto& c : cams) {
-      spec.features.push_back({"observation.images." + c.name, formats::dtype_u8(), {H, W, 3}, {"height", "width", "channel"}, img_codec});
-      if (o.depth) spec.features.push_back({"observation.depth." + c.name, formats::dtype_u16(), {H, W}, {"height", "width"}, img_codec});
+      spec.features.push_back(
+          {"observation.images." + c.name, formats::dtype_u8(), {H, W, 3}, {"height", "width", "channel"}, img_codec});
+      if (o.depth)
+        spec.features.push_back(
+            {"observation.depth." + c.name, formats::dtype_u16(), {H, W}, {"height", "width"}, img_codec});
       if (o.point_cloud)
-        spec.features.push_back({"observation.pointcloud." + c.name, formats::dtype_f32(), {3}, {"x", "y", "z"}, low_codec, 0, true});
+        spec.features.push_back(
+            {"observation.pointcloud." + c.name, formats::dtype_f32(), {3}, {"x", "y", "z"}, low_codec, 0, true});
     }
-    spec.features.push_back({"observation.state.joint", formats::dtype_f32(), {log.joint_dim}, log.joint_columns, low_codec});
-    spec.features.push_back({"observation.state.gripper", formats::dtype_f32(), {log.gripper_dim}, log.gripper_columns, low_codec});
-    if (log.ee_dim > 0) spec.features.push_back({"observation.state.ee", formats::dtype_f32(), {log.ee_dim}, log.ee_columns, low_codec});
+    spec.features.push_back(
+        {"observation.state.joint", formats::dtype_f32(), {log.joint_dim}, log.joint_columns, low_codec});
+    spec.features.push_back(
+        {"observation.state.gripper", formats::dtype_f32(), {log.gripper_dim}, log.gripper_columns, low_codec});
+    if (log.ee_dim > 0)
+      spec.features.push_back({"observation.state.ee", formats::dtype_f32(), {log.ee_dim}, log.ee_columns, low_codec});
     spec.features.push_back({"action", formats::dtype_f32(), {log.action_dim}, log.action_columns, low_codec});
     if (!writer) writer = formats::EpisodeWriter::open_or_create(out, spec);
     for (auto& f : spec.features) {
       const auto* have = writer->spec().find(f.key);
-      OMLA_CHECK(have != nullptr, rep.bag, "the store has no feature '" << f.key << "' (field " << f.key << "): write this recording to another store");
-      OMLA_CHECK(have->shape == f.shape && have->dtype == f.dtype, rep.bag, "field " << f.key << " has another shape than the store's");
+      OMLA_CHECK(
+          have != nullptr, rep.bag,
+          "the store has no feature '" << f.key << "' (field " << f.key << "): write this recording to another store");
+      OMLA_CHECK(have->shape == f.shape && have->dtype == f.dtype, rep.bag,
+                 "field " << f.key << " has another shape than the store's");
     }
     OMLA_CHECK(writer->spec().features.size() == spec.features.size(), rep.bag,
                "the store has features this recording does not provide (other cameras, depth or point cloud settings)");
@@ -347,15 +372,16 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
         }
         local.decode += since(t0);
         t0 = Clock::now();
-        formats::preprocess_frame(ci.rgb.data(), ci.height, ci.width, 3, color[c].data() + size_t(k) * size_t(H) * size_t(W) * 3,
-                                  H, W);
+        formats::preprocess_frame(ci.rgb.data(), ci.height, ci.width, 3,
+                                  color[c].data() + size_t(k) * size_t(H) * size_t(W) * 3, H, W);
         local.resize += since(t0);
         if (o.depth) {
           t0 = Clock::now();
           record::RsIntrinsics cint = cam.color->intrinsics;
           cint.width = ci.width;
           cint.height = ci.height;
-          auto aligned = align_depth_to_color(di.depth, cam.depth->intrinsics, cint, cam.depth_to_color, cam.depth->depth_units);
+          auto aligned =
+              align_depth_to_color(di.depth, cam.depth->intrinsics, cint, cam.depth_to_color, cam.depth->depth_units);
           local.align += since(t0);
           t0 = Clock::now();
           cv::Mat a(ci.height, ci.width, CV_16UC1, aligned.data());
@@ -365,8 +391,8 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
         }
         if (o.point_cloud) {
           t0 = Clock::now();
-          clouds[c][size_t(k)] =
-              depth_point_cloud(di.depth, cam.depth->intrinsics, cam.depth_to_color, cam.depth->depth_units, o.crop, o.voxel);
+          clouds[c][size_t(k)] = depth_point_cloud(di.depth, cam.depth->intrinsics, cam.depth_to_color,
+                                                   cam.depth->depth_units, o.crop, o.voxel);
           local.point_cloud += since(t0);
         }
         local.frames++;
@@ -384,9 +410,16 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
       int64_t task = writer->add_task(o.task);
       nlohmann::json devices = nlohmann::json::array();
       for (auto& r : recs) devices.push_back(r.device_json());
-      nlohmann::json prov = {{"path", files[0]["path"]}, {"files", files}, {"sha256", sha}, {"size", files[0]["size"]},
-                             {"converter", "omla ingest realsense"}, {"converter_version", omla::version()},
-                             {"task", task}, {"devices", devices}, {"clock", o.clock}, {"time_offset", o.time_offset}};
+      nlohmann::json prov = {{"path", files[0]["path"]},
+                             {"files", files},
+                             {"sha256", sha},
+                             {"size", files[0]["size"]},
+                             {"converter", "omla ingest realsense"},
+                             {"converter_version", omla::version()},
+                             {"task", task},
+                             {"devices", devices},
+                             {"clock", o.clock},
+                             {"time_offset", o.time_offset}};
       int64_t source = writer->add_source(prov);
       formats::EpisodeData ep(T);
       ep.task = task;
@@ -407,7 +440,8 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
             cloud_values[c].insert(cloud_values[c].end(), p.begin(), p.end());
             cloud_counts[c].push_back(int64_t(p.size() / 3));
           }
-          ep.set_ragged("observation.pointcloud." + cam.name, cloud_values[c].data(), cloud_values[c].size() * 4, cloud_counts[c]);
+          ep.set_ragged("observation.pointcloud." + cam.name, cloud_values[c].data(), cloud_values[c].size() * 4,
+                        cloud_counts[c]);
         }
         // camera metadata: raw and training-resolution intrinsics, extrinsics, depth unit, device
         const record::RsIntrinsics& ci = cam.color->intrinsics;
@@ -418,9 +452,13 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
         scaled.fy = ci.fy * H / ci.height;
         scaled.ppx = (ci.ppx + 0.5) * W / ci.width - 0.5;
         scaled.ppy = (ci.ppy + 0.5) * H / ci.height - 0.5;
-        nlohmann::json m = {{"bag", recs[cam.rec].path}, {"color_topic", cam.color->prefix},
-                            {"color_intrinsics", ci.to_json()}, {"intrinsics", scaled.to_json()},
-                            {"device", recs[cam.rec].device_info.count(cam.color->device) ? nlohmann::json(recs[cam.rec].device_info.at(cam.color->device)) : nlohmann::json::object()},
+        nlohmann::json m = {{"bag", recs[cam.rec].path},
+                            {"color_topic", cam.color->prefix},
+                            {"color_intrinsics", ci.to_json()},
+                            {"intrinsics", scaled.to_json()},
+                            {"device", recs[cam.rec].device_info.count(cam.color->device)
+                                           ? nlohmann::json(recs[cam.rec].device_info.at(cam.color->device))
+                                           : nlohmann::json::object()},
                             {"color_to_reference", cam.color->to_reference.to_json()}};
         if (cam.depth) {
           m["depth_topic"] = cam.depth->prefix;
@@ -430,9 +468,14 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
           m["depth_unit_m"] = cam.depth->depth_units;
           m["depth_aligned_to"] = "color";
         }
-        if (o.point_cloud) m["point_cloud"] = {{"frame", "color camera"}, {"voxel_m", o.voxel}, {"crop_min", {o.crop[0], o.crop[1], o.crop[2]}}, {"crop_max", {o.crop[3], o.crop[4], o.crop[5]}}};
+        if (o.point_cloud)
+          m["point_cloud"] = {{"frame", "color camera"},
+                              {"voxel_m", o.voxel},
+                              {"crop_min", {o.crop[0], o.crop[1], o.crop[2]}},
+                              {"crop_max", {o.crop[3], o.crop[4], o.crop[5]}}};
         cam_meta["cameras"][cam.name] = m;
-        cam_meta["sources"][sha] = {{"dropped", rep.dropped[c]}, {"repeated", rep.repeated[c]}, {"unused", rep.unused[c]}};
+        cam_meta["sources"][sha] = {
+            {"dropped", rep.dropped[c]}, {"repeated", rep.repeated[c]}, {"unused", rep.unused[c]}};
       }
       ep.set("observation.state.joint", log.joint);
       ep.set("observation.state.gripper", log.gripper);
@@ -440,8 +483,12 @@ RealSenseReport ingest_realsense(const std::vector<std::string>& bags, const std
       ep.set("action", log.action);
       writer->append(ep);
       writer->set_metadata("realsense", cam_meta);
-      writer->set_metadata("images", {{"convention", "upright"}, {"flipped_on_ingest", false}, {"interpolation", "area"},
-                                      {"depth_interpolation", "nearest"}, {"depth_dtype", "uint16 depth units (see realsense.cameras.<name>.depth_unit_m)"}});
+      writer->set_metadata("images",
+                           {{"convention", "upright"},
+                            {"flipped_on_ingest", false},
+                            {"interpolation", "area"},
+                            {"depth_interpolation", "nearest"},
+                            {"depth_dtype", "uint16 depth units (see realsense.cameras.<name>.depth_unit_m)"}});
       writer->commit();
     } catch (...) {
       writer->rollback();

@@ -27,7 +27,8 @@ std::string sha256_folder(const std::string& dir) {
   Sha256 h;
   for (auto& rel : files) {
     // path, size and content hash of each file: a renamed or moved chunk changes the hash too
-    std::string entry = rel + "\n" + std::to_string(file_size(dir + "/" + rel)) + "\n" + sha256_file(dir + "/" + rel) + "\n";
+    std::string entry =
+        rel + "\n" + std::to_string(file_size(dir + "/" + rel)) + "\n" + sha256_file(dir + "/" + rel) + "\n";
     h.update(entry);
   }
   return h.hex_digest();
@@ -49,10 +50,12 @@ ZarrIngestReport ingest_zarr(const std::string& src, const std::string& out, con
   ZarrIngestReport report;
   report.source = src;
   OMLA_CHECK(path_exists(src), src, "source store not found");
-  OMLA_CHECK(formats::is_foreign_store(src), src,
-             "not a diffusion_policy replay buffer (a zarr group with data/<key> arrays and meta/episode_ends, without omla "
-             "attributes)");
-  OMLA_CHECK(fs::absolute(src).lexically_normal() != fs::absolute(out).lexically_normal(), "--out", "the output store is the source");
+  OMLA_CHECK(
+      formats::is_foreign_store(src), src,
+      "not a diffusion_policy replay buffer (a zarr group with data/<key> arrays and meta/episode_ends, without omla "
+      "attributes)");
+  OMLA_CHECK(fs::absolute(src).lexically_normal() != fs::absolute(out).lexically_normal(), "--out",
+             "the output store is the source");
   const auto image_codec = formats::Compressor::parse(o.image_codec, "--image-codec");
   const auto lowdim_codec = formats::Compressor::parse(o.lowdim_codec, "--lowdim-codec");
   formats::ReaderOptions ro;
@@ -90,16 +93,20 @@ ZarrIngestReport ingest_zarr(const std::string& src, const std::string& out, con
     for (auto& f : spec.features) {
       const auto* have = writer->spec().find(f.key);
       OMLA_CHECK(have && have->dtype == f.dtype && have->shape == f.shape, src,
-                 "feature '" << f.key << "' (" << f.dtype.name() << ") is not in " << out << " with this dtype and shape (map it with --map)");
+                 "feature '" << f.key << "' (" << f.dtype.name() << ") is not in " << out
+                             << " with this dtype and shape (map it with --map)");
     }
-    OMLA_CHECK(writer->spec().features.size() == spec.features.size(), src,
-               out << " has " << writer->spec().features.size() << " features, this source gives " << spec.features.size());
+    OMLA_CHECK(
+        writer->spec().features.size() == spec.features.size(), src,
+        out << " has " << writer->spec().features.size() << " features, this source gives " << spec.features.size());
   }
   try {
     int64_t task = writer->add_task(layout.task);
     nlohmann::json arrays = nlohmann::json::object();
     for (auto& f : spec.features)
-      arrays[f.key] = {{"source_array", layout.array_paths.at(f.key)}, {"role", layout.roles.at(f.key)}, {"dtype", f.dtype.name()},
+      arrays[f.key] = {{"source_array", layout.array_paths.at(f.key)},
+                       {"role", layout.roles.at(f.key)},
+                       {"dtype", f.dtype.name()},
                        {"shape", f.shape}};
     nlohmann::json map = nlohmann::json::object();
     for (auto& [array, role] : o.foreign.map) map[array] = role;
@@ -137,17 +144,20 @@ ZarrIngestReport ingest_zarr(const std::string& src, const std::string& out, con
     // feature descriptions: where each column came from and what it is
     auto zarr_meta = writer->metadata("zarr");
     if (!zarr_meta.is_object()) zarr_meta = nlohmann::json::object();
-    zarr_meta["files"][sha] = {{"path", prov["path"]}, {"task", task}, {"instruction", layout.task}, {"features", arrays}};
+    zarr_meta["files"][sha] = {
+        {"path", prov["path"]}, {"task", task}, {"instruction", layout.task}, {"features", arrays}};
     writer->set_metadata("zarr", zarr_meta);
     auto descriptions = writer->metadata("feature_descriptions");
     if (!descriptions.is_object()) descriptions = nlohmann::json::object();
     for (auto& f : spec.features)
       if (!descriptions.contains(f.key))
-        descriptions[f.key] = layout.roles.at(f.key) + " from " + layout.array_paths.at(f.key) + " of a diffusion_policy replay buffer";
+        descriptions[f.key] =
+            layout.roles.at(f.key) + " from " + layout.array_paths.at(f.key) + " of a diffusion_policy replay buffer";
     writer->set_metadata("feature_descriptions", descriptions);
     // diffusion_policy records images upright (OpenCV row order)
     if (writer->metadata("images").is_null())
-      writer->set_metadata("images", {{"convention", "upright"}, {"flipped_on_ingest", false}, {"interpolation", "none"}});
+      writer->set_metadata("images",
+                           {{"convention", "upright"}, {"flipped_on_ingest", false}, {"interpolation", "none"}});
     writer->commit();
   } catch (...) {
     writer->rollback();

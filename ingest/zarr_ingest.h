@@ -18,7 +18,7 @@ struct ZarrIngestOptions {
 
 struct ZarrIngestReport {
   std::string source;
-  bool skipped = false;            // already in the store (same content hash)
+  bool skipped = false;  // already in the store (same content hash)
   std::string task;
   int64_t episodes = 0, steps = 0;  // added in this run
   std::vector<std::string> notes;   // what was inferred about the source

@@ -13,7 +13,8 @@ torch::Tensor augment_images(const torch::Tensor& images, const AugmentOptions& 
   torch::NoGradGuard ng;
   const int64_t n = images.size(0), h = images.size(2), w = images.size(3);
   auto draw = [&] { return 1.0 + o.jitter() * (2 * rng.uniform() - 1); };
-  auto fb = torch::empty({n}, torch::kFloat64), fc = torch::empty({n}, torch::kFloat64), fs = torch::empty({n}, torch::kFloat64);
+  auto fb = torch::empty({n}, torch::kFloat64), fc = torch::empty({n}, torch::kFloat64),
+       fs = torch::empty({n}, torch::kFloat64);
   std::vector<int64_t> dx(n), dy(n);
   for (int64_t i = 0; i < n; ++i) {
     fb[i] = draw();
@@ -24,11 +25,11 @@ torch::Tensor augment_images(const torch::Tensor& images, const AugmentOptions& 
   }
   auto opts = images.options();
   auto v = [&](const torch::Tensor& f) { return f.to(opts).view({n, 1, 1, 1}); };
-  auto x = images * v(fb);                                                     // brightness
+  auto x = images * v(fb);                                                                              // brightness
   auto gray = (0.299 * x.select(1, 0) + 0.587 * x.select(1, 1) + 0.114 * x.select(1, 2)).unsqueeze(1);  // (N,1,H,W)
-  x = (x - gray.mean({2, 3}, true)) * v(fc) + gray.mean({2, 3}, true);         // contrast
+  x = (x - gray.mean({2, 3}, true)) * v(fc) + gray.mean({2, 3}, true);                                  // contrast
   gray = (0.299 * x.select(1, 0) + 0.587 * x.select(1, 1) + 0.114 * x.select(1, 2)).unsqueeze(1);
-  x = (x - gray) * v(fs) + gray;                                               // saturation
+  x = (x - gray) * v(fs) + gray;  // saturation
   x = x.clamp(0, 1);
   if (o.shift() > 0) {
     const int64_t s = o.shift();

@@ -17,15 +17,24 @@ namespace {
 
 std::string dtype_tag(torch::ScalarType t) {
   switch (t) {
-    case torch::kFloat32: return "F32";
-    case torch::kFloat64: return "F64";
-    case torch::kFloat16: return "F16";
-    case torch::kBFloat16: return "BF16";
-    case torch::kInt64: return "I64";
-    case torch::kInt32: return "I32";
-    case torch::kUInt8: return "U8";
-    case torch::kBool: return "BOOL";
-    default: OMLA_FAIL("dtype", "tensor dtype " << t << " cannot be stored");
+    case torch::kFloat32:
+      return "F32";
+    case torch::kFloat64:
+      return "F64";
+    case torch::kFloat16:
+      return "F16";
+    case torch::kBFloat16:
+      return "BF16";
+    case torch::kInt64:
+      return "I64";
+    case torch::kInt32:
+      return "I32";
+    case torch::kUInt8:
+      return "U8";
+    case torch::kBool:
+      return "BOOL";
+    default:
+      OMLA_FAIL("dtype", "tensor dtype " << t << " cannot be stored");
   }
 }
 
@@ -68,7 +77,8 @@ std::string tensors_checksum(const NamedTensors& tensors) {
   return h.hex_digest();
 }
 
-void write_tensor_file(const std::string& path, const NamedTensors& tensors, std::map<std::string, std::string> metadata) {
+void write_tensor_file(const std::string& path, const NamedTensors& tensors,
+                       std::map<std::string, std::string> metadata) {
   OMLA_CHECK(little_endian(), path, "tensor files are little-endian; this host is not");
   metadata["content_sha256"] = tensors_checksum(tensors);
   nlohmann::json header = nlohmann::json::object();
@@ -80,7 +90,8 @@ void write_tensor_file(const std::string& path, const NamedTensors& tensors, std
     OMLA_CHECK(seen.insert(name).second, path, "duplicate tensor name " << name);
     auto t = cpu_contiguous(t0);
     const uint64_t n = t.numel() * t.element_size();
-    header[name] = {{"dtype", dtype_tag(t.scalar_type())}, {"shape", t.sizes().vec()}, {"data_offsets", {offset, offset + n}}};
+    header[name] = {
+        {"dtype", dtype_tag(t.scalar_type())}, {"shape", t.sizes().vec()}, {"data_offsets", {offset, offset + n}}};
     offset += n;
     data.push_back(t);
   }
@@ -98,10 +109,12 @@ void write_tensor_file(const std::string& path, const NamedTensors& tensors, std
 TensorFile read_tensor_file(const std::string& path) {
   OMLA_CHECK(little_endian(), path, "tensor files are little-endian; this host is not");
   auto bytes = read_file(path);
-  OMLA_CHECK(bytes.size() >= 8, path, "not a tensor file: " << bytes.size() << " bytes, shorter than the 8-byte header length");
+  OMLA_CHECK(bytes.size() >= 8, path,
+             "not a tensor file: " << bytes.size() << " bytes, shorter than the 8-byte header length");
   uint64_t hl;
   std::memcpy(&hl, bytes.data(), 8);
-  OMLA_CHECK(hl <= bytes.size() - 8, path, "truncated tensor file: header says " << hl << " bytes, file has " << bytes.size());
+  OMLA_CHECK(hl <= bytes.size() - 8, path,
+             "truncated tensor file: header says " << hl << " bytes, file has " << bytes.size());
   nlohmann::json header;
   try {
     header = nlohmann::json::parse(bytes.begin() + 8, bytes.begin() + 8 + hl);
@@ -112,7 +125,11 @@ TensorFile read_tensor_file(const std::string& path) {
   const uint8_t* base = bytes.data() + 8 + hl;
   const uint64_t avail = bytes.size() - 8 - hl;
   TensorFile f;
-  struct Entry { uint64_t begin; std::string name; torch::Tensor t; };
+  struct Entry {
+    uint64_t begin;
+    std::string name;
+    torch::Tensor t;
+  };
   std::vector<Entry> entries;
   try {
     for (auto it = header.begin(); it != header.end(); ++it) {
@@ -127,8 +144,8 @@ TensorFile read_tensor_file(const std::string& path) {
                  "tensor " << it.key() << " lies outside the file (" << avail << " data bytes): truncated?");
       auto t = torch::empty(shape, torch::TensorOptions().dtype(dtype));
       const uint64_t n = t.numel() * t.element_size();
-      OMLA_CHECK(offs[1] - offs[0] == n, path, "tensor " << it.key() << " has " << offs[1] - offs[0]
-                                                          << " bytes, its shape needs " << n);
+      OMLA_CHECK(offs[1] - offs[0] == n, path,
+                 "tensor " << it.key() << " has " << offs[1] - offs[0] << " bytes, its shape needs " << n);
       std::memcpy(t.data_ptr(), base + offs[0], n);
       entries.push_back({offs[0], it.key(), t});
     }
@@ -140,9 +157,9 @@ TensorFile read_tensor_file(const std::string& path) {
   auto want = f.metadata.find("content_sha256");
   if (want != f.metadata.end()) {
     auto got = tensors_checksum(f.tensors);
-    OMLA_CHECK(got == want->second, path, "corrupt tensor file: content checksum " << got.substr(0, 12)
-                                                                                    << " does not match the recorded "
-                                                                                    << want->second.substr(0, 12));
+    OMLA_CHECK(got == want->second, path,
+               "corrupt tensor file: content checksum " << got.substr(0, 12) << " does not match the recorded "
+                                                        << want->second.substr(0, 12));
   }
   return f;
 }
@@ -164,14 +181,15 @@ void load_into_module(torch::nn::Module& module, const NamedTensors& tensors, co
     auto it = src.find(name);
     OMLA_CHECK(it != src.end(), what, "missing tensor " << prefix << name << " (a checkpoint of another model?)");
     const auto& t = *it->second;
-    OMLA_CHECK(t.sizes() == dst.sizes(), what, "tensor " << prefix << name << " has shape " << shape_str(t)
-                                                         << ", the model needs " << shape_str(dst));
+    OMLA_CHECK(t.sizes() == dst.sizes(), what,
+               "tensor " << prefix << name << " has shape " << shape_str(t) << ", the model needs " << shape_str(dst));
     dst.copy_(t.to(dst.dtype()));
     src.erase(it);
   };
   for (auto& p : module.named_parameters(true)) copy(p.key(), p.value());
   for (auto& b : module.named_buffers(true)) copy(b.key(), b.value());
-  OMLA_CHECK(src.empty(), what, "unexpected tensor " << prefix << src.begin()->first << " (a checkpoint of another model?)");
+  OMLA_CHECK(src.empty(), what,
+             "unexpected tensor " << prefix << src.begin()->first << " (a checkpoint of another model?)");
 }
 
 }  // namespace omla::model

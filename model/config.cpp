@@ -1,11 +1,11 @@
 // PolicyConfig presets, validation and JSON; LoraOptions and TextEncoderOptions JSON.
 #include "model/config.h"
 
-#include "core/check.h"
-
 #include <algorithm>
 #include <cmath>
 #include <sstream>
+
+#include "core/check.h"
 
 namespace omla::model {
 
@@ -18,7 +18,8 @@ ActionSpec ActionSpec::uniform(int action_dim) {
 }
 
 ActionSpec ActionSpec::measure(const std::vector<float>& actions, int64_t A) {
-  OMLA_CHECK(A > 0 && actions.size() % size_t(A) == 0, "actions", "action values do not form (steps, " << A << ") rows");
+  OMLA_CHECK(A > 0 && actions.size() % size_t(A) == 0, "actions",
+             "action values do not form (steps, " << A << ") rows");
   const size_t n = actions.size() / size_t(A);
   ActionSpec s = uniform(int(A));
   if (n == 0) return s;
@@ -76,9 +77,11 @@ void ActionSpec::validate(int A) const {
              "the action spec needs " << A << " entries per field, got " << kind.size() << ", " << low.size() << ", "
                                       << high.size());
   for (int d = 0; d < A; ++d) {
-    OMLA_CHECK(kind[size_t(d)] >= kContinuous && kind[size_t(d)] <= kBinary, "actions", "unknown kind of dimension " << d);
+    OMLA_CHECK(kind[size_t(d)] >= kContinuous && kind[size_t(d)] <= kBinary, "actions",
+               "unknown kind of dimension " << d);
     OMLA_CHECK(std::isfinite(low[size_t(d)]) && std::isfinite(high[size_t(d)]) && low[size_t(d)] <= high[size_t(d)],
-               "actions", "dimension " << d << " has no finite range [" << low[size_t(d)] << ", " << high[size_t(d)] << "]");
+               "actions",
+               "dimension " << d << " has no finite range [" << low[size_t(d)] << ", " << high[size_t(d)] << "]");
   }
 }
 
@@ -165,12 +168,13 @@ int PolicyConfig::step_tokens() const { return 2 + frame_tokens(); }
 int PolicyConfig::visual_dim() const { return image_tokens() * embed; }
 int PolicyConfig::head_dim() const { return chunk * action_dim; }
 
-#define OMLA_CONFIG_FIELDS(X)                                                                             \
-  X(image_size) X(cameras) X(proprio_dim) X(action_dim) X(text_dim) X(embed) X(history) X(temporal_layers) \
-  X(temporal_heads) X(temporal_head_dim) X(temporal_mlp) X(dropout) X(proprio_hidden) X(patch_stem_channels) \
-  X(patch_size) X(spatial_embed) X(spatial_layers) X(spatial_heads) X(spatial_head_dim) X(spatial_mlp)       \
-  X(text_film) X(goal_head) X(resnet_film) X(resnet_width) X(gmm_modes) X(head_hidden) X(head_layers) X(min_std) \
-  X(chunk) X(chunk_decay)
+#define OMLA_CONFIG_FIELDS(X)                                                                                   \
+  X(image_size)                                                                                                 \
+  X(cameras) X(proprio_dim) X(action_dim) X(text_dim) X(embed) X(history) X(temporal_layers) X(temporal_heads)  \
+      X(temporal_head_dim) X(temporal_mlp) X(dropout) X(proprio_hidden) X(patch_stem_channels) X(patch_size)    \
+          X(spatial_embed) X(spatial_layers) X(spatial_heads) X(spatial_head_dim) X(spatial_mlp) X(text_film)   \
+              X(goal_head) X(resnet_film) X(resnet_width) X(gmm_modes) X(head_hidden) X(head_layers) X(min_std) \
+                  X(chunk) X(chunk_decay)
 
 nlohmann::json PolicyConfig::to_json() const {
   nlohmann::json j;
@@ -217,8 +221,8 @@ std::vector<float> chunk_actions(const std::vector<float>& actions, int64_t acti
              actions.size() << " action values are not whole steps of " << action_dim);
   const int64_t steps = int64_t(actions.size()) / action_dim;
   OMLA_CHECK(!episode_ends.empty() && episode_ends.back() == steps, "actions",
-             "the episodes end at row " << (episode_ends.empty() ? 0 : episode_ends.back()) << ", not at the "
-                                        << steps << " action rows");
+             "the episodes end at row " << (episode_ends.empty() ? 0 : episode_ends.back()) << ", not at the " << steps
+                                        << " action rows");
   if (chunk == 1) return actions;
   std::vector<float> out(size_t(steps * chunk * action_dim));
   int64_t start = 0;

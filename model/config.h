@@ -20,19 +20,19 @@ struct PolicyConfig {
   std::string preset = "paper";  // name it was made from (informative)
   Encoder encoder = Encoder::A0;
   // inputs
-  int image_size = 128;   // H = W of every camera image
-  int cameras = 2;        // agent view, eye in hand
-  int proprio_dim = 9;    // joint 7 + gripper 2
+  int image_size = 128;  // H = W of every camera image
+  int cameras = 2;       // agent view, eye in hand
+  int proprio_dim = 9;   // joint 7 + gripper 2
   int action_dim = 7;
-  int text_dim = 768;     // task embedding size E (BERT pooled = 768)
+  int text_dim = 768;  // task embedding size E (BERT pooled = 768)
   // temporal (sequence) part
-  int embed = 64;         // D: token size of the temporal transformer
-  int history = 10;       // C: steps per window
+  int embed = 64;    // D: token size of the temporal transformer
+  int history = 10;  // C: steps per window
   int temporal_layers = 4;
   int temporal_heads = 6;
   int temporal_head_dim = 64;
   int temporal_mlp = 256;
-  double dropout = 0.1;   // attention, residual and FF dropout of both transformers
+  double dropout = 0.1;  // attention, residual and FF dropout of both transformers
   int proprio_hidden = 512;
   // A0: patch encoder + spatial transformer
   int patch_stem_channels = 64;  // Conv7x7 s2 output channels
@@ -42,17 +42,17 @@ struct PolicyConfig {
   int spatial_heads = 8;
   int spatial_head_dim = 120;
   int spatial_mlp = 256;
-  bool text_film = false;        // A0: FiLM of every patch token by the task (language-conditioned patches)
-  bool goal_head = false;        // a head f_ve -> the grasp point (3), trained as pretraining's auxiliary loss
-  bool resnet_film = true;       // A1: FiLM of the ResNet blocks by the task; false: task-agnostic visual features (the
-                                 // task enters the sequence part only, where adapters can re-select for a new task)
+  bool text_film = false;   // A0: FiLM of every patch token by the task (language-conditioned patches)
+  bool goal_head = false;   // a head f_ve -> the grasp point (3), trained as pretraining's auxiliary loss
+  bool resnet_film = true;  // A1: FiLM of the ResNet blocks by the task; false: task-agnostic visual features (the
+                            // task enters the sequence part only, where adapters can re-select for a new task)
   // A1: ResNet-18 stem + layer1 (width) + layer2 (2*width), FiLM, spatial softmax (width keypoints)
   int resnet_width = 64;
   // GMM head
   int gmm_modes = 5;
   int head_hidden = 1024;
-  int head_layers = 2;     // hidden layers of the trunk: Linear(D,h)-ReLU-[Linear(h,h)-ReLU]x(layers-1)-Linear(h,h)
-  double min_std = 0.1;    // std = scale * (softplus(.) + min_std), scale = each action dimension's half range
+  int head_layers = 2;   // hidden layers of the trunk: Linear(D,h)-ReLU-[Linear(h,h)-ReLU]x(layers-1)-Linear(h,h)
+  double min_std = 0.1;  // std = scale * (softplus(.) + min_std), scale = each action dimension's half range
   // action chunking (ACT): each step predicts the next `chunk` actions as one distribution over (chunk * A);
   // control executes their temporal ensemble, weight exp(-chunk_decay * i) for the i-th oldest prediction
   int chunk = 1;
@@ -79,16 +79,16 @@ struct PolicyConfig {
 struct ActionSpec {
   enum Kind : int { kContinuous = 0, kFixed = 1, kBinary = 2 };
   static constexpr float kFixedTolerance = 1e-3f;  // a range at most this wide is a constant
-  std::vector<int> kind;         // (A,)
-  std::vector<float> low, high;  // (A,)
+  std::vector<int> kind;                           // (A,)
+  std::vector<float> low, high;                    // (A,)
   // continuous over [-1, 1] in every dimension (what an untrained policy assumes)
   static ActionSpec uniform(int action_dim);
   // From the values of every step, row-major (steps, A): the range of each dimension and its kind.
   static ActionSpec measure(const std::vector<float>& actions, int64_t action_dim);
   std::vector<int64_t> dims(Kind k) const;  // the dimensions of that kind, ascending
-  std::string describe() const;  // "fixed 3 4 (at 0 0); binary 6 (-1/1)" or "all continuous"
-  void validate(int action_dim) const;  // throws omla::Error naming "actions"
-  ActionSpec tiled(int times) const;    // the spec of `times` consecutive actions (a chunk): (times * A,)
+  std::string describe() const;             // "fixed 3 4 (at 0 0); binary 6 (-1/1)" or "all continuous"
+  void validate(int action_dim) const;      // throws omla::Error naming "actions"
+  ActionSpec tiled(int times) const;        // the spec of `times` consecutive actions (a chunk): (times * A,)
 };
 
 // The training targets of action chunking: row s of `actions` (steps, A) followed by the next chunk - 1 rows
@@ -101,10 +101,22 @@ std::vector<float> chunk_actions(const std::vector<float>& actions, int64_t acti
 // A target is a kind ("q", "k", "v", "out", "ff1", "ff2" of every temporal layer; "head" = every trunk
 // linear of the GMM head) or one slot's full name ("temporal.2.q", "head.trunk.0").
 struct LoraOptions {
-  LoraOptions& rank(int r) { rank_ = r; return *this; }
-  LoraOptions& alpha(double a) { alpha_ = a; return *this; }
-  LoraOptions& dropout(double p) { dropout_ = p; return *this; }
-  LoraOptions& targets(std::vector<std::string> t) { targets_ = std::move(t); return *this; }
+  LoraOptions& rank(int r) {
+    rank_ = r;
+    return *this;
+  }
+  LoraOptions& alpha(double a) {
+    alpha_ = a;
+    return *this;
+  }
+  LoraOptions& dropout(double p) {
+    dropout_ = p;
+    return *this;
+  }
+  LoraOptions& targets(std::vector<std::string> t) {
+    targets_ = std::move(t);
+    return *this;
+  }
   int rank() const { return rank_; }
   double alpha() const { return alpha_; }
   double dropout() const { return dropout_; }
@@ -126,9 +138,9 @@ struct LoraOptions {
 // (a TorchScript module file whose forward(List[str]) -> Tensor (N, E), e.g. an exported BERT wrapper).
 struct TextEncoderOptions {
   std::string kind = "hashed";
-  std::string path;    // the TorchScript file for kind "torchscript"
-  int dim = 768;       // E; must equal PolicyConfig::text_dim
-  uint64_t seed = 0;   // hashed: the projection's seed
+  std::string path;   // the TorchScript file for kind "torchscript"
+  int dim = 768;      // E; must equal PolicyConfig::text_dim
+  uint64_t seed = 0;  // hashed: the projection's seed
 
   nlohmann::json to_json() const;
   static TextEncoderOptions from_json(const nlohmann::json& j);

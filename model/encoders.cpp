@@ -43,7 +43,7 @@ void PatchEncoderImpl::reset() {
 }
 torch::Tensor PatchEncoderImpl::forward(const torch::Tensor& x) {
   auto h = torch::relu(bn1(conv(conv1, x)));
-  h = bn2(conv(conv2, h));                // (N, E, s, s)
+  h = bn2(conv(conv2, h));              // (N, E, s, s)
   return h.flatten(2).transpose(1, 2);  // (N, P, E)
 }
 
@@ -67,8 +67,9 @@ void ViltEncoderImpl::reset() {
   modality = register_parameter("modality", torch::randn({cams + 2, e}) * 0.02);
   layers = register_module("layers", torch::nn::ModuleList());
   for (int i = 0; i < config.spatial_layers; ++i)
-    layers->push_back(TransformerLayer(
-        TransformerLayerOptions(e, config.spatial_heads, config.spatial_head_dim, config.spatial_mlp).dropout(config.dropout)));
+    layers->push_back(
+        TransformerLayer(TransformerLayerOptions(e, config.spatial_heads, config.spatial_head_dim, config.spatial_mlp)
+                             .dropout(config.dropout)));
   ln = register_module("ln", torch::nn::LayerNorm(torch::nn::LayerNormOptions({e})));
   out = register_module("out", torch::nn::Linear(e, config.embed));
 }
@@ -93,13 +94,15 @@ torch::Tensor ViltEncoderImpl::forward(const std::vector<torch::Tensor>& images,
   auto x = torch::cat(seq, 1);  // (N, 2 + cams * P, E)
   torch::Tensor none;
   for (size_t i = 0; i < layers->size(); ++i) x = layers[i]->as<TransformerLayerImpl>()->forward(x, none);
-  auto s = ln(x.select(1, 0));                            // (N, E)
+  auto s = ln(x.select(1, 0));                                        // (N, E)
   return lora_linear(s, out, slot(film ? 1 : 0), lora).unsqueeze(1);  // (N, 1, D)
 }
 
 // ---- A1 -----------------------------------------------------------------------------------------
 
-BasicBlockImpl::BasicBlockImpl(int64_t in, int64_t out, int64_t stride) : in_(in), out_(out), stride_(stride) { reset(); }
+BasicBlockImpl::BasicBlockImpl(int64_t in, int64_t out, int64_t stride) : in_(in), out_(out), stride_(stride) {
+  reset();
+}
 void BasicBlockImpl::reset() {
   conv1 = register_module("conv1", torch::nn::Conv2d(conv_opts(in_, out_, 3, stride_, 1)));
   bn1 = register_module("bn1", torch::nn::BatchNorm2d(out_));
@@ -139,15 +142,16 @@ void ResNetFilmEncoderImpl::reset() {
   keypoints = register_module("keypoints", torch::nn::Conv2d(torch::nn::Conv2dOptions(2 * w, w, 1)));
   out = register_module("out", torch::nn::Linear(2 * w, config.embed));
 }
-torch::Tensor ResNetFilmEncoderImpl::forward(const torch::Tensor& image, const torch::Tensor& task, const LoraView* lora,
-                                             int slot_base) {
+torch::Tensor ResNetFilmEncoderImpl::forward(const torch::Tensor& image, const torch::Tensor& task,
+                                             const LoraView* lora, int slot_base) {
   auto slot = [&](int i) { return slot_base < 0 ? -1 : slot_base + i; };
   auto h = torch::relu(bn1(conv(conv1, image)));
   h = torch::max_pool2d(h, 3, 2, 1);
   for (size_t i = 0; i < blocks->size(); ++i) {
     h = blocks[i]->as<BasicBlockImpl>()->forward(h);
     if (!film) continue;
-    auto gb = lora_linear(task, torch::nn::Linear(film->ptr<torch::nn::LinearImpl>(i)), slot(int(i)), lora);  // (N, 2 ch)
+    auto gb =
+        lora_linear(task, torch::nn::Linear(film->ptr<torch::nn::LinearImpl>(i)), slot(int(i)), lora);  // (N, 2 ch)
     auto parts = gb.chunk(2, 1);
     h = (1 + parts[0].unsqueeze(-1).unsqueeze(-1)) * h + parts[1].unsqueeze(-1).unsqueeze(-1);
   }
@@ -157,8 +161,8 @@ torch::Tensor ResNetFilmEncoderImpl::forward(const torch::Tensor& image, const t
   auto ys = torch::linspace(-1, 1, hh, f.options()).view({1, 1, hh, 1});
   auto xs = torch::linspace(-1, 1, ww, f.options()).view({1, 1, 1, ww});
   auto ex = (attn * xs).sum({2, 3}), ey = (attn * ys).sum({2, 3});  // (N, K)
-  auto kp = torch::stack({ex, ey}, -1).view({n, 2 * k});             // (N, 2K)
-  return lora_linear(kp, out, slot(4), lora);                        // (N, D)
+  auto kp = torch::stack({ex, ey}, -1).view({n, 2 * k});            // (N, 2K)
+  return lora_linear(kp, out, slot(4), lora);                       // (N, D)
 }
 
 // ---- the per-frame part -------------------------------------------------------------------------
@@ -180,7 +184,9 @@ void PerFrameEncoderImpl::reset() {
   // task-agnostic features hold every object: which one is the target takes the task, and a product (an MLP)
   const bool agnostic = config.encoder == Encoder::A1 && !config.resnet_film;
   goal = config.goal_head && !agnostic ? register_module("goal", torch::nn::Linear(config.visual_dim(), 3)) : nullptr;
-  goal_mlp = config.goal_head && agnostic ? register_module("goal_mlp", Mlp(config.visual_dim() + config.text_dim, 256, 3)) : nullptr;
+  goal_mlp = config.goal_head && agnostic
+                 ? register_module("goal_mlp", Mlp(config.visual_dim() + config.text_dim, 256, 3))
+                 : nullptr;
   proprio_mean = register_buffer("proprio_mean", torch::zeros({config.proprio_dim}));
   proprio_std = register_buffer("proprio_std", torch::ones({config.proprio_dim}));
   task_mean = register_buffer("task_mean", torch::zeros({config.text_dim}));
@@ -203,7 +209,8 @@ void PerFrameEncoderImpl::reset() {
       auto* r = resnets[c]->as<ResNetFilmEncoderImpl>();
       const std::string p = "frame.resnets." + std::to_string(c) + ".";
       camera_slot_base_.push_back(int(slots_.size()));
-      for (size_t i = 0; r->film && i < r->film->size(); ++i) add_slot(p + "film." + std::to_string(i), "film", c, int(i));
+      for (size_t i = 0; r->film && i < r->film->size(); ++i)
+        add_slot(p + "film." + std::to_string(i), "film", c, int(i));
       add_slot(p + "out", "visual_out", c, -1);
     }
   }
@@ -247,13 +254,14 @@ FrameFeatures PerFrameEncoderImpl::forward(const std::vector<torch::Tensor>& ima
   std::vector<torch::Tensor> imgs;
   for (int c = 0; c < config.cameras; ++c) {
     imgs.push_back(prepare_images(images[c], config.image_size, opts, "images[" + std::to_string(c) + "]"));
-    OMLA_CHECK(imgs.back().size(0) == n, "images", "camera " << c << " has " << imgs.back().size(0)
-                                                          << " frames, proprio has " << n);
+    OMLA_CHECK(imgs.back().size(0) == n, "images",
+               "camera " << c << " has " << imgs.back().size(0) << " frames, proprio has " << n);
   }
   OMLA_CHECK(task_in.defined() && ((task_in.dim() == 1 && task_in.size(0) == config.text_dim) ||
                                    (task_in.dim() == 2 && task_in.size(0) == n && task_in.size(1) == config.text_dim)),
-             "task", "task embedding must be (" << config.text_dim << ") or (N=" << n << ", " << config.text_dim
-                                                << "), got " << shape_str(task_in));
+             "task",
+             "task embedding must be (" << config.text_dim << ") or (N=" << n << ", " << config.text_dim << "), got "
+                                        << shape_str(task_in));
   auto task = standardize_task(task_in.to(opts), task_mean, task_scale);
   if (task.dim() == 1) task = task.unsqueeze(0).expand({n, config.text_dim});
   // standardised like the demos: positions of a few cm and finger gaps of mm become unit-scale inputs
@@ -268,7 +276,8 @@ FrameFeatures PerFrameEncoderImpl::forward(const std::vector<torch::Tensor>& ima
   } else {
     std::vector<torch::Tensor> per_cam;
     for (int c = 0; c < config.cameras; ++c)
-      per_cam.push_back(resnets[c]->as<ResNetFilmEncoderImpl>()->forward(imgs[c], task, lora, camera_slot_base_[size_t(c)]));
+      per_cam.push_back(
+          resnets[c]->as<ResNetFilmEncoderImpl>()->forward(imgs[c], task, lora, camera_slot_base_[size_t(c)]));
     img_tokens = torch::stack(per_cam, 1);
   }
   FrameFeatures f;

@@ -54,7 +54,7 @@ class ViltEncoderImpl : public torch::nn::Cloneable<ViltEncoderImpl> {
   torch::Tensor modality;                  // (cameras + 2, spatial_embed): spatial, cameras..., text
   torch::nn::ModuleList layers{nullptr};   // of TransformerLayer
   torch::nn::LayerNorm ln{nullptr};
-  torch::nn::Linear out{nullptr};          // spatial_embed -> D
+  torch::nn::Linear out{nullptr};  // spatial_embed -> D
 };
 TORCH_MODULE(ViltEncoder);
 
@@ -105,7 +105,7 @@ class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
   const std::vector<LoraSlot>& slots() const { return slots_; }
   int slot_index(const std::string& name) const;  // -1 when there is no such slot
   torch::nn::Linear slot_linear(int slot);        // the base linear of a slot
-  torch::TensorOptions tensor_options() const;  // the dtype and device of this module's parameters
+  torch::TensorOptions tensor_options() const;    // the dtype and device of this module's parameters
   // The standardised grasp point (N, 3) from f_ve (N, F) and the raw task embedding (N, E) (config.goal_head).
   torch::Tensor predict_goal(const torch::Tensor& visual, const torch::Tensor& task);
 
@@ -113,12 +113,12 @@ class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
   ViltEncoder vilt{nullptr};               // A0
   torch::nn::ModuleList resnets{nullptr};  // A1: of ResNetFilmEncoder, one per camera
   Mlp proprio{nullptr};                    // proprio_dim -> proprio_hidden -> D
-  torch::nn::Linear goal{nullptr};         // F -> 3: the standardised grasp point from f_ve (config.goal_head; training only)
-  Mlp goal_mlp{nullptr};                   // F + E -> 3: the same from f_ve and the task, when f_ve is task-agnostic (!resnet_film)
-  torch::Tensor proprio_mean;              // (proprio_dim,) subtracted before the MLP (buffer; the demos' mean)
-  torch::Tensor proprio_std;               // (proprio_dim,) divided by after it (buffer; the demos' std, floored)
-  torch::Tensor task_mean;                 // (text_dim,) subtracted from the task embedding (buffer; see standardize_task)
-  torch::Tensor task_scale;                // (1,) divided by after it (buffer)
+  torch::nn::Linear goal{nullptr};  // F -> 3: the standardised grasp point from f_ve (config.goal_head; training only)
+  Mlp goal_mlp{nullptr};       // F + E -> 3: the same from f_ve and the task, when f_ve is task-agnostic (!resnet_film)
+  torch::Tensor proprio_mean;  // (proprio_dim,) subtracted before the MLP (buffer; the demos' mean)
+  torch::Tensor proprio_std;   // (proprio_dim,) divided by after it (buffer; the demos' std, floored)
+  torch::Tensor task_mean;     // (text_dim,) subtracted from the task embedding (buffer; see standardize_task)
+  torch::Tensor task_scale;    // (1,) divided by after it (buffer)
 
  private:
   std::vector<LoraSlot> slots_;
@@ -127,7 +127,7 @@ class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
     int film;    // its FiLM generator, -1 = its out
   };
   std::vector<SlotPlace> slot_places_;  // (slots,) where each slot's base linear is
-  std::vector<int> camera_slot_base_;            // A1: each camera's first slot
+  std::vector<int> camera_slot_base_;   // A1: each camera's first slot
 };
 TORCH_MODULE(PerFrameEncoder);
 

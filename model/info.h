@@ -13,7 +13,7 @@ namespace omla::model {
 struct ParameterCounts {
   std::vector<std::pair<std::string, int64_t>> parts;  // per part of the policy, in order
   int64_t total = 0;
-  int64_t adapter = 0;                                  // one adapter with the given options
+  int64_t adapter = 0;                                         // one adapter with the given options
   std::vector<std::pair<std::string, int64_t>> adapter_slots;  // per adapted linear
 };
 

@@ -33,10 +33,10 @@ void check_targets(const SequencePolicyImpl& seq, const PerFrameEncoderImpl* fra
     bool any = false;
     for (const auto& s : seq.slots()) any = any || matches(s, {t});
     for (size_t i = 0; frame && i < frame->slots().size(); ++i) any = any || matches(frame->slots()[i], {t});
-    OMLA_CHECK(any, "targets", "LoRA target '" << t << "' names no linear of the "
-                                               << (frame ? "policy" : "sequence part")
-                                               << "; use q, k, v, out, ff1, ff2, head, a slot name like temporal.0.q / "
-                                                  "head.trunk.0, or (adapting the per-frame part) film, visual_out");
+    OMLA_CHECK(any, "targets",
+               "LoRA target '" << t << "' names no linear of the " << (frame ? "policy" : "sequence part")
+                               << "; use q, k, v, out, ff1, ff2, head, a slot name like temporal.0.q / "
+                                  "head.trunk.0, or (adapting the per-frame part) film, visual_out");
   }
 }
 
@@ -61,8 +61,9 @@ LoraView bind_slots(const std::vector<LoraSlot>& slots, const std::function<int(
     const bool stacked = A.dim() == 3 && B.dim() == 3 && A.size(0) == B.size(0);
     OMLA_CHECK((stacked || (A.dim() == 2 && B.dim() == 2)) && A.size(-1) == slot.in && B.size(-2) == slot.out &&
                    A.size(-2) == B.size(-1),
-               "adapter", "adapter tensors of " << names[i] << " are A " << shape_str(A) << ", B " << shape_str(B)
-                                                << "; the slot is " << slot.in << " -> " << slot.out);
+               "adapter",
+               "adapter tensors of " << names[i] << " are A " << shape_str(A) << ", B " << shape_str(B)
+                                     << "; the slot is " << slot.in << " -> " << slot.out);
     v.slot_to_param[size_t(s)] = static_cast<int>(2 * i);
   }
   return v;
@@ -138,7 +139,8 @@ int64_t adapter_size(const SequencePolicyImpl& seq, const LoraOptions& options, 
   options.validate();
   check_targets(seq, frame, options);
   int64_t n = 0;
-  for (int s : part_slots(seq.slots(), options)) n += options.rank() * (seq.slots()[size_t(s)].in + seq.slots()[size_t(s)].out);
+  for (int s : part_slots(seq.slots(), options))
+    n += options.rank() * (seq.slots()[size_t(s)].in + seq.slots()[size_t(s)].out);
   if (frame)
     for (int s : part_slots(frame->slots(), options))
       n += options.rank() * (frame->slots()[size_t(s)].in + frame->slots()[size_t(s)].out);
@@ -149,7 +151,8 @@ LoraView Adapter::bind(const SequencePolicyImpl& seq, const std::vector<torch::T
   const auto* p = params ? params : &params_;
   OMLA_CHECK(p->size() == 2 * slots_.size(), "adapter params",
              "expected " << 2 * slots_.size() << " adapter tensors (A, B per slot), got " << p->size());
-  return bind_slots(seq.slots(), [&](const std::string& n) { return seq.slot_index(n); }, slots_, false, p, options_, training);
+  return bind_slots(
+      seq.slots(), [&](const std::string& n) { return seq.slot_index(n); }, slots_, false, p, options_, training);
 }
 
 LoraView Adapter::bind_frame(const PerFrameEncoderImpl& frame, const std::vector<torch::Tensor>* params,
@@ -157,8 +160,8 @@ LoraView Adapter::bind_frame(const PerFrameEncoderImpl& frame, const std::vector
   const auto* p = params ? params : &params_;
   OMLA_CHECK(p->size() == 2 * slots_.size(), "adapter params",
              "expected " << 2 * slots_.size() << " adapter tensors (A, B per slot), got " << p->size());
-  return bind_slots(frame.slots(), [&](const std::string& n) { return frame.slot_index(n); }, slots_, true, p, options_,
-                    training);
+  return bind_slots(
+      frame.slots(), [&](const std::string& n) { return frame.slot_index(n); }, slots_, true, p, options_, training);
 }
 
 void Adapter::save(const std::string& path, const nlohmann::json& policy_config, const std::string& note_in) const {
@@ -199,8 +202,8 @@ Adapter Adapter::load(const std::string& path, const std::string& expected_base,
   }
   a.note = f.metadata.count("note") ? f.metadata["note"] : "";
   auto names = a.tensor_names();
-  OMLA_CHECK(f.tensors.size() == names.size(), path, "adapter file has " << f.tensors.size() << " tensors, its slots need "
-                                                                         << names.size());
+  OMLA_CHECK(f.tensors.size() == names.size(), path,
+             "adapter file has " << f.tensors.size() << " tensors, its slots need " << names.size());
   std::map<std::string, torch::Tensor> byname(f.tensors.begin(), f.tensors.end());
   for (const auto& n : names) {
     auto it = byname.find(n);

@@ -1,5 +1,6 @@
-// LoRA adapters for the sequence part (and optionally the per-frame part's FiLM and output linears): creation (exactly the base at init), binding for the functional
-// forward, adapter files (with the base checksum), and merging into the base weights.
+// LoRA adapters for the sequence part (and optionally the per-frame part's FiLM and output linears): creation (exactly
+// the base at init), binding for the functional forward, adapter files (with the base checksum), and merging into the
+// base weights.
 #pragma once
 
 #include <torch/torch.h>
@@ -62,7 +63,7 @@ class Adapter {
   static Adapter load(const std::string& path, const std::string& expected_base_checksum,
                       const torch::Device& device = torch::kCPU);
 
-  Adapter clone() const;                                 // deep copy, detached, requires_grad as now
+  Adapter clone() const;                                     // deep copy, detached, requires_grad as now
   void to(const torch::Device& device, torch::Dtype dtype);  // in place (keeps requires_grad)
   void set_requires_grad(bool on);
 
@@ -84,6 +85,7 @@ SequencePolicy merge_adapter(const SequencePolicyImpl& seq, const Adapter& adapt
 PerFrameEncoder merge_frame_adapter(const PerFrameEncoderImpl& frame, const Adapter& adapter);
 
 // Number of parameters an adapter with `options` would have on `seq` (and `frame`; without creating it).
-int64_t adapter_size(const SequencePolicyImpl& seq, const LoraOptions& options, const PerFrameEncoderImpl* frame = nullptr);
+int64_t adapter_size(const SequencePolicyImpl& seq, const LoraOptions& options,
+                     const PerFrameEncoderImpl* frame = nullptr);
 
 }  // namespace omla::model

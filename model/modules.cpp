@@ -2,9 +2,9 @@
 #include "model/modules.h"
 
 #include <atomic>
+#include <cmath>
 #include <limits>
 #include <memory>
-#include <cmath>
 #include <sstream>
 
 #include "core/check.h"
@@ -63,8 +63,8 @@ torch::Tensor apply_weight(const torch::Tensor& x, const torch::Tensor& w, const
   const int64_t rows = x.numel() / std::max<int64_t>(1, x.size(-1));
   flops_add(2 * rows * w.size(-2) * w.size(-1));
   if (w.dim() == 2) return torch::linear(x, w, bias);
-  auto xg = x.reshape({w.size(0), -1, w.size(2)});  // (G, rows / G, in)
-  auto wt = w.transpose(1, 2);                        // (G, in, out)
+  auto xg = x.reshape({w.size(0), -1, w.size(2)});                              // (G, rows / G, in)
+  auto wt = w.transpose(1, 2);                                                  // (G, in, out)
   auto y = bias.defined() ? torch::baddbmm(bias, xg, wt) : torch::bmm(xg, wt);  // (G, rows / G, out)
   auto shape = x.sizes().vec();
   shape.back() = w.size(1);
@@ -94,7 +94,7 @@ torch::Tensor lora_linear(const torch::Tensor& x, const torch::nn::Linear& base,
   flops_add(2 * rows * a.size(-2) * (a.size(-1) + b.size(-2)));
   if (a.dim() == 3) {
     // G stacked adapters: group g of the batch's rows goes through adapter g (bmm over the groups)
-    auto xg = xa.reshape({a.size(0), -1, a.size(2)});                             // (G, rows / G, in)
+    auto xg = xa.reshape({a.size(0), -1, a.size(2)});                           // (G, rows / G, in)
     auto d = torch::bmm(torch::bmm(xg, a.transpose(1, 2)), b.transpose(1, 2));  // (G, rows / G, out)
     return y + d.view(y.sizes()) * lora->scaling;
   }
@@ -119,12 +119,18 @@ void TransformerLayerImpl::reset() {
 
 torch::nn::Linear& TransformerLayerImpl::slot_linear(int which) {
   switch (which) {
-    case 0: return q;
-    case 1: return k;
-    case 2: return v;
-    case 3: return out;
-    case 4: return ff1;
-    default: return ff2;
+    case 0:
+      return q;
+    case 1:
+      return k;
+    case 2:
+      return v;
+    case 3:
+      return out;
+    case 4:
+      return ff1;
+    default:
+      return ff2;
   }
 }
 
@@ -150,14 +156,16 @@ torch::Tensor qkv_projection(TransformerLayerImpl& layer, const torch::Tensor& x
 }
 }  // namespace
 
-torch::Tensor TransformerLayerImpl::forward(const torch::Tensor& x, const torch::Tensor& allowed, const LoraView* lora) {
+torch::Tensor TransformerLayerImpl::forward(const torch::Tensor& x, const torch::Tensor& allowed,
+                                            const LoraView* lora) {
   const int64_t b = x.size(0), l = x.size(1), h = options.heads(), dh = options.head_dim();
   const int sb = options.slot_base();
   auto slot = [&](int i) { return sb < 0 ? -1 : sb + i; };
   const double p = options.dropout();
   const bool train = is_training() && p > 0;
 
-  auto qkv = qkv_projection(*this, ln1(x), sb, lora).view({b, l, 3, h, dh}).permute({2, 0, 3, 1, 4});  // (3, B, H, L, dh)
+  auto qkv =
+      qkv_projection(*this, ln1(x), sb, lora).view({b, l, 3, h, dh}).permute({2, 0, 3, 1, 4});  // (3, B, H, L, dh)
   auto heads = qkv.unbind(0);
   auto qh = heads[0].reshape({b * h, l, dh});
   auto kt = heads[1].reshape({b * h, l, dh}).transpose(1, 2);  // (B*H, dh, L)
@@ -168,7 +176,8 @@ torch::Tensor TransformerLayerImpl::forward(const torch::Tensor& x, const torch:
   if (allowed.defined()) {
     // the mask as an additive bias (0 or -inf) folded into the product: one op instead of a product, a scaling
     // and a masked fill
-    auto bias = torch::zeros(allowed.sizes(), x.options()).masked_fill_(allowed.logical_not(), -std::numeric_limits<double>::infinity());
+    auto bias = torch::zeros(allowed.sizes(), x.options())
+                    .masked_fill_(allowed.logical_not(), -std::numeric_limits<double>::infinity());
     bias = allowed.size(0) == 1 ? bias.view({l, l}) : bias.expand({b, h, l, l}).reshape({b * h, l, l});
     scores = torch::baddbmm(bias, qh, kt, 1.0, inv_sqrt_dh);
   } else {
@@ -222,7 +231,8 @@ std::shared_ptr<const GmmHeadImpl::SpecTensors> GmmHeadImpl::spec_tensors(torch:
   bool cacheable = true;
   for (int i = 0; i < 3; ++i) {
     cacheable = cacheable && !buffers[i]->is_inference();
-    fresh = fresh && cacheable && cached->data[i] == buffers[i]->data_ptr() && cached->version[i] == buffers[i]->_version();
+    fresh =
+        fresh && cacheable && cached->data[i] == buffers[i]->data_ptr() && cached->version[i] == buffers[i]->_version();
   }
   if (fresh) return cached;
   torch::NoGradGuard no_grad;
@@ -327,7 +337,7 @@ void check_actions(const GmmParams& p, const torch::Tensor& actions) {
 torch::Tensor gmm_log_prob(const GmmParams& p, const torch::Tensor& actions) {
   check_actions(p, actions);
   auto a = actions.unsqueeze(-2).to(p.means.dtype());  // (..., 1, A)
-  auto comp = gaussian_terms(p, a).sum(-1);             // (..., K)
+  auto comp = gaussian_terms(p, a).sum(-1);            // (..., K)
   auto logp = torch::logsumexp(torch::log_softmax(p.logits, -1) + comp, -1);
   if (p.binary.defined() && p.binary_logits.defined()) logp = logp + bernoulli_terms(p, actions).sum(-1);
   return logp;
@@ -336,9 +346,9 @@ torch::Tensor gmm_log_prob(const GmmParams& p, const torch::Tensor& actions) {
 torch::Tensor gmm_log_prob_per_dim(const GmmParams& p, const torch::Tensor& actions) {
   check_actions(p, actions);
   auto a = actions.unsqueeze(-2).to(p.means.dtype());
-  auto terms = gaussian_terms(p, a);                                                    // (..., K, A)
+  auto terms = gaussian_terms(p, a);                                                          // (..., K, A)
   auto resp = torch::softmax(torch::log_softmax(p.logits, -1) + terms.sum(-1), -1).detach();  // (..., K)
-  auto idx = resp.argmax(-1, true).unsqueeze(-1);  // (..., 1, 1)
+  auto idx = resp.argmax(-1, true).unsqueeze(-1);                                             // (..., 1, 1)
   auto shape = terms.sizes().vec();
   shape[shape.size() - 2] = 1;
   auto per_dim = terms.gather(-2, idx.expand(shape)).squeeze(-2);  // (..., A)
@@ -348,7 +358,7 @@ torch::Tensor gmm_log_prob_per_dim(const GmmParams& p, const torch::Tensor& acti
 
 torch::Tensor gmm_mode(const GmmParams& p) {
   auto k = p.logits.argmax(-1, true);  // (..., 1)
-  auto idx = k.unsqueeze(-1);           // (..., 1, 1)
+  auto idx = k.unsqueeze(-1);          // (..., 1, 1)
   auto shape = p.means.sizes().vec();
   shape[shape.size() - 2] = 1;
   return p.means.gather(-2, idx.expand(shape)).squeeze(-2);
@@ -388,16 +398,24 @@ torch::Tensor gmm_sample(const GmmParams& p, Rng& rng) {
     int64_t k = kmodes - 1;
     for (int64_t j = 0; j < kmodes; ++j) {
       acc += pp[i * kmodes + j];
-      if (u < acc) { k = j; break; }
+      if (u < acc) {
+        k = j;
+        break;
+      }
     }
     for (int64_t d = 0; d < adim; ++d) {
       double u1 = 1.0 - rng.uniform(), u2 = rng.uniform();
       double g = std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
       int64_t o = (i * kmodes + k) * adim + d;
       switch (kind[size_t(d)]) {
-        case 1: po[i * adim + d] = pm[o]; break;
-        case 2: po[i * adim + d] = values.data_ptr<double>()[(u2 < odds.data_ptr<double>()[i * adim + d] ? 1 : 0) * adim + d]; break;
-        default: po[i * adim + d] = pm[o] + ps[o] * g;
+        case 1:
+          po[i * adim + d] = pm[o];
+          break;
+        case 2:
+          po[i * adim + d] = values.data_ptr<double>()[(u2 < odds.data_ptr<double>()[i * adim + d] ? 1 : 0) * adim + d];
+          break;
+        default:
+          po[i * adim + d] = pm[o] + ps[o] * g;
       }
     }
   }
@@ -420,11 +438,11 @@ torch::Tensor standardize_task(const torch::Tensor& task, const torch::Tensor& m
 }
 
 torch::Tensor sinusoidal_positions(int64_t length, int64_t dim, const torch::TensorOptions& options) {
-  auto pos = torch::arange(length, options).unsqueeze(1);                                     // (L, 1)
-  auto i = torch::arange(0, dim, 2, options);                                                  // (dim/2)
+  auto pos = torch::arange(length, options).unsqueeze(1);                                    // (L, 1)
+  auto i = torch::arange(0, dim, 2, options);                                                // (dim/2)
   auto freq = torch::exp(i * (-std::log(10000.0) / static_cast<double>(dim))).unsqueeze(0);  // (1, dim/2)
-  auto ang = pos * freq;                                                                       // (L, dim/2)
-  return torch::stack({torch::sin(ang), torch::cos(ang)}, -1).reshape({length, dim});         // interleaved
+  auto ang = pos * freq;                                                                     // (L, dim/2)
+  return torch::stack({torch::sin(ang), torch::cos(ang)}, -1).reshape({length, dim});        // interleaved
 }
 
 int64_t count_parameters(const torch::nn::Module& m) {

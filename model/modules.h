@@ -26,10 +26,10 @@ struct LoraSlot {
 // its own adapter, in one batched product (OMLA's meta tasks of an iteration in one forward).
 // Built by Adapter::bind; the tensors may be any differentiable expressions (functional forward).
 struct LoraView {
-  std::vector<int> slot_to_param;                    // one entry per slot of the part it is bound to
+  std::vector<int> slot_to_param;                      // one entry per slot of the part it is bound to
   const std::vector<torch::Tensor>* params = nullptr;  // not owned
-  double scaling = 1.0;                              // alpha / rank
-  double dropout = 0.0;                              // on the LoRA branch's input, training only
+  double scaling = 1.0;                                // alpha / rank
+  double dropout = 0.0;                                // on the LoRA branch's input, training only
   bool training = false;
 };
 
@@ -39,8 +39,8 @@ torch::Tensor lora_linear(const torch::Tensor& x, const torch::nn::Linear& base,
 // FLOP counting for the benchmark: while enabled, lora_linear, attention and the convolutions add
 // 2*m*n*k per matrix product of the forward pass (backward is about twice that, not counted).
 void flops_enable(bool on);
-int64_t flops_take();                 // returns the count since the last take and resets it
-void flops_add(int64_t n);            // no-op unless enabled
+int64_t flops_take();       // returns the count since the last take and resets it
+void flops_add(int64_t n);  // no-op unless enabled
 
 // A pre-LayerNorm transformer layer: x + Drop(Out(Attn(LN x))), then x + Drop(FF2(Drop(GELU(FF1(LN x))))).
 // q, k, v have no bias (LIBERO); out, ff1, ff2 have biases. slot_base >= 0 makes its six linears LoRA
@@ -77,7 +77,8 @@ struct GmmParams {
   torch::Tensor means;   // (..., K, A), center + scale * tanh; a binary dimension's entry is its most likely value
   torch::Tensor stds;    // (..., K, A), scale * (softplus + min_std)
   torch::Tensor logits;  // (..., K), mixture logits
-  torch::Tensor fixed;   // (A,) 1 = a fixed dimension: its mean is the value, no noise, no likelihood term (may be undefined)
+  torch::Tensor
+      fixed;  // (A,) 1 = a fixed dimension: its mean is the value, no noise, no likelihood term (may be undefined)
   torch::Tensor binary;         // (A,) 1 = a binary dimension (may be undefined: none)
   torch::Tensor binary_logits;  // (..., A) log-odds of the high value (used where binary is 1)
   torch::Tensor binary_values;  // (2, A) the low and the high value of each dimension
@@ -135,14 +136,14 @@ class GmmHeadImpl : public torch::nn::Cloneable<GmmHeadImpl> {
   // replaced or written (set_action_spec, a checkpoint load), so forward does not recompute them every call
   struct SpecTensors {
     torch::Dtype dtype;
-    const void* data[3];  // action_kind, action_low, action_high when built
-    int64_t version[3];   // their version counters then
-    torch::Tensor continuous;                   // (A,) bool
-    torch::Tensor fixed, binary;                // (A,) 1 or 0
-    torch::Tensor center, scale, low;           // (A,)
-    torch::Tensor high_where_binary;            // (A,) the high value of a binary dimension, else the low one
-    torch::Tensor binary_values;                // (2, A)
-    torch::Tensor min_std;                      // () options.min_std
+    const void* data[3];               // action_kind, action_low, action_high when built
+    int64_t version[3];                // their version counters then
+    torch::Tensor continuous;          // (A,) bool
+    torch::Tensor fixed, binary;       // (A,) 1 or 0
+    torch::Tensor center, scale, low;  // (A,)
+    torch::Tensor high_where_binary;   // (A,) the high value of a binary dimension, else the low one
+    torch::Tensor binary_values;       // (2, A)
+    torch::Tensor min_std;             // () options.min_std
   };
   std::shared_ptr<const SpecTensors> spec_tensors(torch::Dtype dtype);
   std::shared_ptr<const SpecTensors> spec_cache_;  // atomic access: forward may run on several threads

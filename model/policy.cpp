@@ -118,8 +118,9 @@ GmmParams Policy::forward(const std::vector<torch::Tensor>& images, const torch:
   std::vector<torch::Tensor> flat;
   for (size_t i = 0; i < images.size(); ++i) {
     const auto& im = images[i];
-    OMLA_CHECK(im.defined() && im.dim() == 5 && im.size(0) == b && im.size(1) == c, "images",
-               "camera " << i << " images must be (B=" << b << ", C=" << c << ", ...) like proprio, got " << shape_str(im));
+    OMLA_CHECK(
+        im.defined() && im.dim() == 5 && im.size(0) == b && im.size(1) == c, "images",
+        "camera " << i << " images must be (B=" << b << ", C=" << c << ", ...) like proprio, got " << shape_str(im));
     flat.push_back(im.flatten(0, 1));
   }
   torch::Tensor task_f = task;
@@ -264,10 +265,8 @@ std::string Policy::checksum() const {
 }
 
 void Policy::save(const std::string& path) const {
-  std::map<std::string, std::string> meta = {{"format", "omla-policy"},
-                                             {"version", "1"},
-                                             {"config", config_.to_json().dump()},
-                                             {"base_sha256", checksum()}};
+  std::map<std::string, std::string> meta = {
+      {"format", "omla-policy"}, {"version", "1"}, {"config", config_.to_json().dump()}, {"base_sha256", checksum()}};
   write_tensor_file(path, state(), meta);
 }
 
@@ -275,8 +274,8 @@ Policy Policy::load(const std::string& path, const torch::Device& device, torch:
   auto f = read_tensor_file(path);  // verifies content_sha256
   OMLA_CHECK(meta_get(f, "format", path) == "omla-policy", path,
              "not a policy checkpoint (format '" << meta_get(f, "format", path) << "')");
-  OMLA_CHECK(meta_get(f, "version", path) == "1", path, "policy checkpoint version " << meta_get(f, "version", path)
-                                                                                     << " is not supported (want 1)");
+  OMLA_CHECK(meta_get(f, "version", path) == "1", path,
+             "policy checkpoint version " << meta_get(f, "version", path) << " is not supported (want 1)");
   PolicyConfig c;
   try {
     c = PolicyConfig::from_json(nlohmann::json::parse(meta_get(f, "config", path)));
@@ -347,7 +346,8 @@ std::string parameter_report(const PolicyConfig& config, const LoraOptions& lora
   };
   o << "policy: preset " << config.preset << ", encoder " << encoder_name(config.encoder) << ", image "
     << config.image_size << "x" << config.image_size << " x " << config.cameras << " cameras, D " << config.embed
-    << ", C " << config.history << ", frame tokens " << config.frame_tokens() << ", f_ve " << config.visual_dim() << "\n\n";
+    << ", C " << config.history << ", frame tokens " << config.frame_tokens() << ", f_ve " << config.visual_dim()
+    << "\n\n";
   o << "| part | parameters | share |\n|---|---:|---:|\n";
   for (const auto& [name, n] : c.parts)
     o << "| " << name << " | " << n << " (" << m(n) << ") | " << std::fixed << std::setprecision(1)

@@ -32,8 +32,8 @@ class Policy {
                   torch::Dtype dtype = torch::kFloat32, uint64_t seed = 0);
 
   const PolicyConfig& config() const { return config_; }
-  PerFrameEncoder& frame() { return frame_; }        // the frozen per-frame part
-  SequencePolicy& sequence() { return sequence_; }   // the sequence part
+  PerFrameEncoder& frame() { return frame_; }       // the frozen per-frame part
+  SequencePolicy& sequence() { return sequence_; }  // the sequence part
   const PerFrameEncoder& frame() const { return frame_; }
   const SequencePolicy& sequence() const { return sequence_; }
   torch::Device device() const;
@@ -49,7 +49,8 @@ class Policy {
                               const torch::Tensor& task);
   // The functional form: `adapter`'s per-frame slots bound to `params` (laid out like adapter.params()).
   FrameFeatures encode_frames(const std::vector<torch::Tensor>& images, const torch::Tensor& proprio,
-                              const torch::Tensor& task, const Adapter& adapter, const std::vector<torch::Tensor>& params);
+                              const torch::Tensor& task, const Adapter& adapter,
+                              const std::vector<torch::Tensor>& params);
   // The sequence part on tokens (B, C, frame_tokens, D), task (B, E) or (E), pad (B, C) bool (true = real
   // step; undefined = all real) with the active adapter (if any). Returns GMM params (B, C, K, A).
   GmmParams forward_tokens(const torch::Tensor& tokens, const torch::Tensor& task, const torch::Tensor& pad = {});
@@ -67,7 +68,7 @@ class Policy {
 
   // Adapters: many can be held; the active one is used by forward/forward_tokens (swap per task at no cost).
   Adapter new_adapter(const LoraOptions& options, uint64_t seed = 0) const;  // exactly the base at init
-  Adapter load_adapter(const std::string& path) const;  // checks the file was made for this base
+  Adapter load_adapter(const std::string& path) const;                       // checks the file was made for this base
   void save_adapter(const Adapter& adapter, const std::string& path) const;
   void set_adapter(std::shared_ptr<const Adapter> adapter);  // null = the base alone
   void clear_adapter() { set_adapter(nullptr); }

@@ -98,8 +98,9 @@ torch::Tensor SequencePolicyImpl::readout(const torch::Tensor& tokens_in, const 
   const int64_t b = tokens_in.size(0), c = tokens_in.size(1);
   OMLA_CHECK(task_in.defined() && ((task_in.dim() == 1 && task_in.size(0) == config.text_dim) ||
                                    (task_in.dim() == 2 && task_in.size(0) == b && task_in.size(1) == config.text_dim)),
-             "task", "task embedding must be (" << config.text_dim << ") or (B=" << b << ", " << config.text_dim
-                                                << "), got " << shape_str(task_in));
+             "task",
+             "task embedding must be (" << config.text_dim << ") or (B=" << b << ", " << config.text_dim << "), got "
+                                        << shape_str(task_in));
   OMLA_CHECK(!pad_in.defined() || (pad_in.dim() == 2 && pad_in.size(0) == b && pad_in.size(1) == c), "pad",
              "pad mask must be (B=" << b << ", C=" << c << "), got " << shape_str(pad_in));
   if (lora)
@@ -113,8 +114,8 @@ torch::Tensor SequencePolicyImpl::readout(const torch::Tensor& tokens_in, const 
   const int64_t s = config.step_tokens();
   auto task_tok = lora_linear(task, task_proj, -1, nullptr).view({b, 1, 1, d}).expand({b, c, 1, d});
   auto act = act_token.view({1, 1, 1, d}).expand({b, c, 1, d});
-  auto x = torch::cat({act, task_tok, tokens}, 2);                  // (B, C, S, D)
-  x = x + positions(c).view({1, c, 1, d});                           // same position for a step's tokens
+  auto x = torch::cat({act, task_tok, tokens}, 2);  // (B, C, S, D)
+  x = x + positions(c).view({1, c, 1, d});          // same position for a step's tokens
   x = x.reshape({b, c * s, d});
   auto allowed = block_causal_mask(c, s, pad_in, opts.device());
   for (size_t i = 0; i < layers->size(); ++i) x = layers[i]->as<TransformerLayerImpl>()->forward(x, allowed, lora);
@@ -125,8 +126,9 @@ torch::Tensor bc_loss(const GmmParams& params, const torch::Tensor& actions, con
   const auto& m = params.means;  // (B, C, K, A)
   OMLA_CHECK(actions.defined() && actions.dim() == 3 && actions.size(0) == m.size(0) && actions.size(1) == m.size(1) &&
                  actions.size(2) == m.size(3),
-             "actions", "actions must be (B=" << m.size(0) << ", C=" << m.size(1) << ", " << m.size(3) << "), got "
-                                              << shape_str(actions));
+             "actions",
+             "actions must be (B=" << m.size(0) << ", C=" << m.size(1) << ", " << m.size(3) << "), got "
+                                   << shape_str(actions));
   auto logp = gmm_log_prob(params, actions.to(m.device()));  // (B, C)
   if (!pad.defined()) return -logp.mean();
   OMLA_CHECK(pad.dim() == 2 && pad.size(0) == logp.size(0) && pad.size(1) == logp.size(1), "pad",

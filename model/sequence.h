@@ -39,13 +39,13 @@ class SequencePolicyImpl : public torch::nn::Cloneable<SequencePolicyImpl> {
   torch::TensorOptions tensor_options() const;    // dtype and device of the parameters
 
   PolicyConfig config;
-  torch::nn::Linear task_proj{nullptr};   // E -> D
-  torch::Tensor act_token;                // (D) the learned [ACT] token
-  torch::Tensor task_mean;                // (text_dim,) subtracted from the task embedding (buffer; see standardize_task)
-  torch::Tensor task_scale;               // (1,) divided by after it (buffer)
+  torch::nn::Linear task_proj{nullptr};  // E -> D
+  torch::Tensor act_token;               // (D) the learned [ACT] token
+  torch::Tensor task_mean;   // (text_dim,) subtracted from the task embedding (buffer; see standardize_task)
+  torch::Tensor task_scale;  // (1,) divided by after it (buffer)
   torch::nn::ModuleList layers{nullptr};  // of TransformerLayer (slots 6 i .. 6 i + 5)
   torch::nn::LayerNorm ln{nullptr};
-  GmmHead head{nullptr};                  // trunk linears are slots 6 L + j
+  GmmHead head{nullptr};  // trunk linears are slots 6 L + j
 
  private:
   torch::Tensor positions(int64_t steps);  // sinusoidal_positions(steps, D), kept for the next call

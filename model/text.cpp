@@ -28,7 +28,9 @@ class HashedTextEncoder : public TextEncoder {
     OMLA_CHECK(dim > 0, "text dim", "text embedding size must be positive, got " << dim);
   }
   int dim() const override { return dim_; }
-  std::string describe() const override { return "hashed n-grams (dim " + std::to_string(dim_) + ", seed " + std::to_string(seed_) + ")"; }
+  std::string describe() const override {
+    return "hashed n-grams (dim " + std::to_string(dim_) + ", seed " + std::to_string(seed_) + ")";
+  }
 
   torch::Tensor encode(const std::vector<std::string>& texts) override {
     auto out = torch::zeros({static_cast<int64_t>(texts.size()), dim_}, torch::kFloat64);
@@ -95,10 +97,12 @@ class TorchScriptTextEncoder : public TextEncoder {
       OMLA_CHECK(r.isTensor(), path_, "TorchScript text encoder must return a Tensor");
       out = r.toTensor();
     } catch (const c10::Error& e) {
-      OMLA_FAIL(path_, "TorchScript text encoder failed (its forward must take List[str]): " << e.what_without_backtrace());
+      OMLA_FAIL(path_,
+                "TorchScript text encoder failed (its forward must take List[str]): " << e.what_without_backtrace());
     }
-    OMLA_CHECK(out.dim() == 2 && out.size(0) == static_cast<int64_t>(texts.size()) && out.size(1) == dim_, path_,
-               "TorchScript text encoder returned " << out.sizes() << ", expected (" << texts.size() << ", " << dim_ << ")");
+    OMLA_CHECK(
+        out.dim() == 2 && out.size(0) == static_cast<int64_t>(texts.size()) && out.size(1) == dim_, path_,
+        "TorchScript text encoder returned " << out.sizes() << ", expected (" << texts.size() << ", " << dim_ << ")");
     return out.detach().to(torch::kCPU, torch::kFloat32).contiguous();
   }
 
@@ -118,7 +122,8 @@ std::unique_ptr<TextEncoder> load_torchscript_text_encoder(const std::string& pa
 }
 std::unique_ptr<TextEncoder> make_text_encoder(const TextEncoderOptions& o) {
   if (o.kind == "hashed") return make_hashed_text_encoder(o.dim, o.seed);
-  OMLA_CHECK(o.kind == "torchscript", "text encoder", "unknown text encoder '" << o.kind << "'; use hashed or torchscript");
+  OMLA_CHECK(o.kind == "torchscript", "text encoder",
+             "unknown text encoder '" << o.kind << "'; use hashed or torchscript");
   OMLA_CHECK(!o.path.empty(), "text encoder", "a torchscript text encoder needs a path");
   return load_torchscript_text_encoder(o.path, o.dim);
 }

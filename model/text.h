@@ -37,9 +37,9 @@ std::unique_ptr<TextEncoder> make_text_encoder(const TextEncoderOptions& options
 class TaskEmbeddings {
  public:
   explicit TaskEmbeddings(std::shared_ptr<TextEncoder> encoder);
-  torch::Tensor get(const std::string& instruction);                 // (E), float32 CPU
+  torch::Tensor get(const std::string& instruction);                  // (E), float32 CPU
   torch::Tensor batch(const std::vector<std::string>& instructions);  // (N, E)
-  size_t size() const;  // distinct instructions cached
+  size_t size() const;                                                // distinct instructions cached
   const TextEncoder& encoder() const { return *encoder_; }
 
  private:

@@ -75,11 +75,12 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   nlohmann::json merged = c.to_json();
   OMLA_CHECK(j.is_object(), "config", "an experiment config is an object of settings");
   for (auto it = j.begin(); it != j.end(); ++it) {
-    OMLA_CHECK(merged.contains(it.key()), it.key(), "unknown experiment setting (known: " << [&] {
-      std::string names;
-      for (auto k = merged.begin(); k != merged.end(); ++k) names += (names.empty() ? "" : ", ") + k.key();
-      return names;
-    }() << ")");
+    OMLA_CHECK(
+        merged.contains(it.key()), it.key(), "unknown experiment setting (known: " << [&] {
+          std::string names;
+          for (auto k = merged.begin(); k != merged.end(); ++k) names += (names.empty() ? "" : ", ") + k.key();
+          return names;
+        }() << ")");
     merged[it.key()] = it.value();
   }
   try {
@@ -128,7 +129,8 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   for (auto& m : c.methods) find_method(m, "methods");
   OMLA_CHECK(c.chunk >= 1, "chunk", "chunk is at least 1 (actions predicted per step), got " << c.chunk);
   OMLA_CHECK(c.adapt_scope == "sequence" || c.adapt_scope == "all", "adapt_scope", "adapt_scope is sequence or all");
-  OMLA_CHECK(c.scenario == "default" || c.scenario == "S1" || c.scenario == "S2", "scenario", "scenario is default, S1 or S2");
+  OMLA_CHECK(c.scenario == "default" || c.scenario == "S1" || c.scenario == "S2", "scenario",
+             "scenario is default, S1 or S2");
   return c;
 }
 
@@ -157,10 +159,12 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
                        "adapter_lr": 1e-3, "adapt_batch": 64, "scenes": 20, "seeds": [0, 1, 2], "eval_seeds": [0],
                        "max_steps": 300})"},
       // the adaptation settings (epochs, save_every, meta_iterations, lora_rank) are train::PaperValues, below
-      {"paper", R"({"encoders": ["A0", "A1"], "demo_counts": [20, 10, 5], "pretrain_demos": 50, "pretrain_steps": 20000})"},
+      {"paper",
+       R"({"encoders": ["A0", "A1"], "demo_counts": [20, 10, 5], "pretrain_demos": 50, "pretrain_steps": 20000})"},
   };
   auto it = builtins.find(name);
-  OMLA_CHECK(it != builtins.end(), name, "unknown built-in experiment (quickstart, standard or paper), and no such config file");
+  OMLA_CHECK(it != builtins.end(), name,
+             "unknown built-in experiment (quickstart, standard or paper), and no such config file");
   auto j = nlohmann::json::parse(it->second);
   if (name == "paper") {  // one definition with `omla adapt --paper`
     const train::PaperValues paper;
@@ -282,10 +286,10 @@ struct Experiment {
   const ExperimentConfig& c;
   const sim::SuiteSpec& suite;
   Stages stages;
-  std::string store;                                 // <out>/store.zarr
-  int image_size = 0;                                // the policy's, the store's images
-  int64_t recorded = 0;                              // demos per task: held-out ones beyond the training ones keep offline checks possible
-  std::vector<int> all_tasks;                        // the suite's tasks
+  std::string store;           // <out>/store.zarr
+  int image_size = 0;          // the policy's, the store's images
+  int64_t recorded = 0;        // demos per task: held-out ones beyond the training ones keep offline checks possible
+  std::vector<int> all_tasks;  // the suite's tasks
   std::vector<int64_t> pretrain_tasks, adapt_tasks;  // store task indices
   std::vector<std::string> demo_files;               // in store task order
   std::vector<std::string> demo_stages;              // the stages that record them
@@ -405,16 +409,18 @@ void pretrain_base(Experiment& x, const std::string& enc) {
   const nlohmann::json options = {{"pretrain", po.to_json()},
                                   {"curve", c.curve_every > 0 ? curve.to_json() : nlohmann::json()},
                                   {"curve_tasks", base_tasks(x)}};
-  x.stages.run(pretrain_stage(enc), options, {"ingest"}, [&] {
-    train::PretrainHooks hooks;
-    if (c.curve_every > 0)
-      hooks.evaluate = [&](const model::Policy& policy) {
-        auto summary = summarize(evaluate_tasks(policy, base_tasks(x), curve));
-        std::cerr << "omla experiment: base at this step: " << describe_summary(summary) << "\n";
-        return summary;
-      };
-    train::pretrain(po, hooks);
-  }, {base, pretrain_layout(base).dir()});
+  x.stages.run(pretrain_stage(enc), options, {"ingest"},
+               [&] {
+                 train::PretrainHooks hooks;
+                 if (c.curve_every > 0)
+                   hooks.evaluate = [&](const model::Policy& policy) {
+                     auto summary = summarize(evaluate_tasks(policy, base_tasks(x), curve));
+                     std::cerr << "omla experiment: base at this step: " << describe_summary(summary) << "\n";
+                     return summary;
+                   };
+                 train::pretrain(po, hooks);
+               },
+               {base, pretrain_layout(base).dir()});
 }
 
 // the base on its own pretraining tasks: whether it learned them says how to read the adaptation table
@@ -429,8 +435,10 @@ void evaluate_base(Experiment& x, const std::string& enc) {
     auto all = evaluate_tasks(policy, base_tasks(x), ro);
     nlohmann::json results = nlohmann::json::array();
     for (auto& r : all) results.push_back(r.to_json());
-    write_file_atomic(base_eval, nlohmann::json{{"base", base}, {"rollout", ro.to_json()}, {"tasks", results},
-                                                {"summary", summarize(all)}}.dump(2));
+    write_file_atomic(
+        base_eval,
+        nlohmann::json{{"base", base}, {"rollout", ro.to_json()}, {"tasks", results}, {"summary", summarize(all)}}.dump(
+            2));
   });
   if (!x.stages.plan) x.base_evals[enc] = nlohmann::json::parse(read_text_file(base_eval));
 }
@@ -446,8 +454,10 @@ void evaluate_zero_shot(Experiment& x, const std::string& enc) {
     auto all = evaluate_tasks(policy, tasks, ro);
     nlohmann::json results = nlohmann::json::array();
     for (auto& r : all) results.push_back(r.to_json());
-    write_file_atomic(out, nlohmann::json{{"base", base}, {"rollout", ro.to_json()}, {"tasks", results},
-                                          {"summary", summarize(all)}}.dump(2));
+    write_file_atomic(
+        out,
+        nlohmann::json{{"base", base}, {"rollout", ro.to_json()}, {"tasks", results}, {"summary", summarize(all)}}.dump(
+            2));
   });
   if (!x.stages.plan) x.zero_shot[enc] = nlohmann::json::parse(read_text_file(out));
 }
@@ -460,7 +470,8 @@ void cache_base_features(Experiment& x, const std::string& enc) {
                [&] { features::cache_features(x.store, fo); });
 }
 
-std::string run_dir(const ExperimentConfig& c, const std::string& enc, const std::string& method, int64_t demos, uint64_t seed) {
+std::string run_dir(const ExperimentConfig& c, const std::string& enc, const std::string& method, int64_t demos,
+                    uint64_t seed) {
   return c.out + "/runs/" + enc + "_" + method + "_d" + std::to_string(demos) + "_s" + std::to_string(seed);
 }
 
@@ -561,14 +572,17 @@ void add_method_tables(const Experiment& x, ReportInputs& in) {
 void add_representation_maps(const Experiment& x, ReportInputs& in) {
   const auto& c = x.c;
   // the first method that meta-learns an adapter init (omla)
-  auto meta = std::find_if(c.methods.begin(), c.methods.end(), [](const std::string& m) { return find_method(m, "methods").meta_learns; });
+  auto meta = std::find_if(c.methods.begin(), c.methods.end(),
+                           [](const std::string& m) { return find_method(m, "methods").meta_learns; });
   if (!c.maps || meta == c.methods.end()) return;
-  const std::string meta_init = RunLayout(run_dir(c, c.encoders[0], *meta, c.demo_counts[0], c.seeds[0])).meta_init_file(x.adapt_tasks.back());
+  const std::string meta_init =
+      RunLayout(run_dir(c, c.encoders[0], *meta, c.demo_counts[0], c.seeds[0])).meta_init_file(x.adapt_tasks.back());
   if (!path_exists(meta_init)) return;
   auto st = formats::EpisodeStore::open(x.store);
   auto base = model::Policy::load(x.bases.at(c.encoders[0]));
   // the cache of this base: the store may hold others of earlier bases
-  auto cache = features::load_feature_cache(*st, features::resolve_cache_for_base(*st, "", base.checksum(), x.bases.at(c.encoders[0])));
+  auto cache = features::load_feature_cache(
+      *st, features::resolve_cache_for_base(*st, "", base.checksum(), x.bases.at(c.encoders[0])));
   std::vector<int64_t> shown(x.all_tasks.begin(), x.all_tasks.end());
   model::TextEncoderOptions text;
   in.before = representation_map(base, *st, frame_tokens_of(cache), shown, text, 40);
@@ -601,7 +615,8 @@ std::vector<Series> base_curve(const std::string& base) {
 std::string add_base_results(const Experiment& x, ReportInputs& in) {
   const auto& c = x.c;
   std::string base_line;
-  ReportTable t{"The base policy on its pretraining tasks (closed loop, the same scenes and step limit)", {"Encoder"}, {}};
+  ReportTable t{
+      "The base policy on its pretraining tasks (closed loop, the same scenes and step limit)", {"Encoder"}, {}};
   for (size_t k = 0; k < x.pretrain_tasks.size(); ++k) t.columns.push_back("Task " + std::to_string(k + 1));
   t.columns.push_back("Average");
   for (int k = 1; k <= kNumStages; ++k) t.columns.push_back(std::string(stage_name(k)) + " (all tasks)");
@@ -622,14 +637,16 @@ std::string add_base_results(const Experiment& x, ReportInputs& in) {
     const auto curve = base_curve(x.bases.at(enc));
     if (!curve[0].x.empty())
       in.extra_figures.push_back({"base_curve_" + enc + ".svg",
-                                  svg_lines("The base (" + enc + ") while pretraining: the furthest stage reached", "optimizer step",
-                                            "fraction of episodes", curve)});
+                                  svg_lines("The base (" + enc + ") while pretraining: the furthest stage reached",
+                                            "optimizer step", "fraction of episodes", curve)});
     if (base_line.empty())
-      base_line = "The base (" + enc + ") reaches " + fmt2(mean) + " average success on its own pretraining tasks" +
-                  (mean < 0.05 ? ": it has not learned them, so the adaptation table cannot separate the methods." : ".");
+      base_line =
+          "The base (" + enc + ") reaches " + fmt2(mean) + " average success on its own pretraining tasks" +
+          (mean < 0.05 ? ": it has not learned them, so the adaptation table cannot separate the methods." : ".");
   }
   // the base on the adaptation tasks, unadapted: the floor each method's FWT is read against
-  ReportTable z{"The base on the adaptation tasks before adapting (zero-shot: what FWT is read against)", {"Encoder"}, {}};
+  ReportTable z{
+      "The base on the adaptation tasks before adapting (zero-shot: what FWT is read against)", {"Encoder"}, {}};
   for (auto t : x.adapt_tasks) z.columns.push_back("Task " + std::to_string(t + 1));
   z.columns.push_back("Average");
   for (auto& enc : c.encoders) {
@@ -644,7 +661,8 @@ std::string add_base_results(const Experiment& x, ReportInputs& in) {
     row.push_back(fmt2(mean));
     z.rows.push_back(row);
     if (enc == c.encoders.front())
-      base_line += " Unadapted, it reaches " + fmt2(mean) + " on the adaptation tasks (zero-shot): a method's FWT above that is what it learned.";
+      base_line += " Unadapted, it reaches " + fmt2(mean) +
+                   " on the adaptation tasks (zero-shot): a method's FWT above that is what it learned.";
   }
   in.extra_tables.insert(in.extra_tables.begin(), z);
   in.extra_tables.insert(in.extra_tables.begin(), t);

@@ -16,43 +16,43 @@ namespace omla::pipeline {
 
 struct ExperimentConfig {
   std::string name = "experiment";
-  std::string out = "out/experiment";       // everything goes below this folder
+  std::string out = "out/experiment";  // everything goes below this folder
   std::string suite = "tabletop-object";
-  std::string preset = "small";             // model preset
+  std::string preset = "small";                // model preset
   std::vector<std::string> encoders = {"A0"};  // A0 and/or A1: more than one adds the encoder table
   std::vector<std::string> methods = {"er", "lora", "omla"};
   std::vector<int64_t> demo_counts = {20};  // demos per adaptation task; more than one adds the demo-count table
   std::vector<uint64_t> seeds = {0};        // training seeds (each a full continual run per method)
-  std::string scenario = "default";         // default, S1 (pretrain on other_suite), S2 (meta-learn on pretraining data only)
+  std::string scenario = "default";  // default, S1 (pretrain on other_suite), S2 (meta-learn on pretraining data only)
   std::string other_suite = "tabletop-spatial";  // S1's pretraining suite
-  int history = 0;                          // steps of history the policy sees (0 = the preset's 10)
-  int gmm_modes = 0;                        // mixture components of the action head (0 = the preset's 5)
-  int chunk = train::PretrainOptions().chunk;  // actions predicted per step, executed temporally ensembled
-  double goal_loss = 0;                     // weight of pretraining's auxiliary grasp-point loss (0 = none)
-  bool text_film = false;                   // A0: FiLM of the patch tokens by the task
-  int64_t pretrain_demos = 20;              // demos per pretraining task
-  int64_t pretrain_steps = 1500;            // phase 1: end to end from images
-  double pretrain_lr = 1e-3;                // AdamW, cosine to a tenth
-  int pretrain_batch = 32;                  // phase 1 windows per step
-  int pretrain_window = 0;                  // phase 1 steps per window (0 = the policy's history, 1 = frame-level)
-  int64_t sequence_epochs = 0;              // phase 2: epochs of the sequence part on the frozen per-frame tokens
-  double sequence_lr = 0;                   // phase 2 lr (0 = pretrain_lr)
-  int64_t curve_every = 0;                  // the base's learning curve: closed-loop evaluation every n pretraining steps (0 = none)
-  int curve_scenes = 4;                     // scenes per pretraining task at each point of the curve
-  int64_t epochs = 10;                      // fine-tuning epochs per adaptation task
-  int64_t save_every = 5;                   // epochs between evaluated checkpoints
+  int history = 0;                               // steps of history the policy sees (0 = the preset's 10)
+  int gmm_modes = 0;                             // mixture components of the action head (0 = the preset's 5)
+  int chunk = train::PretrainOptions().chunk;    // actions predicted per step, executed temporally ensembled
+  double goal_loss = 0;                          // weight of pretraining's auxiliary grasp-point loss (0 = none)
+  bool text_film = false;                        // A0: FiLM of the patch tokens by the task
+  int64_t pretrain_demos = 20;                   // demos per pretraining task
+  int64_t pretrain_steps = 1500;                 // phase 1: end to end from images
+  double pretrain_lr = 1e-3;                     // AdamW, cosine to a tenth
+  int pretrain_batch = 32;                       // phase 1 windows per step
+  int pretrain_window = 0;                       // phase 1 steps per window (0 = the policy's history, 1 = frame-level)
+  int64_t sequence_epochs = 0;                   // phase 2: epochs of the sequence part on the frozen per-frame tokens
+  double sequence_lr = 0;                        // phase 2 lr (0 = pretrain_lr)
+  int64_t curve_every = 0;  // the base's learning curve: closed-loop evaluation every n pretraining steps (0 = none)
+  int curve_scenes = 4;     // scenes per pretraining task at each point of the curve
+  int64_t epochs = 10;      // fine-tuning epochs per adaptation task
+  int64_t save_every = 5;   // epochs between evaluated checkpoints
   int64_t meta_iterations = 200;
   int lora_rank = model::LoraOptions().rank();  // alpha = rank
-  std::string adapt_scope = "sequence";     // sequence (from the feature cache) or all (from images; adapt --scope)
-  double adapt_goal_loss = 0;               // adapt_scope all: weight of the grasp-point loss while adapting
-  double adapter_lr = 0;                    // the adapter methods' fine-tuning rate (0 = adapt's default, 3e-4)
-  int adapt_batch = 32;                     // fine-tuning windows per step
+  std::string adapt_scope = "sequence";         // sequence (from the feature cache) or all (from images; adapt --scope)
+  double adapt_goal_loss = 0;                   // adapt_scope all: weight of the grasp-point loss while adapting
+  double adapter_lr = 0;                        // the adapter methods' fine-tuning rate (0 = adapt's default, 3e-4)
+  int adapt_batch = 32;                         // fine-tuning windows per step
   // evaluation
   int scenes = 20;
   std::vector<uint64_t> eval_seeds = {0, 1, 2};
   int max_steps = 300;
   int threads = 0;
-  bool maps = true;                         // the t-SNE figure (needs an omla run)
+  bool maps = true;  // the t-SNE figure (needs an omla run)
 
   nlohmann::json to_json() const;
   static ExperimentConfig from_json(const nlohmann::json& j);  // missing keys keep the defaults
@@ -63,9 +63,10 @@ struct ExperimentConfig {
 
 struct ExperimentReport {
   std::string report_md, report_html;
-  std::string table;                          // Table I as markdown
+  std::string table;  // Table I as markdown
   std::string verdict;
-  std::vector<std::pair<std::string, double>> stage_seconds;  // (stage, wall seconds; a reused stage is named "<stage> (reused)" with what it took when it ran)
+  std::vector<std::pair<std::string, double>>
+      stage_seconds;  // (stage, wall seconds; a reused stage is named "<stage> (reused)" with what it took when it ran)
 };
 
 // Runs (or continues) the experiment; throws omla::Error naming the stage and file on failure.

@@ -139,12 +139,14 @@ void LiberoFileWriter::begin_demo() {
   s.demos++;
 }
 
-void LiberoFileWriter::write_u8(const std::string& name, const std::vector<uint64_t>& dims, const uint8_t* data, int gzip) {
+void LiberoFileWriter::write_u8(const std::string& name, const std::vector<uint64_t>& dims, const uint8_t* data,
+                                int gzip) {
   Hdf5Lock lock(hdf5_mutex());
   write_dataset(impl_->current_demo(), name, H5T_STD_U8LE, H5T_NATIVE_UINT8, dims, data, gzip, impl_->path);
 }
 
-void LiberoFileWriter::write_f32(const std::string& name, const std::vector<uint64_t>& dims, const float* data, int gzip) {
+void LiberoFileWriter::write_f32(const std::string& name, const std::vector<uint64_t>& dims, const float* data,
+                                 int gzip) {
   Hdf5Lock lock(hdf5_mutex());
   write_dataset(impl_->current_demo(), name, H5T_IEEE_F32LE, H5T_NATIVE_FLOAT, dims, data, gzip, impl_->path);
 }

@@ -12,11 +12,14 @@ void write_synthetic_libero_file(const std::string& path, const SynthLiberoOptio
   LiberoFileWriter w(path);
   if (!o.instruction.empty())
     w.set_data_attr("problem_info",
-                   "{\"problem_name\": \"libero_tabletop_manipulation\", \"domain_name\": \"robosuite\", \"language_instruction\": \"" +
-                       o.instruction + "\"}");
+                    "{\"problem_name\": \"libero_tabletop_manipulation\", \"domain_name\": \"robosuite\", "
+                    "\"language_instruction\": \"" +
+                        o.instruction + "\"}");
   w.set_data_attr("env_name", "Libero_Tabletop_Manipulation");
-  w.set_data_attr("env_args", "{\"type\": 1, \"env_name\": \"Libero_Tabletop_Manipulation\", \"env_kwargs\": {\"camera_heights\": " +
-                                       std::to_string(o.image_size) + ", \"control_freq\": 20}}");
+  w.set_data_attr(
+      "env_args",
+      "{\"type\": 1, \"env_name\": \"Libero_Tabletop_Manipulation\", \"env_kwargs\": {\"camera_heights\": " +
+          std::to_string(o.image_size) + ", \"control_freq\": 20}}");
   w.set_data_attr("bddl_file_name", "libero/bddl_files/synthetic/task.bddl");
   w.set_data_attr("bddl_file_content", "(define (problem synthetic)\n  (:language " + o.instruction + ")\n)");
   w.set_data_attr("macros_image_convention", "opengl");
@@ -36,8 +39,8 @@ void write_synthetic_libero_file(const std::string& path, const SynthLiberoOptio
     double phase = rng.uniform() * 6.28;
     for (int t = 0; t < T; ++t) {
       int bx = int(S / 4 + (S / 2) * (0.5 + 0.5 * std::sin(phase + 0.05 * t)));
-      for (int y = 0; y < S; ++y) {     // y = scene row from the top
-        int row = S - 1 - y;            // stored upside down (OpenGL)
+      for (int y = 0; y < S; ++y) {  // y = scene row from the top
+        int row = S - 1 - y;         // stored upside down (OpenGL)
         for (int x = 0; x < S; ++x) {
           size_t p = ((size_t(t) * S + row) * S + x) * 3;
           bool block = std::abs(x - bx) < S / 10 + 1 && std::abs(y - S / 2) < S / 10 + 1;
@@ -59,8 +62,8 @@ void write_synthetic_libero_file(const std::string& path, const SynthLiberoOptio
     w.write_u8("obs/agentview_rgb", {T64, S64, S64, 3}, agent.data(), gzip);
     w.write_u8("obs/eye_in_hand_rgb", {T64, S64, S64, 3}, wrist.data(), gzip);
     if (o.depth) w.write_f32("obs/agentview_depth", {T64, S64, S64, 1}, depth.data());
-    std::vector<double> joint(size_t(T) * 7), grip(size_t(T) * 2), ee(size_t(T) * 6), pos(size_t(T) * 3), ori(size_t(T) * 3),
-        act(size_t(T) * 7), robot(size_t(T) * 9), states(size_t(T) * 40);
+    std::vector<double> joint(size_t(T) * 7), grip(size_t(T) * 2), ee(size_t(T) * 6), pos(size_t(T) * 3),
+        ori(size_t(T) * 3), act(size_t(T) * 7), robot(size_t(T) * 9), states(size_t(T) * 40);
     for (int t = 0; t < T; ++t) {
       for (int j = 0; j < 7; ++j) {
         joint[size_t(t * 7 + j)] = std::sin(phase + 0.05 * t + j);
@@ -69,7 +72,8 @@ void write_synthetic_libero_file(const std::string& path, const SynthLiberoOptio
       grip[size_t(t * 2)] = t > T / 2 ? 0.01 : 0.04;
       grip[size_t(t * 2 + 1)] = -grip[size_t(t * 2)];
       for (int j = 0; j < 6; ++j) ee[size_t(t * 6 + j)] = 0.1 * j + 0.001 * t;
-      for (int j = 0; j < 3; ++j) pos[size_t(t * 3 + j)] = ee[size_t(t * 6 + j)], ori[size_t(t * 3 + j)] = ee[size_t(t * 6 + 3 + j)];
+      for (int j = 0; j < 3; ++j)
+        pos[size_t(t * 3 + j)] = ee[size_t(t * 6 + j)], ori[size_t(t * 3 + j)] = ee[size_t(t * 6 + 3 + j)];
       for (int j = 0; j < 9; ++j) robot[size_t(t * 9 + j)] = 0.01 * (t + j);
       for (int j = 0; j < 40; ++j) states[size_t(t * 40 + j)] = 0.001 * (t * j);
     }

@@ -10,8 +10,8 @@
 namespace omla::record {
 
 nlohmann::json RsIntrinsics::to_json() const {
-  return {{"width", width}, {"height", height}, {"fx", fx}, {"fy", fy}, {"ppx", ppx}, {"ppy", ppy},
-          {"model", model}, {"coeffs", coeffs}};
+  return {{"width", width}, {"height", height}, {"fx", fx},       {"fy", fy},
+          {"ppx", ppx},     {"ppy", ppy},       {"model", model}, {"coeffs", coeffs}};
 }
 
 RsExtrinsics RsExtrinsics::inverse() const {
@@ -77,8 +77,9 @@ nlohmann::json RsRecording::device_json() const {
   j["options"] = options;
   nlohmann::json ss = nlohmann::json::array();
   for (auto& s : streams) {
-    nlohmann::json o = {{"topic", s.prefix}, {"device", s.device}, {"sensor", s.sensor}, {"name", s.name},
-                        {"index", s.index}, {"fps", s.fps}, {"encoding", s.encoding}, {"frames", s.frames.size()}};
+    nlohmann::json o = {{"topic", s.prefix},      {"device", s.device},       {"sensor", s.sensor},
+                        {"name", s.name},         {"index", s.index},         {"fps", s.fps},
+                        {"encoding", s.encoding}, {"frames", s.frames.size()}};
     if (s.has_intrinsics) o["intrinsics"] = s.intrinsics.to_json();
     if (s.has_extrinsics) {
       o["to_reference"] = s.to_reference.to_json();
@@ -116,7 +117,8 @@ ImageHeader parse_image(const BagMessage& m, const std::string& subject) {
   h.step = r.u32();
   h.data = r.bytes(&h.size);
   // newer recorders append a float32 depth_units; anything else is malformed
-  OMLA_CHECK(r.remaining() == 0 || r.remaining() == 4, subject, "image message has " << r.remaining() << " unexpected trailing bytes");
+  OMLA_CHECK(r.remaining() == 0 || r.remaining() == 4, subject,
+             "image message has " << r.remaining() << " unexpected trailing bytes");
   return h;
 }
 
@@ -232,7 +234,8 @@ RsRecording read_realsense_bag(const std::string& path) {
         OMLA_FAIL(path + ": " + s.prefix + "/image/metadata", "unparsable frame metadata value");
       }
     }
-    std::stable_sort(s.frames.begin(), s.frames.end(), [](const RsFrame& a, const RsFrame& b) { return a.timestamp < b.timestamp; });
+    std::stable_sort(s.frames.begin(), s.frames.end(),
+                     [](const RsFrame& a, const RsFrame& b) { return a.timestamp < b.timestamp; });
   }
   return rec;
 }
@@ -251,7 +254,8 @@ RsImage decode_frame(const RsRecording& rec, const RsStream& s, size_t i) {
   std::string e = h.encoding;
   auto need = [&](size_t bpp) {
     OMLA_CHECK(h.step >= W * bpp && size_t(h.step) * H <= h.size, subject,
-               "frame " << i << ": " << h.size << " data bytes for a " << W << "x" << H << " " << e << " image with step " << h.step);
+               "frame " << i << ": " << h.size << " data bytes for a " << W << "x" << H << " " << e
+                        << " image with step " << h.step);
   };
   if (e == "mono16" || e == "16UC1" || e == "z16" || e == "Z16") {
     need(2);
@@ -260,7 +264,8 @@ RsImage decode_frame(const RsRecording& rec, const RsStream& s, size_t i) {
     for (size_t y = 0; y < H; ++y) {
       const uint8_t* row = h.data + y * h.step;
       for (size_t x = 0; x < W; ++x) {
-        uint16_t v = h.big_endian ? uint16_t(row[2 * x] << 8 | row[2 * x + 1]) : uint16_t(row[2 * x] | row[2 * x + 1] << 8);
+        uint16_t v =
+            h.big_endian ? uint16_t(row[2 * x] << 8 | row[2 * x + 1]) : uint16_t(row[2 * x] | row[2 * x + 1] << 8);
         img.depth[y * W + x] = v;
       }
     }
@@ -272,7 +277,8 @@ RsImage decode_frame(const RsRecording& rec, const RsStream& s, size_t i) {
   else if (e == "rgba8") bpp = 4;
   else if (e == "bgra8") bpp = 4, r = 2, b = 0;
   else if (e == "mono8" || e == "y8" || e == "8UC1") bpp = 1, r = g = b = 0;
-  OMLA_CHECK(bpp > 0, subject, "unsupported image encoding '" << e << "' (colour: rgb8, bgr8, rgba8, bgra8, mono8; depth: mono16)");
+  OMLA_CHECK(bpp > 0, subject,
+             "unsupported image encoding '" << e << "' (colour: rgb8, bgr8, rgba8, bgra8, mono8; depth: mono16)");
   need(size_t(bpp));
   img.channels = 3;
   img.rgb.resize(px * 3);

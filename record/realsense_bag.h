@@ -65,7 +65,7 @@ struct RsRecording {
   BagContents bag;
   uint32_t file_version = 0;
   std::map<int, std::map<std::string, std::string>> device_info;  // device -> Name, Serial Number...
-  std::map<std::string, std::map<std::string, float>> options;   // "/device_0/sensor_0" -> option -> value
+  std::map<std::string, std::map<std::string, float>> options;    // "/device_0/sensor_0" -> option -> value
   std::map<std::string, std::string> sensor_names;                // "/device_0/sensor_0" -> "Stereo Module"
   std::vector<RsStream> streams;
 
@@ -79,9 +79,9 @@ RsRecording read_realsense_bag(const std::string& path);
 // A decoded image: (height, width, channels) of uint8 (rgb8 colour) or uint16 (depth).
 struct RsImage {
   int width = 0, height = 0, channels = 0;
-  std::string encoding;        // as recorded
-  std::vector<uint8_t> rgb;    // (H, W, 3) for colour
-  std::vector<uint16_t> depth; // (H, W) for depth
+  std::string encoding;         // as recorded
+  std::vector<uint8_t> rgb;     // (H, W, 3) for colour
+  std::vector<uint16_t> depth;  // (H, W) for depth
   double timestamp = 0;
 };
 

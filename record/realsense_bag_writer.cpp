@@ -30,17 +30,19 @@ const MsgType kTransform{"geometry_msgs/Transform", "ac9eff44abf714214112b05d54a
 const char* kHeaderDef =
     "================================================================================\n"
     "MSG: std_msgs/Header\nuint32 seq\ntime stamp\nstring frame_id\n";
-const std::string kImageDef = std::string(
-                                  "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\nuint8 is_bigendian\n"
-                                  "uint32 step\nuint8[] data\n") +
-                              kHeaderDef;
+const std::string kImageDef =
+    std::string(
+        "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\nuint8 is_bigendian\n"
+        "uint32 step\nuint8[] data\n") +
+    kHeaderDef;
 const std::string kCameraInfoDef =
     std::string(
         "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\nfloat64[] D\nfloat64[9] K\n"
         "float64[9] R\nfloat64[12] P\nuint32 binning_x\nuint32 binning_y\nsensor_msgs/RegionOfInterest roi\n") +
     kHeaderDef +
     "================================================================================\n"
-    "MSG: sensor_msgs/RegionOfInterest\nuint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n";
+    "MSG: sensor_msgs/RegionOfInterest\nuint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool "
+    "do_rectify\n";
 const MsgType kImage{"sensor_msgs/Image", "060021388200f6f0f447d0fcd9c64743", nullptr};
 const MsgType kCameraInfo{"sensor_msgs/CameraInfo", "c9a58c1b0b154e0e6da7578cb991d214", nullptr};
 
@@ -80,7 +82,8 @@ void to_quaternion(const std::array<double, 9>& m, double q[4]) {
 
 RealSenseBagWriter::RealSenseBagWriter(const std::string& path) : RealSenseBagWriter(path, Options()) {}
 
-RealSenseBagWriter::RealSenseBagWriter(const std::string& path, const Options& options) : path_(path), options_(options) {
+RealSenseBagWriter::RealSenseBagWriter(const std::string& path, const Options& options)
+    : path_(path), options_(options) {
   bag_ = std::make_unique<BagWriter>(path, options.compression);
   RosWriter w;
   w.u32(3);
@@ -99,15 +102,18 @@ RealSenseBagWriter::~RealSenseBagWriter() = default;  // an unclosed writer leav
 int RealSenseBagWriter::add_stream(const RsStreamConfig& s) {
   OMLA_CHECK(bag_ != nullptr, path_, "bag writer is closed");
   OMLA_CHECK(!frames_started_, path_, "declare every stream before the first frame");
-  OMLA_CHECK(s.intrinsics.width > 0 && s.intrinsics.height > 0, path_, "stream " << s.name << " needs intrinsics width and height");
-  OMLA_CHECK(s.encoding == "rgb8" || s.encoding == "mono16", path_, "the writer writes rgb8 colour and mono16 depth, not " << s.encoding);
+  OMLA_CHECK(s.intrinsics.width > 0 && s.intrinsics.height > 0, path_,
+             "stream " << s.name << " needs intrinsics width and height");
+  OMLA_CHECK(s.encoding == "rgb8" || s.encoding == "mono16", path_,
+             "the writer writes rgb8 colour and mono16 depth, not " << s.encoding);
   const std::string sensor = "/device_0/sensor_" + std::to_string(s.sensor);
   const std::string prefix = sensor + "/" + s.name + "_" + std::to_string(s.index);
   if (!sensor_info_written_[s.sensor]) {
     RosWriter kv;
     kv.string("Name");
     kv.string(s.encoding == "mono16" ? "Stereo Module" : "RGB Camera");
-    bag_->write(bag_->connection(sensor + "/info", kKeyValue.type, kKeyValue.md5, kKeyValue.definition), kStaticTime, kv.buf);
+    bag_->write(bag_->connection(sensor + "/info", kKeyValue.type, kKeyValue.md5, kKeyValue.definition), kStaticTime,
+                kv.buf);
     sensor_info_written_[s.sensor] = true;
   }
   {
@@ -115,7 +121,8 @@ int RealSenseBagWriter::add_stream(const RsStreamConfig& s) {
     w.u32(s.fps);
     w.string(s.encoding);
     w.u8(1);
-    bag_->write(bag_->connection(prefix + "/info", kStreamInfo.type, kStreamInfo.md5, kStreamInfo.definition), kStaticTime, w.buf);
+    bag_->write(bag_->connection(prefix + "/info", kStreamInfo.type, kStreamInfo.md5, kStreamInfo.definition),
+                kStaticTime, w.buf);
   }
   {
     const RsIntrinsics& k = s.intrinsics;
@@ -138,16 +145,20 @@ int RealSenseBagWriter::add_stream(const RsStreamConfig& s) {
     w.u32(0);
     for (int i = 0; i < 4; ++i) w.u32(0);  // roi
     w.u8(0);
-    bag_->write(bag_->connection(prefix + "/info/camera_info", kCameraInfo.type, kCameraInfo.md5, kCameraInfoDef), kStaticTime, w.buf);
+    bag_->write(bag_->connection(prefix + "/info/camera_info", kCameraInfo.type, kCameraInfo.md5, kCameraInfoDef),
+                kStaticTime, w.buf);
   }
   if (s.depth_units > 0) {
     RosWriter w;
     w.f32(s.depth_units);
-    bag_->write(bag_->connection(sensor + "/option/Depth Units/value", kFloat32.type, kFloat32.md5, kFloat32.definition), kStaticTime, w.buf);
+    bag_->write(
+        bag_->connection(sensor + "/option/Depth Units/value", kFloat32.type, kFloat32.md5, kFloat32.definition),
+        kStaticTime, w.buf);
     RosWriter d;
     d.string("Number of meters represented by a single depth unit");
-    bag_->write(bag_->connection(sensor + "/option/Depth Units/description", kString.type, kString.md5, kString.definition), kStaticTime,
-                d.buf);
+    bag_->write(
+        bag_->connection(sensor + "/option/Depth Units/description", kString.type, kString.md5, kString.definition),
+        kStaticTime, d.buf);
   }
   {
     RosWriter w;
@@ -155,15 +166,18 @@ int RealSenseBagWriter::add_stream(const RsStreamConfig& s) {
     double q[4];
     to_quaternion(s.to_reference.rotation, q);
     for (double x : q) w.f64(x);
-    bag_->write(bag_->connection(prefix + "/tf/0", kTransform.type, kTransform.md5, kTransform.definition), kStaticTime, w.buf);
+    bag_->write(bag_->connection(prefix + "/tf/0", kTransform.type, kTransform.md5, kTransform.definition), kStaticTime,
+                w.buf);
   }
   streams_.push_back(s);
   image_conn_.push_back(bag_->connection(prefix + "/image/data", kImage.type, kImage.md5, kImageDef));
-  meta_conn_.push_back(bag_->connection(prefix + "/image/metadata", kKeyValue.type, kKeyValue.md5, kKeyValue.definition));
+  meta_conn_.push_back(
+      bag_->connection(prefix + "/image/metadata", kKeyValue.type, kKeyValue.md5, kKeyValue.definition));
   return int(streams_.size()) - 1;
 }
 
-void RealSenseBagWriter::write_image(int stream, double timestamp, int64_t frame_number, const void* data, size_t bytes, uint32_t step) {
+void RealSenseBagWriter::write_image(int stream, double timestamp, int64_t frame_number, const void* data, size_t bytes,
+                                     uint32_t step) {
   OMLA_CHECK(bag_ != nullptr, path_, "bag writer is closed");
   OMLA_CHECK(stream >= 0 && size_t(stream) < streams_.size(), path_, "unknown stream " << stream);
   frames_started_ = true;

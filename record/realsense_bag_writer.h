@@ -23,8 +23,8 @@ namespace omla::record {
 
 // A stream of the recording: /device_0/sensor_<sensor>/<name>_<index>/...
 struct RsStreamConfig {
-  std::string name = "Color";   // "Color", "Depth", "Infrared"
-  int sensor = 1;               // librealsense: 0 = Stereo Module (depth), 1 = RGB Camera
+  std::string name = "Color";  // "Color", "Depth", "Infrared"
+  int sensor = 1;              // librealsense: 0 = Stereo Module (depth), 1 = RGB Camera
   int index = 0;
   uint32_t fps = 30;
   std::string encoding = "rgb8";  // "rgb8" colour, "mono16" depth

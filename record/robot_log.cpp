@@ -69,7 +69,8 @@ Table read_csv(const std::string& path, const std::string& text) {
         if (!t.index.emplace(cells[i], i).second && twice.find("'" + cells[i] + "'") == std::string::npos)
           twice += (twice.empty() ? "'" : ", '") + cells[i] + "'";
       // a repeated name would make one of the columns silently unreachable
-      OMLA_CHECK(twice.empty(), path + ":" + std::to_string(no), "the header names column(s) " << twice << " more than once");
+      OMLA_CHECK(twice.empty(), path + ":" + std::to_string(no),
+                 "the header names column(s) " << twice << " more than once");
       header = true;
       continue;
     }
@@ -116,7 +117,8 @@ Table read_jsonl(const std::string& path, const std::string& text) {
       if (v.is_number()) vals.push_back({col(k), v.get<double>()});
       else if (v.is_array())
         for (size_t i = 0; i < v.size(); ++i)
-          vals.push_back({col(k + "[" + std::to_string(i) + "]"), v[i].is_number() ? v[i].get<double>() : std::nan("")});
+          vals.push_back(
+              {col(k + "[" + std::to_string(i) + "]"), v[i].is_number() ? v[i].get<double>() : std::nan("")});
     }
     std::vector<double> row(t.names.size(), std::nan(""));
     for (auto& [i, x] : vals) row[i] = x;
@@ -130,7 +132,8 @@ bool glob_match(const std::string& pat, const std::string& s) {
   auto star = pat.find('*');
   if (star == std::string::npos) return pat == s;
   std::string a = pat.substr(0, star), b = pat.substr(star + 1);
-  return s.size() >= a.size() + b.size() && s.compare(0, a.size(), a) == 0 && s.compare(s.size() - b.size(), b.size(), b) == 0;
+  return s.size() >= a.size() + b.size() && s.compare(0, a.size(), a) == 0 &&
+         s.compare(s.size() - b.size(), b.size(), b) == 0;
 }
 
 // Trailing number of a column name for numeric ordering ("joint_10" after "joint_9").
@@ -142,8 +145,8 @@ long trailing_number(const std::string& s) {
   return b == e ? -1 : std::atol(s.substr(b, e - b).c_str());
 }
 
-std::vector<size_t> resolve(const Table& t, const std::vector<std::string>& spec, const std::string& field, const std::string& path,
-                            std::vector<std::string>& names) {
+std::vector<size_t> resolve(const Table& t, const std::vector<std::string>& spec, const std::string& field,
+                            const std::string& path, std::vector<std::string>& names) {
   std::vector<size_t> out;
   names.clear();
   auto exact = [&](const std::string& n) -> bool {
@@ -168,10 +171,13 @@ std::vector<size_t> resolve(const Table& t, const std::vector<std::string>& spec
           if (!rest.empty() && std::all_of(rest.begin(), rest.end(), ::isdigit)) found.push_back(n);
         }
     }
-    std::sort(found.begin(), found.end(), [](const std::string& a, const std::string& b) { return trailing_number(a) < trailing_number(b); });
+    std::sort(found.begin(), found.end(),
+              [](const std::string& a, const std::string& b) { return trailing_number(a) < trailing_number(b); });
     for (auto& n : found) exact(n);
-    OMLA_CHECK(!out.empty(), path, "robot log has no column for field '" << field << "' (looked for '" << s << "', '" << s << "_<i>', '" << s
-                                                                         << "[<i>]'; give the names with a mapping file or --log-" << field << ")");
+    OMLA_CHECK(!out.empty(), path,
+               "robot log has no column for field '" << field << "' (looked for '" << s << "', '" << s << "_<i>', '"
+                                                     << s << "[<i>]'; give the names with a mapping file or --log-"
+                                                     << field << ")");
     return out;
   }
   for (auto& s : spec) OMLA_CHECK(exact(s), path, "robot log has no column '" << s << "' (field " << field << ")");
@@ -210,7 +216,8 @@ RobotLogMapping RobotLogMapping::from_file(const std::string& path) {
 
 RobotLog read_robot_log(const std::string& path, const RobotLogMapping& m) {
   std::string text = read_text_file(path);
-  bool jsonl = path.size() >= 6 && (path.substr(path.size() - 6) == ".jsonl" || path.substr(path.size() - 7) == ".ndjson");
+  bool jsonl =
+      path.size() >= 6 && (path.substr(path.size() - 6) == ".jsonl" || path.substr(path.size() - 7) == ".ndjson");
   if (!jsonl && path.size() >= 5 && path.substr(path.size() - 5) == ".json") jsonl = true;
   Table t = jsonl ? read_jsonl(path, text) : read_csv(path, text);
   OMLA_CHECK(!t.rows.empty(), path, "the robot log has no rows");
@@ -229,13 +236,15 @@ RobotLog read_robot_log(const std::string& path, const RobotLogMapping& m) {
   log.ee_dim = int(ec.size());
   auto get = [&](size_t r, size_t c) {
     double v = c < t.rows[r].size() ? t.rows[r][c] : std::nan("");
-    OMLA_CHECK(std::isfinite(v), path + ":" + std::to_string(t.lines[r]), "column '" << t.names[c] << "' is missing or not a number");
+    OMLA_CHECK(std::isfinite(v), path + ":" + std::to_string(t.lines[r]),
+               "column '" << t.names[c] << "' is missing or not a number");
     return v;
   };
   for (size_t r = 0; r < t.rows.size(); ++r) {
     double ts = get(r, tc) * m.time_scale;
     OMLA_CHECK(log.t.empty() || ts > log.t.back(), path + ":" + std::to_string(t.lines[r]),
-               "timestamps are not increasing: " << ts << " s after " << log.t.back() << " s (column '" << t.names[tc] << "')");
+               "timestamps are not increasing: " << ts << " s after " << log.t.back() << " s (column '" << t.names[tc]
+                                                 << "')");
     log.t.push_back(ts);
     for (auto c : jc) log.joint.push_back(float(get(r, c)));
     for (auto c : gc) log.gripper.push_back(float(get(r, c)));

@@ -15,8 +15,8 @@ struct RobotLogMapping {
   std::vector<std::string> joint = {"joint"};
   std::vector<std::string> gripper = {"gripper"};
   std::vector<std::string> action = {"action"};
-  std::vector<std::string> ee;   // optional end-effector state
-  double time_scale = 1.0;       // timestamp units to seconds (1e-3 for milliseconds)
+  std::vector<std::string> ee;  // optional end-effector state
+  double time_scale = 1.0;      // timestamp units to seconds (1e-3 for milliseconds)
 
   // Reads a JSON mapping file: {"timestamp": "t", "joint": "q_*", "gripper": ["g0", "g1"], "action": "a",
   // "ee": "ee_*", "time_scale": 0.001}; absent fields keep their defaults.
@@ -26,12 +26,12 @@ struct RobotLogMapping {
 // A robot log resolved to arrays.
 struct RobotLog {
   std::string path;
-  std::vector<double> t;        // (T,) seconds, strictly increasing
+  std::vector<double> t;  // (T,) seconds, strictly increasing
   int joint_dim = 0, gripper_dim = 0, action_dim = 0, ee_dim = 0;
-  std::vector<float> joint;     // (T, joint_dim)
-  std::vector<float> gripper;   // (T, gripper_dim)
-  std::vector<float> action;    // (T, action_dim)
-  std::vector<float> ee;        // (T, ee_dim), empty when not mapped
+  std::vector<float> joint;    // (T, joint_dim)
+  std::vector<float> gripper;  // (T, gripper_dim)
+  std::vector<float> action;   // (T, action_dim)
+  std::vector<float> ee;       // (T, ee_dim), empty when not mapped
   std::vector<std::string> joint_columns, gripper_columns, action_columns, ee_columns;
   int64_t steps() const { return int64_t(t.size()); }
 };

@@ -2,10 +2,10 @@
 
 #include <bzlib.h>
 #include <lz4frame.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstring>
-#include <unistd.h>
 
 #include "core/check.h"
 #include "core/file_io.h"
@@ -19,7 +19,9 @@ constexpr size_t kMagicLen = 13;
 constexpr uint8_t kOpMessage = 0x02, kOpBagHeader = 0x03, kOpIndex = 0x04, kOpChunk = 0x05, kOpChunkInfo = 0x06,
                   kOpConnection = 0x07;
 
-uint32_t le32(const uint8_t* p) { return uint32_t(p[0]) | uint32_t(p[1]) << 8 | uint32_t(p[2]) << 16 | uint32_t(p[3]) << 24; }
+uint32_t le32(const uint8_t* p) {
+  return uint32_t(p[0]) | uint32_t(p[1]) << 8 | uint32_t(p[2]) << 16 | uint32_t(p[3]) << 24;
+}
 uint64_t le64(const uint8_t* p) { return uint64_t(le32(p)) | uint64_t(le32(p + 4)) << 32; }
 
 // The "name=value" fields of a record header.
@@ -32,7 +34,8 @@ Fields parse_fields(const uint8_t* p, size_t n, const std::string& subject, uint
     OMLA_CHECK(n - i >= 4, subject, "corrupt record header at byte " << offset << ": field length cut off");
     uint32_t len = le32(p + i);
     i += 4;
-    OMLA_CHECK(len <= n - i, subject, "corrupt record header at byte " << offset << ": field of " << len << " bytes overruns the header");
+    OMLA_CHECK(len <= n - i, subject,
+               "corrupt record header at byte " << offset << ": field of " << len << " bytes overruns the header");
     const char* s = reinterpret_cast<const char*>(p + i);
     const void* eq = std::memchr(s, '=', len);
     OMLA_CHECK(eq != nullptr, subject, "corrupt record header at byte " << offset << ": field without '='");
@@ -51,13 +54,15 @@ const std::string& field(const Fields& f, const char* name, const std::string& s
 
 uint32_t field32(const Fields& f, const char* name, const std::string& subject, uint64_t offset) {
   const std::string& v = field(f, name, subject, offset);
-  OMLA_CHECK(v.size() == 4, subject, "record at byte " << offset << ": field '" << name << "' has " << v.size() << " bytes, expected 4");
+  OMLA_CHECK(v.size() == 4, subject,
+             "record at byte " << offset << ": field '" << name << "' has " << v.size() << " bytes, expected 4");
   return le32(reinterpret_cast<const uint8_t*>(v.data()));
 }
 
 RosTime field_time(const Fields& f, const char* name, const std::string& subject, uint64_t offset) {
   const std::string& v = field(f, name, subject, offset);
-  OMLA_CHECK(v.size() == 8, subject, "record at byte " << offset << ": field '" << name << "' has " << v.size() << " bytes, expected 8");
+  OMLA_CHECK(v.size() == 8, subject,
+             "record at byte " << offset << ": field '" << name << "' has " << v.size() << " bytes, expected 8");
   auto* p = reinterpret_cast<const uint8_t*>(v.data());
   return {le32(p), le32(p + 4)};
 }
@@ -78,14 +83,17 @@ Record next_record(const uint8_t* buf, size_t size, size_t& pos, const std::stri
   OMLA_CHECK(size - pos >= 4, subject, "truncated " << where << ": record at byte " << r.offset << " is cut off");
   uint32_t hlen = le32(buf + pos);
   OMLA_CHECK(hlen <= size - pos - 4, subject,
-             "truncated " << where << ": record header at byte " << r.offset << " claims " << hlen << " bytes, " << (size - pos - 4) << " remain");
+             "truncated " << where << ": record header at byte " << r.offset << " claims " << hlen << " bytes, "
+                          << (size - pos - 4) << " remain");
   r.header = parse_fields(buf + pos + 4, hlen, subject, r.offset);
   pos += 4 + hlen;
-  OMLA_CHECK(size - pos >= 4, subject, "truncated " << where << ": record at byte " << r.offset << " has no data length");
+  OMLA_CHECK(size - pos >= 4, subject,
+             "truncated " << where << ": record at byte " << r.offset << " has no data length");
   r.data_len = le32(buf + pos);
   pos += 4;
   OMLA_CHECK(r.data_len <= size - pos, subject,
-             "truncated " << where << ": record at byte " << r.offset << " claims " << r.data_len << " data bytes, " << (size - pos) << " remain");
+             "truncated " << where << ": record at byte " << r.offset << " claims " << r.data_len << " data bytes, "
+                          << (size - pos) << " remain");
   r.data = buf + pos;
   pos += r.data_len;
   const std::string& op = field(r.header, "op", subject, r.offset);
@@ -109,11 +117,13 @@ std::vector<uint8_t> decompress(const std::string& compression, const uint8_t* s
                                 const std::string& subject, uint64_t offset) {
   std::vector<uint8_t> out(out_size);
   if (compression == "none") {
-    OMLA_CHECK(n == out_size, subject, "chunk at byte " << offset << " holds " << n << " bytes but declares " << out_size);
+    OMLA_CHECK(n == out_size, subject,
+               "chunk at byte " << offset << " holds " << n << " bytes but declares " << out_size);
     std::memcpy(out.data(), src, n);
   } else if (compression == "lz4") {
     LZ4F_dctx* ctx = nullptr;
-    OMLA_CHECK(!LZ4F_isError(LZ4F_createDecompressionContext(&ctx, LZ4F_VERSION)), subject, "cannot create an LZ4 context");
+    OMLA_CHECK(!LZ4F_isError(LZ4F_createDecompressionContext(&ctx, LZ4F_VERSION)), subject,
+               "cannot create an LZ4 context");
     size_t in_pos = 0, out_pos = 0, ret = 1;
     while (in_pos < n && out_pos <= out_size) {
       size_t in_n = n - in_pos, out_n = out_size - out_pos;
@@ -130,15 +140,18 @@ std::vector<uint8_t> decompress(const std::string& compression, const uint8_t* s
     }
     LZ4F_freeDecompressionContext(ctx);
     OMLA_CHECK(ret == 0 && out_pos == out_size, subject,
-               "corrupt or truncated LZ4 chunk at byte " << offset << ": decoded " << out_pos << " of " << out_size << " bytes");
+               "corrupt or truncated LZ4 chunk at byte " << offset << ": decoded " << out_pos << " of " << out_size
+                                                         << " bytes");
   } else if (compression == "bz2") {
     unsigned int out_n = unsigned(out_size);
     int rc = BZ2_bzBuffToBuffDecompress(reinterpret_cast<char*>(out.data()), &out_n,
                                         const_cast<char*>(reinterpret_cast<const char*>(src)), unsigned(n), 0, 0);
     OMLA_CHECK(rc == BZ_OK && out_n == out_size, subject,
-               "corrupt or truncated BZ2 chunk at byte " << offset << " (bzip2 error " << rc << ", " << out_n << " of " << out_size << " bytes)");
+               "corrupt or truncated BZ2 chunk at byte " << offset << " (bzip2 error " << rc << ", " << out_n << " of "
+                                                         << out_size << " bytes)");
   } else {
-    OMLA_FAIL(subject, "chunk at byte " << offset << " uses unsupported compression '" << compression << "' (none, lz4, bz2 are read)");
+    OMLA_FAIL(subject, "chunk at byte " << offset << " uses unsupported compression '" << compression
+                                        << "' (none, lz4, bz2 are read)");
   }
   return out;
 }
@@ -154,7 +167,9 @@ void put_field(std::vector<uint8_t>& b, const std::string& name, const void* v, 
   auto* p = static_cast<const uint8_t*>(v);
   b.insert(b.end(), p, p + n);
 }
-void put_field(std::vector<uint8_t>& b, const std::string& name, const std::string& v) { put_field(b, name, v.data(), v.size()); }
+void put_field(std::vector<uint8_t>& b, const std::string& name, const std::string& v) {
+  put_field(b, name, v.data(), v.size());
+}
 void put_field32(std::vector<uint8_t>& b, const std::string& name, uint32_t v) {
   uint8_t x[4];
   for (int i = 0; i < 4; ++i) x[i] = uint8_t(v >> (8 * i));
@@ -280,7 +295,8 @@ BagContents read_bag(const std::string& path) {
 // --- message (de)serialization ---
 
 void RosReader::need(size_t n) {
-  OMLA_CHECK(size_t(end_ - p_) >= n, subject_, "message is truncated: needs " << n << " more bytes, " << (end_ - p_) << " remain");
+  OMLA_CHECK(size_t(end_ - p_) >= n, subject_,
+             "message is truncated: needs " << n << " more bytes, " << (end_ - p_) << " remain");
 }
 uint8_t RosReader::u8() {
   need(1);
@@ -350,7 +366,10 @@ void RosWriter::bytes(const void* data, size_t size) {
 // --- writer ---
 
 BagWriter::BagWriter(const std::string& path, Compression compression, size_t chunk_bytes)
-    : path_(path), tmp_path_(path + ".tmp-" + std::to_string(::getpid())), compression_(compression), chunk_bytes_(chunk_bytes) {
+    : path_(path),
+      tmp_path_(path + ".tmp-" + std::to_string(::getpid())),
+      compression_(compression),
+      chunk_bytes_(chunk_bytes) {
   f_ = std::fopen(tmp_path_.c_str(), "wb");
   OMLA_CHECK(f_ != nullptr, path, "cannot create the bag file");
   put(kMagic, kMagicLen);

@@ -24,7 +24,7 @@ struct RosTime {
 struct BagConnection {
   uint32_t id = 0;
   std::string topic;
-  std::string type;        // "sensor_msgs/Image"
+  std::string type;  // "sensor_msgs/Image"
   std::string md5sum;
   std::string definition;  // message_definition text
 };
@@ -41,7 +41,7 @@ struct BagMessage {
 struct BagContents {
   std::string path;
   std::map<uint32_t, BagConnection> connections;
-  std::vector<BagMessage> messages;   // in file order (time order within a RealSense recording)
+  std::vector<BagMessage> messages;                   // in file order (time order within a RealSense recording)
   std::map<std::string, int64_t> chunk_compressions;  // "lz4" -> count of chunks
   int64_t chunks = 0;
 
@@ -55,7 +55,8 @@ BagContents read_bag(const std::string& path);
 // Serialization helpers for ROS messages (little-endian; strings and variable arrays length-prefixed).
 class RosReader {
  public:
-  RosReader(const uint8_t* data, size_t size, std::string subject) : p_(data), end_(data + size), subject_(std::move(subject)) {}
+  RosReader(const uint8_t* data, size_t size, std::string subject)
+      : p_(data), end_(data + size), subject_(std::move(subject)) {}
   uint8_t u8();
   uint32_t u32();
   float f32();
@@ -80,7 +81,10 @@ class RosWriter {
   void u32(uint32_t v);
   void f32(float v);
   void f64(double v);
-  void time(RosTime t) { u32(t.sec); u32(t.nsec); }
+  void time(RosTime t) {
+    u32(t.sec);
+    u32(t.nsec);
+  }
   void string(const std::string& s);
   void bytes(const void* data, size_t size);  // u32 length + bytes
   std::vector<uint8_t> buf;

@@ -50,7 +50,8 @@ bool AdapterRegistry::stat_file(const std::string& path, FileState& out) {
   return true;
 }
 
-std::shared_ptr<ServedAdapter> AdapterRegistry::load(const std::string& name, const std::string& path, std::string& why) const {
+std::shared_ptr<ServedAdapter> AdapterRegistry::load(const std::string& name, const std::string& path,
+                                                     std::string& why) const {
   FileState before, after;
   if (!stat_file(path, before)) {
     why = "cannot read the file";
@@ -92,7 +93,8 @@ int AdapterRegistry::refresh() {
   for (const auto& entry : fs::directory_iterator(dir_, ec)) {
     const fs::path p = entry.path();
     if (entry.is_regular_file(ec) && p.extension() == ".safetensors") candidates[p.string()] = p.stem().string();
-    else if (entry.is_directory(ec) && p.filename().string().rfind("task_", 0) == 0 && fs::is_regular_file(p / "final.safetensors", ec))
+    else if (entry.is_directory(ec) && p.filename().string().rfind("task_", 0) == 0 &&
+             fs::is_regular_file(p / "final.safetensors", ec))
       candidates[(p / "final.safetensors").string()] = p.filename().string();
   }
   int changed = 0;
@@ -129,8 +131,9 @@ int AdapterRegistry::refresh() {
       if (current->second->checksum == loaded->checksum) continue;  // touched, same content
       loaded->version = current->second->version + 1;
     }
-    log_("adapter " + name + (loaded->version > 1 ? " reloaded (version " + std::to_string(loaded->version) + ")" : " loaded") +
-         " from " + path + " (" + loaded->instruction + ")");
+    log_("adapter " + name +
+         (loaded->version > 1 ? " reloaded (version " + std::to_string(loaded->version) + ")" : " loaded") + " from " +
+         path + " (" + loaded->instruction + ")");
     by_name_[name] = loaded;
     ++changed;
   }

@@ -24,11 +24,11 @@ namespace omla::serve {
 using Logger = std::function<void(const std::string&)>;
 
 struct ServedAdapter {
-  std::string name;          // file stem, or task_<k> for a run folder's final adapter
+  std::string name;  // file stem, or task_<k> for a run folder's final adapter
   std::string path;
-  std::string instruction;   // the task the adapter was trained on (its file's note)
-  std::string checksum;      // the file's content checksum
-  int version = 1;           // 1 at first load, +1 at every reload of a changed file
+  std::string instruction;                        // the task the adapter was trained on (its file's note)
+  std::string checksum;                           // the file's content checksum
+  int version = 1;                                // 1 at first load, +1 at every reload of a changed file
   std::shared_ptr<const model::Adapter> adapter;  // on the base's device and dtype
 };
 

@@ -27,7 +27,8 @@ std::string_view text_of(const msgpack::object& o) {
 const msgpack::object* field(const msgpack::object& map, std::string_view name) {
   for (uint32_t i = 0; i < map.via.map.size; ++i) {
     const auto& kv = map.via.map.ptr[i];
-    if ((kv.key.type == msgpack::type::STR || kv.key.type == msgpack::type::BIN) && text_of(kv.key) == name) return &kv.val;
+    if ((kv.key.type == msgpack::type::STR || kv.key.type == msgpack::type::BIN) && text_of(kv.key) == name)
+      return &kv.val;
   }
   return nullptr;
 }
@@ -46,15 +47,18 @@ bool is_true(const msgpack::object* o) { return o && o->type == msgpack::type::B
 void check_dtype(const std::string& dtype, const std::string& key) {
   OMLA_CHECK(dtype.size() >= 2, key, "dtype '" << dtype << "' is not a numpy dtype string (such as \"<f4\")");
   const char order = dtype[0], kind = dtype[1];
-  OMLA_CHECK(kind != 'O' && kind != 'V' && kind != 'c', key,
-             "dtype '" << dtype << "' (object, void or complex) is not supported: send bool, int, uint or float arrays");
+  OMLA_CHECK(
+      kind != 'O' && kind != 'V' && kind != 'c', key,
+      "dtype '" << dtype << "' (object, void or complex) is not supported: send bool, int, uint or float arrays");
   OMLA_CHECK(order == '<' || order == '>' || order == '|' || order == '=', key,
              "dtype '" << dtype << "' is not a numpy dtype string (such as \"<f4\")");
   const std::string size = dtype.substr(2);
-  const bool known = (kind == 'b' && size == "1") || ((kind == 'i' || kind == 'u') && (size == "1" || size == "2" || size == "4" || size == "8")) ||
+  const bool known = (kind == 'b' && size == "1") ||
+                     ((kind == 'i' || kind == 'u') && (size == "1" || size == "2" || size == "4" || size == "8")) ||
                      (kind == 'f' && (size == "4" || size == "8"));
   OMLA_CHECK(known, key, "unknown dtype '" << dtype << "': send bool, int8-64, uint8-64, float32 or float64 arrays");
-  OMLA_CHECK(order != '>' || size == "1", key, "big-endian dtype '" << dtype << "' is not supported: send little-endian arrays");
+  OMLA_CHECK(order != '>' || size == "1", key,
+             "big-endian dtype '" << dtype << "' is not supported: send little-endian arrays");
 }
 
 Value scalar(const msgpack::object& o, const std::string& key);
@@ -63,8 +67,10 @@ Value ndarray_value(const msgpack::object& map, const std::string& key) {
   const msgpack::object* data = field(map, "data");
   const msgpack::object* dtype = field(map, "dtype");
   const msgpack::object* shape = field(map, "shape");
-  OMLA_CHECK(data && (data->type == msgpack::type::BIN || data->type == msgpack::type::STR), key, "ndarray without bytes in 'data'");
-  OMLA_CHECK(dtype && (dtype->type == msgpack::type::STR || dtype->type == msgpack::type::BIN), key, "ndarray without a 'dtype' string");
+  OMLA_CHECK(data && (data->type == msgpack::type::BIN || data->type == msgpack::type::STR), key,
+             "ndarray without bytes in 'data'");
+  OMLA_CHECK(dtype && (dtype->type == msgpack::type::STR || dtype->type == msgpack::type::BIN), key,
+             "ndarray without a 'dtype' string");
   OMLA_CHECK(shape && shape->type == msgpack::type::ARRAY, key, "ndarray without a 'shape' list");
   Value v;
   v.type = Value::Type::kArray;
@@ -84,8 +90,8 @@ Value ndarray_value(const msgpack::object& map, const std::string& key) {
   overflow = __builtin_mul_overflow(count, uint64_t(v.array.itemsize()), &bytes) || overflow;
   OMLA_CHECK(!overflow && bytes == v.array.data.size(), key,
              "ndarray of dtype " << v.array.dtype << " and shape " << shape_string(v.array.shape) << " needs "
-                                 << (overflow ? std::string("more than 2^64") : std::to_string(bytes)) << " bytes, 'data' has "
-                                 << v.array.data.size());
+                                 << (overflow ? std::string("more than 2^64") : std::to_string(bytes))
+                                 << " bytes, 'data' has " << v.array.data.size());
   return v;
 }
 
@@ -106,7 +112,8 @@ Value npgeneric_value(const msgpack::object& map, const std::string& key) {
 Value scalar(const msgpack::object& o, const std::string& key) {
   Value v;
   switch (o.type) {
-    case msgpack::type::NIL: break;
+    case msgpack::type::NIL:
+      break;
     case msgpack::type::BOOLEAN:
       v.type = Value::Type::kBool;
       v.boolean = o.via.boolean;
@@ -136,14 +143,16 @@ Value scalar(const msgpack::object& o, const std::string& key) {
       break;
     case msgpack::type::ARRAY:
       v.type = Value::Type::kList;
-      for (uint32_t i = 0; i < o.via.array.size; ++i) v.list.push_back(scalar(o.via.array.ptr[i], key + "[" + std::to_string(i) + "]"));
+      for (uint32_t i = 0; i < o.via.array.size; ++i)
+        v.list.push_back(scalar(o.via.array.ptr[i], key + "[" + std::to_string(i) + "]"));
       break;
     case msgpack::type::MAP:
       if (is_true(field(o, "__ndarray__"))) return ndarray_value(o, key);
       if (is_true(field(o, "__npgeneric__"))) return npgeneric_value(o, key);
       OMLA_FAIL(key, "a dict inside a list is not supported");
       break;
-    default: OMLA_FAIL(key, "msgpack extension types are not supported");
+    default:
+      OMLA_FAIL(key, "msgpack extension types are not supported");
   }
   return v;
 }
@@ -151,10 +160,11 @@ Value scalar(const msgpack::object& o, const std::string& key) {
 void flatten(const msgpack::object& map, const std::string& prefix, Message& out) {
   for (uint32_t i = 0; i < map.via.map.size; ++i) {
     const auto& kv = map.via.map.ptr[i];
-    OMLA_CHECK(kv.key.type == msgpack::type::STR || kv.key.type == msgpack::type::BIN, prefix.empty() ? "observation" : prefix,
-               "dict keys must be strings");
+    OMLA_CHECK(kv.key.type == msgpack::type::STR || kv.key.type == msgpack::type::BIN,
+               prefix.empty() ? "observation" : prefix, "dict keys must be strings");
     const std::string key = prefix + std::string(text_of(kv.key));
-    if (kv.val.type == msgpack::type::MAP && !is_true(field(kv.val, "__ndarray__")) && !is_true(field(kv.val, "__npgeneric__"))) {
+    if (kv.val.type == msgpack::type::MAP && !is_true(field(kv.val, "__ndarray__")) &&
+        !is_true(field(kv.val, "__npgeneric__"))) {
       flatten(kv.val, key + "/", out);
       continue;
     }
@@ -168,7 +178,8 @@ msgpack::object_handle unpack_one(std::string_view payload) {
   std::size_t offset = 0;
   msgpack::object_handle handle;
   try {
-    handle = msgpack::unpack(payload.data(), payload.size(), offset, reference_everything, nullptr, limits_for(payload.size()));
+    handle = msgpack::unpack(payload.data(), payload.size(), offset, reference_everything, nullptr,
+                             limits_for(payload.size()));
   } catch (const std::exception& e) {
     OMLA_FAIL("observation", "malformed msgpack (" << payload.size() << " bytes): " << e.what());
   }
@@ -179,14 +190,20 @@ msgpack::object_handle unpack_one(std::string_view payload) {
 
 nlohmann::json json_of(const msgpack::object& o) {
   switch (o.type) {
-    case msgpack::type::NIL: return nullptr;
-    case msgpack::type::BOOLEAN: return o.via.boolean;
-    case msgpack::type::POSITIVE_INTEGER: return o.via.u64;
-    case msgpack::type::NEGATIVE_INTEGER: return o.via.i64;
+    case msgpack::type::NIL:
+      return nullptr;
+    case msgpack::type::BOOLEAN:
+      return o.via.boolean;
+    case msgpack::type::POSITIVE_INTEGER:
+      return o.via.u64;
+    case msgpack::type::NEGATIVE_INTEGER:
+      return o.via.i64;
     case msgpack::type::FLOAT32:
-    case msgpack::type::FLOAT64: return o.via.f64;
+    case msgpack::type::FLOAT64:
+      return o.via.f64;
     case msgpack::type::STR:
-    case msgpack::type::BIN: return std::string(text_of(o));
+    case msgpack::type::BIN:
+      return std::string(text_of(o));
     case msgpack::type::ARRAY: {
       nlohmann::json a = nlohmann::json::array();
       for (uint32_t i = 0; i < o.via.array.size; ++i) a.push_back(json_of(o.via.array.ptr[i]));
@@ -194,10 +211,12 @@ nlohmann::json json_of(const msgpack::object& o) {
     }
     case msgpack::type::MAP: {
       nlohmann::json m = nlohmann::json::object();
-      for (uint32_t i = 0; i < o.via.map.size; ++i) m[std::string(text_of(o.via.map.ptr[i].key))] = json_of(o.via.map.ptr[i].val);
+      for (uint32_t i = 0; i < o.via.map.size; ++i)
+        m[std::string(text_of(o.via.map.ptr[i].key))] = json_of(o.via.map.ptr[i].val);
       return m;
     }
-    default: return nullptr;
+    default:
+      return nullptr;
   }
 }
 
@@ -213,13 +232,20 @@ int64_t NdArray::elements() const {
 
 std::string Value::describe() const {
   switch (type) {
-    case Type::kNil: return "nil";
-    case Type::kBool: return "a bool";
-    case Type::kInt: return "an integer";
-    case Type::kFloat: return "a float";
-    case Type::kString: return "a string";
-    case Type::kBytes: return "bytes";
-    case Type::kList: return "a list of " + std::to_string(list.size());
+    case Type::kNil:
+      return "nil";
+    case Type::kBool:
+      return "a bool";
+    case Type::kInt:
+      return "an integer";
+    case Type::kFloat:
+      return "a float";
+    case Type::kString:
+      return "a string";
+    case Type::kBytes:
+      return "bytes";
+    case Type::kList:
+      return "a list of " + std::to_string(list.size());
     case Type::kArray: {
       return "a " + array.dtype + " array of shape " + shape_string(array.shape);
     }
@@ -230,7 +256,8 @@ std::string Value::describe() const {
 Message decode_message(std::string_view payload) {
   msgpack::object_handle handle = unpack_one(payload);
   const msgpack::object& root = handle.get();
-  OMLA_CHECK(root.type == msgpack::type::MAP, "observation", "the message must be a msgpack map (a dict of observations)");
+  OMLA_CHECK(root.type == msgpack::type::MAP, "observation",
+             "the message must be a msgpack map (a dict of observations)");
   Message out;
   flatten(root, "", out);
   return out;
@@ -265,7 +292,8 @@ MessageWriter& MessageWriter::nil() {
   return *this;
 }
 
-MessageWriter& MessageWriter::ndarray(std::string_view dtype, const std::vector<int64_t>& shape, const void* data, size_t bytes) {
+MessageWriter& MessageWriter::ndarray(std::string_view dtype, const std::vector<int64_t>& shape, const void* data,
+                                      size_t bytes) {
   auto bin = [&](std::string_view k) {
     packer_.pack_bin(uint32_t(k.size()));
     packer_.pack_bin_body(k.data(), uint32_t(k.size()));
@@ -286,12 +314,19 @@ MessageWriter& MessageWriter::ndarray(std::string_view dtype, const std::vector<
 
 MessageWriter& MessageWriter::json(const nlohmann::json& j) {
   switch (j.type()) {
-    case nlohmann::json::value_t::null: return nil();
-    case nlohmann::json::value_t::boolean: return boolean(j.get<bool>());
-    case nlohmann::json::value_t::number_integer: return integer(j.get<int64_t>());
-    case nlohmann::json::value_t::number_unsigned: packer_.pack_uint64(j.get<uint64_t>()); return *this;
-    case nlohmann::json::value_t::number_float: return real(j.get<double>());
-    case nlohmann::json::value_t::string: return str(j.get_ref<const std::string&>());
+    case nlohmann::json::value_t::null:
+      return nil();
+    case nlohmann::json::value_t::boolean:
+      return boolean(j.get<bool>());
+    case nlohmann::json::value_t::number_integer:
+      return integer(j.get<int64_t>());
+    case nlohmann::json::value_t::number_unsigned:
+      packer_.pack_uint64(j.get<uint64_t>());
+      return *this;
+    case nlohmann::json::value_t::number_float:
+      return real(j.get<double>());
+    case nlohmann::json::value_t::string:
+      return str(j.get_ref<const std::string&>());
     case nlohmann::json::value_t::array:
       packer_.pack_array(uint32_t(j.size()));
       for (auto& v : j) json(v);
@@ -303,7 +338,8 @@ MessageWriter& MessageWriter::json(const nlohmann::json& j) {
         json(it.value());
       }
       return *this;
-    default: return nil();
+    default:
+      return nil();
   }
 }
 

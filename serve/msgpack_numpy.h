@@ -4,11 +4,10 @@
 // other dict key a string. Object, void and complex dtypes are refused. torch-free.
 #pragma once
 
-#include <msgpack.hpp>
-#include <nlohmann/json.hpp>
-
 #include <cstdint>
 #include <map>
+#include <msgpack.hpp>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -17,9 +16,9 @@ namespace omla::serve {
 
 // A received numpy array; `data` is a view into the payload it was decoded from.
 struct NdArray {
-  std::string dtype;            // numpy dtype string as sent: "<f4", "|u1", "<f8", ...
-  std::vector<int64_t> shape;   // (ndim,)
-  std::string_view data;        // C-order bytes, elements() * itemsize() of them
+  std::string dtype;           // numpy dtype string as sent: "<f4", "|u1", "<f8", ...
+  std::vector<int64_t> shape;  // (ndim,)
+  std::string_view data;       // C-order bytes, elements() * itemsize() of them
   char kind() const { return dtype.size() > 1 ? dtype[1] : '?'; }  // 'b', 'i', 'u' or 'f'
   int itemsize() const;
   int64_t elements() const;
@@ -30,13 +29,13 @@ struct Value {
   enum class Type { kNil, kBool, kInt, kFloat, kString, kBytes, kList, kArray };
   Type type = Type::kNil;
   bool boolean = false;
-  int64_t integer = 0;     // kInt that fits int64
-  uint64_t uinteger = 0;   // kInt >= 0 (any uint64)
-  bool negative = false;   // kInt < 0
-  double real = 0;         // kFloat
-  std::string_view text;   // kString, kBytes
-  std::vector<Value> list; // kList
-  NdArray array;           // kArray
+  int64_t integer = 0;       // kInt that fits int64
+  uint64_t uinteger = 0;     // kInt >= 0 (any uint64)
+  bool negative = false;     // kInt < 0
+  double real = 0;           // kFloat
+  std::string_view text;     // kString, kBytes
+  std::vector<Value> list;   // kList
+  NdArray array;             // kArray
   std::string scalar_dtype;  // a numpy scalar's dtype ("<f4"), empty for plain values
   // "a string", "a float", "a <f4 array of shape (2, 3)", ...: for error messages
   std::string describe() const;
@@ -68,7 +67,7 @@ class MessageWriter {
   // a numpy array: `dtype` as numpy spells it ("<f4", "|u1"), `bytes` = product(shape) * itemsize
   MessageWriter& ndarray(std::string_view dtype, const std::vector<int64_t>& shape, const void* data, size_t bytes);
   MessageWriter& json(const nlohmann::json& j);  // a JSON value (objects become maps with str keys)
-  std::string take();  // the payload so far; the writer starts over
+  std::string take();                            // the payload so far; the writer starts over
 
  private:
   msgpack::sbuffer buffer_;

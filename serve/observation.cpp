@@ -38,8 +38,10 @@ torch::Tensor image_input(const Value& v, const std::string& key, int size) {
   OMLA_CHECK(v.type == Value::Type::kArray, key, "expected " << expected << ", got " << v.describe());
   const NdArray& a = v.array;
   OMLA_CHECK(a.kind() == 'u' && a.itemsize() == 1, key, "wrong dtype " << a.dtype << ": expected " << expected);
-  OMLA_CHECK(a.shape.size() == 3, key, "wrong rank " << a.shape.size() << " (" << v.describe() << "): expected " << expected);
-  OMLA_CHECK(a.shape[2] == 3, key, "wrong size: " << a.shape[2] << " channels (" << v.describe() << "), expected " << expected);
+  OMLA_CHECK(a.shape.size() == 3, key,
+             "wrong rank " << a.shape.size() << " (" << v.describe() << "): expected " << expected);
+  OMLA_CHECK(a.shape[2] == 3, key,
+             "wrong size: " << a.shape[2] << " channels (" << v.describe() << "), expected " << expected);
   OMLA_CHECK(a.shape[0] >= 1 && a.shape[1] >= 1 && a.shape[0] <= 16384 && a.shape[1] <= 16384, key,
              "wrong size " << v.describe() << ": expected 1 to 16384 pixels a side");
   return eval::camera_input(reinterpret_cast<const uint8_t*>(a.data.data()), int(a.shape[0]), int(a.shape[1]), size);
@@ -64,20 +66,23 @@ torch::Tensor state_input(const Value& v, const std::string& key, int dim) {
     }
   } else if (v.type == Value::Type::kList) {
     for (auto& e : v.list) {
-      OMLA_CHECK(e.type == Value::Type::kFloat || e.type == Value::Type::kInt, key, "expected a list of numbers, found " << e.describe());
+      OMLA_CHECK(e.type == Value::Type::kFloat || e.type == Value::Type::kInt, key,
+                 "expected a list of numbers, found " << e.describe());
       values.push_back(e.type == Value::Type::kFloat ? float(e.real) : float(e.integer));
     }
   } else {
     OMLA_FAIL(key, "expected a float vector of " << dim << ", got " << v.describe());
   }
-  OMLA_CHECK(int(values.size()) == dim, key, "wrong size " << values.size() << ": the policy reads a state of " << dim << " values");
+  OMLA_CHECK(int(values.size()) == dim, key,
+             "wrong size " << values.size() << ": the policy reads a state of " << dim << " values");
   for (size_t i = 0; i < values.size(); ++i)
     OMLA_CHECK(std::isfinite(values[i]), key, "value " << i << " is " << values[i] << ": expected finite numbers");
   return torch::from_blob(values.data(), {1, dim}, torch::kFloat32).clone();
 }
 
 std::string text_value(const Value& v, const std::string& key, const char* what) {
-  OMLA_CHECK(v.type == Value::Type::kString || v.type == Value::Type::kBytes, key, "expected " << what << ", got " << v.describe());
+  OMLA_CHECK(v.type == Value::Type::kString || v.type == Value::Type::kBytes, key,
+             "expected " << what << ", got " << v.describe());
   return std::string(v.text);
 }
 
@@ -89,20 +94,24 @@ void KeyMap::set(const std::string& assignment) {
              "'" << assignment << "' is not name=key (e.g. image=observation/agentview)");
   std::string* f = field_of(*this, assignment.substr(0, eq));
   OMLA_CHECK(f != nullptr, "--keys",
-             "unknown input '" << assignment.substr(0, eq) << "': one of image, wrist_image, state, prompt, task, reset, seed, seed_stream");
+             "unknown input '" << assignment.substr(0, eq)
+                               << "': one of image, wrist_image, state, prompt, task, reset, seed, seed_stream");
   *f = assignment.substr(eq + 1);
 }
 
 nlohmann::json KeyMap::to_json() const {
-  return {{"image", image}, {"wrist_image", wrist_image}, {"state", state}, {"prompt", prompt},
-          {"task", task},   {"reset", reset},             {"seed", seed},   {"seed_stream", seed_stream}};
+  return {{"image", image}, {"wrist_image", wrist_image},
+          {"state", state}, {"prompt", prompt},
+          {"task", task},   {"reset", reset},
+          {"seed", seed},   {"seed_stream", seed_stream}};
 }
 
 Request parse_request(const Message& m, const KeyMap& keys, const model::PolicyConfig& cfg) {
   Request r;
   r.inputs.cameras.push_back(image_input(required(m, keys.image, "the agent-view image"), keys.image, cfg.image_size));
   if (cfg.cameras > 1)
-    r.inputs.cameras.push_back(image_input(required(m, keys.wrist_image, "the wrist image"), keys.wrist_image, cfg.image_size));
+    r.inputs.cameras.push_back(
+        image_input(required(m, keys.wrist_image, "the wrist image"), keys.wrist_image, cfg.image_size));
   r.inputs.proprio = state_input(required(m, keys.state, "the robot state"), keys.state, cfg.proprio_dim);
   r.prompt = text_value(required(m, keys.prompt, "the instruction"), keys.prompt, "the instruction as a string");
   if (const Value* t = optional_key(m, keys.task)) r.task = text_value(*t, keys.task, "an adapter's name as a string");
@@ -111,11 +120,13 @@ Request parse_request(const Message& m, const KeyMap& keys, const model::PolicyC
     r.reset = v->boolean;
   }
   if (const Value* v = optional_key(m, keys.seed)) {
-    OMLA_CHECK(v->type == Value::Type::kInt && !v->negative, keys.seed, "expected a non-negative integer, got " << v->describe());
+    OMLA_CHECK(v->type == Value::Type::kInt && !v->negative, keys.seed,
+               "expected a non-negative integer, got " << v->describe());
     r.seed = v->uinteger;
   }
   if (const Value* v = optional_key(m, keys.seed_stream)) {
-    OMLA_CHECK(v->type == Value::Type::kInt && !v->negative, keys.seed_stream, "expected a non-negative integer, got " << v->describe());
+    OMLA_CHECK(v->type == Value::Type::kInt && !v->negative, keys.seed_stream,
+               "expected a non-negative integer, got " << v->describe());
     r.seed_stream = v->uinteger;
   }
   return r;

@@ -33,9 +33,9 @@ struct KeyMap {
 
 // One request, checked.
 struct Request {
-  eval::StepInputs inputs;            // cameras (1, S, S, 3) uint8 resized like ingest; proprio (1, P) float32
+  eval::StepInputs inputs;  // cameras (1, S, S, 3) uint8 resized like ingest; proprio (1, P) float32
   std::string prompt;
-  std::optional<std::string> task;    // the adapter asked for by name
+  std::optional<std::string> task;  // the adapter asked for by name
   bool reset = false;
   std::optional<uint64_t> seed;
   uint64_t seed_stream = 0;

@@ -4,7 +4,6 @@
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/websocket.hpp>
-
 #include <cstring>
 
 #include "core/check.h"
@@ -31,7 +30,8 @@ WsUrl WsUrl::parse(const std::string& url) {
   if (colon != std::string::npos) {
     u.port = rest.substr(colon + 1);
     rest = rest.substr(0, colon);
-    OMLA_CHECK(!u.port.empty() && u.port.find_first_not_of("0123456789") == std::string::npos, url, "bad port '" << u.port << "'");
+    OMLA_CHECK(!u.port.empty() && u.port.find_first_not_of("0123456789") == std::string::npos, url,
+               "bad port '" << u.port << "'");
   }
   u.host = rest;
   OMLA_CHECK(!u.host.empty(), url, "no host (expected ws://host:port)");
@@ -45,7 +45,8 @@ struct PolicyClient::Impl {
   bool open = false;
 };
 
-PolicyClient::PolicyClient(const std::string& url, const std::string& api_key) : impl_(std::make_unique<Impl>()), url_(url) {
+PolicyClient::PolicyClient(const std::string& url, const std::string& api_key)
+    : impl_(std::make_unique<Impl>()), url_(url) {
   WsUrl u = WsUrl::parse(url);
   try {
     tcp::resolver resolver(impl_->ioc);
@@ -119,15 +120,19 @@ ActionReply parse_reply(std::string_view payload) {
   auto it = m.find("actions");
   OMLA_CHECK(it != m.end() && it->second.type == Value::Type::kArray, "reply", "no 'actions' array");
   const NdArray& a = it->second.array;
-  OMLA_CHECK(a.dtype == "<f4" && a.shape.size() == 2, "reply", "'actions' must be a (H, A) float32 array, is " << it->second.describe());
+  OMLA_CHECK(a.dtype == "<f4" && a.shape.size() == 2, "reply",
+             "'actions' must be a (H, A) float32 array, is " << it->second.describe());
   r.horizon = a.shape[0];
   r.action_dim = a.shape[1];
   r.actions.resize(size_t(a.elements()));
   std::memcpy(r.actions.data(), a.data.data(), a.data.size());
-  if (auto ad = m.find("adapter"); ad != m.end() && ad->second.type == Value::Type::kString) r.adapter = std::string(ad->second.text);
+  if (auto ad = m.find("adapter"); ad != m.end() && ad->second.type == Value::Type::kString)
+    r.adapter = std::string(ad->second.text);
   if (auto h = m.find("history"); h != m.end() && h->second.type == Value::Type::kInt) r.history = h->second.integer;
-  if (auto t = m.find("server_timing/infer_ms"); t != m.end() && t->second.type == Value::Type::kFloat) r.infer_ms = t->second.real;
-  if (auto t = m.find("server_timing/prev_total_ms"); t != m.end() && t->second.type == Value::Type::kFloat) r.prev_total_ms = t->second.real;
+  if (auto t = m.find("server_timing/infer_ms"); t != m.end() && t->second.type == Value::Type::kFloat)
+    r.infer_ms = t->second.real;
+  if (auto t = m.find("server_timing/prev_total_ms"); t != m.end() && t->second.type == Value::Type::kFloat)
+    r.prev_total_ms = t->second.real;
   return r;
 }
 

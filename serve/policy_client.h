@@ -39,8 +39,8 @@ class PolicyClient {
 struct ActionReply {
   std::vector<float> actions;  // (horizon, action_dim) row-major
   int64_t horizon = 0, action_dim = 0;
-  std::string adapter;         // "" = the base alone
-  int64_t history = 0;         // steps in the server's history after this request
+  std::string adapter;                      // "" = the base alone
+  int64_t history = 0;                      // steps in the server's history after this request
   double infer_ms = 0, prev_total_ms = -1;  // server_timing (-1 = absent)
 };
 // omla::Error naming "reply" when the payload is no action reply.

@@ -1,5 +1,7 @@
 #include "serve/policy_server.h"
 
+#include <algorithm>
+#include <atomic>
 #include <boost/asio/signal_set.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/strand.hpp>
@@ -7,9 +9,6 @@
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
-
-#include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
@@ -113,9 +112,15 @@ struct PolicyServer::Impl : std::enable_shared_from_this<PolicyServer::Impl> {
     return {{"server", "omla serve"},
             {"version", omla::version()},
             {"protocol", "openpi websocket, msgpack-numpy"},
-            {"policy", {{"preset", cfg.preset}, {"encoder", model::encoder_name(cfg.encoder)}, {"image_size", cfg.image_size},
-                        {"cameras", cfg.cameras}, {"state_dim", cfg.proprio_dim}, {"action_dim", cfg.action_dim},
-                        {"history", cfg.history}, {"base_checksum", base_checksum}}},
+            {"policy",
+             {{"preset", cfg.preset},
+              {"encoder", model::encoder_name(cfg.encoder)},
+              {"image_size", cfg.image_size},
+              {"cameras", cfg.cameras},
+              {"state_dim", cfg.proprio_dim},
+              {"action_dim", cfg.action_dim},
+              {"history", cfg.history},
+              {"base_checksum", base_checksum}}},
             {"action_horizon", 1},
             {"mode", !options.sample},
             {"text_encoder", text.to_json()},
@@ -132,12 +137,13 @@ struct PolicyServer::Impl : std::enable_shared_from_this<PolicyServer::Impl> {
 // One TCP connection: an HTTP request (health check or websocket upgrade), then the websocket loop.
 class Session : public std::enable_shared_from_this<Session> {
  public:
-  Session(std::shared_ptr<PolicyServer::Impl> server, tcp::socket&& socket) : server_(std::move(server)), ws_(std::move(socket)) {}
+  Session(std::shared_ptr<PolicyServer::Impl> server, tcp::socket&& socket)
+      : server_(std::move(server)), ws_(std::move(socket)) {}
   ~Session() {
     if (!accepted_) return;
     server_->active--;
-    server_->log("connection " + std::to_string(conn_.id) + " closed (" + (end_reason_.empty() ? "done" : end_reason_) + ", " +
-                 std::to_string(answered_) + " requests)");
+    server_->log("connection " + std::to_string(conn_.id) + " closed (" + (end_reason_.empty() ? "done" : end_reason_) +
+                 ", " + std::to_string(answered_) + " requests)");
   }
 
   void start() {
@@ -148,7 +154,8 @@ class Session : public std::enable_shared_from_this<Session> {
     parser_->header_limit(16 * 1024);
     parser_->body_limit(4096);
     ws_.next_layer().expires_after(std::chrono::seconds(30));
-    http::async_read(ws_.next_layer(), http_buffer_, *parser_, beast::bind_front_handler(&Session::on_http, shared_from_this()));
+    http::async_read(ws_.next_layer(), http_buffer_, *parser_,
+                     beast::bind_front_handler(&Session::on_http, shared_from_this()));
   }
 
   // stop(): close now if idle, after the answer in flight otherwise (on the session's executor)
@@ -193,7 +200,8 @@ class Session : public std::enable_shared_from_this<Session> {
     const bool full = ++server_->active > server_->options.max_clients;
     ws_.next_layer().expires_never();
     ws_.set_option(websocket::stream_base::timeout::suggested(beast::role_type::server));
-    ws_.set_option(websocket::stream_base::decorator([](websocket::response_type& res) { res.set(http::field::server, "omla-serve"); }));
+    ws_.set_option(websocket::stream_base::decorator(
+        [](websocket::response_type& res) { res.set(http::field::server, "omla-serve"); }));
     ws_.read_message_max(uint64_t(server_->options.max_message_mb * 1024 * 1024));
     ws_.auto_fragment(false);
     ws_.async_accept(req, [self = shared_from_this(), full](beast::error_code ec) {
@@ -240,7 +248,8 @@ class Session : public std::enable_shared_from_this<Session> {
     if (!ws_.got_binary()) {
       server_->errors++;
       buffer_.consume(buffer_.size());
-      return fail("omla serve: a text frame is no observation: send msgpack in binary frames", websocket::close_code::internal_error);
+      return fail("omla serve: a text frame is no observation: send msgpack in binary frames",
+                  websocket::close_code::internal_error);
     }
     busy_ = true;
     received_ = Clock::now();
@@ -250,7 +259,8 @@ class Session : public std::enable_shared_from_this<Session> {
       bool ok = true;
       try {
         auto data = self->buffer_.data();
-        reply = self->server_->answer(self->conn_, std::string_view(static_cast<const char*>(data.data()), data.size()));
+        reply =
+            self->server_->answer(self->conn_, std::string_view(static_cast<const char*>(data.data()), data.size()));
       } catch (const Error& e) {
         reply = "omla serve: error: " + e.message();  // names the request key at fault
         ok = false;
@@ -258,7 +268,8 @@ class Session : public std::enable_shared_from_this<Session> {
         reply = std::string("omla serve: error: ") + e.what();
         ok = false;
       }
-      net::post(self->ws_.get_executor(), [self, reply = std::move(reply), ok]() mutable { self->on_answer(std::move(reply), ok); });
+      net::post(self->ws_.get_executor(),
+                [self, reply = std::move(reply), ok]() mutable { self->on_answer(std::move(reply), ok); });
     });
   }
 
@@ -304,7 +315,8 @@ class Session : public std::enable_shared_from_this<Session> {
     ws_.text(true);
     ws_.async_write(net::buffer(out_), [self = shared_from_this(), code](beast::error_code ec, size_t) {
       if (ec) return;
-      self->ws_.async_close(websocket::close_reason(code, "error; the message is in the previous frame"), [self](beast::error_code) {});
+      self->ws_.async_close(websocket::close_reason(code, "error; the message is in the previous frame"),
+                            [self](beast::error_code) {});
     });
   }
 
@@ -342,7 +354,7 @@ std::string PolicyServer::Impl::answer(Connection& c, std::string_view payload) 
         std::string names;
         for (auto& n : registry->names()) names += (names.empty() ? "" : ", ") + n;
         OMLA_FAIL(keys.task, "no adapter named '" << *r.task << "' (served: " << (names.empty() ? "none" : names)
-                                                    << "; \"\" = the base alone)");
+                                                  << "; \"\" = the base alone)");
       }
     }
   } else {
@@ -414,7 +426,8 @@ void PolicyServer::Impl::schedule_log() {
     self->period_start = Clock::now();
     if (!lat.empty() || self->active > 0) {
       char line[200];
-      std::snprintf(line, sizeof line, "%lld clients, %.1f req/s, p50 %.2f ms, p99 %.2f ms (last %.0f s), %lld requests, %lld errors",
+      std::snprintf(line, sizeof line,
+                    "%lld clients, %.1f req/s, p50 %.2f ms, p99 %.2f ms (last %.0f s), %lld requests, %lld errors",
                     (long long)self->active.load(), double(lat.size()) / std::max(seconds, 1e-9), percentile(lat, 0.5),
                     percentile(lat, 0.99), seconds, (long long)self->requests.load(), (long long)self->errors.load());
       self->log(line);
@@ -502,9 +515,10 @@ void PolicyServer::start(bool handle_signals) {
   s.schedule_log();
   const auto& cfg = s.base.config();
   s.log("serving " + cfg.preset + " policy (base " + s.base.checksum().substr(0, 12) + ", " +
-        (s.options.sample ? "sampling" : "mode") + ", adapters: " + std::to_string(s.registry->names().size()) + ") on ws://" +
-        s.options.host + ":" + std::to_string(s.bound_port) + " with " + std::to_string(resolve_threads(s.options.workers)) +
-        " workers, at most " + std::to_string(s.options.max_clients) + " clients");
+        (s.options.sample ? "sampling" : "mode") + ", adapters: " + std::to_string(s.registry->names().size()) +
+        ") on ws://" + s.options.host + ":" + std::to_string(s.bound_port) + " with " +
+        std::to_string(resolve_threads(s.options.workers)) + " workers, at most " +
+        std::to_string(s.options.max_clients) + " clients");
   s.io_thread = std::thread([impl = impl_] { impl->ioc.run(); });
   if (!s.options.adapters_dir.empty())
     s.poll_thread = std::thread([impl = impl_] {
@@ -536,7 +550,8 @@ void PolicyServer::wait() {
   if (s.poll_thread.joinable()) s.poll_thread.join();
   s.pool->join();
   s.joined = true;
-  s.log("stopped after " + std::to_string(s.requests.load()) + " requests on " + std::to_string(s.connections.load()) + " connections");
+  s.log("stopped after " + std::to_string(s.requests.load()) + " requests on " + std::to_string(s.connections.load()) +
+        " connections");
 }
 
 ServerStats PolicyServer::stats() const {

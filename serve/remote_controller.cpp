@@ -13,22 +13,28 @@ namespace {
 
 class RemoteController : public eval::Controller {
  public:
-  RemoteController(const std::string& url, const std::string& api_key, const eval::RolloutOptions& o, RemoteUsage* usage)
+  RemoteController(const std::string& url, const std::string& api_key, const eval::RolloutOptions& o,
+                   RemoteUsage* usage)
       : client_(url, api_key), usage_(usage) {
     const auto& meta = client_.metadata();
     const auto policy = meta.value("policy", nlohmann::json::object());
-    OMLA_CHECK(policy.value("cameras", 0) == 2, url, "closed-loop evaluation drives the two sim cameras; the server's policy has "
-                                                         << policy.value("cameras", 0));
+    OMLA_CHECK(
+        policy.value("cameras", 0) == 2, url,
+        "closed-loop evaluation drives the two sim cameras; the server's policy has " << policy.value("cameras", 0));
     state_dim_ = policy.value("state_dim", 0);
-    OMLA_CHECK(state_dim_ >= 1 && state_dim_ <= 9, url, "the server's policy reads a state of " << state_dim_ << " values (1 to 9 expected)");
+    OMLA_CHECK(state_dim_ >= 1 && state_dim_ <= 9, url,
+               "the server's policy reads a state of " << state_dim_ << " values (1 to 9 expected)");
     OMLA_CHECK(meta.value("mode", false) == !o.sample, "--mode",
-               "the server at " << url << (meta.value("mode", false) ? " takes the GMM's mode: add --mode here"
-                                                                       : " samples the GMM: start it with --mode, or drop --mode here"));
+               "the server at " << url
+                                << (meta.value("mode", false)
+                                        ? " takes the GMM's mode: add --mode here"
+                                        : " samples the GMM: start it with --mode, or drop --mode here"));
     auto text = meta.value("text_encoder", nlohmann::json::object());
     OMLA_CHECK(text.value("kind", "") == o.text.kind && text.value("seed", uint64_t(0)) == o.text.seed &&
                    text.value("path", "") == o.text.path,
-               "--text-encoder", "the server embeds prompts with " << text.dump() << ", this evaluation with " << o.text.to_json().dump()
-                                                                   << ": give both the same text encoder flags");
+               "--text-encoder",
+               "the server embeds prompts with " << text.dump() << ", this evaluation with " << o.text.to_json().dump()
+                                                 << ": give both the same text encoder flags");
     keys_ = meta.value("keys", KeyMap().to_json());
   }
 
@@ -45,8 +51,10 @@ class RemoteController : public eval::Controller {
     const std::vector<int64_t> image_shape = {obs.height, obs.width, 3};
     MessageWriter w;
     w.map(fresh_ ? 7 : 4);
-    w.key(keys_.value("image", "observation/image")).ndarray("|u1", image_shape, obs.agentview_rgb.data(), obs.agentview_rgb.size());
-    w.key(keys_.value("wrist_image", "observation/wrist_image")).ndarray("|u1", image_shape, obs.eye_in_hand_rgb.data(), obs.eye_in_hand_rgb.size());
+    w.key(keys_.value("image", "observation/image"))
+        .ndarray("|u1", image_shape, obs.agentview_rgb.data(), obs.agentview_rgb.size());
+    w.key(keys_.value("wrist_image", "observation/wrist_image"))
+        .ndarray("|u1", image_shape, obs.eye_in_hand_rgb.data(), obs.eye_in_hand_rgb.size());
     w.key(keys_.value("state", "observation/state")).ndarray("<f4", {state_dim_}, state.data(), state.size() * 4);
     w.key(keys_.value("prompt", "prompt")).str(prompt_);
     if (fresh_) {
@@ -81,9 +89,11 @@ class RemoteController : public eval::Controller {
 
 }  // namespace
 
-eval::ControllerFactory remote_controllers(const std::string& url, const std::string& api_key, const eval::RolloutOptions& options,
-                                           RemoteUsage* usage) {
-  return [=]() -> std::unique_ptr<eval::Controller> { return std::make_unique<RemoteController>(url, api_key, options, usage); };
+eval::ControllerFactory remote_controllers(const std::string& url, const std::string& api_key,
+                                           const eval::RolloutOptions& options, RemoteUsage* usage) {
+  return [=]() -> std::unique_ptr<eval::Controller> {
+    return std::make_unique<RemoteController>(url, api_key, options, usage);
+  };
 }
 
 }  // namespace omla::serve

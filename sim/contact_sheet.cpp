@@ -17,7 +17,8 @@ std::string short_label(const TaskSpec& t) {
   std::string s = t.instruction;
   const std::string head = "Pick up the ", tail = " and place it in the bowl";
   if (s.rfind(head, 0) == 0) s = s.substr(head.size());
-  if (s.size() > tail.size() && s.compare(s.size() - tail.size(), tail.size(), tail) == 0) s = s.substr(0, s.size() - tail.size());
+  if (s.size() > tail.size() && s.compare(s.size() - tail.size(), tail.size(), tail) == 0)
+    s = s.substr(0, s.size() - tail.size());
   return std::to_string(t.index + 1) + ". " + s;
 }
 
@@ -61,7 +62,8 @@ std::vector<uint8_t> contact_sheet_png(const SuiteSpec& suite, const ContactShee
     }
   }
   std::vector<uint8_t> png;
-  OMLA_CHECK(cv::imencode(".png", sheet, png) && !png.empty(), "png", "OpenCV could not encode the contact sheet as PNG");
+  OMLA_CHECK(cv::imencode(".png", sheet, png) && !png.empty(), "png",
+             "OpenCV could not encode the contact sheet as PNG");
   return png;
 }
 

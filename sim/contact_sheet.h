@@ -10,12 +10,12 @@
 namespace omla::sim {
 
 struct ContactSheetOptions {
-  int width = 128;        // rendered image size (the policy's resolution)
+  int width = 128;  // rendered image size (the policy's resolution)
   int height = 128;
-  int scale = 2;          // nearest-neighbour upscaling on the sheet, so 128x128 pixels stay visible
-  uint64_t seed = 0;      // the scene seed of every task's frame
-  int columns = 2;        // tasks per row
-  bool labels = true;     // task number and short instruction above each pair
+  int scale = 2;       // nearest-neighbour upscaling on the sheet, so 128x128 pixels stay visible
+  uint64_t seed = 0;   // the scene seed of every task's frame
+  int columns = 2;     // tasks per row
+  bool labels = true;  // task number and short instruction above each pair
 };
 
 // PNG bytes of the sheet. Throws omla::Error when rendering or encoding fails.

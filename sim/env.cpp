@@ -59,10 +59,11 @@ double quat_yaw(const double* q) {
 Env::Env(const std::string& suite_name, const EnvOptions& options) : Env(get_suite(suite_name), options) {}
 
 Env::Env(const SuiteSpec& suite, const EnvOptions& options) : suite_(suite), options_(options) {
-  OMLA_CHECK(options.width > 0 && options.height > 0 && options.width <= 4096 && options.height <= 4096, "--width/--height",
-             "image size must be 1-4096 pixels, got " << options.width << "x" << options.height);
+  OMLA_CHECK(options.width > 0 && options.height > 0 && options.width <= 4096 && options.height <= 4096,
+             "--width/--height", "image size must be 1-4096 pixels, got " << options.width << "x" << options.height);
   OMLA_CHECK(options.max_steps > 0, "--max-steps", "the step limit must be positive, got " << options.max_steps);
-  OMLA_CHECK(options.control_hz > 0 && options.timestep > 0, "--timestep", "control rate and timestep must be positive");
+  OMLA_CHECK(options.control_hz > 0 && options.timestep > 0, "--timestep",
+             "control rate and timestep must be positive");
   substeps_ = int(std::lround(1.0 / (options.control_hz * options.timestep)));
   OMLA_CHECK(substeps_ >= 1 && std::abs(substeps_ * options.timestep * options.control_hz - 1) < 1e-6, "--timestep",
              "the control period 1/" << options.control_hz << " s must be a whole number of physics steps of "
@@ -159,11 +160,13 @@ Observation Env::reset(int task, uint64_t seed) {
 StepResult Env::step(const double* action, size_t size) {
   OMLA_CHECK(task_ >= 0, "action", "step() before reset(): start an episode first");
   OMLA_CHECK(!done_, "action", "the episode is over (success or step limit); call reset() before stepping again");
-  OMLA_CHECK(size == kActionDim, "action",
-             "actions are " << kActionDim << "-d (dx, dy, dz, droll, dpitch, dyaw, gripper), got " << size << " values");
+  OMLA_CHECK(
+      size == kActionDim, "action",
+      "actions are " << kActionDim << "-d (dx, dy, dz, droll, dpitch, dyaw, gripper), got " << size << " values");
   double a[kActionDim];
   for (int i = 0; i < kActionDim; ++i) {
-    OMLA_CHECK(std::isfinite(action[i]), "action", "action[" << i << "] is " << action[i] << "; actions must be finite");
+    OMLA_CHECK(std::isfinite(action[i]), "action",
+               "action[" << i << "] is " << action[i] << "; actions must be finite");
     a[i] = std::clamp(action[i], -1.0, 1.0);
   }
   double* mp = d_->mocap_pos + 3 * mocap_id_;
@@ -190,7 +193,8 @@ StepResult Env::step(const double* action, size_t size) {
   mocap_yaw_ = yaw1;
   // numerical trouble is reported, not propagated
   for (int i = 0; i < m_->nq; ++i)
-    OMLA_CHECK(std::isfinite(d_->qpos[i]), "physics", "the simulation diverged (qpos[" << i << "] = " << d_->qpos[i] << ")");
+    OMLA_CHECK(std::isfinite(d_->qpos[i]), "physics",
+               "the simulation diverged (qpos[" << i << "] = " << d_->qpos[i] << ")");
   ++steps_;
   StepResult r;
   r.success = success();
@@ -284,7 +288,8 @@ bool Env::gripper_touches(int object) const {
     int g1 = d_->contact[c].geom1, g2 = d_->contact[c].geom2;
     int b1 = m_->geom_bodyid[g1], b2 = m_->geom_bodyid[g2];
     int other = b1 == body ? g2 : b2 == body ? g1 : -1;
-    if (other >= 0 && std::find(gripper_geoms_.begin(), gripper_geoms_.end(), other) != gripper_geoms_.end()) return true;
+    if (other >= 0 && std::find(gripper_geoms_.begin(), gripper_geoms_.end(), other) != gripper_geoms_.end())
+      return true;
   }
   return false;
 }

@@ -26,14 +26,14 @@ struct mjData_;
 namespace omla::sim {
 
 struct EnvOptions {
-  int width = 128;             // image width of both cameras (pixels)
-  int height = 128;            // image height
-  bool depth = false;          // also render depth images
-  bool render = true;          // render images at all (false: proprioception only, for fast tests)
-  int max_steps = 300;         // episode step limit (15 s at 20 Hz)
-  double control_hz = 20;      // control rate
-  double timestep = 0.005;     // physics step (s); substeps = round(1 / (control_hz * timestep))
-  int multisamples = 0;        // offscreen anti-aliasing samples
+  int width = 128;                 // image width of both cameras (pixels)
+  int height = 128;                // image height
+  bool depth = false;              // also render depth images
+  bool render = true;              // render images at all (false: proprioception only, for fast tests)
+  int max_steps = 300;             // episode step limit (15 s at 20 Hz)
+  double control_hz = 20;          // control rate
+  double timestep = 0.005;         // physics step (s); substeps = round(1 / (control_hz * timestep))
+  int multisamples = 0;            // offscreen anti-aliasing samples
   double max_translation = 0.015;  // metres per step at |action| = 1
   double max_yaw = 0.15;           // radians per step at |action| = 1
 };
@@ -86,7 +86,8 @@ class Env {
 
   // The current observation (rendered now).
   Observation observe();
-  // Renders one camera of the current state into caller buffers (rgb (H, W, 3), depth (H, W) metres; either may be null).
+  // Renders one camera of the current state into caller buffers (rgb (H, W, 3), depth (H, W) metres; either may be
+  // null).
   void render_camera(Camera cam, uint8_t* rgb, float* depth_m);
   Intrinsics intrinsics(Camera cam) const;
 
@@ -100,16 +101,16 @@ class Env {
   int substeps() const { return substeps_; }
 
   // Privileged state for the scripted expert and tests (world frame).
-  std::array<double, 3> object_pos(int object) const;  // body origin = centre of the object's bottom face
+  std::array<double, 3> object_pos(int object) const;     // body origin = centre of the object's bottom face
   std::array<double, 3> object_center(int object) const;  // centre of mass (right for a tipped-over object too)
   double object_yaw(int object) const;
   std::array<double, 3> object_velocity(int object) const;
   std::array<double, 3> bowl_pos() const;
   std::array<double, 3> tcp_pos() const;
   double tcp_yaw() const;
-  double finger_gap() const;                    // jaw gap (m), 2 * kFingerOpen when open
-  bool gripper_touches(int object) const;       // any finger or palm contact with the object
-  bool success() const;                         // target in the bowl, at rest, gripper open and not touching it
+  double finger_gap() const;               // jaw gap (m), 2 * kFingerOpen when open
+  bool gripper_touches(int object) const;  // any finger or palm contact with the object
+  bool success() const;                    // target in the bowl, at rest, gripper open and not touching it
 
   // The full physics state: qpos then qvel, (nq + nv,) float64, and the model it belongs to.
   std::vector<double> state() const;

@@ -15,8 +15,8 @@ struct Episode {
   int task = 0;
   uint64_t seed = 0;
   bool success = false;
-  int height = 0, width = 0;          // image size of both cameras
-  int state_dim = 0;                  // nq + nv
+  int height = 0, width = 0;  // image size of both cameras
+  int state_dim = 0;          // nq + nv
   double control_hz = 20;
   std::vector<uint8_t> agentview_rgb;    // (T, H, W, 3) top row first
   std::vector<uint8_t> eye_in_hand_rgb;  // (T, H, W, 3) top row first
@@ -24,17 +24,17 @@ struct Episode {
   std::vector<float> eye_in_hand_depth;  // (T, H, W) metres; empty without depth
   Intrinsics agentview_intrinsics;       // pinhole intrinsics of the agent-view camera (pixels)
   Intrinsics eye_in_hand_intrinsics;
-  std::vector<double> timestamps;        // (T,) seconds since reset: t / control_hz
-  std::vector<double> gripper_states;    // (T, 2) finger slide positions (m)
-  std::vector<double> gripper_velocities;// (T, 2) finger velocities (m/s)
-  std::vector<double> joint_states;      // (T, 7) gripper free joint: x, y, z, qw, qx, qy, qz
-  std::vector<double> ee_pos;            // (T, 3) grasp point
-  std::vector<double> ee_ori;            // (T, 3) axis-angle
-  std::vector<double> ee_quat;           // (T, 4) w, x, y, z
-  std::vector<double> actions;           // (T, 7) in [-1, 1] (as clipped by the env)
-  std::vector<double> states;            // (T, state_dim) qpos then qvel
-  std::vector<uint8_t> rewards;          // (T,) 1 where the step ended in success
-  std::vector<uint8_t> dones;            // (T,) 1 at the last step
+  std::vector<double> timestamps;          // (T,) seconds since reset: t / control_hz
+  std::vector<double> gripper_states;      // (T, 2) finger slide positions (m)
+  std::vector<double> gripper_velocities;  // (T, 2) finger velocities (m/s)
+  std::vector<double> joint_states;        // (T, 7) gripper free joint: x, y, z, qw, qx, qy, qz
+  std::vector<double> ee_pos;              // (T, 3) grasp point
+  std::vector<double> ee_ori;              // (T, 3) axis-angle
+  std::vector<double> ee_quat;             // (T, 4) w, x, y, z
+  std::vector<double> actions;             // (T, 7) in [-1, 1] (as clipped by the env)
+  std::vector<double> states;              // (T, state_dim) qpos then qvel
+  std::vector<uint8_t> rewards;            // (T,) 1 where the step ended in success
+  std::vector<uint8_t> dones;              // (T,) 1 at the last step
 
   int steps() const { return int(timestamps.size()); }
 };
@@ -45,7 +45,7 @@ void depth_to_millimetres(const float* metres, size_t n, uint16_t* out);
 
 // One camera's RGB-D frame of an episode, as a RealSense recording holds it.
 struct RgbdFrame {
-  double timestamp = 0;          // seconds since reset
+  double timestamp = 0;  // seconds since reset
   int height = 0, width = 0;
   const uint8_t* rgb = nullptr;  // (H, W, 3) rgb8, top row first; points into the Episode
   std::vector<uint16_t> depth;   // (H, W) Z16 millimetres (depth unit 0.001 m), top row first

@@ -1,9 +1,9 @@
 #include "sim/expert.h"
 
-#include "core/check.h"
-
 #include <algorithm>
 #include <cmath>
+
+#include "core/check.h"
 
 namespace omla::sim {
 
@@ -24,14 +24,22 @@ constexpr uint64_t kExpertStream = 0x45585045525431ull;
 
 const char* Expert::phase_name(Phase p) {
   switch (p) {
-    case Phase::kApproach: return "approach";
-    case Phase::kDescend: return "descend";
-    case Phase::kClose: return "close";
-    case Phase::kLift: return "lift";
-    case Phase::kCarry: return "carry";
-    case Phase::kLower: return "lower";
-    case Phase::kRelease: return "release";
-    case Phase::kRetreat: return "retreat";
+    case Phase::kApproach:
+      return "approach";
+    case Phase::kDescend:
+      return "descend";
+    case Phase::kClose:
+      return "close";
+    case Phase::kLift:
+      return "lift";
+    case Phase::kCarry:
+      return "carry";
+    case Phase::kLower:
+      return "lower";
+    case Phase::kRelease:
+      return "release";
+    case Phase::kRetreat:
+      return "retreat";
   }
   return "?";
 }
@@ -131,20 +139,18 @@ std::array<double, kActionDim> Expert::act(const Env& env) {
       grip = 1;
       speed = 0.8;
       if (tcp[2] > carry_z_ - 0.03) {
-        if (obj[2] < 0.03 && retries_ < options_.max_retries)
-          retry();
-        else
-          phase_ = Phase::kCarry;
+        if (obj[2] < 0.03 && retries_ < options_.max_retries) retry();
+        else phase_ = Phase::kCarry;
       }
       break;
     }
     case Phase::kCarry: {
       wp = {bowl[0] + release_offset_[0], bowl[1] + release_offset_[1], carry_z_};
       grip = 1;
-      if (obj[2] < 0.03 && std::hypot(obj[0] - bowl[0], obj[1] - bowl[1]) > kBowlInnerRadius && retries_ < options_.max_retries)
+      if (obj[2] < 0.03 && std::hypot(obj[0] - bowl[0], obj[1] - bowl[1]) > kBowlInnerRadius &&
+          retries_ < options_.max_retries)
         retry();
-      else if (xy_err(wp) < 0.012)
-        phase_ = Phase::kLower;
+      else if (xy_err(wp) < 0.012) phase_ = Phase::kLower;
       break;
     }
     case Phase::kLower: {

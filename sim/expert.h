@@ -48,11 +48,11 @@ class Expert {
   Rng rng_;
   int target_ = 0;
   Phase phase_ = Phase::kApproach;
-  int wait_ = 0;         // steps left in a timed phase
+  int wait_ = 0;  // steps left in a timed phase
   int retries_ = 0;
   double grasp_yaw_ = 0;
-  std::array<double, 3> grasp_offset_{};   // noise on the grasp point
-  std::array<double, 3> release_offset_{}; // noise on the release point
+  std::array<double, 3> grasp_offset_{};    // noise on the grasp point
+  std::array<double, 3> release_offset_{};  // noise on the release point
   double grasp_z_ = 0.01, hover_z_ = 0.12, carry_z_ = 0.14, release_z_ = 0.085;
 };
 

@@ -24,7 +24,9 @@ std::vector<T> flip_rows(const std::vector<T>& src, int steps, int h, int w, int
 
 }  // namespace
 
-std::string libero_file_path(const std::string& dir, const TaskSpec& task) { return dir + "/" + task.name + "_demo.hdf5"; }
+std::string libero_file_path(const std::string& dir, const TaskSpec& task) {
+  return dir + "/" + task.name + "_demo.hdf5";
+}
 
 struct LiberoWriter::Impl {
   const SuiteSpec* suite = nullptr;
@@ -36,7 +38,8 @@ struct LiberoWriter::Impl {
   bool finished = false;
 };
 
-LiberoWriter::LiberoWriter(const std::string& path, const SuiteSpec& suite, const TaskSpec& task, const LiberoWriterOptions& options)
+LiberoWriter::LiberoWriter(const std::string& path, const SuiteSpec& suite, const TaskSpec& task,
+                           const LiberoWriterOptions& options)
     : impl_(new Impl) {
   OMLA_CHECK(options.gzip >= 0 && options.gzip <= 9, "--gzip", "gzip level must be 0-9, got " << options.gzip);
   auto& s = *impl_;
@@ -57,7 +60,8 @@ void LiberoWriter::add_demo(const Episode& e) {
   OMLA_CHECK(T > 0, w.path(), "an episode without steps cannot be a demo");
   OMLA_CHECK(e.agentview_rgb.size() == T * H * W * 3 && e.eye_in_hand_rgb.size() == T * H * W * 3, w.path(),
              "demo images do not match (T, H, W, 3) = (" << T << ", " << H << ", " << W << ", 3)");
-  OMLA_CHECK(e.actions.size() == T * 7 && e.states.size() == T * uint64_t(e.state_dim), w.path(), "demo arrays have wrong sizes");
+  OMLA_CHECK(e.actions.size() == T * 7 && e.states.size() == T * uint64_t(e.state_dim), w.path(),
+             "demo arrays have wrong sizes");
   w.begin_demo();
   const int h = int(H), wd = int(W), t = int(T);
   const int gz = s.options.gzip;
@@ -102,11 +106,11 @@ void LiberoWriter::finish() {
   auto& s = *impl_;
   if (s.finished) return;
   auto& w = *s.file;
-  nlohmann::json problem = {{"problem_name", s.suite->name},
-                            {"domain_name", "omla_tabletop"},
-                            {"language_instruction", s.task->instruction}};
+  nlohmann::json problem = {
+      {"problem_name", s.suite->name}, {"domain_name", "omla_tabletop"}, {"language_instruction", s.task->instruction}};
   nlohmann::json objects = nlohmann::json::array();
-  for (auto& o : s.suite->objects) objects.push_back({{"name", o.name}, {"colour", o.colour}, {"shape", shape_name(o.shape)}});
+  for (auto& o : s.suite->objects)
+    objects.push_back({{"name", o.name}, {"colour", o.colour}, {"shape", shape_name(o.shape)}});
   nlohmann::json content = {{"suite", s.suite->name},
                             {"task_index", s.task->index},
                             {"task_number", s.task->index + 1},

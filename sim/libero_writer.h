@@ -15,9 +15,9 @@
 namespace omla::sim {
 
 struct LiberoWriterOptions {
-  int gzip = 0;                // gzip level 0-9 for the image datasets (0 = uncompressed, fastest)
-  std::string env_args;        // JSON object stored in data/env_args
-  std::string model_xml;       // the MJCF the states belong to (each demo's model_file)
+  int gzip = 0;           // gzip level 0-9 for the image datasets (0 = uncompressed, fastest)
+  std::string env_args;   // JSON object stored in data/env_args
+  std::string model_xml;  // the MJCF the states belong to (each demo's model_file)
 };
 
 // "<dir>/<task.name>_demo.hdf5"
@@ -25,7 +25,8 @@ std::string libero_file_path(const std::string& dir, const TaskSpec& task);
 
 class LiberoWriter {
  public:
-  LiberoWriter(const std::string& path, const SuiteSpec& suite, const TaskSpec& task, const LiberoWriterOptions& options);
+  LiberoWriter(const std::string& path, const SuiteSpec& suite, const TaskSpec& task,
+               const LiberoWriterOptions& options);
   ~LiberoWriter();  // without finish(), removes the temporary file
   LiberoWriter(const LiberoWriter&) = delete;
   LiberoWriter& operator=(const LiberoWriter&) = delete;

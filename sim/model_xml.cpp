@@ -12,14 +12,16 @@ constexpr double kPi = 3.14159265358979323846;
 }
 
 std::string model_xml(const SuiteSpec& suite, const ModelOptions& o) {
-  OMLA_CHECK(o.timestep > 0 && o.timestep <= 0.01, "timestep", "physics timestep must be in (0, 0.01] s, got " << o.timestep);
+  OMLA_CHECK(o.timestep > 0 && o.timestep <= 0.01, "timestep",
+             "physics timestep must be in (0, 0.01] s, got " << o.timestep);
   OMLA_CHECK(o.offscreen_width > 0 && o.offscreen_height > 0 && o.offscreen_width <= 4096 && o.offscreen_height <= 4096,
              "image size", "image size must be 1-4096 pixels, got " << o.offscreen_width << "x" << o.offscreen_height);
   std::ostringstream x;
   x.precision(6);
   x << "<mujoco model=\"" << suite.name << "\">\n"
     << "  <compiler angle=\"radian\" autolimits=\"true\"/>\n"
-    << "  <option timestep=\"" << o.timestep << "\" cone=\"elliptic\" impratio=\"10\" iterations=\"50\" tolerance=\"1e-8\"/>\n"
+    << "  <option timestep=\"" << o.timestep
+    << "\" cone=\"elliptic\" impratio=\"10\" iterations=\"50\" tolerance=\"1e-8\"/>\n"
     << "  <size nconmax=\"200\" njmax=\"1000\"/>\n"
     << "  <statistic extent=\"1\" center=\"0 0 0.1\"/>\n"
     << "  <visual>\n"
@@ -56,7 +58,8 @@ std::string model_xml(const SuiteSpec& suite, const ModelOptions& o) {
     << "    <geom name=\"table\" type=\"plane\" size=\"0.5 0.65 0.02\" rgba=\"0.62 0.60 0.56 1\"/>\n"
     << "    <geom name=\"table_edge\" class=\"visual\" type=\"box\" pos=\"0 0 -0.032\" size=\"0.5 0.65 0.03\" "
        "rgba=\"0.35 0.3 0.25 1\"/>\n"
-    << "    <geom name=\"floor\" class=\"visual\" type=\"plane\" pos=\"0 0 -0.75\" size=\"3 3 0.1\" rgba=\"0.3 0.32 0.35 1\"/>\n"
+    << "    <geom name=\"floor\" class=\"visual\" type=\"plane\" pos=\"0 0 -0.75\" size=\"3 3 0.1\" rgba=\"0.3 0.32 "
+       "0.35 1\"/>\n"
     // a marker of where the robot stands (visual only)
     << "    <geom name=\"robot_base\" class=\"visual\" type=\"cylinder\" pos=\"" << kRobotBaseX
     << " 0 0.03\" size=\"0.07 0.03\" rgba=\"0.15 0.15 0.17 1\"/>\n"
@@ -69,12 +72,13 @@ std::string model_xml(const SuiteSpec& suite, const ModelOptions& o) {
     << "    <body name=\"gripper\" pos=\"-0.12 0 0.22\">\n"
     << "      <freejoint name=\"gripper_joint\"/>\n"
     << "      <site name=\"tcp\" pos=\"0 0 0\" size=\"0.004\" rgba=\"1 0 0 0\"/>\n"
-    << "      <geom name=\"palm\" type=\"box\" pos=\"0 0 " << kFingerLength + 0.01 << "\" size=\"0.018 0.065 0.01\" mass=\""
-    << kGripperMass << "\" rgba=\"0.2 0.2 0.22 1\"/>\n"
-    << "      <geom name=\"wrist\" type=\"cylinder\" pos=\"0 0 " << kFingerLength + 0.05 << "\" size=\"0.025 0.03\" mass=\"0.05\" "
+    << "      <geom name=\"palm\" type=\"box\" pos=\"0 0 " << kFingerLength + 0.01
+    << "\" size=\"0.018 0.065 0.01\" mass=\"" << kGripperMass << "\" rgba=\"0.2 0.2 0.22 1\"/>\n"
+    << "      <geom name=\"wrist\" type=\"cylinder\" pos=\"0 0 " << kFingerLength + 0.05
+    << "\" size=\"0.025 0.03\" mass=\"0.05\" "
        "rgba=\"0.3 0.3 0.32 1\"/>\n"
-    << "      <camera name=\"eye_in_hand\" pos=\"0.055 0 " << kFingerLength + 0.005 << "\" xyaxes=\"0 -1 0 " << std::cos(t)
-    << " 0 " << -std::sin(t) << "\" fovy=\"" << o.eye_in_hand_fovy << "\"/>\n";
+    << "      <camera name=\"eye_in_hand\" pos=\"0.055 0 " << kFingerLength + 0.005 << "\" xyaxes=\"0 -1 0 "
+    << std::cos(t) << " 0 " << -std::sin(t) << "\" fovy=\"" << o.eye_in_hand_fovy << "\"/>\n";
   for (int side = 0; side < 2; ++side) {
     const char* name = side == 0 ? "finger_left" : "finger_right";
     double sign = side == 0 ? 1 : -1;
@@ -95,13 +99,13 @@ std::string model_xml(const SuiteSpec& suite, const ModelOptions& o) {
   const double wall_h = (kBowlHeight - kBowlFloor) / 2;
   x << "    <body name=\"bowl\" pos=\"0 0.17 0\">\n"
     << "      <freejoint name=\"bowl_joint\"/>\n"
-    << "      <geom name=\"bowl_floor\" type=\"cylinder\" pos=\"0 0 " << kBowlFloor / 2 << "\" size=\"" << kBowlOuterRadius << " "
-    << kBowlFloor / 2 << "\" mass=\"0.2\" rgba=\"0.82 0.82 0.80 1\"/>\n";
+    << "      <geom name=\"bowl_floor\" type=\"cylinder\" pos=\"0 0 " << kBowlFloor / 2 << "\" size=\""
+    << kBowlOuterRadius << " " << kBowlFloor / 2 << "\" mass=\"0.2\" rgba=\"0.82 0.82 0.80 1\"/>\n";
   for (int k = 0; k < segments; ++k) {
     double a = 2 * kPi * k / segments;
-    x << "      <geom name=\"bowl_wall" << k << "\" type=\"box\" pos=\"" << mid * std::cos(a) << " " << mid * std::sin(a) << " "
-      << kBowlFloor + wall_h << "\" size=\"" << half_t << " " << half_len << " " << wall_h << "\" euler=\"0 0 " << a
-      << "\" mass=\"0.02\" rgba=\"0.96 0.96 0.94 1\"/>\n";
+    x << "      <geom name=\"bowl_wall" << k << "\" type=\"box\" pos=\"" << mid * std::cos(a) << " "
+      << mid * std::sin(a) << " " << kBowlFloor + wall_h << "\" size=\"" << half_t << " " << half_len << " " << wall_h
+      << "\" euler=\"0 0 " << a << "\" mass=\"0.02\" rgba=\"0.96 0.96 0.94 1\"/>\n";
   }
   x << "    </body>\n" << bodies.str() << "  </worldbody>\n";
 

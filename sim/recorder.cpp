@@ -26,12 +26,24 @@ nlohmann::json RecordOptions::to_json() const {
           {"threads", threads},
           {"gzip", gzip},
           {"write_hdf5", write_hdf5},
-          {"env", {{"width", e.width}, {"height", e.height}, {"depth", e.depth}, {"render", e.render},
-                   {"max_steps", e.max_steps}, {"control_hz", e.control_hz}, {"timestep", e.timestep},
-                   {"multisamples", e.multisamples}, {"max_translation", e.max_translation}, {"max_yaw", e.max_yaw}}},
-          {"expert", {{"waypoint_noise", x.waypoint_noise}, {"action_noise", x.action_noise},
-                      {"max_extra_wait", x.max_extra_wait}, {"max_retries", x.max_retries}, {"target", x.target},
-                      {"version", kExpertVersion}}}};
+          {"env",
+           {{"width", e.width},
+            {"height", e.height},
+            {"depth", e.depth},
+            {"render", e.render},
+            {"max_steps", e.max_steps},
+            {"control_hz", e.control_hz},
+            {"timestep", e.timestep},
+            {"multisamples", e.multisamples},
+            {"max_translation", e.max_translation},
+            {"max_yaw", e.max_yaw}}},
+          {"expert",
+           {{"waypoint_noise", x.waypoint_noise},
+            {"action_noise", x.action_noise},
+            {"max_extra_wait", x.max_extra_wait},
+            {"max_retries", x.max_retries},
+            {"target", x.target},
+            {"version", kExpertVersion}}}};
 }
 
 Episode run_expert_episode(Env& env, int task, uint64_t seed, const ExpertOptions& options) {
@@ -77,34 +89,37 @@ Episode run_expert_episode(Env& env, int task, uint64_t seed, const ExpertOption
 }
 
 std::string env_args_json(const SuiteSpec& suite, const EnvOptions& env) {
-  nlohmann::json j = {
-      {"type", "omla-sim"},
-      {"env_name", suite.name},
-      {"env_kwargs",
-       {{"camera_names", {"agentview", "eye_in_hand"}},
-        {"camera_heights", env.height},
-        {"camera_widths", env.width},
-        {"camera_depths", env.depth},
-        {"control_freq", env.control_hz},
-        {"physics_timestep", env.timestep},
-        {"horizon", env.max_steps},
-        {"max_translation_per_step", env.max_translation},
-        {"max_yaw_per_step", env.max_yaw},
-        {"action_space", "delta (dx, dy, dz, droll, dpitch, dyaw, gripper) in [-1, 1]; roll and pitch ignored; gripper -1 open, +1 close"},
-        {"joint_states", "gripper free joint (x, y, z, qw, qx, qy, qz)"},
-        {"gripper_states", "finger slide positions (left, right), metres, 0 = closed"},
-        {"states", "MuJoCo qpos then qvel"}}}};
+  nlohmann::json j = {{"type", "omla-sim"},
+                      {"env_name", suite.name},
+                      {"env_kwargs",
+                       {{"camera_names", {"agentview", "eye_in_hand"}},
+                        {"camera_heights", env.height},
+                        {"camera_widths", env.width},
+                        {"camera_depths", env.depth},
+                        {"control_freq", env.control_hz},
+                        {"physics_timestep", env.timestep},
+                        {"horizon", env.max_steps},
+                        {"max_translation_per_step", env.max_translation},
+                        {"max_yaw_per_step", env.max_yaw},
+                        {"action_space",
+                         "delta (dx, dy, dz, droll, dpitch, dyaw, gripper) in [-1, 1]; roll and pitch ignored; gripper "
+                         "-1 open, +1 close"},
+                        {"joint_states", "gripper free joint (x, y, z, qw, qx, qy, qz)"},
+                        {"gripper_states", "finger slide positions (left, right), metres, 0 = closed"},
+                        {"states", "MuJoCo qpos then qvel"}}}};
   return j.dump();
 }
 
 RecordStats record_task(const SuiteSpec& suite, int task, const RecordOptions& options, const std::string& out_dir,
                         const EpisodeSink& sink) {
-  OMLA_CHECK(task >= 0 && task < int(suite.tasks.size()), "--tasks", "task " << task + 1 << " is not in " << suite.name << " (it has " << suite.tasks.size() << " tasks)");
+  OMLA_CHECK(task >= 0 && task < int(suite.tasks.size()), "--tasks",
+             "task " << task + 1 << " is not in " << suite.name << " (it has " << suite.tasks.size() << " tasks)");
   OMLA_CHECK(options.demos > 0, "--demos", "the number of demos must be positive, got " << options.demos);
-  OMLA_CHECK(!is_eval_seed(options.first_seed) && !is_eval_seed(options.first_seed + uint64_t(options.demos) * 4 + 1000),
-             "--first-seed",
-             "seed " << options.first_seed << " reaches the evaluation seeds (>= " << kEvalSeedBase
-                     << "); demos are recorded on training seeds only");
+  OMLA_CHECK(
+      !is_eval_seed(options.first_seed) && !is_eval_seed(options.first_seed + uint64_t(options.demos) * 4 + 1000),
+      "--first-seed",
+      "seed " << options.first_seed << " reaches the evaluation seeds (>= " << kEvalSeedBase
+              << "); demos are recorded on training seeds only");
   const TaskSpec& spec = suite.tasks[task];
   const int max_failures = options.max_failures > 0 ? options.max_failures : options.demos / 2 + 10;
   const int threads = std::max(1, std::min(resolve_threads(options.threads), options.demos));
@@ -187,7 +202,8 @@ RecordStats record_task(const SuiteSpec& suite, int task, const RecordOptions& o
   });
   progress.finish();
   OMLA_CHECK(failure.empty(), suite.name, failure << "; check the scene or the expert (omla sim render)");
-  OMLA_CHECK(stats.demos == options.demos, suite.name, "internal: recorded " << stats.demos << " demos, wanted " << options.demos);
+  OMLA_CHECK(stats.demos == options.demos, suite.name,
+             "internal: recorded " << stats.demos << " demos, wanted " << options.demos);
   if (writer) writer->finish();
   stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return stats;

@@ -15,13 +15,13 @@
 namespace omla::sim {
 
 struct RecordOptions {
-  int demos = 50;              // successful demos to keep per task
-  uint64_t first_seed = 0;     // training seeds first_seed, first_seed + 1, ... (must stay below kEvalSeedBase)
-  int max_failures = 0;        // stop with an error after this many failed attempts (0 = demos / 2 + 10)
-  int threads = 0;             // worker threads, one Env each (0 = all cores)
-  int gzip = 1;                // gzip level of the image datasets (0 = none; 1 makes files ~8x smaller)
-  bool write_hdf5 = true;      // false: only run and hand demos to the sink
-  EnvOptions env;              // image size, depth, step limit, ...
+  int demos = 50;           // successful demos to keep per task
+  uint64_t first_seed = 0;  // training seeds first_seed, first_seed + 1, ... (must stay below kEvalSeedBase)
+  int max_failures = 0;     // stop with an error after this many failed attempts (0 = demos / 2 + 10)
+  int threads = 0;          // worker threads, one Env each (0 = all cores)
+  int gzip = 1;             // gzip level of the image datasets (0 = none; 1 makes files ~8x smaller)
+  bool write_hdf5 = true;   // false: only run and hand demos to the sink
+  EnvOptions env;           // image size, depth, step limit, ...
   ExpertOptions expert;
 
   nlohmann::json to_json() const;  // every field, env and expert included (keep it so when adding one)

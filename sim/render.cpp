@@ -41,8 +41,8 @@ struct Renderer::Impl {
   mjvCamera camera;
   mjrContext context;
   bool scene_made = false, context_made = false;
-  std::vector<uint8_t> rgb_flip;   // (H, W, 3) bottom-up read-back
-  std::vector<float> depth_flip;   // (H, W) bottom-up z-buffer values
+  std::vector<uint8_t> rgb_flip;  // (H, W, 3) bottom-up read-back
+  std::vector<float> depth_flip;  // (H, W) bottom-up z-buffer values
 
   void make_current() {
     if (OSMesaGetCurrentContext() == ctx) return;
@@ -55,8 +55,8 @@ Renderer::Renderer(const mjModel* m, int width, int height) : impl_(new Impl) {
   OMLA_CHECK(width > 0 && height > 0 && width <= 4096 && height <= 4096, "image size",
              "image size must be 1-4096 pixels, got " << width << "x" << height);
   OMLA_CHECK(width <= m->vis.global.offwidth && height <= m->vis.global.offheight, "image size",
-             "image " << width << "x" << height << " exceeds the model's offscreen buffer " << m->vis.global.offwidth << "x"
-                      << m->vis.global.offheight);
+             "image " << width << "x" << height << " exceeds the model's offscreen buffer " << m->vis.global.offwidth
+                      << "x" << m->vis.global.offheight);
   auto& s = *impl_;
   s.width = width;
   s.height = height;
@@ -66,7 +66,8 @@ Renderer::Renderer(const mjModel* m, int width, int height) : impl_(new Impl) {
   // core (a 128x128 image is too small to gain from helpers). An explicit LP_NUM_THREADS wins.
   setenv("LP_NUM_THREADS", "0", 0);
   s.ctx = OSMesaCreateContextExt(OSMESA_RGBA, 24, 8, 0, nullptr);
-  OMLA_CHECK(s.ctx != nullptr, "render", "OSMesaCreateContextExt failed: no headless OpenGL (is libosmesa6 installed?)");
+  OMLA_CHECK(s.ctx != nullptr, "render",
+             "OSMesaCreateContextExt failed: no headless OpenGL (is libosmesa6 installed?)");
   try {
     s.make_current();
     mjv_defaultScene(&s.scene);
@@ -113,7 +114,8 @@ int Renderer::height() const { return impl_->height; }
 
 void Renderer::render(const mjModel* m, mjData* d, int camera_id, uint8_t* rgb, float* depth_m) {
   auto& s = *impl_;
-  OMLA_CHECK(camera_id >= 0 && camera_id < m->ncam, "camera", "camera id " << camera_id << " out of range 0-" << m->ncam - 1);
+  OMLA_CHECK(camera_id >= 0 && camera_id < m->ncam, "camera",
+             "camera id " << camera_id << " out of range 0-" << m->ncam - 1);
   s.make_current();
   s.camera.fixedcamid = camera_id;
   mjv_updateScene(m, d, &s.option, nullptr, &s.camera, mjCAT_ALL, &s.scene);
@@ -122,10 +124,12 @@ void Renderer::render(const mjModel* m, mjData* d, int camera_id, uint8_t* rgb, 
   mjr_render(viewport, &s.scene, &s.context);
   mjr_readPixels(rgb ? s.rgb_flip.data() : nullptr, depth_m ? s.depth_flip.data() : nullptr, viewport, &s.context);
   GLenum err = glGetError();
-  OMLA_CHECK(err == GL_NO_ERROR, "render", "OpenGL error 0x" << std::hex << err << " while rendering camera " << camera_id);
+  OMLA_CHECK(err == GL_NO_ERROR, "render",
+             "OpenGL error 0x" << std::hex << err << " while rendering camera " << camera_id);
   const int w = s.width, h = s.height;
   if (rgb) {
-    for (int r = 0; r < h; ++r) std::memcpy(rgb + size_t(r) * w * 3, s.rgb_flip.data() + size_t(h - 1 - r) * w * 3, size_t(w) * 3);
+    for (int r = 0; r < h; ++r)
+      std::memcpy(rgb + size_t(r) * w * 3, s.rgb_flip.data() + size_t(h - 1 - r) * w * 3, size_t(w) * 3);
   }
   if (depth_m) {
     // z-buffer value to metres (MuJoCo's perspective projection with near/far from the model)

@@ -107,16 +107,26 @@ constexpr double kOblW = 0.04, kOblD = 0.035, kOblShear = 0.02, kOblH = 0.045;
 
 const char* shape_name(Shape s) {
   switch (s) {
-    case Shape::kPentagonalPrism: return "pentagonal prism";
-    case Shape::kCrossBlock: return "cross block";
-    case Shape::kRhombusPrism: return "rhombus prism";
-    case Shape::kHexagonalPrism: return "hexagonal prism";
-    case Shape::kStarBlock: return "star block";
-    case Shape::kCylinder: return "cylinder";
-    case Shape::kCube: return "cube";
-    case Shape::kHeartBlock: return "heart block";
-    case Shape::kQuarterCylinder: return "quarter cylinder";
-    case Shape::kObliqueRectangularPrism: return "oblique rectangular prism";
+    case Shape::kPentagonalPrism:
+      return "pentagonal prism";
+    case Shape::kCrossBlock:
+      return "cross block";
+    case Shape::kRhombusPrism:
+      return "rhombus prism";
+    case Shape::kHexagonalPrism:
+      return "hexagonal prism";
+    case Shape::kStarBlock:
+      return "star block";
+    case Shape::kCylinder:
+      return "cylinder";
+    case Shape::kCube:
+      return "cube";
+    case Shape::kHeartBlock:
+      return "heart block";
+    case Shape::kQuarterCylinder:
+      return "quarter cylinder";
+    case Shape::kObliqueRectangularPrism:
+      return "oblique rectangular prism";
   }
   return "?";
 }
@@ -131,35 +141,52 @@ GraspInfo shape_grasp(Shape s) {
   switch (s) {
     case Shape::kPentagonalPrism:  // jaws along a vertex-to-opposite-face axis
       return {0.0, 2 * kPi / 5, kPentR * (1 + std::cos(kPi / 5)), kPentH};
-    case Shape::kCrossBlock: return {0.0, kPi / 2, 2 * kCrossL, kCrossH};
+    case Shape::kCrossBlock:
+      return {0.0, kPi / 2, 2 * kCrossL, kCrossH};
     case Shape::kRhombusPrism: {  // jaws normal to a pair of parallel sides
       double axis = std::atan2(kRhombA, kRhombB);
       return {axis - kPi / 2, kPi, 2 * kRhombA * kRhombB / std::hypot(kRhombA, kRhombB), kRhombH};
     }
-    case Shape::kHexagonalPrism: return {0.0, kPi / 3, 2 * kHexR * std::cos(kPi / 6), kHexH};
+    case Shape::kHexagonalPrism:
+      return {0.0, kPi / 3, 2 * kHexR * std::cos(kPi / 6), kHexH};
     case Shape::kStarBlock:  // one jaw on a tip, the other on the two opposite tips
       return {0.0, 2 * kPi / 5, kStarR * (1 + std::cos(kPi / 5)), kStarH};
-    case Shape::kCylinder: return {0.0, kPi / 4, 2 * kCylR, kCylH};
-    case Shape::kCube: return {0.0, kPi / 2, kCubeH, kCubeH};
-    case Shape::kHeartBlock: return {0.0, kPi, kHeartS / std::sqrt(2.0) + kHeartS, kHeartH};
-    case Shape::kQuarterCylinder: return {0.0, kPi, kQuarterL, kQuarterR};
-    case Shape::kObliqueRectangularPrism: return {0.0, kPi, kOblD, kOblH};
+    case Shape::kCylinder:
+      return {0.0, kPi / 4, 2 * kCylR, kCylH};
+    case Shape::kCube:
+      return {0.0, kPi / 2, kCubeH, kCubeH};
+    case Shape::kHeartBlock:
+      return {0.0, kPi, kHeartS / std::sqrt(2.0) + kHeartS, kHeartH};
+    case Shape::kQuarterCylinder:
+      return {0.0, kPi, kQuarterL, kQuarterR};
+    case Shape::kObliqueRectangularPrism:
+      return {0.0, kPi, kOblD, kOblH};
   }
   return {0, kPi, 0.04, 0.04};
 }
 
 double shape_radius(Shape s) {
   switch (s) {
-    case Shape::kPentagonalPrism: return kPentR;
-    case Shape::kCrossBlock: return std::hypot(kCrossL, kCrossW);
-    case Shape::kRhombusPrism: return kRhombA;
-    case Shape::kHexagonalPrism: return kHexR;
-    case Shape::kStarBlock: return kStarR;
-    case Shape::kCylinder: return kCylR;
-    case Shape::kCube: return kCubeH * std::sqrt(0.5);
-    case Shape::kHeartBlock: return 0.032;
-    case Shape::kQuarterCylinder: return std::hypot(kQuarterR / 2, kQuarterL / 2);
-    case Shape::kObliqueRectangularPrism: return std::hypot(kOblW / 2 + kOblShear / 2, kOblD / 2);
+    case Shape::kPentagonalPrism:
+      return kPentR;
+    case Shape::kCrossBlock:
+      return std::hypot(kCrossL, kCrossW);
+    case Shape::kRhombusPrism:
+      return kRhombA;
+    case Shape::kHexagonalPrism:
+      return kHexR;
+    case Shape::kStarBlock:
+      return kStarR;
+    case Shape::kCylinder:
+      return kCylR;
+    case Shape::kCube:
+      return kCubeH * std::sqrt(0.5);
+    case Shape::kHeartBlock:
+      return 0.032;
+    case Shape::kQuarterCylinder:
+      return std::hypot(kQuarterR / 2, kQuarterL / 2);
+    case Shape::kObliqueRectangularPrism:
+      return std::hypot(kOblW / 2 + kOblShear / 2, kOblD / 2);
   }
   return 0.03;
 }
@@ -168,13 +195,19 @@ ShapeXml shape_xml(Shape s, const std::string& prefix, const std::array<float, 4
   OMLA_CHECK(mass > 0, prefix, "object mass must be positive, got " << mass);
   Builder b(prefix, rgba);
   switch (s) {
-    case Shape::kPentagonalPrism: b.prism(regular_polygon(5, kPentR, kPi / 2), 0, kPentH); break;
+    case Shape::kPentagonalPrism:
+      b.prism(regular_polygon(5, kPentR, kPi / 2), 0, kPentH);
+      break;
     case Shape::kCrossBlock:
       b.box(0, 0, kCrossH / 2, kCrossL, kCrossW, kCrossH / 2);
       b.box(0, 0, kCrossH / 2, kCrossW, kCrossL, kCrossH / 2);
       break;
-    case Shape::kRhombusPrism: b.prism({{kRhombA, 0}, {0, kRhombB}, {-kRhombA, 0}, {0, -kRhombB}}, 0, kRhombH); break;
-    case Shape::kHexagonalPrism: b.prism(regular_polygon(6, kHexR, 0), 0, kHexH); break;
+    case Shape::kRhombusPrism:
+      b.prism({{kRhombA, 0}, {0, kRhombB}, {-kRhombA, 0}, {0, -kRhombB}}, 0, kRhombH);
+      break;
+    case Shape::kHexagonalPrism:
+      b.prism(regular_polygon(6, kHexR, 0), 0, kHexH);
+      break;
     case Shape::kStarBlock: {
       // the inner pentagon plus one triangular prism per point: six convex pieces
       auto tips = regular_polygon(5, kStarR, kPi / 2);
@@ -183,8 +216,12 @@ ShapeXml shape_xml(Shape s, const std::string& prefix, const std::array<float, 4
       for (int k = 0; k < 5; ++k) b.prism({inner[(k + 4) % 5], tips[k], inner[k]}, 0, kStarH);
       break;
     }
-    case Shape::kCylinder: b.cylinder(0, 0, kCylR, kCylH); break;
-    case Shape::kCube: b.box(0, 0, kCubeH / 2, kCubeH / 2, kCubeH / 2, kCubeH / 2); break;
+    case Shape::kCylinder:
+      b.cylinder(0, 0, kCylR, kCylH);
+      break;
+    case Shape::kCube:
+      b.box(0, 0, kCubeH / 2, kCubeH / 2, kCubeH / 2, kCubeH / 2);
+      break;
     case Shape::kHeartBlock: {
       // a square standing on a corner (the point, towards -x) and two round lobes on its upper sides
       double d = kHeartS / std::sqrt(2.0);

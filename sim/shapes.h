@@ -28,10 +28,11 @@ constexpr int kNumShapes = 10;
 
 // How the scripted expert grasps a shape with the parallel-jaw gripper.
 struct GraspInfo {
-  double yaw;       // gripper yaw relative to the object's yaw that closes the jaws across a good pair of faces (rad)
-  double symmetry;  // the grasp repeats every `symmetry` radians (pi for any parallel-jaw grasp, less for regular shapes)
-  double width;     // distance between the jaws' contact faces at that yaw (m)
-  double height;    // object height (m)
+  double yaw;  // gripper yaw relative to the object's yaw that closes the jaws across a good pair of faces (rad)
+  double
+      symmetry;   // the grasp repeats every `symmetry` radians (pi for any parallel-jaw grasp, less for regular shapes)
+  double width;   // distance between the jaws' contact faces at that yaw (m)
+  double height;  // object height (m)
 };
 
 // "pentagonal prism", "cross block", ... (the paper's words).

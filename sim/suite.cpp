@@ -39,11 +39,16 @@ SuiteSpec make_object_suite() {
   s.name = "tabletop-object";
   s.objects_per_scene = 5;
   const std::pair<const char*, Shape> table[] = {
-      {"blue", Shape::kPentagonalPrism},   {"ochre yellow", Shape::kCrossBlock},
-      {"orange", Shape::kRhombusPrism},    {"pink", Shape::kHexagonalPrism},
-      {"red", Shape::kStarBlock},          {"ochre yellow", Shape::kCylinder},
-      {"pink", Shape::kCube},              {"pink", Shape::kHeartBlock},
-      {"green", Shape::kQuarterCylinder},  {"purple", Shape::kObliqueRectangularPrism},
+      {"blue", Shape::kPentagonalPrism},
+      {"ochre yellow", Shape::kCrossBlock},
+      {"orange", Shape::kRhombusPrism},
+      {"pink", Shape::kHexagonalPrism},
+      {"red", Shape::kStarBlock},
+      {"ochre yellow", Shape::kCylinder},
+      {"pink", Shape::kCube},
+      {"pink", Shape::kHeartBlock},
+      {"green", Shape::kQuarterCylinder},
+      {"purple", Shape::kObliqueRectangularPrism},
   };
   for (auto& [colour, shape] : table) s.objects.push_back(make_object(colour, shape));
   for (int i = 0; i < 10; ++i) {
@@ -62,19 +67,24 @@ SuiteSpec make_spatial_suite() {
   SuiteSpec s;
   s.name = "tabletop-spatial";
   s.objects_per_scene = 4;
-  s.objects = {make_object("red", Shape::kCube), make_object("red", Shape::kCube), make_object("blue", Shape::kCylinder),
-               make_object("blue", Shape::kCylinder)};
+  s.objects = {make_object("red", Shape::kCube), make_object("red", Shape::kCube),
+               make_object("blue", Shape::kCylinder), make_object("blue", Shape::kCylinder)};
   struct Row {
     int target;
     Relation rel;
     const char* words;
   };
   const Row rows[] = {
-      {0, Relation::kLeftOfBowl, "left of the bowl"},       {2, Relation::kRightOfBowl, "right of the bowl"},
-      {0, Relation::kNearestRobot, "nearest the robot"},    {2, Relation::kFarthestFromRobot, "farthest from the robot"},
-      {0, Relation::kBetween, "between the blue cylinders"}, {2, Relation::kLeftOfBowl, "left of the bowl"},
-      {0, Relation::kRightOfBowl, "right of the bowl"},     {2, Relation::kNearestRobot, "nearest the robot"},
-      {0, Relation::kFarthestFromRobot, "farthest from the robot"}, {2, Relation::kBetween, "between the red cubes"},
+      {0, Relation::kLeftOfBowl, "left of the bowl"},
+      {2, Relation::kRightOfBowl, "right of the bowl"},
+      {0, Relation::kNearestRobot, "nearest the robot"},
+      {2, Relation::kFarthestFromRobot, "farthest from the robot"},
+      {0, Relation::kBetween, "between the blue cylinders"},
+      {2, Relation::kLeftOfBowl, "left of the bowl"},
+      {0, Relation::kRightOfBowl, "right of the bowl"},
+      {2, Relation::kNearestRobot, "nearest the robot"},
+      {0, Relation::kFarthestFromRobot, "farthest from the robot"},
+      {2, Relation::kBetween, "between the red cubes"},
   };
   for (int i = 0; i < 10; ++i) {
     TaskSpec t;
@@ -123,7 +133,8 @@ const SuiteSpec& get_suite(const std::string& name) {
 std::vector<std::string> suite_names() { return {"tabletop-object", "tabletop-spatial"}; }
 
 int find_task(const SuiteSpec& suite, const std::string& key) {
-  if (!key.empty() && std::all_of(key.begin(), key.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)); })) {
+  if (!key.empty() &&
+      std::all_of(key.begin(), key.end(), [](char c) { return std::isdigit(static_cast<unsigned char>(c)); })) {
     int n = std::stoi(key.size() > 6 ? std::string("0") : key);
     OMLA_CHECK(n >= 1 && n <= int(suite.tasks.size()), "--tasks",
                "task number " << key << " is out of range 1-" << suite.tasks.size() << " in " << suite.name);
@@ -131,9 +142,8 @@ int find_task(const SuiteSpec& suite, const std::string& key) {
   }
   for (auto& t : suite.tasks)
     if (t.name == key || t.instruction == key || to_file_name(key) == t.name) return t.index;
-  OMLA_FAIL("--tasks", "unknown task '" << key << "' in " << suite.name
-                                         << "; use a number 1-" << suite.tasks.size()
-                                         << ", a task name (omla sim info --suite " << suite.name << ") or 'all'");
+  OMLA_FAIL("--tasks", "unknown task '" << key << "' in " << suite.name << "; use a number 1-" << suite.tasks.size()
+                                        << ", a task name (omla sim info --suite " << suite.name << ") or 'all'");
 }
 
 std::vector<int> parse_task_list(const SuiteSpec& suite, const std::string& list) {
@@ -156,10 +166,10 @@ std::vector<int> parse_task_list(const SuiteSpec& suite, const std::string& list
       for (int t = 0; t < suite.pretrain_tasks; ++t) add(t);
     } else if (item == "adapt") {
       for (int t = suite.pretrain_tasks; t < n; ++t) add(t);
-    } else if (auto dash = item.find('-'); dash != std::string::npos && dash > 0 &&
-                                         std::all_of(item.begin(), item.end(), [](char c) {
-                                           return std::isdigit(static_cast<unsigned char>(c)) || c == '-';
-                                         })) {
+    } else if (auto dash = item.find('-');
+               dash != std::string::npos && dash > 0 && std::all_of(item.begin(), item.end(), [](char c) {
+                 return std::isdigit(static_cast<unsigned char>(c)) || c == '-';
+               })) {
       int a = find_task(suite, item.substr(0, dash)), b = find_task(suite, item.substr(dash + 1));
       OMLA_CHECK(a <= b, "--tasks", "task range '" << item << "' is empty");
       for (int t = a; t <= b; ++t) add(t);
@@ -171,8 +181,8 @@ std::vector<int> parse_task_list(const SuiteSpec& suite, const std::string& list
   return out;
 }
 
-bool relation_holds(const SuiteSpec& suite, int task, const std::vector<Pose2>& objects, const std::vector<bool>& active,
-                    const Pose2& bowl) {
+bool relation_holds(const SuiteSpec& suite, int task, const std::vector<Pose2>& objects,
+                    const std::vector<bool>& active, const Pose2& bowl) {
   const TaskSpec& t = suite.tasks.at(task);
   if (t.relation == Relation::kNone) return true;
   const auto& target = suite.objects[t.target];
@@ -180,8 +190,10 @@ bool relation_holds(const SuiteSpec& suite, int task, const std::vector<Pose2>& 
   auto holds = [&](int i) {
     const Pose2& p = objects[i];
     switch (t.relation) {
-      case Relation::kLeftOfBowl: return p.y > bowl.y + 0.05;
-      case Relation::kRightOfBowl: return p.y < bowl.y - 0.05;
+      case Relation::kLeftOfBowl:
+        return p.y > bowl.y + 0.05;
+      case Relation::kRightOfBowl:
+        return p.y < bowl.y - 0.05;
       case Relation::kNearestRobot:
       case Relation::kFarthestFromRobot: {
         bool far = t.relation == Relation::kFarthestFromRobot;
@@ -198,7 +210,8 @@ bool relation_holds(const SuiteSpec& suite, int task, const std::vector<Pose2>& 
           if (active[j] && !same_kind(suite.objects[j], target)) others.push_back(j);
         return others.size() == 2 && lies_between(p, objects[others[0]], objects[others[1]]);
       }
-      case Relation::kNone: return true;
+      case Relation::kNone:
+        return true;
     }
     return true;
   };
@@ -209,7 +222,8 @@ bool relation_holds(const SuiteSpec& suite, int task, const std::vector<Pose2>& 
 }
 
 Scene sample_scene(const SuiteSpec& suite, int task, uint64_t seed) {
-  OMLA_CHECK(task >= 0 && task < int(suite.tasks.size()), "task", "task index " << task << " out of range in " << suite.name);
+  OMLA_CHECK(task >= 0 && task < int(suite.tasks.size()), "task",
+             "task index " << task << " out of range in " << suite.name);
   const TaskSpec& t = suite.tasks[task];
   Rng rng(seed, name_hash(suite.name) + uint64_t(task) * 0x9e3779b97f4a7c15ull);
   const int n = int(suite.objects.size());
@@ -234,7 +248,8 @@ Scene sample_scene(const SuiteSpec& suite, int task, uint64_t seed) {
     for (int obj : chosen) {
       Pose2 p;
       for (int tries = 0;; ++tries) {
-        OMLA_CHECK(tries < 10000, suite.name, "could not place the objects of task " << task + 1 << " for seed " << seed);
+        OMLA_CHECK(tries < 10000, suite.name,
+                   "could not place the objects of task " << task + 1 << " for seed " << seed);
         p = {uniform(rng, -0.16, 0.16), uniform(rng, -0.23, 0.05), yaw()};
         bool ok = std::hypot(p.x - sc.bowl.x, p.y - sc.bowl.y) > 0.17;
         for (auto& q : placed) ok = ok && std::hypot(p.x - q.x, p.y - q.y) > 0.10;

@@ -17,29 +17,30 @@ namespace omla::sim {
 
 // One object of a suite's model (every scene of the suite holds the same bodies).
 struct ObjectSpec {
-  std::string name;            // "blue pentagonal prism"
-  std::string colour;          // "blue"
+  std::string name;    // "blue pentagonal prism"
+  std::string colour;  // "blue"
   Shape shape;
-  std::array<float, 4> rgba;   // render colour
+  std::array<float, 4> rgba;  // render colour
 };
 
 // A spatial relation naming the target in tabletop-spatial ("the red cube left of the bowl").
 enum class Relation { kNone, kLeftOfBowl, kRightOfBowl, kNearestRobot, kFarthestFromRobot, kBetween };
 
 struct TaskSpec {
-  int index = 0;             // 0-based position in the suite (task "1" of the paper is index 0)
-  std::string name;          // file-name form: "pick_up_the_blue_pentagonal_prism_and_place_it_in_the_bowl"
-  std::string instruction;   // "Pick up the blue pentagonal prism and place it in the bowl"
-  int target = 0;            // index into SuiteSpec::objects of the object to put in the bowl
+  int index = 0;            // 0-based position in the suite (task "1" of the paper is index 0)
+  std::string name;         // file-name form: "pick_up_the_blue_pentagonal_prism_and_place_it_in_the_bowl"
+  std::string instruction;  // "Pick up the blue pentagonal prism and place it in the bowl"
+  int target = 0;           // index into SuiteSpec::objects of the object to put in the bowl
   Relation relation = Relation::kNone;
 };
 
 struct SuiteSpec {
-  std::string name;                  // "tabletop-object" or "tabletop-spatial"
-  std::vector<ObjectSpec> objects;   // (n_objects,) bodies obj0..obj{n-1} in the model
-  std::vector<TaskSpec> tasks;       // (10,)
-  int objects_per_scene = 5;         // objects on the table in one scene; the others are parked out of sight
-  int pretrain_tasks = kPretrainTaskCount;  // tasks [0, pretrain_tasks) pretrain, the rest are adaptation tasks (core/task_split.h)
+  std::string name;                 // "tabletop-object" or "tabletop-spatial"
+  std::vector<ObjectSpec> objects;  // (n_objects,) bodies obj0..obj{n-1} in the model
+  std::vector<TaskSpec> tasks;      // (10,)
+  int objects_per_scene = 5;        // objects on the table in one scene; the others are parked out of sight
+  int pretrain_tasks =
+      kPretrainTaskCount;  // tasks [0, pretrain_tasks) pretrain, the rest are adaptation tasks (core/task_split.h)
 };
 
 // The suites by name; throws omla::Error listing the known names for an unknown one.
@@ -66,8 +67,8 @@ struct Pose2 {
 
 // An initial scene: where every body starts.
 struct Scene {
-  std::vector<Pose2> objects;   // (n_objects,) parked objects lie out of sight at x >= 3
-  std::vector<bool> active;     // (n_objects,) true for the objects on the table
+  std::vector<Pose2> objects;  // (n_objects,) parked objects lie out of sight at x >= 3
+  std::vector<bool> active;    // (n_objects,) true for the objects on the table
   Pose2 bowl;
   std::array<double, 3> gripper{-0.12, 0.0, 0.22};  // start position of the gripper's grasp point
   double gripper_yaw = 0;
@@ -78,8 +79,8 @@ Scene sample_scene(const SuiteSpec& suite, int task, uint64_t seed);
 
 // True when the target of a spatial task is the only object of its kind satisfying the relation in
 // this layout (always true for tasks without a relation).
-bool relation_holds(const SuiteSpec& suite, int task, const std::vector<Pose2>& objects, const std::vector<bool>& active,
-                    const Pose2& bowl);
+bool relation_holds(const SuiteSpec& suite, int task, const std::vector<Pose2>& objects,
+                    const std::vector<bool>& active, const Pose2& bowl);
 
 // Bowl geometry (m), shared by the model builder, success detection and the expert.
 constexpr double kBowlInnerRadius = 0.072;

@@ -23,7 +23,8 @@ inline void expect_error(const std::function<void()>& fn, std::initializer_list<
 }
 
 // The same, as (subject part, message part): the error's subject names `subject_part`.
-inline void expect_error(const std::function<void()>& fn, const std::string& subject_part, const std::string& what_part = "") {
+inline void expect_error(const std::function<void()>& fn, const std::string& subject_part,
+                         const std::string& what_part = "") {
   try {
     fn();
     ADD_FAILURE() << "no error; expected one naming " << subject_part;

@@ -2,6 +2,7 @@
 // the target's seed corpus at random for a time budget and calls LLVMFuzzerTestOneInput. A crash (a
 // sanitizer report, a signal, an exception other than omla::Error) writes the input that caused it.
 //   <target>_smoke [--seconds N] [--seed S] [--crash-file PATH] [--input FILE]
+#include <fcntl.h>
 #include <signal.h>
 #include <unistd.h>
 
@@ -11,7 +12,6 @@
 #include <cstdlib>
 #include <cstring>
 #include <exception>
-#include <fcntl.h>
 #include <string>
 #include <vector>
 
@@ -62,11 +62,21 @@ void mutate(std::vector<uint8_t>& v, omla::Rng& rng) {
   for (int k = 0; k < edits && !v.empty(); ++k) {
     size_t at = size_t(rng.below(v.size()));
     switch (rng.below(6)) {
-      case 0: v[at] ^= uint8_t(1u << rng.below(8)); break;
-      case 1: v[at] = uint8_t(rng.next()); break;
-      case 2: v.resize(at + 1); break;
-      case 3: v.insert(v.begin() + long(at), uint8_t(rng.next())); break;
-      case 4: if (v.size() > 3) v.erase(v.begin() + long(at)); break;
+      case 0:
+        v[at] ^= uint8_t(1u << rng.below(8));
+        break;
+      case 1:
+        v[at] = uint8_t(rng.next());
+        break;
+      case 2:
+        v.resize(at + 1);
+        break;
+      case 3:
+        v.insert(v.begin() + long(at), uint8_t(rng.next()));
+        break;
+      case 4:
+        if (v.size() > 3) v.erase(v.begin() + long(at));
+        break;
       case 5: {  // interesting numbers in text
         static const char* tokens[] = {"-1", "0", "4294967296", "1e308", "null", "[]", "{}", "\"<f8\"", "99999999999"};
         std::string t = tokens[rng.below(9)];
@@ -86,9 +96,11 @@ int main(int argc, char** argv) {
   g_driver_pid = ::getpid();
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--help") || !std::strcmp(argv[i], "-h")) {
-      std::printf("usage: %s [--seconds N] [--seed S] [--crash-file PATH] [--input FILE]\n"
-                  "mutates the target's seed corpus for N seconds (default 5); a crash writes its input to PATH "
-                  "(default fuzz-crash.bin) and exits with the signal; --input runs one saved input (a crash's)\n", argv[0]);
+      std::printf(
+          "usage: %s [--seconds N] [--seed S] [--crash-file PATH] [--input FILE]\n"
+          "mutates the target's seed corpus for N seconds (default 5); a crash writes its input to PATH "
+          "(default fuzz-crash.bin) and exits with the signal; --input runs one saved input (a crash's)\n",
+          argv[0]);
       return 0;
     }
     if (i + 1 >= argc) break;

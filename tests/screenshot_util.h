@@ -26,9 +26,11 @@ inline bool chromium_screenshot(const std::string& html, const std::string& png,
   std::filesystem::remove(png);
   std::string url = "file://" + std::filesystem::absolute(html).string();
   // the virtual time budget lets scripts, posters and videos load before the capture
-  std::string cmd = "timeout 120 " + chromium + " --headless --no-sandbox --disable-gpu --hide-scrollbars --mute-audio "
-                    "--allow-file-access-from-files --virtual-time-budget=5000 --window-size=" + std::to_string(width) + "," +
-                    std::to_string(height) + " --screenshot='" + png + "' '" + url + "' >/dev/null 2>&1";
+  std::string cmd = "timeout 120 " + chromium +
+                    " --headless --no-sandbox --disable-gpu --hide-scrollbars --mute-audio "
+                    "--allow-file-access-from-files --virtual-time-budget=5000 --window-size=" +
+                    std::to_string(width) + "," + std::to_string(height) + " --screenshot='" + png + "' '" + url +
+                    "' >/dev/null 2>&1";
   return std::system(cmd.c_str()) == 0 && std::filesystem::exists(png);
 }
 
@@ -36,8 +38,8 @@ inline bool chromium_screenshot(const std::string& html, const std::string& png,
 // most common (background) colour.
 struct ScreenshotStats {
   int width = 0, height = 0;
-  double stddev = 0;            // of the grey levels
-  double non_background = 0;    // fraction of pixels more than 24 grey levels from the modal grey
+  double stddev = 0;          // of the grey levels
+  double non_background = 0;  // fraction of pixels more than 24 grey levels from the modal grey
 };
 
 inline ScreenshotStats screenshot_stats(const std::string& png) {
@@ -64,6 +66,6 @@ inline ScreenshotStats screenshot_stats(const std::string& png) {
 
 }  // namespace omla::test
 
-#define OMLA_SKIP_WITHOUT_CHROMIUM()                                                                            \
-  if (::omla::test::chromium_binary().empty())                                                                 \
+#define OMLA_SKIP_WITHOUT_CHROMIUM()           \
+  if (::omla::test::chromium_binary().empty()) \
   GTEST_SKIP() << "no headless browser: apt-get install --no-install-recommends chromium to screenshot the page"

@@ -4,8 +4,8 @@
 #include <cmath>
 #include <iostream>
 #include <iterator>
-#include <sstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 #include <vector>
 
 #include "core/check.h"
@@ -47,7 +47,7 @@ class TomlOrJsonConfig : public CLI::ConfigTOML {
     }
     std::vector<CLI::ConfigItem> items;
     std::function<void(const nlohmann::json&, std::vector<std::string>)> walk = [&](const nlohmann::json& obj,
-                                                                                     std::vector<std::string> parents) {
+                                                                                    std::vector<std::string> parents) {
       for (auto it = obj.begin(); it != obj.end(); ++it) {
         if (it->is_object()) {
           auto p = parents;
@@ -61,8 +61,7 @@ class TomlOrJsonConfig : public CLI::ConfigTOML {
         auto str = [](const nlohmann::json& v) { return v.is_string() ? v.get<std::string>() : v.dump(); };
         if (it->is_array())
           for (auto& v : *it) item.inputs.push_back(str(v));
-        else
-          item.inputs.push_back(str(*it));
+        else item.inputs.push_back(str(*it));
         items.push_back(item);
       }
     };
@@ -82,14 +81,16 @@ namespace {
 // "store synth": the verb's name with its parent verbs
 std::string verb_path(const CLI::App* verb) {
   std::string name = verb->get_name();
-  for (const CLI::App* p = verb->get_parent(); p && p->get_parent(); p = p->get_parent()) name = p->get_name() + " " + name;
+  for (const CLI::App* p = verb->get_parent(); p && p->get_parent(); p = p->get_parent())
+    name = p->get_name() + " " + name;
   return name;
 }
 
 // required options of `app` and its subcommands take no empty value
 void refuse_empty_required(CLI::App* app) {
-  static const CLI::Validator non_empty([](std::string& value) { return value.empty() ? std::string("must not be empty") : std::string(); },
-                                        "", "non-empty");
+  static const CLI::Validator non_empty(
+      [](std::string& value) { return value.empty() ? std::string("must not be empty") : std::string(); }, "",
+      "non-empty");
   for (auto* o : app->get_options())
     if (o->get_required() && o->get_type_size() != 0) o->check(non_empty);
   for (auto* sub : app->get_subcommands([](CLI::App*) { return true; })) refuse_empty_required(sub);
@@ -120,7 +121,8 @@ std::string number_text(double x) {
 
 void add_verbs(CLI::App& app) {
   auto verbs = registry();
-  std::stable_sort(verbs.begin(), verbs.end(), [](const VerbEntry& a, const VerbEntry& b) { return a.order < b.order; });
+  std::stable_sort(verbs.begin(), verbs.end(),
+                   [](const VerbEntry& a, const VerbEntry& b) { return a.order < b.order; });
   for (auto& v : verbs) v.setup(app);
   refuse_empty_required(&app);
 }
@@ -168,11 +170,13 @@ std::vector<int64_t> task_indices(const std::vector<std::string>& numbers, const
       b = std::stoll(last, &used_b);
       if (used_a != first.size() || used_b != last.size()) throw std::invalid_argument(item);
     } catch (const std::logic_error&) {
-      OMLA_FAIL(flag, "'" << item << "' is not a task number or range (tasks are numbered from 1, as the suite and `omla info` "
-                                     "number them: 6 7 or 6-10)");
+      OMLA_FAIL(flag, "'" << item
+                          << "' is not a task number or range (tasks are numbered from 1, as the suite and `omla info` "
+                             "number them: 6 7 or 6-10)");
     }
-    OMLA_CHECK(a >= 1, flag,
-               "task " << a << ": tasks are numbered from 1, as the suite and `omla info` number them (the first task is 1)");
+    OMLA_CHECK(
+        a >= 1, flag,
+        "task " << a << ": tasks are numbered from 1, as the suite and `omla info` number them (the first task is 1)");
     OMLA_CHECK(b >= a, flag, "'" << item << "' is an empty range (write the lower task number first: 6-10)");
     for (int64_t t = a; t <= b; ++t) out.push_back(t - 1);
   }
@@ -261,7 +265,8 @@ std::vector<std::string> expand_config(CLI::App& app, int argc, const char* cons
     OMLA_CHECK(item.parents.empty() || (item.parents.size() == 1 && item.parents[0] == "default"), path,
                "the config has a section [" << item.parents[0] << "]; the settings of `omla " << verb_name
                                             << "` are top-level keys");
-    OMLA_CHECK(std::find(seen.begin(), seen.end(), item.name) == seen.end(), path, "key '" << item.name << "' is given twice");
+    OMLA_CHECK(std::find(seen.begin(), seen.end(), item.name) == seen.end(), path,
+               "key '" << item.name << "' is given twice");
     seen.push_back(item.name);
     if (item.name == "config") continue;  // a saved resolved config names the file it was read from
     const CLI::Option* o = verb->get_option_no_throw("--" + item.name);
@@ -280,7 +285,8 @@ std::vector<std::string> expand_config(CLI::App& app, int argc, const char* cons
       for (auto& v : values) inserted.push_back(v);
     } else {
       OMLA_CHECK(item.inputs.size() == 1, path,
-                 "key '" << item.name << "' takes one value; the file gives " << item.inputs.size() << " (a list, or the key twice)");
+                 "key '" << item.name << "' takes one value; the file gives " << item.inputs.size()
+                         << " (a list, or the key twice)");
       if (item.inputs[0].empty()) {
         // "--name=" would take the next argument as its value: an empty value goes apart
         inserted.push_back("--" + item.name);
@@ -304,7 +310,8 @@ std::string resolved_config(const CLI::App* verb) {
   for (size_t pos = 0; pos < body.size();) {
     const size_t end = body.find('\n', pos);
     const std::string line = body.substr(pos, end - pos);
-    const bool empty_list = line.size() > 5 && (line.compare(line.size() - 5, 5, "=\"[]\"") == 0 || line.compare(line.size() - 3, 3, "=[]") == 0);
+    const bool empty_list = line.size() > 5 && (line.compare(line.size() - 5, 5, "=\"[]\"") == 0 ||
+                                                line.compare(line.size() - 3, 3, "=[]") == 0);
     if (!empty_list) kept += line + "\n";
     pos = end == std::string::npos ? body.size() : end + 1;
   }

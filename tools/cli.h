@@ -68,7 +68,7 @@ void set_quiet(bool q);
 }  // namespace omla::cli
 
 // OMLA_VERB(name, order) { ... }: defines and registers the setup function of a verb.
-#define OMLA_VERB(name, order)                                                                      \
-  static void omla_verb_setup_##name(CLI::App& app);                                               \
+#define OMLA_VERB(name, order)                                                                              \
+  static void omla_verb_setup_##name(CLI::App& app);                                                        \
   static const ::omla::cli::VerbRegistrar omla_verb_registrar_##name(#name, order, omla_verb_setup_##name); \
   static void omla_verb_setup_##name(CLI::App& app)

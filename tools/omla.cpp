@@ -21,16 +21,19 @@ int main(int argc, char** argv) {
   app.add_flag("-v,--verbose", verbose, "on errors, also print the failed check and its source location");
   app.add_flag("-q,--quiet", quiet, "no progress bars and no resolved-config print");
   app.set_version_flag("--version", std::string(omla::version()) + " (" + omla::git_version() + ")\nblas: " +
-                                          omla::blas_description() + "\nopenmp: " + omla::omp_wait_description());
+                                        omla::blas_description() + "\nopenmp: " + omla::omp_wait_description());
   // how every verb reads a store written by others (diffusion_policy's layout, no omla attributes)
   std::vector<std::string> foreign_map;
   omla::formats::ForeignOptions foreign;
-  app.add_option("--map", foreign_map,
-                 "stores without omla attributes: ARRAY=ROLE (camera[:name], depth[:name], proprio[:name], lowdim[:name], "
-                 "action, ignore or a store key), or a TOML/JSON file of such pairs")
+  app.add_option(
+         "--map", foreign_map,
+         "stores without omla attributes: ARRAY=ROLE (camera[:name], depth[:name], proprio[:name], lowdim[:name], "
+         "action, ignore or a store key), or a TOML/JSON file of such pairs")
       ->delimiter(',');
-  app.add_option("--foreign-task", foreign.task, "stores without omla attributes: the instruction of their one task (default: the folder name)");
-  app.add_option("--foreign-fps", foreign.fps, "stores without omla attributes: their control rate")->check(omla::cli::AtLeast(0.001));
+  app.add_option("--foreign-task", foreign.task,
+                 "stores without omla attributes: the instruction of their one task (default: the folder name)");
+  app.add_option("--foreign-fps", foreign.fps, "stores without omla attributes: their control rate")
+      ->check(omla::cli::AtLeast(0.001));
   app.parse_complete_callback([&] {
     omla::cli::set_quiet(quiet);
     foreign.map = omla::formats::parse_foreign_map(foreign_map);

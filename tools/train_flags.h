@@ -17,7 +17,8 @@ inline void add_run_flags(CLI::App* v, omla::train::RunOptions& r) {
       ->check(AtLeast(0));
   v->add_option("--device", r.device, "cpu or cuda[:n]");
   v->add_option("--log-every", r.log_every, "optimizer steps between metrics lines")->check(AtLeast(1));
-  v->add_option("--checkpoint-every", r.checkpoint_every, "optimizer steps between resume checkpoints (also every epoch)")
+  v->add_option("--checkpoint-every", r.checkpoint_every,
+                "optimizer steps between resume checkpoints (also every epoch)")
       ->check(AtLeast(1));
   v->add_option("--explode-grad-norm", r.explode_grad_norm, "stop when the gradient norm exceeds this");
 }
@@ -46,6 +47,6 @@ struct LoraFlags {
 
 // settings a resumed run may change: how fast and how often it logs, not what it computes
 inline const std::vector<std::string> kResumeMayChange = {"threads", "meta-threads", "log-every", "checkpoint-every",
-                                                          "device", "overwrite", "config"};
+                                                          "device",  "overwrite",    "config"};
 
 }  // namespace omla::cli

@@ -21,23 +21,30 @@ OMLA_VERB(adapt, 61) {
     bool paper = false;
   };
   auto l = std::make_shared<Lora>();
-  cmd->add_option("--method", o->method, omla::method_names_text() + " (core/methods.h)")->check(CLI::IsMember(omla::method_names()));
+  cmd->add_option("--method", o->method, omla::method_names_text() + " (core/methods.h)")
+      ->check(CLI::IsMember(omla::method_names()));
   cmd->add_option("--store", o->store, "episode store (with the base's feature cache)")->required();
   cmd->add_option("--base", o->base, "base checkpoint")->required();
   cmd->add_option("--out", o->out, "run folder (docs/train.md: layout)")->required();
   cmd->add_option("--features-id", o->encoder, "feature cache id (default: the cache made by --base)");
-  omla::cli::add_renamed_flag(cmd, "--encoder", "--features-id (the feature cache's id; --encoder is the A0/A1 architecture of pretrain and model)");
+  omla::cli::add_renamed_flag(
+      cmd, "--encoder",
+      "--features-id (the feature cache's id; --encoder is the A0/A1 architecture of pretrain and model)");
   // tasks as users number them (1-based); the options hold store indices
   auto tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{omla::adapt_task_numbers()});
-  auto pretrain_tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{omla::pretrain_task_numbers()});
-  cmd->add_option("--tasks", *tasks, "adaptation order, tasks numbered from 1 as `omla info` lists them: 6 7 8 or 6-10");
-  cmd->add_option("--pretrain-tasks", *pretrain_tasks, "pretraining tasks (numbered from 1): the first D of meta-learning and replay");
+  auto pretrain_tasks =
+      std::make_shared<std::vector<std::string>>(std::vector<std::string>{omla::pretrain_task_numbers()});
+  cmd->add_option("--tasks", *tasks,
+                  "adaptation order, tasks numbered from 1 as `omla info` lists them: 6 7 8 or 6-10");
+  cmd->add_option("--pretrain-tasks", *pretrain_tasks,
+                  "pretraining tasks (numbered from 1): the first D of meta-learning and replay");
   cmd->add_option("--demos", o->demos, "episodes per adaptation task (5, 10, 20)")->check(omla::cli::AtLeast(1));
   cmd->add_option("--pretrain-demos", o->pretrain_demos, "episodes per pretraining task in D (0 = all)");
   cmd->add_option("--meta-tasks", o->meta_tasks, "all (D grows with each task) or pretrain (S2)")
       ->check(CLI::IsMember({"all", "pretrain"}));
-  cmd->add_option("--scope", o->scope, "sequence (from the feature cache) or all (from images: er/seqft train the visual encoders too, "
-                   "lora/omla adapters also cover the per-frame part's film and visual_out linears)")
+  cmd->add_option("--scope", o->scope,
+                  "sequence (from the feature cache) or all (from images: er/seqft train the visual encoders too, "
+                  "lora/omla adapters also cover the per-frame part's film and visual_out linears)")
       ->check(CLI::IsMember({"sequence", "all"}));
   cmd->add_option("--rank", l->rank, "LoRA rank")->check(omla::cli::AtLeast(1));
   cmd->add_option("--alpha", l->alpha, "LoRA alpha (scaling alpha / rank)");
@@ -45,27 +52,33 @@ OMLA_VERB(adapt, 61) {
   cmd->add_option("--targets", l->targets, "LoRA targets: q k v out ff1 ff2 head or slot names");
   cmd->add_option("--epochs", o->epochs, "fine-tuning epochs per task")->check(omla::cli::AtLeast(1));
   cmd->add_option("--save-every", o->save_every, "epochs between epoch files (the last is always written)");
-  omla::cli::add_optim_flags(cmd, o->optim, "fine-tune AdamW learning rate (0 = 3e-4 for adapters, 1e-4 for the whole model)");
+  omla::cli::add_optim_flags(cmd, o->optim,
+                             "fine-tune AdamW learning rate (0 = 3e-4 for adapters, 1e-4 for the whole model)");
   cmd->add_option("--meta-iters", o->meta.iterations, "omla: meta iterations per task");
   cmd->add_option("--meta-batch", o->meta.meta_batch, "omla: meta tasks per iteration")->check(omla::cli::AtLeast(1));
-  cmd->add_option("--meta-support", o->meta.support, "omla: b, meta-train windows per meta task")->check(omla::cli::AtLeast(1));
+  cmd->add_option("--meta-support", o->meta.support, "omla: b, meta-train windows per meta task")
+      ->check(omla::cli::AtLeast(1));
   cmd->add_option("--meta-half-window", o->meta.half_window, "omla: s, meta-train windows start in [m - s, m + s]");
   cmd->add_option("--inner-steps", o->meta.inner_steps, "omla: inner SGD steps")->check(omla::cli::AtLeast(1));
   cmd->add_option("--inner-lr", o->meta.inner_lr, "omla: inner learning rate alpha (initial value)");
-  omla::cli::add_bool_flag(cmd, "learn-inner-lr", o->meta.learn_inner_lr, "omla: one learnable alpha per adapter tensor");
+  omla::cli::add_bool_flag(cmd, "learn-inner-lr", o->meta.learn_inner_lr,
+                           "omla: one learnable alpha per adapter tensor");
   omla::cli::add_renamed_flag(cmd, "--fixed-inner-lr", "--no-learn-inner-lr");
-  cmd->add_flag("--first-order", o->meta.first_order, "omla: first-order meta-gradient (no gradient through the inner step)");
+  cmd->add_flag("--first-order", o->meta.first_order,
+                "omla: first-order meta-gradient (no gradient through the inner step)");
   cmd->add_option("--meta-anchor", o->meta.anchor, "omla: feature (nearest f_ve frame, the paper) or index (same step)")
       ->check(CLI::IsMember({"feature", "index"}));
-  cmd->add_option("--meta-train-data", o->meta.train_data, "omla: anchor (b windows around m) or trajectory (all of episode i)")
+  cmd->add_option("--meta-train-data", o->meta.train_data,
+                  "omla: anchor (b windows around m) or trajectory (all of episode i)")
       ->check(CLI::IsMember({"anchor", "trajectory"}));
   cmd->add_option("--outer-lr", o->meta.outer_lr, "omla: outer AdamW learning rate");
   cmd->add_option("--meta-threads", o->meta.threads, "omla: threads running one iteration's meta tasks in parallel")
       ->check(omla::cli::AtLeast(1));
   cmd->add_option("--replay-windows", o->replay_windows, "er: first windows kept per earlier task");
   cmd->add_option("--replay-batch", o->replay_batch, "er: replay windows per step");
-  cmd->add_option("--goal-loss", o->goal_loss, "--scope all: weight of the grasp-point loss on f_ve (0 = none; the base needs "
-                                             "its grasp-point head, pretrain --goal-loss)");
+  cmd->add_option("--goal-loss", o->goal_loss,
+                  "--scope all: weight of the grasp-point loss on f_ve (0 = none; the base needs "
+                  "its grasp-point head, pretrain --goal-loss)");
   cmd->add_option("--goal-key", o->goal_key, "--scope all: the gripper position column the grasp points come from");
   cmd->add_option("--cameras", o->cameras, "--scope all: camera columns");
   cmd->add_option("--proprio", o->proprio, "--scope all: proprio columns");
@@ -85,9 +98,12 @@ OMLA_VERB(adapt, 61) {
     o->lora = l->options();
     if (l->paper) {
       // the flags given win over the paper's values: (flag, the AdaptOptions setting it keeps)
-      const std::pair<const char*, const char*> kept_by[] = {{"--demos", "demos"},           {"--epochs", "epochs"},
-                                                             {"--save-every", "save_every"}, {"--meta-iters", "meta_iterations"},
-                                                             {"--rank", "lora"},             {"--alpha", "lora"}};
+      const std::pair<const char*, const char*> kept_by[] = {{"--demos", "demos"},
+                                                             {"--epochs", "epochs"},
+                                                             {"--save-every", "save_every"},
+                                                             {"--meta-iters", "meta_iterations"},
+                                                             {"--rank", "lora"},
+                                                             {"--alpha", "lora"}};
       std::vector<std::string> given;
       for (const auto& [flag, field] : kept_by)
         if (cmd->count(flag) > 0) given.push_back(field);
@@ -97,9 +113,9 @@ OMLA_VERB(adapt, 61) {
       std::ostringstream alpha;
       alpha << o->lora.alpha();
       const std::pair<const char*, std::string> applied[] = {
-          {"--demos", std::to_string(o->demos)},   {"--epochs", std::to_string(o->epochs)},
+          {"--demos", std::to_string(o->demos)},           {"--epochs", std::to_string(o->epochs)},
           {"--save-every", std::to_string(o->save_every)}, {"--meta-iters", std::to_string(o->meta.iterations)},
-          {"--rank", std::to_string(o->lora.rank())},     {"--alpha", alpha.str()}};
+          {"--rank", std::to_string(o->lora.rank())},      {"--alpha", alpha.str()}};
       for (const auto& [flag, value] : applied)
         if (cmd->count(flag) == 0) cmd->get_option(flag)->default_str(value);
     }
@@ -112,6 +128,7 @@ OMLA_VERB(adapt, 61) {
     std::cout << "run      : " << o->out << " (" << o->method << ")\n"
               << "tasks    : " << r.tasks_done.size() << " of " << o->tasks.size() << " done\n"
               << "steps    : " << r.steps << " in " << omla::humanize_seconds(r.seconds) << " (meta "
-              << omla::humanize_seconds(r.meta_seconds) << ", fine-tune " << omla::humanize_seconds(r.finetune_seconds) << ")\n";
+              << omla::humanize_seconds(r.meta_seconds) << ", fine-tune " << omla::humanize_seconds(r.finetune_seconds)
+              << ")\n";
   });
 }

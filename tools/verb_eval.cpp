@@ -24,19 +24,24 @@ omla::model::Policy load_policy(const std::string& base, const std::string& adap
 
 // --server: the same closed loop, every action from the policy server
 template <typename Args>
-void eval_through_server(const Args& a, const std::vector<int>& tasks, const omla::eval::RolloutOptions& rollout, const std::string& out_path) {
-  OMLA_CHECK(a.base.empty() && a.adapter.empty(), "--server", "the server holds the policy and its adapters: drop --base and --adapter");
+void eval_through_server(const Args& a, const std::vector<int>& tasks, const omla::eval::RolloutOptions& rollout,
+                         const std::string& out_path) {
+  OMLA_CHECK(a.base.empty() && a.adapter.empty(), "--server",
+             "the server holds the policy and its adapters: drop --base and --adapter");
   OMLA_CHECK(a.store.empty(), "--store", "offline metrics read the policy itself: use --base, not --server");
 #ifdef OMLA_HAVE_SERVE
   nlohmann::json out = {{"server", a.server}, {"tasks", nlohmann::json::array()}};
   for (int task : tasks) {
     omla::serve::RemoteUsage usage;
-    auto r = omla::eval::evaluate_task(omla::serve::remote_controllers(a.server, a.api_key, rollout, &usage), task, rollout);
+    auto r =
+        omla::eval::evaluate_task(omla::serve::remote_controllers(a.server, a.api_key, rollout, &usage), task, rollout);
     std::string adapters;
-    for (auto& name : usage.adapters) adapters += (adapters.empty() ? "" : ", ") + (name.empty() ? std::string("base") : name);
+    for (auto& name : usage.adapters)
+      adapters += (adapters.empty() ? "" : ", ") + (name.empty() ? std::string("base") : name);
     std::cout << "task " << task + 1 << "  " << omla::eval::describe_summary(omla::eval::summarize({r})) << "  ("
-              << r.successes.size() << " episodes, " << omla::eval::last_steps_per_second() << " steps/s, server: " << adapters
-              << ", infer " << (usage.requests ? usage.infer_ms / double(usage.requests) : 0.0) << " ms)  " << r.instruction << "\n";
+              << r.successes.size() << " episodes, " << omla::eval::last_steps_per_second()
+              << " steps/s, server: " << adapters << ", infer "
+              << (usage.requests ? usage.infer_ms / double(usage.requests) : 0.0) << " ms)  " << r.instruction << "\n";
     auto j = r.to_json();
     j["server_adapters"] = std::vector<std::string>(usage.adapters.begin(), usage.adapters.end());
     out["tasks"].push_back(j);
@@ -70,7 +75,8 @@ OMLA_VERB(eval, 70) {
   cmd->add_option("--tasks", a->tasks, "tasks to evaluate, 1-based: 6 7 or 6-10");
   cmd->add_option("--out", a->out, "results JSON (every raw success)");
   cmd->add_option("--device", a->device, "cpu or cuda[:n]");
-  cmd->add_option("--server", a->server, "ask the policy server at ws://host:port (omla serve) for every action instead of loading --base");
+  cmd->add_option("--server", a->server,
+                  "ask the policy server at ws://host:port (omla serve) for every action instead of loading --base");
   cmd->add_option("--api-key", a->api_key, "with --server: the server's api key");
   cmd->add_option("--suite", a->rollout.suite, "simulator suite");
   cmd->add_option("--scenes", a->rollout.scenes, "unseen initial scenes per seed")->check(omla::cli::AtLeast(1));
@@ -78,17 +84,22 @@ OMLA_VERB(eval, 70) {
   cmd->add_option("--max-steps", a->rollout.max_steps, "step limit per episode")->check(omla::cli::AtLeast(1));
   cmd->add_option("--threads", a->rollout.threads, "parallel episodes (0 = all cores)")->check(omla::cli::AtLeast(0));
   cmd->add_flag("!--mode", a->rollout.sample, "act with the most likely mode's mean instead of sampling the GMM");
-  cmd->add_option("--sim-image-size", a->rollout.sim_image_size, "render size before resizing to the policy's")->check(CLI::Range(16, 1024));
-  cmd->add_option("--videos", a->rollout.videos, "episodes per task written as frame strips")->check(omla::cli::AtLeast(0));
+  cmd->add_option("--sim-image-size", a->rollout.sim_image_size, "render size before resizing to the policy's")
+      ->check(CLI::Range(16, 1024));
+  cmd->add_option("--videos", a->rollout.videos, "episodes per task written as frame strips")
+      ->check(omla::cli::AtLeast(0));
   cmd->add_option("--video-dir", a->rollout.video_dir, "folder of the frame strips");
   cmd->add_option("--text-encoder", a->rollout.text.kind, "task embeddings: hashed or torchscript");
   cmd->add_option("--text-encoder-path", a->rollout.text.path, "TorchScript text encoder file");
   cmd->add_option("--text-seed", a->rollout.text.seed, "seed of the hashed text encoder");
   cmd->add_option("--store", a->store, "offline: evaluate on this store's held-out episodes instead of the simulator");
   cmd->add_option("--features-id", a->features_id, "offline: feature cache id (default: the only one)");
-  omla::cli::add_renamed_flag(cmd, "--encoder", "--features-id (the feature cache's id; --encoder is the A0/A1 architecture of pretrain and model)");
+  omla::cli::add_renamed_flag(
+      cmd, "--encoder",
+      "--features-id (the feature cache's id; --encoder is the A0/A1 architecture of pretrain and model)");
   cmd->add_option("--split", a->offline.split, "offline: episode set of held-out episodes");
-  cmd->add_option("--holdout", a->offline.holdout_fraction, "offline: held-out fraction of each task without a split")->check(CLI::Range(0.0, 1.0));
+  cmd->add_option("--holdout", a->offline.holdout_fraction, "offline: held-out fraction of each task without a split")
+      ->check(CLI::Range(0.0, 1.0));
   omla::cli::add_config_flag(cmd);
   cmd->callback([a, cmd] {
     omla::cli::print_resolved_config(cmd);
@@ -104,8 +115,8 @@ OMLA_VERB(eval, 70) {
       a->offline.text = a->rollout.text;
       for (auto& r :
            omla::eval::evaluate_offline(policy, *store, omla::eval::frame_tokens_of(cache), store_tasks, a->offline)) {
-        std::cout << "task " << r.task + 1 << "  nll " << r.nll << "  action mse " << r.action_mse << "  mae " << r.action_mae
-                  << "  instruction " << r.instruction_nats() << " nats"
+        std::cout << "task " << r.task + 1 << "  nll " << r.nll << "  action mse " << r.action_mse << "  mae "
+                  << r.action_mae << "  instruction " << r.instruction_nats() << " nats"
                   << "  (" << r.windows << " windows, " << r.episodes << " episodes)  " << r.instruction << "\n";
         out["tasks"].push_back(r.to_json());
       }

@@ -45,14 +45,16 @@ nlohmann::json read_config_file(const std::string& path) {
 }  // namespace
 
 OMLA_VERB(experiment, 80) {
-  auto* cmd = app.add_subcommand("experiment", "run the whole pipeline (demos, store, pretraining, features, adaptation, evaluation, report)");
+  auto* cmd = app.add_subcommand(
+      "experiment", "run the whole pipeline (demos, store, pretraining, features, adaptation, evaluation, report)");
   struct Args {
     std::string config = "quickstart";
     std::string out;
     bool print_config = false;
   };
   auto a = std::make_shared<Args>();
-  cmd->add_option("config", a->config, "a built-in experiment (quickstart, standard, paper) or a TOML/JSON file of settings");
+  cmd->add_option("config", a->config,
+                  "a built-in experiment (quickstart, standard, paper) or a TOML/JSON file of settings");
   cmd->add_option("--out", a->out, "output folder (default: the config's, out/<name>)");
   cmd->add_flag("--print-config", a->print_config, "print the resolved settings as JSON and exit");
   cmd->callback([a] {

@@ -5,7 +5,8 @@
 #include "tools/cli.h"
 
 OMLA_VERB(features, 50) {
-  auto* cmd = app.add_subcommand("features", "cache the frozen per-frame part's tokens and f_ve for every frame of a store");
+  auto* cmd =
+      app.add_subcommand("features", "cache the frozen per-frame part's tokens and f_ve for every frame of a store");
   struct Args {
     std::string store;
     omla::features::FeatureCacheOptions options;
@@ -17,13 +18,15 @@ OMLA_VERB(features, 50) {
   cmd->add_option("--cameras", a->options.cameras, "camera columns, in the policy's camera order");
   cmd->add_option("--proprio", a->options.proprio, "proprio columns, concatenated in this order");
   cmd->add_option("--text-encoder", a->options.text.kind, "task embeddings: hashed or torchscript");
-  cmd->add_option("--text-encoder-path", a->options.text.path, "TorchScript text encoder file (with --text-encoder torchscript)");
+  cmd->add_option("--text-encoder-path", a->options.text.path,
+                  "TorchScript text encoder file (with --text-encoder torchscript)");
   cmd->add_option("--text-seed", a->options.text.seed, "seed of the hashed text encoder");
   cmd->add_option("--dtype", a->options.tokens_dtype, "storage of the cached tokens: float16 or float32");
   cmd->add_option("--batch", a->options.batch, "frames per forward pass")->check(omla::cli::AtLeast(1));
   cmd->add_option("--threads", a->options.threads, "torch threads (0 = all cores)")->check(omla::cli::AtLeast(0));
   cmd->add_option("--device", a->options.device, "cpu or cuda[:n]");
-  cmd->add_option("--commit-every", a->options.commit_every, "episodes per commit (resume granularity)")->check(omla::cli::AtLeast(1));
+  cmd->add_option("--commit-every", a->options.commit_every, "episodes per commit (resume granularity)")
+      ->check(omla::cli::AtLeast(1));
   omla::cli::add_config_flag(cmd);
   cmd->callback([a, cmd] {
     omla::cli::print_resolved_config(cmd);

@@ -35,7 +35,9 @@ struct IndexFlags {
 void add_store_flags(CLI::App* cmd, IndexFlags& f) {
   cmd->add_option("--store", f.store, "episode store folder")->required();
   cmd->add_option("--features-id", f.features_id, "feature cache id under features/ (default: the only one present)");
-  cli::add_renamed_flag(cmd, "--encoder", "--features-id (the feature cache's id; --encoder is the A0/A1 architecture of pretrain and model)");
+  cli::add_renamed_flag(
+      cmd, "--encoder",
+      "--features-id (the feature cache's id; --encoder is the A0/A1 architecture of pretrain and model)");
 }
 
 }  // namespace
@@ -46,7 +48,8 @@ OMLA_VERB(index, 60) {
   cmd->require_subcommand(1);
 
   // omla index build
-  auto* build = cmd->add_subcommand("build", "build a faiss index over every cached frame, saved in the store under index/<encoder-id>/");
+  auto* build = cmd->add_subcommand(
+      "build", "build a faiss index over every cached frame, saved in the store under index/<encoder-id>/");
   add_store_flags(build, *f);
   build->add_option("--factory", f->build.factory, "faiss index_factory string: Flat, HNSW32, IVF1024,PQ16, ...");
   build->add_option("--name", f->build.name, "index name (default: from the factory, e.g. hnsw32)");
@@ -54,7 +57,8 @@ OMLA_VERB(index, 60) {
   build->add_option("--train-rows", f->build.train_rows, "rows sampled to train indexes that need training")
       ->check(omla::cli::AtLeast(1));
   build->add_option("--seed", f->build.seed, "seed of the training sample");
-  build->add_flag("--polysemous", f->build.polysemous, "keep faiss's polysemous PQ training (slow; only for polysemous_ht search)");
+  build->add_flag("--polysemous", f->build.polysemous,
+                  "keep faiss's polysemous PQ training (slow; only for polysemous_ht search)");
   cli::add_config_flag(build);
   build->callback([f, build] {
     cli::print_resolved_config(build);
@@ -65,8 +69,8 @@ OMLA_VERB(index, 60) {
     const auto& info = built.info();
     cli::save_resolved_config(build, f->store + "/" + index::index_dir(encoder), info.name + ".build.toml");
     std::printf("built %s: %s over %lld x %lld features of %s in %s, %s\n", info.file.c_str(), info.factory.c_str(),
-                (long long)info.ntotal, (long long)info.d, encoder.c_str(), humanize_seconds(info.build_seconds).c_str(),
-                humanize_bytes(double(info.file_bytes)).c_str());
+                (long long)info.ntotal, (long long)info.d, encoder.c_str(),
+                humanize_seconds(info.build_seconds).c_str(), humanize_bytes(double(info.file_bytes)).c_str());
   });
 
   // omla index query
@@ -80,8 +84,9 @@ OMLA_VERB(index, 60) {
   query->add_flag("--other-tasks", f->other_tasks, "only frames of tasks other than the query's");
   query->add_option("--task", f->task, "only frames of this task (1-based, as `omla info` numbers them)");
   query->add_flag("--other-episodes", f->other_episodes, "leave out the query's own episode");
-  query->add_option("--params", f->params,
-                    "search parameters, faiss ParameterSpace syntax: efSearch=64, nprobe=16 (empty: efSearch=64 for HNSW)");
+  query->add_option(
+      "--params", f->params,
+      "search parameters, faiss ParameterSpace syntax: efSearch=64, nprobe=16 (empty: efSearch=64 for HNSW)");
   query->add_flag("--exact", f->exact, "also list the exact (brute-force) nearest frames, for comparison");
   query->callback([f] {
     auto store = formats::EpisodeStore::open(f->store);
@@ -97,11 +102,13 @@ OMLA_VERB(index, 60) {
       OMLA_CHECK(f->episode >= 0 && f->step >= 0, "--episode", "--episode and --step go together");
       row = store->row(f->episode, f->step);
     }
-    OMLA_CHECK(row >= 0 && row < store->num_steps(), "--row",
-               "row " << row << " is outside the store's " << store->num_steps() << " rows (give --row or --episode/--step)");
+    OMLA_CHECK(
+        row >= 0 && row < store->num_steps(), "--row",
+        "row " << row << " is outside the store's " << store->num_steps() << " rows (give --row or --episode/--step)");
     auto fresh = idx.check_fresh(*store, nullptr, true);
-    if (!fresh.fresh) std::fprintf(stderr, "omla: warning: index %s is stale: %s; rebuild it with omla index build\n",
-                                   idx.info().name.c_str(), fresh.reason.c_str());
+    if (!fresh.fresh)
+      std::fprintf(stderr, "omla: warning: index %s is stale: %s; rebuild it with omla index build\n",
+                   idx.info().name.c_str(), fresh.reason.c_str());
     const int64_t d = cache.visual_dim;
     auto q = features::read_cache_rows(*store, cache, "f_ve", row, 1);
     index::HitFilter filter;
@@ -129,7 +136,8 @@ OMLA_VERB(index, 60) {
       std::vector<float> base;
       for (int64_t e = 0; e < store->num_episodes(); ++e) {
         int64_t t = store->episode_task(e);
-        if ((filter.only_task >= 0 && t != filter.only_task) || (filter.exclude_task >= 0 && t == filter.exclude_task) ||
+        if ((filter.only_task >= 0 && t != filter.only_task) ||
+            (filter.exclude_task >= 0 && t == filter.exclude_task) ||
             (filter.exclude_episode >= 0 && e == filter.exclude_episode))
           continue;
         for (int64_t r = store->episode_start(e); r < store->episode_start(e) + store->episode_length(e); ++r) {
@@ -152,9 +160,11 @@ OMLA_VERB(index, 60) {
   });
 
   // omla index info
-  auto* info = cmd->add_subcommand("info", "list a store's indexes: factory, d, ntotal, build time, file size, freshness");
+  auto* info =
+      cmd->add_subcommand("info", "list a store's indexes: factory, d, ntotal, build time, file size, freshness");
   info->add_option("--store", f->store, "episode store folder")->required();
-  info->add_flag("--verify", f->verify, "hash the features when their files changed, to tell a real change from a copy");
+  info->add_flag("--verify", f->verify,
+                 "hash the features when their files changed, to tell a real change from a copy");
   info->callback([f] {
     auto store = formats::EpisodeStore::open(f->store);
     auto list = index::list_indexes(f->store);

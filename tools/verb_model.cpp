@@ -4,7 +4,6 @@
 
 #include "core/check.h"
 #include "core/file_io.h"
-
 #include "model/config.h"
 #include "model/info.h"
 #include "model/policy.h"
@@ -29,7 +28,8 @@ omla::model::PolicyConfig make_config(const ModelArgs& a) {
 void add_common(CLI::App* v, ModelArgs& a) {
   v->add_option("--preset", a.preset, "policy sizes: paper (the paper's, ~8M here) or small (CPU-friendly)")
       ->check(CLI::IsMember({"paper", "small"}));
-  v->add_option("--encoder", a.encoder, "visual encoder: A0 (ViT-style patches + spatial transformer) or A1 (ResNet-18 + FiLM)")
+  v->add_option("--encoder", a.encoder,
+                "visual encoder: A0 (ViT-style patches + spatial transformer) or A1 (ResNet-18 + FiLM)")
       ->check(CLI::IsMember({"A0", "A1"}));
 }
 
@@ -45,9 +45,11 @@ OMLA_VERB(model, 40) {
   info->add_option("--rank", args.lora.rank, "LoRA rank of the adapter to count")->check(omla::cli::AtLeast(1));
   info->add_option("--alpha", args.lora.alpha, "LoRA alpha (scaling alpha / rank; does not change the count)");
   info->add_option("--targets", args.lora.targets,
-                   "LoRA targets: q k v out ff1 ff2 head, or slot names like head.trunk.0 (paper's 0.23M: q v ff1 ff2 head.trunk.0)");
-  info->add_option("--base", args.base, "also verify and describe this base checkpoint; its sizes are counted unless "
-                                        "--preset or --encoder is given");
+                   "LoRA targets: q k v out ff1 ff2 head, or slot names like head.trunk.0 (paper's 0.23M: q v ff1 ff2 "
+                   "head.trunk.0)");
+  info->add_option("--base", args.base,
+                   "also verify and describe this base checkpoint; its sizes are counted unless "
+                   "--preset or --encoder is given");
   omla::cli::add_renamed_flag(info, "--checkpoint", "--base (the base checkpoint, as in every verb)");
   omla::cli::add_config_flag(info);
   info->callback([info] {
@@ -68,8 +70,10 @@ OMLA_VERB(model, 40) {
   omla::cli::add_config_flag(init);
   init->callback([init] {
     omla::cli::print_resolved_config(init);
-    OMLA_CHECK(!std::filesystem::is_directory(args.out), "--out", args.out << " is a folder; --out names the checkpoint file to write");
-    OMLA_CHECK(overwrite || !omla::path_exists(args.out), "--out", args.out << " exists; choose another --out, or --overwrite to replace it");
+    OMLA_CHECK(!std::filesystem::is_directory(args.out), "--out",
+               args.out << " is a folder; --out names the checkpoint file to write");
+    OMLA_CHECK(overwrite || !omla::path_exists(args.out), "--out",
+               args.out << " exists; choose another --out, or --overwrite to replace it");
     omla::check_can_create(args.out, "the checkpoint");
     auto sum = omla::model::write_random_checkpoint(make_config(args), args.seed, args.out);
     std::cout << args.out << ": base checksum " << sum << "\n";

@@ -18,25 +18,31 @@
 #include "train/train.h"
 
 OMLA_VERB(pretrain, 60) {
-  auto* cmd = app.add_subcommand("pretrain", "multitask behaviour cloning of the whole policy from images -> base checkpoint");
+  auto* cmd =
+      app.add_subcommand("pretrain", "multitask behaviour cloning of the whole policy from images -> base checkpoint");
   auto o = std::make_shared<omla::train::PretrainOptions>();
   cmd->add_option("--store", o->store, "episode store")->required();
   cmd->add_option("--out", o->out, "base checkpoint to write (run files in <out>.run/)")->required();
   cmd->add_option("--preset", o->preset, "policy sizes")->check(CLI::IsMember({"small", "paper"}));
   cmd->add_option("--encoder", o->encoder, "visual encoder")->check(CLI::IsMember({"A0", "A1"}));
   omla::cli::add_bool_flag(cmd, "text-film", o->text_film, "A0: FiLM of the patch tokens by the task");
-  omla::cli::add_bool_flag(cmd, "resnet-film", o->resnet_film,
-                           "A1: FiLM of the ResNet blocks by the task (--no-resnet-film: task-agnostic visual features)");
-  cmd->add_option("--history", o->history, "steps of history the policy sees (0 = the preset's)")->check(omla::cli::AtLeast(0));
+  omla::cli::add_bool_flag(
+      cmd, "resnet-film", o->resnet_film,
+      "A1: FiLM of the ResNet blocks by the task (--no-resnet-film: task-agnostic visual features)");
+  cmd->add_option("--history", o->history, "steps of history the policy sees (0 = the preset's)")
+      ->check(omla::cli::AtLeast(0));
   cmd->add_option("--goal-loss", o->goal_loss,
                   "phase 1: weight of the auxiliary grasp-point loss on the visual features (0 = none)")
       ->check(omla::cli::AtLeast(0.0));
   cmd->add_option("--goal-key", o->goal_key, "gripper position column the grasp points are read from");
-  cmd->add_option("--init", o->init, "start from this checkpoint: its sizes, weights and statistics (--preset/--encoder are ignored)");
-  cmd->add_option("--train-only", o->train_only, "phase 1 trains only parameters whose name contains one of these (e.g. film goal)");
+  cmd->add_option("--init", o->init,
+                  "start from this checkpoint: its sizes, weights and statistics (--preset/--encoder are ignored)");
+  cmd->add_option("--train-only", o->train_only,
+                  "phase 1 trains only parameters whose name contains one of these (e.g. film goal)");
   cmd->add_option("--gmm-modes", o->gmm_modes, "mixture components of the action head (0 = the preset's)")
       ->check(omla::cli::AtLeast(0));
-  cmd->add_option("--chunk", o->chunk, "actions predicted per step (ACT chunking); control executes their temporal ensemble")
+  cmd->add_option("--chunk", o->chunk,
+                  "actions predicted per step (ACT chunking); control executes their temporal ensemble")
       ->check(omla::cli::AtLeast(1));
   // tasks as users number them (1-based); the options hold store indices
   auto tasks = std::make_shared<std::vector<std::string>>(std::vector<std::string>{omla::pretrain_task_numbers()});
@@ -62,11 +68,14 @@ OMLA_VERB(pretrain, 60) {
                   "the learning curve: closed-loop success of the base on its tasks every n steps (0 = none)")
       ->check(omla::cli::AtLeast(0));
   cmd->add_option("--eval-suite", curve->suite, "simulator suite of the learning curve's evaluation");
-  cmd->add_option("--eval-scenes", curve->scenes, "scenes per task at each point of the curve")->check(omla::cli::AtLeast(1));
+  cmd->add_option("--eval-scenes", curve->scenes, "scenes per task at each point of the curve")
+      ->check(omla::cli::AtLeast(1));
   cmd->add_option("--eval-max-steps", curve->max_steps, "episode step limit of the curve's evaluation")
       ->check(omla::cli::AtLeast(1));
-  cmd->add_option("--jitter", o->jitter, "colour jitter (brightness, contrast, saturation)")->check(omla::cli::Between(0, 1));
-  cmd->add_option("--shift", o->shift, "random shift in pixels (pad + crop; below the image size)")->check(omla::cli::AtLeast(0));
+  cmd->add_option("--jitter", o->jitter, "colour jitter (brightness, contrast, saturation)")
+      ->check(omla::cli::Between(0, 1));
+  cmd->add_option("--shift", o->shift, "random shift in pixels (pad + crop; below the image size)")
+      ->check(omla::cli::AtLeast(0));
   cmd->add_option("--cameras", o->cameras, "camera columns, in the policy's camera order");
   cmd->add_option("--proprio", o->proprio, "proprio columns, concatenated");
   cmd->add_option("--text-encoder", o->text.kind, "task embeddings: hashed or torchscript");
@@ -74,23 +83,26 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_option("--text-seed", o->text.seed, "seed of the hashed text encoder");
   cmd->add_option("--save-every", o->save_every, "also write <out>.step_<n>.safetensors every n steps (0 = no)");
   auto overwrite = std::make_shared<bool>(false);
-  cmd->add_flag("--overwrite", *overwrite, "start afresh: delete the run in <out>.run/ (another run's settings) and the base at --out");
+  cmd->add_flag("--overwrite", *overwrite,
+                "start afresh: delete the run in <out>.run/ (another run's settings) and the base at --out");
   omla::cli::add_run_flags(cmd, o->run);
   omla::cli::add_config_flag(cmd);
   cmd->callback([o, cmd, curve, overwrite, tasks] {
     o->tasks = omla::cli::task_indices(*tasks, "--tasks");
     omla::cli::print_resolved_config(cmd);
     // outputs checked before any work: a folder at --out, or a file another run wrote, fails now, not after training
-    OMLA_CHECK(!std::filesystem::is_directory(o->out), "--out", o->out << " is a folder; --out names the base checkpoint file to write");
+    OMLA_CHECK(!std::filesystem::is_directory(o->out), "--out",
+               o->out << " is a folder; --out names the base checkpoint file to write");
     omla::check_can_create(o->out, "the base checkpoint");
     auto layout = omla::pretrain_layout(o->out);
     // rank 0 (or a run alone) owns the folder: the other ranks of a data-parallel run write nothing there
     std::optional<omla::RunFolder> folder;
     if (omla::train::Distributed::lead_from_env()) {
-      folder.emplace(layout.dir(), "config.toml", omla::cli::resolved_config(cmd), *overwrite, omla::cli::kResumeMayChange,
-                     std::vector<std::string>{o->out}, omla::cli::given_settings(cmd));
-      OMLA_CHECK(folder->resumed() || !omla::path_exists(o->out), "--out",
-                 o->out << " exists and was not written by this run: choose another --out, or --overwrite to replace it");
+      folder.emplace(layout.dir(), "config.toml", omla::cli::resolved_config(cmd), *overwrite,
+                     omla::cli::kResumeMayChange, std::vector<std::string>{o->out}, omla::cli::given_settings(cmd));
+      OMLA_CHECK(
+          folder->resumed() || !omla::path_exists(o->out), "--out",
+          o->out << " exists and was not written by this run: choose another --out, or --overwrite to replace it");
     }
     omla::train::PretrainHooks hooks;
     if (o->eval_every > 0) {
@@ -98,7 +110,8 @@ OMLA_VERB(pretrain, 60) {
       auto store = omla::formats::EpisodeStore::open(o->store);
       std::vector<int> tasks;
       for (auto t : o->tasks) {
-        OMLA_CHECK(t < int64_t(store->tasks().size()), "--tasks", "task " << t + 1 << " is not in the store (it has " << store->tasks().size() << ")");
+        OMLA_CHECK(t < int64_t(store->tasks().size()), "--tasks",
+                   "task " << t + 1 << " is not in the store (it has " << store->tasks().size() << ")");
         tasks.push_back(omla::eval::suite_task_of(curve->suite, store->tasks()[size_t(t)]));
       }
       omla::eval::RolloutOptions ro;
@@ -119,7 +132,8 @@ OMLA_VERB(pretrain, 60) {
       return;
     }
     std::cout << "base     : " << o->out << " (" << r.checksum.substr(0, 12) << ")\n"
-              << "steps    : " << r.steps << " in " << omla::humanize_seconds(r.seconds) << ", final loss " << r.final_loss << "\n"
+              << "steps    : " << r.steps << " in " << omla::humanize_seconds(r.seconds) << ", final loss "
+              << r.final_loss << "\n"
               << "frames   : " << r.frames << " distinct frames encoded (" << (r.seconds > 0 ? r.frames / r.seconds : 0)
               << " frames/s), " << r.window_steps << " window steps\n";
   });

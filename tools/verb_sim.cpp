@@ -50,8 +50,8 @@ OMLA_VERB(sim, 30) {
   info->callback([flags] {
     const auto& suite = sim::get_suite(flags->suite);
     std::printf("suite   : %s\nobjects : %zu (%d per scene)\ntasks   : %zu (1-%d pretrain, %d-%zu adapt)\n\n",
-                suite.name.c_str(), suite.objects.size(), suite.objects_per_scene, suite.tasks.size(), suite.pretrain_tasks,
-                suite.pretrain_tasks + 1, suite.tasks.size());
+                suite.name.c_str(), suite.objects.size(), suite.objects_per_scene, suite.tasks.size(),
+                suite.pretrain_tasks, suite.pretrain_tasks + 1, suite.tasks.size());
     for (auto& t : suite.tasks)
       std::printf("%2d  %-8s %s\n    %s\n", t.index + 1, t.index < suite.pretrain_tasks ? "pretrain" : "adapt",
                   t.instruction.c_str(), t.name.c_str());
@@ -65,18 +65,23 @@ OMLA_VERB(sim, 30) {
   rec->add_option("--demos", flags->record.demos, "successful demos per task");
   rec->add_option("--out", flags->out, "output folder (<task_name>_demo.hdf5 per task)")->required();
   rec->add_option("--first-seed", flags->record.first_seed, "first training seed (seeds >= 2^40 are evaluation seeds)");
-  rec->add_option("--threads", flags->record.threads, "worker threads, one env each (0 = all cores)")->check(omla::cli::Between(0, 256));
+  rec->add_option("--threads", flags->record.threads, "worker threads, one env each (0 = all cores)")
+      ->check(omla::cli::Between(0, 256));
   rec->add_option("--gzip", flags->record.gzip, "gzip level 0-9 of the image datasets");
-  rec->add_option("--max-failures", flags->record.max_failures, "give up after this many expert failures (0 = demos/2 + 10)");
-  omla::cli::add_bool_flag(rec, "depth", flags->record.env.depth, "also store agentview_depth and eye_in_hand_depth (metres)");
-  rec->add_option("--bag", flags->bag_dir, "also export each demo as a RealSense-layout .bag + robot-log .csv here (implies --depth)");
+  rec->add_option("--max-failures", flags->record.max_failures,
+                  "give up after this many expert failures (0 = demos/2 + 10)");
+  omla::cli::add_bool_flag(rec, "depth", flags->record.env.depth,
+                           "also store agentview_depth and eye_in_hand_depth (metres)");
+  rec->add_option("--bag", flags->bag_dir,
+                  "also export each demo as a RealSense-layout .bag + robot-log .csv here (implies --depth)");
   add_env_flags(rec, flags->record.env);
   rec->callback([flags, rec] {
     const auto& suite = sim::get_suite(flags->suite);
     auto tasks = sim::parse_task_list(suite, flags->tasks);
     if (!flags->bag_dir.empty()) {
       // the bags hold depth: turned on before the settings are saved, so the saved file says so
-      OMLA_CHECK(flags->record.env.depth || rec->count("--depth") == 0, "--no-depth", "--bag exports depth: drop --no-depth");
+      OMLA_CHECK(flags->record.env.depth || rec->count("--depth") == 0, "--no-depth",
+                 "--bag exports depth: drop --no-depth");
       cli::imply_setting(rec, "--depth", "true");
     }
     cli::print_resolved_config(rec);
@@ -124,12 +129,14 @@ OMLA_VERB(sim, 30) {
   });
 
   // omla sim rollout: the expert on evaluation seeds (a check of the suite, and the upper bound for policies)
-  auto* roll = sim->add_subcommand("rollout", "run the scripted expert on evaluation seeds and print its success per task");
+  auto* roll =
+      sim->add_subcommand("rollout", "run the scripted expert on evaluation seeds and print its success per task");
   cli::add_config_flag(roll);
   roll->add_option("--suite", flags->suite, "suite: tabletop-object or tabletop-spatial");
   roll->add_option("--tasks", flags->tasks, "tasks: all, pretrain, adapt, 1-5, 1,3,7 or task names");
   roll->add_option("--episodes", flags->episodes, "evaluation episodes per task (eval seeds 0..n-1)");
-  roll->add_option("--threads", flags->record.threads, "worker threads, one env each (0 = all cores)")->check(omla::cli::Between(0, 256));
+  roll->add_option("--threads", flags->record.threads, "worker threads, one env each (0 = all cores)")
+      ->check(omla::cli::Between(0, 256));
   add_env_flags(roll, flags->record.env);
   roll->callback([flags, roll] {
     const auto& suite = sim::get_suite(flags->suite);

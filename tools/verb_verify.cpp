@@ -7,7 +7,8 @@
 #include "tools/cli.h"
 
 OMLA_VERB(verify, 12) {
-  auto* cmd = app.add_subcommand("verify", "check every chunk of a store against what its commits wrote (sizes, CRC-32, decoding, finite values)");
+  auto* cmd = app.add_subcommand(
+      "verify", "check every chunk of a store against what its commits wrote (sizes, CRC-32, decoding, finite values)");
   struct Args {
     std::string store;
     int threads = 2;
@@ -21,8 +22,9 @@ OMLA_VERB(verify, 12) {
     auto r = omla::formats::verify_store(a->store, a->threads);
     for (auto& n : r.notes) std::cerr << "omla: note: " << n << "\n";
     for (auto& p : r.problems) std::cout << "damaged: " << p << "\n";
-    std::cout << a->store << ": " << r.arrays << " arrays, " << r.chunks << " chunks, " << r.bytes / 1e6 << " MB checked, "
-              << r.problems.size() << (r.problems.size() == 1 ? " problem\n" : " problems\n");
-    OMLA_CHECK(r.problems.empty(), a->store, "the store is damaged: " << r.problems.size() << " problems (listed above)");
+    std::cout << a->store << ": " << r.arrays << " arrays, " << r.chunks << " chunks, " << r.bytes / 1e6
+              << " MB checked, " << r.problems.size() << (r.problems.size() == 1 ? " problem\n" : " problems\n");
+    OMLA_CHECK(r.problems.empty(), a->store,
+               "the store is damaged: " << r.problems.size() << " problems (listed above)");
   });
 }

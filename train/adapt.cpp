@@ -34,8 +34,14 @@ std::string fingerprint(const AdaptOptions& o) {
 }  // namespace
 
 nlohmann::json AdaptRun::counters(int64_t ki, const std::string& phase, int64_t step) const {
-  return {{"kind", "adapt"}, {"fingerprint", fingerprint_}, {"task_index", ki}, {"phase", phase}, {"step", step},
-          {"global_step", global_step_}, {"metrics_bytes", metrics_->bytes()}, {"tasks_done", tasks_done_}};
+  return {{"kind", "adapt"},
+          {"fingerprint", fingerprint_},
+          {"task_index", ki},
+          {"phase", phase},
+          {"step", step},
+          {"global_step", global_step_},
+          {"metrics_bytes", metrics_->bytes()},
+          {"tasks_done", tasks_done_}};
 }
 
 void AdaptRun::save(const nlohmann::json& c, const std::vector<torch::optim::Optimizer*>& opts, bool with_adapter) {
@@ -45,8 +51,10 @@ void AdaptRun::save(const nlohmann::json& c, const std::vector<torch::optim::Opt
   s.counters["optimizers"] = opts.size();
   if (adapters_ && with_adapter) {
     s.counters["has_adapter"] = true;
-    for (size_t i = 0; i < adapter_.params().size(); ++i) s.tensors.emplace_back("adapter." + std::to_string(i), adapter_.params()[i]);
-    for (size_t i = 0; i < inner_lrs_.size(); ++i) s.tensors.emplace_back("inner_lr." + std::to_string(i), inner_lrs_[i]);
+    for (size_t i = 0; i < adapter_.params().size(); ++i)
+      s.tensors.emplace_back("adapter." + std::to_string(i), adapter_.params()[i]);
+    for (size_t i = 0; i < inner_lrs_.size(); ++i)
+      s.tensors.emplace_back("inner_lr." + std::to_string(i), inner_lrs_[i]);
   } else {
     s.tensors = base_->state();
   }
@@ -55,11 +63,22 @@ void AdaptRun::save(const nlohmann::json& c, const std::vector<torch::optim::Opt
 
 void AdaptRun::write_run_json() const {
   if (!lead_) return;
-  nlohmann::json run = {{"omla_version", version()}, {"git", git_version()}, {"kind", "adapt"}, {"method", o_.method},
-                        {"seed", o_.run.seed}, {"tasks", o_.tasks}, {"pretrain_tasks", o_.pretrain_tasks},
-                        {"store", o_.store}, {"base", o_.base}, {"base_checksum", base_checksum_},
-                        {"encoder", encoder_id_}, {"demos", o_.demos}, {"world_size", world_},
-                        {"writes_adapters", adapters_}, {"tasks_done", tasks_done_}, {"options", o_.to_json()}};
+  nlohmann::json run = {{"omla_version", version()},
+                        {"git", git_version()},
+                        {"kind", "adapt"},
+                        {"method", o_.method},
+                        {"seed", o_.run.seed},
+                        {"tasks", o_.tasks},
+                        {"pretrain_tasks", o_.pretrain_tasks},
+                        {"store", o_.store},
+                        {"base", o_.base},
+                        {"base_checksum", base_checksum_},
+                        {"encoder", encoder_id_},
+                        {"demos", o_.demos},
+                        {"world_size", world_},
+                        {"writes_adapters", adapters_},
+                        {"tasks_done", tasks_done_},
+                        {"options", o_.to_json()}};
   write_file_atomic(layout_.run_json(), run.dump(2) + "\n");
 }
 
@@ -109,7 +128,8 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
       return false;
     }
     const int64_t epoch = s / spe, pos = s % spe;
-    if (epoch != order_epoch) order = sampler.epoch_order(mix64(o_.run.seed ^ mix64(uint64_t(task))), order_epoch = epoch);
+    if (epoch != order_epoch)
+      order = sampler.epoch_order(mix64(o_.run.seed ^ mix64(uint64_t(task))), order_epoch = epoch);
     std::vector<formats::Window> global;
     for (int64_t i = pos * B; i < std::min(N, (pos + 1) * B); ++i) global.push_back(sampler.window(order[size_t(i)]));
     method_->add_to_batch(*this, task, s, global);
@@ -135,9 +155,11 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
         auto b = images_->batch(global.data() + b0, b1 - b0);
         Rng rng(o_.run.seed, stream_id(Stream::kFinetuneAugment, {uint64_t(task), uint64_t(s), uint64_t(rank_)}));
         torch::Tensor visual;  // (N, F)
-        auto g = forward_images(*base_, b, &aug, rng, o_.goal_loss > 0 ? &visual : nullptr, adapters_ ? &adapter_ : nullptr);
+        auto g =
+            forward_images(*base_, b, &aug, rng, o_.goal_loss > 0 ? &visual : nullptr, adapters_ ? &adapter_ : nullptr);
         loss = model::bc_loss(g, b.actions.to(device_), b.pad.to(device_));
-        if (auto goal_mse = o_.goal_loss > 0 ? grasp_point_loss(*base_, b, visual) : torch::Tensor(); goal_mse.defined()) {
+        if (auto goal_mse = o_.goal_loss > 0 ? grasp_point_loss(*base_, b, visual) : torch::Tensor();
+            goal_mse.defined()) {
           goal_value = goal_mse.item<double>();
           loss = loss + o_.goal_loss * goal_mse;
         }
@@ -158,12 +180,19 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
     progress.advance();
     if ((s + 1) % o_.run.log_every == 0 || s + 1 == total) {
       double dt = seconds_since(t_log);
-      metrics_->write({{"task", task}, {"phase", "finetune"}, {"step", s + 1}, {"global_step", global_step_},
-                       {"epoch", epoch + 1}, {"loss", r.loss}, {"goal_mse", goal_value}, {"grad_norm", r.grad_norm}, {"lr", lr},
+      metrics_->write({{"task", task},
+                       {"phase", "finetune"},
+                       {"step", s + 1},
+                       {"global_step", global_step_},
+                       {"epoch", epoch + 1},
+                       {"loss", r.loss},
+                       {"goal_mse", goal_value},
+                       {"grad_norm", r.grad_norm},
+                       {"lr", lr},
                        {"samples_per_s", dt > 0 ? log_n / dt : 0.0}});
       char note[160];
-      std::snprintf(note, sizeof note, "ep:%lld loss:%.3f grdn:%.2f lr:%.1e smpl/s:%.0f", (long long)(epoch + 1), r.loss,
-                    r.grad_norm, lr, dt > 0 ? log_n / dt : 0.0);
+      std::snprintf(note, sizeof note, "ep:%lld loss:%.3f grdn:%.2f lr:%.1e smpl/s:%.0f", (long long)(epoch + 1),
+                    r.loss, r.grad_norm, lr, dt > 0 ? log_n / dt : 0.0);
       progress.set_note(note);
       t_log = Clock::now();
       log_n = 0;
@@ -201,9 +230,9 @@ AdaptReport AdaptRun::run() {
   const double lr0 = finetune_lr(o.optim, adapters_);
   OMLA_CHECK(std::isfinite(o.optim.lr) && o.optim.lr >= 0, "--lr", "must be a finite rate >= 0, got " << o.optim.lr);
   OMLA_CHECK(!o.optim.cosine || o.optim.lr_min <= lr0, "--lr-min",
-             "the cosine schedule ends at --lr-min " << o.optim.lr_min << ", above "
-                                                     << (o.optim.lr > 0 ? "--lr " : "the method's rate (--lr 0) ") << lr0
-                                                     << " (it would rise)");
+             "the cosine schedule ends at --lr-min "
+                 << o.optim.lr_min << ", above " << (o.optim.lr > 0 ? "--lr " : "the method's rate (--lr 0) ") << lr0
+                 << " (it would rise)");
   fingerprint_ = fingerprint(o);
   set_torch_threads(o.run.threads);
   dist_ = Distributed::from_env();
@@ -231,23 +260,26 @@ AdaptReport AdaptRun::run() {
     f_ve_->data = std::move(cache.f_ve);
     f_ve_->source = o.store + "/features/" + encoder_id_ + "/f_ve";
     if (need_cache)
-      cached_ = std::make_unique<CachedData>(*store_, std::move(cache), store_task_embeddings(*store_, text), cfg.history,
-                                             cfg.chunk, base_->dtype(), device_);
+      cached_ = std::make_unique<CachedData>(*store_, std::move(cache), store_task_embeddings(*store_, text),
+                                             cfg.history, cfg.chunk, base_->dtype(), device_);
   }
   if (!uses_cache()) {
-    images_ = std::make_unique<ImageData>(*store_, o.cameras, o.proprio, store_task_embeddings(*store_, text), cfg.history,
-                                          cfg.chunk, cfg.image_size, cfg.proprio_dim);
+    images_ = std::make_unique<ImageData>(*store_, o.cameras, o.proprio, store_task_embeddings(*store_, text),
+                                          cfg.history, cfg.chunk, cfg.image_size, cfg.proprio_dim);
     OMLA_CHECK(o.goal_loss >= 0, "--goal-loss", "the grasp-point loss weight must be at least 0, got " << o.goal_loss);
     if (o.goal_loss > 0) {
-      OMLA_CHECK(cfg.goal_head, "--goal-loss", "the base " << o.base << " has no grasp-point head (pretrain it with --goal-loss)");
+      OMLA_CHECK(cfg.goal_head, "--goal-loss",
+                 "the base " << o.base << " has no grasp-point head (pretrain it with --goal-loss)");
       // standardised as pretraining did: over the pretraining tasks' episodes (the adaptation tasks' without them)
       std::vector<int64_t> episodes;
       for (auto t : o.pretrain_tasks.empty() ? o.tasks : o.pretrain_tasks)
-        for (auto e : task_episodes(*store_, t, o.pretrain_tasks.empty() ? o.demos : o.pretrain_demos)) episodes.push_back(e);
+        for (auto e : task_episodes(*store_, t, o.pretrain_tasks.empty() ? o.demos : o.pretrain_demos))
+          episodes.push_back(e);
       enable_grasp_goals(*images_, *store_, base_->action_spec(), o.goal_key, episodes);
     }
   } else {
-    OMLA_CHECK(o.goal_loss == 0, "--goal-loss", "the grasp-point loss trains the visual features: use it with --scope all");
+    OMLA_CHECK(o.goal_loss == 0, "--goal-loss",
+               "the grasp-point loss trains the visual features: use it with --scope all");
   }
   method_->prepare(*this);
   for (auto t : o.pretrain_tasks) D_[t] = task_episodes(*store_, t, o.pretrain_demos);
@@ -266,8 +298,9 @@ AdaptReport AdaptRun::run() {
   bool has_opt = false, has_adapter = false;
   if (load_state(layout_.state_file(), resume_)) {
     auto& c = resume_.counters;
-    OMLA_CHECK(c.value("kind", "") == "adapt" && c.value("fingerprint", "") == fingerprint_, layout_.state_file(),
-               "this run folder holds the state of a run with other settings; use another --out or delete " << layout_.dir());
+    OMLA_CHECK(
+        c.value("kind", "") == "adapt" && c.value("fingerprint", "") == fingerprint_, layout_.state_file(),
+        "this run folder holds the state of a run with other settings; use another --out or delete " << layout_.dir());
     ki0 = c.value("task_index", int64_t(0));
     phase0 = c.value("phase", phase0);
     step0 = c.value("step", int64_t(0));
@@ -292,12 +325,14 @@ AdaptReport AdaptRun::run() {
     const int64_t task = o.tasks[size_t(ki)];
     const bool here = ki == ki0;
     if (adapters_) {
-      adapter_ = base_->new_adapter(adapter_lora_options(o, *base_->frame()), mix64(o.run.seed ^ mix64(uint64_t(task) + 11)));
+      adapter_ =
+          base_->new_adapter(adapter_lora_options(o, *base_->frame()), mix64(o.run.seed ^ mix64(uint64_t(task) + 11)));
       OMLA_CHECK(!adapter_.adapts_frame() || !uses_cache(), "--targets",
                  "film and visual_out adapt the per-frame part, which trains from images: add --scope all");
       inner_lrs_.clear();
       for (size_t i = 0; i < adapter_.params().size(); ++i)
-        inner_lrs_.push_back(torch::full({}, o.meta.inner_lr, base_->sequence()->tensor_options()).set_requires_grad(o.meta.learn_inner_lr));
+        inner_lrs_.push_back(torch::full({}, o.meta.inner_lr, base_->sequence()->tensor_options())
+                                 .set_requires_grad(o.meta.learn_inner_lr));
       if (here && has_adapter) {
         torch::NoGradGuard ng;
         for (size_t i = 0; i < adapter_.params().size(); ++i)

@@ -37,7 +37,8 @@ class AdaptRun {
   }
   // the counters a checkpoint records: task index ki of options.tasks, its phase and step
   nlohmann::json counters(int64_t ki, const std::string& phase, int64_t step) const;
-  void save(const nlohmann::json& counters, const std::vector<torch::optim::Optimizer*>& opts, bool with_adapter = true);
+  void save(const nlohmann::json& counters, const std::vector<torch::optim::Optimizer*>& opts,
+            bool with_adapter = true);
   bool stop_now() const { return o_.run.stop_after_steps > 0 && report_.steps >= o_.run.stop_after_steps; }
   void write_epoch_file(int64_t task, const std::string& path);
 

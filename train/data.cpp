@@ -25,8 +25,9 @@ std::vector<int64_t> task_episodes(const formats::EpisodeStore& store, int64_t t
   }
   std::sort(eps.begin(), eps.end());
   if (n > 0) {
-    OMLA_CHECK(int64_t(eps.size()) >= n, "--demos",
-               "task " << task + 1 << " has " << eps.size() << " training episodes, fewer than the " << n << " asked for");
+    OMLA_CHECK(
+        int64_t(eps.size()) >= n, "--demos",
+        "task " << task + 1 << " has " << eps.size() << " training episodes, fewer than the " << n << " asked for");
     eps.resize(size_t(n));
   }
   OMLA_CHECK(!eps.empty(), "--tasks", "task " << task + 1 << " has no training episodes in " << store.path());
@@ -41,8 +42,9 @@ formats::WindowSpec training_window_spec(int history) {
   return s;
 }
 
-std::vector<formats::Window> replay_buffer(const formats::EpisodeStore& store, const std::map<int64_t, std::vector<int64_t>>& tasks,
-                                           int history, int64_t per_task) {
+std::vector<formats::Window> replay_buffer(const formats::EpisodeStore& store,
+                                           const std::map<int64_t, std::vector<int64_t>>& tasks, int history,
+                                           int64_t per_task) {
   std::vector<formats::Window> out;
   for (auto& [t, eps] : tasks) {
     formats::WindowSampler ts(training_window_spec(history), store.episode_ends(), eps);
@@ -51,11 +53,14 @@ std::vector<formats::Window> replay_buffer(const formats::EpisodeStore& store, c
   return out;
 }
 
-int64_t Batch::real_steps() const { return pad.defined() ? pad.sum().item<int64_t>() : tokens.size(0) * tokens.size(1); }
+int64_t Batch::real_steps() const {
+  return pad.defined() ? pad.sum().item<int64_t>() : tokens.size(0) * tokens.size(1);
+}
 
 model::TextEncoderOptions cache_text_encoder(const features::FeatureCache& cache) {
   auto pre = cache.attrs.value("preprocessing", nlohmann::json::object());
-  OMLA_CHECK(pre.contains("text_encoder"), "features/" + cache.encoder_id, "the cache does not record its text encoder");
+  OMLA_CHECK(pre.contains("text_encoder"), "features/" + cache.encoder_id,
+             "the cache does not record its text encoder");
   return model::TextEncoderOptions::from_json(pre["text_encoder"]);
 }
 
@@ -135,8 +140,9 @@ Batch CachedData::batch(const formats::Window* w, int64_t n) const {
   return b;
 }
 
-ImageData::ImageData(const formats::EpisodeStore& store, std::vector<std::string> cameras, std::vector<std::string> proprio,
-                     torch::Tensor task_embeddings, int history, int chunk, int image_size, int proprio_dim)
+ImageData::ImageData(const formats::EpisodeStore& store, std::vector<std::string> cameras,
+                     std::vector<std::string> proprio, torch::Tensor task_embeddings, int history, int chunk,
+                     int image_size, int proprio_dim)
     : store_(store),
       cameras_(std::move(cameras)),
       all_(training_window_spec(history), store.episode_ends()),
@@ -193,11 +199,14 @@ std::pair<std::vector<float>, std::vector<float>> ImageData::proprio_stats(const
   return {mean, sd};
 }
 
-int64_t ImageData::use_grasp_goals(const std::string& position_key, int gripper_dim, const std::vector<int64_t>& episodes) {
+int64_t ImageData::use_grasp_goals(const std::string& position_key, int gripper_dim,
+                                   const std::vector<int64_t>& episodes) {
   int64_t pd = 0;
   auto pos = read_floats(store_, position_key, &pd);
-  OMLA_CHECK(pd >= 3, position_key, "the grasp goals need a position column of at least 3 values per step, it has " << pd);
-  OMLA_CHECK(gripper_dim >= 0 && gripper_dim < action_dim_ / chunk_, "action", "no gripper dimension " << gripper_dim << " in the actions");
+  OMLA_CHECK(pd >= 3, position_key,
+             "the grasp goals need a position column of at least 3 values per step, it has " << pd);
+  OMLA_CHECK(gripper_dim >= 0 && gripper_dim < action_dim_ / chunk_, "action",
+             "no gripper dimension " << gripper_dim << " in the actions");
   const int64_t N = store_.num_steps();
   goals_.assign(size_t(N * 3), 0.f);
   goal_valid_.assign(size_t(N), 0);
@@ -228,7 +237,8 @@ int64_t ImageData::use_grasp_goals(const std::string& position_key, int gripper_
   float mean[3], inv_std[3];
   for (int k = 0; k < 3; ++k) {
     mean[k] = float(sum[k] / double(count));
-    inv_std[k] = float(1.0 / std::max(1e-3, std::sqrt(std::max(0.0, sq[k] / double(count) - double(mean[k]) * mean[k]))));
+    inv_std[k] =
+        float(1.0 / std::max(1e-3, std::sqrt(std::max(0.0, sq[k] / double(count) - double(mean[k]) * mean[k]))));
   }
   for (int64_t r = 0; r < N; ++r)
     for (int k = 0; k < 3; ++k) goals_[size_t(r * 3 + k)] = (goals_[size_t(r * 3 + k)] - mean[k]) * inv_std[k];
@@ -270,7 +280,8 @@ ImageBatch ImageData::batch(const formats::Window* w, int64_t n) const {
   for (int64_t i = 0; i < n; ++i)
     for (int64_t t = 0; t < C; ++t) row_task[rows[size_t(i * C + t)]] = store_.episode_task(w[i].episode);
   for (int64_t k = 0; k < N; ++k) {
-    std::copy_n(proprio_.data() + uniq[size_t(k)] * proprio_dim_, proprio_dim_, b.proprio.data_ptr<float>() + k * proprio_dim_);
+    std::copy_n(proprio_.data() + uniq[size_t(k)] * proprio_dim_, proprio_dim_,
+                b.proprio.data_ptr<float>() + k * proprio_dim_);
     frame_task_idx[k] = row_task[uniq[size_t(k)]];
   }
   b.frame_task = task_embeddings_.index_select(0, frame_task_idx);
@@ -294,8 +305,8 @@ ImageBatch ImageData::batch(const formats::Window* w, int64_t n) const {
   return b;
 }
 
-features::FeatureCache encode_episodes(model::Policy& policy, const formats::EpisodeStore& store, const ImageData& frames,
-                                       const std::vector<int64_t>& episodes, int64_t batch) {
+features::FeatureCache encode_episodes(model::Policy& policy, const formats::EpisodeStore& store,
+                                       const ImageData& frames, const std::vector<int64_t>& episodes, int64_t batch) {
   OMLA_CHECK(frames.windows().spec().length == 1, "frames", "encode_episodes reads single frames (history 1)");
   OMLA_CHECK(batch > 0, "batch", "batch must be positive");
   const auto& cfg = policy.config();
@@ -319,7 +330,9 @@ features::FeatureCache encode_episodes(model::Policy& policy, const formats::Epi
     std::vector<torch::Tensor> cams;
     for (size_t c = 0; c < b.images.size(); ++c)
       cams.push_back(model::prepare_images(b.images[c], cfg.image_size, opts, "camera " + std::to_string(c)));
-    auto tok = policy.encode_frames(cams, b.proprio.to(opts), b.frame_task.to(opts)).tokens.to(torch::kCPU, torch::kFloat32).contiguous();
+    auto tok = policy.encode_frames(cams, b.proprio.to(opts), b.frame_task.to(opts))
+                   .tokens.to(torch::kCPU, torch::kFloat32)
+                   .contiguous();
     // distinct frames come sorted by row: window k's frame is frame_index[k]
     const int64_t* fi = b.frame_index.data_ptr<int64_t>();
     for (size_t k = 0; k < w.size(); ++k)
@@ -337,8 +350,8 @@ features::FeatureCache encode_episodes(model::Policy& policy, const formats::Epi
   return cache;
 }
 
-model::GmmParams forward_images(model::Policy& policy, const ImageBatch& b, const model::AugmentOptions* augment, Rng& rng,
-                                torch::Tensor* visual, const model::Adapter* adapter) {
+model::GmmParams forward_images(model::Policy& policy, const ImageBatch& b, const model::AugmentOptions* augment,
+                                Rng& rng, torch::Tensor* visual, const model::Adapter* adapter) {
   const auto& cfg = policy.config();
   auto opts = policy.frame()->tensor_options();
   std::vector<torch::Tensor> cams;
@@ -352,7 +365,8 @@ model::GmmParams forward_images(model::Policy& policy, const ImageBatch& b, cons
   if (visual) *visual = f.visual;
   auto tokens = f.tokens.index_select(0, b.frame_index.to(opts.device()))
                     .view({b.windows, b.steps, cfg.frame_tokens(), cfg.embed});
-  if (adapter) return policy.forward_tokens(tokens, b.task.to(opts), b.pad.to(opts.device()), *adapter, adapter->params());
+  if (adapter)
+    return policy.forward_tokens(tokens, b.task.to(opts), b.pad.to(opts.device()), *adapter, adapter->params());
   return policy.sequence()->forward(tokens, b.task.to(opts), b.pad.to(opts.device()), nullptr);
 }
 
@@ -361,7 +375,8 @@ int64_t enable_grasp_goals(ImageData& data, const formats::EpisodeStore& store, 
   // the visual features learn where the instructed object lies from where each demo grasped: a dense,
   // noiseless target at every frame of the approach, where the actions say only which way to move
   auto binary = spec.dims(model::ActionSpec::kBinary);
-  OMLA_CHECK(!binary.empty(), "--goal-loss", "the grasp points need a gripper action (a binary dimension); the actions have none");
+  OMLA_CHECK(!binary.empty(), "--goal-loss",
+             "the grasp points need a gripper action (a binary dimension); the actions have none");
   OMLA_CHECK(store.spec().find(goal_key) != nullptr, "--goal-key",
              "the store has no column '" << goal_key << "' for the grasp points (use --goal-loss 0)");
   return data.use_grasp_goals(goal_key, int(binary.back()), episodes);

@@ -28,8 +28,9 @@ formats::WindowSpec training_window_spec(int history);
 
 // ER's replay memory: the first `per_task` windows (in the sampler's (episode, start) order) of each task's
 // episodes, tasks in map order.
-std::vector<formats::Window> replay_buffer(const formats::EpisodeStore& store, const std::map<int64_t, std::vector<int64_t>>& tasks,
-                                           int history, int64_t per_task);
+std::vector<formats::Window> replay_buffer(const formats::EpisodeStore& store,
+                                           const std::map<int64_t, std::vector<int64_t>>& tasks, int history,
+                                           int64_t per_task);
 
 // A batch of windows for the sequence part.
 struct Batch {
@@ -42,15 +43,16 @@ struct Batch {
 };
 
 // Task embeddings of every store task, with the text encoder recorded in a feature cache (or given).
-torch::Tensor store_task_embeddings(const formats::EpisodeStore& store, const model::TextEncoderOptions& text); // (tasks, E)
+torch::Tensor store_task_embeddings(const formats::EpisodeStore& store,
+                                    const model::TextEncoderOptions& text);  // (tasks, E)
 model::TextEncoderOptions cache_text_encoder(const features::FeatureCache& cache);
 
 // The cache's tokens, the store's actions and the task embeddings, in memory; windows -> batches.
 class CachedData {
  public:
   // `chunk`: each step's target is its action and the next chunk - 1 of its episode (model::chunk_actions)
-  CachedData(const formats::EpisodeStore& store, features::FeatureCache cache, torch::Tensor task_embeddings, int history,
-             int chunk, torch::Dtype dtype, torch::Device device);
+  CachedData(const formats::EpisodeStore& store, features::FeatureCache cache, torch::Tensor task_embeddings,
+             int history, int chunk, torch::Dtype dtype, torch::Device device);
   const formats::WindowSampler& windows() const { return all_; }  // every store episode (for gather)
   const features::FeatureCache& cache() const { return cache_; }
   // The batch of `windows` on the device, in the model's dtype.
@@ -62,7 +64,7 @@ class CachedData {
   const formats::EpisodeStore& store_;
   features::FeatureCache cache_;
   formats::WindowSampler all_;
-  std::vector<float> actions_;     // (steps, chunk * A)
+  std::vector<float> actions_;         // (steps, chunk * A)
   std::vector<int64_t> episode_task_;  // (episodes,)
   int64_t action_dim_ = 0;
   torch::Tensor task_embeddings_;  // (tasks, E)
@@ -102,10 +104,10 @@ class ImageData {
   const formats::EpisodeStore& store_;
   std::vector<std::string> cameras_;
   formats::WindowSampler all_;
-  std::vector<float> proprio_;  // (steps, P)
-  std::vector<float> actions_;  // (steps, chunk * A): a step's own action first
-  std::vector<float> goals_;    // (steps, 3) standardised grasp points, empty without use_grasp_goals
-  std::vector<uint8_t> goal_valid_;  // (steps,)
+  std::vector<float> proprio_;                // (steps, P)
+  std::vector<float> actions_;                // (steps, chunk * A): a step's own action first
+  std::vector<float> goals_;                  // (steps, 3) standardised grasp points, empty without use_grasp_goals
+  std::vector<uint8_t> goal_valid_;           // (steps,)
   int64_t proprio_dim_ = 0, action_dim_ = 0;  // action_dim_: chunk * A
   int64_t chunk_ = 1;
   int image_size_;
@@ -115,8 +117,8 @@ class ImageData {
 // The per-frame part's tokens of every step of `episodes` (eval mode, no augmentation), as an in-memory cache
 // covering the whole store (other rows zero): what phase 2 of pretraining trains the sequence part on.
 // `frames` must be built with history 1.
-features::FeatureCache encode_episodes(model::Policy& policy, const formats::EpisodeStore& store, const ImageData& frames,
-                                       const std::vector<int64_t>& episodes, int64_t batch);
+features::FeatureCache encode_episodes(model::Policy& policy, const formats::EpisodeStore& store,
+                                       const ImageData& frames, const std::vector<int64_t>& episodes, int64_t batch);
 
 // The whole policy on an image batch: augment (when `augment`), encode the distinct frames once, then the
 // sequence part on the windows. Returns GMM params (B, C, K, A); `visual`, when given, receives the distinct

@@ -38,7 +38,8 @@ void set_torch_threads(int threads) {
   set_blas_threads(threads);
 }
 
-void save_state(const std::string& path, const ResumeState& state, const std::vector<torch::optim::Optimizer*>& optimizers) {
+void save_state(const std::string& path, const ResumeState& state,
+                const std::vector<torch::optim::Optimizer*>& optimizers) {
   torch::serialize::OutputArchive a;
   a.write("counters", c10::IValue(state.counters.dump()));
   std::vector<std::string> names;
@@ -101,7 +102,8 @@ const torch::Tensor& find_tensor(const ResumeState& s, const std::string& name, 
 
 MetricsLog::MetricsLog(const std::string& path, bool enabled, int64_t keep_bytes) {
   if (!enabled) return;
-  if (path_exists(path) && int64_t(file_size(path)) > keep_bytes) std::filesystem::resize_file(path, uint64_t(keep_bytes));
+  if (path_exists(path) && int64_t(file_size(path)) > keep_bytes)
+    std::filesystem::resize_file(path, uint64_t(keep_bytes));
   // the kept part ends at a whole line: a line cut by a kill is dropped, so every line stays valid JSON
   if (keep_bytes > 0 && path_exists(path)) {
     auto kept = read_file(path);
@@ -143,7 +145,8 @@ StepResult reduce_clip_check(const std::vector<torch::Tensor>& params, const tor
   }
   StepResult r;
   r.loss = loss_t.item<double>();
-  OMLA_CHECK(std::isfinite(r.loss), where, where << ": the loss is " << r.loss << " (diverged; lower the learning rate?)");
+  OMLA_CHECK(std::isfinite(r.loss), where,
+             where << ": the loss is " << r.loss << " (diverged; lower the learning rate?)");
   double sq = 0;
   for (auto& g : grads) sq += g.to(torch::kFloat64).pow(2).sum().item<double>();
   r.grad_norm = std::sqrt(sq);

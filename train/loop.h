@@ -29,7 +29,8 @@ struct ResumeState {
   nlohmann::json counters;
   model::NamedTensors tensors;
 };
-void save_state(const std::string& path, const ResumeState& state, const std::vector<torch::optim::Optimizer*>& optimizers);
+void save_state(const std::string& path, const ResumeState& state,
+                const std::vector<torch::optim::Optimizer*>& optimizers);
 // Reads counters and tensors; `optimizers_archive` keeps the file open for load_optimizers.
 bool load_state(const std::string& path, ResumeState& state);
 void load_optimizers(const std::string& path, const std::vector<torch::optim::Optimizer*>& optimizers);

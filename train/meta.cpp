@@ -14,7 +14,8 @@ MetaSampler::MetaSampler(const formats::EpisodeStore& store, std::shared_ptr<con
              "unknown anchor '" << options.anchor << "'; use feature or index");
   OMLA_CHECK(options.train_data == "anchor" || options.train_data == "trajectory", "--meta-train-data",
              "unknown meta-train data '" << options.train_data << "'; use anchor or trajectory");
-  OMLA_CHECK(options.support > 0 && options.half_window >= 0, "--meta-support", "support must be > 0, half window >= 0");
+  OMLA_CHECK(options.support > 0 && options.half_window >= 0, "--meta-support",
+             "support must be > 0, half window >= 0");
 }
 
 void MetaSampler::set_tasks(const std::map<int64_t, std::vector<int64_t>>& tasks) {
@@ -47,10 +48,8 @@ MetaDraw MetaSampler::draw(Rng& rng) {
   d.episode_val = eps[b];
   const int64_t Tj = store_.episode_length(d.episode_val), Ti = store_.episode_length(d.episode_train);
   d.query = int64_t(rng.below(uint64_t(Tj)));
-  if (options_.anchor == "feature")
-    d.anchor = table(d.task).anchor(d.episode_val, d.query, d.episode_train);
-  else
-    d.anchor = std::min(d.query, Ti - 1);
+  if (options_.anchor == "feature") d.anchor = table(d.task).anchor(d.episode_val, d.query, d.episode_train);
+  else d.anchor = std::min(d.query, Ti - 1);
   d.val = formats::Window{d.episode_val, d.query};
   if (options_.train_data == "trajectory") {
     for (int64_t s = 0; s < Ti; ++s) d.train.push_back(formats::Window{d.episode_train, s});
@@ -155,7 +154,8 @@ TaskGrad task_group(model::Policy& policy, const model::Adapter& adapter, const 
   std::vector<torch::Tensor> wrt = phi;
   bool lr_grad = !lrs.empty() && lrs[0].requires_grad();
   if (lr_grad) wrt.insert(wrt.end(), lrs.begin(), lrs.end());
-  auto g = torch::autograd::grad({lval * scale}, wrt, {}, /*retain_graph*/ false, /*create_graph*/ false, /*allow_unused*/ true);
+  auto g = torch::autograd::grad({lval * scale}, wrt, {}, /*retain_graph*/ false, /*create_graph*/ false,
+                                 /*allow_unused*/ true);
   TaskGrad r;
   r.meta = lval.item<double>() * scale;
   r.inner = inner_first * scale;

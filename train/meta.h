@@ -33,7 +33,8 @@ struct MetaDraw {
 // step uniformly, its anchor (AnchorTable over f_ve, or the same step), then the meta-train windows.
 class MetaSampler {
  public:
-  MetaSampler(const formats::EpisodeStore& store, std::shared_ptr<const index::FeatureMatrix> f_ve, const MetaOptions& options);
+  MetaSampler(const formats::EpisodeStore& store, std::shared_ptr<const index::FeatureMatrix> f_ve,
+              const MetaOptions& options);
   // D: task -> its episodes (store ids). Anchor tables are built once per task (lazily, kept).
   void set_tasks(const std::map<int64_t, std::vector<int64_t>>& tasks);
   const std::map<int64_t, std::vector<int64_t>>& tasks() const { return tasks_; }

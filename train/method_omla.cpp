@@ -40,7 +40,8 @@ bool OmlaMethod::before_task(AdaptRun& r, int64_t ki, int64_t task, int64_t star
   groups.emplace_back(phi, std::make_unique<torch::optim::AdamWOptions>(
                                torch::optim::AdamWOptions(m.outer_lr).weight_decay(m.outer_weight_decay)));
   if (m.learn_inner_lr)
-    groups.emplace_back(inner_lrs, std::make_unique<torch::optim::AdamWOptions>(torch::optim::AdamWOptions(m.outer_lr).weight_decay(0)));
+    groups.emplace_back(inner_lrs, std::make_unique<torch::optim::AdamWOptions>(
+                                       torch::optim::AdamWOptions(m.outer_lr).weight_decay(0)));
   torch::optim::AdamW opt(std::move(groups), torch::optim::AdamWOptions(m.outer_lr));
   if (load_opt) load_optimizers(r.layout_.state_file(), {&opt});
   std::vector<torch::Tensor> reduced = phi;
@@ -60,7 +61,8 @@ bool OmlaMethod::before_task(AdaptRun& r, int64_t ki, int64_t task, int64_t star
     for (int k = 0; k < m.meta_batch; ++k) draws.push_back(sampler_->draw(rng));
     auto [k0, k1] = rank_slice(m.meta_batch, r.rank_, r.world_);
     std::vector<MetaTask> tasks;
-    for (int64_t k = k0; k < k1; ++k) tasks.push_back(MetaTask{r.cached_->batch(draws[size_t(k)].train), r.cached_->batch({draws[size_t(k)].val})});
+    for (int64_t k = k0; k < k1; ++k)
+      tasks.push_back(MetaTask{r.cached_->batch(draws[size_t(k)].train), r.cached_->batch({draws[size_t(k)].val})});
     seed_torch_for_step(r.o_.run.seed, stream_id(Stream::kMetaTorch, {uint64_t(task), uint64_t(r.rank_)}), s);
     opt.zero_grad();
     auto mg = meta_gradient(*r.base_, seq_adapter, phi, inner_lrs, tasks, m, 1.0 / m.meta_batch, m.threads);
@@ -70,8 +72,8 @@ bool OmlaMethod::before_task(AdaptRun& r, int64_t ki, int64_t task, int64_t star
       for (size_t i = 0; i < mg.d_lrs.size(); ++i) inner_lrs[i].mutable_grad() = mg.d_lrs[i];
     }
     double ml = r.global_step_ == r.o_.run.inject_nan_at_step ? std::nan("") : mg.meta_loss;
-    auto step = reduce_clip_check(reduced, torch::tensor(ml, torch::kFloat64), m.grad_clip, r.o_.run.explode_grad_norm, r.dist_.get(),
-                               r.where("meta", task, s));
+    auto step = reduce_clip_check(reduced, torch::tensor(ml, torch::kFloat64), m.grad_clip, r.o_.run.explode_grad_norm,
+                                  r.dist_.get(), r.where("meta", task, s));
     opt.step();
     ++r.global_step_;
     ++r.report_.steps;
@@ -80,12 +82,19 @@ bool OmlaMethod::before_task(AdaptRun& r, int64_t ki, int64_t task, int64_t star
     if ((s + 1) % r.o_.run.log_every == 0 || s + 1 == m.iterations) {
       double dt = seconds_since(t_log), lr_mean = 0;
       for (auto& l : inner_lrs) lr_mean += l.item<double>() / double(inner_lrs.size());
-      r.metrics_->write({{"task", task}, {"phase", "meta"}, {"step", s + 1}, {"global_step", r.global_step_},
-                       {"meta_loss", step.loss}, {"inner_loss", mg.inner_loss}, {"grad_norm", step.grad_norm}, {"lr", m.outer_lr},
-                       {"inner_lr", lr_mean}, {"samples_per_s", dt > 0 ? log_n / dt : 0.0}});
+      r.metrics_->write({{"task", task},
+                         {"phase", "meta"},
+                         {"step", s + 1},
+                         {"global_step", r.global_step_},
+                         {"meta_loss", step.loss},
+                         {"inner_loss", mg.inner_loss},
+                         {"grad_norm", step.grad_norm},
+                         {"lr", m.outer_lr},
+                         {"inner_lr", lr_mean},
+                         {"samples_per_s", dt > 0 ? log_n / dt : 0.0}});
       char note[160];
-      std::snprintf(note, sizeof note, "it:%s meta-loss:%.3f grdn:%.2f alpha:%.3f tasks/s:%.1f", humanize(double(s + 1)).c_str(),
-                    step.loss, step.grad_norm, lr_mean, dt > 0 ? log_n / dt : 0.0);
+      std::snprintf(note, sizeof note, "it:%s meta-loss:%.3f grdn:%.2f alpha:%.3f tasks/s:%.1f",
+                    humanize(double(s + 1)).c_str(), step.loss, step.grad_norm, lr_mean, dt > 0 ? log_n / dt : 0.0);
       progress.set_note(note);
       t_log = std::chrono::steady_clock::now();
       log_n = 0;

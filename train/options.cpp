@@ -7,39 +7,83 @@
 namespace omla::train {
 
 nlohmann::json OptimOptions::to_json() const {
-  return {{"lr", lr}, {"lr_min", lr_min}, {"cosine", cosine}, {"weight_decay", weight_decay}, {"batch", batch}, {"grad_clip", grad_clip}};
+  return {{"lr", lr},       {"lr_min", lr_min},      {"cosine", cosine}, {"weight_decay", weight_decay},
+          {"batch", batch}, {"grad_clip", grad_clip}};
 }
 
 nlohmann::json RunOptions::to_json() const {
-  return {{"seed", seed}, {"threads", threads}, {"device", device}, {"log_every", log_every},
-          {"checkpoint_every", checkpoint_every}, {"explode_grad_norm", explode_grad_norm}};
+  return {{"seed", seed},
+          {"threads", threads},
+          {"device", device},
+          {"log_every", log_every},
+          {"checkpoint_every", checkpoint_every},
+          {"explode_grad_norm", explode_grad_norm}};
 }
 
 nlohmann::json PretrainOptions::to_json() const {
-  return {{"store", store}, {"out", out}, {"preset", preset}, {"encoder", encoder}, {"text_film", text_film}, {"resnet_film", resnet_film}, {"history", history},
-          {"gmm_modes", gmm_modes}, {"chunk", chunk}, {"tasks", tasks}, {"demos", demos}, {"steps", steps}, {"window", window}, {"optim", optim.to_json()},
-          {"sequence_epochs", sequence_epochs}, {"sequence_batch", sequence_batch}, {"sequence_lr", sequence_lr},
-          {"eval_every", eval_every}, {"goal_loss", goal_loss}, {"goal_key", goal_key}, {"init", init}, {"train_only", train_only}, {"jitter", jitter}, {"shift", shift},
-          {"cameras", cameras}, {"proprio", proprio}, {"text", text.to_json()}, {"save_every", save_every},
+  return {{"store", store},
+          {"out", out},
+          {"preset", preset},
+          {"encoder", encoder},
+          {"text_film", text_film},
+          {"resnet_film", resnet_film},
+          {"history", history},
+          {"gmm_modes", gmm_modes},
+          {"chunk", chunk},
+          {"tasks", tasks},
+          {"demos", demos},
+          {"steps", steps},
+          {"window", window},
+          {"optim", optim.to_json()},
+          {"sequence_epochs", sequence_epochs},
+          {"sequence_batch", sequence_batch},
+          {"sequence_lr", sequence_lr},
+          {"eval_every", eval_every},
+          {"goal_loss", goal_loss},
+          {"goal_key", goal_key},
+          {"init", init},
+          {"train_only", train_only},
+          {"jitter", jitter},
+          {"shift", shift},
+          {"cameras", cameras},
+          {"proprio", proprio},
+          {"text", text.to_json()},
+          {"save_every", save_every},
           {"run", run.to_json()}};
 }
 
 nlohmann::json MetaOptions::to_json() const {
-  return {{"iterations", iterations}, {"meta_batch", meta_batch}, {"support", support}, {"half_window", half_window},
-          {"inner_steps", inner_steps}, {"inner_lr", inner_lr}, {"learn_inner_lr", learn_inner_lr},
-          {"first_order", first_order}, {"anchor", anchor}, {"train_data", train_data}, {"outer_lr", outer_lr},
-          {"outer_weight_decay", outer_weight_decay}, {"grad_clip", grad_clip}, {"threads", threads},
-          {"batch_tasks", batch_tasks}};
+  return {{"iterations", iterations},         {"meta_batch", meta_batch},   {"support", support},
+          {"half_window", half_window},       {"inner_steps", inner_steps}, {"inner_lr", inner_lr},
+          {"learn_inner_lr", learn_inner_lr}, {"first_order", first_order}, {"anchor", anchor},
+          {"train_data", train_data},         {"outer_lr", outer_lr},       {"outer_weight_decay", outer_weight_decay},
+          {"grad_clip", grad_clip},           {"threads", threads},         {"batch_tasks", batch_tasks}};
 }
 
 nlohmann::json AdaptOptions::to_json() const {
-  return {{"method", method}, {"store", store}, {"base", base}, {"out", out}, {"encoder", encoder}, {"tasks", tasks},
-          {"pretrain_tasks", pretrain_tasks}, {"demos", demos}, {"pretrain_demos", pretrain_demos},
-          {"meta_tasks", meta_tasks}, {"scope", scope}, {"lora", lora.to_json()}, {"epochs", epochs},
-          {"save_every", save_every}, {"optim", optim.to_json()}, {"meta", meta.to_json()},
-          {"replay_windows", replay_windows}, {"replay_batch", replay_batch}, {"goal_loss", goal_loss},
-          {"goal_key", goal_key}, {"cameras", cameras},
-          {"proprio", proprio}, {"run", run.to_json()}};
+  return {{"method", method},
+          {"store", store},
+          {"base", base},
+          {"out", out},
+          {"encoder", encoder},
+          {"tasks", tasks},
+          {"pretrain_tasks", pretrain_tasks},
+          {"demos", demos},
+          {"pretrain_demos", pretrain_demos},
+          {"meta_tasks", meta_tasks},
+          {"scope", scope},
+          {"lora", lora.to_json()},
+          {"epochs", epochs},
+          {"save_every", save_every},
+          {"optim", optim.to_json()},
+          {"meta", meta.to_json()},
+          {"replay_windows", replay_windows},
+          {"replay_batch", replay_batch},
+          {"goal_loss", goal_loss},
+          {"goal_key", goal_key},
+          {"cameras", cameras},
+          {"proprio", proprio},
+          {"run", run.to_json()}};
 }
 
 model::LoraOptions adapter_lora_options(const AdaptOptions& o, const model::PerFrameEncoderImpl& frame) {

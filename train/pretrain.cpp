@@ -42,7 +42,9 @@ std::vector<torch::Tensor> trained_parameters(model::Policy& p, const std::vecto
   };
   pick(*p.frame(), "frame.");
   pick(*p.sequence(), "sequence.");
-  OMLA_CHECK(!out.empty(), "--train-only", "no parameter name contains any of the given parts (names read like frame.resnets.0.film.1.weight or sequence.head.trunk.0.weight)");
+  OMLA_CHECK(!out.empty(), "--train-only",
+             "no parameter name contains any of the given parts (names read like frame.resnets.0.film.1.weight or "
+             "sequence.head.trunk.0.weight)");
   return out;
 }
 
@@ -64,8 +66,9 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   OMLA_CHECK(o.sequence_lr >= 0 && std::isfinite(o.sequence_lr), "--sequence-lr", "must be a finite value >= 0");
   OMLA_CHECK(o.eval_every >= 0, "--eval-every", "must be at least 0");
   OMLA_CHECK(std::isfinite(o.optim.lr) && o.optim.lr >= 0, "--lr", "must be a finite rate >= 0, got " << o.optim.lr);
-  OMLA_CHECK(!o.optim.cosine || o.optim.lr_min <= o.optim.lr, "--lr-min",
-             "the cosine schedule ends at --lr-min " << o.optim.lr_min << ", above --lr " << o.optim.lr << " (it would rise)");
+  OMLA_CHECK(
+      !o.optim.cosine || o.optim.lr_min <= o.optim.lr, "--lr-min",
+      "the cosine schedule ends at --lr-min " << o.optim.lr_min << ", above --lr " << o.optim.lr << " (it would rise)");
   OMLA_CHECK(o.optim.grad_clip >= 0, "--grad-clip", "must be at least 0 (0 = no clipping), got " << o.optim.grad_clip);
   set_torch_threads(o.run.threads);
   auto dist = Distributed::from_env();
@@ -88,15 +91,18 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     return c;
   };
   const bool fresh = o.init.empty();  // else the checkpoint's statistics are kept, not re-measured
-  model::Policy policy = fresh ? model::Policy(fresh_config(), device, torch::kFloat32, o.run.seed) : model::Policy::load(o.init, device);
+  model::Policy policy =
+      fresh ? model::Policy(fresh_config(), device, torch::kFloat32, o.run.seed) : model::Policy::load(o.init, device);
   const model::PolicyConfig config = policy.config();
-  OMLA_CHECK(o.goal_loss == 0 || config.goal_head, "--goal-loss", "the --init checkpoint " << o.init << " has no grasp-point head");
-  OMLA_CHECK(o.window >= 0 && o.window <= config.history, "--window",
-             "a training window has 1 to " << config.history << " steps (0 = " << config.history << "), got " << o.window);
+  OMLA_CHECK(o.goal_loss == 0 || config.goal_head, "--goal-loss",
+             "the --init checkpoint " << o.init << " has no grasp-point head");
+  OMLA_CHECK(
+      o.window >= 0 && o.window <= config.history, "--window",
+      "a training window has 1 to " << config.history << " steps (0 = " << config.history << "), got " << o.window);
   const int window = o.window > 0 ? o.window : config.history;
   OMLA_CHECK(o.shift >= 0 && o.shift < config.image_size, "--shift",
-             "the random shift is 0 to " << config.image_size - 1 << " pixels (the policy's images are " << config.image_size << " wide), got "
-                                         << o.shift);
+             "the random shift is 0 to " << config.image_size - 1 << " pixels (the policy's images are "
+                                         << config.image_size << " wide), got " << o.shift);
   model::TextEncoderOptions text = o.text;
   text.dim = config.text_dim;
   std::vector<int64_t> episodes;
@@ -108,14 +114,17 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   if (fresh) policy.set_action_spec(action_spec);
   if (lead) std::cerr << "pretrain: action dimensions: " << action_spec.describe() << "\n";
   const torch::Tensor task_embeddings = store_task_embeddings(*store, text);
-  ImageData data(*store, o.cameras, o.proprio, task_embeddings, window, config.chunk, config.image_size, config.proprio_dim);
+  ImageData data(*store, o.cameras, o.proprio, task_embeddings, window, config.chunk, config.image_size,
+                 config.proprio_dim);
   if (fresh) {
     const auto [proprio_mean, proprio_std] = data.proprio_stats(episodes);
     policy.set_proprio_stats(proprio_mean, proprio_std);
   }
   if (o.goal_loss > 0) {
     int64_t labelled = enable_grasp_goals(data, *store, action_spec, o.goal_key, episodes);
-    if (lead) std::cerr << "pretrain: grasp-point loss on " << labelled << " frames before a grasp (weight " << o.goal_loss << ")\n";
+    if (lead)
+      std::cerr << "pretrain: grasp-point loss on " << labelled << " frames before a grasp (weight " << o.goal_loss
+                << ")\n";
   }
   // what tells the pretraining tasks apart, at unit scale (the shared words of the instructions cancel)
   if (fresh) policy.set_task_stats(task_embeddings.index_select(0, torch::tensor(o.tasks, torch::kLong)));
@@ -146,14 +155,14 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
       model::load_into_module(*policy.frame(), st.tensors, "frame.", layout.state_file());
       model::load_into_module(*policy.sequence(), st.tensors, "sequence.", layout.state_file());
     } catch (const Error& e) {
-      OMLA_FAIL(layout.state_file(), e.what() << "; the run folder holds the state of another model (other settings or an "
-                                              "older omla): delete " << layout.dir() << " to start afresh");
+      OMLA_FAIL(layout.state_file(), e.what()
+                                         << "; the run folder holds the state of another model (other settings or an "
+                                            "older omla): delete "
+                                         << layout.dir() << " to start afresh");
     }
     if (st.counters.value("optimizers", 0) > 0) {
-      if (seq_start > 0)
-        load_optimizers(layout.state_file(), {&seq_opt});
-      else
-        load_optimizers(layout.state_file(), {&opt});
+      if (seq_start > 0) load_optimizers(layout.state_file(), {&seq_opt});
+      else load_optimizers(layout.state_file(), {&opt});
     }
   }
   PretrainReport report;
@@ -164,16 +173,19 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   }
   if (lead) {
     nlohmann::json run = {{"omla_version", version()}, {"git", git_version()}, {"kind", "pretrain"},
-                          {"seed", o.run.seed}, {"store", o.store}, {"out", o.out}, {"tasks", o.tasks},
-                          {"world_size", world}, {"options", o.to_json()}};
+                          {"seed", o.run.seed},        {"store", o.store},     {"out", o.out},
+                          {"tasks", o.tasks},          {"world_size", world},  {"options", o.to_json()}};
     write_file_atomic(layout.run_json(), run.dump(2) + "\n");
   }
   MetricsLog metrics(layout.metrics(), lead, metrics_bytes);
   auto save = [&](int64_t step, int64_t seq_step, torch::optim::Optimizer& optimizer) {
     if (!lead) return;
     ResumeState s;
-    s.counters = {{"kind", "pretrain"},         {"step", step}, {"sequence_step", seq_step},
-                  {"metrics_bytes", metrics.bytes()}, {"optimizers", 1}};
+    s.counters = {{"kind", "pretrain"},
+                  {"step", step},
+                  {"sequence_step", seq_step},
+                  {"metrics_bytes", metrics.bytes()},
+                  {"optimizers", 1}};
     s.tensors = policy.state();
     save_state(layout.state_file(), s, {&optimizer});
   };
@@ -228,7 +240,8 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     int64_t local_real = batch.pad.sum().item<int64_t>();
     auto loss = model::bc_loss(g, batch.actions.to(device), batch.pad.to(device));
     double goal_value = 0;
-    if (auto goal_mse = o.goal_loss > 0 ? grasp_point_loss(policy, batch, visual) : torch::Tensor(); goal_mse.defined()) {
+    if (auto goal_mse = o.goal_loss > 0 ? grasp_point_loss(policy, batch, visual) : torch::Tensor();
+        goal_mse.defined()) {
       goal_value = goal_mse.item<double>();
       loss = loss + o.goal_loss * goal_mse;
     }
@@ -247,14 +260,21 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     progress.advance();
     if ((step + 1) % o.run.log_every == 0 || step + 1 == o.steps) {
       double dt = since(t_log);
-      nlohmann::json line = {{"phase", "pretrain"}, {"step", step + 1}, {"epoch", double((step + 1) * B) / double(N)},
-                             {"loss", r.loss}, {"goal_mse", goal_value}, {"grad_norm", r.grad_norm}, {"lr", lr},
+      nlohmann::json line = {{"phase", "pretrain"},
+                             {"step", step + 1},
+                             {"epoch", double((step + 1) * B) / double(N)},
+                             {"loss", r.loss},
+                             {"goal_mse", goal_value},
+                             {"grad_norm", r.grad_norm},
+                             {"lr", lr},
                              {"samples_per_s", dt > 0 ? log_windows / dt : 0.0},
-                             {"frames_per_s", dt > 0 ? log_frames * world / dt : 0.0}, {"seconds", since(t0)}};
+                             {"frames_per_s", dt > 0 ? log_frames * world / dt : 0.0},
+                             {"seconds", since(t0)}};
       metrics.write(line);
       char note[160];
       std::snprintf(note, sizeof note, "step:%s loss:%.3f goal:%.3f grdn:%.2f lr:%.1e smpl/s:%.0f",
-                    humanize(double(step + 1)).c_str(), r.loss, goal_value, r.grad_norm, lr, dt > 0 ? log_windows / dt : 0.0);
+                    humanize(double(step + 1)).c_str(), r.loss, goal_value, r.grad_norm, lr,
+                    dt > 0 ? log_windows / dt : 0.0);
       progress.set_note(note);
       t_log = Clock::now();
       log_windows = log_frames = 0;
@@ -273,7 +293,8 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
 
   // phase 2: the per-frame part frozen, the sequence part trained many epochs on its tokens (25x cheaper a window)
   if (seq_start < seq_total) {
-    ImageData frames(*store, o.cameras, o.proprio, task_embeddings, 1, config.chunk, config.image_size, config.proprio_dim);
+    ImageData frames(*store, o.cameras, o.proprio, task_embeddings, 1, config.chunk, config.image_size,
+                     config.proprio_dim);
     CachedData cached(*store, encode_episodes(policy, *store, frames, episodes, 256), task_embeddings, config.history,
                       config.chunk, torch::kFloat32, device);
     policy.frame()->eval();
@@ -285,7 +306,8 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     std::vector<formats::Window> windows;
     for (int64_t k = seq_start; k < seq_total; ++k) {
       const int64_t epoch = k / seq_per_epoch, first = (k % seq_per_epoch) * o.sequence_batch;
-      if (epoch != seq_order_epoch) seq_order = seq_sampler.epoch_order(o.run.seed ^ stream_id(Stream::kSequenceOrder), seq_order_epoch = epoch);
+      if (epoch != seq_order_epoch)
+        seq_order = seq_sampler.epoch_order(o.run.seed ^ stream_id(Stream::kSequenceOrder), seq_order_epoch = epoch);
       windows.clear();
       for (int64_t i = first; i < std::min(NS, first + o.sequence_batch); ++i)
         windows.push_back(seq_sampler.window(seq_order[size_t(i)]));
@@ -295,7 +317,8 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
       double lr = cosine_lr(seq_lr, seq_lr / 10, k, seq_total);
       set_lr(seq_opt, lr);
       seq_opt.zero_grad();
-      auto loss = model::bc_loss(policy.sequence()->forward(batch.tokens, batch.task, batch.pad), batch.actions, batch.pad);
+      auto loss =
+          model::bc_loss(policy.sequence()->forward(batch.tokens, batch.task, batch.pad), batch.actions, batch.pad);
       loss.backward();
       // every rank trains the same batch: nothing to reduce
       auto r = reduce_clip_check(seq_params, loss, o.optim.grad_clip, o.run.explode_grad_norm, nullptr,
@@ -307,19 +330,25 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
       progress.advance();
       if ((k + 1) % o.run.log_every == 0 || k + 1 == seq_total) {
         double dt = since(t_log);
-        metrics.write({{"phase", "sequence"}, {"step", global_step}, {"epoch", double(k + 1) / double(seq_per_epoch)},
-                       {"loss", r.loss}, {"grad_norm", r.grad_norm}, {"lr", lr},
-                       {"samples_per_s", dt > 0 ? log_windows / dt : 0.0}, {"seconds", since(t0)}});
+        metrics.write({{"phase", "sequence"},
+                       {"step", global_step},
+                       {"epoch", double(k + 1) / double(seq_per_epoch)},
+                       {"loss", r.loss},
+                       {"grad_norm", r.grad_norm},
+                       {"lr", lr},
+                       {"samples_per_s", dt > 0 ? log_windows / dt : 0.0},
+                       {"seconds", since(t0)}});
         char note[160];
-        std::snprintf(note, sizeof note, "seq epoch:%.1f loss:%.3f grdn:%.2f smpl/s:%.0f", double(k + 1) / double(seq_per_epoch),
-                      r.loss, r.grad_norm, dt > 0 ? log_windows / dt : 0.0);
+        std::snprintf(note, sizeof note, "seq epoch:%.1f loss:%.3f grdn:%.2f smpl/s:%.0f",
+                      double(k + 1) / double(seq_per_epoch), r.loss, r.grad_norm, dt > 0 ? log_windows / dt : 0.0);
         progress.set_note(note);
         t_log = Clock::now();
         log_windows = 0;
       }
       evaluate(global_step, false);
       if ((k + 1) % o.run.checkpoint_every == 0 || k + 1 == seq_total) save(o.steps, k + 1, seq_opt);
-      if (o.run.stop_after_steps > 0 && report.steps + report.sequence_steps >= o.run.stop_after_steps && k + 1 < seq_total) {
+      if (o.run.stop_after_steps > 0 && report.steps + report.sequence_steps >= o.run.stop_after_steps &&
+          k + 1 < seq_total) {
         report.stopped = true;
         report.seconds = since(t0);
         return report;

@@ -11,9 +11,7 @@
 #include "core/run_layout.h"
 #include "train/options.h"
 
-namespace omla::train {
-
-}  // namespace omla::train
+namespace omla::train {}  // namespace omla::train
 namespace omla::model {
 class Policy;
 }
@@ -27,15 +25,15 @@ struct PretrainHooks {
 };
 
 struct PretrainReport {
-  int64_t steps = 0;            // optimizer steps done in this invocation
-  int64_t frames = 0;           // distinct frames encoded in this invocation (this rank)
-  int64_t window_steps = 0;     // window steps trained (this rank)
+  int64_t steps = 0;         // optimizer steps done in this invocation
+  int64_t frames = 0;        // distinct frames encoded in this invocation (this rank)
+  int64_t window_steps = 0;  // window steps trained (this rank)
   double seconds = 0;
   double final_loss = 0;
-  bool stopped = false;         // stopped by RunOptions::stop_after_steps (test hook)
-  bool already_done = false;    // the base existed with a finished state: nothing to do
-  std::string checksum;         // of the written base
-  int64_t sequence_steps = 0;   // phase 2 optimizer steps done in this invocation
+  bool stopped = false;                            // stopped by RunOptions::stop_after_steps (test hook)
+  bool already_done = false;                       // the base existed with a finished state: nothing to do
+  std::string checksum;                            // of the written base
+  int64_t sequence_steps = 0;                      // phase 2 optimizer steps done in this invocation
   nlohmann::json curve = nlohmann::json::array();  // the evaluations run in this invocation ({"step", "seconds", ...})
 };
 // Pretrains the whole policy from images on the pretraining tasks and writes options.out (a base
@@ -50,8 +48,8 @@ struct AdaptReport {
   int64_t steps = 0;                // optimizer steps (meta + fine-tune) done in this invocation
   double seconds = 0;
   double meta_seconds = 0, finetune_seconds = 0;
-  int64_t windows = 0;              // windows trained on in this invocation (this rank, fine-tune)
-  bool stopped = false;             // stopped by RunOptions::stop_after_steps (test hook)
+  int64_t windows = 0;   // windows trained on in this invocation (this rank, fine-tune)
+  bool stopped = false;  // stopped by RunOptions::stop_after_steps (test hook)
 };
 // Continual adaptation over options.tasks with options.method; files as in core/run_layout.h.
 // Resumes from <out>/state/state.pt when present (the same settings are required).

@@ -55,13 +55,14 @@ cv::Mat even_sized(const cv::Mat& bgr) {
 
 // One camera or depth stream of an episode, written as a video (or frames) plus a poster.
 struct Stream {
-  std::string key;    // store key
-  std::string name;   // camera name
+  std::string key;   // store key
+  std::string name;  // camera name
   bool depth = false;
 };
 
 // Per-step values of a numeric column as doubles: (steps, row_elements).
-std::vector<double> column_values(const formats::EpisodeStore& store, const std::string& key, int64_t row0, int64_t steps) {
+std::vector<double> column_values(const formats::EpisodeStore& store, const std::string& key, int64_t row0,
+                                  int64_t steps) {
   const auto& a = store.array(key);
   std::vector<uint8_t> raw(size_t(steps) * a.row_bytes());
   a.read_rows(row0, steps, raw.data());
@@ -71,13 +72,27 @@ std::vector<double> column_values(const formats::EpisodeStore& store, const std:
   for (size_t i = 0; i < n; ++i) {
     const uint8_t* p = raw.data() + i * size_t(dt.size);
     double v = 0;
-    if (dt.kind == 'f' && dt.size == 4) { float f; std::memcpy(&f, p, 4); v = f; }
-    else if (dt.kind == 'f' && dt.size == 8) { std::memcpy(&v, p, 8); }
-    else if (dt.kind == 'i' && dt.size == 8) { int64_t x; std::memcpy(&x, p, 8); v = double(x); }
-    else if (dt.kind == 'i' && dt.size == 4) { int32_t x; std::memcpy(&x, p, 4); v = x; }
-    else if (dt.kind == 'u' && dt.size == 2) { uint16_t x; std::memcpy(&x, p, 2); v = x; }
-    else if (dt.size == 1) { v = dt.kind == 'i' ? double(int8_t(*p)) : double(*p); }
-    else v = std::nan("");
+    if (dt.kind == 'f' && dt.size == 4) {
+      float f;
+      std::memcpy(&f, p, 4);
+      v = f;
+    } else if (dt.kind == 'f' && dt.size == 8) {
+      std::memcpy(&v, p, 8);
+    } else if (dt.kind == 'i' && dt.size == 8) {
+      int64_t x;
+      std::memcpy(&x, p, 8);
+      v = double(x);
+    } else if (dt.kind == 'i' && dt.size == 4) {
+      int32_t x;
+      std::memcpy(&x, p, 4);
+      v = x;
+    } else if (dt.kind == 'u' && dt.size == 2) {
+      uint16_t x;
+      std::memcpy(&x, p, 2);
+      v = x;
+    } else if (dt.size == 1) {
+      v = dt.kind == 'i' ? double(int8_t(*p)) : double(*p);
+    } else v = std::nan("");
     out[i] = v;
   }
   return out;
@@ -132,7 +147,8 @@ struct Writer {
       }
     }
     auto frame = [&](int64_t t) {
-      if (s.depth) return depth_colours(reinterpret_cast<const uint16_t*>(raw.data()) + size_t(t) * H * W, H, W, lo, hi);
+      if (s.depth)
+        return depth_colours(reinterpret_cast<const uint16_t*>(raw.data()) + size_t(t) * H * W, H, W, lo, hi);
       cv::Mat rgb(H, W, CV_8UC3, raw.data() + size_t(t) * a.row_bytes()), bgr;
       cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
       return bgr;
@@ -198,7 +214,8 @@ std::string resolve_video_format(const std::string& requested, const std::string
     return ok;
   };
   if (requested != "auto") {
-    OMLA_CHECK(works(requested), "--video", "OpenCV's VideoWriter cannot encode " << requested << " here; use --video frames");
+    OMLA_CHECK(works(requested), "--video",
+               "OpenCV's VideoWriter cannot encode " << requested << " here; use --video frames");
     return requested;
   }
   for (const char* f : {"mp4", "webm"})
@@ -236,7 +253,8 @@ ViewerReport write_viewer(const formats::EpisodeStore& store, const std::string&
     else if (starts_with(f.key, "observation.")) other_keys.push_back(f.key);
   }
   // images first, then depth, each in store order
-  std::stable_sort(streams.begin(), streams.end(), [](const Stream& a, const Stream& b) { return !a.depth && b.depth; });
+  std::stable_sort(streams.begin(), streams.end(),
+                   [](const Stream& a, const Stream& b) { return !a.depth && b.depth; });
 
   const int64_t E = o.max_episodes > 0 ? std::min(o.max_episodes, store.num_episodes()) : store.num_episodes();
   if (E < store.num_episodes())
@@ -247,10 +265,11 @@ ViewerReport write_viewer(const formats::EpisodeStore& store, const std::string&
   std::map<int64_t, std::vector<std::pair<int64_t, std::vector<int32_t>>>> anchors;  // episode -> (partner, (T,) steps)
   auto caches = features::list_caches(store);
   if (!caches.empty() || !o.encoder.empty()) {
-    report.anchors_from = features::resolve_cache(store, o.encoder.empty() && caches.size() > 1 ? caches.front() : o.encoder);
+    report.anchors_from =
+        features::resolve_cache(store, o.encoder.empty() && caches.size() > 1 ? caches.front() : o.encoder);
     if (caches.size() > 1 && o.encoder.empty())
-      report.notes.push_back("anchors from feature cache " + report.anchors_from + " (" + std::to_string(caches.size()) +
-                             " caches; --features-id picks one)");
+      report.notes.push_back("anchors from feature cache " + report.anchors_from + " (" +
+                             std::to_string(caches.size()) + " caches; --features-id picks one)");
     auto features = std::make_shared<index::FeatureMatrix>(index::load_features(store, report.anchors_from, o.threads));
     for (int64_t task = 0; task < int64_t(store.tasks().size()); ++task) {
       std::vector<int64_t> shown;
@@ -274,7 +293,8 @@ ViewerReport write_viewer(const formats::EpisodeStore& store, const std::string&
   for (int64_t e = 0; e < E; ++e) {
     int64_t src = store.episode_source(e);
     std::string source = "-";
-    if (src >= 0 && src < int64_t(sources.size())) source = fs::path(sources[size_t(src)].value("path", std::string("-"))).filename().string();
+    if (src >= 0 && src < int64_t(sources.size()))
+      source = fs::path(sources[size_t(src)].value("path", std::string("-"))).filename().string();
     index.push_back({{"episode", e},
                      {"task", store.episode_task(e)},
                      {"length", store.episode_length(e)},
@@ -304,7 +324,8 @@ ViewerReport write_viewer(const formats::EpisodeStore& store, const std::string&
           dims.push_back(line);
         }
         nlohmann::json names = nlohmann::json::array();
-        for (int64_t d = 0; d < D; ++d) names.push_back(d < int64_t(f->names.size()) ? f->names[size_t(d)] : key + "[" + std::to_string(d) + "]");
+        for (int64_t d = 0; d < D; ++d)
+          names.push_back(d < int64_t(f->names.size()) ? f->names[size_t(d)] : key + "[" + std::to_string(d) + "]");
         plots.push_back({{"key", key}, {"names", names}, {"values", dims}});
       }
       return plots;
@@ -317,7 +338,8 @@ ViewerReport write_viewer(const formats::EpisodeStore& store, const std::string&
       for (auto& [partner, steps] : anchors.at(e)) anc.push_back({{"partner", partner}, {"steps", steps}});
     ep["anchors"] = anc;
     // one script per episode: pages opened from disk may load scripts but not fetch JSON
-    write_file_atomic(out_dir + "/episodes/" + episode_id(e) + ".js", "omlaView.episodeLoaded(" + ep.dump() + ");\n", false);
+    write_file_atomic(out_dir + "/episodes/" + episode_id(e) + ".js", "omlaView.episodeLoaded(" + ep.dump() + ");\n",
+                      false);
     progress.advance();
   });
   progress.finish();

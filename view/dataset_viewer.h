@@ -23,11 +23,11 @@ struct ViewerOptions {
 };
 
 struct ViewerReport {
-  std::string index_html;       // <out>/index.html
-  int64_t episodes = 0;         // episodes with a page
-  int64_t media_files = 0;      // videos, posters and frames written
-  std::string video_format;     // mp4, webm or frames
-  std::string anchors_from;     // feature cache id the anchors came from ("" = none)
+  std::string index_html;    // <out>/index.html
+  int64_t episodes = 0;      // episodes with a page
+  int64_t media_files = 0;   // videos, posters and frames written
+  std::string video_format;  // mp4, webm or frames
+  std::string anchors_from;  // feature cache id the anchors came from ("" = none)
   std::vector<std::string> notes;
 };
 
@@ -36,6 +36,7 @@ struct ViewerReport {
 std::string resolve_video_format(const std::string& requested, const std::string& scratch_dir);
 
 // Writes the viewer of `store` into `out_dir` (created; files of an earlier run are replaced).
-ViewerReport write_viewer(const formats::EpisodeStore& store, const std::string& out_dir, const ViewerOptions& options = {});
+ViewerReport write_viewer(const formats::EpisodeStore& store, const std::string& out_dir,
+                          const ViewerOptions& options = {});
 
 }  // namespace omla::view

@@ -267,21 +267,35 @@ std::string html_escape(const std::string& s) {
 
 std::string viewer_page_html(const nlohmann::json& index) {
   const std::string store = index.value("store", std::string("store"));
-  std::string stats = std::to_string(index.value("episodes_total", 0)) + " episodes · " + std::to_string(index.value("steps_total", 0)) +
-                      " steps · " + std::to_string(index["tasks"].size()) + " tasks · " + index["fps"].dump() + " Hz";
+  std::string stats = std::to_string(index.value("episodes_total", 0)) + " episodes · " +
+                      std::to_string(index.value("steps_total", 0)) + " steps · " +
+                      std::to_string(index["tasks"].size()) + " tasks · " + index["fps"].dump() + " Hz";
   if (index.value("foreign", false)) stats += " · read in place (diffusion_policy layout)";
   std::string notes;
-  for (auto& n : index.value("notes", nlohmann::json::array())) notes += "<div>" + html_escape(n.get<std::string>()) + "</div>";
+  for (auto& n : index.value("notes", nlohmann::json::array()))
+    notes += "<div>" + html_escape(n.get<std::string>()) + "</div>";
   std::string html;
-  html += "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">";
-  html += "<title>" + html_escape(store) + " · omla view</title><style>" + std::string(kStyle) + "</style></head><body>\n";
-  html += "<header><h1>" + html_escape(store) + "</h1><span class=\"stats\">" + html_escape(stats) + "</span></header>\n";
-  html += "<div class=\"layout\"><aside class=\"card\"><div class=\"filters\"><select id=\"task\"><option value=\"\">all tasks</option></select>";
-  html += "<input id=\"search\" type=\"search\" placeholder=\"filter: task words, episode or source\"><span id=\"count\" class=\"count\"></span></div>";
-  html += "<div class=\"list\"><table><thead><tr><th class=\"num\">#</th><th>task</th><th class=\"num\">steps</th><th>source</th><th>success</th></tr></thead>";
-  html += "<tbody id=\"rows\"></tbody></table></div>" + (notes.empty() ? "" : "<div class=\"notes\">" + notes + "</div>") + "</aside>\n";
+  html +=
+      "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><meta name=\"viewport\" "
+      "content=\"width=device-width, initial-scale=1\">";
+  html +=
+      "<title>" + html_escape(store) + " · omla view</title><style>" + std::string(kStyle) + "</style></head><body>\n";
+  html +=
+      "<header><h1>" + html_escape(store) + "</h1><span class=\"stats\">" + html_escape(stats) + "</span></header>\n";
+  html +=
+      "<div class=\"layout\"><aside class=\"card\"><div class=\"filters\"><select id=\"task\"><option value=\"\">all "
+      "tasks</option></select>";
+  html +=
+      "<input id=\"search\" type=\"search\" placeholder=\"filter: task words, episode or source\"><span id=\"count\" "
+      "class=\"count\"></span></div>";
+  html +=
+      "<div class=\"list\"><table><thead><tr><th class=\"num\">#</th><th>task</th><th "
+      "class=\"num\">steps</th><th>source</th><th>success</th></tr></thead>";
+  html += "<tbody id=\"rows\"></tbody></table></div>" +
+          (notes.empty() ? "" : "<div class=\"notes\">" + notes + "</div>") + "</aside>\n";
   html += "<main id=\"episode\"><div class=\"card empty\">select an episode</div></main></div>\n";
-  html += "<script>const OMLA_INDEX = " + script_safe(index.dump()) + ";</script>\n<script>" + std::string(kScript) + "</script>\n</body></html>\n";
+  html += "<script>const OMLA_INDEX = " + script_safe(index.dump()) + ";</script>\n<script>" + std::string(kScript) +
+          "</script>\n</body></html>\n";
   return html;
 }
 

@@ -77,7 +77,8 @@ void stage_times(const std::string& dir) {
   for (auto& e : fs::directory_iterator(stages))
     if (e.path().extension() == ".json") files.push_back({e.last_write_time(), e.path()});
   std::sort(files.begin(), files.end());
-  std::printf("\nstage wall times of %s (in the order they finished)\n\n| stage | seconds |\n|---|---:|\n", dir.c_str());
+  std::printf("\nstage wall times of %s (in the order they finished)\n\n| stage | seconds |\n|---|---:|\n",
+              dir.c_str());
   double total = 0;
   for (auto& [t, p] : files) {
     std::ifstream in(p);
@@ -96,7 +97,8 @@ int main(int argc, char** argv) {
   std::vector<int> threads = {1, 2};
   int scenes = 4, steps = 100;
   std::string experiment;
-  Cli cli(argc, argv, "omla_bench_eval", "Closed-loop environment steps/s of omla eval beside the simulator alone and the policy alone");
+  Cli cli(argc, argv, "omla_bench_eval",
+          "Closed-loop environment steps/s of omla eval beside the simulator alone and the policy alone");
   cli.app.add_option("--presets", presets, "presets, comma separated")->delimiter(',');
   cli.app.add_option("--threads", threads, "parallel episodes, comma separated")->delimiter(',');
   cli.app.add_option("--scenes", scenes, "scenes per parallel episode");
@@ -105,14 +107,16 @@ int main(int argc, char** argv) {
   cli.parse();
   set_blas_threads(1);
   torch::set_num_threads(1);
-  std::printf("omla %s, %d cores; closed loop on tabletop-object task 1, %d scenes x %d steps per configuration, "
-              "randomly initialised policies (they rarely finish early, so every episode runs its steps)\n\n",
-              git_version(), resolve_threads(0), scenes, steps);
+  std::printf(
+      "omla %s, %d cores; closed loop on tabletop-object task 1, %d scenes x %d steps per configuration, "
+      "randomly initialised policies (they rarely finish early, so every episode runs its steps)\n\n",
+      git_version(), resolve_threads(0), scenes, steps);
   std::printf("%s\n\n", cli.blas_line().c_str());
   const double env_rate = env_steps_per_s(128, steps);
   std::printf("simulator alone, 1 core, two 128x128 cameras: %.0f steps/s\n\n", env_rate);
-  std::printf("| preset | parallel episodes | closed loop steps/s | policy alone steps/s (1 thread) | simulator share |\n"
-              "|---|---:|---:|---:|---:|\n");
+  std::printf(
+      "| preset | parallel episodes | closed loop steps/s | policy alone steps/s (1 thread) | simulator share |\n"
+      "|---|---:|---:|---:|---:|\n");
   for (auto& preset : presets) {
     torch::manual_seed(0);
     model::Policy policy(model::PolicyConfig::make(preset));

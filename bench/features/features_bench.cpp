@@ -38,12 +38,12 @@ int default_batch(const std::string& preset) { return preset == "paper" ? 16 : 6
 struct Row {
   std::string preset, encoder;
   int threads = 0;
-  int batch = 0;                 // frames per forward pass, both ways
-  int64_t frames = 0;            // frames cached end to end
-  double gflop_frame = 0;        // counted forward FLOPs per frame / 1e9
-  double encode_fps = 0;         // encode_frames on a preloaded batch
-  double cache_fps = 0;          // cache_features end to end
-  double peak = 0;               // sgemm GFLOP/s, same threads
+  int batch = 0;           // frames per forward pass, both ways
+  int64_t frames = 0;      // frames cached end to end
+  double gflop_frame = 0;  // counted forward FLOPs per frame / 1e9
+  double encode_fps = 0;   // encode_frames on a preloaded batch
+  double cache_fps = 0;    // cache_features end to end
+  double peak = 0;         // sgemm GFLOP/s, same threads
 };
 
 // One preloaded batch of the store's first `n` frames: the policy's inputs.
@@ -80,18 +80,20 @@ int main(int argc, char** argv) {
   std::vector<int> threads = {1, 2};
   int64_t frames_flag = 0;  // 0 = default_frames(preset)
   double min_s = 2.0;
-  int batch_flag = 0;       // 0 = default_batch(preset)
+  int batch_flag = 0;  // 0 = default_batch(preset)
   std::string dir = fs::temp_directory_path().string();
-  bench::Cli cli(argc, argv, "omla_bench_features", "Feature caching frames/s end to end and the encoder alone, GFLOP/s and % of the sgemm peak");
+  bench::Cli cli(argc, argv, "omla_bench_features",
+                 "Feature caching frames/s end to end and the encoder alone, GFLOP/s and % of the sgemm peak");
   cli.app.add_option("--presets", presets, "presets, comma separated")->delimiter(',');
   cli.app.add_option("--encoders", encoders, "encoders, comma separated (A0, A1)")->delimiter(',');
   cli.app.add_option("--threads", threads, "thread counts, comma separated")->delimiter(',');
-  cli.app.add_option("--frames", frames_flag, "frames per store, rounded up to whole episodes (0 = " +
-                                                   std::to_string(default_frames("small")) + " small, " +
-                                                   std::to_string(default_frames("paper")) + " paper)");
+  cli.app.add_option("--frames", frames_flag,
+                     "frames per store, rounded up to whole episodes (0 = " + std::to_string(default_frames("small")) +
+                         " small, " + std::to_string(default_frames("paper")) + " paper)");
   cli.app.add_option("--seconds", min_s, "seconds of the encode-only timing");
-  cli.app.add_option("--batch", batch_flag, "frames per forward pass (0 = " + std::to_string(default_batch("small")) +
-                                                " small, " + std::to_string(default_batch("paper")) + " paper)");
+  cli.app.add_option("--batch", batch_flag,
+                     "frames per forward pass (0 = " + std::to_string(default_batch("small")) + " small, " +
+                         std::to_string(default_batch("paper")) + " paper)");
   cli.app.add_option("--dir", dir, "scratch folder for the stores");
   cli.parse();
   Progress::set_quiet(true);
@@ -103,12 +105,14 @@ int main(int argc, char** argv) {
             << ", openblas_set_num_threads " << (blas ? "found (set to the thread count)" : "not found")
             << ", GLIBC_TUNABLES=" << (tunables ? tunables : "unset") << "\n"
             << cli.blas_line() << "\n"
-            << "synthetic stores (two cameras, blosc:zstd:5 images, episodes of ~100 steps), a random base per preset/encoder, "
+            << "synthetic stores (two cameras, blosc:zstd:5 images, episodes of ~100 steps), a random base per "
+               "preset/encoder, "
                "tokens float16.\n"
             << "end to end = features::cache_features from opening the store to the last commit (policy load, image "
                "reads and decoding, encoder, float16 conversion, chunk writes and fsyncs); encode only = "
                "Policy::encode_frames on one preloaded batch. GFLOP/frame = matrix products of one encode_frames call "
-               "(counted). peak = " << bench::peak_description() << ", measured right before each row with its thread count.\n\n";
+               "(counted). peak = "
+            << bench::peak_description() << ", measured right before each row with its thread count.\n\n";
   std::vector<Row> rows;
   for (const auto& preset : presets) {
     const auto base_config = model::PolicyConfig::make(preset);
@@ -165,9 +169,10 @@ int main(int argc, char** argv) {
             << "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
   for (const auto& r : rows) {
     const double gflops = r.cache_fps * r.gflop_frame;
-    std::printf("| %s | %s | %d | %d | %lld | %.3f | %.1f | %.1f | %.1f | %.1f | %.0f%% | %.0f%% | %.0f%% |\n", r.preset.c_str(),
-                r.encoder.c_str(), r.threads, r.batch, (long long)r.frames, r.gflop_frame, r.encode_fps, r.cache_fps, gflops, r.peak,
-                100 * gflops / r.peak, 100 * r.encode_fps * r.gflop_frame / r.peak, 100 * (1 - r.cache_fps / r.encode_fps));
+    std::printf("| %s | %s | %d | %d | %lld | %.3f | %.1f | %.1f | %.1f | %.1f | %.0f%% | %.0f%% | %.0f%% |\n",
+                r.preset.c_str(), r.encoder.c_str(), r.threads, r.batch, (long long)r.frames, r.gflop_frame,
+                r.encode_fps, r.cache_fps, gflops, r.peak, 100 * gflops / r.peak,
+                100 * r.encode_fps * r.gflop_frame / r.peak, 100 * (1 - r.cache_fps / r.encode_fps));
   }
   std::cout << "\nstore share = 1 - end to end / encode only: the time spent outside the encoder (reading, writing, "
                "committing, policy load); within a few percent of 0 it is the noise of a shared machine.\n";

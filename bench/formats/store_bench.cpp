@@ -1,6 +1,8 @@
 // Episode-store benchmark: window sampling and image-chunk decoding, each beside the Python tools a
 // user would otherwise pick (numpy, zarr-python), measured in the same run.
 //   omla_bench_store [--seconds 2] [--frames 2000]   (--help lists the flags)
+#include <unistd.h>
+
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -9,7 +11,6 @@
 #include <nlohmann/json.hpp>
 #include <string>
 #include <thread>
-#include <unistd.h>
 #include <vector>
 
 #include "bench/bench_cli.h"
@@ -67,7 +68,8 @@ std::string fmt(const char* f, double v) {
 int main(int argc, char** argv) {
   double seconds = 2.0;
   int64_t frames = 2000;
-  bench::Cli cli(argc, argv, "omla_bench_store", "Episode store: window sampling and image-chunk decoding beside numpy and zarr-python");
+  bench::Cli cli(argc, argv, "omla_bench_store",
+                 "Episode store: window sampling and image-chunk decoding beside numpy and zarr-python");
   cli.app.add_option("--seconds", seconds, "seconds per window-sampling measurement");
   cli.app.add_option("--frames", frames, "128x128 image frames written and decoded");
   cli.parse();
@@ -110,13 +112,15 @@ int main(int argc, char** argv) {
     }
     w->commit();
   }
-  nlohmann::json rows_meta = {{"store", (dir / "rows.zarr").string()},
-                              {"keys", nlohmann::json::array({"data/features", "data/observation.state", "data/action"})}};
+  nlohmann::json rows_meta = {
+      {"store", (dir / "rows.zarr").string()},
+      {"keys", nlohmann::json::array({"data/features", "data/observation.state", "data/action"})}};
   write_file_atomic(rows_dir + "/rows.json", rows_meta.dump());
 
   WindowSampler sampler(WindowSpec{C}, ends);
   MemoryRows f_rows(feats.data(), 256, total), s_rows(state.data(), 36, total), a_rows(action.data(), 28, total);
-  std::vector<uint8_t> f_out(size_t(B) * C * 256), s_out(size_t(B) * C * 36), a_out(size_t(B) * C * 28), mask(size_t(B) * C);
+  std::vector<uint8_t> f_out(size_t(B) * C * 256), s_out(size_t(B) * C * 36), a_out(size_t(B) * C * 28),
+      mask(size_t(B) * C);
   std::vector<Window> windows(B);
   Rng draw(1);
   int64_t done = 0;
@@ -133,7 +137,8 @@ int main(int argc, char** argv) {
   double bw = memcpy_bandwidth();
   double bytes_per_window = double(C) * (256 + 36 + 28 + 1);
   double floor_rate = bw / bytes_per_window;
-  auto peer_windows = run_peer("windows " + rows_dir + " " + std::to_string(C) + " " + std::to_string(B) + " " + std::to_string(seconds));
+  auto peer_windows = run_peer("windows " + rows_dir + " " + std::to_string(C) + " " + std::to_string(B) + " " +
+                               std::to_string(seconds));
 
   // --- image chunk decoding ---
   StoreSpec img_spec;
@@ -147,7 +152,8 @@ int main(int argc, char** argv) {
     for (int64_t done_frames = 0; done_frames < frames;) {
       int64_t T = std::min<int64_t>(150, frames - done_frames);
       std::vector<uint8_t> img(size_t(T) * 128 * 128 * 3);
-      for (int64_t t = 0; t < T; ++t) synthetic_frame(img.data() + size_t(t) * 49152, 128, 0, 0.1 * double(done_frames), t, pix);
+      for (int64_t t = 0; t < T; ++t)
+        synthetic_frame(img.data() + size_t(t) * 49152, 128, 0, 0.1 * double(done_frames), t, pix);
       EpisodeData ep(T);
       ep.task = task;
       ep.set("images.zstd", img);
@@ -177,7 +183,8 @@ int main(int argc, char** argv) {
 
   std::printf("\n## episode store benchmark (%u hardware threads)\n\n%s\n\n", std::thread::hardware_concurrency(),
               cli.blas_line().c_str());
-  std::printf("| %-58s | %24s |\n|%s|%s|\n", "measure", "value", std::string(60, '-').c_str(), std::string(26, '-').c_str());
+  std::printf("| %-58s | %24s |\n|%s|%s|\n", "measure", "value", std::string(60, '-').c_str(),
+              std::string(26, '-').c_str());
   row("windows/s, omla, 1 core (C=10, 2x64 f16 + 9 + 7 f32, mask)", fmt("%.0f", ours));
   double np_rate = peer_windows.is_object() ? peer_windows.value("numpy_windows_per_s", 0.0) : 0.0;
   double zr_rate = peer_windows.is_object() ? peer_windows.value("zarr_windows_per_s", 0.0) : 0.0;
@@ -188,14 +195,16 @@ int main(int argc, char** argv) {
   row("memcpy bandwidth, 1 core (GB/s)", fmt("%.2f", bw / 1e9));
   row("memory-bandwidth floor (windows/s)", fmt("%.0f", floor_rate));
   row("omla / floor", fmt("%.2f", ours / floor_rate));
-  row("image frames 128x128x3 (zstd:3 ratio)", fmt("%.0f", double(frames)) + fmt(" (%.2fx)", double(frames) * 49152 / double(zstd_bytes)));
+  row("image frames 128x128x3 (zstd:3 ratio)",
+      fmt("%.0f", double(frames)) + fmt(" (%.2fx)", double(frames) * 49152 / double(zstd_bytes)));
   row("decode frames/s zstd, omla 1 thread", fmt("%.0f", z1));
   row("decode frames/s zstd, omla 2 threads", fmt("%.0f", z2));
   double pz = peer_decode.is_object() ? peer_decode.value("images.zstd", 0.0) : 0.0;
   double pb = peer_decode.is_object() ? peer_decode.value("images.blosc", 0.0) : 0.0;
   row("decode frames/s zstd, zarr-python", fmt("%.0f", pz));
   row("omla 2 threads / zarr-python (zstd)", pz > 0 ? fmt("%.2fx", z2 / pz) : "n/a");
-  row("decode frames/s blosc:zstd:5, omla 1 thread", fmt("%.0f", b1) + fmt(" (%.2fx ratio)", double(frames) * 49152 / double(blosc_bytes)));
+  row("decode frames/s blosc:zstd:5, omla 1 thread",
+      fmt("%.0f", b1) + fmt(" (%.2fx ratio)", double(frames) * 49152 / double(blosc_bytes)));
   row("decode frames/s blosc:zstd:5, omla 2 threads", fmt("%.0f", b2));
   row("decode frames/s blosc:zstd:5, zarr-python", fmt("%.0f", pb));
   row("omla 2 threads / zarr-python (blosc)", pb > 0 ? fmt("%.2fx", b2 / pb) : "n/a");

@@ -91,10 +91,14 @@ double read_bandwidth(size_t bytes, double* memcpy_gbs) {
 
 void bench_exact(int threads, bool quick, double bw_gbs) {
   std::printf("\n## Exact anchor lookup (index/exact_search, anchor_table)\n\n");
-  std::printf("episodes of 150-300 frames; 'hot': one task of 20 episodes (in cache); 'cold': candidate episodes drawn from a "
-              "%s pool (beyond the last-level cache). floor = candidate feature bytes per query / streaming-read bandwidth "
-              "(%.1f GB/s).\n\n", quick ? "64 MiB" : "256 MiB", bw_gbs);
-  std::printf("| d | mode | queries/s | ns/query | floor queries/s (1 core, DRAM) | vs floor |\n|---:|---|---:|---:|---:|---:|\n");
+  std::printf(
+      "episodes of 150-300 frames; 'hot': one task of 20 episodes (in cache); 'cold': candidate episodes drawn from a "
+      "%s pool (beyond the last-level cache). floor = candidate feature bytes per query / streaming-read bandwidth "
+      "(%.1f GB/s).\n\n",
+      quick ? "64 MiB" : "256 MiB", bw_gbs);
+  std::printf(
+      "| d | mode | queries/s | ns/query | floor queries/s (1 core, DRAM) | vs floor "
+      "|\n|---:|---|---:|---:|---:|---:|\n");
   for (int64_t d : {64, 512}) {
     const size_t pool_bytes = size_t(quick ? 64 : 256) << 20;
     auto pool = make_synthetic(int64_t(pool_bytes / size_t(d * 4)), d, 10, 7 + uint64_t(d));
@@ -148,7 +152,8 @@ void bench_exact(int threads, bool quick, double bw_gbs) {
       double t1 = now_s();
       double frames = double(f->n) * double(E_hot);
       std::printf("| %lld | anchor table precompute, %lld episodes, %d thread%s | %s | %.0f | | |\n", (long long)d,
-                  (long long)E_hot, t, t > 1 ? "s" : "", humanize(frames / (t1 - t0)).c_str(), 1e9 * (t1 - t0) / frames);
+                  (long long)E_hot, t, t > 1 ? "s" : "", humanize(frames / (t1 - t0)).c_str(),
+                  1e9 * (t1 - t0) / frames);
       if (t != 1) continue;
       Rng rng(5);
       int64_t sink = 0, lookups = 0;
@@ -199,10 +204,15 @@ std::shared_ptr<formats::EpisodeStore> write_store(const std::string& path, cons
 
 void bench_faiss(int threads, bool quick, int64_t max_rows) {
   std::printf("\n## faiss global index (index/global_index), 64-d random-walk features\n\n");
-  std::printf("queries: 1000 frames of held-out episodes (same task centres, other walks; 100 for Flat at 1M); recall@1 = fraction whose top-1 row equals the "
-              "exact nearest (knn_exact); build = train + add + write into the store, %d threads; queries/s on 1 thread, one "
-              "query per call.\n\n", threads);
-  std::printf("| rows | factory | search params | build s | file | recall@1 | queries/s |\n|---:|---|---|---:|---:|---:|---:|\n");
+  std::printf(
+      "queries: 1000 frames of held-out episodes (same task centres, other walks; 100 for Flat at 1M); recall@1 = "
+      "fraction whose top-1 row equals the "
+      "exact nearest (knn_exact); build = train + add + write into the store, %d threads; queries/s on 1 thread, one "
+      "query per call.\n\n",
+      threads);
+  std::printf(
+      "| rows | factory | search params | build s | file | recall@1 | queries/s "
+      "|\n|---:|---|---|---:|---:|---:|---:|\n");
   std::vector<int64_t> sizes = quick ? std::vector<int64_t>{20000} : std::vector<int64_t>{100000, 1000000};
   for (int64_t rows : sizes) {
     if (rows > max_rows) continue;
@@ -216,15 +226,22 @@ void bench_faiss(int threads, bool quick, int64_t max_rows) {
     double t0 = now_s();
     index::nearest_exact(q.data(), nq, s.x.data(), s.n, 64, truth.data(), nullptr, nullptr, threads);
     double exact_s = now_s() - t0;
-    std::printf("| %s | exact (knn_exact, sgemm, %d threads) | | | | 1.000 | %s (batch of 1000) |\n", humanize(double(rows)).c_str(),
-                threads, humanize(double(nq) / exact_s).c_str());
+    std::printf("| %s | exact (knn_exact, sgemm, %d threads) | | | | 1.000 | %s (batch of 1000) |\n",
+                humanize(double(rows)).c_str(), threads, humanize(double(nq) / exact_s).c_str());
     std::string dir = std::filesystem::temp_directory_path() / ("omla_bench_index_" + std::to_string(rows));
     std::filesystem::remove_all(dir);
     auto store = write_store(dir, s);
-    struct Config { const char* factory; const char* params; };
+    struct Config {
+      const char* factory;
+      const char* params;
+    };
     // PQ builds take minutes here (faiss's generic Debian build): only at 100k, to keep the run near 5 minutes
-    std::vector<Config> configs = {{"Flat", ""}, {"HNSW32", "efSearch=16"}, {"HNSW32", "efSearch=64"},
-                                   {"HNSW32", "efSearch=256"}, {"IVF1024,Flat", "nprobe=8"}, {"IVF1024,Flat", "nprobe=32"}};
+    std::vector<Config> configs = {{"Flat", ""},
+                                   {"HNSW32", "efSearch=16"},
+                                   {"HNSW32", "efSearch=64"},
+                                   {"HNSW32", "efSearch=256"},
+                                   {"IVF1024,Flat", "nprobe=8"},
+                                   {"IVF1024,Flat", "nprobe=32"}};
     if (rows <= 200000) configs.push_back({"IVF1024,PQ16", "nprobe=16"});
     std::string built_factory;
     std::unique_ptr<index::GlobalIndex> idx;
@@ -275,7 +292,8 @@ int main(int argc, char** argv) {
   bool quick = false;
   int threads = 2;
   int64_t max_rows = 1000000;
-  bench::Cli cli(argc, argv, "omla_bench_index", "Exact anchor lookup against the memory-bandwidth floor, and the faiss global index");
+  bench::Cli cli(argc, argv, "omla_bench_index",
+                 "Exact anchor lookup against the memory-bandwidth floor, and the faiss global index");
   cli.app.add_flag("--quick", quick, "smaller sizes (a quick look, not the figures)");
   cli.app.add_option("--threads", threads, "threads (0 = all cores)");
   cli.app.add_option("--max-rows", max_rows, "largest feature matrix of the faiss rows");
@@ -285,8 +303,10 @@ int main(int argc, char** argv) {
   double cpy = 0;
   double bw = read_bandwidth(size_t(quick ? 64 : 256) << 20, &cpy);
   std::printf("# omla index benchmark\n\n%s\n\n", cli.blas_line().c_str());
-  std::printf("memory bandwidth (1 core, best of 3, 256 MiB): streaming read %.1f GB/s, memcpy "
-              "%.1f GB/s (read + write)\n", bw, cpy);
+  std::printf(
+      "memory bandwidth (1 core, best of 3, 256 MiB): streaming read %.1f GB/s, memcpy "
+      "%.1f GB/s (read + write)\n",
+      bw, cpy);
   bench_exact(threads, quick, bw);
   bench_faiss(threads, quick, max_rows);
   std::printf("\nbuild %s, %d threads, %u cores\n", git_version(), threads, std::thread::hardware_concurrency());

@@ -15,10 +15,10 @@
 #include "core/version.h"
 #include "formats/store_info.h"
 #include "ingest/libero_ingest.h"
+#include "ingest/realsense_ingest.h"
 #include "record/libero_synth.h"
 #include "record/realsense_bag.h"
 #include "record/realsense_bag_writer.h"
-#include "ingest/realsense_ingest.h"
 
 namespace fs = std::filesystem;
 using namespace omla::ingest;
@@ -57,7 +57,8 @@ int main(int argc, char** argv) {
   std::string dir = (fs::temp_directory_path() / "omla-ingest-bench").string();
   int demos = 50, steps = 150, tasks = 2, rs_frames = 60;
   bool skip_python = false;
-  omla::bench::Cli cli(argc, argv, "ingest_bench", "LIBERO HDF5 -> store beside an h5py + zarr-python converter; RealSense stages");
+  omla::bench::Cli cli(argc, argv, "ingest_bench",
+                       "LIBERO HDF5 -> store beside an h5py + zarr-python converter; RealSense stages");
   cli.app.add_option("--dir", dir, "scratch folder (removed at the end)");
   cli.app.add_option("--demos", demos, "demos per task file");
   cli.app.add_option("--steps", steps, "steps per demo");
@@ -70,7 +71,8 @@ int main(int argc, char** argv) {
     omla::Progress::set_quiet(true);
     fs::remove_all(dir);
     fs::create_directories(dir);
-    std::printf("# omla ingest benchmark (omla %s, %s)\n%s\n", omla::version(), omla::git_version(), cli.blas_line().c_str());
+    std::printf("# omla ingest benchmark (omla %s, %s)\n%s\n", omla::version(), omla::git_version(),
+                cli.blas_line().c_str());
 #ifndef NDEBUG
     std::printf("WARNING: debug build, figures are not representative\n");
 #endif
@@ -89,8 +91,8 @@ int main(int argc, char** argv) {
     }
     uint64_t in_bytes = 0;
     for (auto& f : files) in_bytes += fs::file_size(f);
-    std::printf("inputs            : %d tasks x %d demos x %d steps, two 128x128 cameras, %s HDF5 (made in %.1f s)\n", tasks, demos, steps,
-                omla::humanize_bytes(double(in_bytes)).c_str(), now() - t0);
+    std::printf("inputs            : %d tasks x %d demos x %d steps, two 128x128 cameras, %s HDF5 (made in %.1f s)\n",
+                tasks, demos, steps, omla::humanize_bytes(double(in_bytes)).c_str(), now() - t0);
     const double total_steps = double(tasks) * demos * steps;
     // warm the page cache the same way for both converters
     for (auto& f : files) {
@@ -125,7 +127,8 @@ int main(int argc, char** argv) {
     std::printf("\n| converter | seconds | steps/s | store size | vs python |\n|---|---|---|---|---|\n");
     double py = python ? rows.back().seconds : 0;
     for (auto& r : rows)
-      std::printf("| %s | %.2f | %.0f | %s | %s |\n", r.name.c_str(), r.seconds, total_steps / r.seconds, omla::humanize_bytes(double(r.bytes)).c_str(),
+      std::printf("| %s | %.2f | %.0f | %s | %s |\n", r.name.c_str(), r.seconds, total_steps / r.seconds,
+                  omla::humanize_bytes(double(r.bytes)).c_str(),
                   python ? (std::to_string(py / r.seconds).substr(0, 4) + "x").c_str() : "-");
     std::printf("(images zstd:3 in both; both flip images upright; same chunking ~256 KiB; page cache warm)\n");
 
@@ -187,8 +190,10 @@ int main(int argc, char** argv) {
     double wall = now() - t0;
     auto& t = rr.timings;
     double n = double(t.frames);
-    std::printf("\nRealSense 640x480 RGB-D, %d frames, LZ4 bag %s -> 128x128 colour + aligned depth + point cloud (2 threads)\n", rs_frames,
-                omla::humanize_bytes(double(fs::file_size(bag))).c_str());
+    std::printf(
+        "\nRealSense 640x480 RGB-D, %d frames, LZ4 bag %s -> 128x128 colour + aligned depth + point cloud (2 "
+        "threads)\n",
+        rs_frames, omla::humanize_bytes(double(fs::file_size(bag))).c_str());
     std::printf("| stage | ms/frame (one thread's time) |\n|---|---|\n");
     std::printf("| read bag + LZ4 + log | %.2f |\n", 1e3 * t.read / n);
     std::printf("| decode (image message -> pixels) | %.2f |\n", 1e3 * t.decode / n);

@@ -1,7 +1,8 @@
 // Model benchmark: forward+backward samples/s of the sequence part on cached tokens (batch 32, C = 10) and of
 // the whole model on images, both presets, 1 and 2 threads; FLOPs per sample (counted in the forward pass,
 // x3 for forward+backward), achieved GFLOP/s and the fraction of the sgemm peak measured here.
-//   model_bench [--presets small,paper] [--encoders A0,A1] [--threads 1,2] [--seconds 2] [--whole-batch-paper 2] (--help)
+//   model_bench [--presets small,paper] [--encoders A0,A1] [--threads 1,2] [--seconds 2] [--whole-batch-paper 2]
+//   (--help)
 #include <dlfcn.h>
 #include <torch/torch.h>
 
@@ -40,7 +41,9 @@ int main(int argc, char** argv) {
   double min_s = 2.0;
   int64_t seq_batch = 32, whole_small = 8, whole_paper = 2;
   int blas_threads = 0;  // 0 = as many as torch's intra-op threads
-  omla::bench::Cli cli(argc, argv, "model_bench", "Forward+backward samples/s of the sequence part and the whole model, GFLOP/s and % of the sgemm peak");
+  omla::bench::Cli cli(
+      argc, argv, "model_bench",
+      "Forward+backward samples/s of the sequence part and the whole model, GFLOP/s and % of the sgemm peak");
   cli.app.add_option("--presets", presets, "presets, comma separated")->delimiter(',');
   cli.app.add_option("--encoders", encoders, "encoders, comma separated")->delimiter(',');
   cli.app.add_option("--threads", threads, "thread counts, comma separated")->delimiter(',');
@@ -56,7 +59,8 @@ int main(int argc, char** argv) {
             << "libtorch " << TORCH_VERSION << ", CPU, OMP_NUM_THREADS=" << (omp ? omp : "unset")
             << ", openblas_set_num_threads " << (blas ? "found (set to the thread count)" : "not found") << "\n"
             << cli.blas_line() << "\n"
-            << "sample = one window of C = 10 steps; FLOPs = matrix products of the forward pass (counted) x 3 for forward+backward\n\n";
+            << "sample = one window of C = 10 steps; FLOPs = matrix products of the forward pass (counted) x 3 for "
+               "forward+backward\n\n";
 
   std::vector<Row> rows;
   std::vector<std::pair<int, double>> peaks;
@@ -80,7 +84,10 @@ int main(int argc, char** argv) {
           auto actions = torch::rand({seq_batch, c.history, c.action_dim}) * 1.8 - 0.9;
           flops_enable(true);
           flops_take();
-          { torch::NoGradGuard ng; p.forward_tokens(tokens, task1); }
+          {
+            torch::NoGradGuard ng;
+            p.forward_tokens(tokens, task1);
+          }
           const double fl = 3.0 * flops_take() / seq_batch;
           flops_enable(false);
           auto step = [&] {
@@ -89,7 +96,8 @@ int main(int argc, char** argv) {
           };
           double s = time_steps(step, min_s);
           double gf = fl * seq_batch / s / 1e9;
-          rows.push_back({preset, enc, "sequence (tokens)", seq_batch, t, seq_batch / s, 1e3 * s, fl / 1e9, gf, gf / peak});
+          rows.push_back(
+              {preset, enc, "sequence (tokens)", seq_batch, t, seq_batch / s, 1e3 * s, fl / 1e9, gf, gf / peak});
           // LoRA fine-tuning: base frozen, rank-32 adapter trained
           for (auto& q : p.sequence()->parameters()) q.requires_grad_(false);
           auto a = std::make_shared<Adapter>(p.new_adapter(LoraOptions().rank(32)));
@@ -99,7 +107,8 @@ int main(int argc, char** argv) {
             bc_loss(p.forward_tokens(tokens, task1), actions).backward();
           };
           double ls = time_steps(lstep, min_s);
-          rows.push_back({preset, enc, "sequence + LoRA r32 (tokens)", seq_batch, t, seq_batch / ls, 1e3 * ls, 0, 0, 0});
+          rows.push_back(
+              {preset, enc, "sequence + LoRA r32 (tokens)", seq_batch, t, seq_batch / ls, 1e3 * ls, 0, 0, 0});
           p.clear_adapter();
           for (auto& q : p.sequence()->parameters()) q.requires_grad_(true);
         }
@@ -108,13 +117,17 @@ int main(int argc, char** argv) {
           const int64_t b = preset == "paper" ? whole_paper : whole_small;
           std::vector<torch::Tensor> imgs;
           for (int i = 0; i < c.cameras; ++i)
-            imgs.push_back(torch::randint(0, 256, {b, c.history, c.image_size, c.image_size, 3}, torch::kLong).to(torch::kUInt8));
+            imgs.push_back(
+                torch::randint(0, 256, {b, c.history, c.image_size, c.image_size, 3}, torch::kLong).to(torch::kUInt8));
           auto proprio = torch::randn({b, c.history, c.proprio_dim});
           auto task = torch::randn({b, c.text_dim});
           auto actions = torch::rand({b, c.history, c.action_dim}) * 1.8 - 0.9;
           flops_enable(true);
           flops_take();
-          { torch::NoGradGuard ng; p.forward(imgs, proprio, task); }
+          {
+            torch::NoGradGuard ng;
+            p.forward(imgs, proprio, task);
+          }
           const double fl = 3.0 * flops_take() / b;
           flops_enable(false);
           auto step = [&] {
@@ -129,19 +142,23 @@ int main(int argc, char** argv) {
         std::cerr << "done " << preset << " " << enc << " " << t << " thread(s)\n";
       }
 
-  std::cout << "sgemm peak (" << omla::bench::peak_description() << ", measured before each preset/encoder/threads group):";
+  std::cout << "sgemm peak (" << omla::bench::peak_description()
+            << ", measured before each preset/encoder/threads group):";
   for (auto& [t, g] : peaks) printf(" %d thr %.1f;", t, g);
-  std::cout << " GFLOP/s\nOpenBLAS threads: " << (blas_threads > 0 ? std::to_string(blas_threads) : std::string("= torch threads"))
-            << "\n\n| preset | enc | part | batch | threads | samples/s | ms/step | GFLOP/sample | GFLOP/s | of peak |\n"
-            << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n";
+  std::cout
+      << " GFLOP/s\nOpenBLAS threads: "
+      << (blas_threads > 0 ? std::to_string(blas_threads) : std::string("= torch threads"))
+      << "\n\n| preset | enc | part | batch | threads | samples/s | ms/step | GFLOP/sample | GFLOP/s | of peak |\n"
+      << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n";
   for (const auto& r : rows) {
     if (r.gflop_sample > 0)
       printf("| %s | %s | %s | %lld | %d | %.1f | %.1f | %.3f | %.1f | %.0f%% |\n", r.preset.c_str(), r.encoder.c_str(),
              r.part.c_str(), (long long)r.batch, r.threads, r.sps, r.ms, r.gflop_sample, r.gflops, 100 * r.frac);
     else
-      printf("| %s | %s | %s | %lld | %d | %.1f | %.1f | - | - | - |\n", r.preset.c_str(), r.encoder.c_str(), r.part.c_str(),
-             (long long)r.batch, r.threads, r.sps, r.ms);
+      printf("| %s | %s | %s | %lld | %d | %.1f | %.1f | - | - | - |\n", r.preset.c_str(), r.encoder.c_str(),
+             r.part.c_str(), (long long)r.batch, r.threads, r.sps, r.ms);
   }
-  std::cout << "\npeer (reference.md): a PyTorch-Python LoRA fine-tune step of the sequence part ~108 windows/s with 1 thread\n";
+  std::cout << "\npeer (reference.md): a PyTorch-Python LoRA fine-tune step of the sequence part ~108 windows/s with 1 "
+               "thread\n";
   return 0;
 }

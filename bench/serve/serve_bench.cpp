@@ -57,15 +57,16 @@ double in_process_ms(model::Policy& policy, double seconds) {
   auto a = frame(1), b = frame(2);
   std::vector<float> state(size_t(policy.config().proprio_dim), 0.1f);
   eval::PolicyStep step;
-  return 1000.0 * time_steps(
-                      [&] {
-                        eval::StepInputs in;
-                        in.cameras = {eval::camera_input(a.data(), kFrame, kFrame, policy.config().image_size),
-                                      eval::camera_input(b.data(), kFrame, kFrame, policy.config().image_size)};
-                        in.proprio = torch::from_blob(state.data(), {1, int64_t(state.size())}, torch::kFloat32).clone();
-                        step.act(policy, in, task, nullptr);
-                      },
-                      seconds, 20);
+  return 1000.0 *
+         time_steps(
+             [&] {
+               eval::StepInputs in;
+               in.cameras = {eval::camera_input(a.data(), kFrame, kFrame, policy.config().image_size),
+                             eval::camera_input(b.data(), kFrame, kFrame, policy.config().image_size)};
+               in.proprio = torch::from_blob(state.data(), {1, int64_t(state.size())}, torch::kFloat32).clone();
+               step.act(policy, in, task, nullptr);
+             },
+             seconds, 20);
 }
 
 struct Figures {
@@ -111,9 +112,10 @@ Figures load(const std::string& url, int clients, double seconds, int state_dim)
 }  // namespace
 
 int main(int argc, char** argv) {
-  omla::bench::Cli cli(argc, argv, "omla_bench_serve",
-                       "requests/s and latency p50/p99 of omla serve on loopback (two 128x128 images + state per request), "
-                       "beside the same policy's in-process step; the server runs in this process, its clients on threads");
+  omla::bench::Cli cli(
+      argc, argv, "omla_bench_serve",
+      "requests/s and latency p50/p99 of omla serve on loopback (two 128x128 images + state per request), "
+      "beside the same policy's in-process step; the server runs in this process, its clients on threads");
   std::vector<std::string> presets = {"small", "paper"};
   std::vector<int> clients = {1, 4};
   double seconds = 5;
@@ -125,8 +127,10 @@ int main(int argc, char** argv) {
   cli.app.add_option("--torch-threads", torch_threads, "torch threads inside each inference");
   cli.parse();
   torch::set_num_threads(torch_threads);
-  std::printf("omla %s, %d cores; randomly initialised policies, --mode, %d worker(s), %d torch thread(s) each, %.0f s per row\n%s\n\n",
-              git_version(), resolve_threads(0), resolve_threads(workers), torch_threads, seconds, cli.blas_line().c_str());
+  std::printf(
+      "omla %s, %d cores; randomly initialised policies, --mode, %d worker(s), %d torch thread(s) each, %.0f s per "
+      "row\n%s\n\n",
+      git_version(), resolve_threads(0), resolve_threads(workers), torch_threads, seconds, cli.blas_line().c_str());
   std::printf("| preset | clients | requests/s | p50 ms | p99 ms | in-process step ms | p50 - step ms |\n");
   std::printf("|---|---:|---:|---:|---:|---:|---:|\n");
   for (auto& preset : presets) {
@@ -145,12 +149,15 @@ int main(int argc, char** argv) {
     const std::string url = "ws://127.0.0.1:" + std::to_string(server.port());
     for (int c : clients) {
       Figures f = load(url, c, seconds, policy.config().proprio_dim);
-      std::printf("| %s | %d | %.0f | %.2f | %.2f | %.2f | %.2f |\n", preset.c_str(), c, f.rps, f.p50, f.p99, step_ms, f.p50 - step_ms);
+      std::printf("| %s | %d | %.0f | %.2f | %.2f | %.2f | %.2f |\n", preset.c_str(), c, f.rps, f.p50, f.p99, step_ms,
+                  f.p50 - step_ms);
       std::fflush(stdout);
     }
     server.stop();
     server.wait();
   }
-  std::printf("\ntargets (2 cores): paper p99 < 50 ms with 1 client; p50 - step < 2 ms; small >= 500 requests/s with 4 clients\n");
+  std::printf(
+      "\ntargets (2 cores): paper p99 < 50 ms with 1 client; p50 - step < 2 ms; small >= 500 requests/s with 4 "
+      "clients\n");
   return 0;
 }

@@ -19,10 +19,10 @@
 
 #include "bench/bench_cli.h"
 #include "bench/torch_bench.h"
-#include "core/thread_pool.h"
 #include "core/methods.h"
 #include "core/progress.h"
 #include "core/random.h"
+#include "core/thread_pool.h"
 #include "core/version.h"
 #include "features/cache_writer.h"
 #include "formats/synthetic_store.h"
@@ -97,7 +97,8 @@ json case_finetune(const Args& a) {
   const bool images = a.source == "images";
   const int64_t N = B * c.history;  // distinct frames (windows rarely overlap in a shuffled epoch)
   std::vector<torch::Tensor> cams;
-  for (int k = 0; k < c.cameras; ++k) cams.push_back(torch::randint(0, 255, {N, c.image_size, c.image_size, 3}, torch::kUInt8));
+  for (int k = 0; k < c.cameras; ++k)
+    cams.push_back(torch::randint(0, 255, {N, c.image_size, c.image_size, 3}, torch::kUInt8));
   auto proprio = torch::randn({N, c.proprio_dim});
   model::flops_enable(true);
   model::flops_take();
@@ -121,7 +122,9 @@ json case_finetune(const Args& a) {
     opt.step();
   };
   double s = time_steps(step, a.seconds);
-  return {{"windows_per_s", double(B) / s}, {"gflops", fl / s / 1e9}, {"gflop_per_step", fl / 1e9},
+  return {{"windows_per_s", double(B) / s},
+          {"gflops", fl / s / 1e9},
+          {"gflop_per_step", fl / 1e9},
           {"ops_per_step", bench::count_ops(step)}};
 }
 
@@ -173,8 +176,8 @@ json case_pretrain(const Args& a) {
   formats::WindowSampler sampler(train::training_window_spec(window), store->episode_ends(), episodes);
   model::TextEncoderOptions text = po.text;
   text.dim = c.text_dim;
-  train::ImageData data(*store, po.cameras, po.proprio, train::store_task_embeddings(*store, text), window, c.chunk, c.image_size,
-                        c.proprio_dim);
+  train::ImageData data(*store, po.cameras, po.proprio, train::store_task_embeddings(*store, text), window, c.chunk,
+                        c.image_size, c.proprio_dim);
   model::Policy p(c, torch::kCPU, torch::kFloat32, 1);
   p.set_action_spec(train::find_action_spec(*store, episodes));
   p.train();
@@ -211,8 +214,11 @@ json case_pretrain(const Args& a) {
   const double s = since(t0);
   const double fl = 3.0 * double(model::flops_take());
   model::flops_enable(false);
-  return {{"frames_per_s", double(frames) / s}, {"window_steps_per_s", double(steps * B * window) / s},
-          {"frames", double(frames) / double(steps)}, {"gflops", fl / s / 1e9}, {"ms_per_step", 1e3 * s / double(steps)}};
+  return {{"frames_per_s", double(frames) / s},
+          {"window_steps_per_s", double(steps * B * window) / s},
+          {"frames", double(frames) / double(steps)},
+          {"gflops", fl / s / 1e9},
+          {"ms_per_step", 1e3 * s / double(steps)}};
 }
 
 // A whole continual run (5 adaptation tasks, 20 demos, small preset, defaults) on a prepared store
@@ -228,7 +234,10 @@ json case_continual(const Args& a) {
   std::filesystem::remove_all(o.out);
   auto t0 = Clock::now();
   auto r = train::adapt(o);
-  return {{"seconds", since(t0)}, {"meta_seconds", r.meta_seconds}, {"finetune_seconds", r.finetune_seconds}, {"steps", r.steps}};
+  return {{"seconds", since(t0)},
+          {"meta_seconds", r.meta_seconds},
+          {"finetune_seconds", r.finetune_seconds},
+          {"steps", r.steps}};
 }
 
 // ---- the orchestrating parent -----------------------------------------------------------------------
@@ -236,7 +245,8 @@ json case_continual(const Args& a) {
 std::string self_path() { return std::filesystem::read_symlink("/proc/self/exe").string(); }
 
 json run_child(const std::string& cmd, int threads) {
-  std::string full = "OMP_NUM_THREADS=" + std::to_string(threads) + " OPENBLAS_NUM_THREADS=" + std::to_string(threads) + " " + cmd;
+  std::string full =
+      "OMP_NUM_THREADS=" + std::to_string(threads) + " OPENBLAS_NUM_THREADS=" + std::to_string(threads) + " " + cmd;
   FILE* f = popen(full.c_str(), "r");
   std::string out, last;
   char buf[4096];
@@ -274,9 +284,10 @@ std::string fmt(double v, int prec = 1) {
 
 int main(int argc, char** argv) {
   Args a;
-  bench::Cli cli(argc, argv, "train_bench",
-                 "Training steps of omla beside the PyTorch-Python peer (bench/train/python_peer.py): fine-tuning from the "
-                 "cache, OMLA meta-iterations, pretraining from images, whole continual runs; every case in its own process");
+  bench::Cli cli(
+      argc, argv, "train_bench",
+      "Training steps of omla beside the PyTorch-Python peer (bench/train/python_peer.py): fine-tuning from the "
+      "cache, OMLA meta-iterations, pretraining from images, whole continual runs; every case in its own process");
   auto& app = cli.app;
   app.add_option("--presets", a.presets, "model presets, comma separated")->delimiter(',');
   app.add_option("--threads", a.threads, "torch/BLAS thread counts, comma separated")->delimiter(',');
@@ -284,8 +295,10 @@ int main(int argc, char** argv) {
   app.add_option("--parts", a.parts, "what to measure: finetune, meta, pretrain, continual (comma separated)")
       ->delimiter(',')
       ->check(CLI::IsMember({"finetune", "meta", "pretrain", "continual"}));
-  app.add_option("--pretrain-batches", a.pretrain_batches, "windows per pretraining step, comma separated")->delimiter(',');
-  app.add_option("--pretrain-windows", a.pretrain_windows, "steps per pretraining window, comma separated (1 = frame level, 0 = the preset's history)")
+  app.add_option("--pretrain-batches", a.pretrain_batches, "windows per pretraining step, comma separated")
+      ->delimiter(',');
+  app.add_option("--pretrain-windows", a.pretrain_windows,
+                 "steps per pretraining window, comma separated (1 = frame level, 0 = the preset's history)")
       ->delimiter(',');
   app.add_option("--continual-threads", a.continual_threads, "torch threads of the whole continual runs");
   app.add_option("--python", a.python, "the Python with torch that runs the peer");
@@ -315,8 +328,11 @@ int main(int argc, char** argv) {
     torch::set_num_threads(t);
     omla::set_blas_threads(t);
     const auto& c = a.which;
-    json r = c == "sgemm" ? case_sgemm(a) : c == "finetune" ? case_finetune(a) : c == "meta" ? case_meta(a)
-           : c == "pretrain" ? case_pretrain(a) : case_continual(a);
+    json r = c == "sgemm"      ? case_sgemm(a)
+             : c == "finetune" ? case_finetune(a)
+             : c == "meta"     ? case_meta(a)
+             : c == "pretrain" ? case_pretrain(a)
+                               : case_continual(a);
     std::cout << r.dump() << std::endl;
     return 0;
   }
@@ -331,9 +347,11 @@ int main(int argc, char** argv) {
     std::fclose(f);
   }
   std::cout << "# omla train benchmark (" << git_version() << ")\n\nlibtorch " << TORCH_VERSION << ", CPU, "
-            << std::thread::hardware_concurrency() << " cores (load average " << fmt(load1, 2) << " at start); every case in its own process; Python peer: " << py
-            << " (torch " << run_child(py + " -c \"import torch,json;print(json.dumps({'v':torch.__version__}))\"", 1).value("v", "?")
-            << ", same BLAS settings)\n" << cli.blas_line() << "\n\n";
+            << std::thread::hardware_concurrency() << " cores (load average " << fmt(load1, 2)
+            << " at start); every case in its own process; Python peer: " << py << " (torch "
+            << run_child(py + " -c \"import torch,json;print(json.dumps({'v':torch.__version__}))\"", 1).value("v", "?")
+            << ", same BLAS settings)\n"
+            << cli.blas_line() << "\n\n";
 
   std::map<int, double> peak;
   std::string kernel = "?";
@@ -348,110 +366,130 @@ int main(int argc, char** argv) {
 
   // fine-tuning (LoRA r32, batch 32) from the cache vs from images, and the Python peer
   if (a.part("finetune")) {
-  std::cout << "## Fine-tuning step (LoRA rank 32 on q v ff1 ff2, batch 32 windows of C = 10)\n\n"
-            << "| preset | source | threads | windows/s | GFLOP/s (fwd x3) | of sgemm peak | torch ops/step | vs Python | target |\n|---|---|---:|---:|---:|---:|---:|---:|---|\n";
-  for (auto& preset : presets) {
-    auto c = model::PolicyConfig::make(preset);
-    std::map<int, double> py_rate;
-    for (int t : threads) {
-      auto r = run_child(py + " " + peer + " --case finetune --threads " + std::to_string(t) + " --seconds " + secs + py_dims(c), t);
-      py_rate[t] = r.value("windows_per_s", 0.0);
+    std::cout << "## Fine-tuning step (LoRA rank 32 on q v ff1 ff2, batch 32 windows of C = 10)\n\n"
+              << "| preset | source | threads | windows/s | GFLOP/s (fwd x3) | of sgemm peak | torch ops/step | vs "
+                 "Python | target |\n|---|---|---:|---:|---:|---:|---:|---:|---|\n";
+    for (auto& preset : presets) {
+      auto c = model::PolicyConfig::make(preset);
+      std::map<int, double> py_rate;
+      for (int t : threads) {
+        auto r = run_child(
+            py + " " + peer + " --case finetune --threads " + std::to_string(t) + " --seconds " + secs + py_dims(c), t);
+        py_rate[t] = r.value("windows_per_s", 0.0);
+      }
+      for (int t : threads) {
+        auto r = run_case("finetune --preset " + preset + " --source cache --seconds " + secs, t);
+        double frac = r.value("gflops", 0.0) / peak[t], w = r.value("windows_per_s", 0.0);
+        double vs = py_rate[t] > 0 ? w / py_rate[t] : 0;
+        std::cout << "| " << preset << " | cache | " << t << " | " << fmt(w) << " | " << fmt(r.value("gflops", 0.0), 2)
+                  << " | " << fmt(100 * frac) << "% | " << r.value("ops_per_step", int64_t(0)) << " | " << fmt(vs, 2)
+                  << "x | >= 2x Python: " << (vs >= 2 ? "met" : "**not met**")
+                  << "; >= 60% of peak: " << (frac >= 0.6 ? "met" : "**not met**") << " |\n";
+      }
+      for (int t : threads) {
+        auto r = run_case("finetune --preset " + preset + " --source images --seconds " + secs, t);
+        std::cout << "| " << preset << " | images (frozen encoder each step) | " << t << " | "
+                  << fmt(r.value("windows_per_s", 0.0)) << " | | | " << r.value("ops_per_step", int64_t(0))
+                  << " | | |\n";
+      }
+      for (int t : threads)
+        std::cout << "| " << preset << " | cache, Python peer | " << t << " | " << fmt(py_rate[t]) << " | | | | | |\n";
     }
-    for (int t : threads) {
-      auto r = run_case("finetune --preset " + preset + " --source cache --seconds " + secs, t);
-      double frac = r.value("gflops", 0.0) / peak[t], w = r.value("windows_per_s", 0.0);
-      double vs = py_rate[t] > 0 ? w / py_rate[t] : 0;
-      std::cout << "| " << preset << " | cache | " << t << " | " << fmt(w) << " | " << fmt(r.value("gflops", 0.0), 2) << " | "
-                << fmt(100 * frac) << "% | " << r.value("ops_per_step", int64_t(0)) << " | " << fmt(vs, 2) << "x | >= 2x Python: " << (vs >= 2 ? "met" : "**not met**")
-                << "; >= 60% of peak: " << (frac >= 0.6 ? "met" : "**not met**") << " |\n";
-    }
-    for (int t : threads) {
-      auto r = run_case("finetune --preset " + preset + " --source images --seconds " + secs, t);
-      std::cout << "| " << preset << " | images (frozen encoder each step) | " << t << " | "
-                << fmt(r.value("windows_per_s", 0.0)) << " | | | " << r.value("ops_per_step", int64_t(0)) << " | | |\n";
-    }
-    for (int t : threads)
-      std::cout << "| " << preset << " | cache, Python peer | " << t << " | " << fmt(py_rate[t]) << " | | | | | |\n";
-  }
   }
   // meta-iterations: anchor vs trajectory, batched vs per task, threads, and the Python peer
   if (a.part("meta")) {
-  std::cout << "\n## OMLA meta-iteration (4 meta tasks, second order, one inner step; anchor: b = 5 windows, "
-               "trajectory: 150 windows; batched: the 4 tasks in one forward, per task: one forward each)\n\n"
-            << "| preset | meta-train data | tasks | torch threads | meta threads | iterations/s | peak memory (MiB over start) | torch ops/step | vs best Python |\n"
-            << "|---|---|---|---:|---:|---:|---:|---:|---|\n";
-  for (auto& preset : presets) {
-    auto c = model::PolicyConfig::make(preset);
-    std::map<int, double> py_at;  // Python's iterations/s per thread count
-    std::vector<std::string> py_rows;
-    for (int t : threads) {
-      auto r = run_child(py + " " + peer + " --case meta --threads " + std::to_string(t) + " --seconds " + secs + py_dims(c), t);
-      py_at[t] = r.value("iters_per_s", 0.0);
-      py_rows.push_back("| " + preset + " | anchor, Python peer | per task | " + std::to_string(t) + " | 1 | " +
-                        fmt(r.value("iters_per_s", 0.0), 2) + " | | | |\n");
+    std::cout << "\n## OMLA meta-iteration (4 meta tasks, second order, one inner step; anchor: b = 5 windows, "
+                 "trajectory: 150 windows; batched: the 4 tasks in one forward, per task: one forward each)\n\n"
+              << "| preset | meta-train data | tasks | torch threads | meta threads | iterations/s | peak memory (MiB "
+                 "over start) | torch ops/step | vs best Python |\n"
+              << "|---|---|---|---:|---:|---:|---:|---:|---|\n";
+    for (auto& preset : presets) {
+      auto c = model::PolicyConfig::make(preset);
+      std::map<int, double> py_at;  // Python's iterations/s per thread count
+      std::vector<std::string> py_rows;
+      for (int t : threads) {
+        auto r = run_child(
+            py + " " + peer + " --case meta --threads " + std::to_string(t) + " --seconds " + secs + py_dims(c), t);
+        py_at[t] = r.value("iters_per_s", 0.0);
+        py_rows.push_back("| " + preset + " | anchor, Python peer | per task | " + std::to_string(t) + " | 1 | " +
+                          fmt(r.value("iters_per_s", 0.0), 2) + " | | | |\n");
+      }
+      struct Cfg {
+        std::string data;
+        bool per_task;
+        int t, mt;
+      };
+      std::vector<Cfg> cfgs;
+      for (int t : threads) cfgs.push_back({"anchor", false, t, 1});
+      for (int t : threads) cfgs.push_back({"anchor", true, t, 1});
+      cfgs.push_back({"anchor", true, 1, 2});
+      for (int t : threads)
+        cfgs.push_back({"trajectory", true, t, 1});  // over 32 windows a task: never batched (train/meta.h)
+      for (auto& g : cfgs) {
+        auto r = run_case("meta --preset " + preset + " --train-data " + g.data + " --meta-threads " +
+                              std::to_string(g.mt) + (g.per_task ? " --per-task" : "") + " --seconds " + secs,
+                          g.t);
+        double ips = r.value("iters_per_s", 0.0);
+        // against Python on as many cores (its best when it was not run with that many)
+        const int cores = g.t * g.mt;
+        double ref = 0;
+        for (auto& [t, v] : py_at) ref = std::max(ref, v);
+        if (py_at.count(cores)) ref = py_at[cores];
+        std::string vs =
+            g.data == "anchor" && ref > 0
+                ? fmt(ips / ref, 2) + "x (>= 2x at equal cores: " + (ips >= 2 * ref ? "met" : "**not met**") + ")"
+                : "";
+        std::cout << "| " << preset << " | " << g.data << " | " << (g.per_task ? "per task" : "batched") << " | " << g.t
+                  << " | " << g.mt << " | " << fmt(ips, 2) << " | " << fmt(r.value("peak_mb", 0.0)) << " | "
+                  << r.value("ops_per_step", int64_t(0)) << " | " << vs << " |\n"
+                  << std::flush;
+      }
+      for (auto& row : py_rows) std::cout << row;
     }
-    struct Cfg { std::string data; bool per_task; int t, mt; };
-    std::vector<Cfg> cfgs;
-    for (int t : threads) cfgs.push_back({"anchor", false, t, 1});
-    for (int t : threads) cfgs.push_back({"anchor", true, t, 1});
-    cfgs.push_back({"anchor", true, 1, 2});
-    for (int t : threads) cfgs.push_back({"trajectory", true, t, 1});  // over 32 windows a task: never batched (train/meta.h)
-    for (auto& g : cfgs) {
-      auto r = run_case("meta --preset " + preset + " --train-data " + g.data + " --meta-threads " + std::to_string(g.mt) +
-                            (g.per_task ? " --per-task" : "") + " --seconds " + secs, g.t);
-      double ips = r.value("iters_per_s", 0.0);
-      // against Python on as many cores (its best when it was not run with that many)
-      const int cores = g.t * g.mt;
-      double ref = 0;
-      for (auto& [t, v] : py_at) ref = std::max(ref, v);
-      if (py_at.count(cores)) ref = py_at[cores];
-      std::string vs = g.data == "anchor" && ref > 0
-                           ? fmt(ips / ref, 2) + "x (>= 2x at equal cores: " + (ips >= 2 * ref ? "met" : "**not met**") + ")"
-                           : "";
-      std::cout << "| " << preset << " | " << g.data << " | " << (g.per_task ? "per task" : "batched") << " | " << g.t << " | "
-                << g.mt << " | " << fmt(ips, 2) << " | " << fmt(r.value("peak_mb", 0.0)) << " | "
-                << r.value("ops_per_step", int64_t(0)) << " | " << vs << " |\n" << std::flush;
-    }
-    for (auto& row : py_rows) std::cout << row;
-  }
   }
   // pretraining from images: the real step of omla pretrain on a synthetic store of each preset's image size
   if (a.part("pretrain")) {
-  std::cout << "\n## Pretraining step from images (omla pretrain's phase-1 step: ImageData::batch from the store, "
-               "augmentation, distinct frames encoded once, whole policy, AdamW)\n\n"
-            << "| preset | batch | window | threads | distinct frames/step | ms/step | frames/s | window steps/s | GFLOP/s (fwd x3) | of sgemm peak |\n"
-            << "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
-  Progress::set_quiet(true);
-  std::string dir = (std::filesystem::temp_directory_path() / ("omla_train_bench_pre_" + std::to_string(getpid()))).string();
-  std::filesystem::create_directories(dir);
-  for (auto& preset : presets) {
-    auto c = model::PolicyConfig::make(preset);
-    // 5 tasks x 20 demos x ~150 steps at the preset's image size
-    formats::SyntheticStoreOptions so;
-    so.episodes = 100;
-    so.tasks = 5;
-    so.steps = 150;
-    so.image_size = c.image_size;
-    const std::string store = dir + "/" + preset + ".zarr";
-    formats::write_synthetic_store(store, so, true);
-    for (int64_t b : a.pretrain_batches)
-      for (int w : a.pretrain_windows)
-        for (int t : threads) {
-          const int window = w > 0 ? w : c.history;
-          auto r = run_case("pretrain --preset " + preset + " --store " + store + " --batch " + std::to_string(b) + " --window " +
-                                std::to_string(window) + " --seconds " + secs, t);
-          std::cout << "| " << preset << " | " << b << " | " << window << " | " << t << " | " << fmt(r.value("frames", 0.0), 0)
-                    << " | " << fmt(r.value("ms_per_step", 0.0), 0) << " | " << fmt(r.value("frames_per_s", 0.0)) << " | "
-                    << fmt(r.value("window_steps_per_s", 0.0)) << " | " << fmt(r.value("gflops", 0.0), 2) << " | "
-                    << fmt(100 * r.value("gflops", 0.0) / peak[t]) << "% |\n" << std::flush;
-        }
-  }
-  std::filesystem::remove_all(dir);
+    std::cout << "\n## Pretraining step from images (omla pretrain's phase-1 step: ImageData::batch from the store, "
+                 "augmentation, distinct frames encoded once, whole policy, AdamW)\n\n"
+              << "| preset | batch | window | threads | distinct frames/step | ms/step | frames/s | window steps/s | "
+                 "GFLOP/s (fwd x3) | of sgemm peak |\n"
+              << "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n";
+    Progress::set_quiet(true);
+    std::string dir =
+        (std::filesystem::temp_directory_path() / ("omla_train_bench_pre_" + std::to_string(getpid()))).string();
+    std::filesystem::create_directories(dir);
+    for (auto& preset : presets) {
+      auto c = model::PolicyConfig::make(preset);
+      // 5 tasks x 20 demos x ~150 steps at the preset's image size
+      formats::SyntheticStoreOptions so;
+      so.episodes = 100;
+      so.tasks = 5;
+      so.steps = 150;
+      so.image_size = c.image_size;
+      const std::string store = dir + "/" + preset + ".zarr";
+      formats::write_synthetic_store(store, so, true);
+      for (int64_t b : a.pretrain_batches)
+        for (int w : a.pretrain_windows)
+          for (int t : threads) {
+            const int window = w > 0 ? w : c.history;
+            auto r = run_case("pretrain --preset " + preset + " --store " + store + " --batch " + std::to_string(b) +
+                                  " --window " + std::to_string(window) + " --seconds " + secs,
+                              t);
+            std::cout << "| " << preset << " | " << b << " | " << window << " | " << t << " | "
+                      << fmt(r.value("frames", 0.0), 0) << " | " << fmt(r.value("ms_per_step", 0.0), 0) << " | "
+                      << fmt(r.value("frames_per_s", 0.0)) << " | " << fmt(r.value("window_steps_per_s", 0.0)) << " | "
+                      << fmt(r.value("gflops", 0.0), 2) << " | " << fmt(100 * r.value("gflops", 0.0) / peak[t])
+                      << "% |\n"
+                      << std::flush;
+          }
+    }
+    std::filesystem::remove_all(dir);
   }
   if (a.part("continual")) {
     // a synthetic stand-in of the tabletop-object store: 10 tasks x 20 demos x ~150 steps, 64x64 images
     Progress::set_quiet(true);
-    std::string dir = (std::filesystem::temp_directory_path() / ("omla_train_bench_" + std::to_string(getpid()))).string();
+    std::string dir =
+        (std::filesystem::temp_directory_path() / ("omla_train_bench_" + std::to_string(getpid()))).string();
     std::filesystem::create_directories(dir);
     formats::SyntheticStoreOptions so;
     so.episodes = 200;
@@ -466,17 +504,19 @@ int main(int argc, char** argv) {
     auto t0 = Clock::now();
     features::cache_features(dir + "/s.zarr", fo);
     double cache_s = since(t0);
-    std::cout << "\n## Whole continual run (5 adaptation tasks x 20 demos, small preset, defaults: 10 epochs, 200 meta "
-                 "iterations x 4 tasks)\n\nOn a synthetic store of the tabletop-object shape (10 tasks x 20 demos x ~150 "
-                 "steps); feature caching took " << fmt(cache_s) << " s.\n\n| method | threads | wall | meta | fine-tune |\n|---|---:|---:|---:|---:|\n";
+    std::cout
+        << "\n## Whole continual run (5 adaptation tasks x 20 demos, small preset, defaults: 10 epochs, 200 meta "
+           "iterations x 4 tasks)\n\nOn a synthetic store of the tabletop-object shape (10 tasks x 20 demos x ~150 "
+           "steps); feature caching took "
+        << fmt(cache_s) << " s.\n\n| method | threads | wall | meta | fine-tune |\n|---|---:|---:|---:|---:|\n";
     for (const std::string& m : omla::method_names()) {
       int t = a.continual_threads;
-      auto r = run_case("continual --method " + m + " --store " + dir + "/s.zarr --base " + dir + "/base.safetensors --out " +
-                            dir + "/run_" + m + " --torch-threads " + std::to_string(t),
+      auto r = run_case("continual --method " + m + " --store " + dir + "/s.zarr --base " + dir +
+                            "/base.safetensors --out " + dir + "/run_" + m + " --torch-threads " + std::to_string(t),
                         t);
       std::cout << "| " << m << " | " << t << " | " << humanize_seconds(r.value("seconds", 0.0)) << " | "
-                << humanize_seconds(r.value("meta_seconds", 0.0)) << " | " << humanize_seconds(r.value("finetune_seconds", 0.0))
-                << " |\n";
+                << humanize_seconds(r.value("meta_seconds", 0.0)) << " | "
+                << humanize_seconds(r.value("finetune_seconds", 0.0)) << " |\n";
     }
     std::filesystem::remove_all(dir);
   }

@@ -22,7 +22,8 @@ TEST(Methods, TheRegistryHoldsEachMethodOnceWithItsTraits) {
   EXPECT_FALSE(find_method("seqft").adapters || find_method("seqft").meta_learns);
   EXPECT_EQ(find_method("lora").label, "LoRA");
   EXPECT_EQ(registered_method("maml"), nullptr);
-  test::expect_error([] { find_method("maml", "methods"); }, "methods", "unknown method 'maml'; use omla, lora, er or seqft");
+  test::expect_error([] { find_method("maml", "methods"); }, "methods",
+                     "unknown method 'maml'; use omla, lora, er or seqft");
 }
 
 TEST(Methods, AnAddedMethodJoinsTheRegistryOnceAndKeepsTheOthersInPlace) {

@@ -90,7 +90,8 @@ TEST(RunFolder, OneRunAtATime) {
 TEST(CheckCanCreate, NamesThePathAndWhy) {
   Scratch s;
   write_file_atomic(s / "file", std::string("x"));
-  expect_error([&] { check_can_create(s / "file/out", "the store"); }, {"cannot create the store", "is a file, not a folder", s / "file/out"});
+  expect_error([&] { check_can_create(s / "file/out", "the store"); },
+               {"cannot create the store", "is a file, not a folder", s / "file/out"});
   expect_error([&] { check_can_create(s / std::string(300, 'n'), "the store"); }, {"300 characters", "at most"});
   expect_error([&] { check_can_create("", "the store"); }, {"the path is empty"});
   check_can_create(s / "new/deeper/out", "the store");  // missing parents are created later: fine

@@ -20,8 +20,8 @@ TEST(RunLayout, EpochFilesAreTheNamesEpochFileWrites) {
   touch(layout.epoch_file(5, 3, true));
   touch(layout.epoch_file(5, 10, true));
   touch(layout.epoch_file(5, 4, false));  // another method's kind of file
-  for (const char* stray : {"adapter_epoch_.safetensors", "adapter_epoch_03.safetensors", "adapter_epoch_2.safetensors.tmp",
-                            "adapter_epoch_x1.safetensors", "final.safetensors"})
+  for (const char* stray : {"adapter_epoch_.safetensors", "adapter_epoch_03.safetensors",
+                            "adapter_epoch_2.safetensors.tmp", "adapter_epoch_x1.safetensors", "final.safetensors"})
     touch(layout.task_dir(5) + "/" + stray);
   auto adapters = layout.epoch_files(5, true);
   ASSERT_EQ(adapters.size(), 2u);

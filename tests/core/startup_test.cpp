@@ -28,10 +28,8 @@ TEST(Startup, TheKernelFollowsTheCpuFlags) {
   if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512vl") &&
       __builtin_cpu_supports("avx512dq"))
     EXPECT_EQ(k, "SkylakeX");
-  else if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
-    EXPECT_EQ(k, "Haswell");
-  else
-    EXPECT_EQ(k, "");
+  else if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) EXPECT_EQ(k, "Haswell");
+  else EXPECT_EQ(k, "");
 }
 
 TEST(Startup, TheSgemmCheckPassesOnTheSystemBlas) {
@@ -45,9 +43,11 @@ TEST(Startup, VersionSaysWhichKernelAndWhoChoseIt) {
   const std::string base = "env -u OMLA_BLAS_CHOSEN -u OMLA_BLAS_DEFAULT -u GLIBC_TUNABLES";
   std::string chosen = version_with(base + " -u OPENBLAS_CORETYPE");
   ASSERT_NE(chosen.find("blas: "), std::string::npos) << chosen;
-  if (chosen.find("not OpenBLAS") != std::string::npos) GTEST_SKIP() << "the binary does not run on OpenBLAS: " << chosen;
+  if (chosen.find("not OpenBLAS") != std::string::npos)
+    GTEST_SKIP() << "the binary does not run on OpenBLAS: " << chosen;
   const std::string k = blas_coretype_for_cpu();
-  if (!k.empty()) EXPECT_NE(chosen.find("kernel " + k + " (chosen by omla from the CPU's flags)"), std::string::npos) << chosen;
+  if (!k.empty())
+    EXPECT_NE(chosen.find("kernel " + k + " (chosen by omla from the CPU's flags)"), std::string::npos) << chosen;
   // a value the user set is never overridden
   std::string user = version_with(base + " OPENBLAS_CORETYPE=Haswell");
   EXPECT_NE(user.find("kernel Haswell (OPENBLAS_CORETYPE from the environment)"), std::string::npos) << user;

@@ -11,15 +11,17 @@ namespace omla {
 TEST(ParallelFor, VisitsEveryIndexOnce) {
   for (int threads : {1, 2, 4}) {
     std::vector<std::atomic<int>> seen(1000);
-    parallel_for(0, 1000, threads, [&](int64_t i) { seen[i]++; }, 7);
+    parallel_for(
+        0, 1000, threads, [&](int64_t i) { seen[i]++; }, 7);
     for (auto& s : seen) EXPECT_EQ(s.load(), 1);
   }
 }
 
 TEST(ParallelFor, RethrowsTheFirstError) {
-  EXPECT_THROW(parallel_for(0, 100, 2, [](int64_t i) {
-                 if (i == 42) throw std::runtime_error("boom");
-               }),
+  EXPECT_THROW(parallel_for(0, 100, 2,
+                            [](int64_t i) {
+                              if (i == 42) throw std::runtime_error("boom");
+                            }),
                std::runtime_error);
 }
 

@@ -42,7 +42,8 @@ TEST(Continual, ResultsRoundTripThroughJsonAndRecomputeTheirMetrics) {
 TEST(Continual, SuiteTasksAreMatchedByInstruction) {
   const auto& suite = sim::get_suite("tabletop-object");
   for (const auto& t : suite.tasks) EXPECT_EQ(suite_task_of(suite.name, t.instruction), t.index);
-  expect_error([&] { suite_task_of(suite.name, "juggle three cubes"); }, "task", "is not a task of the tabletop-object suite");
+  expect_error([&] { suite_task_of(suite.name, "juggle three cubes"); }, "task",
+               "is not a task of the tabletop-object suite");
 }
 
 TEST(Continual, ARunThatIsNotCompleteIsRefusedNamingItsRunJson) {

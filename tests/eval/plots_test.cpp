@@ -56,7 +56,8 @@ TEST(Plots, BarsDrawErrorBarsWhereIntervalsAreGiven) {
 TEST(Plots, SmallMultiplesIsOneFigureWithAPanelPerTaskAndOneLegend) {
   std::vector<Panel> panels;
   for (int k = 1; k <= 5; ++k)
-    panels.push_back({"Task " + std::to_string(k), {{"ER", {1, 2, 3}, {0.1, 0.2, 0.3}}, {"OMLA", {1, 2, 3}, {0.2, 0.3, 0.4}}}});
+    panels.push_back(
+        {"Task " + std::to_string(k), {{"ER", {1, 2, 3}, {0.1, 0.2, 0.3}}, {"OMLA", {1, 2, 3}, {0.2, 0.3, 0.4}}}});
   std::string svg = svg_small_multiples("Success while adapting", "fine-tuning epoch", "success rate", panels);
   EXPECT_EQ(std::count(svg.begin(), svg.end(), '\n') > 0, true);
   size_t svgs = 0, legend_er = 0;
@@ -72,7 +73,8 @@ TEST(Plots, SmallMultiplesIsOneFigureWithAPanelPerTaskAndOneLegend) {
   std::regex tick(">([0-9.]+)</text>");
   for (std::sregex_iterator it(svg.begin(), svg.end(), tick), end; it != end; ++it) {
     std::string v = (*it)[1];
-    if (v.find('.') != std::string::npos) EXPECT_LE(std::stod(v), 1.0) << "a fractional tick that is no success rate: " << v;
+    if (v.find('.') != std::string::npos)
+      EXPECT_LE(std::stod(v), 1.0) << "a fractional tick that is no success rate: " << v;
   }
 }
 

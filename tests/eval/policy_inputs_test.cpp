@@ -35,7 +35,8 @@ struct RecordedDemos {
     ro.threads = 1;
     std::vector<std::string> files;
     for (int t = 0; t < 3; ++t) {
-      sim::record_task(suite, t, ro, dir.path("demos"), [&](const sim::TaskSpec&, const sim::Episode& e) { episodes.push_back(e); });
+      sim::record_task(suite, t, ro, dir.path("demos"),
+                       [&](const sim::TaskSpec&, const sim::Episode& e) { episodes.push_back(e); });
       files.push_back(sim::libero_file_path(dir.path("demos"), suite.tasks[size_t(t)]));
     }
     ingest::LiberoOptions lo;
@@ -71,10 +72,13 @@ TEST(PolicyInputs, AReplayedDemoGivesTheStoreRowsExactly) {
       StepInputs in = step_inputs(obs, cfg);
       store->array("observation.images.agentview").read_rows(row, 1, agent.data());
       store->array("observation.images.eye_in_hand").read_rows(row, 1, hand.data());
-      ASSERT_EQ(std::memcmp(in.cameras[0].data_ptr<uint8_t>(), agent.data(), agent.size()), 0) << "episode " << e << " step " << t;
-      ASSERT_EQ(std::memcmp(in.cameras[1].data_ptr<uint8_t>(), hand.data(), hand.size()), 0) << "episode " << e << " step " << t;
+      ASSERT_EQ(std::memcmp(in.cameras[0].data_ptr<uint8_t>(), agent.data(), agent.size()), 0)
+          << "episode " << e << " step " << t;
+      ASSERT_EQ(std::memcmp(in.cameras[1].data_ptr<uint8_t>(), hand.data(), hand.size()), 0)
+          << "episode " << e << " step " << t;
       for (int k = 0; k < 7; ++k) ASSERT_EQ(in.proprio[0][k].item<float>(), joint[size_t(row * 7 + k)]) << "step " << t;
-      for (int k = 0; k < 2; ++k) ASSERT_EQ(in.proprio[0][7 + k].item<float>(), gripper[size_t(row * 2 + k)]) << "step " << t;
+      for (int k = 0; k < 2; ++k)
+        ASSERT_EQ(in.proprio[0][7 + k].item<float>(), gripper[size_t(row * 2 + k)]) << "step " << t;
       // the store holds the demo's actions (as float32); the demo's own actions replay it exactly
       std::vector<double> a(ep.actions.begin() + t * 7, ep.actions.begin() + t * 7 + 7);
       for (int k = 0; k < 7; ++k) ASSERT_EQ(actions[size_t(row * 7 + k)], float(a[size_t(k)])) << "step " << t;
@@ -95,7 +99,8 @@ TEST(PolicyInputs, ASimulatorFrameBecomesTheSameBytesThroughIngestEvalAndTheServ
   const auto& d = demos();
   const std::string store_path = d.dir.path("store48.zarr");
   std::vector<std::string> files;
-  for (int t = 0; t < 1; ++t) files.push_back(sim::libero_file_path(d.dir.path("demos"), sim::get_suite("tabletop-object").tasks[size_t(t)]));
+  for (int t = 0; t < 1; ++t)
+    files.push_back(sim::libero_file_path(d.dir.path("demos"), sim::get_suite("tabletop-object").tasks[size_t(t)]));
   ingest::LiberoOptions lo;
   lo.image_size = 48;
   lo.order = files;
@@ -143,7 +148,7 @@ TEST(PolicyInputs, NoActionDimensionTakesMostOfTheGradientOnTheDemos) {
   auto g = train::forward_images(policy, batch, nullptr, rng);
   auto per_dim = model::gmm_log_prob_per_dim(g, batch.actions);  // (B, C, A)
   auto w = batch.pad.to(torch::kFloat32).unsqueeze(-1);
-  auto loss = -(per_dim * w).sum(std::vector<int64_t>{0, 1}) / w.sum();                 // (A,)
+  auto loss = -(per_dim * w).sum(std::vector<int64_t>{0, 1}) / w.sum();  // (A,)
   auto params = policy.sequence()->parameters();
   std::vector<double> norms;
   for (int64_t a = 0; a < cfg.action_dim; ++a) {
@@ -165,7 +170,7 @@ TEST(PolicyInputs, NoActionDimensionTakesMostOfTheGradientOnTheDemos) {
   for (int64_t a = 0; a < cfg.action_dim; ++a) shares << " " << norms[size_t(a)] / total;
   for (int64_t a = 0; a < cfg.action_dim; ++a)
     EXPECT_LT(norms[size_t(a)] / total, kMostShare) << "action dimension " << a << " takes " << norms[size_t(a)] / total
-                                             << " of the gradient (shares:" << shares.str() << ")";
+                                                    << " of the gradient (shares:" << shares.str() << ")";
   EXPECT_EQ(norms[3], 0.0);  // fixed dimensions give none
   EXPECT_EQ(norms[4], 0.0);
 }
@@ -196,8 +201,8 @@ TEST(PolicyInputs, APolicyFitToOneDemoReproducesItInItsOwnScene) {
   ro.sample = false;
   ro.max_steps = 2 * d.episodes[0].steps();
   auto out = run_scene(policy, 0, d.episodes[0].seed, ro);
-  EXPECT_TRUE(out.success) << "furthest stage " << stage_name(int(out.stage)) << " after " << out.steps << " steps (the demo took "
-                           << d.episodes[0].steps() << ")";
+  EXPECT_TRUE(out.success) << "furthest stage " << stage_name(int(out.stage)) << " after " << out.steps
+                           << " steps (the demo took " << d.episodes[0].steps() << ")";
 }
 
 }  // namespace omla::eval

@@ -68,7 +68,9 @@ TEST(Report, OneSmallMultiplesFigureErrorBarsAndARenderedPage) {
   std::string fwt = read_text_file(dir.path("figures/fwt.svg"));
   EXPECT_NE(fwt.find("95% intervals over seeds"), std::string::npos);
   size_t whiskers = 0;
-  for (size_t at = fwt.find("<title>95% interval:"); at != std::string::npos; at = fwt.find("<title>95% interval:", at + 1)) ++whiskers;
+  for (size_t at = fwt.find("<title>95% interval:"); at != std::string::npos;
+       at = fwt.find("<title>95% interval:", at + 1))
+    ++whiskers;
   EXPECT_EQ(whiskers, 15u) << "an error bar on each of 3 methods x 5 tasks";
   std::string html = read_text_file(dir.path("report.html"));
   EXPECT_EQ(html.find("**"), std::string::npos) << "markdown bold left in the HTML";
@@ -91,10 +93,12 @@ TEST(Report, OneSmallMultiplesFigureErrorBarsAndARenderedPage) {
   std::string png = dir.path("report.png");
   ASSERT_TRUE(test::chromium_screenshot(dir.path("report.html"), png, 1200, 1600));
   auto s = test::screenshot_stats(png);
-  std::printf("report screenshot: %dx%d, grey sd %.1f, %.1f%% non-background\n", s.width, s.height, s.stddev, 100 * s.non_background);
+  std::printf("report screenshot: %dx%d, grey sd %.1f, %.1f%% non-background\n", s.width, s.height, s.stddev,
+              100 * s.non_background);
   EXPECT_GT(s.stddev, 15) << "the report renders nearly uniform (blank?)";
   EXPECT_GT(s.non_background, 0.03);
-  if (const char* keep = std::getenv("OMLA_SCREENSHOT_DIR")) fs::copy_file(png, std::string(keep) + "/report.png", fs::copy_options::overwrite_existing);
+  if (const char* keep = std::getenv("OMLA_SCREENSHOT_DIR"))
+    fs::copy_file(png, std::string(keep) + "/report.png", fs::copy_options::overwrite_existing);
 }
 
 }  // namespace omla::eval

@@ -78,7 +78,8 @@ TEST(Rollout, TheExpertPassesEveryStageInOrder) {
       if (s > furthest) order.push_back(furthest = s);
     }
     // the expert succeeds on these seeds, through every stage in order
-    EXPECT_EQ(order, (std::vector<Stage>{Stage::kReached, Stage::kGrasped, Stage::kCarried, Stage::kPlaced})) << "seed " << seed;
+    EXPECT_EQ(order, (std::vector<Stage>{Stage::kReached, Stage::kGrasped, Stage::kCarried, Stage::kPlaced}))
+        << "seed " << seed;
   }
   EXPECT_STREQ(stage_name(2), "grasped");
 }

@@ -27,7 +27,8 @@ TEST(Tsne, SeparatesClustersAndIsDeterministic) {
 }
 
 TEST(Plots, ChartsAreSvgWithEveryLabel) {
-  auto bars = svg_grouped_bars("FWT per task", {"task 6", "task 7"}, {"OMLA", "LoRA"}, {{0.5, 0.75}, {0.25, 0.5}}, "success");
+  auto bars =
+      svg_grouped_bars("FWT per task", {"task 6", "task 7"}, {"OMLA", "LoRA"}, {{0.5, 0.75}, {0.25, 0.5}}, "success");
   EXPECT_NE(bars.find("<svg"), std::string::npos);
   EXPECT_NE(bars.find("task 7"), std::string::npos);
   EXPECT_NE(bars.find("LoRA"), std::string::npos);

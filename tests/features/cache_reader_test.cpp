@@ -92,7 +92,8 @@ TEST(CacheReader, RowRanges) {
   auto last = read_cache_rows(*store, c, "f_ve", f.rows - 1, 1);
   EXPECT_EQ(last, std::vector<float>(f.f_ve.end() - kF, f.f_ve.end()));
   EXPECT_TRUE(read_cache_rows(*store, c, "f_ve", 3, 0).empty());
-  expect_error([&] { read_cache_rows(*store, c, "f_ve", f.rows - 2, 3); }, "features/enc/f_ve", "outside the store's 16 steps");
+  expect_error([&] { read_cache_rows(*store, c, "f_ve", f.rows - 2, 3); }, "features/enc/f_ve",
+               "outside the store's 16 steps");
   expect_error([&] { read_cache_rows(*store, c, "f_ve", -1, 2); }, "features/enc/f_ve", "outside");
   expect_error([&] { read_cache_rows(*store, c, "actions", 0, 1); }, "features/enc/actions", "tokens and f_ve only");
 }
@@ -107,7 +108,8 @@ TEST(CacheReader, NaNIsAnErrorNamingTheArrayEpisodeAndStep) {
   // rows 0-4 episode 0, 5-11 episode 1, 12-15 episode 2
   expect_error([&] { read_cache_rows(*store, c, "tokens", 0, f.rows); }, "features/enc/tokens",
                "row 13 (episode 2, step 1) column 4 is nan");
-  expect_error([&] { read_cache_rows(*store, c, "f_ve", 2, 10); }, "features/enc/f_ve", "row 6 (episode 1, step 1) column 1 is inf");
+  expect_error([&] { read_cache_rows(*store, c, "f_ve", 2, 10); }, "features/enc/f_ve",
+               "row 6 (episode 1, step 1) column 1 is inf");
   EXPECT_NO_THROW(read_cache_rows(*store, c, "f_ve", 0, 6));
 }
 
@@ -131,7 +133,8 @@ TEST(CacheReader, SeveralCachesNeedAChoice) {
   Fixture f("cache_reader_several");
   f.write_cache("other");
   auto store = f.store();
-  expect_error([&] { resolve_cache(*store, ""); }, "s.zarr/features", "2 feature caches (enc, other); choose one with --features-id");
+  expect_error([&] { resolve_cache(*store, ""); }, "s.zarr/features",
+               "2 feature caches (enc, other); choose one with --features-id");
   EXPECT_EQ(resolve_cache(*store, "other"), "other");
   EXPECT_EQ(open_cache(*store, "other").encoder_id, "other");
 }
@@ -197,7 +200,8 @@ TEST(CacheReader, HeaderSizesMustMatchTheArrays) {
   write_cache_header(f.path, "enc", kTokens, kEmbed, kF + 1);
   auto store = f.store();
   auto c = open_cache(*store, "enc");
-  expect_error([&] { read_cache_rows(*store, c, "f_ve", 0, 1); }, "features/enc/f_ve", "does not match the cache's attributes");
+  expect_error([&] { read_cache_rows(*store, c, "f_ve", 0, 1); }, "features/enc/f_ve",
+               "does not match the cache's attributes");
   // fewer rows than the store's steps: a truncated cache
   write_cache_header(f.path, "enc", kTokens, kEmbed, kF);
   write_cache_array(f.path, "enc", "f_ve", std::vector<float>(f.f_ve.begin(), f.f_ve.end() - kF), f.rows - 1, {kF});

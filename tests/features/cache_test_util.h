@@ -21,8 +21,8 @@ namespace omla::features::testing {
 
 // Writes features/<id>'s attributes as cache_features does: covering the store's first
 // `episodes_done` episodes (-1 = all, so the cache is complete and current).
-inline void write_cache_header(const std::string& store_path, const std::string& id, int64_t frame_tokens, int64_t embed,
-                               int64_t visual_dim, int64_t episodes_done = -1) {
+inline void write_cache_header(const std::string& store_path, const std::string& id, int64_t frame_tokens,
+                               int64_t embed, int64_t visual_dim, int64_t episodes_done = -1) {
   auto store = formats::EpisodeStore::open(store_path);
   if (episodes_done < 0) episodes_done = store->num_episodes();
   formats::create_group(store_path + "/features");

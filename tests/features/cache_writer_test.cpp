@@ -69,7 +69,8 @@ TEST(CacheWriter, CachedFeaturesEqualTheEncoderOnImages) {
   model::TextEncoderOptions text;
   text.dim = f.config.text_dim;
   model::TaskEmbeddings emb(model::make_text_encoder(text));
-  auto out = policy.encode_frames({torch::from_blob(a.data(), {T, S, S, 3}, torch::kUInt8), torch::from_blob(b.data(), {T, S, S, 3}, torch::kUInt8)},
+  auto out = policy.encode_frames({torch::from_blob(a.data(), {T, S, S, 3}, torch::kUInt8),
+                                   torch::from_blob(b.data(), {T, S, S, 3}, torch::kUInt8)},
                                   proprio, emb.get(store->tasks()[size_t(store->episode_task(1))]));
   int64_t per = f.config.frame_tokens() * f.config.embed;
   auto cached = torch::from_blob(cache.tokens.data() + s0 * per, {T, f.config.frame_tokens(), f.config.embed});
@@ -165,7 +166,8 @@ TEST(CacheWriter, BadInputIsAClearError) {
   s.steps = 5;
   s.image_size = 32;
   formats::write_synthetic_store(f.dir.path("small.zarr"), s, false);
-  omla::test::expect_error([&] { cache_features(f.dir.path("small.zarr"), f.options); }, {"observation.images.agentview"});
+  omla::test::expect_error([&] { cache_features(f.dir.path("small.zarr"), f.options); },
+                           {"observation.images.agentview"});
   o = f.options;
   o.checkpoint = f.dir.path("missing.safetensors");
   EXPECT_THROW(cache_features(f.store, o), Error);

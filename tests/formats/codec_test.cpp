@@ -18,7 +18,8 @@ std::vector<uint8_t> sample_bytes(size_t n) {
 
 TEST(Codec, RoundTripsEveryCompressor) {
   auto data = sample_bytes(100000);
-  for (const char* spec : {"none", "zstd", "zstd:9", "blosc", "blosc:lz4", "blosc:zstd:9", "blosc:lz4hc:3", "blosc:blosclz:5", "blosc:zlib:5"}) {
+  for (const char* spec : {"none", "zstd", "zstd:9", "blosc", "blosc:lz4", "blosc:zstd:9", "blosc:lz4hc:3",
+                           "blosc:blosclz:5", "blosc:zlib:5"}) {
     Compressor c = Compressor::parse(spec, "codec");
     for (int typesize : {1, 4}) {
       auto enc = encode_chunk(c, data.data(), data.size(), typesize);
@@ -34,8 +35,10 @@ TEST(Codec, RoundTripsEveryCompressor) {
 TEST(Codec, JsonMatchesNumcodecs) {
   EXPECT_TRUE(Compressor::none().to_json().is_null());
   EXPECT_EQ(Compressor::zstd(5).to_json().dump(), R"({"id":"zstd","level":5})");
-  EXPECT_EQ(Compressor::blosc("lz4", 5, 1).to_json().dump(), R"({"blocksize":0,"clevel":5,"cname":"lz4","id":"blosc","shuffle":1})");
-  auto c = Compressor::from_json(nlohmann::json::parse(R"({"id":"blosc","cname":"zstd","clevel":3,"shuffle":2,"blocksize":0})"), "x");
+  EXPECT_EQ(Compressor::blosc("lz4", 5, 1).to_json().dump(),
+            R"({"blocksize":0,"clevel":5,"cname":"lz4","id":"blosc","shuffle":1})");
+  auto c = Compressor::from_json(
+      nlohmann::json::parse(R"({"id":"blosc","cname":"zstd","clevel":3,"shuffle":2,"blocksize":0})"), "x");
   EXPECT_EQ(c.shuffle, 2);
 }
 
@@ -63,7 +66,8 @@ TEST(Codec, CorruptOrTruncatedChunksAreErrorsNamingTheChunk) {
 }
 
 TEST(Codec, BadSpecsAreErrors) {
-  for (const char* spec : {"gzip", "zstd:x", "blosc:snappy", "blosc:lz4:1:2", ""}) EXPECT_THROW(Compressor::parse(spec, "codec"), Error) << spec;
+  for (const char* spec : {"gzip", "zstd:x", "blosc:snappy", "blosc:lz4:1:2", ""})
+    EXPECT_THROW(Compressor::parse(spec, "codec"), Error) << spec;
   EXPECT_THROW(Compressor::from_json(nlohmann::json::parse(R"({"id":"lzma"})"), "x"), Error);
   EXPECT_THROW(Compressor::from_json(nlohmann::json::parse(R"({"id":"blosc","clevel":5})"), "x"), Error);
   EXPECT_THROW(Compressor::from_json(nlohmann::json::parse(R"([1,2])"), "x"), Error);

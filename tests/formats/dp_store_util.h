@@ -20,14 +20,16 @@ inline bool python_has_zarr_codecs() {
 // Writes a replay buffer: mode pusht (img, state, keypoint, n_contacts, action), robomimic (two 64x64
 // cameras, joint, gripper, eef, 7-d action: the small preset's inputs) or ours (our keys, no omla attributes).
 inline bool write_dp_store(const std::string& mode, const std::string& path) {
-  std::string cmd = "/usr/bin/python3 " + std::string(OMLA_SOURCE_DIR) + "/tests/formats/dp_replay_buffer.py " + mode + " '" + path +
-                    "' >/dev/null";
+  std::string cmd = "/usr/bin/python3 " + std::string(OMLA_SOURCE_DIR) + "/tests/formats/dp_replay_buffer.py " + mode +
+                    " '" + path + "' >/dev/null";
   return std::system(cmd.c_str()) == 0;
 }
 
 // The script's values: low-dim[r, k] = r * 0.5 + k, action[r, k] = -r - k * 0.25, image = (2x + y + 3r + 80c) mod 256.
 inline float dp_lowdim(int64_t row, int64_t k) { return float(row) * 0.5f + float(k); }
 inline float dp_action(int64_t row, int64_t k) { return -float(row) - float(k) * 0.25f; }
-inline uint8_t dp_pixel(int64_t row, int64_t y, int64_t x, int64_t c) { return uint8_t((2 * x + y + 3 * row + 80 * c) % 256); }
+inline uint8_t dp_pixel(int64_t row, int64_t y, int64_t x, int64_t c) {
+  return uint8_t((2 * x + y + 3 * row + 80 * c) % 256);
+}
 
 }  // namespace omla::formats::testing

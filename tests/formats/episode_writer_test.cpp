@@ -428,9 +428,11 @@ TEST(EpisodeWriter, AnUncreatablePathIsNamedAndLeavesNothing) {
     }
   };
   expect_create_error("", "the path is empty");
-  expect_create_error(dir.path(std::string(300, 'x')), "cannot create the store: a name in the path has 300 characters");
+  expect_create_error(dir.path(std::string(300, 'x')),
+                      "cannot create the store: a name in the path has 300 characters");
   write_file_atomic(dir.path("file"), std::string("x"));
-  expect_create_error(dir.path("file/s.zarr"), "cannot create the store: " + dir.path("file") + " is a file, not a folder");
+  expect_create_error(dir.path("file/s.zarr"),
+                      "cannot create the store: " + dir.path("file") + " is a file, not a folder");
   expect_create_error(dir.path("file/deeper/s.zarr"), "is a file, not a folder");
   // a name just below the limit still works: what is built aside has a short name of its own
   std::string longest = dir.path(std::string(250, 'y'));

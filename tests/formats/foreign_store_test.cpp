@@ -1,4 +1,6 @@
 // Stores written by zarr-python in diffusion_policy's ReplayBuffer layout open read-only, features inferred.
+#include "formats/foreign_store.h"
+
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -7,7 +9,6 @@
 #include "core/file_io.h"
 #include "formats/episode_store.h"
 #include "formats/episode_writer.h"
-#include "formats/foreign_store.h"
 #include "tests/formats/dp_store_util.h"
 #include "tests/formats/test_util.h"
 
@@ -32,8 +33,9 @@ bool has_note(const EpisodeStore& s, const std::string& part) {
   return false;
 }
 
-#define SKIP_WITHOUT_ZARR() \
-  if (!testing::python_has_zarr_codecs()) GTEST_SKIP() << "/usr/bin/python3 with numpy, zarr and numcodecs is needed (apt-get install python3-zarr)"
+#define SKIP_WITHOUT_ZARR()               \
+  if (!testing::python_has_zarr_codecs()) \
+  GTEST_SKIP() << "/usr/bin/python3 with numpy, zarr and numcodecs is needed (apt-get install python3-zarr)"
 
 }  // namespace
 
@@ -110,7 +112,10 @@ TEST(ForeignStore, MapNamesCamerasProprioAndTheTask) {
   std::string path = dir.path("pusht.zarr");
   ASSERT_TRUE(testing::write_dp_store("pusht", path));
   ReaderOptions o;
-  o.foreign.map = {{"img", "camera:agentview"}, {"state", "proprio:joint"}, {"keypoint", "ignore"}, {"n_contacts", "observation.contacts"}};
+  o.foreign.map = {{"img", "camera:agentview"},
+                   {"state", "proprio:joint"},
+                   {"keypoint", "ignore"},
+                   {"n_contacts", "observation.contacts"}};
   o.foreign.task = "push the T into the target";
   o.foreign.fps = 10;
   auto s = EpisodeStore::open(path, o);
@@ -137,16 +142,19 @@ TEST(ForeignStore, ParsesMapPairsAndMappingFiles) {
   auto pairs = parse_foreign_map({"img=camera:agentview", " state = proprio "});
   ASSERT_EQ(pairs.size(), 2u);
   EXPECT_EQ(pairs[1], (std::pair<std::string, std::string>{"state", "proprio"}));
-  write_file_atomic(dir.path("map.toml"), std::string("# Push-T\n[map]\nimg = \"camera:agentview\"\n'n_contacts' = \"ignore\"\n"));
+  write_file_atomic(dir.path("map.toml"),
+                    std::string("# Push-T\n[map]\nimg = \"camera:agentview\"\n'n_contacts' = \"ignore\"\n"));
   write_file_atomic(dir.path("map.json"), std::string("{\"map\": {\"img\": \"camera\", \"action\": \"action\"}}"));
   auto toml = parse_foreign_map({dir.path("map.toml")});
   ASSERT_EQ(toml.size(), 2u);
   EXPECT_EQ(toml[1].first, "n_contacts");
   EXPECT_EQ(parse_foreign_map({dir.path("map.json")}).size(), 2u);
   EXPECT_NE(error_of([] { parse_foreign_map({"img=camera", "img=depth"}); }).find("mapped twice"), std::string::npos);
-  EXPECT_NE(error_of([] { parse_foreign_map({"no-such-file.toml"}); }).find("neither ARRAY=ROLE nor a mapping file"), std::string::npos);
+  EXPECT_NE(error_of([] { parse_foreign_map({"no-such-file.toml"}); }).find("neither ARRAY=ROLE nor a mapping file"),
+            std::string::npos);
   write_file_atomic(dir.path("bad.toml"), std::string("img camera\n"));
-  EXPECT_NE(error_of([&] { parse_foreign_map({dir.path("bad.toml")}); }).find("expected array = \"role\""), std::string::npos);
+  EXPECT_NE(error_of([&] { parse_foreign_map({dir.path("bad.toml")}); }).find("expected array = \"role\""),
+            std::string::npos);
 }
 
 TEST(ForeignStore, IsReadOnlyAndNotMistakenForAnOmlaStore) {

@@ -32,7 +32,8 @@ TEST(StoreInfo, CountsEpisodesPerTaskLengthsAndEveryArray) {
   EXPECT_EQ(s.max_length, 9);
   EXPECT_DOUBLE_EQ(s.fps, 10);
   EXPECT_EQ(s.episodes_per_task, std::vector<int64_t>({2, 1}));
-  auto action = std::find_if(s.arrays.begin(), s.arrays.end(), [](const ArraySummary& a) { return a.path == "data/action"; });
+  auto action =
+      std::find_if(s.arrays.begin(), s.arrays.end(), [](const ArraySummary& a) { return a.path == "data/action"; });
   ASSERT_NE(action, s.arrays.end());
   EXPECT_EQ(action->meta.shape, std::vector<int64_t>({19, 2}));
   EXPECT_EQ(action->bytes_decoded, 19u * 2u * 4u);

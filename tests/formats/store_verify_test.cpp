@@ -69,12 +69,15 @@ TEST(StoreVerify, ADeletedChunkIsAnErrorNotZeros) {
   auto path = make_store(dir, "s.zarr");
   std::filesystem::remove(path + "/data/action/0.0");
   auto store = EpisodeStore::open(path);
-  expect_error([&] { store->array("action").read_all_as<float>(); }, {"data/action/0.0", "missing", "a commit wrote it"});
+  expect_error([&] { store->array("action").read_all_as<float>(); },
+               {"data/action/0.0", "missing", "a commit wrote it"});
   std::vector<float> row(2);
-  expect_error([&] { store->array("action").copy_rows(3, 1, reinterpret_cast<uint8_t*>(row.data())); }, {"data/action/0.0"});
+  expect_error([&] { store->array("action").copy_rows(3, 1, reinterpret_cast<uint8_t*>(row.data())); },
+               {"data/action/0.0"});
   std::filesystem::remove(path + "/data/observation.state/3.0");  // the partly filled last chunk
   auto store2 = EpisodeStore::open(path);
-  expect_error([&] { store2->array("observation.state").read_all_as<float>(); }, {"data/observation.state/3.0", "missing"});
+  expect_error([&] { store2->array("observation.state").read_all_as<float>(); },
+               {"data/observation.state/3.0", "missing"});
   auto r = verify_store(path);
   EXPECT_EQ(r.problems.size(), 2u);
   EXPECT_TRUE(mentions(r, "data/action/0.0: missing (rows 0..15 were written by a commit)"));

@@ -19,7 +19,8 @@ using ScratchDir = ::omla::test::ScratchDir;
 inline StoreSpec small_spec(const std::string& image_codec = "blosc:lz4:5") {
   StoreSpec spec;
   spec.fps = 10;
-  spec.features.push_back({"observation.images.cam", dtype_u8(), {8, 8, 3}, {}, Compressor::parse(image_codec, "codec"), 4});
+  spec.features.push_back(
+      {"observation.images.cam", dtype_u8(), {8, 8, 3}, {}, Compressor::parse(image_codec, "codec"), 4});
   spec.features.push_back({"observation.state", dtype_f32(), {3}, {}, Compressor::zstd(1), 16});
   spec.features.push_back({"action", dtype_f32(), {2}, {}, Compressor::none(), 16});
   return spec;

@@ -32,9 +32,7 @@ namespace {
 
 const std::string kCheck = std::string(OMLA_SOURCE_DIR) + "/tests/formats/window_sampler_check.py";
 
-bool python_has_zarr() {
-  return std::system("/usr/bin/python3 -c 'import numpy, zarr' >/dev/null 2>&1") == 0;
-}
+bool python_has_zarr() { return std::system("/usr/bin/python3 -c 'import numpy, zarr' >/dev/null 2>&1") == 0; }
 
 // One comparison: windows of `keys` over `episodes` (empty = all) of the store at `store_rel`.
 struct Case {
@@ -140,7 +138,8 @@ nlohmann::json write_store_facts(const ScratchDir& dir, const std::string& store
 }  // namespace
 
 TEST(WindowSamplerPy, PythonWindowsMatchTheSampler) {
-  if (!python_has_zarr()) GTEST_SKIP() << "/usr/bin/python3 with numpy and zarr is needed (apt-get install python3-zarr)";
+  if (!python_has_zarr())
+    GTEST_SKIP() << "/usr/bin/python3 with numpy and zarr is needed (apt-get install python3-zarr)";
   ScratchDir dir("window_sampler_py");
 
   // the synthetic store of `omla store synth`, small: two 8x8 cameras, joints, gripper, action
@@ -186,12 +185,17 @@ TEST(WindowSamplerPy, PythonWindowsMatchTheSampler) {
   nlohmann::json manifest;
   manifest["stores"] = {write_store_facts(dir, "synth.zarr", 2), write_store_facts(dir, "small.zarr", 3)};
 
-  const std::vector<std::string> synth_keys = {"observation.images.agentview", "observation.images.eye_in_hand",
-                                               "observation.state.joint", "observation.state.gripper", "action",
-                                               "frame_index", "timestamp"};
-  const std::vector<std::string> small_keys = {"observation.images.cam", "observation.state", "action", "episode_index"};
+  const std::vector<std::string> synth_keys = {"observation.images.agentview",
+                                               "observation.images.eye_in_hand",
+                                               "observation.state.joint",
+                                               "observation.state.gripper",
+                                               "action",
+                                               "frame_index",
+                                               "timestamp"};
+  const std::vector<std::string> small_keys = {"observation.images.cam", "observation.state", "action",
+                                               "episode_index"};
   std::vector<Case> cases = {
-      {"synth.zarr", synth_keys, WindowSpec{10, 0, 9}, {}},            // training's windows (C = 10)
+      {"synth.zarr", synth_keys, WindowSpec{10, 0, 9}, {}},  // training's windows (C = 10)
       {"synth.zarr", {"action", "observation.images.agentview"}, WindowSpec{4, 2, 1}, {3, 1}},
       {"small.zarr", small_keys, WindowSpec{10, 0, 9}, {}},
       {"small.zarr", small_keys, WindowSpec{10, 0, -1}, {0, 2, 3, 4, 5}},  // the train set; -1 = length - 1
@@ -224,9 +228,15 @@ TEST(WindowSamplerPy, PythonWindowsMatchTheSampler) {
     auto v = features::read_cache_rows(*store, c, "f_ve", 0, steps);
     write_file_atomic(dir.path("enc.tokens.raw"), t.data(), t.size() * sizeof(float), false);
     write_file_atomic(dir.path("enc.f_ve.raw"), v.data(), v.size() * sizeof(float), false);
-    manifest["feature_cache"] = {{"store", "small.zarr"}, {"encoder_id", "enc"}, {"stale", "partial"},
-                                 {"frame_tokens", kTokens}, {"embed", kEmbed}, {"visual_dim", kF},
-                                 {"episodes_done", c.episodes_done}, {"tokens", "enc.tokens.raw"}, {"f_ve", "enc.f_ve.raw"}};
+    manifest["feature_cache"] = {{"store", "small.zarr"},
+                                 {"encoder_id", "enc"},
+                                 {"stale", "partial"},
+                                 {"frame_tokens", kTokens},
+                                 {"embed", kEmbed},
+                                 {"visual_dim", kF},
+                                 {"episodes_done", c.episodes_done},
+                                 {"tokens", "enc.tokens.raw"},
+                                 {"f_ve", "enc.f_ve.raw"}};
     // the cache's rows window like the store's (training reads token windows)
     cases.push_back({"small.zarr", {"features/enc/tokens", "features/enc/f_ve", "action"}, WindowSpec{10, 0, 9}, {}});
   }
@@ -247,7 +257,8 @@ namespace omla::formats {
 // a chunk deleted or truncated after its commit is an error in Python as in C++, not fill values: both check
 // the chunk manifest (.omla-chunks)
 TEST(WindowSamplerPy, PythonRefusesADeletedOrTruncatedChunkLikeTheCppReader) {
-  if (!python_has_zarr()) GTEST_SKIP() << "/usr/bin/python3 with numpy and zarr is needed (apt-get install python3-zarr)";
+  if (!python_has_zarr())
+    GTEST_SKIP() << "/usr/bin/python3 with numpy and zarr is needed (apt-get install python3-zarr)";
   namespace fs = std::filesystem;
   ScratchDir dir("store_py_manifest");
   SyntheticStoreOptions o;

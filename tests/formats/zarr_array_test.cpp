@@ -16,7 +16,8 @@ using omla::test::expect_error;
 using testing::ScratchDir;
 
 namespace {
-ArrayMeta meta_of(std::vector<int64_t> shape, std::vector<int64_t> chunks, DType dtype, Compressor c, std::string sep = ".") {
+ArrayMeta meta_of(std::vector<int64_t> shape, std::vector<int64_t> chunks, DType dtype, Compressor c,
+                  std::string sep = ".") {
   ArrayMeta m;
   m.shape = shape;
   m.chunks = chunks;
@@ -114,7 +115,10 @@ TEST(ZarrArray, BigEndianArraysReadInNativeOrder) {
   ScratchDir dir("zarr_be");
   std::string d = dir.path("be");
   make_dirs(d);
-  write_file_atomic(d + "/.zarray", std::string(R"({"zarr_format":2,"shape":[2],"chunks":[2],"dtype":">u4","compressor":null,"fill_value":0,"order":"C","filters":null})"));
+  write_file_atomic(
+      d + "/.zarray",
+      std::string(
+          R"({"zarr_format":2,"shape":[2],"chunks":[2],"dtype":">u4","compressor":null,"fill_value":0,"order":"C","filters":null})"));
   uint8_t raw[8] = {0, 0, 1, 2, 0xa, 0xb, 0xc, 0xd};
   write_file_atomic(d + "/0", raw, 8);
   auto a = ZarrArray::open(d);

@@ -64,7 +64,8 @@ std::vector<std::vector<uint8_t>> fuzz_seed_corpus() {
   const std::string zarray =
       R"({"zarr_format":2,"shape":[10,4],"chunks":[5,4],"dtype":"<f4","compressor":{"id":"zstd","level":1},"fill_value":0,"order":"C","filters":null,"dimension_separator":"."})";
   add(0, 0, zarray);
-  add(0, 0, R"({"zarr_format":2,"shape":[3],"chunks":[2],"dtype":"|u1","compressor":{"id":"blosc","cname":"lz4","clevel":5,"shuffle":1,"blocksize":0},"fill_value":"NaN","order":"C","filters":null})");
+  add(0, 0,
+      R"({"zarr_format":2,"shape":[3],"chunks":[2],"dtype":"|u1","compressor":{"id":"blosc","cname":"lz4","clevel":5,"shuffle":1,"blocksize":0},"fill_value":"NaN","order":"C","filters":null})");
   std::vector<uint8_t> raw(80);
   for (size_t i = 0; i < raw.size(); ++i) raw[i] = uint8_t(i * 3);
   const char* codecs[] = {"none", "zstd", "blosc:lz4", "blosc:zstd"};
@@ -76,7 +77,8 @@ std::vector<std::vector<uint8_t>> fuzz_seed_corpus() {
     corpus.push_back(v);
     std::vector<uint8_t> whole = {2, 0};
     std::string meta = R"({"zarr_format":2,"shape":[4,4],"chunks":[4,4],"dtype":"<f4","compressor":)" +
-                       (c.is_none() ? std::string("null") : c.to_json().dump()) + R"(,"fill_value":0,"order":"C","filters":null})";
+                       (c.is_none() ? std::string("null") : c.to_json().dump()) +
+                       R"(,"fill_value":0,"order":"C","filters":null})";
     // pad so that the split at size/2 lands on the metadata's end
     std::vector<uint8_t> body(meta.begin(), meta.end());
     while (body.size() < enc.size()) body.push_back(' ');
@@ -87,4 +89,3 @@ std::vector<std::vector<uint8_t>> fuzz_seed_corpus() {
   }
   return corpus;
 }
-

@@ -55,7 +55,8 @@ TEST(ZarrInterop, ZarrPythonReadsWhatOmlaWrites) {
   nlohmann::json manifest = nlohmann::json::array();
   // an episode store with one column per dtype and codec
   StoreSpec spec;
-  const char* dtypes[] = {"uint8", "int8", "uint16", "int16", "uint32", "int32", "uint64", "int64", "float16", "float32", "float64", "bool"};
+  const char* dtypes[] = {"uint8",  "int8",  "uint16",  "int16",   "uint32",  "int32",
+                          "uint64", "int64", "float16", "float32", "float64", "bool"};
   const char* codecs[] = {"none", "zstd:3", "blosc:lz4:5", "blosc:zstd:5", "blosc:blosclz:1"};
   int k = 0;
   for (const char* dt : dtypes)
@@ -92,7 +93,11 @@ TEST(ZarrInterop, ZarrPythonReadsWhatOmlaWrites) {
     write_file_atomic(dir.path(raw), all[f.key].data(), all[f.key].size());
     std::vector<int64_t> shape = {steps};
     shape.insert(shape.end(), f.shape.begin(), f.shape.end());
-    manifest.push_back({{"array", "store.zarr/data/" + f.key}, {"raw", raw}, {"dtype", f.dtype.str()}, {"shape", shape}, {"store", "store.zarr"}});
+    manifest.push_back({{"array", "store.zarr/data/" + f.key},
+                        {"raw", raw},
+                        {"dtype", f.dtype.str()},
+                        {"shape", shape},
+                        {"store", "store.zarr"}});
   }
   // plain arrays chunked in every dimension, with both separators and a missing chunk
   for (const char* sep : {".", "/"}) {
@@ -151,10 +156,8 @@ TEST(ZarrInterop, OmlaReadsWhatZarrPythonWrites) {
           std::memcpy(&wh, want.data() + i * 2, 2);
           g = half_to_float(gh), w = half_to_float(wh);
         }
-        if (std::isnan(w))
-          ASSERT_TRUE(std::isnan(g)) << name << " at " << i;
-        else
-          ASSERT_EQ(g, w) << name << " at " << i;
+        if (std::isnan(w)) ASSERT_TRUE(std::isnan(g)) << name << " at " << i;
+        else ASSERT_EQ(g, w) << name << " at " << i;
       }
     } else {
       ASSERT_EQ(got, want) << name;

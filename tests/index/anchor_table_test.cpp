@@ -42,7 +42,8 @@ TEST(AnchorTable, PrecomputedEqualsBruteForce) {
   EXPECT_EQ(table.table_bytes(), size_t(150 + 301 + 180 + 199) * 4 * 4);
   for (int64_t j : eps)
     for (int64_t i : eps)
-      for (int64_t n = 0; n < fx.lengths[size_t(j)]; ++n) ASSERT_EQ(table.anchor(j, n, i), fx.brute(j, n, i)) << j << " " << n << " " << i;
+      for (int64_t n = 0; n < fx.lengths[size_t(j)]; ++n)
+        ASSERT_EQ(table.anchor(j, n, i), fx.brute(j, n, i)) << j << " " << n << " " << i;
   // an episode against itself finds the same step (random-walk frames are distinct)
   for (int64_t n = 0; n < 150; ++n) EXPECT_EQ(table.anchor(0, n, 0), n);
   EXPECT_EQ(table.direct_lookups(), 0);

@@ -94,7 +94,8 @@ TEST(ExactSearch, LargeCommonOffsetStaysExact) {
 TEST(ExactSearch, ReferenceDistance) {
   std::vector<float> a(37), b(37);
   double want = 0;
-  for (int i = 0; i < 37; ++i) a[size_t(i)] = float(i) * 0.5f, b[size_t(i)] = float(37 - i), want += (a[i] - b[i]) * (a[i] - b[i]);
+  for (int i = 0; i < 37; ++i)
+    a[size_t(i)] = float(i) * 0.5f, b[size_t(i)] = float(37 - i), want += (a[i] - b[i]) * (a[i] - b[i]);
   EXPECT_FLOAT_EQ(l2sqr(a.data(), b.data(), 37), float(want));
 }
 

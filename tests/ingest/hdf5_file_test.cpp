@@ -1,7 +1,6 @@
 #include "ingest/hdf5_file.h"
 
 #include <gtest/gtest.h>
-
 #include <signal.h>
 #include <unistd.h>
 
@@ -32,7 +31,8 @@ void kill_children() {
     std::istringstream rest(line.substr(line.rfind(')') + 1));
     char state = 0;
     pid_t parent = 0;
-    if (rest >> state >> parent && parent == ::getpid()) ::kill(pid_t(std::atoi(entry.path().filename().c_str())), SIGKILL);
+    if (rest >> state >> parent && parent == ::getpid())
+      ::kill(pid_t(std::atoi(entry.path().filename().c_str())), SIGKILL);
   }
 }
 

@@ -11,11 +11,11 @@
 
 #include "core/check.h"
 #include "core/file_io.h"
-#include "tests/fuzz_target.h"
 #include "core/progress.h"
 #include "ingest/hdf5_file.h"
 #include "ingest/libero_ingest.h"
 #include "record/libero_synth.h"
+#include "tests/fuzz_target.h"
 
 using namespace omla;
 using namespace omla::ingest;
@@ -23,7 +23,7 @@ using namespace omla::ingest;
 namespace {
 
 const std::string& scratch() {
-  static const std::string& dir = [] () -> const std::string& {
+  static const std::string& dir = []() -> const std::string& {
     Progress::set_quiet(true);
     ::setenv("OMLA_NO_FSYNC", "1", 1);  // scratch stores: no flush to disk per commit
     return test::fuzz_scratch_dir("hdf5_fuzz");

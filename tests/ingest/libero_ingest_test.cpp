@@ -46,8 +46,9 @@ TEST(LiberoIngest, SuiteFolderBecomesEpisodesTasksAndMetadata) {
   EXPECT_EQ(s->tasks()[0], "put the bowl on the plate");
   EXPECT_EQ(s->tasks()[1], "open the drawer");
   EXPECT_EQ(s->episode_task(4), 1);
-  for (const char* k : {"observation.images.agentview", "observation.images.eye_in_hand", "observation.state.joint",
-                        "observation.state.gripper", "observation.state.ee", "observation.state.ee_pos", "action", "reward", "done"})
+  for (const char* k :
+       {"observation.images.agentview", "observation.images.eye_in_hand", "observation.state.joint",
+        "observation.state.gripper", "observation.state.ee", "observation.state.ee_pos", "action", "reward", "done"})
     EXPECT_NE(s->spec().find(k), nullptr) << k;
   EXPECT_EQ(s->spec().find("sim_state"), nullptr);
   EXPECT_EQ(s->spec().find("observation.images.agentview")->shape, (std::vector<int64_t>{32, 32, 3}));
@@ -147,7 +148,8 @@ TEST(LiberoIngest, BadFilesLeaveTheStoreAsItWas) {
   expect_error([&] { ingest_libero({dir / "junk_demo.hdf5"}, dir / "store", {}); }, {"junk_demo.hdf5", "HDF5"});
   LiberoOptions o;
   o.keys = {"observation.images.frontview"};
-  expect_error([&] { ingest_libero({dir / "other_demo.hdf5"}, dir / "store", o); }, {"other_demo.hdf5", "observation.images.frontview"});
+  expect_error([&] { ingest_libero({dir / "other_demo.hdf5"}, dir / "store", o); },
+               {"other_demo.hdf5", "observation.images.frontview"});
   auto s = formats::EpisodeStore::open(dir / "store");
   EXPECT_EQ(s->num_episodes(), 3);
   EXPECT_EQ(s->tasks().size(), 1u);

@@ -18,7 +18,8 @@ using test::TempDir;
 
 // A synthetic RGB-D recording: a plane at 1 m with a box at 0.6 m, colour and depth at `fps`.
 // Frames whose number is in `skip` are not written (dropped by the camera).
-void make_recording(const std::string& path, double t0, double seconds, int fps, const std::vector<int>& skip, int W = 64, int H = 48) {
+void make_recording(const std::string& path, double t0, double seconds, int fps, const std::vector<int>& skip,
+                    int W = 64, int H = 48) {
   record::RealSenseBagWriter w(path);
   record::RsStreamConfig c;
   c.name = "Color";
@@ -140,9 +141,11 @@ TEST(RealSenseIngest, GapsBeyondToleranceRefuseTheEpisode) {
                {"gap.bag", "Color_0", "episode refused", "first at step 7"});
   // a log with non-monotonic timestamps, a log without gripper columns
   write_file_atomic(dir / "bad.csv", std::string("timestamp,joint_0,gripper_0,action_0\n50.0,1,1,1\n49.9,1,1,1\n"));
-  expect_error([&] { ingest_realsense({dir / "ok.bag"}, {dir / "bad.csv"}, dir / "store", o); }, {"bad.csv:3", "not increasing"});
+  expect_error([&] { ingest_realsense({dir / "ok.bag"}, {dir / "bad.csv"}, dir / "store", o); },
+               {"bad.csv:3", "not increasing"});
   write_file_atomic(dir / "nogrip.csv", std::string("timestamp,joint_0,action_0\n50.0,1,1\n"));
-  expect_error([&] { ingest_realsense({dir / "ok.bag"}, {dir / "nogrip.csv"}, dir / "store", o); }, {"nogrip.csv", "gripper"});
+  expect_error([&] { ingest_realsense({dir / "ok.bag"}, {dir / "nogrip.csv"}, dir / "store", o); },
+               {"nogrip.csv", "gripper"});
   // issue 15, defect 15: more camera names than cameras
   auto named = o;
   named.cameras = {"front", "wrist", "side"};
@@ -166,7 +169,8 @@ TEST(RealSenseIngest, MissingDepthTopicIsNamed) {
   }
   make_log(dir / "log.csv", 1.0, 5, 0.1);
   auto o = base_options();
-  expect_error([&] { ingest_realsense({dir / "color_only.bag"}, {dir / "log.csv"}, dir / "store", o); }, {"color_only.bag", "Depth_0"});
+  expect_error([&] { ingest_realsense({dir / "color_only.bag"}, {dir / "log.csv"}, dir / "store", o); },
+               {"color_only.bag", "Depth_0"});
   o.depth = false;
   EXPECT_EQ(ingest_realsense({dir / "color_only.bag"}, {dir / "log.csv"}, dir / "store", o).episodes[0].steps, 5);
 }
@@ -208,8 +212,8 @@ TEST(RealSenseIngest, RealFixtureIngestsWithAGeneratedLog) {
   ASSERT_GT(valid.size(), d.size() / 3);
   std::sort(valid.begin(), valid.end());
   double med = valid[valid.size() / 2] * 0.001;
-  std::printf("fixture aligned depth at 128x128: valid %.1f%%, median %.3f m, min %.3f m, max %.3f m\n", 100.0 * valid.size() / d.size(), med,
-              valid.front() * 0.001, valid.back() * 0.001);
+  std::printf("fixture aligned depth at 128x128: valid %.1f%%, median %.3f m, min %.3f m, max %.3f m\n",
+              100.0 * valid.size() / d.size(), med, valid.front() * 0.001, valid.back() * 0.001);
   EXPECT_GT(med, 1.3);  // the scene: a wall ~1.5 m away, nearer objects from ~0.4 m
   EXPECT_LT(med, 1.6);
   auto pts = s->ragged_values("observation.pointcloud.agentview").read_all_as<float>();

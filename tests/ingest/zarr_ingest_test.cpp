@@ -16,8 +16,9 @@ using test::expect_error;
 using test::TempDir;
 namespace ft = formats::testing;
 
-#define SKIP_WITHOUT_ZARR() \
-  if (!ft::python_has_zarr_codecs()) GTEST_SKIP() << "/usr/bin/python3 with numpy, zarr and numcodecs is needed (apt-get install python3-zarr)"
+#define SKIP_WITHOUT_ZARR()          \
+  if (!ft::python_has_zarr_codecs()) \
+  GTEST_SKIP() << "/usr/bin/python3 with numpy, zarr and numcodecs is needed (apt-get install python3-zarr)"
 
 TEST(ZarrIngest, ConvertsAReplayBufferIntoAFullStore) {
   SKIP_WITHOUT_ZARR();
@@ -37,7 +38,8 @@ TEST(ZarrIngest, ConvertsAReplayBufferIntoAFullStore) {
   ASSERT_EQ(s->num_episodes(), 3);
   EXPECT_EQ(s->episode_length(0), ft::kDpLengths[0]);
   ASSERT_EQ(s->tasks(), std::vector<std::string>{"push the T block onto the target"});
-  for (const char* key : {"observation.images.agentview", "observation.state", "observation.keypoint", "observation.n_contacts", "action"})
+  for (const char* key : {"observation.images.agentview", "observation.state", "observation.keypoint",
+                          "observation.n_contacts", "action"})
     EXPECT_NE(s->spec().find(key), nullptr) << key;
   EXPECT_EQ(s->spec().find("observation.images.agentview")->compressor.str(), "zstd:3");
   // the values, now in our layout

@@ -40,8 +40,11 @@ TEST(Checkpoint, TensorFileRoundTripWithMetadataAndChecksum) {
   auto changed = sample_tensors();
   changed[0].second[1][2] = 7.5f;
   EXPECT_NE(tensors_checksum(changed), tensors_checksum(tensors));
-  expect_error([&] { write_tensor_file(temp_path("dup.safetensors"), {tensors[0], tensors[0]}, {}); }, "dup.safetensors",
-               "duplicate tensor name w");
+  expect_error(
+      [&] {
+        write_tensor_file(temp_path("dup.safetensors"), {tensors[0], tensors[0]}, {});
+      },
+      "dup.safetensors", "duplicate tensor name w");
 }
 
 TEST(Checkpoint, ShortMalformedAndCorruptFilesNameThePath) {
@@ -76,7 +79,8 @@ TEST(Checkpoint, LoadIntoModuleMatchesNamesAndShapes) {
   expect_error([&] { load_into_module(*target, missing, "head.", "the head"); }, "the head", "missing tensor head.");
   auto extra = state;
   extra.emplace_back("head.scale", torch::ones({1}));
-  expect_error([&] { load_into_module(*target, extra, "head.", "the head"); }, "the head", "unexpected tensor head.scale");
+  expect_error([&] { load_into_module(*target, extra, "head.", "the head"); }, "the head",
+               "unexpected tensor head.scale");
 }
 
 }  // namespace

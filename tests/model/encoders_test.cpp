@@ -1,10 +1,11 @@
 // The per-frame part (model/encoders.cpp): image preparation, output shapes, the adaptable slots and their
 // linears, and FiLM making the visual features depend on the task.
+#include "model/encoders.h"
+
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
 #include "core/check.h"
-#include "model/encoders.h"
 
 namespace omla::model {
 namespace {
@@ -17,7 +18,7 @@ TEST(Encoders, PrepareImagesTakesTheStoresUint8LayoutAndRejectsOtherShapes) {
   // channel c of pixel (i, j) is the store's byte (i, j, c) / 255
   EXPECT_DOUBLE_EQ(x[1][2][3][1].item<double>(), u8[1][3][1][2].item<int>() / 255.0);
   EXPECT_EQ(x.scalar_type(), torch::kFloat64);
-  EXPECT_THROW(prepare_images(u8, 8, opts, "images"), Error);                            // another size
+  EXPECT_THROW(prepare_images(u8, 8, opts, "images"), Error);                          // another size
   EXPECT_THROW(prepare_images(u8.permute({0, 3, 1, 2}), 4, opts, "images"), Error);    // uint8 channels first
   EXPECT_THROW(prepare_images(torch::zeros({2, 4, 4, 3}), 4, opts, "images"), Error);  // float channels last
   EXPECT_THROW(prepare_images(torch::Tensor(), 4, opts, "images"), Error);

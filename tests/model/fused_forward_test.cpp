@@ -29,7 +29,8 @@ torch::Tensor ref_lora_linear(const torch::Tensor& x, const torch::nn::Linear& b
   return y + torch::linear(torch::linear(x, a), b) * lora->scaling;
 }
 
-torch::Tensor ref_layer(TransformerLayerImpl& m, const torch::Tensor& x, const torch::Tensor& allowed, const LoraView* lora) {
+torch::Tensor ref_layer(TransformerLayerImpl& m, const torch::Tensor& x, const torch::Tensor& allowed,
+                        const LoraView* lora) {
   const int64_t b = x.size(0), l = x.size(1), h = m.options.heads(), dh = m.options.head_dim();
   const int sb = m.options.slot_base();
   auto slot = [&](int i) { return sb < 0 ? -1 : sb + i; };
@@ -73,7 +74,8 @@ GmmParams ref_head(GmmHeadImpl& m, const torch::Tensor& x, const LoraView* lora)
   auto scale = (0.5 * 1.1 * (m.action_high - m.action_low)).clamp_min(ActionSpec::kFixedTolerance);
   GmmParams p;
   auto means = center + scale * torch::tanh(torch::linear(h, m.mean->weight, m.mean->bias)).view(ka);
-  auto stds = scale * (torch::softplus(torch::linear(h, m.logstd->weight, m.logstd->bias)) + m.options.min_std()).view(ka);
+  auto stds =
+      scale * (torch::softplus(torch::linear(h, m.logstd->weight, m.logstd->bias)) + m.options.min_std()).view(ka);
   p.binary_logits = torch::linear(h, m.binary->weight, m.binary->bias);
   auto likely = torch::where(p.binary_logits > 0, m.action_high, m.action_low).unsqueeze(-2).detach();
   means = means + is_binary * (likely - means);
@@ -111,7 +113,8 @@ GmmParams ref_forward(SequencePolicyImpl& s, const torch::Tensor& tokens, const 
   auto qs = step.view({-1, 1}), ks = step.view({1, -1});
   auto valid_k = pad.repeat_interleave(st, 1);
   auto allowed = ((ks <= qs).unsqueeze(0) & (valid_k.unsqueeze(1) | (ks == qs).unsqueeze(0))).unsqueeze(1);
-  for (size_t i = 0; i < s.layers->size(); ++i) x = ref_layer(*s.layers[i]->as<TransformerLayerImpl>(), x, allowed, lora);
+  for (size_t i = 0; i < s.layers->size(); ++i)
+    x = ref_layer(*s.layers[i]->as<TransformerLayerImpl>(), x, allowed, lora);
   return ref_head(*s.head, s.ln(x.view({b, c, st, d}).select(2, 0)), lora);
 }
 
@@ -124,8 +127,8 @@ struct Outcome {
 };
 
 template <class Forward>
-Outcome run(Forward forward, const std::vector<torch::Tensor>& adapter, const torch::Tensor& actions, const torch::Tensor& pad,
-            bool fused) {
+Outcome run(Forward forward, const std::vector<torch::Tensor>& adapter, const torch::Tensor& actions,
+            const torch::Tensor& pad, bool fused) {
   torch::manual_seed(11);  // the same dropout masks in both forwards
   Outcome o;
   o.params = forward();
@@ -146,7 +149,8 @@ void expect_equal(const Outcome& fused, const Outcome& ref, double tol) {
   ASSERT_EQ(fused.grads.size(), ref.grads.size());
   for (size_t i = 0; i < ref.grads.size(); ++i)
     EXPECT_TRUE(torch::allclose(fused.grads[i], ref.grads[i], tol, tol))
-        << "gradient of adapter tensor " << i << " differs by " << (fused.grads[i] - ref.grads[i]).abs().max().item<double>();
+        << "gradient of adapter tensor " << i << " differs by "
+        << (fused.grads[i] - ref.grads[i]).abs().max().item<double>();
 }
 
 ActionSpec mixed_spec(int action_dim) {
@@ -174,7 +178,8 @@ TEST(FusedForward, EqualsTheReferenceWithOneAndWithStackedAdapters) {
     pad.index_put_({0, torch::indexing::Slice(0, 4)}, false);  // a window that starts mid-demo
     auto actions = (torch::rand({b, c.history, c.action_dim}, dtype) * 1.6 - 0.8);
     for (int stacked : {0, 2}) {
-      SCOPED_TRACE(std::string(dtype == torch::kFloat64 ? "float64" : "float32") + (stacked ? ", 2 stacked adapters" : ""));
+      SCOPED_TRACE(std::string(dtype == torch::kFloat64 ? "float64" : "float32") +
+                   (stacked ? ", 2 stacked adapters" : ""));
       auto opts = LoraOptions().rank(4).alpha(8).targets({"q", "k", "v", "out", "ff1", "ff2", "head"});
       // one adapter, or two stacked (G = 2, ...) adapting the windows 0-1 and 2-3; B random so they differ
       const int groups = std::max(1, stacked);
@@ -187,7 +192,8 @@ TEST(FusedForward, EqualsTheReferenceWithOneAndWithStackedAdapters) {
       }
       std::vector<torch::Tensor> params;
       for (size_t i = 0; i < each[0].size(); ++i)
-        params.push_back((stacked ? torch::stack({each[0][i], each[1][i]}) : each[0][i]).clone().set_requires_grad(true));
+        params.push_back(
+            (stacked ? torch::stack({each[0][i], each[1][i]}) : each[0][i]).clone().set_requires_grad(true));
       auto adapter = p.new_adapter(opts);
       auto view = adapter.bind(*seq, &params, true);
       auto fused = run([&] { return seq->forward(tokens, task, pad, &view); }, params, actions, pad, true);

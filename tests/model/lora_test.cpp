@@ -1,7 +1,8 @@
 // LoRA adapters: exact at init, functional forward and the second-order meta-gradient, files, merging, swapping.
 #include <gtest/gtest.h>
-#include <algorithm>
 #include <torch/torch.h>
+
+#include <algorithm>
 
 #include "core/check.h"
 #include "core/file_io.h"
@@ -103,14 +104,16 @@ TEST(Lora, SecondOrderMetaGradientMatchesFiniteDifferences) {
   auto phi1 = leaves(0, {});
   auto fo_inner = torch::autograd::grad({loss(phi1, tok_tr, act_tr)}, phi1);
   std::vector<torch::Tensor> u1;
-  for (size_t i = 0; i < phi1.size(); ++i) u1.push_back((phi1[i] - alpha * fo_inner[i]).detach().set_requires_grad(true));
+  for (size_t i = 0; i < phi1.size(); ++i)
+    u1.push_back((phi1[i] - alpha * fo_inner[i]).detach().set_requires_grad(true));
   auto fo_grad = torch::autograd::grad({loss(u1, tok_val, act_val)}, u1);
 
   for (int trial = 0; trial < 3; ++trial) {
     std::vector<torch::Tensor> dir;
     for (const auto& t : ad.params()) dir.push_back(torch::randn(t.sizes(), g, f64));
     const double h = 1e-5;
-    double fd = (meta_loss(leaves(h, dir), false).item<double>() - meta_loss(leaves(-h, dir), false).item<double>()) / (2 * h);
+    double fd =
+        (meta_loss(leaves(h, dir), false).item<double>() - meta_loss(leaves(-h, dir), false).item<double>()) / (2 * h);
     double an = 0, fo = 0;
     for (size_t i = 0; i < dir.size(); ++i) {
       an += (meta_grad[i] * dir[i]).sum().item<double>();
@@ -136,7 +139,8 @@ TEST(Lora, FileRoundTripAndWrongBase) {
   EXPECT_EQ(b.options().alpha(), 8);
   EXPECT_EQ(b.note, "task 6");
   EXPECT_EQ(b.base_checksum(), p.checksum());
-  for (size_t i = 0; i < a.params().size(); ++i) EXPECT_TRUE(torch::equal(a.params()[i].detach(), b.params()[i].detach()));
+  for (size_t i = 0; i < a.params().size(); ++i)
+    EXPECT_TRUE(torch::equal(a.params()[i].detach(), b.params()[i].detach()));
   // small: only the adapter's tensors
   EXPECT_LT(file_size(path), uint64_t(4 * a.num_parameters() + 4096));
 
@@ -194,7 +198,8 @@ TEST(Lora, PerFrameSlotsAdaptTheVisualFeaturesAndMergeExactly) {
     const auto& names = a->slot_names();
     const std::string first_frame = enc == Encoder::A1 ? "frame.resnets.0.film.0" : "frame.vilt.out";
     EXPECT_NE(std::find(names.begin(), names.end(), first_frame), names.end()) << first_frame;
-    EXPECT_NE(std::find(names.begin(), names.end(), enc == Encoder::A1 ? "frame.resnets.1.out" : "frame.vilt.out"), names.end());
+    EXPECT_NE(std::find(names.begin(), names.end(), enc == Encoder::A1 ? "frame.resnets.1.out" : "frame.vilt.out"),
+              names.end());
     EXPECT_EQ(a->num_parameters(), adapter_size(*p.sequence(), a->options(), p.frame().get()));
     // its sequence part: the sequence slots alone, the same tensors
     auto seq = a->sequence_part();
@@ -226,8 +231,9 @@ TEST(Lora, PerFrameSlotsAdaptTheVisualFeaturesAndMergeExactly) {
     EXPECT_TRUE(torch::equal(p.forward(x.images, x.proprio, x.task).means, base.means));
 
     // the loss on images reaches every per-frame slot (the functional form, as adapt trains it)
-    auto tokens = p.encode_frames(cams, x.proprio.flatten(0, 1), x.task.repeat_interleave(c.history, 0), *a, a->params())
-                      .tokens.view({2, c.history, c.frame_tokens(), c.embed});
+    auto tokens =
+        p.encode_frames(cams, x.proprio.flatten(0, 1), x.task.repeat_interleave(c.history, 0), *a, a->params())
+            .tokens.view({2, c.history, c.frame_tokens(), c.embed});
     bc_loss(p.forward_tokens(tokens, x.task, {}, *a, a->params()), x.actions).backward();
     for (size_t i = 0; i < names.size(); ++i) {
       const auto& grad_b = a->params()[2 * i + 1].grad();

@@ -48,7 +48,8 @@ inline Batch random_batch(const PolicyConfig& c, int64_t b, uint64_t seed, torch
   auto g = torch::Generator(at::detail::createCPUGenerator(seed));
   Batch x;
   for (int i = 0; i < c.cameras; ++i)
-    x.images.push_back(torch::randint(0, 256, {b, c.history, c.image_size, c.image_size, 3}, g, torch::kLong).to(torch::kUInt8));
+    x.images.push_back(
+        torch::randint(0, 256, {b, c.history, c.image_size, c.image_size, 3}, g, torch::kLong).to(torch::kUInt8));
   x.proprio = torch::randn({b, c.history, c.proprio_dim}, g, torch::TensorOptions().dtype(dtype));
   x.task = torch::randn({b, c.text_dim}, g, torch::TensorOptions().dtype(dtype));
   x.actions = torch::rand({b, c.history, c.action_dim}, g, torch::TensorOptions().dtype(dtype)) * 1.8 - 0.9;
@@ -61,6 +62,8 @@ inline torch::Tensor random_tokens(const PolicyConfig& c, int64_t b, uint64_t se
 }
 
 // A file in this test process's scratch folder (removed at exit).
-inline std::string temp_path(const std::string& name) { return ::omla::test::process_scratch_dir("model_test") + "/" + name; }
+inline std::string temp_path(const std::string& name) {
+  return ::omla::test::process_scratch_dir("model_test") + "/" + name;
+}
 
 }  // namespace omla::model::testing

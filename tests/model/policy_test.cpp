@@ -1,4 +1,6 @@
 // The policy: split == whole, masks, GMM, checkpoints, parameter counts, bad inputs.
+#include "model/policy.h"
+
 #include <gtest/gtest.h>
 #include <torch/script.h>
 #include <torch/torch.h>
@@ -8,7 +10,6 @@
 #include "core/check.h"
 #include "core/file_io.h"
 #include "model/info.h"
-#include "model/policy.h"
 #include "model_test_util.h"
 #include "tests/expect_error.h"
 
@@ -145,7 +146,8 @@ TEST(Policy, AChunkingHeadPredictsTheNextActionsWithTheActionsSpecEach) {
   EXPECT_EQ(g.means.sizes(), (std::vector<int64_t>{2, c.history, c.gmm_modes, 3 * c.action_dim}));
   // every action of the chunk has dimension 3 fixed
   for (int j = 0; j < 3; ++j)
-    EXPECT_TRUE(torch::allclose(g.means.select(-1, j * c.action_dim + 3), torch::full_like(g.means.select(-1, 0), 0.25)));
+    EXPECT_TRUE(
+        torch::allclose(g.means.select(-1, j * c.action_dim + 3), torch::full_like(g.means.select(-1, 0), 0.25)));
   auto actions = torch::rand({2, c.history, 3 * c.action_dim}) * 2 - 1;
   auto loss = bc_loss(g, actions);
   EXPECT_TRUE(std::isfinite(loss.item<double>()));
@@ -246,7 +248,8 @@ TEST(Policy, BinaryDimensionsAreBernoulliAndContinuousOnesScaledToTheirRange) {
   auto& head = *p.sequence()->head;
   EXPECT_GT(head.binary->weight.grad()[6].abs().max().item<double>(), 0.0);
   EXPECT_EQ(head.binary->weight.grad()[5].abs().max().item<double>(), 0.0);
-  for (int64_t k = 0; k < c.gmm_modes; ++k) EXPECT_EQ(head.mean->weight.grad()[k * c.action_dim + 6].abs().max().item<double>(), 0.0);
+  for (int64_t k = 0; k < c.gmm_modes; ++k)
+    EXPECT_EQ(head.mean->weight.grad()[k * c.action_dim + 6].abs().max().item<double>(), 0.0);
 }
 
 TEST(Policy, CheckpointRoundTripCorruptAndMismatched) {
@@ -255,7 +258,10 @@ TEST(Policy, CheckpointRoundTripCorruptAndMismatched) {
   // give BatchNorm non-default statistics
   p.train();
   auto x = random_batch(c, 2, 9);
-  { torch::NoGradGuard ng; p.forward(x.images, x.proprio, x.task); }
+  {
+    torch::NoGradGuard ng;
+    p.forward(x.images, x.proprio, x.task);
+  }
   p.eval();
   auto path = temp_path("base.safetensors");
   p.save(path);
@@ -294,9 +300,11 @@ TEST(Policy, PaperParameterCounts) {
   for (auto enc : {Encoder::A0, Encoder::A1}) {
     auto c = PolicyConfig::make("paper", enc);
     auto n = count_policy_parameters(c, lora);
-    auto with_head = count_policy_parameters(c, LoraOptions().rank(32).targets({"q", "v", "ff1", "ff2", "head.trunk.0"}));
-    std::cout << "[ counts ] paper " << encoder_name(enc) << ": policy " << n.total << " (paper 16.5M), adapter rank 32 q,v,ff1,ff2 "
-              << n.adapter << ", + head.trunk.0 " << with_head.adapter << " (paper 0.23M)\n";
+    auto with_head =
+        count_policy_parameters(c, LoraOptions().rank(32).targets({"q", "v", "ff1", "ff2", "head.trunk.0"}));
+    std::cout << "[ counts ] paper " << encoder_name(enc) << ": policy " << n.total
+              << " (paper 16.5M), adapter rank 32 q,v,ff1,ff2 " << n.adapter << ", + head.trunk.0 " << with_head.adapter
+              << " (paper 0.23M)\n";
     for (const auto& [part, k] : n.parts) std::cout << "[ counts ]   " << part << ": " << k << "\n";
     RecordProperty("params_" + encoder_name(enc), std::to_string(n.total));
     // the adapter of the paper: 4 layers x (q 14336 + v 14336 + ff1 10240 + ff2 10240) = 196608,
@@ -317,18 +325,18 @@ TEST(Policy, BadInputsThrowOmlaError) {
   p.eval();
   auto x = random_batch(c, 2, 10);
   auto tokens = random_tokens(c, 2, 11, torch::kFloat32);
-  EXPECT_THROW(p.forward_tokens(tokens.flatten(2), x.task), Error);                      // 3-d tokens
-  EXPECT_THROW(p.forward_tokens(tokens.narrow(3, 0, 5), x.task), Error);                 // wrong D
-  EXPECT_THROW(p.forward_tokens(tokens, torch::randn({2, 5})), Error);                   // wrong E
-  EXPECT_THROW(p.forward_tokens(tokens, torch::randn({3, c.text_dim})), Error);          // wrong B
+  EXPECT_THROW(p.forward_tokens(tokens.flatten(2), x.task), Error);                          // 3-d tokens
+  EXPECT_THROW(p.forward_tokens(tokens.narrow(3, 0, 5), x.task), Error);                     // wrong D
+  EXPECT_THROW(p.forward_tokens(tokens, torch::randn({2, 5})), Error);                       // wrong E
+  EXPECT_THROW(p.forward_tokens(tokens, torch::randn({3, c.text_dim})), Error);              // wrong B
   EXPECT_THROW(p.forward_tokens(tokens, x.task, torch::ones({2, 4}, torch::kBool)), Error);  // wrong pad
   auto params = p.forward_tokens(tokens, x.task);
   EXPECT_THROW(bc_loss(params, torch::zeros({2, c.history, 6})), Error);
   EXPECT_THROW(bc_loss(params, torch::zeros({2, c.history})), Error);
-  EXPECT_THROW(p.forward({x.images[0]}, x.proprio, x.task), Error);                      // one camera
-  EXPECT_THROW(p.forward(x.images, x.proprio.narrow(2, 0, 7), x.task), Error);           // proprio 7
+  EXPECT_THROW(p.forward({x.images[0]}, x.proprio, x.task), Error);             // one camera
+  EXPECT_THROW(p.forward(x.images, x.proprio.narrow(2, 0, 7), x.task), Error);  // proprio 7
   auto small_img = torch::zeros({2, c.history, 32, 32, 3}, torch::kUInt8);
-  EXPECT_THROW(p.forward({small_img, small_img}, x.proprio, x.task), Error);             // 32x32 images
+  EXPECT_THROW(p.forward({small_img, small_img}, x.proprio, x.task), Error);  // 32x32 images
   EXPECT_THROW(p.encode_frames({x.images[0][0], x.images[1][0]}, x.proprio[0].narrow(0, 0, 4), x.task[0]), Error);
   auto a = p.new_adapter(LoraOptions().rank(2));
   std::vector<torch::Tensor> few(a.params().begin(), a.params().begin() + 2);
@@ -414,7 +422,7 @@ TEST(Policy, TaskEmbeddingsAreStandardisedWithThePretrainingTasks) {
   plain.eval();
   p.set_task_stats(tasks);
   auto z = standardize_task(tasks, p.sequence()->task_mean, p.sequence()->task_scale);
-  EXPECT_LT(z.mean(0).abs().max().item<double>(), 1e-5);   // the common part is gone
+  EXPECT_LT(z.mean(0).abs().max().item<double>(), 1e-5);          // the common part is gone
   EXPECT_NEAR(z.pow(2).mean().sqrt().item<double>(), 1.0, 1e-5);  // unit scale
   EXPECT_TRUE(torch::equal(p.frame()->task_mean, p.sequence()->task_mean));
   // the whole policy reads the task as the plain policy reads the standardised one, in both parts

@@ -15,7 +15,8 @@ using testing::temp_path;
 
 TEST(Text, HashedEncoderIsDeterministicAndDiscriminative) {
   auto e = make_hashed_text_encoder(64, 0);
-  auto v = e->encode({"put the bowl on the plate", "put the bowl on the plate", "open the top drawer", "Put the BOWL on the plate!"});
+  auto v = e->encode(
+      {"put the bowl on the plate", "put the bowl on the plate", "open the top drawer", "Put the BOWL on the plate!"});
   EXPECT_EQ(v.sizes(), (std::vector<int64_t>{4, 64}));
   EXPECT_TRUE(torch::equal(v[0], v[1]));
   EXPECT_TRUE(torch::equal(v[0], v[3]));  // case and punctuation do not matter
@@ -61,7 +62,8 @@ TEST(Text, OptionsChooseTheEncoder) {
   o.seed = 3;
   auto hashed = make_text_encoder(o);
   EXPECT_EQ(hashed->dim(), 16);
-  EXPECT_TRUE(torch::equal(hashed->encode({"pick up the cube"}), make_hashed_text_encoder(16, 3)->encode({"pick up the cube"})));
+  EXPECT_TRUE(torch::equal(hashed->encode({"pick up the cube"}),
+                           make_hashed_text_encoder(16, 3)->encode({"pick up the cube"})));
   auto round = TextEncoderOptions::from_json(o.to_json());
   EXPECT_EQ(round.to_json(), o.to_json());
   o.kind = "bert";

@@ -7,8 +7,8 @@
 #include <set>
 
 #include "core/check.h"
-#include "train/options.h"
 #include "tests/scratch_dir.h"
+#include "train/options.h"
 
 namespace omla::pipeline {
 
@@ -27,7 +27,8 @@ TEST(Experiment, ConfigsParseWithDefaultsAndRejectMistakes) {
   EXPECT_EQ(p.meta_iterations, paper.meta.iterations);
   EXPECT_EQ(p.lora_rank, paper.lora.rank());
   EXPECT_NE(std::find(p.demo_counts.begin(), p.demo_counts.end(), paper.demos), p.demo_counts.end());
-  auto c = ExperimentConfig::from_json(nlohmann::json::parse(R"({"name": "x", "methods": ["lora", "omla"], "scenes": 3})"));
+  auto c =
+      ExperimentConfig::from_json(nlohmann::json::parse(R"({"name": "x", "methods": ["lora", "omla"], "scenes": 3})"));
   EXPECT_EQ(c.methods, std::vector<std::string>({"lora", "omla"}));
   EXPECT_EQ(c.scenes, 3);
   EXPECT_EQ(c.epochs, ExperimentConfig().epochs);
@@ -103,7 +104,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"scenes", {3, {"eval-"}}},
       {"eval_seeds", {{0}, {"eval-"}}},
       {"max_steps", {100, {"pretrain-", "eval-"}}},
-      {"threads", {1, {}}},  // results are the same for any thread count
+      {"threads", {1, {}}},   // results are the same for any thread count
       {"maps", {false, {}}},  // the report's figure only
   };
   const nlohmann::json settings = c.to_json();
@@ -159,7 +160,8 @@ TEST(Experiment, TinyPipelineRunsEndToEndAndIsReusedWhenRunAgain) {
   Progress::set_quiet(true);
   test::ScratchDir scratch("experiment");
   const std::filesystem::path dir = scratch.path();
-  auto c = ExperimentConfig::from_json(nlohmann::json::parse(R"({"name": "tiny", "pretrain_demos": 2, "demo_counts": [2],
+  auto c =
+      ExperimentConfig::from_json(nlohmann::json::parse(R"({"name": "tiny", "pretrain_demos": 2, "demo_counts": [2],
       "pretrain_steps": 4, "epochs": 2, "save_every": 1, "meta_iterations": 3, "lora_rank": 4, "scenes": 1, "eval_seeds": [0],
       "max_steps": 8, "methods": ["er", "lora", "omla"]})"));
   c.out = dir.string();

@@ -39,7 +39,7 @@ TEST(LiberoFileWriter, DemosLandUnderDataAndTheFileAppearsOnlyAtFinish) {
     w.set_data_attr("macros_image_convention", "opengl");
     for (int demo = 0; demo < 2; ++demo) {
       w.begin_demo();
-      std::vector<uint8_t> image(2 * 4 * 4 * 3, uint8_t(10 + demo));  // (T=2, 4, 4, 3)
+      std::vector<uint8_t> image(2 * 4 * 4 * 3, uint8_t(10 + demo));                            // (T=2, 4, 4, 3)
       std::vector<double> actions = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, double(demo)};  // (2, 7)
       w.write_u8("obs/agentview_rgb", {2, 4, 4, 3}, image.data(), 4);
       w.write_f64("actions", {2, 7}, actions.data());

@@ -10,8 +10,8 @@
 namespace omla::record {
 namespace {
 
-using test::expect_error;
 using ingest::test::TempDir;
+using test::expect_error;
 
 TEST(RealSenseBag, FixtureHasItsRealProperties) {
   OMLA_SKIP_WITHOUT_FIXTURE_BAG();
@@ -57,7 +57,8 @@ TEST(RealSenseBag, FixtureHasItsRealProperties) {
   double median_m = valid[valid.size() / 2] * depth->depth_units;
   double p5 = valid[valid.size() / 20] * depth->depth_units, p95 = valid[valid.size() * 19 / 20] * depth->depth_units;
   RecordProperty("depth_median_m", std::to_string(median_m));
-  std::printf("fixture depth: valid %.1f%%, p5 %.3f m, median %.3f m, p95 %.3f m\n", 100.0 * valid.size() / d.depth.size(), p5, median_m, p95);
+  std::printf("fixture depth: valid %.1f%%, p5 %.3f m, median %.3f m, p95 %.3f m\n",
+              100.0 * valid.size() / d.depth.size(), p5, median_m, p95);
   // the scene: measured 5th percentile 0.403 m, median 1.471 m, 95th percentile 1.844 m
   EXPECT_NEAR(p5, 0.40, 0.05);
   EXPECT_NEAR(median_m, 1.47, 0.05);
@@ -77,7 +78,8 @@ TEST(RealSenseBag, UnsupportedEncodingNamesTheTopic) {
   std::string p = dir / "yuyv.bag";
   {
     BagWriter w(p, BagWriter::Compression::none);
-    uint32_t c = w.connection("/device_0/sensor_1/Color_0/image/data", "sensor_msgs/Image", "060021388200f6f0f447d0fcd9c64743", "");
+    uint32_t c = w.connection("/device_0/sensor_1/Color_0/image/data", "sensor_msgs/Image",
+                              "060021388200f6f0f447d0fcd9c64743", "");
     RosWriter m;
     m.u32(1);
     m.time({1, 0});
@@ -94,7 +96,8 @@ TEST(RealSenseBag, UnsupportedEncodingNamesTheTopic) {
   }
   RsRecording rec = read_realsense_bag(p);
   ASSERT_NE(rec.find("Color"), nullptr);
-  expect_error([&] { decode_frame(rec, *rec.find("Color"), 0); }, {"yuyv.bag", "Color_0", "unsupported image encoding 'yuyv'"});
+  expect_error([&] { decode_frame(rec, *rec.find("Color"), 0); },
+               {"yuyv.bag", "Color_0", "unsupported image encoding 'yuyv'"});
 }
 
 }  // namespace

@@ -10,8 +10,8 @@
 
 #include "core/check.h"
 #include "core/file_io.h"
-#include "tests/fuzz_target.h"
 #include "record/robot_log.h"
+#include "tests/fuzz_target.h"
 
 using namespace omla;
 using namespace omla::record;
@@ -38,7 +38,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     RobotLogMapping m;
     if (mode == 2) {
       m = RobotLogMapping::from_file(file);
-      write_file_atomic(scratch() + "/log.csv", std::string("timestamp,q_0,q_1,g_0,a_0\n0.0,1,2,3,4\n0.1,1,2,3,4\n"), false);
+      write_file_atomic(scratch() + "/log.csv", std::string("timestamp,q_0,q_1,g_0,a_0\n0.0,1,2,3,4\n0.1,1,2,3,4\n"),
+                        false);
       (void)read_robot_log(scratch() + "/log.csv", m);
     } else {
       (void)read_robot_log(file, m);
@@ -49,11 +50,16 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
 }
 
 std::vector<std::vector<uint8_t>> fuzz_seed_corpus() {
-  return {with_mode(0, "timestamp,joint_0,joint_1,gripper_0,action_0,action_1\n0.0,0.1,0.2,0.04,1,2\n0.05,0.1,0.2,0.04,1,2\n"
-                       "0.10,\"0.3\",0.2,0.04,1,2\n"),
-          with_mode(0, "# comment\ntimestamp,joint_0,gripper_0,action_0\n1e3,1,2,3\n"),
-          with_mode(1, "{\"timestamp\": 0.0, \"joint\": [0.1, 0.2], \"gripper\": [0.04], \"action\": [1, 2]}\n"
-                       "{\"timestamp\": 0.1, \"joint\": [0.1, 0.2], \"gripper\": [0.04], \"action\": [1, 2]}\n"),
-          with_mode(2, "{\"timestamp\": \"timestamp\", \"joint\": \"q_*\", \"gripper\": [\"g_0\"], \"action\": \"a\", \"time_scale\": 1}"),
-          with_mode(2, "{\"joint\": [\"q_0\", \"q_1\"], \"ee\": \"q_*\", \"time_scale\": 0.001}")};
+  return {
+      with_mode(0,
+                "timestamp,joint_0,joint_1,gripper_0,action_0,action_1\n0.0,0.1,0.2,0.04,1,2\n0.05,0.1,0.2,0.04,1,2\n"
+                "0.10,\"0.3\",0.2,0.04,1,2\n"),
+      with_mode(0, "# comment\ntimestamp,joint_0,gripper_0,action_0\n1e3,1,2,3\n"),
+      with_mode(1,
+                "{\"timestamp\": 0.0, \"joint\": [0.1, 0.2], \"gripper\": [0.04], \"action\": [1, 2]}\n"
+                "{\"timestamp\": 0.1, \"joint\": [0.1, 0.2], \"gripper\": [0.04], \"action\": [1, 2]}\n"),
+      with_mode(2,
+                "{\"timestamp\": \"timestamp\", \"joint\": \"q_*\", \"gripper\": [\"g_0\"], \"action\": \"a\", "
+                "\"time_scale\": 1}"),
+      with_mode(2, "{\"joint\": [\"q_0\", \"q_1\"], \"ee\": \"q_*\", \"time_scale\": 0.001}")};
 }

@@ -8,8 +8,8 @@
 namespace omla::record {
 namespace {
 
-using test::expect_error;
 using ingest::test::TempDir;
+using test::expect_error;
 
 TEST(RobotLog, CsvRoundTripWithDefaultMapping) {
   TempDir dir("log");
@@ -37,7 +37,8 @@ TEST(RobotLog, JsonLinesArraysAndMappingFile) {
   TempDir dir("log-jsonl");
   write_file_atomic(dir / "log.jsonl", std::string("{\"t_ms\": 1000, \"q\": [1,2,3], \"g\": 0.1, \"a\": [0,1,2,3]}\n"
                                                    "{\"t_ms\": 1100, \"q\": [4,5,6], \"g\": 0.2, \"a\": [4,5,6,7]}\n"));
-  write_file_atomic(dir / "map.json", std::string("{\"timestamp\": \"t_ms\", \"joint\": \"q\", \"gripper\": [\"g\"], \"action\": \"a\", \"time_scale\": 0.001}"));
+  write_file_atomic(dir / "map.json", std::string("{\"timestamp\": \"t_ms\", \"joint\": \"q\", \"gripper\": [\"g\"], "
+                                                  "\"action\": \"a\", \"time_scale\": 0.001}"));
   RobotLog log = read_robot_log(dir / "log.jsonl", RobotLogMapping::from_file(dir / "map.json"));
   EXPECT_EQ(log.steps(), 2);
   EXPECT_EQ(log.joint_dim, 3);
@@ -48,7 +49,8 @@ TEST(RobotLog, JsonLinesArraysAndMappingFile) {
 
 TEST(RobotLog, BadLogsNameFileAndField) {
   TempDir dir("log-bad");
-  write_file_atomic(dir / "nonmono.csv", std::string("timestamp,joint_0,gripper_0,action_0\n0.0,1,1,1\n0.2,1,1,1\n0.1,1,1,1\n"));
+  write_file_atomic(dir / "nonmono.csv",
+                    std::string("timestamp,joint_0,gripper_0,action_0\n0.0,1,1,1\n0.2,1,1,1\n0.1,1,1,1\n"));
   expect_error([&] { read_robot_log(dir / "nonmono.csv", {}); }, {"nonmono.csv:4", "not increasing", "timestamp"});
   write_file_atomic(dir / "nogrip.csv", std::string("timestamp,joint_0,action_0\n0.0,1,1\n"));
   expect_error([&] { read_robot_log(dir / "nogrip.csv", {}); }, {"nogrip.csv", "gripper"});
@@ -59,7 +61,8 @@ TEST(RobotLog, BadLogsNameFileAndField) {
   write_file_atomic(dir / "named.csv", std::string("timestamp,j_a,gripper,action\n0.0,1,1,1\n"));
   expect_error([&] { read_robot_log(dir / "named.csv", m); }, {"named.csv", "j_b", "joint"});
   // issue 15, defect 5: a repeated column name gave a wrong joint vector
-  write_file_atomic(dir / "twice.csv", std::string("timestamp,joint_0,joint_1,joint_0,gripper_0,action_0\n0.0,1,2,3,1,1\n"));
+  write_file_atomic(dir / "twice.csv",
+                    std::string("timestamp,joint_0,joint_1,joint_0,gripper_0,action_0\n0.0,1,2,3,1,1\n"));
   expect_error([&] { read_robot_log(dir / "twice.csv", {}); }, {"twice.csv:1", "column(s) 'joint_0' more than once"});
 }
 

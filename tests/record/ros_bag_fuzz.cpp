@@ -10,10 +10,10 @@
 
 #include "core/check.h"
 #include "core/file_io.h"
-#include "tests/fuzz_target.h"
 #include "record/realsense_bag.h"
 #include "record/realsense_bag_writer.h"
 #include "record/ros_bag.h"
+#include "tests/fuzz_target.h"
 
 using namespace omla;
 using namespace omla::record;

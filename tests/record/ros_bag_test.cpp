@@ -10,8 +10,8 @@
 namespace omla::record {
 namespace {
 
-using test::expect_error;
 using ingest::test::TempDir;
+using test::expect_error;
 
 TEST(RosBag, ReadsTheRealFixture) {
   OMLA_SKIP_WITHOUT_FIXTURE_BAG();

@@ -85,12 +85,14 @@ TEST(AdapterRegistry, AHalfWrittenFileIsNeverLoadedAndIsPickedUpWhenComplete) {
   auto almost = bytes;
   std::fill(almost.end() - 16, almost.end(), uint8_t(0));
   write_raw(dir.path("late.safetensors"), almost);
-  std::filesystem::last_write_time(dir.path("late.safetensors"), std::filesystem::file_time_type::clock::now() + std::chrono::seconds(1));
+  std::filesystem::last_write_time(dir.path("late.safetensors"),
+                                   std::filesystem::file_time_type::clock::now() + std::chrono::seconds(1));
   reg.refresh();
   EXPECT_EQ(reg.find("late"), nullptr) << log.all();
   // the whole file
   write_raw(dir.path("late.safetensors"), bytes);
-  std::filesystem::last_write_time(dir.path("late.safetensors"), std::filesystem::file_time_type::clock::now() + std::chrono::seconds(2));
+  std::filesystem::last_write_time(dir.path("late.safetensors"),
+                                   std::filesystem::file_time_type::clock::now() + std::chrono::seconds(2));
   EXPECT_EQ(reg.refresh(), 1);
   ASSERT_NE(reg.find("late"), nullptr);
   EXPECT_EQ(reg.find("late")->instruction, "late task");

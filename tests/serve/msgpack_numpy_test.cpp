@@ -13,7 +13,8 @@ namespace omla::serve {
 namespace {
 
 // what openpi_client's packb(np.zeros((2, 3), np.float32)) sends for {"x": array}
-std::string numpy_like(const std::string& dtype, std::vector<int64_t> shape, const std::string& data, bool str_keys = false) {
+std::string numpy_like(const std::string& dtype, std::vector<int64_t> shape, const std::string& data,
+                       bool str_keys = false) {
   msgpack::sbuffer buf;
   msgpack::packer<msgpack::sbuffer> pk(buf);
   auto key = [&](const std::string& k) {
@@ -64,13 +65,22 @@ TEST(MsgpackNumpy, ANumpyArrayDecodesAsItsDtypeShapeAndBytes) {
   EXPECT_GE(v.array.data.data(), payload.data());
   EXPECT_LT(v.array.data.data(), payload.data() + payload.size());
   // str keys (an older packer) are read too
-  EXPECT_EQ(decode_message(numpy_like("<f4", {6}, std::string(24, '\0'), true)).at("x").array.shape, (std::vector<int64_t>{6}));
+  EXPECT_EQ(decode_message(numpy_like("<f4", {6}, std::string(24, '\0'), true)).at("x").array.shape,
+            (std::vector<int64_t>{6}));
 }
 
 TEST(MsgpackNumpy, WhatWeWriteIsReadBackWithBinKeys) {
   float a[2] = {0.5f, -1.5f};
   MessageWriter w;
-  w.map(3).key("actions").ndarray("<f4", {1, 2}, a, 8).key("name").str("task_3").key("timing").map(1).key("infer_ms").real(1.25);
+  w.map(3)
+      .key("actions")
+      .ndarray("<f4", {1, 2}, a, 8)
+      .key("name")
+      .str("task_3")
+      .key("timing")
+      .map(1)
+      .key("infer_ms")
+      .real(1.25);
   std::string payload = w.take();
   // the ndarray map's keys are bin (msgpack 0xc4), as numpy clients expect
   EXPECT_NE(payload.find("\xc4\x0b__ndarray__"), std::string::npos);

@@ -37,8 +37,12 @@ std::string with(const std::string& key, const std::function<void(MessageWriter&
     w.key(k);
     (k == key ? value : def)(w);
   };
-  put("observation/image", [&](MessageWriter& x) { x.ndarray("|u1", {o.size, o.size, 3}, image.data(), image.size()); });
-  put("observation/wrist_image", [&](MessageWriter& x) { x.ndarray("|u1", {o.size, o.size, 3}, image.data(), image.size()); });
+  put("observation/image", [&](MessageWriter& x) {
+    x.ndarray("|u1", {o.size, o.size, 3}, image.data(), image.size());
+  });
+  put("observation/wrist_image", [&](MessageWriter& x) {
+    x.ndarray("|u1", {o.size, o.size, 3}, image.data(), image.size());
+  });
   put("observation/state", [&](MessageWriter& x) { x.ndarray("<f4", {9}, state.data(), 36); });
   put("prompt", [&](MessageWriter& x) { x.str("pick"); });
   return w.take();
@@ -87,7 +91,9 @@ TEST(Observation, AMissingKeyIsNamed) {
 
 TEST(Observation, AWrongDtypeRankOrSizeNamesTheKeyAndWhatWasExpected) {
   std::vector<float> f(16 * 16 * 3);
-  std::string e = error_of(with("observation/image", [&](MessageWriter& w) { w.ndarray("<f4", {16, 16, 3}, f.data(), f.size() * 4); }));
+  std::string e = error_of(with("observation/image", [&](MessageWriter& w) {
+    w.ndarray("<f4", {16, 16, 3}, f.data(), f.size() * 4);
+  }));
   EXPECT_NE(e.find("wrong dtype <f4: expected a uint8 array of shape (H, W, 3)"), std::string::npos) << e;
   EXPECT_NE(e.find("(observation/image)"), std::string::npos) << e;
   std::vector<uint8_t> flat(256);
@@ -95,7 +101,9 @@ TEST(Observation, AWrongDtypeRankOrSizeNamesTheKeyAndWhatWasExpected) {
   EXPECT_NE(e.find("wrong rank 1"), std::string::npos) << e;
   EXPECT_NE(e.find("(observation/wrist_image)"), std::string::npos) << e;
   std::vector<uint8_t> rgba(16 * 16 * 4);
-  e = error_of(with("observation/image", [&](MessageWriter& w) { w.ndarray("|u1", {16, 16, 4}, rgba.data(), rgba.size()); }));
+  e = error_of(with("observation/image", [&](MessageWriter& w) {
+    w.ndarray("|u1", {16, 16, 4}, rgba.data(), rgba.size());
+  }));
   EXPECT_NE(e.find("4 channels"), std::string::npos) << e;
   std::vector<float> short_state(7);
   e = error_of(with("observation/state", [&](MessageWriter& w) { w.ndarray("<f4", {7}, short_state.data(), 28); }));
@@ -111,17 +119,22 @@ TEST(Observation, NanOrInfinityInTheStateIsAnError) {
   for (float bad : {std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity()}) {
     std::vector<float> state(9, 0.f);
     state[4] = bad;
-    std::string e = error_of(with("observation/state", [&](MessageWriter& w) { w.ndarray("<f4", {9}, state.data(), 36); }));
+    std::string e =
+        error_of(with("observation/state", [&](MessageWriter& w) { w.ndarray("<f4", {9}, state.data(), 36); }));
     EXPECT_NE(e.find("value 4 is"), std::string::npos) << e;
     EXPECT_NE(e.find("(observation/state)"), std::string::npos) << e;
   }
   // float64 (numpy's default) and plain lists are read as float32
   std::vector<double> d(9, 0.25);
-  Request r = parse_request(decode_message(with("observation/state", [&](MessageWriter& w) { w.ndarray("<f8", {9}, d.data(), 72); })),
-                            KeyMap(), testing::tiny());
+  Request r = parse_request(
+      decode_message(with("observation/state", [&](MessageWriter& w) { w.ndarray("<f8", {9}, d.data(), 72); })),
+      KeyMap(), testing::tiny());
   EXPECT_FLOAT_EQ(r.inputs.proprio[0][8].item<float>(), 0.25f);
-  r = parse_request(decode_message(with("observation/state", [&](MessageWriter& w) { w.json({1, 2, 3, 4, 5, 6, 7, 8, 9.5}); })), KeyMap(),
-                    testing::tiny());
+  r = parse_request(decode_message(with("observation/state",
+                                        [&](MessageWriter& w) {
+                                          w.json({1, 2, 3, 4, 5, 6, 7, 8, 9.5});
+                                        })),
+                    KeyMap(), testing::tiny());
   EXPECT_FLOAT_EQ(r.inputs.proprio[0][8].item<float>(), 9.5f);
 }
 

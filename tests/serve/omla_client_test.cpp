@@ -44,13 +44,15 @@ struct Store {
 }  // namespace
 
 TEST(OmlaClient, StreamsAnEpisodeAndPrintsEveryActionAndTheLatency) {
-  if (!python_has_modules()) GTEST_SKIP() << "/usr/bin/python3 with numpy, msgpack, websockets and zarr is needed "
-                                             "(apt-get install python3-numpy python3-msgpack python3-websockets python3-zarr)";
+  if (!python_has_modules())
+    GTEST_SKIP() << "/usr/bin/python3 with numpy, msgpack, websockets and zarr is needed "
+                    "(apt-get install python3-numpy python3-msgpack python3-websockets python3-zarr)";
   Store store;
   ServeOptions o;
   o.sample = false;
   testing::TestServer s(o);
-  auto [status, out] = run("/usr/bin/python3 " + kClient + " --url " + s.url() + " --store " + store.path + " --episode 1 --steps 5");
+  auto [status, out] =
+      run("/usr/bin/python3 " + kClient + " --url " + s.url() + " --store " + store.path + " --episode 1 --steps 5");
   ASSERT_EQ(status, 0) << out;
   EXPECT_NE(out.find("server: omla serve"), std::string::npos) << out;
   EXPECT_NE(out.find("step    0  action ["), std::string::npos) << out;
@@ -68,7 +70,8 @@ TEST(OmlaClient, ReportsTheServersErrorsAndRefusals) {
   ServeOptions o;
   o.api_key = "k1";
   testing::TestServer s(o);
-  auto [refused, out] = run("/usr/bin/python3 " + kClient + " --url " + s.url() + " --store " + store.path + " --steps 2");
+  auto [refused, out] =
+      run("/usr/bin/python3 " + kClient + " --url " + s.url() + " --store " + store.path + " --steps 2");
   EXPECT_EQ(refused, 1) << out;
   EXPECT_NE(out.find("401"), std::string::npos) << out;
   // a state the policy cannot read: the server's error frame is printed

@@ -22,7 +22,8 @@ using testing::RawClient;
 using testing::TestServer;
 
 // an HTTP GET on the server's port: (status, body)
-std::pair<int, std::string> http_get(int port, const std::string& target, const std::string& auth = "", bool upgrade = false) {
+std::pair<int, std::string> http_get(int port, const std::string& target, const std::string& auth = "",
+                                     bool upgrade = false) {
   namespace http = testing::beast::http;
   testing::net::io_context ioc;
   testing::tcp::socket socket(ioc);
@@ -96,7 +97,8 @@ TEST(PolicyServer, TheActionIsThePolicysStepOnTheSameInputs) {
     auto wire = reply_of(c.request(obs.pack()));
     Request r = parse_request(decode_message(obs.pack()), KeyMap(), base.config());
     auto local = step.act(base, r.inputs, emb.get(obs.prompt), nullptr);
-    for (int k = 0; k < 7; ++k) EXPECT_EQ(wire.actions[size_t(k)], local[k].item<float>()) << "step " << t << " dim " << k;
+    for (int k = 0; k < 7; ++k)
+      EXPECT_EQ(wire.actions[size_t(k)], local[k].item<float>()) << "step " << t << " dim " << k;
   }
 }
 

@@ -8,7 +8,6 @@
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/websocket.hpp>
-
 #include <chrono>
 #include <memory>
 #include <mutex>
@@ -31,7 +30,9 @@ namespace net = boost::asio;
 using tcp = net::ip::tcp;
 
 inline model::PolicyConfig tiny() { return model::testing::tiny_config(); }
-inline model::Policy tiny_policy(uint64_t seed = 1) { return model::Policy(tiny(), torch::kCPU, torch::kFloat32, seed); }
+inline model::Policy tiny_policy(uint64_t seed = 1) {
+  return model::Policy(tiny(), torch::kCPU, torch::kFloat32, seed);
+}
 
 // An adapter on `base` whose B is random, so it changes the outputs (a new adapter is exactly the base).
 inline model::Adapter changed_adapter(const model::Policy& base, uint64_t seed, const std::string& note) {
@@ -125,8 +126,8 @@ struct RawClient {
   nlohmann::json metadata;
 
   struct Reply {
-    bool closed = false;   // the connection ended instead
-    int close_code = 0;    // the server's close code when closed
+    bool closed = false;  // the connection ended instead
+    int close_code = 0;   // the server's close code when closed
     bool binary = false;
     std::string payload;
   };
@@ -181,7 +182,8 @@ inline void expect_served(RawClient& c, const std::string& what) {
 // An error frame then the close 1011: the message must contain `text`.
 inline void expect_error_frame(RawClient& c, const std::string& text) {
   auto r = c.read();
-  ASSERT_FALSE(r.closed) << "expected an error frame mentioning '" << text << "', the connection closed (" << r.close_code << ")";
+  ASSERT_FALSE(r.closed) << "expected an error frame mentioning '" << text << "', the connection closed ("
+                         << r.close_code << ")";
   EXPECT_FALSE(r.binary);
   EXPECT_NE(r.payload.find(text), std::string::npos) << r.payload;
   auto closing = c.read();

@@ -66,8 +66,9 @@ TEST(VerbServe, EvalThroughTheServerGivesTheInProcessResultsAndSigtermExitsZero)
   }
   ASSERT_FALSE(url.empty()) << slurp(log);
 
-  const std::vector<std::string> common = {"--tasks", "3", "--scenes", "2", "--seeds", "0", "--max-steps", "12",
-                                           "--sim-image-size", "32", "--threads", "2", "--mode"};
+  const std::vector<std::string> common = {"--tasks",     "3",  "--scenes",         "2",  "--seeds",   "0",
+                                           "--max-steps", "12", "--sim-image-size", "32", "--threads", "2",
+                                           "--mode"};
   auto eval = [&](std::vector<std::string> args, const std::string& out) {
     args.insert(args.begin(), {kOmla, "-q", "eval"});
     args.insert(args.end(), common.begin(), common.end());

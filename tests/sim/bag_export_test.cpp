@@ -9,8 +9,8 @@
 #include "core/check.h"
 #include "core/progress.h"
 #include "formats/episode_store.h"
-#include "record/realsense_bag.h"
 #include "ingest/realsense_ingest.h"
+#include "record/realsense_bag.h"
 #include "sim/recorder.h"
 #include "tests/scratch_dir.h"
 
@@ -47,7 +47,8 @@ TEST(BagExport, SimulatedDemoIngestsAsARealSenseRecording) {
   std::vector<uint8_t> rgb(64 * 64 * 3);
   store->array("observation.images.agentview").read_rows(5, 1, rgb.data());
   int diff = 0;
-  for (size_t i = 0; i < rgb.size(); ++i) diff = std::max(diff, std::abs(int(rgb[i]) - int(e.agentview_rgb[5 * rgb.size() + i])));
+  for (size_t i = 0; i < rgb.size(); ++i)
+    diff = std::max(diff, std::abs(int(rgb[i]) - int(e.agentview_rgb[5 * rgb.size() + i])));
   EXPECT_LE(diff, 1);
   EXPECT_THROW(export_realsense_episode(Episode(), (dir / "empty").string()), Error);
 }

@@ -24,7 +24,8 @@ EnvOptions small_images() {
 
 // a fixed pseudo-random action sequence
 std::array<double, kActionDim> wiggle(int t) {
-  return {0.6 * std::sin(0.3 * t), 0.5 * std::cos(0.2 * t), -0.4, 0.9, -0.9, 0.7 * std::sin(0.1 * t), t % 20 < 10 ? -1.0 : 1.0};
+  return {0.6 * std::sin(0.3 * t), 0.5 * std::cos(0.2 * t), -0.4, 0.9, -0.9,
+          0.7 * std::sin(0.1 * t), t % 20 < 10 ? -1.0 : 1.0};
 }
 
 std::string digest(const Observation& o) {

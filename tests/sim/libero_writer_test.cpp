@@ -17,7 +17,6 @@ namespace omla::sim {
 
 namespace {
 
-
 std::string string_attr(hid_t loc, const char* name) {
   hid_t a = H5Aopen(loc, name, H5P_DEFAULT);
   EXPECT_GE(a, 0) << name;
@@ -154,7 +153,8 @@ TEST(LiberoWriter, RecordsReadableLiberoLayout) {
     // images are stored upside down (OpenGL convention): stored row r is upright row H-1-r
     auto img = read_all<uint8_t>(obs, "agentview_rgb", H5T_NATIVE_UINT8, T * 32 * 32 * 3);
     for (int r = 0; r < 32; ++r)
-      ASSERT_TRUE(std::equal(img.begin() + r * 96, img.begin() + (r + 1) * 96, e.agentview_rgb.begin() + (31 - r) * 96));
+      ASSERT_TRUE(
+          std::equal(img.begin() + r * 96, img.begin() + (r + 1) * 96, e.agentview_rgb.begin() + (31 - r) * 96));
     // init_state = the first state
     hid_t a = H5Aopen(demo, "init_state", H5P_DEFAULT);
     std::vector<double> init(e.state_dim);
@@ -171,7 +171,7 @@ TEST(LiberoWriter, RecordsReadableLiberoLayout) {
   // the RealSense-style frames the sink can write: RGB-D of one camera with intrinsics
   RgbdFrame fr = rgbd_frame(sunk[0], "agentview", 0);
   EXPECT_EQ(fr.depth.size(), 32u * 32);
-  EXPECT_GT(fr.depth[16 * 32 + 16], 300);   // mm
+  EXPECT_GT(fr.depth[16 * 32 + 16], 300);  // mm
   EXPECT_LT(fr.depth[16 * 32 + 16], 1500);
   EXPECT_NEAR(sunk[0].agentview_intrinsics.fx, 16 / std::tan(25 * M_PI / 180), 1e-9);
   EXPECT_THROW(rgbd_frame(sunk[0], "wrist", 0), Error);
@@ -220,9 +220,7 @@ TEST(LiberoWriter, UnfinishedFileLeavesNothingBehind) {
   test::ScratchDir scratch("sim_test_unfinished");
   const std::string dir = scratch.path();
   const auto& suite = get_suite("tabletop-object");
-  {
-    LiberoWriter w(dir + "/x_demo.hdf5", suite, suite.tasks[0], {});
-  }
+  { LiberoWriter w(dir + "/x_demo.hdf5", suite, suite.tasks[0], {}); }
   EXPECT_TRUE(std::filesystem::is_empty(dir));
 }
 

@@ -119,7 +119,8 @@ TEST(Suite, ScenesAreDeterministicAndValid) {
         }
         EXPECT_EQ(active, s.objects_per_scene);
         EXPECT_TRUE(a.active[s.tasks[task].target]);
-        EXPECT_TRUE(relation_holds(s, task, a.objects, a.active, a.bowl)) << name << " task " << task + 1 << " seed " << seed;
+        EXPECT_TRUE(relation_holds(s, task, a.objects, a.active, a.bowl))
+            << name << " task " << task + 1 << " seed " << seed;
       }
     }
   }

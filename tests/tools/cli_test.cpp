@@ -91,7 +91,8 @@ TEST(Cli, ConfigSettingsBecomeFlagsAndTheCommandLineWins) {
   EXPECT_EQ(e.tasks, (std::vector<int64_t>{7, 8}));
   // no --config: the arguments unchanged
   Verb n;
-  EXPECT_EQ(n.expand({"store", "synth", "--episodes", "3"}), (std::vector<std::string>{"store", "synth", "--episodes", "3"}));
+  EXPECT_EQ(n.expand({"store", "synth", "--episodes", "3"}),
+            (std::vector<std::string>{"store", "synth", "--episodes", "3"}));
 }
 
 TEST(Cli, EveryBadConfigFileIsNamed) {
@@ -112,7 +113,11 @@ TEST(Cli, EveryBadConfigFileIsNamed) {
   expect_error("twice.toml", "episodes = 2\nepisodes = 3\n", "takes one value");
   expect_error("bad.json", "{\"episodes\": 2", "not valid JSON");
   expect_error("section.toml", "[store]\nepisodes = 2\n", "section [store]");
-  expect_error("binary.toml", std::string("\x7f" "ELF\0\0\1", 7), "not a text file");
+  expect_error("binary.toml",
+               std::string("\x7f"
+                           "ELF\0\0\1",
+                           7),
+               "not a text file");
 }
 
 TEST(Cli, EveryVerbFamilyReadsItsConfig) {
@@ -120,13 +125,18 @@ TEST(Cli, EveryVerbFamilyReadsItsConfig) {
   const std::string omla = std::string(OMLA_BINARY_DIR) + "/omla -q";
   auto run = [&](const std::string& args) { return std::system((omla + " " + args + " >/dev/null 2>&1").c_str()); };
   // store: the config's episode count and output
-  auto synth = write(dir, "synth.toml", "episodes = 2\nsteps = 12\nimage-size = 64\nout = \"" + dir.path("s.zarr") + "\"\n");
+  auto synth =
+      write(dir, "synth.toml", "episodes = 2\nsteps = 12\nimage-size = 64\nout = \"" + dir.path("s.zarr") + "\"\n");
   ASSERT_EQ(run("store synth --config " + synth), 0);
- ASSERT_EQ(std::system(("'" + std::string(OMLA_BINARY_DIR) + "/omla' info " + dir.path("s.zarr") + " > " + dir.path("info.txt")).c_str()), 0);
+  ASSERT_EQ(std::system(("'" + std::string(OMLA_BINARY_DIR) + "/omla' info " + dir.path("s.zarr") + " > " +
+                         dir.path("info.txt"))
+                            .c_str()),
+            0);
   EXPECT_NE(read_text_file(dir.path("info.txt")).find("episodes   : 2"), std::string::npos);
   // train: pretraining for the config's steps; its saved config reproduces the run
-  auto pre = write(dir, "pre.json", "{\"store\": \"" + dir.path("s.zarr") + "\", \"out\": \"" + dir.path("a.safetensors") +
-                                        "\", \"steps\": 2, \"batch\": 2, \"tasks\": [1], \"threads\": 1}");
+  auto pre = write(dir, "pre.json",
+                   "{\"store\": \"" + dir.path("s.zarr") + "\", \"out\": \"" + dir.path("a.safetensors") +
+                       "\", \"steps\": 2, \"batch\": 2, \"tasks\": [1], \"threads\": 1}");
   ASSERT_EQ(run("pretrain --config " + pre), 0);
   auto saved = dir.path("a.safetensors.run/config.toml");
   ASSERT_TRUE(path_exists(saved));
@@ -145,7 +155,8 @@ TEST(Cli, EveryVerbFamilyReadsItsConfig) {
   EXPECT_NE(adapt("--out " + dir.path("r") + " --tasks 7 8 --lr-min 1"), 0);
   ASSERT_TRUE(path_exists(dir.path("r/config.toml")));
   EXPECT_NE(adapt("--config " + dir.path("r/config.toml") + " --out " + dir.path("r2")), 0);
-  EXPECT_NE(read_text_file(log).find("the cosine schedule ends at --lr-min 1"), std::string::npos) << read_text_file(log);
+  EXPECT_NE(read_text_file(log).find("the cosine schedule ends at --lr-min 1"), std::string::npos)
+      << read_text_file(log);
   // --paper: the saved config shows the paper's values it applied, and the flags given beside it
   EXPECT_NE(adapt("--out " + dir.path("p") + " --paper --epochs 7 --lr-min 1"), 0);
   const std::string paper_config = read_text_file(dir.path("p/config.toml"));
@@ -194,7 +205,8 @@ TEST(Cli, TaskNumbersAreOneBasedInEveryVerb) {
   EXPECT_EQ(task_indices({"1", "6-8", "3"}, "--tasks"), (std::vector<int64_t>{0, 5, 6, 7, 2}));  // in the order given
   EXPECT_TRUE(task_indices({}, "--tasks").empty());
   test::expect_error([] { task_indices({"0"}, "--tasks"); }, "--tasks", "tasks are numbered from 1");
-  test::expect_error([] { task_indices({"0-4"}, "--pretrain-tasks"); }, "--pretrain-tasks", "task 0: tasks are numbered from 1");
+  test::expect_error([] { task_indices({"0-4"}, "--pretrain-tasks"); }, "--pretrain-tasks",
+                     "task 0: tasks are numbered from 1");
   test::expect_error([] { task_indices({"-1"}, "--tasks"); }, "--tasks", "numbered from 1");
   test::expect_error([] { task_indices({"six"}, "--tasks"); }, "--tasks", "'six' is not a task number or range");
   test::expect_error([] { task_indices({"3x"}, "--tasks"); }, "--tasks", "'3x' is not a task number");
@@ -233,8 +245,11 @@ struct Features {
 TEST(Cli, ARenamedFlagIsAnErrorNamingItsNewName) {
   formats::testing::ScratchDir dir("cli_renamed");
   // before the missing --base is reported: the message says what the old name became
-  test::expect_error([] { Features().parse({"features", "--checkpoint", "b.safetensors"}); }, "--checkpoint",
-                     "`omla features` has no --checkpoint any more: use --base");
+  test::expect_error(
+      [] {
+        Features().parse({"features", "--checkpoint", "b.safetensors"});
+      },
+      "--checkpoint", "`omla features` has no --checkpoint any more: use --base");
   // in a config file too
   auto old = write(dir, "old.toml", "checkpoint = \"b.safetensors\"\n");
   test::expect_error([&] { Features().parse({"features", "--config", old}); }, "--checkpoint", "use --base");
@@ -260,8 +275,11 @@ TEST(Cli, BooleansAreAFlagAndItsNoForm) {
   value.parse({"features", "--base", "b", "--depth=false"});
   EXPECT_FALSE(value.depth);
   // the old spelling with a separate value would leave "false" to a positional argument: an error naming both forms
-  test::expect_error([] { Features().parse({"features", "--base", "b", "--depth", "false"}); }, "--depth",
-                     "--depth takes no value: write --depth to turn it on or --no-depth to turn it off");
+  test::expect_error(
+      [] {
+        Features().parse({"features", "--base", "b", "--depth", "false"});
+      },
+      "--depth", "--depth takes no value: write --depth to turn it on or --no-depth to turn it off");
 }
 
 TEST(Cli, AnImpliedSettingIsWhatTheSavedConfigSays) {
@@ -316,7 +334,8 @@ TEST(Cli, EveryFlagAMessageNamesExistsOnItsVerb) {
     for (auto& e : std::filesystem::directory_iterator(src + "/" + folder)) {
       const std::string name = e.path().filename().string();
       if (e.path().extension() == ".cpp" && (std::string(folder) == "ingest" || name.rfind("verb_", 0) == 0)) {
-        EXPECT_TRUE(verbs_of.count(std::string(folder) + "/" + name)) << folder << "/" << name << " is not in the table";
+        EXPECT_TRUE(verbs_of.count(std::string(folder) + "/" + name))
+            << folder << "/" << name << " is not in the table";
       }
     }
   const std::regex flag_re("(^|[^A-Za-z0-9_-])(--[a-z][a-z0-9-]*)");
@@ -384,20 +403,25 @@ TEST(Cli, ModelInfoCountsTheBasesOwnSizes) {
   const std::string base = dir.path("a1.safetensors");
   run("model init --preset small --encoder A1 --out " + base);
   EXPECT_NE(run("model info --base " + base).find("policy: preset small, encoder A1"), std::string::npos);
-  EXPECT_NE(run("model info --base " + base + " --preset paper").find("policy: preset paper, encoder A0"), std::string::npos);
+  EXPECT_NE(run("model info --base " + base + " --preset paper").find("policy: preset paper, encoder A0"),
+            std::string::npos);
 }
 
 TEST(Cli, SimRecordWithBagsSavesTheSettingsItRan) {
   formats::testing::ScratchDir dir("cli_sim_bag");
   const std::string omla = "'" + std::string(OMLA_BINARY_DIR) + "/omla' -q ";
-  auto run = [&](const std::string& args) { return std::system((omla + args + " > '" + dir.path("log.txt") + "' 2>&1").c_str()); };
+  auto run = [&](const std::string& args) {
+    return std::system((omla + args + " > '" + dir.path("log.txt") + "' 2>&1").c_str());
+  };
   ASSERT_EQ(run("sim record --tasks 1 --demos 1 --threads 1 --width 32 --height 32 --out " + dir.path("a") + " --bag " +
                 dir.path("a_bags")),
             0)
       << read_text_file(dir.path("log.txt"));
   const std::string saved = read_text_file(dir.path("a/sim_record.toml"));
   EXPECT_NE(saved.find("depth=true"), std::string::npos) << saved;
-  ASSERT_EQ(run("sim record --config " + dir.path("a/sim_record.toml") + " --out " + dir.path("b") + " --bag " + dir.path("b_bags")), 0)
+  ASSERT_EQ(run("sim record --config " + dir.path("a/sim_record.toml") + " --out " + dir.path("b") + " --bag " +
+                dir.path("b_bags")),
+            0)
       << read_text_file(dir.path("log.txt"));
   // the same files with the same bytes (the saved configs differ only in their folders)
   auto files = [&](const std::string& folder) {
@@ -410,25 +434,28 @@ TEST(Cli, SimRecordWithBagsSavesTheSettingsItRan) {
   EXPECT_TRUE(files("a_bags") == files("b_bags")) << "the bags differ";
   // the demo files hold the same datasets, depth included (HDF5 files also record when they were written)
   if (std::system("/usr/bin/python3 -c 'import h5py, numpy' 2>/dev/null") == 0) {
-    write_file_atomic(dir.path("same.py"),
-                      "import sys, glob, os, h5py, numpy as np\n"
-                      "def items(path):\n"
-                      "    out = {}\n"
-                      "    with h5py.File(path, 'r') as f:\n"
-                      "        f.visititems(lambda k, v: out.__setitem__(k, v[()]) if isinstance(v, h5py.Dataset) else None)\n"
-                      "    return out\n"
-                      "a, b = (sorted(glob.glob(os.path.join(d, '*.hdf5'))) for d in sys.argv[1:3])\n"
-                      "assert a and [os.path.basename(x) for x in a] == [os.path.basename(x) for x in b], (a, b)\n"
-                      "for x, y in zip(a, b):\n"
-                      "    p, q = items(x), items(y)\n"
-                      "    assert sorted(p) == sorted(q), (sorted(p), sorted(q))\n"
-                      "    assert any(k.endswith('agentview_depth') for k in p), sorted(p)\n"
-                      "    for k in p: assert np.array_equal(p[k], q[k]), k\n");
-    EXPECT_EQ(std::system(("/usr/bin/python3 " + dir.path("same.py") + " " + dir.path("a") + " " + dir.path("b")).c_str()), 0)
+    write_file_atomic(
+        dir.path("same.py"),
+        "import sys, glob, os, h5py, numpy as np\n"
+        "def items(path):\n"
+        "    out = {}\n"
+        "    with h5py.File(path, 'r') as f:\n"
+        "        f.visititems(lambda k, v: out.__setitem__(k, v[()]) if isinstance(v, h5py.Dataset) else None)\n"
+        "    return out\n"
+        "a, b = (sorted(glob.glob(os.path.join(d, '*.hdf5'))) for d in sys.argv[1:3])\n"
+        "assert a and [os.path.basename(x) for x in a] == [os.path.basename(x) for x in b], (a, b)\n"
+        "for x, y in zip(a, b):\n"
+        "    p, q = items(x), items(y)\n"
+        "    assert sorted(p) == sorted(q), (sorted(p), sorted(q))\n"
+        "    assert any(k.endswith('agentview_depth') for k in p), sorted(p)\n"
+        "    for k in p: assert np.array_equal(p[k], q[k]), k\n");
+    EXPECT_EQ(
+        std::system(("/usr/bin/python3 " + dir.path("same.py") + " " + dir.path("a") + " " + dir.path("b")).c_str()), 0)
         << "the demo files differ (see above)";
   }
   // --no-depth cannot go with --bag
-  EXPECT_NE(run("sim record --tasks 1 --demos 1 --out " + dir.path("c") + " --bag " + dir.path("c_bags") + " --no-depth"), 0);
+  EXPECT_NE(
+      run("sim record --tasks 1 --demos 1 --out " + dir.path("c") + " --bag " + dir.path("c_bags") + " --no-depth"), 0);
   EXPECT_NE(read_text_file(dir.path("log.txt")).find("--bag exports depth: drop --no-depth"), std::string::npos)
       << read_text_file(dir.path("log.txt"));
 }

@@ -20,8 +20,9 @@ int omla_run(const std::string& args, const std::string& log) {
   return std::system(cmd.c_str());
 }
 
-#define SKIP_WITHOUT_ZARR() \
-  if (!ft::python_has_zarr_codecs()) GTEST_SKIP() << "/usr/bin/python3 with numpy, zarr and numcodecs is needed (apt-get install python3-zarr)"
+#define SKIP_WITHOUT_ZARR()          \
+  if (!ft::python_has_zarr_codecs()) \
+  GTEST_SKIP() << "/usr/bin/python3 with numpy, zarr and numcodecs is needed (apt-get install python3-zarr)"
 
 }  // namespace
 
@@ -38,15 +39,20 @@ TEST(VerbIngestZarr, InfoReadsAReplayBufferInPlaceAndSaysWhatItInferred) {
   EXPECT_NE(info.find("data/state -> observation.state (proprio"), std::string::npos) << info;
   EXPECT_NE(info.find("pusht cchi v7 replay"), std::string::npos) << info;
   // --map and --foreign-task, given before or after the verb
-  ASSERT_EQ(omla_run("info " + src + " --map img=camera:agentview,keypoint=ignore --foreign-task 'push the T'", dir / "map.txt"), 0)
+  ASSERT_EQ(omla_run("info " + src + " --map img=camera:agentview,keypoint=ignore --foreign-task 'push the T'",
+                     dir / "map.txt"),
+            0)
       << omla::read_text_file(dir / "map.txt");
   std::string mapped = omla::read_text_file(dir / "map.txt");
-  EXPECT_NE(mapped.find("data/img -> observation.images.agentview (camera, uint8 (96, 96, 3), from --map)"), std::string::npos) << mapped;
+  EXPECT_NE(mapped.find("data/img -> observation.images.agentview (camera, uint8 (96, 96, 3), from --map)"),
+            std::string::npos)
+      << mapped;
   EXPECT_NE(mapped.find("push the T"), std::string::npos) << mapped;
   EXPECT_EQ(mapped.find("observation.keypoint"), std::string::npos) << mapped;
   // a mapping that names no array is an error naming the flag
   EXPECT_NE(omla_run("--map image=camera info " + src, dir / "bad.txt"), 0);
-  EXPECT_NE(omla::read_text_file(dir / "bad.txt").find("(--map)"), std::string::npos) << omla::read_text_file(dir / "bad.txt");
+  EXPECT_NE(omla::read_text_file(dir / "bad.txt").find("(--map)"), std::string::npos)
+      << omla::read_text_file(dir / "bad.txt");
 }
 
 TEST(VerbIngestZarr, ConvertsIdempotentlyAndTrainsAtTheSmallPreset) {
@@ -64,17 +70,23 @@ TEST(VerbIngestZarr, ConvertsIdempotentlyAndTrainsAtTheSmallPreset) {
   std::string info = omla::read_text_file(dir / "info.txt");
   EXPECT_NE(info.find("episodes   : 3"), std::string::npos) << info;
   EXPECT_NE(info.find("lift the cube"), std::string::npos) << info;
-  EXPECT_EQ(info.find("diffusion_policy replay buffer"), std::string::npos) << "a converted store is a full store: " << info;
+  EXPECT_EQ(info.find("diffusion_policy replay buffer"), std::string::npos)
+      << "a converted store is a full store: " << info;
   // robomimic's keys are the cameras and proprio the small preset reads by default: the converted store
   // and the replay buffer itself both train
-  for (const auto& [from, base] : {std::pair<std::string, std::string>{store, dir / "base.safetensors"}, {src, dir / "base_src.safetensors"}}) {
+  for (const auto& [from, base] :
+       {std::pair<std::string, std::string>{store, dir / "base.safetensors"}, {src, dir / "base_src.safetensors"}}) {
     std::string log = base + ".log";
-    ASSERT_EQ(omla_run("-q pretrain --store " + from + " --out " + base + " --tasks 1 --steps 2 --batch 4 --preset small --threads 1", log), 0)
+    ASSERT_EQ(omla_run("-q pretrain --store " + from + " --out " + base +
+                           " --tasks 1 --steps 2 --batch 4 --preset small --threads 1",
+                       log),
+              0)
         << omla::read_text_file(log);
     EXPECT_NE(omla::read_text_file(log).find("steps    : 2"), std::string::npos) << omla::read_text_file(log);
     EXPECT_TRUE(std::filesystem::exists(base));
   }
   // the replay buffer stays as zarr-python wrote it
   EXPECT_FALSE(std::filesystem::exists(src + "/features"));
-  EXPECT_FALSE(omla::path_exists(src + "/.zattrs") && omla::read_text_file(src + "/.zattrs").find("omla") != std::string::npos);
+  EXPECT_FALSE(omla::path_exists(src + "/.zattrs") &&
+               omla::read_text_file(src + "/.zattrs").find("omla") != std::string::npos);
 }

@@ -41,16 +41,25 @@ std::vector<std::string> adapt_args(const AdaptOptions& o) {
     a.push_back(flag);
     for (auto x : v) a.push_back(std::to_string(x + 1));  // the command line numbers tasks from 1
   };
-  std::vector<std::string> a = {omla_binary(), "-q", "adapt", "--method", o.method, "--store", o.store, "--base", o.base, "--out", o.out};
+  std::vector<std::string> a = {omla_binary(), "-q",     "adapt", "--method", o.method, "--store",
+                                o.store,       "--base", o.base,  "--out",    o.out};
   join(a, "--tasks", o.tasks);
   join(a, "--pretrain-tasks", o.pretrain_tasks);
-  for (auto& kv : std::vector<std::pair<std::string, std::string>>{
-           {"--demos", std::to_string(o.demos)}, {"--epochs", std::to_string(o.epochs)},
-           {"--save-every", std::to_string(o.save_every)}, {"--batch", std::to_string(o.optim.batch)},
-           {"--rank", std::to_string(o.lora.rank())}, {"--alpha", std::to_string(o.lora.alpha())},
-           {"--meta-iters", std::to_string(o.meta.iterations)}, {"--meta-batch", std::to_string(o.meta.meta_batch)},
-           {"--inner-lr", std::to_string(o.meta.inner_lr)}, {"--threads", "1"}, {"--meta-threads", std::to_string(o.meta.threads)}, {"--seed", std::to_string(o.run.seed)},
-           {"--checkpoint-every", std::to_string(o.run.checkpoint_every)}, {"--log-every", std::to_string(o.run.log_every)}}) {
+  for (auto& kv :
+       std::vector<std::pair<std::string, std::string>>{{"--demos", std::to_string(o.demos)},
+                                                        {"--epochs", std::to_string(o.epochs)},
+                                                        {"--save-every", std::to_string(o.save_every)},
+                                                        {"--batch", std::to_string(o.optim.batch)},
+                                                        {"--rank", std::to_string(o.lora.rank())},
+                                                        {"--alpha", std::to_string(o.lora.alpha())},
+                                                        {"--meta-iters", std::to_string(o.meta.iterations)},
+                                                        {"--meta-batch", std::to_string(o.meta.meta_batch)},
+                                                        {"--inner-lr", std::to_string(o.meta.inner_lr)},
+                                                        {"--threads", "1"},
+                                                        {"--meta-threads", std::to_string(o.meta.threads)},
+                                                        {"--seed", std::to_string(o.run.seed)},
+                                                        {"--checkpoint-every", std::to_string(o.run.checkpoint_every)},
+                                                        {"--log-every", std::to_string(o.run.log_every)}}) {
     a.push_back(kv.first);
     a.push_back(kv.second);
   }
@@ -199,7 +208,8 @@ TEST(Adapt, AdaptersFromImagesAlsoAdaptThePerFrameFilmAndVisualOutputs) {
       auto init = base.load_adapter(L.meta_init_file(2));
       double init_frame = 0, init_seq = 0;
       for (size_t i = 0; i < init.slot_names().size(); ++i)
-        (init.slot_names()[i].rfind("frame.", 0) == 0 ? init_frame : init_seq) += init.params()[2 * i + 1].abs().sum().item<double>();
+        (init.slot_names()[i].rfind("frame.", 0) == 0 ? init_frame : init_seq) +=
+            init.params()[2 * i + 1].abs().sum().item<double>();
       EXPECT_EQ(init_frame, 0);
       EXPECT_GT(init_seq, 0);
     }
@@ -353,13 +363,15 @@ TEST(Adapt, TwoGlooProcessesEqualOneProcess) {
   std::string port = "MASTER_PORT=" + std::to_string(free_port());
   std::vector<pid_t> pids;
   for (int r = 0; r < 2; ++r)
-    pids.push_back(spawn(adapt_args(two), {"MASTER_ADDR=127.0.0.1", port, "WORLD_SIZE=2", "RANK=" + std::to_string(r)}));
+    pids.push_back(
+        spawn(adapt_args(two), {"MASTER_ADDR=127.0.0.1", port, "WORLD_SIZE=2", "RANK=" + std::to_string(r)}));
   for (auto p : pids) EXPECT_EQ(wait_for(p), 0);
   auto base = model::Policy::load(run.base);
   for (auto f : {&RunLayout::meta_init_file, &RunLayout::final_file}) {
     auto a = adapter_flat(base, (RunLayout(one.out).*f)(2)), b = adapter_flat(base, (RunLayout(two.out).*f)(2));
-    EXPECT_TRUE(torch::allclose(a, b, 1e-4, 1e-6)) << (a - b).abs().max().item<double>() << " of " << a.abs().max().item<double>()
-                                                   << " at " << (a - b).abs().argmax().item<int64_t>() << " / " << a.numel();
+    EXPECT_TRUE(torch::allclose(a, b, 1e-4, 1e-6))
+        << (a - b).abs().max().item<double>() << " of " << a.abs().max().item<double>() << " at "
+        << (a - b).abs().argmax().item<int64_t>() << " / " << a.numel();
     EXPECT_GT(a.abs().sum().item<double>(), 0);
   }
 }

@@ -25,10 +25,8 @@ class TorchrunEnv {
       const char* old = std::getenv(name);
       saved_[name] = old ? std::optional<std::string>(old) : std::nullopt;
       auto it = values.find(name);
-      if (it == values.end())
-        ::unsetenv(name);
-      else
-        ::setenv(name, it->second.c_str(), 1);
+      if (it == values.end()) ::unsetenv(name);
+      else ::setenv(name, it->second.c_str(), 1);
     }
   }
   ~TorchrunEnv() {

@@ -50,7 +50,8 @@ TEST(Meta, SecondOrderGradientMatchesFiniteDifferences) {
     torch::manual_seed(5);
     for (auto& t : a.params()) t.copy_(torch::randn_like(t) * 0.3);  // a generic point (B != 0)
   }
-  std::vector<MetaTask> tasks = {{random_batch(3, c, 1), random_batch(1, c, 2)}, {random_batch(2, c, 3), random_batch(1, c, 4)}};
+  std::vector<MetaTask> tasks = {{random_batch(3, c, 1), random_batch(1, c, 2)},
+                                 {random_batch(2, c, 3), random_batch(1, c, 4)}};
   MetaOptions o;
   o.inner_lr = 0.5;
   std::vector<torch::Tensor> lrs;
@@ -75,13 +76,15 @@ TEST(Meta, SecondOrderGradientMatchesFiniteDifferences) {
   }
   double fd = (meta_loss_at(p, a, plus, lrs, tasks, o) - meta_loss_at(p, a, minus, lrs, tasks, o)) / (2 * eps);
   EXPECT_NEAR(analytic, fd, 1e-6 * std::max(1.0, std::abs(fd))) << "second order " << analytic << " vs fd " << fd;
-  EXPECT_GT(std::abs(first_order - fd), 1e-4 * std::max(1.0, std::abs(fd))) << "first order should differ: " << first_order;
+  EXPECT_GT(std::abs(first_order - fd), 1e-4 * std::max(1.0, std::abs(fd)))
+      << "first order should differ: " << first_order;
   // the inner learning rates: d/d alpha_0 by finite differences
   ASSERT_EQ(mg.d_lrs.size(), lrs.size());
   auto lp = lrs, lm = lrs;
   lp[0] = lrs[0].detach() + eps;
   lm[0] = lrs[0].detach() - eps;
-  double fd_lr = (meta_loss_at(p, a, a.params(), lp, tasks, o) - meta_loss_at(p, a, a.params(), lm, tasks, o)) / (2 * eps);
+  double fd_lr =
+      (meta_loss_at(p, a, a.params(), lp, tasks, o) - meta_loss_at(p, a, a.params(), lm, tasks, o)) / (2 * eps);
   EXPECT_NEAR(mg.d_lrs[0].item<double>(), fd_lr, 1e-6 * std::max(1.0, std::abs(fd_lr)));
   // parallel tasks give the same numbers bit for bit
   auto par = meta_gradient(p, a, a.params(), lrs, tasks, o, 0.5, 2);
@@ -111,7 +114,8 @@ TEST(Meta, BatchedTasksEqualThePerTaskLoop) {
     std::vector<MetaTask> tasks;
     for (int k = 0; k < 4; ++k) {
       auto tr = random_batch(5 - k % 2, c, uint64_t(10 + k)), va = random_batch(1, c, uint64_t(20 + k));
-      for (auto* b : {&tr, &va}) b->tokens = b->tokens.to(dtype), b->task = b->task.to(dtype), b->actions = b->actions.to(dtype);
+      for (auto* b : {&tr, &va})
+        b->tokens = b->tokens.to(dtype), b->task = b->task.to(dtype), b->actions = b->actions.to(dtype);
       tasks.push_back({tr, va});
     }
     std::vector<torch::Tensor> lrs;
@@ -124,7 +128,8 @@ TEST(Meta, BatchedTasksEqualThePerTaskLoop) {
       auto batched = meta_gradient(p, a, a.params(), lrs, tasks, o, 0.25);
       o.batch_tasks = false;
       auto loop = meta_gradient(p, a, a.params(), lrs, tasks, o, 0.25);
-      const std::string what = std::string(dtype == torch::kFloat64 ? "float64" : "float32") + ", inner steps " + std::to_string(steps);
+      const std::string what =
+          std::string(dtype == torch::kFloat64 ? "float64" : "float32") + ", inner steps " + std::to_string(steps);
       EXPECT_NEAR(batched.meta_loss, loop.meta_loss, 1e-5 * std::max(1.0, std::abs(loop.meta_loss))) << what;
       EXPECT_NEAR(batched.inner_loss, loop.inner_loss, 1e-5 * std::max(1.0, std::abs(loop.inner_loss))) << what;
       ASSERT_EQ(batched.d_params.size(), loop.d_params.size());
@@ -134,11 +139,13 @@ TEST(Meta, BatchedTasksEqualThePerTaskLoop) {
       ASSERT_GT(gmax, 1e-3) << "a gradient to compare";
       for (size_t i = 0; i < loop.d_params.size(); ++i) {
         ASSERT_EQ(batched.d_params[i].sizes(), loop.d_params[i].sizes());
-        EXPECT_LE((batched.d_params[i] - loop.d_params[i]).abs().max().item<double>(), 1e-5 * std::max(1.0, gmax)) << what << ", tensor " << i;
+        EXPECT_LE((batched.d_params[i] - loop.d_params[i]).abs().max().item<double>(), 1e-5 * std::max(1.0, gmax))
+            << what << ", tensor " << i;
       }
       for (size_t i = 0; i < loop.d_lrs.size(); ++i)
         EXPECT_NEAR(batched.d_lrs[i].item<double>(), loop.d_lrs[i].item<double>(),
-                    1e-5 * std::max(1.0, std::abs(loop.d_lrs[i].item<double>()))) << what << ", lr " << i;
+                    1e-5 * std::max(1.0, std::abs(loop.d_lrs[i].item<double>())))
+            << what << ", lr " << i;
     }
   }
 }
@@ -196,7 +203,8 @@ TEST(Data, ReplayBufferIsTheFirstWindowsOfEachEarlierTask) {
   std::map<int64_t, std::vector<int64_t>> D = {{0, task_episodes(*store, 0, 0)}, {1, task_episodes(*store, 1, 2)}};
   auto buf = replay_buffer(*store, D, 10, 20);
   ASSERT_EQ(buf.size(), 40u);
-  // the first 20 windows of task 0 in (episode, start) order: the whole first episode (its starts 0..T-1), then the next
+  // the first 20 windows of task 0 in (episode, start) order: the whole first episode (its starts 0..T-1), then the
+  // next
   int64_t e0 = D[0][0], T0 = store->episode_length(e0);
   for (int64_t i = 0; i < 20; ++i) {
     int64_t e = i < T0 ? e0 : D[0][1], s = i < T0 ? i : i - T0;

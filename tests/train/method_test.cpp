@@ -62,8 +62,11 @@ TEST(Method, EveryRegisteredMethodHasABehaviourAndTheOnesWithoutHooksOnlyFineTun
     EXPECT_EQ(std::string(m->first_phase()), find_method(name).meta_learns ? "meta" : "finetune") << name;
   }
   test::expect_error([] { make_method("maml", "--method"); }, "--method", "unknown method 'maml'");
-  test::expect_error([] { register_method({"er", "ER again", false, false, true}, make_factory<Method>()); }, "er",
-                     "already registered");
+  test::expect_error(
+      [] {
+        register_method({"er", "ER again", false, false, true}, make_factory<Method>());
+      },
+      "er", "already registered");
 }
 
 }  // namespace omla::train

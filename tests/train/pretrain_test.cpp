@@ -52,7 +52,7 @@ TEST(Pretrain, InitFineTunesACheckpointAndTrainOnlyFreezesTheRest) {
   auto base = model::Policy::load(o.out);
   auto f = quick(run, "tuned.safetensors");
   f.init = o.out;
-  f.tasks = {1};  // statistics measured on task 2 alone would differ from the base's
+  f.tasks = {1};       // statistics measured on task 2 alone would differ from the base's
   f.preset = "paper";  // ignored: the checkpoint's sizes are kept
   f.train_only = {"sequence.head"};
   pretrain(f);

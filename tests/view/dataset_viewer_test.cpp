@@ -76,7 +76,8 @@ void expect_screenshot_not_blank(const std::string& html, const std::string& nam
   EXPECT_EQ(s.width, 1400);
   EXPECT_GT(s.stddev, 20) << "the screenshot is nearly uniform (a blank page?)";
   EXPECT_GT(s.non_background, 0.05) << "less than 5% of the screenshot differs from its background";
-  if (const char* keep = std::getenv("OMLA_SCREENSHOT_DIR")) fs::copy_file(png, std::string(keep) + "/" + name + ".png", fs::copy_options::overwrite_existing);
+  if (const char* keep = std::getenv("OMLA_SCREENSHOT_DIR"))
+    fs::copy_file(png, std::string(keep) + "/" + name + ".png", fs::copy_options::overwrite_existing);
 }
 
 }  // namespace
@@ -84,11 +85,16 @@ void expect_screenshot_not_blank(const std::string& html, const std::string& nam
 TEST(DatasetViewer, SimulatorDemosWithAnchorsFromTheFeatureCache) {
   TempDir dir("view_sim");
   std::string demos = dir / "demos", store = dir / "store.zarr", base = dir / "base.safetensors", out = dir / "viewer";
-  ASSERT_EQ(omla_run("sim record --suite tabletop-object --tasks 1 --demos 3 --width 64 --height 64 --threads 2 --out " + demos,
-                     dir / "record.log"), 0)
+  ASSERT_EQ(
+      omla_run(
+          "sim record --suite tabletop-object --tasks 1 --demos 3 --width 64 --height 64 --threads 2 --out " + demos,
+          dir / "record.log"),
+      0)
       << read_text_file(dir / "record.log");
-  ASSERT_EQ(omla_run("ingest libero " + demos + " --out " + store, dir / "ingest.log"), 0) << read_text_file(dir / "ingest.log");
-  ASSERT_EQ(omla_run("model init --preset small --out " + base, dir / "init.log"), 0) << read_text_file(dir / "init.log");
+  ASSERT_EQ(omla_run("ingest libero " + demos + " --out " + store, dir / "ingest.log"), 0)
+      << read_text_file(dir / "ingest.log");
+  ASSERT_EQ(omla_run("model init --preset small --out " + base, dir / "init.log"), 0)
+      << read_text_file(dir / "init.log");
   ASSERT_EQ(omla_run("features --store " + store + " --base " + base + " --threads 2", dir / "features.log"), 0)
       << read_text_file(dir / "features.log");
 
@@ -108,14 +114,16 @@ TEST(DatasetViewer, SimulatorDemosWithAnchorsFromTheFeatureCache) {
   ASSERT_EQ(ep["streams"].size(), 2u);  // agentview, eye_in_hand
   for (auto& st : ep["streams"]) {
     ASSERT_TRUE(fs::exists(out + "/" + st["poster"].get<std::string>()));
-    if (r.video_format != "frames") EXPECT_EQ(video_frames(out + "/" + st["src"].get<std::string>()), s->episode_length(1));
+    if (r.video_format != "frames")
+      EXPECT_EQ(video_frames(out + "/" + st["src"].get<std::string>()), s->episode_length(1));
   }
   ASSERT_EQ(ep["actions"].size(), 1u);
   ASSERT_EQ(ep["actions"][0]["values"].size(), 7u);
   ASSERT_EQ(ep["actions"][0]["values"][3].size(), size_t(s->episode_length(1)));
   auto action = s->array("action").read_all_as<float>();
   const int64_t row = s->row(1, 4);
-  EXPECT_NEAR(ep["actions"][0]["values"][3][4].get<double>(), action[size_t(row * 7 + 3)], 1e-3 * (1 + std::fabs(action[size_t(row * 7 + 3)])));
+  EXPECT_NEAR(ep["actions"][0]["values"][3][4].get<double>(), action[size_t(row * 7 + 3)],
+              1e-3 * (1 + std::fabs(action[size_t(row * 7 + 3)])));
   EXPECT_GE(ep["proprio"].size(), 2u);
   // the anchors are the sampler's: nearest f_ve frame of the partner episode (index::AnchorTable)
   ASSERT_EQ(ep["anchors"].size(), 2u);
@@ -125,7 +133,8 @@ TEST(DatasetViewer, SimulatorDemosWithAnchorsFromTheFeatureCache) {
     int64_t partner = a["partner"];
     EXPECT_NE(partner, 1);
     ASSERT_EQ(a["steps"].size(), size_t(s->episode_length(1)));
-    for (int64_t n = 0; n < s->episode_length(1); n += 5) EXPECT_EQ(a["steps"][size_t(n)].get<int64_t>(), table->anchor(1, n, partner));
+    for (int64_t n = 0; n < s->episode_length(1); n += 5)
+      EXPECT_EQ(a["steps"][size_t(n)].get<int64_t>(), table->anchor(1, n, partner));
   }
   expect_screenshot_not_blank(r.index_html, "viewer_sim");
 }
