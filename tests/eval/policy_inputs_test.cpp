@@ -188,6 +188,9 @@ TEST(PolicyInputs, APolicyFitToOneDemoReproducesItInItsOwnScene) {
   po.demos = 1;
   po.steps = 1000;
   po.history = 1;  // the built-in recipe: frame-level (with 10 steps of history it copies the last motion)
+  // one action per step: the train/eval consistency this checks, at a cost CI affords. With the default chunk
+  // of 5 the same fit needs 3,000 steps (2,000 do not reach the target; docs/train.md, session 8)
+  po.chunk = 1;
   po.encoder = "A1";
   po.optim.lr = 1e-3;
   po.optim.lr_min = 1e-4;
