@@ -1,4 +1,5 @@
 // omla adapt --method M --store S --base BASE --out DIR: continual adaptation over a task sequence.
+#include <functional>
 #include <iostream>
 #include <optional>
 #include <sstream>
@@ -97,27 +98,32 @@ OMLA_VERB(adapt, 61) {
     o->pretrain_tasks = omla::cli::task_indices(*pretrain_tasks, "--pretrain-tasks");
     o->lora = l->options();
     if (l->paper) {
-      // the flags given win over the paper's values: (flag, the AdaptOptions setting it keeps)
-      const std::pair<const char*, const char*> kept_by[] = {{"--demos", "demos"},
-                                                             {"--epochs", "epochs"},
-                                                             {"--save-every", "save_every"},
-                                                             {"--meta-iters", "meta_iterations"},
-                                                             {"--rank", "lora"},
-                                                             {"--alpha", "lora"}};
+      // each flag the paper sets: the AdaptOptions setting it keeps when given (the flags given win over the
+      // paper's values), and that setting's value once applied
+      struct PaperFlag {
+        const char* flag;
+        const char* field;
+        std::function<std::string()> value;
+      };
+      const PaperFlag paper_flags[] = {
+          {"--demos", "demos", [o] { return std::to_string(o->demos); }},
+          {"--epochs", "epochs", [o] { return std::to_string(o->epochs); }},
+          {"--save-every", "save_every", [o] { return std::to_string(o->save_every); }},
+          {"--meta-iters", "meta_iterations", [o] { return std::to_string(o->meta.iterations); }},
+          {"--rank", "lora", [o] { return std::to_string(o->lora.rank()); }},
+          {"--alpha", "lora", [o] {
+             std::ostringstream alpha;
+             alpha << o->lora.alpha();
+             return alpha.str();
+           }}};
       std::vector<std::string> given;
-      for (const auto& [flag, field] : kept_by)
-        if (cmd->count(flag) > 0) given.push_back(field);
+      for (const auto& f : paper_flags)
+        if (cmd->count(f.flag) > 0) given.push_back(f.field);
       omla::train::apply_paper_values(*o, given);
       // the resolved config shows the values applied (as defaults: the flags given stay given), so the saved
       // file reads as the run it was and re-runs it
-      std::ostringstream alpha;
-      alpha << o->lora.alpha();
-      const std::pair<const char*, std::string> applied[] = {
-          {"--demos", std::to_string(o->demos)},           {"--epochs", std::to_string(o->epochs)},
-          {"--save-every", std::to_string(o->save_every)}, {"--meta-iters", std::to_string(o->meta.iterations)},
-          {"--rank", std::to_string(o->lora.rank())},      {"--alpha", alpha.str()}};
-      for (const auto& [flag, value] : applied)
-        if (cmd->count(flag) == 0) cmd->get_option(flag)->default_str(value);
+      for (const auto& f : paper_flags)
+        if (cmd->count(f.flag) == 0) cmd->get_option(f.flag)->default_str(f.value());
     }
     omla::cli::print_resolved_config(cmd);
     std::optional<omla::RunFolder> folder;
