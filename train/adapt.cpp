@@ -120,13 +120,15 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
   std::vector<int64_t> order;
   int64_t order_epoch = -1;
   Progress progress("task " + std::to_string(task + 1) + " fine-tune", total - start, "step");
-  auto t_log = Clock::now();
-  int64_t log_n = 0;
-  for (int64_t s = start; s < total; ++s) {
-    if (stop_now()) {
-      report_.finetune_seconds += seconds_since(t0);
-      return false;
-    }
+  LoopSpec spec =
+      LoopSpec::of(o_.optim, o_.run, "finetune", "task " + std::to_string(task + 1) + " fine-tune step", start, total);
+  spec.lr = lr0;
+  spec.torch_stream = stream_id(Stream::kFinetuneTorch, {uint64_t(task), uint64_t(rank_)});
+  spec.dist = dist_.get();
+  LoopHooks hooks;
+  double goal_value = 0;
+  hooks.before = [&](int64_t) { return !stop_now(); };
+  hooks.loss = [&](int64_t s) {
     const int64_t epoch = s / spe, pos = s % spe;
     if (epoch != order_epoch)
       order = sampler.epoch_order(mix64(o_.run.seed ^ mix64(uint64_t(task))), order_epoch = epoch);
@@ -139,64 +141,36 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
     int64_t global_real = 0;
     for (auto v : mask) global_real += v;
     auto [b0, b1] = rank_slice(G, rank_, world_);
-    double lr = o_.optim.cosine ? cosine_lr(lr0, o_.optim.lr_min, s, total) : lr0;
-    set_lr(opt, lr);
-    seed_torch_for_step(o_.run.seed, stream_id(Stream::kFinetuneTorch, {uint64_t(task), uint64_t(rank_)}), s);
-    opt.zero_grad();
+    report_.windows += b1 - b0;
+    // a rank without windows adds nothing but still takes part in the reduction
+    if (b1 <= b0) return StepLoss{torch::zeros({}, torch::kFloat64), G};
     torch::Tensor loss;
-    double goal_value = 0;
-    if (b1 > b0) {
-      if (uses_cache()) {
-        auto b = cached_->batch(global.data() + b0, b1 - b0);
-        auto g = adapters_ ? base_->forward_tokens(b.tokens, b.task, b.pad, adapter_, adapter_.params())
-                           : base_->sequence()->forward(b.tokens, b.task, b.pad, nullptr);
-        loss = model::bc_loss(g, b.actions, b.pad) * (double(b.real_steps()) / double(global_real));
-      } else {
-        auto b = images_->batch(global.data() + b0, b1 - b0);
-        Rng rng(o_.run.seed, stream_id(Stream::kFinetuneAugment, {uint64_t(task), uint64_t(s), uint64_t(rank_)}));
-        torch::Tensor visual;  // (N, F)
-        auto g =
-            forward_images(*base_, b, &aug, rng, o_.goal_loss > 0 ? &visual : nullptr, adapters_ ? &adapter_ : nullptr);
-        loss = model::bc_loss(g, b.actions.to(device_), b.pad.to(device_));
-        if (auto goal_mse = o_.goal_loss > 0 ? grasp_point_loss(*base_, b, visual) : torch::Tensor();
-            goal_mse.defined()) {
-          goal_value = goal_mse.item<double>();
-          loss = loss + o_.goal_loss * goal_mse;
-        }
-        loss = loss * (double(b.pad.sum().item<int64_t>()) / double(global_real));
-      }
-      if (global_step_ == o_.run.inject_nan_at_step) loss = loss * std::nan("");
-      loss.backward();
+    if (uses_cache()) {
+      auto b = cached_->batch(global.data() + b0, b1 - b0);
+      auto g = adapters_ ? base_->forward_tokens(b.tokens, b.task, b.pad, adapter_, adapter_.params())
+                         : base_->sequence()->forward(b.tokens, b.task, b.pad, nullptr);
+      loss = model::bc_loss(g, b.actions, b.pad) * (double(b.real_steps()) / double(global_real));
     } else {
-      loss = torch::zeros({}, torch::kFloat64);
+      auto b = images_->batch(global.data() + b0, b1 - b0);
+      Rng rng(o_.run.seed, stream_id(Stream::kFinetuneAugment, {uint64_t(task), uint64_t(s), uint64_t(rank_)}));
+      loss = image_batch_loss(*base_, b, aug, rng, o_.goal_loss, &goal_value, adapters_ ? &adapter_ : nullptr);
+      loss = loss * (double(b.pad.sum().item<int64_t>()) / double(global_real));
     }
-    auto r = reduce_clip_check(params, loss, o_.optim.grad_clip, o_.run.explode_grad_norm, dist_.get(),
-                               where("fine-tune", task, s) + " (epoch " + std::to_string(epoch + 1) + ")");
-    opt.step();
+    if (global_step_ == o_.run.inject_nan_at_step) loss = loss * std::nan("");
+    return StepLoss{loss, G};
+  };
+  hooks.log = [&](int64_t s, double, nlohmann::json& line) {
+    line["task"] = task;
+    line["step"] = s + 1;
+    line["global_step"] = global_step_ + 1;
+    line["epoch"] = s / spe + 1;
+    line["goal_mse"] = goal_value;
+  };
+  hooks.note = [&](int64_t s, const nlohmann::json&) { return "ep:" + std::to_string(s / spe + 1); };
+  hooks.after = [&](int64_t s, const StepResult&) {
+    const int64_t epoch = s / spe, pos = s % spe;
     ++global_step_;
     ++report_.steps;
-    report_.windows += b1 - b0;
-    log_n += G;
-    progress.advance();
-    if ((s + 1) % o_.run.log_every == 0 || s + 1 == total) {
-      double dt = seconds_since(t_log);
-      metrics_->write({{"task", task},
-                       {"phase", "finetune"},
-                       {"step", s + 1},
-                       {"global_step", global_step_},
-                       {"epoch", epoch + 1},
-                       {"loss", r.loss},
-                       {"goal_mse", goal_value},
-                       {"grad_norm", r.grad_norm},
-                       {"lr", lr},
-                       {"samples_per_s", dt > 0 ? log_n / dt : 0.0}});
-      char note[160];
-      std::snprintf(note, sizeof note, "ep:%lld loss:%.3f grdn:%.2f lr:%.1e smpl/s:%.0f", (long long)(epoch + 1),
-                    r.loss, r.grad_norm, lr, dt > 0 ? log_n / dt : 0.0);
-      progress.set_note(note);
-      t_log = Clock::now();
-      log_n = 0;
-    }
     const bool epoch_end = pos + 1 == spe;
     if (epoch_end && ((epoch + 1) % std::max<int64_t>(1, o_.save_every) == 0 || epoch + 1 == o_.epochs))
       write_epoch_file(task, layout_.epoch_file(task, epoch + 1, adapters_));
@@ -210,6 +184,11 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
     } else if (epoch_end || (s + 1) % o_.run.checkpoint_every == 0) {
       save(counters(ki, "finetune", s + 1), {&opt});
     }
+    return true;
+  };
+  if (!run_loop(spec, opt, params, *metrics_, progress, hooks)) {
+    report_.finetune_seconds += seconds_since(t0);
+    return false;
   }
   progress.finish();
   report_.finetune_seconds += seconds_since(t0);

@@ -32,9 +32,6 @@ class AdaptRun {
   AdaptReport run();
 
   // services of the loop, for the methods' phases
-  std::string where(const char* phase, int64_t task, int64_t step) const {
-    return "task " + std::to_string(task + 1) + " " + phase + " step " + std::to_string(step);
-  }
   // the counters a checkpoint records: task index ki of options.tasks, its phase and step
   nlohmann::json counters(int64_t ki, const std::string& phase, int64_t step) const;
   void save(const nlohmann::json& counters, const std::vector<torch::optim::Optimizer*>& opts,

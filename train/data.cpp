@@ -390,4 +390,18 @@ torch::Tensor grasp_point_loss(model::Policy& policy, const ImageBatch& batch, c
   return (goal - batch.goal.to(device).index({valid})).pow(2).mean();
 }
 
+torch::Tensor image_batch_loss(model::Policy& policy, const ImageBatch& batch, const model::AugmentOptions& augment,
+                               Rng& rng, double goal_weight, double* goal_mse, const model::Adapter* adapter) {
+  torch::Tensor visual;  // (N, F)
+  auto g = forward_images(policy, batch, &augment, rng, goal_weight > 0 ? &visual : nullptr, adapter);
+  const auto device = policy.frame()->tensor_options().device();
+  auto loss = model::bc_loss(g, batch.actions.to(device), batch.pad.to(device));
+  *goal_mse = 0;
+  if (auto goal = goal_weight > 0 ? grasp_point_loss(policy, batch, visual) : torch::Tensor(); goal.defined()) {
+    *goal_mse = goal.item<double>();
+    loss = loss + goal_weight * goal;
+  }
+  return loss;
+}
+
 }  // namespace omla::train

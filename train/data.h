@@ -136,4 +136,10 @@ int64_t enable_grasp_goals(ImageData& data, const formats::EpisodeStore& store, 
 // against their standardised grasp points, over the frames before a grasp; undefined when the batch has none.
 torch::Tensor grasp_point_loss(model::Policy& policy, const ImageBatch& batch, const torch::Tensor& visual);
 
+// The loss of an image batch, pretraining's and fine-tuning's: the BC NLL of forward_images (augmented) plus
+// goal_weight x grasp_point_loss when goal_weight > 0 and the batch has labelled frames; `goal_mse` receives the
+// latter's value (0 without).
+torch::Tensor image_batch_loss(model::Policy& policy, const ImageBatch& batch, const model::AugmentOptions& augment,
+                               Rng& rng, double goal_weight, double* goal_mse, const model::Adapter* adapter = nullptr);
+
 }  // namespace omla::train

@@ -1,11 +1,14 @@
 #include "train/loop.h"
 
+#include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <sstream>
 
 #include "core/check.h"
 #include "core/file_io.h"
+#include "core/progress.h"
 #include "core/random.h"
 #include "core/thread_pool.h"
 
@@ -158,6 +161,62 @@ StepResult reduce_clip_check(const std::vector<torch::Tensor>& params, const tor
     for (auto& g : grads) g.mul_(s);
   }
   return r;
+}
+
+LoopSpec LoopSpec::of(const OptimOptions& optim, const RunOptions& run, std::string phase, std::string where,
+                      int64_t start, int64_t total) {
+  LoopSpec spec;
+  spec.phase = std::move(phase);
+  spec.where = std::move(where);
+  spec.start = start;
+  spec.total = total;
+  spec.lr = optim.lr;
+  spec.lr_min = optim.lr_min;
+  spec.cosine = optim.cosine;
+  spec.grad_clip = optim.grad_clip;
+  spec.explode = run.explode_grad_norm;
+  spec.log_every = run.log_every;
+  spec.seed = run.seed;
+  return spec;
+}
+
+bool run_loop(const LoopSpec& spec, torch::optim::Optimizer& opt, const std::vector<torch::Tensor>& params,
+              MetricsLog& metrics, Progress& progress, const LoopHooks& hooks) {
+  using Clock = std::chrono::steady_clock;
+  auto t_log = Clock::now();
+  int64_t log_samples = 0;
+  for (int64_t step = spec.start; step < spec.total; ++step) {
+    if (hooks.before && !hooks.before(step)) return false;
+    const double lr = spec.cosine ? cosine_lr(spec.lr, spec.lr_min, step, spec.total) : spec.lr;
+    set_lr(opt, lr);
+    seed_torch_for_step(spec.seed, spec.torch_stream, step);
+    opt.zero_grad();
+    StepLoss l = hooks.loss(step);
+    if (l.loss.requires_grad()) l.loss.backward();
+    const StepResult r = reduce_clip_check(params, l.loss, spec.grad_clip, spec.explode, spec.dist,
+                                           spec.where + " " + std::to_string(step));
+    opt.step();
+    log_samples += l.samples;
+    progress.advance();
+    if ((step + 1) % spec.log_every == 0 || step + 1 == spec.total) {
+      const double dt = std::chrono::duration<double>(Clock::now() - t_log).count();
+      const double per_s = dt > 0 ? double(log_samples) / dt : 0.0;
+      nlohmann::json line = {{"phase", spec.phase},
+                             {spec.loss_key, r.loss},
+                             {"grad_norm", r.grad_norm},
+                             {"lr", lr},
+                             {"samples_per_s", per_s}};
+      if (hooks.log) hooks.log(step, dt, line);
+      metrics.write(line);
+      char tail[96];
+      std::snprintf(tail, sizeof tail, " loss:%.3f grdn:%.2f lr:%.1e smpl/s:%.0f", r.loss, r.grad_norm, lr, per_s);
+      progress.set_note((hooks.note ? hooks.note(step, line) : std::string()) + tail);
+      t_log = Clock::now();
+      log_samples = 0;
+    }
+    if (hooks.after && !hooks.after(step, r)) return false;
+  }
+  return true;
 }
 
 }  // namespace omla::train

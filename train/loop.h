@@ -5,6 +5,7 @@
 #include <torch/torch.h>
 
 #include <cstdio>
+#include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -12,6 +13,11 @@
 
 #include "model/checkpoint.h"
 #include "train/distributed.h"
+#include "train/options.h"
+
+namespace omla {
+class Progress;
+}
 
 namespace omla::train {
 
@@ -58,6 +64,51 @@ struct StepResult {
 // Throws omla::Error "<where>: ..." naming the step otherwise.
 StepResult reduce_clip_check(const std::vector<torch::Tensor>& params, const torch::Tensor& loss, double clip,
                              double explode, Distributed* dist, const std::string& where);
+
+// One phase of training: pretraining's two phases, a task's meta-learning or its fine-tuning.
+struct LoopSpec {
+  std::string phase;              // the metrics lines' "phase"
+  std::string loss_key = "loss";  // the metrics lines' name of the step's loss
+  std::string where;              // errors name "<where> <step>" (0-based step)
+  int64_t start = 0;              // the first step to run (a resumed phase's)
+  int64_t total = 0;              // the phase's steps
+  double lr = 0, lr_min = 0;      // cosine from lr (step 0) to lr_min (the last step), or lr throughout
+  bool cosine = false;
+  double grad_clip = 0;  // max total gradient norm (0 = no clipping)
+  double explode = 1e6;  // a gradient norm above this stops the run
+  int64_t log_every = 10;
+  uint64_t seed = 0, torch_stream = 0;  // torch's randomness of step s: seed_torch_for_step(seed, torch_stream, s)
+  Distributed* dist = nullptr;          // sums gradients and losses over ranks; null: this process alone
+
+  // The run's schedule, clipping, logging and seed for steps [start, total) of `phase`.
+  static LoopSpec of(const OptimOptions& optim, const RunOptions& run, std::string phase, std::string where,
+                     int64_t start, int64_t total);
+};
+
+// What a step's forward gives the loop.
+struct StepLoss {
+  torch::Tensor loss;   // this rank's share of the step's loss; backpropagated when it requires grad (else the
+                        // hook has set the gradients itself)
+  int64_t samples = 0;  // windows (or meta tasks) the step trained on, over all ranks
+};
+
+// The phase's own parts of the loop.
+struct LoopHooks {
+  std::function<bool(int64_t step)> before;  // optional: false stops before the step (a stop request)
+  std::function<StepLoss(int64_t step)> loss;
+  // the phase's fields of a metrics line after step (step + 1 steps done; dt seconds since the last line)
+  std::function<void(int64_t step, double dt, nlohmann::json& line)> log;
+  std::function<std::string(int64_t step, const nlohmann::json& line)> note;  // the progress note's leading part
+  // after the optimizer step and its log line: epoch files, checkpoints, curve points; false stops the phase
+  std::function<bool(int64_t step, const StepResult& result)> after;
+};
+
+// The one training loop: steps [start, total) of `opt` over `params`, each setting the scheduled rate, seeding
+// torch, zeroing the gradients, taking the hook's loss, backpropagating, reduce_clip_check, stepping; a metrics
+// line ("phase", loss_key, "grad_norm", "lr", "samples_per_s" and the hook's fields) and a progress note every
+// log_every steps and at the last. Returns false when a hook stopped it.
+bool run_loop(const LoopSpec& spec, torch::optim::Optimizer& opt, const std::vector<torch::Tensor>& params,
+              MetricsLog& metrics, Progress& progress, const LoopHooks& hooks);
 
 // What a random stream of a training run feeds: the first part of its stream_id. The values are part of every
 // run's results (the same seed gives the same run), so a stream never changes its value; a new one takes a new

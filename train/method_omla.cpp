@@ -49,13 +49,19 @@ bool OmlaMethod::before_task(AdaptRun& r, int64_t ki, int64_t task, int64_t star
   sampler_->set_tasks(r.D_);
   r.base_->train();
   Progress progress("task " + std::to_string(task + 1) + " meta", m.iterations - start, "it");
-  auto t_log = std::chrono::steady_clock::now();
-  int64_t log_n = 0;
-  for (int64_t s = start; s < m.iterations; ++s) {
-    if (r.stop_now()) {
-      r.report_.meta_seconds += seconds_since(t0);
-      return false;
-    }
+  LoopSpec spec = LoopSpec::of(r.o_.optim, r.o_.run, "meta", "task " + std::to_string(task + 1) + " meta step", start,
+                               m.iterations);
+  spec.loss_key = "meta_loss";
+  spec.lr = m.outer_lr;
+  spec.cosine = false;
+  spec.grad_clip = m.grad_clip;
+  spec.torch_stream = stream_id(Stream::kMetaTorch, {uint64_t(task), uint64_t(r.rank_)});
+  spec.dist = r.dist_.get();
+  LoopHooks hooks;
+  double inner_loss = 0;
+  hooks.before = [&](int64_t) { return !r.stop_now(); };
+  // the meta-gradient is exact second order (meta.h), set on phi and the inner rates by hand
+  hooks.loss = [&](int64_t s) {
     Rng rng(r.o_.run.seed, stream_id(Stream::kMetaDraw, {uint64_t(task), uint64_t(s)}));
     std::vector<MetaDraw> draws;
     for (int k = 0; k < m.meta_batch; ++k) draws.push_back(sampler_->draw(rng));
@@ -63,48 +69,45 @@ bool OmlaMethod::before_task(AdaptRun& r, int64_t ki, int64_t task, int64_t star
     std::vector<MetaTask> tasks;
     for (int64_t k = k0; k < k1; ++k)
       tasks.push_back(MetaTask{r.cached_->batch(draws[size_t(k)].train), r.cached_->batch({draws[size_t(k)].val})});
-    seed_torch_for_step(r.o_.run.seed, stream_id(Stream::kMetaTorch, {uint64_t(task), uint64_t(r.rank_)}), s);
-    opt.zero_grad();
     auto mg = meta_gradient(*r.base_, seq_adapter, phi, inner_lrs, tasks, m, 1.0 / m.meta_batch, m.threads);
     {
       torch::NoGradGuard ng;
       for (size_t i = 0; i < phi.size(); ++i) phi[i].mutable_grad() = mg.d_params[i];
       for (size_t i = 0; i < mg.d_lrs.size(); ++i) inner_lrs[i].mutable_grad() = mg.d_lrs[i];
     }
+    inner_loss = mg.inner_loss;
     double ml = r.global_step_ == r.o_.run.inject_nan_at_step ? std::nan("") : mg.meta_loss;
-    auto step = reduce_clip_check(reduced, torch::tensor(ml, torch::kFloat64), m.grad_clip, r.o_.run.explode_grad_norm,
-                                  r.dist_.get(), r.where("meta", task, s));
-    opt.step();
+    return StepLoss{torch::tensor(ml, torch::kFloat64), m.meta_batch};
+  };
+  double inner_lr_mean = 0;
+  hooks.log = [&](int64_t s, double, nlohmann::json& line) {
+    inner_lr_mean = 0;
+    for (auto& l : inner_lrs) inner_lr_mean += l.item<double>() / double(inner_lrs.size());
+    line["task"] = task;
+    line["step"] = s + 1;
+    line["global_step"] = r.global_step_ + 1;
+    line["inner_loss"] = inner_loss;
+    line["inner_lr"] = inner_lr_mean;
+  };
+  hooks.note = [&](int64_t s, const nlohmann::json&) {
+    char note[64];
+    std::snprintf(note, sizeof note, "it:%s alpha:%.3f", humanize(double(s + 1)).c_str(), inner_lr_mean);
+    return std::string(note);
+  };
+  hooks.after = [&](int64_t s, const StepResult&) {
     ++r.global_step_;
     ++r.report_.steps;
-    log_n += m.meta_batch;
-    progress.advance();
-    if ((s + 1) % r.o_.run.log_every == 0 || s + 1 == m.iterations) {
-      double dt = seconds_since(t_log), lr_mean = 0;
-      for (auto& l : inner_lrs) lr_mean += l.item<double>() / double(inner_lrs.size());
-      r.metrics_->write({{"task", task},
-                         {"phase", "meta"},
-                         {"step", s + 1},
-                         {"global_step", r.global_step_},
-                         {"meta_loss", step.loss},
-                         {"inner_loss", mg.inner_loss},
-                         {"grad_norm", step.grad_norm},
-                         {"lr", m.outer_lr},
-                         {"inner_lr", lr_mean},
-                         {"samples_per_s", dt > 0 ? log_n / dt : 0.0}});
-      char note[160];
-      std::snprintf(note, sizeof note, "it:%s meta-loss:%.3f grdn:%.2f alpha:%.3f tasks/s:%.1f",
-                    humanize(double(s + 1)).c_str(), step.loss, step.grad_norm, lr_mean, dt > 0 ? log_n / dt : 0.0);
-      progress.set_note(note);
-      t_log = std::chrono::steady_clock::now();
-      log_n = 0;
-    }
     if (s + 1 == m.iterations) {
       r.write_epoch_file(task, r.layout_.meta_init_file(task));
       r.save(r.counters(ki, "finetune", 0), {});
     } else if ((s + 1) % r.o_.run.checkpoint_every == 0) {
       r.save(r.counters(ki, "meta", s + 1), {&opt});
     }
+    return true;
+  };
+  if (!run_loop(spec, opt, reduced, *r.metrics_, progress, hooks)) {
+    r.report_.meta_seconds += seconds_since(t0);
+    return false;
   }
   progress.finish();
   r.report_.meta_seconds += seconds_since(t0);

@@ -217,9 +217,20 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   std::vector<formats::Window> global(static_cast<size_t>(B));
   std::vector<uint8_t> mask(static_cast<size_t>(B * window));
   Progress progress("pretrain", (o.steps - start) + (seq_total - seq_start), "step");
-  auto t_log = Clock::now();
-  int64_t log_windows = 0, log_frames = 0;
-  for (int64_t step = start; step < o.steps; ++step) {
+  // ends the invocation early, as a kill would (the resume tests)
+  auto stop_here = [&](int64_t done, bool more) {
+    if (o.run.stop_after_steps <= 0 || done < o.run.stop_after_steps || !more) return false;
+    report.stopped = true;
+    report.seconds = since(t0);
+    return true;
+  };
+  LoopSpec images = LoopSpec::of(o.optim, o.run, "pretrain", "pretrain step", start, o.steps);
+  images.torch_stream = stream_id(Stream::kPretrainTorch, {uint64_t(rank)});
+  images.dist = dist.get();
+  LoopHooks phase1;
+  double goal_value = 0;
+  int64_t log_frames = 0;
+  phase1.loss = [&](int64_t step) {
     for (int64_t i = 0; i < B; ++i) {
       int64_t g = step * B + i, epoch = g / N;
       if (epoch != order_epoch) order = sampler.epoch_order(o.run.seed, order_epoch = epoch);
@@ -230,66 +241,39 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     for (auto m : mask) global_real += m;
     auto [b0, b1] = rank_slice(B, rank, world);
     auto batch = data.batch(global.data() + b0, b1 - b0);
-    seed_torch_for_step(o.run.seed, stream_id(Stream::kPretrainTorch, {uint64_t(rank)}), step);
     Rng rng(o.run.seed, stream_id(Stream::kPretrainAugment, {uint64_t(step), uint64_t(rank)}));
-    double lr = o.optim.cosine ? cosine_lr(o.optim.lr, o.optim.lr_min, step, o.steps) : o.optim.lr;
-    set_lr(opt, lr);
-    opt.zero_grad();
-    torch::Tensor visual;  // (N, F)
-    auto g = forward_images(policy, batch, &aug, rng, o.goal_loss > 0 ? &visual : nullptr);
-    int64_t local_real = batch.pad.sum().item<int64_t>();
-    auto loss = model::bc_loss(g, batch.actions.to(device), batch.pad.to(device));
-    double goal_value = 0;
-    if (auto goal_mse = o.goal_loss > 0 ? grasp_point_loss(policy, batch, visual) : torch::Tensor();
-        goal_mse.defined()) {
-      goal_value = goal_mse.item<double>();
-      loss = loss + o.goal_loss * goal_mse;
-    }
-    loss = loss * (double(local_real) / double(global_real));
+    auto loss = image_batch_loss(policy, batch, aug, rng, o.goal_loss, &goal_value);
+    loss = loss * (double(batch.pad.sum().item<int64_t>()) / double(global_real));
     if (step == o.run.inject_nan_at_step) loss = loss * std::numeric_limits<double>::quiet_NaN();
-    loss.backward();
-    auto r = reduce_clip_check(params, loss, o.optim.grad_clip, o.run.explode_grad_norm, dist.get(),
-                               "pretrain step " + std::to_string(step));
-    opt.step();
-    report.steps++;
     report.frames += batch.frames();
     report.window_steps += batch.windows * batch.steps;
-    report.final_loss = r.loss;
-    log_windows += B;
     log_frames += batch.frames();
-    progress.advance();
-    if ((step + 1) % o.run.log_every == 0 || step + 1 == o.steps) {
-      double dt = since(t_log);
-      nlohmann::json line = {{"phase", "pretrain"},
-                             {"step", step + 1},
-                             {"epoch", double((step + 1) * B) / double(N)},
-                             {"loss", r.loss},
-                             {"goal_mse", goal_value},
-                             {"grad_norm", r.grad_norm},
-                             {"lr", lr},
-                             {"samples_per_s", dt > 0 ? log_windows / dt : 0.0},
-                             {"frames_per_s", dt > 0 ? log_frames * world / dt : 0.0},
-                             {"seconds", since(t0)}};
-      metrics.write(line);
-      char note[160];
-      std::snprintf(note, sizeof note, "step:%s loss:%.3f goal:%.3f grdn:%.2f lr:%.1e smpl/s:%.0f",
-                    humanize(double(step + 1)).c_str(), r.loss, goal_value, r.grad_norm, lr,
-                    dt > 0 ? log_windows / dt : 0.0);
-      progress.set_note(note);
-      t_log = Clock::now();
-      log_windows = log_frames = 0;
-    }
+    return StepLoss{loss, B};
+  };
+  phase1.log = [&](int64_t step, double dt, nlohmann::json& line) {
+    line["step"] = step + 1;
+    line["epoch"] = double((step + 1) * B) / double(N);
+    line["goal_mse"] = goal_value;
+    line["frames_per_s"] = dt > 0 ? double(log_frames * world) / dt : 0.0;
+    line["seconds"] = since(t0);
+    log_frames = 0;
+  };
+  phase1.note = [&](int64_t step, const nlohmann::json&) {
+    char note[64];
+    std::snprintf(note, sizeof note, "step:%s goal:%.3f", humanize(double(step + 1)).c_str(), goal_value);
+    return std::string(note);
+  };
+  phase1.after = [&](int64_t step, const StepResult& r) {
+    report.steps++;
+    report.final_loss = r.loss;
     if (lead && o.save_every > 0 && (step + 1) % o.save_every == 0)
       policy.save(o.out + ".step_" + std::to_string(step + 1) + ".safetensors");
     // the curve's point first, so the state saved at this step covers its metrics line
     evaluate(step + 1, false);
     if ((step + 1) % o.run.checkpoint_every == 0 || step + 1 == o.steps) save(step + 1, 0, opt);
-    if (o.run.stop_after_steps > 0 && report.steps >= o.run.stop_after_steps && (step + 1 < o.steps || seq_total > 0)) {
-      report.stopped = true;
-      report.seconds = since(t0);
-      return report;
-    }
-  }
+    return !stop_here(report.steps, step + 1 < o.steps || seq_total > 0);
+  };
+  if (!run_loop(images, opt, params, metrics, progress, phase1)) return report;
 
   // phase 2: the per-frame part frozen, the sequence part trained many epochs on its tokens (25x cheaper a window)
   if (seq_start < seq_total) {
@@ -304,7 +288,14 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     std::vector<int64_t> seq_order;  // phase 2's own epoch order (not phase 1's sampler)
     int64_t seq_order_epoch = -1;
     std::vector<formats::Window> windows;
-    for (int64_t k = seq_start; k < seq_total; ++k) {
+    // every rank trains the same batch: nothing to reduce
+    LoopSpec tokens = LoopSpec::of(o.optim, o.run, "sequence", "pretrain sequence step", seq_start, seq_total);
+    tokens.lr = seq_lr;
+    tokens.lr_min = seq_lr / 10;
+    tokens.cosine = true;
+    tokens.torch_stream = stream_id(Stream::kSequenceTorch);
+    LoopHooks phase2;
+    phase2.loss = [&](int64_t k) {
       const int64_t epoch = k / seq_per_epoch, first = (k % seq_per_epoch) * o.sequence_batch;
       if (epoch != seq_order_epoch)
         seq_order = seq_sampler.epoch_order(o.run.seed ^ stream_id(Stream::kSequenceOrder), seq_order_epoch = epoch);
@@ -312,48 +303,28 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
       for (int64_t i = first; i < std::min(NS, first + o.sequence_batch); ++i)
         windows.push_back(seq_sampler.window(seq_order[size_t(i)]));
       auto batch = cached.batch(windows);
-      const int64_t global_step = o.steps + k + 1;
-      seed_torch_for_step(o.run.seed, stream_id(Stream::kSequenceTorch), k);
-      double lr = cosine_lr(seq_lr, seq_lr / 10, k, seq_total);
-      set_lr(seq_opt, lr);
-      seq_opt.zero_grad();
       auto loss =
           model::bc_loss(policy.sequence()->forward(batch.tokens, batch.task, batch.pad), batch.actions, batch.pad);
-      loss.backward();
-      // every rank trains the same batch: nothing to reduce
-      auto r = reduce_clip_check(seq_params, loss, o.optim.grad_clip, o.run.explode_grad_norm, nullptr,
-                                 "pretrain sequence step " + std::to_string(k));
-      seq_opt.step();
+      return StepLoss{loss, batch.size()};
+    };
+    phase2.log = [&](int64_t k, double, nlohmann::json& line) {
+      line["step"] = o.steps + k + 1;
+      line["epoch"] = double(k + 1) / double(seq_per_epoch);
+      line["seconds"] = since(t0);
+    };
+    phase2.note = [&](int64_t k, const nlohmann::json&) {
+      char note[48];
+      std::snprintf(note, sizeof note, "seq epoch:%.1f", double(k + 1) / double(seq_per_epoch));
+      return std::string(note);
+    };
+    phase2.after = [&](int64_t k, const StepResult& r) {
       report.sequence_steps++;
       report.final_loss = r.loss;
-      log_windows += batch.size();
-      progress.advance();
-      if ((k + 1) % o.run.log_every == 0 || k + 1 == seq_total) {
-        double dt = since(t_log);
-        metrics.write({{"phase", "sequence"},
-                       {"step", global_step},
-                       {"epoch", double(k + 1) / double(seq_per_epoch)},
-                       {"loss", r.loss},
-                       {"grad_norm", r.grad_norm},
-                       {"lr", lr},
-                       {"samples_per_s", dt > 0 ? log_windows / dt : 0.0},
-                       {"seconds", since(t0)}});
-        char note[160];
-        std::snprintf(note, sizeof note, "seq epoch:%.1f loss:%.3f grdn:%.2f smpl/s:%.0f",
-                      double(k + 1) / double(seq_per_epoch), r.loss, r.grad_norm, dt > 0 ? log_windows / dt : 0.0);
-        progress.set_note(note);
-        t_log = Clock::now();
-        log_windows = 0;
-      }
-      evaluate(global_step, false);
+      evaluate(o.steps + k + 1, false);
       if ((k + 1) % o.run.checkpoint_every == 0 || k + 1 == seq_total) save(o.steps, k + 1, seq_opt);
-      if (o.run.stop_after_steps > 0 && report.steps + report.sequence_steps >= o.run.stop_after_steps &&
-          k + 1 < seq_total) {
-        report.stopped = true;
-        report.seconds = since(t0);
-        return report;
-      }
-    }
+      return !stop_here(report.steps + report.sequence_steps, k + 1 < seq_total);
+    };
+    if (!run_loop(tokens, seq_opt, seq_params, metrics, progress, phase2)) return report;
   }
   progress.finish();
   policy.eval();
