@@ -70,6 +70,32 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"maps", maps}};
 }
 
+namespace {
+
+// what a setting's value is, in the words of the error
+std::string setting_kind(const nlohmann::json& v) {
+  if (v.is_boolean()) return "true or false";
+  if (v.is_number_integer()) return "a whole number";
+  if (v.is_number()) return "a number";
+  if (v.is_string()) return "a string";
+  if (v.is_array()) return "a list";
+  if (v.is_object()) return "a table";
+  return "null";
+}
+
+// a user's value has the default's type (a whole number may stand for a number, not the reverse; a list's
+// elements have the default's first element's type), so a wrong type names its setting
+void check_setting_type(const std::string& key, const nlohmann::json& given, const nlohmann::json& like) {
+  const bool number_for_number = like.is_number_float() && given.is_number();
+  OMLA_CHECK(number_for_number || setting_kind(given) == setting_kind(like), key,
+             "expected " << setting_kind(like) << ", got " << given.dump());
+  if (given.is_array() && like.is_array() && !like.empty())
+    for (size_t i = 0; i < given.size(); ++i)
+      check_setting_type(key + "[" + std::to_string(i) + "]", given[i], like[0]);
+}
+
+}  // namespace
+
 ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   ExperimentConfig c;
   nlohmann::json merged = c.to_json();
@@ -81,6 +107,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
           for (auto k = merged.begin(); k != merged.end(); ++k) names += (names.empty() ? "" : ", ") + k.key();
           return names;
         }() << ")");
+    check_setting_type(it.key(), it.value(), merged[it.key()]);
     merged[it.key()] = it.value();
   }
   try {

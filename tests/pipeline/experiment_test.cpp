@@ -7,6 +7,7 @@
 #include <set>
 
 #include "core/check.h"
+#include "tests/expect_error.h"
 #include "tests/scratch_dir.h"
 #include "train/options.h"
 
@@ -38,6 +39,18 @@ TEST(Experiment, ConfigsParseWithDefaultsAndRejectMistakes) {
   EXPECT_THROW(ExperimentConfig::from_json(nlohmann::json::parse(R"({"scenes": "many"})")), Error);
   EXPECT_THROW(ExperimentConfig::from_json(nlohmann::json::parse(R"({"scenario": "S3"})")), Error);
   EXPECT_THROW(ExperimentConfig::builtin("nope"), Error);
+}
+
+// a value of the wrong type names its setting (and the list element) and says what it takes
+TEST(Experiment, AWrongTypeNamesTheSettingAndWhatItTakes) {
+  auto parse = [](const char* text) { return ExperimentConfig::from_json(nlohmann::json::parse(text)); };
+  test::expect_error([&] { parse(R"({"chunk": "five"})"); }, "chunk", "expected a whole number, got \"five\"");
+  test::expect_error([&] { parse(R"({"history": 2.5})"); }, "history", "expected a whole number, got 2.5");
+  test::expect_error([&] { parse(R"({"text_film": 1})"); }, "text_film", "expected true or false");
+  test::expect_error([&] { parse(R"({"demo_counts": [20, "10"]})"); }, "demo_counts[1]", "expected a whole number");
+  test::expect_error([&] { parse(R"({"methods": "lora"})"); }, "methods", "expected a list");
+  // a whole number stands for a number
+  EXPECT_DOUBLE_EQ(parse(R"({"goal_loss": 2})").goal_loss, 2.0);
 }
 
 namespace {
