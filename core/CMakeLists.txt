@@ -2,6 +2,7 @@
 configure_file(version.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/version.cpp @ONLY)
 
 add_library(omla_core
+  columns.cpp
   file_io.cpp
   hdf5_lock.cpp
   methods.cpp

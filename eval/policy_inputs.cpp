@@ -11,10 +11,20 @@ torch::Tensor camera_input(const uint8_t* rgb, int height, int width, int size) 
   return out;
 }
 
-std::vector<float> sim_proprio(const sim::Observation& obs) {
+std::vector<float> sim_proprio(const sim::Observation& obs, const std::vector<std::string>& keys) {
   std::vector<float> p;
-  for (int k = 0; k < 7; ++k) p.push_back(float(obs.joint_states[size_t(k)]));
-  for (int k = 0; k < 2; ++k) p.push_back(float(obs.gripper_qpos[size_t(k)]));
+  auto append = [&](const auto& values) {
+    for (double v : values) p.push_back(float(v));
+  };
+  for (auto& key : keys) {
+    if (key == "observation.state.joint") append(obs.joint_states);
+    else if (key == "observation.state.gripper") append(obs.gripper_qpos);
+    else if (key == "observation.state.ee_pos") append(obs.ee_pos);
+    else
+      OMLA_FAIL(key,
+                "the simulator has no such proprio column (it records observation.state.joint, "
+                "observation.state.gripper and observation.state.ee_pos)");
+  }
   return p;
 }
 
@@ -22,11 +32,11 @@ StepInputs step_inputs(const sim::Observation& obs, const model::PolicyConfig& c
   StepInputs in;
   in.cameras = {camera_input(obs.agentview_rgb.data(), obs.height, obs.width, cfg.image_size),
                 camera_input(obs.eye_in_hand_rgb.data(), obs.height, obs.width, cfg.image_size)};
-  std::vector<float> p = sim_proprio(obs);
-  OMLA_CHECK(cfg.proprio_dim <= int(p.size()), "policy",
-             "proprio_dim " << cfg.proprio_dim << " exceeds the simulator's " << p.size());
-  in.proprio =
-      torch::from_blob(p.data(), {1, int64_t(p.size())}, torch::kFloat32).narrow(1, 0, cfg.proprio_dim).clone();
+  std::vector<float> p = sim_proprio(obs, cfg.proprio_keys);
+  OMLA_CHECK(
+      cfg.proprio_dim == int(p.size()), "proprio_keys",
+      "the policy's proprio columns give " << p.size() << " values in the simulator, but it reads " << cfg.proprio_dim);
+  in.proprio = torch::from_blob(p.data(), {1, int64_t(p.size())}, torch::kFloat32).clone();
   return in;
 }
 

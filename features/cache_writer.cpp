@@ -81,13 +81,9 @@ FeatureCacheReport cache_features(const std::string& store_path, const FeatureCa
                "images are " << f->shape[0] << "x" << f->shape[1] << " but the encoder expects " << cfg.image_size
                              << "x" << cfg.image_size << " (re-ingest with --image-size " << cfg.image_size << ")");
   }
-  int64_t proprio_dim = 0;
-  for (auto& key : o.proprio) {
-    const auto* f = store->spec().find(key);
-    OMLA_CHECK(f != nullptr, store_path, "the store has no proprio column '" << key << "'");
-    OMLA_CHECK(f->dtype == formats::dtype_f32() && f->shape.size() == 1, key, "a proprio column must be float32 (n,)");
-    proprio_dim += f->shape[0];
-  }
+  // the base's own columns unless the store names them otherwise
+  const std::vector<std::string> proprio_keys = o.proprio.empty() ? cfg.proprio_keys : o.proprio;
+  const int64_t proprio_dim = formats::proprio_width(*store, proprio_keys);
   OMLA_CHECK(
       proprio_dim == cfg.proprio_dim, "--proprio",
       "the proprio columns give " << proprio_dim << " values per step but the policy expects " << cfg.proprio_dim);
@@ -97,7 +93,7 @@ FeatureCacheReport cache_features(const std::string& store_path, const FeatureCa
 
   nlohmann::json preprocessing = {
       {"cameras", o.cameras},
-      {"proprio", o.proprio},
+      {"proprio", proprio_keys},
       {"image_size", cfg.image_size},
       {"image_convention",
        store->attrs().value("metadata", nlohmann::json::object()).value("images", nlohmann::json())},
@@ -176,7 +172,7 @@ FeatureCacheReport cache_features(const std::string& store_path, const FeatureCa
       }
       proprio.assign(size_t(n * proprio_dim), 0.f);
       int64_t offset = 0;
-      for (auto& key : o.proprio) {
+      for (auto& key : proprio_keys) {
         const auto& a = store->array(key);
         int64_t d = a.meta().row_elements();
         row_buffer.resize(size_t(n * d));

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "core/columns.h"
 #include "features/cache_reader.h"
 #include "formats/episode_store.h"
 #include "formats/store_spec.h"
@@ -19,8 +20,8 @@ namespace omla::features {
 // Settings of `omla features`.
 struct FeatureCacheOptions {
   std::string checkpoint;  // base policy checkpoint (model::Policy::save)
-  std::vector<std::string> cameras = formats::default_camera_keys();
-  std::vector<std::string> proprio = formats::default_proprio_keys();  // concatenated
+  std::vector<std::string> cameras = default_camera_keys();
+  std::vector<std::string> proprio;      // concatenated; empty: the base's (model::PolicyConfig::proprio_keys)
   model::TextEncoderOptions text;        // how instructions become task embeddings (dim = the policy's text_dim)
   std::string tokens_dtype = "float16";  // storage of the tokens: float16 or float32 (f_ve is float32)
   int batch = 64;                        // frames per forward pass

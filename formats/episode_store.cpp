@@ -283,4 +283,16 @@ const ArrayReader& EpisodeStore::array(const std::string& key) const {
 const ArrayReader& EpisodeStore::ragged_values(const std::string& key) const { return array(ragged_values_path(key)); }
 const ArrayReader& EpisodeStore::ragged_ends(const std::string& key) const { return array(ragged_ends_path(key)); }
 
+int proprio_width(const EpisodeStore& store, const std::vector<std::string>& keys) {
+  OMLA_CHECK(!keys.empty(), "--proprio", "name at least one proprio column");
+  int width = 0;
+  for (auto& key : keys) {
+    const auto* f = store.spec().find(key);
+    OMLA_CHECK(f != nullptr, "--proprio", "the store " << store.path() << " has no column '" << key << "'");
+    OMLA_CHECK(f->dtype == dtype_f32() && f->shape.size() == 1, "--proprio", key << " is not a float32 (n,) column");
+    width += int(f->shape[0]);
+  }
+  return width;
+}
+
 }  // namespace omla::formats

@@ -139,4 +139,8 @@ class EpisodeStore {
   mutable uint64_t next_array_id_ = 1;
 };
 
+// The values per step of the proprio columns `keys` of `store` concatenated: the proprio width of a policy that
+// reads them (model::PolicyConfig::proprio_dim). Each must be a float32 (n,) column; errors name --proprio.
+int proprio_width(const EpisodeStore& store, const std::vector<std::string>& keys);
+
 }  // namespace omla::formats

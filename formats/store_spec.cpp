@@ -8,16 +8,6 @@ namespace omla::formats {
 
 const char* const kAutoColumns[4] = {"episode_index", "frame_index", "task_index", "timestamp"};
 
-const std::vector<std::string>& default_camera_keys() {
-  static const std::vector<std::string> keys = {"observation.images.agentview", "observation.images.eye_in_hand"};
-  return keys;
-}
-
-const std::vector<std::string>& default_proprio_keys() {
-  static const std::vector<std::string> keys = {"observation.state.joint", "observation.state.gripper"};
-  return keys;
-}
-
 int64_t FeatureSpec::row_elements() const {
   int64_t n = 1;
   for (auto s : shape) n *= s;

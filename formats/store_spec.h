@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "core/columns.h"
 #include "formats/codec.h"
 #include "formats/dtype.h"
 
@@ -17,11 +18,6 @@ constexpr int kStoreFormatVersion = 1;
 // Per-step columns every store has, filled by the writer: episode_index, frame_index, task_index
 // (int64) and timestamp (float64 seconds; frame_index / fps unless the episode provides it).
 extern const char* const kAutoColumns[4];
-
-// The camera and proprio columns of a LIBERO-style store (what ingest, `store synth` and the simulator write),
-// the default inputs of the feature cache and of training; proprio columns are concatenated in this order.
-const std::vector<std::string>& default_camera_keys();   // agent view, then wrist
-const std::vector<std::string>& default_proprio_keys();  // joint, then gripper
 
 // One per-step column of the store: data/<key> with shape (steps, *shape).
 struct FeatureSpec {

@@ -124,6 +124,7 @@ void PolicyConfig::validate() const {
   positive(image_size, "image_size");
   positive(cameras, "cameras");
   positive(proprio_dim, "proprio_dim");
+  OMLA_CHECK(!proprio_keys.empty(), "proprio_keys", "the policy reads at least one proprio column");
   positive(action_dim, "action_dim");
   positive(text_dim, "text_dim");
   positive(embed, "embed");
@@ -183,6 +184,7 @@ nlohmann::json PolicyConfig::to_json() const {
 #define X(f) j[#f] = f;
   OMLA_CONFIG_FIELDS(X)
 #undef X
+  j["proprio_keys"] = proprio_keys;
   return j;
 }
 
@@ -196,6 +198,8 @@ PolicyConfig PolicyConfig::from_json(const nlohmann::json& j) {
   if (j.contains(#f)) j.at(#f).get_to(c.f);
     OMLA_CONFIG_FIELDS(X)
 #undef X
+    // a checkpoint from before the keys were recorded read the default columns
+    if (j.contains("proprio_keys")) c.proprio_keys = j.at("proprio_keys").get<std::vector<std::string>>();
   } catch (const nlohmann::json::exception& e) {
     OMLA_FAIL("policy config", "bad policy config: " << e.what());
   }

@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include "core/columns.h"
+
 namespace omla::model {
 
 // The visual encoder family: A0 = ViLT-style patch encoder + spatial transformer (the paper's main
@@ -22,7 +24,9 @@ struct PolicyConfig {
   // inputs
   int image_size = 128;  // H = W of every camera image
   int cameras = 2;       // agent view, eye in hand
-  int proprio_dim = 9;   // joint 7 + gripper 2
+  int proprio_dim = 9;   // joint 7 + gripper 2: the widths of proprio_keys
+  // the store columns the proprio input concatenates, in order: what evaluation and serving build it from
+  std::vector<std::string> proprio_keys = default_proprio_keys();
   int action_dim = 7;
   int text_dim = 768;  // task embedding size E (BERT pooled = 768)
   // temporal (sequence) part

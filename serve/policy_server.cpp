@@ -118,6 +118,7 @@ struct PolicyServer::Impl : std::enable_shared_from_this<PolicyServer::Impl> {
               {"image_size", cfg.image_size},
               {"cameras", cfg.cameras},
               {"state_dim", cfg.proprio_dim},
+              {"state_keys", cfg.proprio_keys},
               {"action_dim", cfg.action_dim},
               {"history", cfg.history},
               {"base_checksum", base_checksum}}},

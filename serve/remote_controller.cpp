@@ -21,9 +21,13 @@ class RemoteController : public eval::Controller {
     OMLA_CHECK(
         policy.value("cameras", 0) == 2, url,
         "closed-loop evaluation drives the two sim cameras; the server's policy has " << policy.value("cameras", 0));
+    // the state the simulator gives for the server's proprio columns (a server without the keys reads the default)
+    state_keys_ = policy.value("state_keys", default_proprio_keys());
     state_dim_ = policy.value("state_dim", 0);
-    OMLA_CHECK(state_dim_ >= 1 && state_dim_ <= 9, url,
-               "the server's policy reads a state of " << state_dim_ << " values (1 to 9 expected)");
+    const size_t sim_dim = eval::sim_proprio(sim::Observation(), state_keys_).size();
+    OMLA_CHECK(state_dim_ >= 1 && size_t(state_dim_) == sim_dim, url,
+               "the server's policy reads a state of " << state_dim_ << " values; its columns give " << sim_dim
+                                                       << " in the simulator");
     OMLA_CHECK(meta.value("mode", false) == !o.sample, "--mode",
                "the server at " << url
                                 << (meta.value("mode", false)
@@ -46,8 +50,7 @@ class RemoteController : public eval::Controller {
   }
 
   std::vector<double> act(const sim::Observation& obs) override {
-    auto state = eval::sim_proprio(obs);
-    state.resize(size_t(state_dim_));
+    auto state = eval::sim_proprio(obs, state_keys_);
     const std::vector<int64_t> image_shape = {obs.height, obs.width, 3};
     MessageWriter w;
     w.map(fresh_ ? 7 : 4);
@@ -82,6 +85,7 @@ class RemoteController : public eval::Controller {
   RemoteUsage* usage_;
   nlohmann::json keys_;
   int64_t state_dim_ = 9;
+  std::vector<std::string> state_keys_;  // the server's proprio columns
   std::string prompt_;
   uint64_t seed_ = 0, stream_ = 0;
   bool fresh_ = true;

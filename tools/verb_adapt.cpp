@@ -82,7 +82,7 @@ OMLA_VERB(adapt, 61) {
                   "its grasp-point head, pretrain --goal-loss)");
   cmd->add_option("--goal-key", o->goal_key, "--scope all: the gripper position column the grasp points come from");
   cmd->add_option("--cameras", o->cameras, "--scope all: camera columns");
-  cmd->add_option("--proprio", o->proprio, "--scope all: proprio columns");
+  cmd->add_option("--proprio", o->proprio, "--scope all: proprio columns (default: the base's)");
   const omla::train::PaperValues paper;
   cmd->add_flag("--paper", l->paper,
                 "the paper's values (docs/train.md), unless given: " + std::to_string(paper.demos) + " demos, " +

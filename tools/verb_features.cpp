@@ -16,7 +16,7 @@ OMLA_VERB(features, 50) {
   cmd->add_option("--base", a->options.checkpoint, "base policy checkpoint")->required();
   omla::cli::add_renamed_flag(cmd, "--checkpoint", "--base (the base checkpoint, as in every verb)");
   cmd->add_option("--cameras", a->options.cameras, "camera columns, in the policy's camera order");
-  cmd->add_option("--proprio", a->options.proprio, "proprio columns, concatenated in this order");
+  cmd->add_option("--proprio", a->options.proprio, "proprio columns, concatenated in this order (default: the base's)");
   cmd->add_option("--text-encoder", a->options.text.kind, "task embeddings: hashed or torchscript");
   cmd->add_option("--text-encoder-path", a->options.text.path,
                   "TorchScript text encoder file (with --text-encoder torchscript)");

@@ -77,7 +77,7 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_option("--shift", o->shift, "random shift in pixels (pad + crop; below the image size)")
       ->check(omla::cli::AtLeast(0));
   cmd->add_option("--cameras", o->cameras, "camera columns, in the policy's camera order");
-  cmd->add_option("--proprio", o->proprio, "proprio columns, concatenated");
+  cmd->add_option("--proprio", o->proprio, "proprio columns, concatenated (recorded in the base)");
   cmd->add_option("--text-encoder", o->text.kind, "task embeddings: hashed or torchscript");
   cmd->add_option("--text-encoder-path", o->text.path, "TorchScript text encoder");
   cmd->add_option("--text-seed", o->text.seed, "seed of the hashed text encoder");

@@ -243,8 +243,9 @@ AdaptReport AdaptRun::run() {
                                              cfg.history, cfg.chunk, base_->dtype(), device_);
   }
   if (!uses_cache()) {
-    images_ = std::make_unique<ImageData>(*store_, o.cameras, o.proprio, store_task_embeddings(*store_, text),
-                                          cfg.history, cfg.chunk, cfg.image_size, cfg.proprio_dim);
+    images_ = std::make_unique<ImageData>(*store_, o.cameras, o.proprio.empty() ? cfg.proprio_keys : o.proprio,
+                                          store_task_embeddings(*store_, text), cfg.history, cfg.chunk, cfg.image_size,
+                                          cfg.proprio_dim);
     OMLA_CHECK(o.goal_loss >= 0, "--goal-loss", "the grasp-point loss weight must be at least 0, got " << o.goal_loss);
     if (o.goal_loss > 0) {
       OMLA_CHECK(cfg.goal_head, "--goal-loss",

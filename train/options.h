@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "core/columns.h"
 #include "core/task_split.h"
 #include "formats/store_spec.h"
 #include "model/config.h"
@@ -69,8 +70,8 @@ struct PretrainOptions {
   std::vector<std::string> train_only;  // phase 1 trains only parameters whose name contains one of these ("" = all)
   double jitter = 0.3;                  // colour jitter
   int shift = 4;                        // random shift (pad + crop), pixels
-  std::vector<std::string> cameras = formats::default_camera_keys();
-  std::vector<std::string> proprio = formats::default_proprio_keys();
+  std::vector<std::string> cameras = default_camera_keys();
+  std::vector<std::string> proprio = default_proprio_keys();
   model::TextEncoderOptions text;  // dim = the preset's text_dim
   int64_t save_every = 0;          // also write <out>.step_<n>.safetensors every n steps (0 = no)
   RunOptions run;
@@ -134,8 +135,8 @@ struct AdaptOptions {
   int replay_batch = 32;          // ER: replay windows per step (beside optim.batch new ones)
   double goal_loss = 0;           // scope all: weight of the grasp-point loss (pretrain --goal-loss)
   std::string goal_key = "observation.state.ee_pos";  // scope all: the gripper position column of the grasp points
-  std::vector<std::string> cameras = formats::default_camera_keys();  // scope all
-  std::vector<std::string> proprio = formats::default_proprio_keys();
+  std::vector<std::string> cameras = default_camera_keys();  // scope all
+  std::vector<std::string> proprio;  // scope all; empty: the base's (model::PolicyConfig::proprio_keys)
   RunOptions run;
   nlohmann::json to_json() const;
 };

@@ -88,6 +88,8 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     if (o.gmm_modes > 0) c.gmm_modes = o.gmm_modes;
     c.chunk = o.chunk;
     c.goal_head = o.goal_loss > 0;
+    c.proprio_keys = o.proprio;
+    c.proprio_dim = formats::proprio_width(*store, o.proprio);
     return c;
   };
   const bool fresh = o.init.empty();  // else the checkpoint's statistics are kept, not re-measured

@@ -14,6 +14,7 @@
 #include "sim/env.h"
 #include "sim/libero_writer.h"
 #include "sim/recorder.h"
+#include "tests/expect_error.h"
 #include "tests/formats/test_util.h"
 #include "train/data.h"
 #include "train/train.h"
@@ -60,6 +61,11 @@ TEST(PolicyInputs, AReplayedDemoGivesTheStoreRowsExactly) {
   const int S = cfg.image_size;
   auto joint = store->array("observation.state.joint").read_all_as<float>(1);
   auto gripper = store->array("observation.state.gripper").read_all_as<float>(1);
+  auto ee_pos = store->array("observation.state.ee_pos").read_all_as<float>(1);
+  // a policy that reads the gripper position too, its columns in another order
+  auto ee_cfg = cfg;
+  ee_cfg.proprio_keys = {"observation.state.ee_pos", "observation.state.gripper"};
+  ee_cfg.proprio_dim = 5;
   auto actions = store->array("action").read_all_as<float>(1);
   std::vector<uint8_t> agent(size_t(S * S * 3)), hand(size_t(S * S * 3));
   sim::Env env(sim::get_suite("tabletop-object"));
@@ -79,12 +85,22 @@ TEST(PolicyInputs, AReplayedDemoGivesTheStoreRowsExactly) {
       for (int k = 0; k < 7; ++k) ASSERT_EQ(in.proprio[0][k].item<float>(), joint[size_t(row * 7 + k)]) << "step " << t;
       for (int k = 0; k < 2; ++k)
         ASSERT_EQ(in.proprio[0][7 + k].item<float>(), gripper[size_t(row * 2 + k)]) << "step " << t;
+      StepInputs ee = step_inputs(obs, ee_cfg);
+      ASSERT_EQ(ee.proprio.size(1), 5);
+      for (int k = 0; k < 3; ++k)
+        ASSERT_EQ(ee.proprio[0][k].item<float>(), ee_pos[size_t(row * 3 + k)]) << "step " << t;
+      for (int k = 0; k < 2; ++k) ASSERT_EQ(ee.proprio[0][3 + k].item<float>(), gripper[size_t(row * 2 + k)]);
       // the store holds the demo's actions (as float32); the demo's own actions replay it exactly
       std::vector<double> a(ep.actions.begin() + t * 7, ep.actions.begin() + t * 7 + 7);
       for (int k = 0; k < 7; ++k) ASSERT_EQ(actions[size_t(row * 7 + k)], float(a[size_t(k)])) << "step " << t;
       obs = env.step(a).obs;
     }
   }
+  // a column the simulator does not record is named
+  auto elbow = cfg;
+  elbow.proprio_keys = {"observation.state.elbow"};
+  test::expect_error([&] { step_inputs(env.reset(0, 1), elbow); }, "observation.state.elbow",
+                     "the simulator has no such proprio column");
   // the task embedding evaluation uses is the one pretraining reads
   model::TextEncoderOptions text;
   text.dim = cfg.text_dim;

@@ -1,5 +1,4 @@
-// What a store holds: feature specs and their JSON, chunk sizes, task instructions, the default columns
-// (formats/store_spec.cpp).
+// What a store holds: feature specs and their JSON, chunk sizes, task instructions (formats/store_spec.cpp).
 #include "formats/store_spec.h"
 
 #include <gtest/gtest.h>
@@ -11,12 +10,6 @@ namespace omla::formats {
 namespace {
 
 using omla::test::expect_error;
-
-TEST(StoreSpec, DefaultColumnsAreTheLiberoCamerasAndProprio) {
-  EXPECT_EQ(default_camera_keys(),
-            std::vector<std::string>({"observation.images.agentview", "observation.images.eye_in_hand"}));
-  EXPECT_EQ(default_proprio_keys(), std::vector<std::string>({"observation.state.joint", "observation.state.gripper"}));
-}
 
 TEST(StoreSpec, FeatureJsonRoundTripAndChunkSizes) {
   FeatureSpec image{

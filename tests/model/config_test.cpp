@@ -29,6 +29,14 @@ TEST(Config, JsonRoundTripAndValidation) {
   bad = c.to_json();
   bad["embed"] = "wide";
   EXPECT_THROW(PolicyConfig::from_json(bad), Error);
+  // the proprio columns round-trip; a checkpoint from before they were recorded reads the default two
+  c.proprio_keys = {"observation.state.joint", "observation.state.ee_pos"};
+  EXPECT_EQ(PolicyConfig::from_json(c.to_json()).proprio_keys, c.proprio_keys);
+  auto old = c.to_json();
+  old.erase("proprio_keys");
+  EXPECT_EQ(PolicyConfig::from_json(old).proprio_keys, default_proprio_keys());
+  old["proprio_keys"] = nlohmann::json::array();
+  expect_error([&] { PolicyConfig::from_json(old); }, "proprio_keys", "at least one proprio column");
   auto l = LoraOptions::from_json(LoraOptions().rank(8).alpha(16).targets({"q", "k"}).to_json());
   EXPECT_EQ(l.rank(), 8);
   EXPECT_EQ(l.targets().size(), 2u);

@@ -68,6 +68,21 @@ TEST(RemoteController, WithModeTheServerGivesExactlyTheInProcessActionsAndResult
   EXPECT_GE(usage.requests, 2 * 15);
 }
 
+// a base that reads the gripper position as well: the server names its columns and the client sends those
+TEST(RemoteController, TheClientSendsTheStateOfTheServersProprioColumns) {
+  auto cfg = testing::tiny();
+  cfg.proprio_keys = {"observation.state.joint", "observation.state.gripper", "observation.state.ee_pos"};
+  cfg.proprio_dim = 12;
+  model::Policy base(cfg, torch::kCPU, torch::kFloat32, 4);
+  ServeOptions so;
+  so.sample = false;
+  testing::TestServer s(so, base.clone());
+  auto o = small_rollout(false);
+  auto local = eval::in_process_controllers(base, o)();
+  auto remote = remote_controllers(s.url(), "", o)();
+  expect_same_actions(*local, *remote, o, 1);
+}
+
 TEST(RemoteController, SamplingWithTheSameSeedsGivesTheSameActionsToo) {
   auto base = testing::tiny_policy(5);
   testing::TestServer s({}, base.clone());

@@ -49,14 +49,16 @@ TEST(Options, ThePaperValuesAreThePapers) {
 TEST(Options, TrainingAndTheFeatureCacheReadTheSameDefaultColumnsAndAdapters) {
   const std::vector<std::string> cameras = {"observation.images.agentview", "observation.images.eye_in_hand"};
   const std::vector<std::string> proprio = {"observation.state.joint", "observation.state.gripper"};
-  EXPECT_EQ(formats::default_camera_keys(), cameras);
-  EXPECT_EQ(formats::default_proprio_keys(), proprio);
+  EXPECT_EQ(default_camera_keys(), cameras);
+  EXPECT_EQ(default_proprio_keys(), proprio);
   EXPECT_EQ(PretrainOptions().cameras, cameras);
   EXPECT_EQ(PretrainOptions().proprio, proprio);
   EXPECT_EQ(AdaptOptions().cameras, cameras);
-  EXPECT_EQ(AdaptOptions().proprio, proprio);
+  EXPECT_EQ(model::PolicyConfig().proprio_keys, proprio);
+  // what reads a base reads the base's own proprio columns unless told otherwise
+  EXPECT_TRUE(AdaptOptions().proprio.empty());
   EXPECT_EQ(features::FeatureCacheOptions().cameras, cameras);
-  EXPECT_EQ(features::FeatureCacheOptions().proprio, proprio);
+  EXPECT_TRUE(features::FeatureCacheOptions().proprio.empty());
   EXPECT_EQ(AdaptOptions().lora.to_json(), model::LoraOptions().to_json());
   EXPECT_EQ(model::LoraOptions().rank(), 32);
   EXPECT_EQ(model::LoraOptions().alpha(), 32);

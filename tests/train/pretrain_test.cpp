@@ -44,6 +44,36 @@ TEST(Pretrain, WritesABaseAndResumesExactly) {
   EXPECT_EQ(pretrain(b).checksum, r.checksum);
 }
 
+// the base records the proprio columns it was trained on; what reads it later (features, adapt) reads those
+TEST(Pretrain, ABaseRecordsItsProprioColumnsAndWhatReadsItReadsThem) {
+  TinyRun run("proprio_keys");
+  auto o = quick(run, "joint_only.safetensors");
+  o.proprio = {"observation.state.joint"};
+  o.steps = 2;
+  pretrain(o);
+  auto base = model::Policy::load(o.out);
+  EXPECT_EQ(base.config().proprio_keys, o.proprio);
+  EXPECT_EQ(base.config().proprio_dim, 7);
+  // the feature cache and adaptation from images default to the base's columns (the store's default two give 9)
+  features::FeatureCacheOptions f;
+  f.checkpoint = o.out;
+  f.threads = 1;
+  features::cache_features(run.store, f);
+  auto a = run.options("lora", "lora_joint");
+  a.base = o.out;
+  a.scope = "all";
+  a.tasks = {2};
+  a.epochs = 1;
+  a.meta.iterations = 0;
+  EXPECT_EQ(adapt(a).tasks_done, std::vector<int64_t>{2});
+  a.out = run.dir.path("lora_default_keys");
+  a.proprio = default_proprio_keys();
+  test::expect_error([&] { adapt(a); }, "--proprio", "the policy expects 7");
+  auto bad = quick(run, "bad.safetensors");
+  bad.proprio = {"observation.state.joint", "observation.state.elbow"};
+  test::expect_error([&] { pretrain(bad); }, "--proprio", "no column 'observation.state.elbow'");
+}
+
 // --init fine-tunes a checkpoint with its own statistics; --train-only leaves every other parameter as it was
 TEST(Pretrain, InitFineTunesACheckpointAndTrainOnlyFreezesTheRest) {
   TinyRun run("init");
