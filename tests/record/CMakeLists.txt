@@ -1,6 +1,6 @@
 find_package(HDF5 REQUIRED COMPONENTS C)
 omla_add_test(record_test
-  SOURCES ros_bag_test.cpp realsense_bag_test.cpp realsense_bag_writer_test.cpp robot_log_test.cpp libero_file_test.cpp
+  SOURCES ros_bag_test.cpp realsense_bag_test.cpp realsense_bag_writer_test.cpp robot_log_test.cpp libero_file_test.cpp libero_synth_test.cpp
   LIBS omla_record ${HDF5_C_LIBRARIES} ${HDF5_LIBRARIES})
 # fuzz targets of the recording parsers (cmake/OmlaHelpers.cmake: omla_add_fuzz; tools/fuzz runs them for minutes)
 omla_add_fuzz(ros_bag_fuzz SOURCES ros_bag_fuzz.cpp LIBS omla_record)

@@ -6,30 +6,15 @@
 #include <filesystem>
 #include <vector>
 
-#include "core/hdf5_lock.h"
 #include "tests/ingest/test_util.h"
+#include "tests/record/hdf5_read_util.h"
 
 namespace omla::record {
 namespace {
 
 using ingest::test::TempDir;
 using test::expect_error;
-
-// The whole dataset `name` of `path` as doubles.
-std::vector<double> read_doubles(const std::string& path, const std::string& name) {
-  Hdf5Lock lock(hdf5_mutex());
-  hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
-  EXPECT_GE(f, 0) << path;
-  hid_t d = H5Dopen2(f, name.c_str(), H5P_DEFAULT);
-  EXPECT_GE(d, 0) << name;
-  hid_t space = H5Dget_space(d);
-  std::vector<double> out(size_t(H5Sget_simple_extent_npoints(space)));
-  H5Dread(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data());
-  H5Sclose(space);
-  H5Dclose(d);
-  H5Fclose(f);
-  return out;
-}
+using testing::read_doubles;
 
 TEST(LiberoFileWriter, DemosLandUnderDataAndTheFileAppearsOnlyAtFinish) {
   TempDir dir("libero-file");
