@@ -1,4 +1,4 @@
-omla_add_test(eval_test SOURCES continual_test.cpp metrics_test.cpp offline_test.cpp plots_test.cpp policy_inputs_test.cpp policy_step_test.cpp report_test.cpp rollout_test.cpp tsne_test.cpp LIBS omla_eval omla_train omla_ingest omla_features)
+omla_add_test(eval_test SOURCES continual_test.cpp metrics_test.cpp offline_test.cpp plots_test.cpp policy_inputs_test.cpp policy_step_test.cpp report_test.cpp representations_test.cpp rollout_test.cpp tsne_test.cpp LIBS omla_eval omla_train omla_ingest omla_features)
 target_precompile_headers(eval_test REUSE_FROM omla_model)
 # report_test screenshots report.html with headless Chromium where installed (tests/screenshot_util.h)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)

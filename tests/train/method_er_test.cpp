@@ -5,8 +5,7 @@
 #include <algorithm>
 #include <set>
 
-#include "core/progress.h"
-#include "formats/synthetic_store.h"
+#include "tests/formats/small_synthetic_store.h"
 #include "tests/model/model_test_util.h"
 #include "tests/scratch_dir.h"
 #include "train/adapt_run.h"
@@ -25,14 +24,7 @@ struct ErRun {
   std::unique_ptr<AdaptRun> run;
 
   ErRun() {
-    Progress::set_quiet(true);
-    formats::SyntheticStoreOptions s;
-    s.episodes = 8;
-    s.steps = 12;
-    s.tasks = 4;
-    s.image_size = 16;
-    formats::write_synthetic_store(dir.path("s.zarr"), s, false);
-    store = formats::EpisodeStore::open(dir.path("s.zarr"));
+    store = formats::testing::small_synthetic_store(dir.path("s.zarr"), 8, 12, 4);
     options.method = "er";
     options.out = dir.path("er");
     options.replay_windows = 5;
