@@ -44,6 +44,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"history", history},
           {"gmm_modes", gmm_modes},
           {"chunk", chunk},
+          {"proprio", proprio},
           {"goal_loss", goal_loss},
           {"text_film", text_film},
           {"pretrain_demos", pretrain_demos},
@@ -124,6 +125,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.history = merged["history"];
     c.gmm_modes = merged["gmm_modes"];
     c.chunk = merged["chunk"];
+    c.proprio = merged["proprio"].get<std::vector<std::string>>();
     c.goal_loss = merged["goal_loss"];
     c.text_film = merged["text_film"];
     c.pretrain_demos = merged["pretrain_demos"];
@@ -169,7 +171,9 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
       // (history 1: with 10 steps it copies the last motion); docs/train.md, "Recipes tried". It adapts from
       // the cache: adapting from images (standard) learned nothing more on this weaker base and took 2-3 more
       // minutes (docs/train.md, session 7). Both built-ins predict chunks of 5 actions (the `chunk` default; session 8)
-      {"quickstart", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 20,
+      // and read the gripper's position beside its joints (session 9: the action points from it to the target)
+      {"quickstart", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 20, "proprio": [
+                         "observation.state.joint", "observation.state.gripper", "observation.state.ee_pos"],
                          "demo_counts": [10], "pretrain_steps": 1500, "pretrain_batch": 64,
                          "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 500, "curve_scenes": 2, "epochs": 6,
                          "save_every": 3, "meta_iterations": 60, "lora_rank": 8, "scenes": 4, "eval_seeds": [0],
@@ -179,7 +183,8 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
       // the expert's 53-90, like LIBERO's limit. Adaptation from images, the adapters also on FiLM and the
       // visual outputs, with the grasp-point loss: the frozen per-frame part does not find an object it was
       // never asked for (docs/train.md, session 7)
-      {"standard", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 50,
+      {"standard", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 50, "proprio": [
+                       "observation.state.joint", "observation.state.gripper", "observation.state.ee_pos"],
                        "demo_counts": [20], "pretrain_steps": 6000, "pretrain_batch": 64,
                        "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 2000, "curve_scenes": 4, "epochs": 20,
                        "save_every": 10, "meta_iterations": 100, "adapt_scope": "all", "adapt_goal_loss": 1,
@@ -394,6 +399,7 @@ train::PretrainOptions pretrain_options(const Experiment& x, const std::string& 
   po.history = c.history;
   po.gmm_modes = c.gmm_modes;
   po.chunk = c.chunk;
+  po.proprio = c.proprio;
   po.goal_loss = c.goal_loss;
   po.text_film = c.text_film;
   po.tasks = x.pretrain_tasks;

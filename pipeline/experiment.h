@@ -28,6 +28,7 @@ struct ExperimentConfig {
   int history = 0;                               // steps of history the policy sees (0 = the preset's 10)
   int gmm_modes = 0;                             // mixture components of the action head (0 = the preset's 5)
   int chunk = train::PretrainOptions().chunk;    // actions predicted per step, executed temporally ensembled
+  std::vector<std::string> proprio = train::PretrainOptions().proprio;  // the store columns of the proprio input
   double goal_loss = 0;                          // weight of pretraining's auxiliary grasp-point loss (0 = none)
   bool text_film = false;                        // A0: FiLM of the patch tokens by the task
   int64_t pretrain_demos = 20;                   // demos per pretraining task

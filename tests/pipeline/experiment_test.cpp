@@ -95,6 +95,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"history", {4, {"pretrain-"}}},
       {"gmm_modes", {3, {"pretrain-"}}},
       {"chunk", {10, {"pretrain-"}}},
+      {"proprio", {{"observation.state.joint", "observation.state.ee_pos"}, {"pretrain-"}}},
       {"goal_loss", {1.0, {"pretrain-"}}},
       {"text_film", {true, {"pretrain-"}}},
       {"pretrain_demos", {30, {"demos-", "pretrain-", "adapt-"}}},
