@@ -155,17 +155,17 @@ ImageData::ImageData(const formats::EpisodeStore& store, std::vector<std::string
                    f->shape[1] == image_size && f->shape[2] == 3,
                cam, "a camera column must be uint8 (" << image_size << ", " << image_size << ", 3) for this policy");
   }
-  // proprio columns concatenated per step
+  // proprio columns concatenated per step (their width checked before any is read)
+  proprio_dim_ = formats::proprio_width(store, proprio);
+  OMLA_CHECK(proprio_dim_ == proprio_dim, "--proprio",
+             "the proprio columns give " << proprio_dim_ << " values per step but the policy expects " << proprio_dim);
   std::vector<std::vector<float>> cols;
   std::vector<int64_t> dims;
   for (auto& key : proprio) {
     int64_t d = 0;
     cols.push_back(read_floats(store, key, &d));
     dims.push_back(d);
-    proprio_dim_ += d;
   }
-  OMLA_CHECK(proprio_dim_ == proprio_dim, "--proprio",
-             "the proprio columns give " << proprio_dim_ << " values per step but the policy expects " << proprio_dim);
   const int64_t N = store.num_steps();
   proprio_.resize(size_t(N * proprio_dim_));
   for (int64_t r = 0; r < N; ++r) {
