@@ -14,6 +14,7 @@ endforeach()
 add_library(omla_model
   config.cpp
   modules.cpp
+  dropout.cpp
   encoders.cpp
   sequence.cpp
   lora.cpp

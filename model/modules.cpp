@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "core/check.h"
+#include "model/dropout.h"
 
 namespace omla::model {
 
@@ -90,7 +91,7 @@ torch::Tensor lora_linear(const torch::Tensor& x, const torch::nn::Linear& base,
   const auto& b = *s.b;  // (out, r) or (G, out, r)
   const int64_t rows = x.numel() / std::max<int64_t>(1, x.size(-1));
   auto y = apply_weight(x, base->weight, base->bias);
-  auto xa = torch::dropout(x, lora->dropout, true);
+  auto xa = model::dropout(x, lora->dropout, true);
   flops_add(2 * rows * a.size(-2) * (a.size(-1) + b.size(-2)));
   if (a.dim() == 3) {
     // G stacked adapters: group g of the batch's rows goes through adapter g (bmm over the groups)
@@ -184,16 +185,16 @@ torch::Tensor TransformerLayerImpl::forward(const torch::Tensor& x, const torch:
     scores = torch::bmm(qh, kt) * inv_sqrt_dh;
   }
   auto attn = torch::softmax(scores, -1);
-  if (train) attn = torch::dropout(attn, p, true);
+  if (train) attn = model::dropout(attn, p, true);
   auto ctx = torch::bmm(attn, vh).view({b, h, l, dh}).transpose(1, 2).reshape({b, l, h * dh});  // (B, L, H*dh)
   auto y = lora_linear(ctx, out, slot(3), lora);
-  if (train) y = torch::dropout(y, p, true);
+  if (train) y = model::dropout(y, p, true);
   auto xr = x + y;
 
   auto f = torch::gelu(lora_linear(ln2(xr), ff1, slot(4), lora));
-  if (train) f = torch::dropout(f, p, true);
+  if (train) f = model::dropout(f, p, true);
   f = lora_linear(f, ff2, slot(5), lora);
-  if (train) f = torch::dropout(f, p, true);
+  if (train) f = model::dropout(f, p, true);
   return xr + f;
 }
 

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 
+#include "model/dropout.h"
 #include "model/policy.h"
 #include "model_test_util.h"
 
@@ -43,15 +44,15 @@ torch::Tensor ref_layer(TransformerLayerImpl& m, const torch::Tensor& x, const t
   auto scores = torch::matmul(qh, kh.transpose(-2, -1)) * (1.0 / std::sqrt(double(dh)));
   scores = scores.masked_fill(allowed.logical_not(), -std::numeric_limits<double>::infinity());
   auto attn = torch::softmax(scores, -1);
-  if (train) attn = torch::dropout(attn, p, true);
+  if (train) attn = omla::model::dropout(attn, p, true);
   auto ctx = torch::matmul(attn, vh).transpose(1, 2).reshape({b, l, h * dh});
   auto y = ref_lora_linear(ctx, m.out, slot(3), lora);
-  if (train) y = torch::dropout(y, p, true);
+  if (train) y = omla::model::dropout(y, p, true);
   auto xr = x + y;
   auto f = torch::gelu(ref_lora_linear(m.ln2(xr), m.ff1, slot(4), lora));
-  if (train) f = torch::dropout(f, p, true);
+  if (train) f = omla::model::dropout(f, p, true);
   f = ref_lora_linear(f, m.ff2, slot(5), lora);
-  if (train) f = torch::dropout(f, p, true);
+  if (train) f = omla::model::dropout(f, p, true);
   return xr + f;
 }
 

@@ -1,0 +1,80 @@
+// model::dropout: the keep rate, the scale, the masks a torch seed gives, gradients, shapes and errors.
+#include "model/dropout.h"
+
+#include <gtest/gtest.h>
+#include <torch/torch.h>
+
+#include "core/check.h"
+
+namespace omla::model {
+namespace {
+
+TEST(Dropout, KeepsOneMinusPOfTheElementsScaledAndIndependently) {
+  torch::manual_seed(3);
+  const int64_t n = 1 << 20;
+  for (double p : {0.1, 0.5}) {
+    auto x = torch::ones({n});
+    auto y = model::dropout(x, p, true);
+    auto kept = (y != 0).to(torch::kDouble);
+    EXPECT_NEAR(kept.mean().item<double>(), 1 - p, 0.003) << p;
+    EXPECT_TRUE(torch::allclose(y.masked_select(y != 0), torch::full({1}, float(1 / (1 - p))))) << p;
+    // neighbours (the two halves of one draw, and consecutive draws) are independent
+    auto both = (kept.slice(0, 0, n - 1) * kept.slice(0, 1, n)).mean().item<double>();
+    EXPECT_NEAR(both, (1 - p) * (1 - p), 0.003) << p;
+    // the mean is kept: E[y] = x
+    EXPECT_NEAR(y.to(torch::kDouble).mean().item<double>(), 1.0, 0.01) << p;
+  }
+}
+
+TEST(Dropout, ATorchSeedGivesTheSameMasks) {
+  auto x = torch::randn({37, 41});
+  torch::manual_seed(7);
+  auto a1 = model::dropout(x, 0.1, true), a2 = model::dropout(x, 0.1, true);
+  torch::manual_seed(7);
+  auto b1 = model::dropout(x, 0.1, true), b2 = model::dropout(x, 0.1, true);
+  EXPECT_TRUE(torch::equal(a1, b1));
+  EXPECT_TRUE(torch::equal(a2, b2));
+  EXPECT_FALSE(torch::equal(a1, a2));  // each call draws a new key
+  torch::manual_seed(8);
+  EXPECT_FALSE(torch::equal(model::dropout(x, 0.1, true), a1));
+}
+
+TEST(Dropout, OffOrZeroReturnsTheInputItself) {
+  auto x = torch::randn({4, 5});
+  EXPECT_TRUE(model::dropout(x, 0.1, false).is_same(x));
+  EXPECT_TRUE(model::dropout(x, 0.0, true).is_same(x));
+}
+
+TEST(Dropout, GradientsAreTheMaskTwiceDifferentiable) {
+  for (auto dtype : {torch::kFloat, torch::kDouble}) {
+    torch::manual_seed(1);
+    auto x = torch::randn({9, 7}, torch::TensorOptions().dtype(dtype)).requires_grad_(true);
+    auto y = model::dropout(x, 0.3, true);
+    auto mask = (y / x).detach();  // 0 or 1 / 0.7
+    auto g = torch::autograd::grad({(y * y).sum()}, {x}, {}, true, true)[0];
+    EXPECT_TRUE(torch::allclose(g, 2 * mask * mask * x));
+    // second order (the meta-gradient differentiates through the inner step)
+    auto gg = torch::autograd::grad({g.sum()}, {x})[0];
+    EXPECT_TRUE(torch::allclose(gg, 2 * mask * mask));
+  }
+}
+
+TEST(Dropout, NonContiguousAndOddShapes) {
+  torch::manual_seed(2);
+  auto x = torch::randn({5, 3}).t();  // (3, 5), not contiguous, 15 elements (odd)
+  auto y = model::dropout(x, 0.5, true);
+  EXPECT_EQ(y.sizes(), x.sizes());
+  auto kept = y != 0;
+  EXPECT_TRUE(torch::allclose(y.masked_select(kept), 2 * x.masked_select(kept)));
+  auto empty = torch::randn({0, 4});
+  EXPECT_EQ(model::dropout(empty, 0.5, true).numel(), 0);
+}
+
+TEST(Dropout, ABadRateIsAnError) {
+  auto x = torch::randn({3});
+  EXPECT_THROW(model::dropout(x, 1.0, true), omla::Error);
+  EXPECT_THROW(model::dropout(x, -0.1, true), omla::Error);
+}
+
+}  // namespace
+}  // namespace omla::model
