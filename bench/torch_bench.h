@@ -5,8 +5,10 @@
 #include <ATen/record_function.h>
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <map>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -44,17 +46,32 @@ double time_steps(F&& step, double min_s, int min_steps = 3) {
 // Operator calls through libtorch's dispatcher during one `step()` (forward, backward, optimizer; the calls
 // composite ops make inside included): the per-op overhead the small presets' steps are bound by.
 template <class F>
-int64_t count_ops(F&& step) {
+int64_t count_ops(F&& step, std::map<std::string, int64_t>* by_name = nullptr) {
   static std::atomic<int64_t> calls{0};
+  static std::map<std::string, int64_t>* names = nullptr;  // the step runs on this thread alone
   calls = 0;
+  names = by_name;
   auto handle = at::addGlobalCallback(
-      at::RecordFunctionCallback([](const at::RecordFunction&) -> std::unique_ptr<at::ObserverContext> {
+      at::RecordFunctionCallback([](const at::RecordFunction& fn) -> std::unique_ptr<at::ObserverContext> {
         calls.fetch_add(1, std::memory_order_relaxed);
+        if (names) ++(*names)[fn.name()];
         return nullptr;
       }).scopes({at::RecordScope::FUNCTION}));
   step();
   at::removeCallback(handle);
+  names = nullptr;
   return calls.load();
+}
+
+// "name count, ..." of the `n` most frequent ops of a count_ops histogram.
+inline std::string top_ops(const std::map<std::string, int64_t>& by_name, int n) {
+  std::vector<std::pair<int64_t, std::string>> v;
+  for (const auto& [name, count] : by_name) v.push_back({count, name});
+  std::sort(v.rbegin(), v.rend());
+  std::ostringstream s;
+  for (int i = 0; i < n && i < int(v.size()); ++i)
+    s << (i ? ", " : "") << v[size_t(i)].second << " " << v[size_t(i)].first;
+  return s.str();
 }
 
 // What every "% of peak" is against: "2048^3 torch::mm in this run, OpenBLAS kernel SkylakeX".

@@ -2,7 +2,8 @@
 // (clean thread settings and peak memory); the Python peer (bench/train/python_peer.py, Debian's
 // python3-torch) runs the same fine-tuning step and meta-iteration on the same shapes in the same run.
 //   train_bench [--presets small,paper] [--threads 1,2] [--seconds 2] [--parts finetune,meta,pretrain,continual]
-//   (--help lists every flag; the --case flags are the child processes' own)
+//   (--help lists every flag; the --case flags are the child processes' own; `--case finetune --ops-top 30`
+//   adds the 30 most frequent ops of one step to its JSON line)
 #include <dlfcn.h>
 #include <sys/resource.h>
 #include <unistd.h>
@@ -63,6 +64,7 @@ struct Args {
   int continual_threads = 1;
   std::string python = "/usr/bin/python3";
   // one case
+  int ops_top = 0;  // with --case: the most frequent ops of one step, in the JSON line
   std::string which, preset = "small", source = "cache", train_data = "anchor", method, store, base, out;
   int64_t batch = 32, trajectory = 150, window = 0;
   int meta_batch = 4, meta_threads = 1, torch_threads = 1;
@@ -77,6 +79,15 @@ train::Batch random_batch(const model::PolicyConfig& c, int64_t n) {
   b.actions = torch::rand({n, c.history, c.action_dim}) * 1.6 - 0.8;
   b.pad = torch::ones({n, c.history}, torch::kBool);
   return b;
+}
+
+// "op count, ..." of the n most frequent ops of one step ("" for n = 0)
+template <class F>
+std::string top_ops_of(F&& step, int n) {
+  if (n <= 0) return "";
+  std::map<std::string, int64_t> by_name;
+  bench::count_ops(step, &by_name);
+  return bench::top_ops(by_name, n);
 }
 
 // ---- one case per process --------------------------------------------------------------------------
@@ -125,7 +136,8 @@ json case_finetune(const Args& a) {
   return {{"windows_per_s", double(B) / s},
           {"gflops", fl / s / 1e9},
           {"gflop_per_step", fl / 1e9},
-          {"ops_per_step", bench::count_ops(step)}};
+          {"ops_per_step", bench::count_ops(step)},
+          {"top_ops", top_ops_of(step, a.ops_top)}};
 }
 
 // One OMLA meta-iteration: meta_batch tasks, b anchor windows or a whole trajectory each, second order
@@ -159,7 +171,10 @@ json case_meta(const Args& a) {
     opt.step();
   };
   double s = time_steps(step, a.seconds);
-  return {{"iters_per_s", 1.0 / s}, {"peak_mb", peak_rss_mb() - rss0}, {"ops_per_step", bench::count_ops(step)}};
+  return {{"iters_per_s", 1.0 / s},
+          {"peak_mb", peak_rss_mb() - rss0},
+          {"ops_per_step", bench::count_ops(step)},
+          {"top_ops", top_ops_of(step, a.ops_top)}};
 }
 
 // One pretraining step as `omla pretrain` runs it (train/pretrain.cpp, phase 1): B windows of `window` steps in
@@ -316,6 +331,7 @@ int main(int argc, char** argv) {
   app.add_option("--meta-batch", a.meta_batch)->group(child);
   app.add_option("--meta-threads", a.meta_threads)->group(child);
   app.add_flag("--first-order", a.first_order)->group(child);
+  app.add_option("--ops-top", a.ops_top)->group(child);
   app.add_flag("--per-task", a.per_task)->group(child);
   app.add_option("--method", a.method)->group(child);
   app.add_option("--store", a.store)->group(child);
