@@ -41,6 +41,10 @@ OMLA_VERB(pretrain, 60) {
                   "phase 1 trains only parameters whose name contains one of these (e.g. film goal)");
   cmd->add_option("--gmm-modes", o->gmm_modes, "mixture components of the action head (0 = the preset's)")
       ->check(omla::cli::AtLeast(0));
+  cmd->add_option(
+         "--image-size", o->image_size,
+         "camera images' side in pixels (0 = the preset's; the store's images must have it: ingest --image-size)")
+      ->check(omla::cli::AtLeast(0));
   cmd->add_option("--chunk", o->chunk,
                   "actions predicted per step (ACT chunking); control executes their temporal ensemble")
       ->check(omla::cli::AtLeast(1));

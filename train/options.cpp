@@ -29,6 +29,7 @@ nlohmann::json PretrainOptions::to_json() const {
           {"resnet_film", resnet_film},
           {"history", history},
           {"gmm_modes", gmm_modes},
+          {"image_size", image_size},
           {"chunk", chunk},
           {"tasks", tasks},
           {"demos", demos},

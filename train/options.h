@@ -53,6 +53,7 @@ struct PretrainOptions {
   bool resnet_film = true;       // A1: FiLM of the ResNet blocks by the task (PolicyConfig::resnet_film)
   int history = 0;               // steps the policy sees (PolicyConfig::history; 0 = the preset's 10)
   int gmm_modes = 0;             // mixture components of the action head (PolicyConfig::gmm_modes; 0 = the preset's 5)
+  int image_size = 0;  // camera images' side in pixels (PolicyConfig::image_size; 0 = the preset's; the store's)
   int chunk = 5;                 // actions predicted per step, executed temporally ensembled (PolicyConfig::chunk;
                                  // 5 measured best of 1, 5, 10, 20: docs/train.md, session 8)
   std::vector<int64_t> tasks = pretrain_task_indices();  // store task indices

@@ -86,6 +86,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     c.resnet_film = o.resnet_film;
     if (o.history > 0) c.history = o.history;
     if (o.gmm_modes > 0) c.gmm_modes = o.gmm_modes;
+    if (o.image_size > 0) c.image_size = o.image_size;
     c.chunk = o.chunk;
     c.goal_head = o.goal_loss > 0;
     c.proprio_keys = o.proprio;
@@ -101,6 +102,9 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   OMLA_CHECK(
       o.window >= 0 && o.window <= config.history, "--window",
       "a training window has 1 to " << config.history << " steps (0 = " << config.history << "), got " << o.window);
+  OMLA_CHECK(
+      o.image_size == 0 || o.image_size == config.image_size, "--image-size",
+      "the --init checkpoint " << o.init << " reads " << config.image_size << "-pixel images, not " << o.image_size);
   const int window = o.window > 0 ? o.window : config.history;
   OMLA_CHECK(o.shift >= 0 && o.shift < config.image_size, "--shift",
              "the random shift is 0 to " << config.image_size - 1 << " pixels (the policy's images are "

@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include "core/check.h"
+#include "formats/synthetic_store.h"
 #include "tests/expect_error.h"
 #include "tests/train/train_test_util.h"
 #include "train/data.h"
@@ -72,6 +73,32 @@ TEST(Pretrain, ABaseRecordsItsProprioColumnsAndWhatReadsItReadsThem) {
   auto bad = quick(run, "bad.safetensors");
   bad.proprio = {"observation.state.joint", "observation.state.elbow"};
   test::expect_error([&] { pretrain(bad); }, "--proprio", "no column 'observation.state.elbow'");
+}
+
+// --image-size sets the policy's image side; the store's cameras must have it, and --init keeps its own
+TEST(Pretrain, ImageSizeSetsThePolicysImagesAndTheStoresMustMatch) {
+  TinyRun run("image_size");
+  formats::SyntheticStoreOptions s;
+  s.episodes = 8;
+  s.steps = 12;
+  s.tasks = 2;
+  s.image_size = 32;
+  const std::string small_store = run.dir.path("s32.zarr");
+  formats::write_synthetic_store(small_store, s, false);
+  auto o = quick(run, "base32.safetensors");
+  o.store = small_store;
+  o.image_size = 32;
+  o.steps = 2;
+  pretrain(o);
+  EXPECT_EQ(model::Policy::load(o.out).config().image_size, 32);
+  auto preset = quick(run, "base64.safetensors");
+  preset.store = small_store;  // the preset's 64 pixels against a store of 32
+  test::expect_error([&] { pretrain(preset); }, "", "(64, 64, 3)");
+  auto init = quick(run, "tuned.safetensors");
+  init.store = small_store;
+  init.init = o.out;
+  init.image_size = 48;
+  test::expect_error([&] { pretrain(init); }, "--image-size", "reads 32-pixel images, not 48");
 }
 
 // --init fine-tunes a checkpoint with its own statistics; --train-only leaves every other parameter as it was
