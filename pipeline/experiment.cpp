@@ -43,6 +43,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"other_suite", other_suite},
           {"history", history},
           {"gmm_modes", gmm_modes},
+          {"image_size", image_size},
           {"chunk", chunk},
           {"proprio", proprio},
           {"goal_loss", goal_loss},
@@ -124,6 +125,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.other_suite = merged["other_suite"];
     c.history = merged["history"];
     c.gmm_modes = merged["gmm_modes"];
+    c.image_size = merged["image_size"];
     c.chunk = merged["chunk"];
     c.proprio = merged["proprio"].get<std::vector<std::string>>();
     c.goal_loss = merged["goal_loss"];
@@ -156,6 +158,8 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   OMLA_CHECK(!c.methods.empty() && !c.encoders.empty() && !c.demo_counts.empty() && !c.seeds.empty(), "config",
              "methods, encoders, demo_counts and seeds need at least one value each");
   for (auto& m : c.methods) find_method(m, "methods");
+  OMLA_CHECK(c.image_size == 0 || (c.image_size >= 16 && c.image_size <= 1024 && c.image_size % 8 == 0), "image_size",
+             "image_size is 0 (the preset's) or 16 to 1024 pixels, a multiple of 8, got " << c.image_size);
   OMLA_CHECK(c.chunk >= 1, "chunk", "chunk is at least 1 (actions predicted per step), got " << c.chunk);
   OMLA_CHECK(c.adapt_scope == "sequence" || c.adapt_scope == "all", "adapt_scope", "adapt_scope is sequence or all");
   OMLA_CHECK(c.scenario == "default" || c.scenario == "S1" || c.scenario == "S2", "scenario",
@@ -339,7 +343,7 @@ Experiment start_experiment(const ExperimentConfig& c, bool plan) {
     write_file_atomic(c.out + "/experiment.json", c.to_json().dump(2));
   }
   x.store = c.out + "/store.zarr";
-  x.image_size = model::PolicyConfig::make(c.preset).image_size;
+  x.image_size = c.image_size > 0 ? c.image_size : model::PolicyConfig::make(c.preset).image_size;
   x.recorded = std::max(c.pretrain_demos, *std::max_element(c.demo_counts.begin(), c.demo_counts.end()));
   for (auto& t : x.suite.tasks) x.all_tasks.push_back(t.index);
   x.pretrain_tasks = pretrain_task_indices();
@@ -398,6 +402,7 @@ train::PretrainOptions pretrain_options(const Experiment& x, const std::string& 
   po.encoder = enc;
   po.history = c.history;
   po.gmm_modes = c.gmm_modes;
+  po.image_size = x.image_size;
   po.chunk = c.chunk;
   po.proprio = c.proprio;
   po.goal_loss = c.goal_loss;

@@ -27,6 +27,7 @@ struct ExperimentConfig {
   std::string other_suite = "tabletop-spatial";  // S1's pretraining suite
   int history = 0;                               // steps of history the policy sees (0 = the preset's 10)
   int gmm_modes = 0;                             // mixture components of the action head (0 = the preset's 5)
+  int image_size = 0;  // camera images' side in pixels, as ingested and as the policy reads them (0 = the preset's)
   int chunk = train::PretrainOptions().chunk;    // actions predicted per step, executed temporally ensembled
   std::vector<std::string> proprio = train::PretrainOptions().proprio;  // the store columns of the proprio input
   double goal_loss = 0;                          // weight of pretraining's auxiliary grasp-point loss (0 = none)

@@ -39,6 +39,9 @@ TEST(Experiment, ConfigsParseWithDefaultsAndRejectMistakes) {
   EXPECT_THROW(ExperimentConfig::from_json(nlohmann::json::parse(R"({"scenes": "many"})")), Error);
   EXPECT_THROW(ExperimentConfig::from_json(nlohmann::json::parse(R"({"scenario": "S3"})")), Error);
   EXPECT_THROW(ExperimentConfig::builtin("nope"), Error);
+  test::expect_error([] { ExperimentConfig::from_json(nlohmann::json::parse(R"({"image_size": 100})")); }, "image_size",
+                     "a multiple of 8, got 100");
+  EXPECT_EQ(ExperimentConfig::from_json(nlohmann::json::parse(R"({"image_size": 96})")).image_size, 96);
 }
 
 // a value of the wrong type names its setting (and the list element) and says what it takes
@@ -94,6 +97,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"other_suite", {"tabletop-object", {}}},  // only S1 records it
       {"history", {4, {"pretrain-"}}},
       {"gmm_modes", {3, {"pretrain-"}}},
+      {"image_size", {96, {"ingest", "pretrain-"}}},
       {"chunk", {10, {"pretrain-"}}},
       {"proprio", {{"observation.state.joint", "observation.state.ee_pos"}, {"pretrain-"}}},
       {"goal_loss", {1.0, {"pretrain-"}}},
