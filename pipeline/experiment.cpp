@@ -182,15 +182,17 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
                          "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 500, "curve_scenes": 2, "epochs": 6,
                          "save_every": 3, "meta_iterations": 60, "lora_rank": 8, "scenes": 4, "eval_seeds": [0],
                          "max_steps": 150})"},
-      // the same recipe with enough training to compare the methods on closed-loop success: 6,000 frame-level
-      // steps end to end from images, then the sequence part 5 epochs on the frozen tokens; 300 steps is 3-5x
+      // the same recipe with enough training to compare the methods on closed-loop success: 200 demos a
+      // pretraining task and 10,000 frame-level steps end to end from images (the best base measured, 0.61;
+      // with 6,000 steps 200 demos gave no more than 100: docs/train.md, session 10), then the sequence part 3
+      // epochs on the frozen tokens; 300 steps is 3-5x
       // the expert's 53-90, like LIBERO's limit. Adaptation from images, the adapters also on FiLM and the
       // visual outputs, with the grasp-point loss: the frozen per-frame part does not find an object it was
       // never asked for (docs/train.md, session 7)
-      {"standard", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 50, "proprio": [
+      {"standard", R"({"encoders": ["A1"], "history": 1, "goal_loss": 1, "pretrain_demos": 200, "proprio": [
                        "observation.state.joint", "observation.state.gripper", "observation.state.ee_pos"],
-                       "demo_counts": [20], "pretrain_steps": 6000, "pretrain_batch": 64,
-                       "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 2000, "curve_scenes": 4, "epochs": 20,
+                       "demo_counts": [20], "pretrain_steps": 10000, "pretrain_batch": 64,
+                       "pretrain_window": 1, "sequence_epochs": 3, "curve_every": 2000, "curve_scenes": 4, "epochs": 20,
                        "save_every": 10, "meta_iterations": 100, "adapt_scope": "all", "adapt_goal_loss": 1,
                        "adapter_lr": 1e-3, "adapt_batch": 64, "scenes": 20, "seeds": [0, 1, 2], "eval_seeds": [0],
                        "max_steps": 300})"},
