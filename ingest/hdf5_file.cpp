@@ -175,6 +175,10 @@ void H5File::read_raw(const std::string& dataset, int64_t mem_type, void* dst, s
 
 template <typename T>
 std::vector<T> H5File::read(const std::string& dataset) const {
+  // the lock covers the type names too: H5T_NATIVE_* expand to an H5open() call, which takes libhdf5's own
+  // lock; a fork (attrs_json) while another thread held it left the child waiting on it forever (gdb: the
+  // child in H5TS_mutex_lock; H5File.AThreadReadingBesideAForkingOneNeverHangs hung about once in 300 runs)
+  Hdf5Lock lock(hdf5_mutex());
   auto dims = shape(dataset);
   size_t n = 1;
   for (auto d : dims) n *= size_t(d);
