@@ -158,8 +158,14 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   OMLA_CHECK(!c.methods.empty() && !c.encoders.empty() && !c.demo_counts.empty() && !c.seeds.empty(), "config",
              "methods, encoders, demo_counts and seeds need at least one value each");
   for (auto& m : c.methods) find_method(m, "methods");
-  OMLA_CHECK(c.image_size == 0 || (c.image_size >= 16 && c.image_size <= 1024 && c.image_size % 8 == 0), "image_size",
-             "image_size is 0 (the preset's) or 16 to 1024 pixels, a multiple of 8, got " << c.image_size);
+  OMLA_CHECK(c.image_size >= 0 && c.image_size <= 1024, "image_size",
+             "image_size is 0 (the preset's) or 1 to 1024 pixels, got " << c.image_size);
+  // each encoder's own size rule (PolicyConfig::validate), here rather than after ingest and recording
+  for (auto& e : c.encoders) {
+    auto policy = model::PolicyConfig::make(c.preset, model::parse_encoder(e));
+    if (c.image_size > 0) policy.image_size = c.image_size;
+    policy.validate();
+  }
   OMLA_CHECK(c.chunk >= 1, "chunk", "chunk is at least 1 (actions predicted per step), got " << c.chunk);
   OMLA_CHECK(c.adapt_scope == "sequence" || c.adapt_scope == "all", "adapt_scope", "adapt_scope is sequence or all");
   OMLA_CHECK(c.scenario == "default" || c.scenario == "S1" || c.scenario == "S2", "scenario",

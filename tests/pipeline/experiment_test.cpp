@@ -39,8 +39,20 @@ TEST(Experiment, ConfigsParseWithDefaultsAndRejectMistakes) {
   EXPECT_THROW(ExperimentConfig::from_json(nlohmann::json::parse(R"({"scenes": "many"})")), Error);
   EXPECT_THROW(ExperimentConfig::from_json(nlohmann::json::parse(R"({"scenario": "S3"})")), Error);
   EXPECT_THROW(ExperimentConfig::builtin("nope"), Error);
-  test::expect_error([] { ExperimentConfig::from_json(nlohmann::json::parse(R"({"image_size": 100})")); }, "image_size",
-                     "a multiple of 8, got 100");
+  // each encoder's own image-size rule, checked before anything is recorded
+  test::expect_error(
+      [] { ExperimentConfig::from_json(nlohmann::json::parse(R"({"encoders": ["A1"], "image_size": 100})")); },
+      "image_size", "A1 needs image_size >= 16 and divisible by 8, got 100");
+  test::expect_error(
+      [] { ExperimentConfig::from_json(nlohmann::json::parse(R"({"encoders": ["A0"], "image_size": 72})")); },
+      "image_size", "A0 needs image_size divisible by 2 * patch_size = 16, got 72");
+  test::expect_error([] { ExperimentConfig::from_json(nlohmann::json::parse(R"({"image_size": -8})")); }, "image_size",
+                     "got -8");
+  test::expect_error([] { ExperimentConfig::from_json(nlohmann::json::parse(R"({"encoders": ["A2"]})")); }, "encoder",
+                     "unknown encoder 'A2'");
+  EXPECT_EQ(
+      ExperimentConfig::from_json(nlohmann::json::parse(R"({"encoders": ["A0", "A1"], "image_size": 80})")).image_size,
+      80);
   EXPECT_EQ(ExperimentConfig::from_json(nlohmann::json::parse(R"({"image_size": 96})")).image_size, 96);
 }
 
