@@ -332,7 +332,9 @@ struct Experiment {
   Stages stages;
   std::string store;           // <out>/store.zarr
   int image_size = 0;          // the policy's, the store's images
-  int64_t recorded = 0;        // demos per task: held-out ones beyond the training ones keep offline checks possible
+  int64_t recorded =
+      0;  // demos per pretraining task: held-out ones beyond the training ones keep offline checks possible
+  int64_t adapt_recorded = 0;  // demos per adaptation task: the most any run adapts from
   std::vector<int> all_tasks;  // the suite's tasks
   std::vector<int64_t> pretrain_tasks, adapt_tasks;  // store task indices
   std::vector<std::string> demo_files;               // in store task order
@@ -352,7 +354,8 @@ Experiment start_experiment(const ExperimentConfig& c, bool plan) {
   }
   x.store = c.out + "/store.zarr";
   x.image_size = c.image_size > 0 ? c.image_size : model::PolicyConfig::make(c.preset).image_size;
-  x.recorded = std::max(c.pretrain_demos, *std::max_element(c.demo_counts.begin(), c.demo_counts.end()));
+  x.adapt_recorded = *std::max_element(c.demo_counts.begin(), c.demo_counts.end());
+  x.recorded = std::max(c.pretrain_demos, x.adapt_recorded);
   for (auto& t : x.suite.tasks) x.all_tasks.push_back(t.index);
   x.pretrain_tasks = pretrain_task_indices();
   x.adapt_tasks = adapt_task_indices();
@@ -371,24 +374,35 @@ std::vector<int> base_tasks(const Experiment& x) {
   return tasks;
 }
 
-void record_suite(Experiment& x, const sim::SuiteSpec& s, const std::vector<int>& tasks, const std::string& dir) {
-  for (int t : tasks) x.demo_files.push_back(dir + "/" + s.tasks[size_t(t)].name + "_demo.hdf5");
+// `adapt_tasks`: the tasks that only adaptation reads; they get the demos it needs, not the pretraining count
+// (the standard's 200 a pretraining task would add ~3 minutes of unused adaptation demos)
+void record_suite(Experiment& x, const sim::SuiteSpec& s, const std::vector<int>& tasks, const std::string& dir,
+                  const std::vector<int64_t>& adapt_tasks) {
+  std::vector<int> counts;
+  for (int t : tasks) {
+    x.demo_files.push_back(dir + "/" + s.tasks[size_t(t)].name + "_demo.hdf5");
+    const bool adapt_only = std::find(adapt_tasks.begin(), adapt_tasks.end(), int64_t(t)) != adapt_tasks.end();
+    counts.push_back(int(adapt_only ? x.adapt_recorded : x.recorded));
+  }
   sim::RecordOptions ro;
-  ro.demos = int(x.recorded);
   ro.threads = x.c.threads;
   x.demo_stages.push_back("demos-" + s.name);
-  x.stages.run(x.demo_stages.back(), {{"suite", s.name}, {"tasks", tasks}, {"record", ro.to_json()}}, {}, [&] {
-    for (int t : tasks) sim::record_task(s, t, ro, dir);
-  });
+  x.stages.run(x.demo_stages.back(),
+               {{"suite", s.name}, {"tasks", tasks}, {"demos_per_task", counts}, {"record", ro.to_json()}}, {}, [&] {
+                 for (size_t i = 0; i < tasks.size(); ++i) {
+                   ro.demos = counts[i];
+                   sim::record_task(s, tasks[i], ro, dir);
+                 }
+               });
 }
 
 // 1. demos from the simulator (one LIBERO-layout file per task)
 void record_demos(Experiment& x) {
-  record_suite(x, x.suite, x.all_tasks, x.c.out + "/demos/" + x.suite.name);
+  record_suite(x, x.suite, x.all_tasks, x.c.out + "/demos/" + x.suite.name, x.adapt_tasks);
   if (x.c.scenario == "S1") {
     const auto& other = sim::get_suite(x.c.other_suite);
     const auto first = pretrain_task_indices();
-    record_suite(x, other, std::vector<int>(first.begin(), first.end()), x.c.out + "/demos/" + other.name);
+    record_suite(x, other, std::vector<int>(first.begin(), first.end()), x.c.out + "/demos/" + other.name, {});
   }
 }
 

@@ -7,6 +7,7 @@
 #include <set>
 
 #include "core/check.h"
+#include "formats/episode_store.h"
 #include "tests/expect_error.h"
 #include "tests/scratch_dir.h"
 #include "train/options.h"
@@ -191,7 +192,7 @@ TEST(Experiment, TinyPipelineRunsEndToEndAndIsReusedWhenRunAgain) {
   test::ScratchDir scratch("experiment");
   const std::filesystem::path dir = scratch.path();
   auto c =
-      ExperimentConfig::from_json(nlohmann::json::parse(R"({"name": "tiny", "pretrain_demos": 2, "demo_counts": [2],
+      ExperimentConfig::from_json(nlohmann::json::parse(R"({"name": "tiny", "pretrain_demos": 3, "demo_counts": [2],
       "pretrain_steps": 4, "epochs": 2, "save_every": 1, "meta_iterations": 3, "lora_rank": 4, "scenes": 1, "eval_seeds": [0],
       "max_steps": 8, "methods": ["er", "lora", "omla"]})"));
   c.out = dir.string();
@@ -211,6 +212,9 @@ TEST(Experiment, TinyPipelineRunsEndToEndAndIsReusedWhenRunAgain) {
     EXPECT_FALSE(m["evaluations"].empty());
   }
   EXPECT_NE(first.table.find("OMLA FWT"), std::string::npos);
+  // pretraining tasks get pretrain_demos, the adaptation tasks only the demos adaptation reads
+  auto store = formats::EpisodeStore::open(dir.string() + "/store.zarr");
+  for (int64_t t = 0; t < 10; ++t) EXPECT_EQ(store->episodes_of_task(t).size(), t < 5 ? 3u : 2u) << "task " << t + 1;
   // the base was evaluated on its five pretraining tasks, and the report says how to read the table
   auto base_eval = nlohmann::json::parse(read_text_file(dir.string() + "/base_A0_eval.json"));
   EXPECT_EQ(base_eval["tasks"].size(), 5u);
