@@ -181,8 +181,10 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
       // (history 1: with 10 steps it copies the last motion); docs/train.md, "Recipes tried". It adapts from
       // the cache: adapting from images (standard) learned nothing more on this weaker base and took 2-3 more
       // minutes (docs/train.md, session 7). Both built-ins predict chunks of 5 actions (the `chunk` default; session 8)
-      // and read the gripper's position beside its joints (session 9: the action points from it to the target)
-      {"quickstart", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 20, "proprio": [
+      // and read the gripper's position beside its joints (session 9: the action points from it to the target).
+      // 100 demos a pretraining task: at 1,500 steps the base gains from scenes, not steps (20 demos 0.18, 50
+      // 0.30, 100 0.40, 200 0.41; 20 demos at 3,000 steps 0.16: docs/train.md, session 11); ~1 more minute
+      {"quickstart", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 100, "proprio": [
                          "observation.state.joint", "observation.state.gripper", "observation.state.ee_pos"],
                          "demo_counts": [10], "pretrain_steps": 1500, "pretrain_batch": 64,
                          "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 500, "curve_scenes": 2, "epochs": 6,
