@@ -23,6 +23,7 @@
 #include "ingest/libero_ingest.h"
 #include "model/policy.h"
 #include "sim/recorder.h"
+#include "sim/suite.h"
 #include "train/train.h"
 
 namespace omla::pipeline {
@@ -158,6 +159,12 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   OMLA_CHECK(!c.methods.empty() && !c.encoders.empty() && !c.demo_counts.empty() && !c.seeds.empty(), "config",
              "methods, encoders, demo_counts and seeds need at least one value each");
   for (auto& m : c.methods) find_method(m, "methods");
+  for (auto* suite : {&c.suite, &c.other_suite}) {
+    const auto names = sim::suite_names();
+    OMLA_CHECK(std::find(names.begin(), names.end(), *suite) != names.end(),
+               suite == &c.suite ? "suite" : "other_suite",
+               "unknown suite '" << *suite << "'; known suites: tabletop-object, tabletop-spatial");
+  }
   OMLA_CHECK(c.image_size >= 0 && c.image_size <= 1024, "image_size",
              "image_size is 0 (the preset's) or 1 to 1024 pixels, got " << c.image_size);
   // each encoder's own size rule (PolicyConfig::validate), here rather than after ingest and recording
@@ -171,6 +178,22 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   OMLA_CHECK(c.scenario == "default" || c.scenario == "S1" || c.scenario == "S2", "scenario",
              "scenario is default, S1 or S2");
   return c;
+}
+
+ExperimentConfig ExperimentConfig::with(const nlohmann::json& settings) const {
+  OMLA_CHECK(settings.is_object(), "config", "settings to change are an object of settings");
+  // from_json names an unknown key or a value of the wrong type
+  nlohmann::json merged = to_json();
+  for (auto it = settings.begin(); it != settings.end(); ++it) merged[it.key()] = it.value();
+  return from_json(merged);
+}
+
+nlohmann::json ExperimentConfig::setting_from_text(const std::string& text) {
+  const auto eq = text.find('=');
+  OMLA_CHECK(eq != std::string::npos && eq > 0, text, "a setting to change is key=value (e.g. suite=tabletop-spatial)");
+  const std::string value = text.substr(eq + 1);
+  auto v = nlohmann::json::parse(value, nullptr, false);
+  return {{text.substr(0, eq), v.is_discarded() ? nlohmann::json(value) : v}};
 }
 
 ExperimentConfig ExperimentConfig::builtin(const std::string& name) {

@@ -58,6 +58,11 @@ struct ExperimentConfig {
 
   nlohmann::json to_json() const;
   static ExperimentConfig from_json(const nlohmann::json& j);  // missing keys keep the defaults
+  // These settings with `settings`' keys replaced (checked as from_json checks a file).
+  ExperimentConfig with(const nlohmann::json& settings) const;
+  // "key=value" (`omla experiment --set`) as {key: value}: the value read as JSON (3, 1e-3, [1, 2], true), else
+  // as a string (suite=tabletop-spatial).
+  static nlohmann::json setting_from_text(const std::string& key_equals_value);
   // Built-in configurations: "quickstart" (small, minutes), "standard" (small, about an hour on 2 cores)
   // and "paper" (the paper's protocol on our suite).
   static ExperimentConfig builtin(const std::string& name);

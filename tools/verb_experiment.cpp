@@ -51,11 +51,16 @@ OMLA_VERB(experiment, 80) {
     std::string config = "quickstart";
     std::string out;
     bool print_config = false;
+    std::vector<std::string> set;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("config", a->config,
                   "a built-in experiment (quickstart, standard, paper) or a TOML/JSON file of settings");
   cmd->add_option("--out", a->out, "output folder (default: the config's, out/<name>)");
+  cmd->add_option("--set", a->set,
+                  "change settings: key=value ... (suite=tabletop-spatial pretrain_steps=3000 seeds=[0,1]); give --out "
+                  "too to keep the unchanged run's results")
+      ->take_all();
   cmd->add_flag("--print-config", a->print_config, "print the resolved settings as JSON and exit");
   cmd->callback([a] {
     omla::pipeline::ExperimentConfig c;
@@ -67,6 +72,9 @@ OMLA_VERB(experiment, 80) {
     } else {
       c = omla::pipeline::ExperimentConfig::builtin(a->config);
     }
+    nlohmann::json changes = nlohmann::json::object();
+    for (auto& kv : a->set) changes.update(omla::pipeline::ExperimentConfig::setting_from_text(kv));
+    if (!changes.empty()) c = c.with(changes);
     if (!a->out.empty()) c.out = a->out;
     if (a->print_config) {
       std::cout << c.to_json().dump(2) << "\n";

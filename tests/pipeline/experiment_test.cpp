@@ -58,6 +58,32 @@ TEST(Experiment, ConfigsParseWithDefaultsAndRejectMistakes) {
 }
 
 // a value of the wrong type names its setting (and the list element) and says what it takes
+TEST(Experiment, SettingsChangeFromTheCommandLineAndAreCheckedLikeAFile) {
+  auto q = ExperimentConfig::builtin("quickstart");
+  auto changes = ExperimentConfig::setting_from_text("suite=tabletop-spatial");
+  changes.update(ExperimentConfig::setting_from_text("pretrain_steps=3000"));
+  changes.update(ExperimentConfig::setting_from_text("seeds=[0, 1]"));
+  changes.update(ExperimentConfig::setting_from_text("adapter_lr=1e-3"));
+  auto c = q.with(changes);
+  EXPECT_EQ(c.suite, "tabletop-spatial");
+  EXPECT_EQ(c.pretrain_steps, 3000);
+  EXPECT_EQ(c.seeds, (std::vector<uint64_t>{0, 1}));
+  EXPECT_DOUBLE_EQ(c.adapter_lr, 1e-3);
+  // the rest stays the built-in's
+  EXPECT_EQ(c.pretrain_demos, q.pretrain_demos);
+  EXPECT_EQ(c.name, "quickstart");
+  EXPECT_EQ(c.out, q.out);
+  test::expect_error([] { ExperimentConfig::setting_from_text("pretrain_steps"); }, "pretrain_steps", "key=value");
+  test::expect_error([] { ExperimentConfig::setting_from_text("=3"); }, "=3", "key=value");
+  test::expect_error([&] { q.with(ExperimentConfig::setting_from_text("pretrain_step=3")); }, "pretrain_step",
+                     "unknown experiment setting");
+  test::expect_error([&] { q.with(ExperimentConfig::setting_from_text("pretrain_steps=many")); }, "pretrain_steps");
+  test::expect_error([&] { q.with(ExperimentConfig::setting_from_text("image_size=100")); }, "image_size",
+                     "divisible by 8");
+  test::expect_error([&] { q.with(ExperimentConfig::setting_from_text("suite=tabletop-spatail")); }, "suite",
+                     "unknown suite 'tabletop-spatail'");
+}
+
 TEST(Experiment, AWrongTypeNamesTheSettingAndWhatItTakes) {
   auto parse = [](const char* text) { return ExperimentConfig::from_json(nlohmann::json::parse(text)); };
   test::expect_error([&] { parse(R"({"chunk": "five"})"); }, "chunk", "expected a whole number, got \"five\"");
