@@ -159,12 +159,8 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   OMLA_CHECK(!c.methods.empty() && !c.encoders.empty() && !c.demo_counts.empty() && !c.seeds.empty(), "config",
              "methods, encoders, demo_counts and seeds need at least one value each");
   for (auto& m : c.methods) find_method(m, "methods");
-  for (auto* suite : {&c.suite, &c.other_suite}) {
-    const auto names = sim::suite_names();
-    OMLA_CHECK(std::find(names.begin(), names.end(), *suite) != names.end(),
-               suite == &c.suite ? "suite" : "other_suite",
-               "unknown suite '" << *suite << "'; known suites: tabletop-object, tabletop-spatial");
-  }
+  sim::get_suite(c.suite, "suite");
+  sim::get_suite(c.other_suite, "other_suite");
   OMLA_CHECK(c.image_size >= 0 && c.image_size <= 1024, "image_size",
              "image_size is 0 (the preset's) or 1 to 1024 pixels, got " << c.image_size);
   // each encoder's own size rule (PolicyConfig::validate), here rather than after ingest and recording
@@ -357,8 +353,7 @@ struct Experiment {
   Stages stages;
   std::string store;           // <out>/store.zarr
   int image_size = 0;          // the policy's, the store's images
-  int64_t recorded =
-      0;  // demos per pretraining task: held-out ones beyond the training ones keep offline checks possible
+  int64_t recorded = 0;        // demos per pretraining task (held-out ones beyond pretrain_demos allow offline checks)
   int64_t adapt_recorded = 0;  // demos per adaptation task: the most any run adapts from
   std::vector<int> all_tasks;  // the suite's tasks
   std::vector<int64_t> pretrain_tasks, adapt_tasks;  // store task indices
@@ -400,7 +395,7 @@ std::vector<int> base_tasks(const Experiment& x) {
 }
 
 // `adapt_tasks`: the tasks that only adaptation reads; they get the demos it needs, not the pretraining count
-// (the standard's 200 a pretraining task would add ~3 minutes of unused adaptation demos)
+// (the standard's 200 a pretraining task would add ~2 minutes of unused adaptation demos)
 void record_suite(Experiment& x, const sim::SuiteSpec& s, const std::vector<int>& tasks, const std::string& dir,
                   const std::vector<int64_t>& adapt_tasks) {
   std::vector<int> counts;

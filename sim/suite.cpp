@@ -122,12 +122,13 @@ bool lies_between(const Pose2& p, const Pose2& a, const Pose2& b) {
 
 }  // namespace
 
-const SuiteSpec& get_suite(const std::string& name) {
+const SuiteSpec& get_suite(const std::string& name, const std::string& subject) {
   static const SuiteSpec object_suite = make_object_suite();
   static const SuiteSpec spatial_suite = make_spatial_suite();
   if (name == object_suite.name) return object_suite;
   if (name == spatial_suite.name) return spatial_suite;
-  OMLA_FAIL("--suite", "unknown suite '" << name << "'; known suites: tabletop-object, tabletop-spatial");
+  OMLA_FAIL(subject,
+            "unknown suite '" << name << "'; known suites: " << object_suite.name << ", " << spatial_suite.name);
 }
 
 std::vector<std::string> suite_names() { return {"tabletop-object", "tabletop-spatial"}; }

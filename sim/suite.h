@@ -43,8 +43,9 @@ struct SuiteSpec {
       kPretrainTaskCount;  // tasks [0, pretrain_tasks) pretrain, the rest are adaptation tasks (core/task_split.h)
 };
 
-// The suites by name; throws omla::Error listing the known names for an unknown one.
-const SuiteSpec& get_suite(const std::string& name);
+// The suites by name; throws omla::Error naming `subject` (the flag or setting) and the known names for an
+// unknown one.
+const SuiteSpec& get_suite(const std::string& name, const std::string& subject = "--suite");
 std::vector<std::string> suite_names();
 
 // A task by its name, its instruction, or its 1-based number ("3"); throws on an unknown one.
