@@ -429,7 +429,7 @@ int64_t EpisodeWriter::append(const EpisodeData& ep) {
   }
   for (auto& f : spec_.features) OMLA_CHECK(ep.columns().count(f.key) == 1, f.key, where << ": column is missing");
 
-  // columns are independent: their chunks are encoded and written in parallel, largest first
+  // columns are independent: their partly filled chunks are completed in parallel, largest first
   struct Job {
     Column* column;
     const void* data;
@@ -467,8 +467,19 @@ int64_t EpisodeWriter::append(const EpisodeData& ep) {
   std::stable_sort(jobs.begin(), jobs.end(), [](const Job& a, const Job& b) {
     return a.rows * int64_t(a.column->rows.row_bytes()) > b.rows * int64_t(b.column->rows.row_bytes());
   });
-  parallel_for(0, int64_t(jobs.size()), threads_,
-               [&](int64_t i) { jobs[size_t(i)].column->rows.append(jobs[size_t(i)].data, jobs[size_t(i)].rows); });
+  // then every whole chunk of every column is one piece of work: two image columns of unequal compressibility
+  // would otherwise leave a core idle while the slower one finishes
+  std::vector<int64_t> whole(jobs.size());
+  parallel_for(0, int64_t(jobs.size()), threads_, [&](int64_t i) {
+    whole[size_t(i)] = jobs[size_t(i)].column->rows.begin_append(jobs[size_t(i)].data, jobs[size_t(i)].rows);
+  });
+  std::vector<std::pair<size_t, int64_t>> pieces;  // (job, whole chunk)
+  for (size_t i = 0; i < jobs.size(); ++i)
+    for (int64_t k = 0; k < whole[i]; ++k) pieces.emplace_back(i, k);
+  parallel_for(0, int64_t(pieces.size()), threads_, [&](int64_t p) {
+    jobs[pieces[size_t(p)].first].column->rows.write_whole_chunk(pieces[size_t(p)].second);
+  });
+  for (auto& j : jobs) j.column->rows.end_append();
 
   int64_t end = (e > 0 ? episode_ends_.back() : 0) + T;
   episode_ends_.push_back(end);

@@ -29,20 +29,22 @@ RowAppender::RowAppender(ZarrArray array, int64_t committed_rows) : array_(std::
   load_tail();
 }
 
-std::vector<int64_t> RowAppender::tail_index_vec() const {
+std::vector<int64_t> RowAppender::chunk_index_vec(int64_t chunk) const {
   std::vector<int64_t> idx(array_.meta().ndim(), 0);
-  idx[0] = tail_index_;
+  idx[0] = chunk;
   return idx;
 }
 
 void RowAppender::load_tail() {
   tail_index_ = rows_ / chunk_rows_;
   tail_.assign(array_.meta().chunk_bytes(), 0);
-  if (rows_ % chunk_rows_ != 0) array_.read_chunk(tail_index_vec(), tail_.data());
+  if (rows_ % chunk_rows_ != 0) array_.read_chunk(chunk_index_vec(tail_index_), tail_.data());
   else array_.meta().fill(tail_.data(), size_t(array_.meta().chunk_elements()));
   // a partly filled chunk is written again at the next publish, so its record is that write's
   dirty_ = rows_ % chunk_rows_ != 0;
   if (manifest_) records_.resize(size_t(tail_index_));
+  pending_ = nullptr;
+  pending_chunks_ = pending_rest_ = 0;
 }
 
 void RowAppender::write_tail() {
@@ -55,27 +57,24 @@ void RowAppender::write_tail() {
 }
 
 void RowAppender::write_chunk_at_tail(const void* chunk) {
-  ChunkRecord r = array_.write_chunk(tail_index_vec(), chunk, false);
+  ChunkRecord r = array_.write_chunk(chunk_index_vec(tail_index_), chunk, false);
   if (!manifest_) return;
   if (records_.size() <= size_t(tail_index_)) records_.resize(size_t(tail_index_) + 1);
   records_[size_t(tail_index_)] = r;
 }
 
 void RowAppender::append(const void* rows, int64_t n) {
+  const int64_t whole = begin_append(rows, n);
+  for (int64_t i = 0; i < whole; ++i) write_whole_chunk(i);
+  end_append();
+}
+
+int64_t RowAppender::begin_append(const void* rows, int64_t n) {
+  OMLA_CHECK(pending_ == nullptr, array_.dir(), "internal: begin_append before the last end_append");
   const uint8_t* src = static_cast<const uint8_t*>(rows);
-  while (n > 0) {
-    int64_t offset = rows_ - tail_index_ * chunk_rows_;
-    if (offset == 0 && n >= chunk_rows_) {
-      // a whole chunk of input is encoded from where it lies, without a copy into the tail
-      write_chunk_at_tail(src);
-      ++tail_index_;
-      rows_ += chunk_rows_;
-      src += size_t(chunk_rows_) * row_bytes_;
-      n -= chunk_rows_;
-      dirty_ = false;
-      continue;
-    }
-    int64_t take = std::min(n, chunk_rows_ - offset);
+  const int64_t offset = rows_ - tail_index_ * chunk_rows_;
+  if (offset > 0 && n > 0) {
+    const int64_t take = std::min(n, chunk_rows_ - offset);
     std::memcpy(tail_.data() + size_t(offset) * row_bytes_, src, size_t(take) * row_bytes_);
     rows_ += take;
     src += size_t(take) * row_bytes_;
@@ -87,6 +86,38 @@ void RowAppender::append(const void* rows, int64_t n) {
       dirty_ = false;
     }
   }
+  // the tail is empty now unless every row went into it (n = 0)
+  pending_ = src;
+  pending_chunks_ = n / chunk_rows_;
+  pending_rest_ = n % chunk_rows_;
+  // each whole chunk's record has its own place before the threads write them
+  if (manifest_ && records_.size() < size_t(tail_index_ + pending_chunks_))
+    records_.resize(size_t(tail_index_ + pending_chunks_));
+  return pending_chunks_;
+}
+
+void RowAppender::write_whole_chunk(int64_t i) {
+  OMLA_CHECK(pending_ != nullptr && i >= 0 && i < pending_chunks_, array_.dir(),
+             "internal: whole chunk " << i << " of " << pending_chunks_ << " outside begin_append/end_append");
+  // a whole chunk of input is encoded from where it lies, without a copy into the tail
+  const int64_t chunk = tail_index_ + i;
+  ChunkRecord r = array_.write_chunk(chunk_index_vec(chunk), pending_ + size_t(i * chunk_rows_) * row_bytes_, false);
+  if (manifest_) records_[size_t(chunk)] = r;
+}
+
+void RowAppender::end_append() {
+  OMLA_CHECK(pending_ != nullptr, array_.dir(), "internal: end_append without begin_append");
+  tail_index_ += pending_chunks_;
+  rows_ += pending_chunks_ * chunk_rows_;
+  if (pending_chunks_ > 0) dirty_ = false;
+  if (pending_rest_ > 0) {
+    std::memcpy(tail_.data(), pending_ + size_t(pending_chunks_ * chunk_rows_) * row_bytes_,
+                size_t(pending_rest_) * row_bytes_);
+    rows_ += pending_rest_;
+    dirty_ = true;
+  }
+  pending_ = nullptr;
+  pending_chunks_ = pending_rest_ = 0;
 }
 
 void RowAppender::flush_chunks() {

@@ -23,6 +23,14 @@ class RowAppender {
 
   // Appends n rows (n * row_bytes() bytes); full chunks are written as they fill (no fsync).
   void append(const void* rows, int64_t n);
+  // append() in three steps, so that a caller can encode the whole chunks of several arrays on all cores:
+  // begin_append fills the partly filled chunk (writing it when it fills) and returns how many whole chunks
+  // of the rest it will write from where they lie (the rows must stay valid until end_append);
+  // write_whole_chunk(i), i < that count, writes the i-th (thread-safe for distinct i); end_append keeps the
+  // rows left over as the new partly filled chunk.
+  int64_t begin_append(const void* rows, int64_t n);
+  void write_whole_chunk(int64_t i);
+  void end_append();
   // Writes the partly filled last chunk (no fsync).
   void flush_chunks();
   // Writes the chunk manifest of rows() (flushing the last chunk first) and sets the .zarray shape to it
@@ -44,12 +52,15 @@ class RowAppender {
   void write_tail();
   // Encodes and writes `chunk` (chunk_bytes) as chunk tail_index_ and records it in the manifest.
   void write_chunk_at_tail(const void* chunk);
-  std::vector<int64_t> tail_index_vec() const;
+  std::vector<int64_t> chunk_index_vec(int64_t chunk) const;
 
   ZarrArray array_;
   size_t row_bytes_ = 0;    // bytes per first-axis row
   int64_t chunk_rows_ = 1;  // rows per chunk
   int64_t rows_ = 0;
+  // begin_append's whole chunks, written by write_whole_chunk: where they lie, how many, rows left over
+  const uint8_t* pending_ = nullptr;
+  int64_t pending_chunks_ = 0, pending_rest_ = 0;
   int64_t committed_ = 0;
   int64_t tail_index_ = 0;     // chunk holding row rows_
   std::vector<uint8_t> tail_;  // (chunk_rows, row) contents of chunk tail_index_

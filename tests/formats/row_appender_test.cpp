@@ -71,6 +71,35 @@ TEST(RowAppender, RowsBecomeVisibleOnlyAtPublishAcrossChunkBoundaries) {
   EXPECT_EQ(m->tail_crc, crc32_of(rows_from(8, 1).data(), 12));
 }
 
+TEST(RowAppender, WholeChunksWrittenInAnyOrderGiveTheSameArrayAsAppend) {
+  // the writer's three steps (begin, each whole chunk on any thread, end) against append, with a partly
+  // filled chunk before and rows left over after: the same chunk files, manifest and rows
+  ScratchDir dir("appender_steps");
+  RowAppender one(empty_rows(dir.path("one")), 0), steps(empty_rows(dir.path("steps")), 0);
+  one.append(rows_from(0, 3).data(), 3);
+  steps.append(rows_from(0, 3).data(), 3);
+  auto more = rows_from(3, 14);  // 1 fills the chunk, then 3 whole chunks, then 1 left over
+  one.append(more.data(), 14);
+  EXPECT_EQ(steps.begin_append(more.data(), 14), 3);
+  EXPECT_EQ(steps.rows(), 4);  // the whole chunks count once they are all written
+  for (int64_t i : {2, 0, 1}) steps.write_whole_chunk(i);
+  expect_error([&] { steps.write_whole_chunk(3); }, "steps", "whole chunk 3 of 3");
+  steps.end_append();
+  EXPECT_EQ(steps.rows(), 17);
+  expect_error([&] { steps.end_append(); }, "steps", "end_append without begin_append");
+  // fewer rows than the partly filled chunk lacks: no whole chunk, all into the tail
+  EXPECT_EQ(steps.begin_append(rows_from(17, 2).data(), 2), 0);
+  steps.end_append();
+  one.append(rows_from(17, 2).data(), 2);
+  one.publish(false);
+  steps.publish(false);
+  EXPECT_EQ(read_back(dir.path("steps")), rows_from(0, 19));
+  for (const auto& f : std::filesystem::directory_iterator(dir.path("one"))) {
+    const auto name = f.path().filename().string();
+    EXPECT_EQ(read_text_file(f.path().string()), read_text_file(dir.path("steps") + "/" + name)) << name;
+  }
+}
+
 TEST(RowAppender, AReopenedArrayGoesOnAfterItsCommittedRows) {
   ScratchDir dir("appender_reopen");
   {
