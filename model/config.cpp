@@ -154,6 +154,8 @@ void PolicyConfig::validate() const {
                "A0 needs image_size divisible by 2 * patch_size = " << 2 * patch_size << ", got " << image_size);
   } else {
     positive(resnet_width, "resnet_width");
+    OMLA_CHECK(resnet_stride == 1 || resnet_stride == 2 || resnet_stride == 4, "resnet_stride",
+               "resnet_stride is 1, 2 or 4 (the stem's downsampling), got " << resnet_stride);
     OMLA_CHECK(image_size >= 16 && image_size % 8 == 0, "image_size",
                "A1 needs image_size >= 16 and divisible by 8, got " << image_size);
   }
@@ -169,13 +171,18 @@ int PolicyConfig::step_tokens() const { return 2 + frame_tokens(); }
 int PolicyConfig::visual_dim() const { return image_tokens() * embed; }
 int PolicyConfig::head_dim() const { return chunk * action_dim; }
 
-#define OMLA_CONFIG_FIELDS(X)                                                                                   \
-  X(image_size)                                                                                                 \
-  X(cameras) X(proprio_dim) X(action_dim) X(text_dim) X(embed) X(history) X(temporal_layers) X(temporal_heads)  \
-      X(temporal_head_dim) X(temporal_mlp) X(dropout) X(proprio_hidden) X(patch_stem_channels) X(patch_size)    \
-          X(spatial_embed) X(spatial_layers) X(spatial_heads) X(spatial_head_dim) X(spatial_mlp) X(text_film)   \
-              X(goal_head) X(resnet_film) X(resnet_width) X(gmm_modes) X(head_hidden) X(head_layers) X(min_std) \
-                  X(chunk) X(chunk_decay)
+#define OMLA_CONFIG_FIELDS(X)                                                                                      \
+  X(image_size)                                                                                                    \
+  X(cameras)                                                                                                       \
+  X(proprio_dim)                                                                                                   \
+  X(action_dim)                                                                                                    \
+  X(text_dim)                                                                                                      \
+  X(embed)                                                                                                         \
+  X(history)                                                                                                       \
+  X(temporal_layers) X(temporal_heads) X(temporal_head_dim) X(temporal_mlp) X(dropout) X(proprio_hidden)           \
+      X(patch_stem_channels) X(patch_size) X(spatial_embed) X(spatial_layers) X(spatial_heads) X(spatial_head_dim) \
+          X(spatial_mlp) X(text_film) X(goal_head) X(resnet_film) X(resnet_width) X(resnet_stride) X(gmm_modes)    \
+              X(head_hidden) X(head_layers) X(min_std) X(chunk) X(chunk_decay)
 
 nlohmann::json PolicyConfig::to_json() const {
   nlohmann::json j;

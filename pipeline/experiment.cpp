@@ -49,6 +49,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"proprio", proprio},
           {"goal_loss", goal_loss},
           {"text_film", text_film},
+          {"resnet_stride", resnet_stride},
           {"pretrain_demos", pretrain_demos},
           {"pretrain_steps", pretrain_steps},
           {"pretrain_lr", pretrain_lr},
@@ -131,6 +132,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.proprio = merged["proprio"].get<std::vector<std::string>>();
     c.goal_loss = merged["goal_loss"];
     c.text_film = merged["text_film"];
+    c.resnet_stride = merged["resnet_stride"];
     c.pretrain_demos = merged["pretrain_demos"];
     c.pretrain_steps = merged["pretrain_steps"];
     c.pretrain_lr = merged["pretrain_lr"];
@@ -167,6 +169,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   for (auto& e : c.encoders) {
     auto policy = model::PolicyConfig::make(c.preset, model::parse_encoder(e));
     if (c.image_size > 0) policy.image_size = c.image_size;
+    policy.resnet_stride = c.resnet_stride;
     policy.validate();
   }
   OMLA_CHECK(c.chunk >= 1, "chunk", "chunk is at least 1 (actions predicted per step), got " << c.chunk);
@@ -449,6 +452,7 @@ train::PretrainOptions pretrain_options(const Experiment& x, const std::string& 
   po.proprio = c.proprio;
   po.goal_loss = c.goal_loss;
   po.text_film = c.text_film;
+  po.resnet_stride = c.resnet_stride;
   po.tasks = x.pretrain_tasks;
   po.demos = c.pretrain_demos;
   po.steps = c.pretrain_steps;

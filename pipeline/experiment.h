@@ -32,6 +32,7 @@ struct ExperimentConfig {
   std::vector<std::string> proprio = train::PretrainOptions().proprio;  // the store columns of the proprio input
   double goal_loss = 0;                          // weight of pretraining's auxiliary grasp-point loss (0 = none)
   bool text_film = false;                        // A0: FiLM of the patch tokens by the task
+  int resnet_stride = 4;                         // A1: the stem's downsampling, 1, 2 or 4 (PolicyConfig)
   int64_t pretrain_demos = 20;                   // demos per pretraining task
   int64_t pretrain_steps = 1500;                 // phase 1: end to end from images
   double pretrain_lr = 1e-3;                     // AdamW, cosine to a tenth

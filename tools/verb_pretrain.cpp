@@ -29,6 +29,9 @@ OMLA_VERB(pretrain, 60) {
   omla::cli::add_bool_flag(
       cmd, "resnet-film", o->resnet_film,
       "A1: FiLM of the ResNet blocks by the task (--no-resnet-film: task-agnostic visual features)");
+  cmd->add_option("--resnet-stride", o->resnet_stride,
+                  "A1: the stem's downsampling: 4 = conv stride 2 + max-pool (ResNet's), 2 = no pool, 1 = stride 1")
+      ->check(CLI::IsMember({1, 2, 4}));
   cmd->add_option("--history", o->history, "steps of history the policy sees (0 = the preset's)")
       ->check(omla::cli::AtLeast(0));
   cmd->add_option("--goal-loss", o->goal_loss,

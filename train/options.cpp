@@ -27,6 +27,7 @@ nlohmann::json PretrainOptions::to_json() const {
           {"encoder", encoder},
           {"text_film", text_film},
           {"resnet_film", resnet_film},
+          {"resnet_stride", resnet_stride},
           {"history", history},
           {"gmm_modes", gmm_modes},
           {"image_size", image_size},

@@ -37,6 +37,12 @@ TEST(Config, JsonRoundTripAndValidation) {
   EXPECT_EQ(PolicyConfig::from_json(old).proprio_keys, default_proprio_keys());
   old["proprio_keys"] = nlohmann::json::array();
   expect_error([&] { PolicyConfig::from_json(old); }, "proprio_keys", "at least one proprio column");
+  // the A1 stem's downsampling: 1, 2 or 4; a checkpoint from before it was recorded has ResNet's 4
+  old = c.to_json();
+  old.erase("resnet_stride");
+  EXPECT_EQ(PolicyConfig::from_json(old).resnet_stride, 4);
+  old["resnet_stride"] = 3;
+  expect_error([&] { PolicyConfig::from_json(old); }, "resnet_stride", "1, 2 or 4");
   auto l = LoraOptions::from_json(LoraOptions().rank(8).alpha(16).targets({"q", "k"}).to_json());
   EXPECT_EQ(l.rank(), 8);
   EXPECT_EQ(l.targets().size(), 2u);

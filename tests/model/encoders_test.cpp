@@ -80,5 +80,33 @@ TEST(Encoders, FilmMakesTheVisualFeaturesDependOnTheTask) {
   }
 }
 
+TEST(Encoders, TheStemStrideKeepsTheWeightsAndChangesWhatTheyCompute) {
+  // the stride changes no parameter (a stride-4 encoder's weights load into a stride-2 or 1 one), only the grid
+  // the blocks and the keypoints run on: 16 x 16 (4), 32 x 32 (2), 64 x 64 (1) at 64 px before layer2
+  auto c = PolicyConfig::make("small", Encoder::A1);
+  torch::manual_seed(4);
+  ResNetFilmEncoder coarse(c);
+  coarse->eval();
+  auto image = torch::rand({2, 3, c.image_size, c.image_size});
+  auto task = torch::randn({2, c.text_dim});
+  auto reference = coarse->forward(image, task);
+  for (int stride : {1, 2}) {
+    c.resnet_stride = stride;
+    ResNetFilmEncoder fine(c);
+    fine->eval();
+    auto from = coarse->named_parameters();
+    auto to = fine->named_parameters();
+    ASSERT_EQ(from.size(), to.size());
+    {
+      torch::NoGradGuard ng;
+      for (const auto& p : from) to[p.key()].copy_(p.value());
+      for (const auto& b : coarse->named_buffers()) fine->named_buffers()[b.key()].copy_(b.value());
+    }
+    auto out = fine->forward(image, task);
+    ASSERT_EQ(out.sizes(), reference.sizes()) << "stride " << stride;
+    EXPECT_FALSE(torch::allclose(out, reference, 1e-4, 1e-4)) << "stride " << stride << " computes as stride 4";
+  }
+}
+
 }  // namespace
 }  // namespace omla::model

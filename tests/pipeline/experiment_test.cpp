@@ -82,6 +82,10 @@ TEST(Experiment, SettingsChangeFromTheCommandLineAndAreCheckedLikeAFile) {
                      "divisible by 8");
   test::expect_error([&] { q.with(ExperimentConfig::setting_from_text("suite=tabletop-spatail")); }, "suite",
                      "unknown suite 'tabletop-spatail'");
+  // the A1 stem's downsampling is a setting, checked by the policy's rule when the config is read
+  EXPECT_EQ(q.with(ExperimentConfig::setting_from_text("resnet_stride=2")).resnet_stride, 2);
+  test::expect_error([&] { q.with(ExperimentConfig::setting_from_text("resnet_stride=3")); }, "resnet_stride",
+                     "1, 2 or 4");
 }
 
 TEST(Experiment, AWrongTypeNamesTheSettingAndWhatItTakes) {
