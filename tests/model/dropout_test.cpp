@@ -1,8 +1,12 @@
-// model::dropout: the keep rate, the scale, the masks a torch seed gives, gradients, shapes and errors.
+// model::dropout: the keep rate, the scale, the masks a torch seed gives (by their definition on every CPU path),
+// gradients, shapes and errors.
 #include "model/dropout.h"
 
+#include <ATen/CPUGeneratorImpl.h>
 #include <gtest/gtest.h>
 #include <torch/torch.h>
+
+#include <cmath>
 
 #include "core/check.h"
 
@@ -37,6 +41,31 @@ TEST(Dropout, ATorchSeedGivesTheSameMasks) {
   EXPECT_FALSE(torch::equal(a1, a2));  // each call draws a new key
   torch::manual_seed(8);
   EXPECT_FALSE(torch::equal(model::dropout(x, 0.1, true), a1));
+}
+
+TEST(Dropout, MasksAreTheDefinitionsOnEveryCpuPath) {
+  // element i keeps when the i-th 32-bit half of splitmix64(key + i / 2) >= p * 2^32, the key one random64()
+  // of torch's generator: written out here, against the vectorised path this CPU runs (odd sizes: the tails)
+  auto splitmix64 = [](uint64_t z) {
+    z += 0x9e3779b97f4a7c15ULL;
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+  };
+  for (int64_t n : {1, 15, 16, 17, 33, 1001}) {
+    for (auto dtype : {torch::kFloat, torch::kDouble}) {
+      torch::manual_seed(11);
+      const uint64_t key = at::detail::getDefaultCPUGenerator().get<at::CPUGeneratorImpl>()->random64();
+      torch::manual_seed(11);
+      auto y = model::dropout(torch::ones({n}, dtype), 0.3, true);
+      const auto threshold = uint32_t(std::ldexp(0.3, 32));
+      for (int64_t i = 0; i < n; ++i) {
+        const uint64_t r = splitmix64(key + uint64_t(i / 2));
+        const bool keep = uint32_t(i % 2 == 0 ? r : r >> 32) >= threshold;
+        ASSERT_EQ(y[i].item<double>() != 0, keep) << "n " << n << ", element " << i;
+      }
+    }
+  }
 }
 
 TEST(Dropout, OffOrZeroReturnsTheInputItself) {
