@@ -29,6 +29,15 @@ struct SimFlags {
   std::string bag_dir;
 };
 
+// the expert's noise: more of it makes demos that wander further from the ideal path and back (recoveries)
+void add_expert_flags(CLI::App* cmd, sim::ExpertOptions& expert) {
+  cmd->add_option("--action-noise", expert.action_noise,
+                  "uniform +- noise added to the expert's translation and yaw actions (of their range 1)")
+      ->check(CLI::Range(0.0, 1.0));
+  cmd->add_option("--waypoint-noise", expert.waypoint_noise, "uniform +- noise on grasp and release points (m)")
+      ->check(CLI::Range(0.0, 0.02));
+}
+
 void add_env_flags(CLI::App* cmd, sim::EnvOptions& env) {
   cmd->add_option("--width", env.width, "image width of both cameras (pixels)");
   cmd->add_option("--height", env.height, "image height of both cameras (pixels)");
@@ -74,6 +83,7 @@ OMLA_VERB(sim, 30) {
                            "also store agentview_depth and eye_in_hand_depth (metres)");
   rec->add_option("--bag", flags->bag_dir,
                   "also export each demo as a RealSense-layout .bag + robot-log .csv here (implies --depth)");
+  add_expert_flags(rec, flags->record.expert);
   add_env_flags(rec, flags->record.env);
   rec->callback([flags, rec] {
     const auto& suite = sim::get_suite(flags->suite);
@@ -137,6 +147,7 @@ OMLA_VERB(sim, 30) {
   roll->add_option("--episodes", flags->episodes, "evaluation episodes per task (eval seeds 0..n-1)");
   roll->add_option("--threads", flags->record.threads, "worker threads, one env each (0 = all cores)")
       ->check(omla::cli::Between(0, 256));
+  add_expert_flags(roll, flags->record.expert);
   add_env_flags(roll, flags->record.env);
   roll->callback([flags, roll] {
     const auto& suite = sim::get_suite(flags->suite);

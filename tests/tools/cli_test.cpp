@@ -407,6 +407,25 @@ TEST(Cli, ModelInfoCountsTheBasesOwnSizes) {
             std::string::npos);
 }
 
+// `sim record --action-noise`: the expert's noise is a flag, saved with the run, and changes the demos
+TEST(Cli, SimRecordTakesTheExpertsNoise) {
+  formats::testing::ScratchDir dir("cli_sim_noise");
+  const std::string omla = "'" + std::string(OMLA_BINARY_DIR) + "/omla' -q ";
+  auto run = [&](const std::string& args) {
+    return std::system((omla + args + " > '" + dir.path("log.txt") + "' 2>&1").c_str());
+  };
+  const std::string common = "sim record --tasks 1 --demos 1 --threads 1 --width 32 --height 32 --gzip 0 --out ";
+  ASSERT_EQ(run(common + dir.path("a")), 0) << read_text_file(dir.path("log.txt"));
+  ASSERT_EQ(run(common + dir.path("b") + " --action-noise 0.3"), 0) << read_text_file(dir.path("log.txt"));
+  EXPECT_NE(read_text_file(dir.path("b/sim_record.toml")).find("action-noise=0.3"), std::string::npos)
+      << read_text_file(dir.path("b/sim_record.toml"));
+  const std::string demo = "/pick_up_the_blue_pentagonal_prism_and_place_it_in_the_bowl_demo.hdf5";
+  EXPECT_NE(read_file(dir.path("a") + demo), read_file(dir.path("b") + demo));
+  EXPECT_NE(run(common + dir.path("c") + " --action-noise 2"), 0);
+  EXPECT_NE(read_text_file(dir.path("log.txt")).find("--action-noise"), std::string::npos)
+      << read_text_file(dir.path("log.txt"));
+}
+
 TEST(Cli, SimRecordWithBagsSavesTheSettingsItRan) {
   formats::testing::ScratchDir dir("cli_sim_bag");
   const std::string omla = "'" + std::string(OMLA_BINARY_DIR) + "/omla' -q ";
