@@ -14,6 +14,7 @@ endforeach()
 add_library(omla_model
   config.cpp
   modules.cpp
+  batched_matmul.cpp
   dropout.cpp
   encoders.cpp
   sequence.cpp
@@ -23,7 +24,9 @@ add_library(omla_model
   policy.cpp
   augment.cpp
 )
-target_link_libraries(omla_model PUBLIC omla_core ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json)
+# batched_matmul.cpp calls the BLAS's sgemm_ itself (the one libtorch loads: OpenBLAS here)
+find_package(BLAS REQUIRED)
+target_link_libraries(omla_model PUBLIC omla_core ${TORCH_LIBRARIES} nlohmann_json::nlohmann_json PRIVATE BLAS::BLAS)
 # torch headers are third-party: no warnings from them
 target_include_directories(omla_model SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
 # one precompiled <torch/torch.h> (~9 s per TU instead of ~16 s); tests and benchmarks reuse it (REUSE_FROM)

@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "core/check.h"
+#include "model/batched_matmul.h"
 #include "model/dropout.h"
 
 namespace omla::model {
@@ -175,18 +176,17 @@ torch::Tensor TransformerLayerImpl::forward(const torch::Tensor& x, const torch:
   flops_add(2 * 2 * b * h * l * l * dh);
   torch::Tensor scores;  // (B*H, L, L)
   if (allowed.defined()) {
-    // the mask as an additive bias (0 or -inf) folded into the product: one op instead of a product, a scaling
-    // and a masked fill
+    // the mask as an additive bias (0 or -inf) on the scaled product: one add instead of a masked fill
     auto bias = torch::zeros(allowed.sizes(), x.options())
                     .masked_fill_(allowed.logical_not(), -std::numeric_limits<double>::infinity());
     bias = allowed.size(0) == 1 ? bias.view({l, l}) : bias.expand({b, h, l, l}).reshape({b * h, l, l});
-    scores = torch::baddbmm(bias, qh, kt, 1.0, inv_sqrt_dh);
+    scores = batched_matmul(qh, kt, inv_sqrt_dh) + bias;
   } else {
-    scores = torch::bmm(qh, kt) * inv_sqrt_dh;
+    scores = batched_matmul(qh, kt, inv_sqrt_dh);
   }
   auto attn = torch::softmax(scores, -1);
   if (train) attn = model::dropout(attn, p, true);
-  auto ctx = torch::bmm(attn, vh).view({b, h, l, dh}).transpose(1, 2).reshape({b, l, h * dh});  // (B, L, H*dh)
+  auto ctx = batched_matmul(attn, vh).view({b, h, l, dh}).transpose(1, 2).reshape({b, l, h * dh});  // (B, L, H*dh)
   auto y = lora_linear(ctx, out, slot(3), lora);
   if (train) y = model::dropout(y, p, true);
   auto xr = x + y;
