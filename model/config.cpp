@@ -171,18 +171,15 @@ int PolicyConfig::step_tokens() const { return 2 + frame_tokens(); }
 int PolicyConfig::visual_dim() const { return image_tokens() * embed; }
 int PolicyConfig::head_dim() const { return chunk * action_dim; }
 
-#define OMLA_CONFIG_FIELDS(X)                                                                                      \
-  X(image_size)                                                                                                    \
-  X(cameras)                                                                                                       \
-  X(proprio_dim)                                                                                                   \
-  X(action_dim)                                                                                                    \
-  X(text_dim)                                                                                                      \
-  X(embed)                                                                                                         \
-  X(history)                                                                                                       \
-  X(temporal_layers) X(temporal_heads) X(temporal_head_dim) X(temporal_mlp) X(dropout) X(proprio_hidden)           \
-      X(patch_stem_channels) X(patch_size) X(spatial_embed) X(spatial_layers) X(spatial_heads) X(spatial_head_dim) \
-          X(spatial_mlp) X(text_film) X(goal_head) X(resnet_film) X(resnet_width) X(resnet_stride) X(gmm_modes)    \
-              X(head_hidden) X(head_layers) X(min_std) X(chunk) X(chunk_decay)
+// the fields every JSON copy of a config holds (clang-format reflows this macro differently on every pass)
+// clang-format off
+#define OMLA_CONFIG_FIELDS(X)                                                                                \
+  X(image_size) X(cameras) X(proprio_dim) X(action_dim) X(text_dim) X(embed) X(history) X(temporal_layers)   \
+  X(temporal_heads) X(temporal_head_dim) X(temporal_mlp) X(dropout) X(proprio_hidden) X(patch_stem_channels) \
+  X(patch_size) X(spatial_embed) X(spatial_layers) X(spatial_heads) X(spatial_head_dim) X(spatial_mlp)       \
+  X(text_film) X(goal_head) X(resnet_film) X(resnet_width) X(resnet_stride) X(gmm_modes) X(head_hidden)      \
+  X(head_layers) X(min_std) X(chunk) X(chunk_decay)
+// clang-format on
 
 nlohmann::json PolicyConfig::to_json() const {
   nlohmann::json j;
