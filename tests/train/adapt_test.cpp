@@ -229,6 +229,16 @@ TEST(Adapt, AdaptersFromImagesAlsoAdaptThePerFrameFilmAndVisualOutputs) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("grasp-point head"), std::string::npos) << e.what();
   }
+  // from images, one camera column for each of the base's cameras
+  o.goal_loss = 0;
+  o.cameras.resize(1);
+  try {
+    adapt(o);
+    ADD_FAILURE() << "adapting a two-camera base from one camera column ran";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.subject(), "--cameras");
+    EXPECT_NE(std::string(e.what()).find("takes 2 camera columns"), std::string::npos) << e.what();
+  }
 }
 
 // The checksum of what a run trained for a task: its adapter's tensors, or the whole policy's.

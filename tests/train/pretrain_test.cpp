@@ -99,6 +99,10 @@ TEST(Pretrain, ImageSizeSetsThePolicysImagesAndTheStoresMustMatch) {
   init.init = o.out;
   init.image_size = 48;
   test::expect_error([&] { pretrain(init); }, "--image-size", "reads 32-pixel images, not 48");
+  // one camera column for each of the policy's cameras, named before any data is read
+  auto one_camera = quick(run, "one_camera.safetensors");
+  one_camera.cameras.resize(1);
+  test::expect_error([&] { pretrain(one_camera); }, "--cameras", "takes 2 camera columns");
 }
 
 // --init fine-tunes a checkpoint with its own statistics; --train-only leaves every other parameter as it was
