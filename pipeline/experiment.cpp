@@ -452,7 +452,7 @@ train::PretrainOptions pretrain_options(const Experiment& x, const std::string& 
   po.proprio = c.proprio;
   po.goal_loss = c.goal_loss;
   po.text_film = c.text_film;
-  po.resnet_stride = c.resnet_stride;
+  po.resnet_stride = enc == "A1" ? c.resnet_stride : 4;  // A0 has no ResNet stem: its stage stays the same
   po.tasks = x.pretrain_tasks;
   po.demos = c.pretrain_demos;
   po.steps = c.pretrain_steps;

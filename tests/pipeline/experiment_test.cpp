@@ -145,6 +145,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"proprio", {{"observation.state.joint", "observation.state.ee_pos"}, {"pretrain-"}}},
       {"goal_loss", {1.0, {"pretrain-"}}},
       {"text_film", {true, {"pretrain-"}}},
+      {"resnet_stride", {2, {}}},  // A1's stem: this config pretrains A0 only
       {"pretrain_demos", {30, {"demos-", "pretrain-", "adapt-"}}},
       {"pretrain_steps", {10, {"pretrain-"}}},
       {"pretrain_lr", {1e-4, {"pretrain-"}}},
@@ -203,6 +204,14 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
   EXPECT_EQ(inputs_of("ingest"), std::vector<std::string>({"demos-tabletop-object"}));
   EXPECT_EQ(inputs_of("adapt-A0-omla-d20-s0"), std::vector<std::string>({"pretrain-A0", "features-A0"}));
   EXPECT_EQ(inputs_of("eval-A0-omla-d20-s0"), std::vector<std::string>({"adapt-A0-omla-d20-s0"}));
+  // A1's stem stride re-runs A1's pretraining (and what reads it), not A0's
+  auto both = c;
+  both.encoders = {"A0", "A1"};
+  auto finer = both;
+  finer.resnet_stride = 2;
+  const auto k_both = keys_by_stage(both), k_finer = keys_by_stage(finer);
+  EXPECT_EQ(k_both.at("pretrain-A0"), k_finer.at("pretrain-A0"));
+  EXPECT_NE(k_both.at("pretrain-A1"), k_finer.at("pretrain-A1"));
 }
 
 }  // namespace omla::pipeline
