@@ -8,6 +8,8 @@
 #include <iostream>
 #include <vector>
 
+#include "core/blas.h"
+
 namespace omla {
 
 namespace {
@@ -27,8 +29,8 @@ std::string env_or(const char* name, const std::string& fallback) {
   return v && *v ? std::string(v) : fallback;
 }
 
-using Sgemm = void (*)(const char*, const char*, const int*, const int*, const int*, const float*, const float*,
-                       const int*, const float*, const int*, const float*, float*, const int*);
+// looked up at run time (dlsym): core/ links no BLAS, it checks the one the process loaded
+using Sgemm = decltype(&sgemm_);
 
 }  // namespace
 

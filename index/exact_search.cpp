@@ -7,14 +7,9 @@
 #include <utility>
 #include <vector>
 
+#include "core/blas.h"
 #include "core/thread_pool.h"
 #include "index/blas_threads.h"
-
-extern "C" {
-// Fortran BLAS (LP64), the one faiss links: C := alpha * op(A) * op(B) + beta * C, column-major.
-int sgemm_(const char* transa, const char* transb, const int* m, const int* n, const int* k, const float* alpha,
-           const float* a, const int* lda, const float* b, const int* ldb, const float* beta, float* c, const int* ldc);
-}
 
 namespace omla::index {
 namespace {

@@ -4,13 +4,8 @@
 
 #include <algorithm>
 
+#include "core/blas.h"
 #include "core/check.h"
-
-extern "C" {
-// Fortran BLAS (LP64), the one libtorch and faiss use: C := alpha * op(A) * op(B) + beta * C, column-major.
-int sgemm_(const char* transa, const char* transb, const int* m, const int* n, const int* k, const float* alpha,
-           const float* a, const int* lda, const float* b, const int* ldb, const float* beta, float* c, const int* ldc);
-}
 
 namespace omla::model {
 namespace {

@@ -243,9 +243,7 @@ AdaptReport AdaptRun::run() {
                                              cfg.history, cfg.chunk, base_->dtype(), device_);
   }
   if (!uses_cache()) {
-    OMLA_CHECK(
-        int(o.cameras.size()) == cfg.cameras, "--cameras",
-        "the base takes " << cfg.cameras << " camera columns (agent view, eye in hand), got " << o.cameras.size());
+    check_camera_columns(o.cameras, cfg);
     images_ = std::make_unique<ImageData>(*store_, o.cameras, o.proprio.empty() ? cfg.proprio_keys : o.proprio,
                                           store_task_embeddings(*store_, text), cfg.history, cfg.chunk, cfg.image_size,
                                           cfg.proprio_dim);

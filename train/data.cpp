@@ -10,6 +10,12 @@
 
 namespace omla::train {
 
+void check_camera_columns(const std::vector<std::string>& cameras, const model::PolicyConfig& config) {
+  OMLA_CHECK(
+      int(cameras.size()) == config.cameras, "--cameras",
+      "the policy takes " << config.cameras << " camera columns (agent view, eye in hand), got " << cameras.size());
+}
+
 std::vector<int64_t> task_episodes(const formats::EpisodeStore& store, int64_t task, int64_t n) {
   OMLA_CHECK(task >= 0 && task < int64_t(store.tasks().size()), "--tasks",
              "task " << task + 1 << " is not in the store (it has " << store.tasks().size() << " tasks)");

@@ -23,6 +23,10 @@ std::vector<int64_t> task_episodes(const formats::EpisodeStore& store, int64_t t
 // The kind and range of every action dimension over the steps of `episodes` (model::ActionSpec::measure).
 model::ActionSpec find_action_spec(const formats::EpisodeStore& store, const std::vector<int64_t>& episodes);
 
+// `--cameras` names one store column for each of the policy's cameras (evaluation and serving render those, in
+// order); throws omla::Error naming the flag otherwise.
+void check_camera_columns(const std::vector<std::string>& cameras, const model::PolicyConfig& config);
+
 // The window spec of training: C = history steps, no padding before the start, C - 1 after the end.
 formats::WindowSpec training_window_spec(int history);
 

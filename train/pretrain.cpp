@@ -106,10 +106,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   OMLA_CHECK(
       o.image_size == 0 || o.image_size == config.image_size, "--image-size",
       "the --init checkpoint " << o.init << " reads " << config.image_size << "-pixel images, not " << o.image_size);
-  // the policy reads its preset's cameras (evaluation and serving render those): one column for each, in order
-  OMLA_CHECK(
-      int(o.cameras.size()) == config.cameras, "--cameras",
-      "the policy takes " << config.cameras << " camera columns (agent view, eye in hand), got " << o.cameras.size());
+  check_camera_columns(o.cameras, config);
   const int window = o.window > 0 ? o.window : config.history;
   OMLA_CHECK(o.shift >= 0 && o.shift < config.image_size, "--shift",
              "the random shift is 0 to " << config.image_size - 1 << " pixels (the policy's images are "
