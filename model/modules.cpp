@@ -56,7 +56,7 @@ torch::Tensor merged_weight(const torch::Tensor& w, const SlotAdapter& s, double
   const auto& a = *s.a;
   const auto& b = *s.b;
   flops_add(2 * (a.dim() == 3 ? a.size(0) : 1) * b.size(-2) * a.size(-2) * a.size(-1));
-  if (a.dim() == 3) return torch::baddbmm(w, b, a, 1.0, scaling);  // w broadcasts over the G adapters
+  if (a.dim() == 3) return w + batched_matmul(b, a, scaling);  // w broadcasts over the G adapters
   return torch::addmm(w, b, a, 1.0, scaling);
 }
 
@@ -67,7 +67,8 @@ torch::Tensor apply_weight(const torch::Tensor& x, const torch::Tensor& w, const
   if (w.dim() == 2) return torch::linear(x, w, bias);
   auto xg = x.reshape({w.size(0), -1, w.size(2)});                              // (G, rows / G, in)
   auto wt = w.transpose(1, 2);                                                  // (G, in, out)
-  auto y = bias.defined() ? torch::baddbmm(bias, xg, wt) : torch::bmm(xg, wt);  // (G, rows / G, out)
+  auto y = batched_matmul(xg, wt);                                              // (G, rows / G, out)
+  if (bias.defined()) y = y + bias;
   auto shape = x.sizes().vec();
   shape.back() = w.size(1);
   return y.view(shape);
@@ -95,9 +96,9 @@ torch::Tensor lora_linear(const torch::Tensor& x, const torch::nn::Linear& base,
   auto xa = model::dropout(x, lora->dropout, true);
   flops_add(2 * rows * a.size(-2) * (a.size(-1) + b.size(-2)));
   if (a.dim() == 3) {
-    // G stacked adapters: group g of the batch's rows goes through adapter g (bmm over the groups)
-    auto xg = xa.reshape({a.size(0), -1, a.size(2)});                           // (G, rows / G, in)
-    auto d = torch::bmm(torch::bmm(xg, a.transpose(1, 2)), b.transpose(1, 2));  // (G, rows / G, out)
+    // G stacked adapters: group g of the batch's rows goes through adapter g (a product per group)
+    auto xg = xa.reshape({a.size(0), -1, a.size(2)});                                   // (G, rows / G, in)
+    auto d = batched_matmul(batched_matmul(xg, a.transpose(1, 2)), b.transpose(1, 2));  // (G, rows / G, out)
     return y + d.view(y.sizes()) * lora->scaling;
   }
   return y + torch::linear(torch::linear(xa, a), b) * lora->scaling;
