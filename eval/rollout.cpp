@@ -283,6 +283,10 @@ TaskResult evaluate_task(const ControllerFactory& controllers, int task, const R
   const int workers = std::max(1, std::min(resolve_threads(o.threads), n));
   const int torch_threads = torch::get_num_threads();
   torch::set_num_threads(1);
+  // OpenBLAS's own pool too: its threads wait for work with sched_yield, so beside other busy processes a
+  // single-threaded evaluation ran 3.6x slower with them (docs/eval.md); episodes are the parallel unit
+  const int blas = blas_threads();
+  if (blas > 1) set_blas_threads(1);
   std::atomic<int> next{0};
   std::atomic<int64_t> total_steps{0};
   std::exception_ptr error;
@@ -326,6 +330,7 @@ TaskResult evaluate_task(const ControllerFactory& controllers, int task, const R
   work();
   for (auto& t : pool) t.join();
   torch::set_num_threads(torch_threads);
+  if (blas > 1) set_blas_threads(blas);
   progress.finish();
   if (error) std::rethrow_exception(error);
   double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -4,6 +4,7 @@
 
 #include "core/check.h"
 #include "core/progress.h"
+#include "core/thread_pool.h"
 #include "model/policy.h"
 #include "sim/env.h"
 #include "sim/expert.h"
@@ -37,6 +38,27 @@ TEST(Rollout, DeterministicWhateverTheThreadCount) {
   EXPECT_EQ(one.instruction, "Pick up the ochre yellow cylinder and place it in the bowl");
   auto j = one.to_json();
   EXPECT_EQ(j["successes"].size(), 4u);
+}
+
+// episodes are the parallel unit: OpenBLAS runs single-threaded inside them, and gets its thread count back after
+TEST(Rollout, LeavesBlasThreadsAsItFoundThem) {
+  if (blas_threads() < 0) GTEST_SKIP() << "the BLAS is not OpenBLAS";
+  Progress::set_quiet(true);
+  auto policy = small_policy(3);
+  RolloutOptions o;
+  o.scenes = 1;
+  o.seeds = {0};
+  o.max_steps = 4;
+  o.threads = 1;
+  const int before = blas_threads();
+  ASSERT_TRUE(set_blas_threads(2));
+  auto two = evaluate_task(policy, 5, o);
+  EXPECT_EQ(blas_threads(), 2);
+  ASSERT_TRUE(set_blas_threads(1));
+  auto one = evaluate_task(policy, 5, o);
+  EXPECT_EQ(blas_threads(), 1);
+  EXPECT_EQ(one.steps, two.steps);
+  set_blas_threads(before);
 }
 
 TEST(Rollout, EvaluationScenesAreNeverTrainingScenes) {
