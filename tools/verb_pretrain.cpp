@@ -32,6 +32,10 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_option("--resnet-stride", o->resnet_stride,
                   "A1: the stem's downsampling: 4 = conv stride 2 + max-pool (ResNet's), 2 = no pool, 1 = stride 1")
       ->check(CLI::IsMember({1, 2, 4}));
+  cmd->add_option(
+         "--resnet-width", o->resnet_width,
+         "A1: layer 1's channels (layer 2 has twice, the keypoints as many; 0 = the preset's: 16 small, 64 paper)")
+      ->check(omla::cli::AtLeast(0));
   cmd->add_option("--history", o->history, "steps of history the policy sees (0 = the preset's)")
       ->check(omla::cli::AtLeast(0));
   cmd->add_option("--goal-loss", o->goal_loss,

@@ -28,6 +28,7 @@ nlohmann::json PretrainOptions::to_json() const {
           {"text_film", text_film},
           {"resnet_film", resnet_film},
           {"resnet_stride", resnet_stride},
+          {"resnet_width", resnet_width},
           {"history", history},
           {"gmm_modes", gmm_modes},
           {"image_size", image_size},

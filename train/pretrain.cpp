@@ -85,6 +85,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     c.text_film = o.text_film;
     c.resnet_film = o.resnet_film;
     c.resnet_stride = o.resnet_stride;
+    if (o.resnet_width > 0) c.resnet_width = o.resnet_width;
     if (o.history > 0) c.history = o.history;
     if (o.gmm_modes > 0) c.gmm_modes = o.gmm_modes;
     if (o.image_size > 0) c.image_size = o.image_size;

@@ -105,6 +105,28 @@ TEST(Pretrain, ImageSizeSetsThePolicysImagesAndTheStoresMustMatch) {
   test::expect_error([&] { pretrain(one_camera); }, "--cameras", "takes 2 camera columns");
 }
 
+// --resnet-width sets A1's channels (layer 1 w, layer 2 and the keypoints from it); 0 keeps the preset's
+TEST(Pretrain, ResnetWidthSetsTheA1EncodersChannels) {
+  TinyRun run("resnet_width");
+  auto o = quick(run, "wide.safetensors");
+  o.encoder = "A1";
+  o.steps = 1;
+  o.resnet_width = 8;
+  pretrain(o);
+  auto wide = model::Policy::load(o.out);
+  EXPECT_EQ(wide.config().resnet_width, 8);
+  auto preset = quick(run, "preset.safetensors");
+  preset.encoder = "A1";
+  preset.steps = 1;
+  pretrain(preset);
+  auto narrow = model::Policy::load(preset.out);
+  EXPECT_EQ(narrow.config().resnet_width, model::PolicyConfig::make("small", model::Encoder::A1).resnet_width);
+  int64_t wide_params = 0, narrow_params = 0;
+  for (auto& p : wide.frame()->parameters()) wide_params += p.numel();
+  for (auto& p : narrow.frame()->parameters()) narrow_params += p.numel();
+  EXPECT_LT(wide_params, narrow_params);  // 8 channels against the small preset's 16
+}
+
 // --init fine-tunes a checkpoint with its own statistics; --train-only leaves every other parameter as it was
 TEST(Pretrain, InitFineTunesACheckpointAndTrainOnlyFreezesTheRest) {
   TinyRun run("init");
