@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <set>
 #include <sstream>
 
 #include "core/check.h"
@@ -273,6 +274,7 @@ struct Stages {
   bool plan = false;
   std::vector<StageKey> keys;  // in run order
   std::vector<std::pair<std::string, double>> seconds;
+  std::set<std::string> ran;  // stages run (not reused) this time: whatever reads them runs again too
 
   std::string path(const std::string& stage) const { return dir + "/" + stage + ".json"; }
   const nlohmann::json& key_of(const std::string& stage) const {
@@ -280,15 +282,28 @@ struct Stages {
       if (k.stage == stage) return k.key;
     OMLA_FAIL(stage, "internal: a stage reads a stage that has not run before it");
   }
-  bool done(const std::string& stage, const nlohmann::json& key) const {
+  nlohmann::json record(const std::string& stage) const {
     std::vector<uint8_t> bytes;
-    if (!read_file_if_exists(path(stage), bytes)) return false;
+    if (!read_file_if_exists(path(stage), bytes)) return nlohmann::json();
     auto j = nlohmann::json::parse(bytes.begin(), bytes.end(), nullptr, false);
-    return j.is_object() && j.value("key", nlohmann::json()) == key;
+    return j.is_object() ? j : nlohmann::json();
+  }
+  // recorded with this key as finished, and what it wrote is still there (a user may have deleted a base)
+  bool done(const std::string& stage, const nlohmann::json& key, const std::vector<std::string>& outputs) const {
+    auto j = record(stage);
+    if (!j.is_object() || j.value("key", nlohmann::json()) != key || j.value("running", false)) return false;
+    for (const auto& o : outputs)
+      if (!path_exists(o)) {
+        std::cerr << "omla experiment: " << stage << ": done before, but " << o << " is gone: running it again\n";
+        return false;
+      }
+    return true;
   }
   // `options`: the stage's resolved options; `inputs`: the stages whose results it reads; `outputs`: what the
-  // stage writes; when it last ran with other settings they are that run's and are removed first (an
-  // interrupted run with the same settings keeps them, to resume)
+  // stage writes. They are removed first when they are another run's: one with other settings or inputs that
+  // ran again, or a finished one whose outputs are partly gone. An interrupted run with the same settings and
+  // inputs keeps them, to resume. The record says "running" until fn() returns, so a stage killed while it
+  // replaces its outputs is not reused
   template <typename Fn>
   void run(const std::string& stage, const nlohmann::json& options, const std::vector<std::string>& inputs, Fn&& fn,
            const std::vector<std::string>& outputs = {}) {
@@ -296,14 +311,20 @@ struct Stages {
     for (const auto& i : inputs) key["inputs"][i] = key_of(i);
     keys.push_back({stage, key, inputs});
     if (plan) return;
-    if (done(stage, key)) {
+    const bool input_ran = std::any_of(inputs.begin(), inputs.end(), [&](const auto& i) { return ran.count(i) > 0; });
+    if (!input_ran && done(stage, key, outputs)) {
       std::cerr << "omla experiment: " << stage << ": done before with the same settings, reused\n";
       auto j = nlohmann::json::parse(read_text_file(path(stage)), nullptr, false);
       seconds.push_back({stage + " (reused)", j.is_object() ? j.value("seconds", 0.0) : 0.0});
       return;
     }
     std::cerr << "omla experiment: " << stage << "\n";
-    if (path_exists(path(stage)))
+    ran.insert(stage);
+    const auto last = record(stage);
+    const bool resumable =
+        !input_ran && last.is_object() && last.value("key", nlohmann::json()) == key && last.value("running", false);
+    write_file_atomic(path(stage), nlohmann::json({{"key", key}, {"running", true}}).dump(2));
+    if (last.is_object() && !resumable)
       for (const auto& o : outputs) std::filesystem::remove_all(o);
     auto t0 = std::chrono::steady_clock::now();
     fn();

@@ -7,6 +7,7 @@
 #include <set>
 
 #include "core/check.h"
+#include "core/file_io.h"
 #include "formats/episode_store.h"
 #include "tests/expect_error.h"
 #include "tests/scratch_dir.h"
@@ -265,6 +266,29 @@ TEST(Experiment, TinyPipelineRunsEndToEndAndIsReusedWhenRunAgain) {
     // reused, and reported with the time it took when it ran
     EXPECT_EQ(second.stage_seconds[i].first, first.stage_seconds[i].first + " (reused)");
     EXPECT_DOUBLE_EQ(second.stage_seconds[i].second, first.stage_seconds[i].second);
+  }
+  // a record is not trusted over the files: with its base gone, pretraining runs again, and so does every stage
+  // that reads it, directly or not (their inputs are new), and nothing before it
+  const std::string base = dir.string() + "/base_A0.safetensors";
+  std::filesystem::remove(base);
+  auto third = run_experiment(c);
+  ASSERT_EQ(third.stage_seconds.size(), first.stage_seconds.size());
+  for (size_t i = 0; i < third.stage_seconds.size(); ++i) {
+    const auto& stage = first.stage_seconds[i].first;
+    const bool before = stage == "ingest" || stage.rfind("demos-", 0) == 0;
+    EXPECT_EQ(third.stage_seconds[i].first, before ? stage + " (reused)" : stage);
+  }
+  EXPECT_TRUE(path_exists(base));
+  // a stage whose record says it was still running (killed while it replaced its outputs) runs again
+  const std::string eval_record = dir.string() + "/stages/eval-base-A0.json";
+  auto killed = nlohmann::json::parse(read_text_file(eval_record));
+  killed.erase("seconds");
+  killed["running"] = true;
+  write_file_atomic(eval_record, killed.dump());
+  auto fourth = run_experiment(c);
+  for (size_t i = 0; i < fourth.stage_seconds.size(); ++i) {
+    const auto& stage = first.stage_seconds[i].first;
+    EXPECT_EQ(fourth.stage_seconds[i].first, stage == "eval-base-A0" ? stage : stage + " (reused)");
   }
 }
 
