@@ -86,4 +86,31 @@ TransferMetrics compute_metrics(const SuccessRecord& r) {
   return m;
 }
 
+TransferMetrics mean_metrics(const std::vector<TransferMetrics>& seeds) {
+  OMLA_CHECK(!seeds.empty(), "metrics", "no seeds to average");
+  TransferMetrics m = seeds[0];
+  const double n = double(seeds.size());
+  auto add = [&](std::vector<double>& into, const std::vector<double>& v) {
+    OMLA_CHECK(into.size() == v.size(), "metrics", "seeds with " << into.size() << " and " << v.size() << " tasks");
+    for (size_t k = 0; k < v.size(); ++k) into[k] += v[k];
+  };
+  for (size_t s = 1; s < seeds.size(); ++s) {
+    const auto& x = seeds[s];
+    add(m.fwt, x.fwt);
+    add(m.bwt, x.bwt);
+    add(m.libero_fwt, x.libero_fwt);
+    add(m.nbt, x.nbt);
+    add(m.auc, x.auc);
+    m.fwt_mean += x.fwt_mean;
+    m.bwt_mean += x.bwt_mean;
+    m.libero_fwt_mean += x.libero_fwt_mean;
+    m.nbt_mean += x.nbt_mean;
+    m.auc_mean += x.auc_mean;
+  }
+  for (auto* v : {&m.fwt, &m.bwt, &m.libero_fwt, &m.nbt, &m.auc})
+    for (auto& e : *v) e /= n;
+  for (auto* e : {&m.fwt_mean, &m.bwt_mean, &m.libero_fwt_mean, &m.nbt_mean, &m.auc_mean}) *e /= n;
+  return m;
+}
+
 }  // namespace omla::eval

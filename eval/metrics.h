@@ -34,4 +34,9 @@ struct TransferMetrics {
 // Throws omla::Error when the record's shapes disagree.
 TransferMetrics compute_metrics(const SuccessRecord& record);
 
+// The mean of several training seeds' metrics, field by field (not the metrics of their mean curves: FWT's best
+// of a mean is not the mean of the bests, and each seed keeps its own best checkpoint). Throws omla::Error on an
+// empty list or on metrics of different task counts.
+TransferMetrics mean_metrics(const std::vector<TransferMetrics>& seeds);
+
 }  // namespace omla::eval

@@ -352,7 +352,11 @@ MethodResults mean_over_seeds(const std::vector<MethodResults>& runs) {
     for (auto& v : c) v /= double(runs.size());
   for (auto& c : m.record.kept)
     for (auto& v : c) v /= double(runs.size());
-  m.metrics = compute_metrics(m.record);
+  // each seed's metrics averaged: the metrics of the mean curves took FWT's best of a mean and mixed the seeds'
+  // kept checkpoints (an adapter method, which cannot forget, showed a BWT of 0.02 over 3 seeds)
+  std::vector<TransferMetrics> per_seed;
+  for (auto& r : runs) per_seed.push_back(r.metrics);
+  m.metrics = mean_metrics(per_seed);
   for (auto& r : runs) {
     m.seed_fwt_means.push_back(r.metrics.fwt_mean);
     m.seed_fwt.push_back(r.metrics.fwt);

@@ -48,6 +48,30 @@ TEST(Metrics, AdaptersThatNeverForgetHaveZeroBackwardTransfer) {
   EXPECT_DOUBLE_EQ(m.nbt[0], 0.0);
 }
 
+// two seeds whose best checkpoints differ: the mean of their metrics keeps an adapter's BWT at 0 and FWT at the
+// mean of the bests, where the metrics of the mean curves would give FWT 0.5 and BWT 0.1
+TEST(Metrics, SeedsAverageTheirMetricsNotTheirCurves) {
+  SuccessRecord a, b;
+  a.tasks = b.tasks = {5, 6};
+  a.epochs = b.epochs = {{1, 2}, {1, 2}};
+  a.curve = {{0.6, 0.2}, {0.3, 0.3}};
+  a.kept = {{0.6}, {0.6, 0.3}};
+  b.curve = {{0.2, 0.6}, {0.3, 0.3}};
+  b.kept = {{0.6}, {0.6, 0.3}};
+  auto m = mean_metrics({compute_metrics(a), compute_metrics(b)});
+  EXPECT_DOUBLE_EQ(m.fwt[0], 0.6);
+  EXPECT_DOUBLE_EQ(m.bwt[1], 0.0);
+  EXPECT_DOUBLE_EQ(m.bwt_mean, 0.0);
+  EXPECT_DOUBLE_EQ(m.fwt_mean, 0.45);
+  EXPECT_THROW(mean_metrics({}), Error);
+  SuccessRecord one_task;
+  one_task.tasks = {5};
+  one_task.epochs = {{1}};
+  one_task.curve = {{0.5}};
+  one_task.kept = {{0.5}};
+  EXPECT_THROW(mean_metrics({compute_metrics(a), compute_metrics(one_task)}), Error);
+}
+
 TEST(Metrics, MalformedRecordsAreErrors) {
   SuccessRecord r;
   r.tasks = {5, 6};
