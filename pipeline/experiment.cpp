@@ -288,9 +288,10 @@ struct Stages {
     auto j = nlohmann::json::parse(bytes.begin(), bytes.end(), nullptr, false);
     return j.is_object() ? j : nlohmann::json();
   }
-  // recorded with this key as finished, and what it wrote is still there (a user may have deleted a base)
-  bool done(const std::string& stage, const nlohmann::json& key, const std::vector<std::string>& outputs) const {
-    auto j = record(stage);
+  // `j` (the stage's record) says finished with this key, and what it wrote is still there (a user may have
+  // deleted a base)
+  static bool done(const std::string& stage, const nlohmann::json& j, const nlohmann::json& key,
+                   const std::vector<std::string>& outputs) {
     if (!j.is_object() || j.value("key", nlohmann::json()) != key || j.value("running", false)) return false;
     for (const auto& o : outputs)
       if (!path_exists(o)) {
@@ -312,15 +313,14 @@ struct Stages {
     keys.push_back({stage, key, inputs});
     if (plan) return;
     const bool input_ran = std::any_of(inputs.begin(), inputs.end(), [&](const auto& i) { return ran.count(i) > 0; });
-    if (!input_ran && done(stage, key, outputs)) {
+    const auto last = record(stage);
+    if (!input_ran && done(stage, last, key, outputs)) {
       std::cerr << "omla experiment: " << stage << ": done before with the same settings, reused\n";
-      auto j = nlohmann::json::parse(read_text_file(path(stage)), nullptr, false);
-      seconds.push_back({stage + " (reused)", j.is_object() ? j.value("seconds", 0.0) : 0.0});
+      seconds.push_back({stage + " (reused)", last.value("seconds", 0.0)});
       return;
     }
     std::cerr << "omla experiment: " << stage << "\n";
     ran.insert(stage);
-    const auto last = record(stage);
     const bool resumable =
         !input_ran && last.is_object() && last.value("key", nlohmann::json()) == key && last.value("running", false);
     write_file_atomic(path(stage), nlohmann::json({{"key", key}, {"running", true}}).dump(2));
