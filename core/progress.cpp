@@ -9,9 +9,25 @@ namespace omla {
 
 namespace {
 std::atomic<bool> g_quiet{false};
-}
+std::atomic<int> g_jobs{0};
+thread_local std::string t_job_label;  // "[lora s0] " while this thread runs a ProgressJob
+// a bar redraws itself in place only while no other job's bars share the terminal
+bool live(bool tty) { return tty && g_jobs.load() <= 1; }
+}  // namespace
 
 void Progress::set_quiet(bool quiet) { g_quiet = quiet; }
+
+ProgressJob::ProgressJob(const std::string& label) {
+  t_job_label = "[" + label + "] ";
+  ++g_jobs;
+}
+
+ProgressJob::~ProgressJob() {
+  --g_jobs;
+  t_job_label.clear();
+}
+
+int ProgressJob::running() { return g_jobs.load(); }
 
 std::string humanize(double value) {
   const char* suffix[] = {"", "K", "M", "G", "T"};
@@ -48,7 +64,7 @@ std::string humanize_bytes(double b) {
 }
 
 Progress::Progress(std::string label, int64_t total, std::string unit)
-    : label_(std::move(label)), unit_(std::move(unit)), total_(total), tty_(isatty(2) == 1) {
+    : label_(t_job_label + label), unit_(std::move(unit)), total_(total), tty_(isatty(2) == 1) {
   start_ = last_draw_ = std::chrono::steady_clock::now();
 }
 
@@ -60,7 +76,7 @@ void Progress::advance(int64_t n) {
   auto now = std::chrono::steady_clock::now();
   auto since = std::chrono::duration<double>(now - last_draw_).count();
   // terminals get a live bar; logs get a line every 10 s so they stay readable
-  if (since >= (tty_ ? 0.1 : 10.0)) {
+  if (since >= (live(tty_) ? 0.1 : 10.0)) {
     last_draw_ = now;
     draw(false);
   }
@@ -80,12 +96,13 @@ void Progress::finish() {
 
 void Progress::draw(bool final) {
   if (g_quiet) return;
+  const bool bar = live(tty_);
   double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
   double rate = elapsed > 0 ? done_ / elapsed : 0.0;
   std::string line = label_ + " ";
   if (total_ > 0) {
     double frac = std::min(1.0, double(done_) / double(total_));
-    if (tty_) {
+    if (bar) {
       const int width = 28;
       int filled = int(frac * width);
       line += "[" + std::string(filled, '#') + std::string(width - filled, '.') + "] ";
@@ -100,7 +117,7 @@ void Progress::draw(bool final) {
   if (final) line += "  in " + humanize_seconds(elapsed);
   else if (total_ > 0 && rate > 0) line += "  eta " + humanize_seconds((total_ - done_) / rate);
   if (!note_.empty()) line += "  " + note_;
-  if (tty_) std::fprintf(stderr, "\r\033[K%s%s", line.c_str(), final ? "\n" : "");
+  if (bar) std::fprintf(stderr, "\r\033[K%s%s", line.c_str(), final ? "\n" : "");
   else std::fprintf(stderr, "%s\n", line.c_str());
   std::fflush(stderr);
 }

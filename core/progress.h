@@ -41,6 +41,19 @@ class Progress {
   std::mutex mutex_;
 };
 
+// One of several pieces of work that run at once on their own threads (`omla experiment`'s jobs). While more
+// than one lives, live bars would overwrite each other's line: every bar prints plain lines every 10 s
+// instead, each starting with the label of its thread's job.
+class ProgressJob {
+ public:
+  explicit ProgressJob(const std::string& label);
+  ~ProgressJob();
+  ProgressJob(const ProgressJob&) = delete;
+  ProgressJob& operator=(const ProgressJob&) = delete;
+  // how many live now
+  static int running();
+};
+
 // "1.2K", "3.4M": humanised counts for progress and log lines.
 std::string humanize(double value);
 // "1m23s", "4.5s": humanised durations.

@@ -19,9 +19,13 @@ __attribute__((always_inline)) inline uint64_t splitmix64(uint64_t z) {
   return z ^ (z >> 31);
 }
 
-// one 64-bit key per mask, drawn from the default CPU generator (its mutex: meta threads draw concurrently)
+// the calling thread's own generator while a ThreadGeneratorScope lives (undefined otherwise)
+thread_local at::Generator t_generator;
+
+// one 64-bit key per mask, drawn from the thread's generator or the default CPU one (its mutex: meta threads
+// draw concurrently)
 uint64_t draw_key() {
-  auto gen = at::detail::getDefaultCPUGenerator();
+  auto gen = t_generator.defined() ? t_generator : at::detail::getDefaultCPUGenerator();
   std::lock_guard<std::mutex> lock(gen.mutex());
   return gen.get<at::CPUGeneratorImpl>()->random64();
 }
@@ -63,6 +67,22 @@ void fill_mask(T* mask, int64_t n, uint64_t key, uint32_t threshold, T scale) {
   else fill_mask_body(mask, n, key, threshold, scale);
 }
 }  // namespace
+
+ThreadGeneratorScope::ThreadGeneratorScope() {
+  OMLA_CHECK(!t_generator.defined(), "ThreadGeneratorScope", "internal: this thread has its own generator already");
+  t_generator = at::detail::createCPUGenerator();
+}
+
+ThreadGeneratorScope::~ThreadGeneratorScope() { t_generator = at::Generator(); }
+
+void seed_generator(uint64_t seed) {
+  if (!t_generator.defined()) {
+    torch::manual_seed(seed);
+    return;
+  }
+  std::lock_guard<std::mutex> lock(t_generator.mutex());
+  t_generator.set_current_seed(seed);
+}
 
 torch::Tensor dropout(const torch::Tensor& x, double p, bool train) {
   OMLA_CHECK(p >= 0 && p < 1, "dropout", "dropout must be in [0, 1), got " << p);

@@ -1,19 +1,25 @@
 #include "pipeline/experiment.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <filesystem>
+#include <functional>
 #include <iostream>
 #include <map>
+#include <memory>
+#include <mutex>
 #include <set>
 #include <sstream>
 
 #include "core/check.h"
 #include "core/file_io.h"
 #include "core/methods.h"
+#include "core/progress.h"
 #include "core/run_layout.h"
 #include "core/sha256.h"
 #include "core/task_split.h"
+#include "core/thread_pool.h"
 #include "core/version.h"
 #include "eval/continual.h"
 #include "eval/plots.h"
@@ -22,9 +28,11 @@
 #include "features/cache_writer.h"
 #include "formats/episode_store.h"
 #include "ingest/libero_ingest.h"
+#include "model/dropout.h"
 #include "model/policy.h"
 #include "sim/recorder.h"
 #include "sim/suite.h"
+#include "train/loop.h"
 #include "train/train.h"
 
 namespace omla::pipeline {
@@ -72,6 +80,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"eval_seeds", eval_seeds},
           {"max_steps", max_steps},
           {"threads", threads},
+          {"jobs", jobs},
           {"maps", maps}};
 }
 
@@ -155,6 +164,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.eval_seeds = merged["eval_seeds"].get<std::vector<uint64_t>>();
     c.max_steps = merged["max_steps"];
     c.threads = merged["threads"];
+    c.jobs = merged["jobs"];
     c.maps = merged["maps"];
   } catch (const nlohmann::json::exception& e) {
     OMLA_FAIL("config", "a setting has the wrong type: " << e.what());
@@ -173,6 +183,8 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     policy.resnet_stride = c.resnet_stride;
     policy.validate();
   }
+  OMLA_CHECK(c.threads >= 0, "threads", "threads is 0 (all cores) or more, got " << c.threads);
+  OMLA_CHECK(c.jobs >= 0, "jobs", "jobs is 0 (one per core) or more, got " << c.jobs);
   OMLA_CHECK(c.chunk >= 1, "chunk", "chunk is at least 1 (actions predicted per step), got " << c.chunk);
   OMLA_CHECK(c.adapt_scope == "sequence" || c.adapt_scope == "all", "adapt_scope", "adapt_scope is sequence or all");
   OMLA_CHECK(c.scenario == "default" || c.scenario == "S1" || c.scenario == "S2", "scenario",
@@ -269,14 +281,18 @@ nlohmann::json result_settings(const nlohmann::json& j, const std::string& out) 
 // The stages' records: a stage done before with the same key is skipped. A stage's key is its complete
 // resolved options (to_json()) and the keys of the stages it reads, so that changing a setting re-runs its
 // stage and every stage after it, and nothing before. A plan runs nothing: it only derives the keys.
+// Stages of independent runs may run at once (jobs): the bookkeeping below is under `mutex`, the stages'
+// work is not.
 struct Stages {
   std::string dir, out;  // <out>/stages, <out>
   bool plan = false;
   std::vector<StageKey> keys;  // in run order
   std::vector<std::pair<std::string, double>> seconds;
   std::set<std::string> ran;  // stages run (not reused) this time: whatever reads them runs again too
+  std::unique_ptr<std::mutex> mutex = std::make_unique<std::mutex>();
 
   std::string path(const std::string& stage) const { return dir + "/" + stage + ".json"; }
+  // under `mutex`
   const nlohmann::json& key_of(const std::string& stage) const {
     for (const auto& k : keys)
       if (k.stage == stage) return k.key;
@@ -309,18 +325,26 @@ struct Stages {
   void run(const std::string& stage, const nlohmann::json& options, const std::vector<std::string>& inputs, Fn&& fn,
            const std::vector<std::string>& outputs = {}) {
     nlohmann::json key = {{"options", result_settings(options, out)}, {"inputs", nlohmann::json::object()}};
-    for (const auto& i : inputs) key["inputs"][i] = key_of(i);
-    keys.push_back({stage, key, inputs});
-    if (plan) return;
-    const bool input_ran = std::any_of(inputs.begin(), inputs.end(), [&](const auto& i) { return ran.count(i) > 0; });
+    bool input_ran = false;
+    {
+      std::lock_guard<std::mutex> lock(*mutex);
+      for (const auto& i : inputs) key["inputs"][i] = key_of(i);
+      keys.push_back({stage, key, inputs});
+      if (plan) return;
+      input_ran = std::any_of(inputs.begin(), inputs.end(), [&](const auto& i) { return ran.count(i) > 0; });
+    }
     const auto last = record(stage);
     if (!input_ran && done(stage, last, key, outputs)) {
-      std::cerr << "omla experiment: " << stage << ": done before with the same settings, reused\n";
+      std::cerr << "omla experiment: " + stage + ": done before with the same settings, reused\n";
+      std::lock_guard<std::mutex> lock(*mutex);
       seconds.push_back({stage + " (reused)", last.value("seconds", 0.0)});
       return;
     }
-    std::cerr << "omla experiment: " << stage << "\n";
-    ran.insert(stage);
+    std::cerr << "omla experiment: " + stage + "\n";
+    {
+      std::lock_guard<std::mutex> lock(*mutex);
+      ran.insert(stage);
+    }
     const bool resumable =
         !input_ran && last.is_object() && last.value("key", nlohmann::json()) == key && last.value("running", false);
     write_file_atomic(path(stage), nlohmann::json({{"key", key}, {"running", true}}).dump(2));
@@ -329,7 +353,10 @@ struct Stages {
     auto t0 = std::chrono::steady_clock::now();
     fn();
     double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    seconds.push_back({stage, s});
+    {
+      std::lock_guard<std::mutex> lock(*mutex);
+      seconds.push_back({stage, s});
+    }
     write_file_atomic(path(stage), nlohmann::json({{"key", key}, {"seconds", s}, {"omla", git_version()}}).dump(2));
   }
 };
@@ -463,6 +490,11 @@ void ingest_demos(Experiment& x) {
                [&] { ingest::ingest_libero(x.demo_files, x.store, lo); });
 }
 
+// the training stages' threads: `threads` when set, else omla pretrain's and adapt's default. Their steps are
+// bound by per-op overhead at the built-in sizes: 2 threads ran A1's frame-level pretraining at 611-663 frames/s
+// against 720-725 on one (2 cores, docs/train.md, session 14)
+int training_threads(const ExperimentConfig& c) { return c.threads > 0 ? c.threads : train::RunOptions().threads; }
+
 train::PretrainOptions pretrain_options(const Experiment& x, const std::string& enc) {
   const auto& c = x.c;
   train::PretrainOptions po;
@@ -489,18 +521,18 @@ train::PretrainOptions pretrain_options(const Experiment& x, const std::string& 
   po.sequence_epochs = c.sequence_epochs;
   po.sequence_lr = c.sequence_lr;
   po.eval_every = c.curve_every;
-  po.run.threads = c.threads;
+  po.run.threads = training_threads(c);
   return po;
 }
 
-// the closed-loop settings of every evaluation: the experiment's suite, step limit and threads
-RolloutOptions rollout_options(const ExperimentConfig& c, const std::string& suite, int scenes) {
+// the closed-loop settings of every evaluation: the experiment's suite, step limit and threads (one inside a job)
+RolloutOptions rollout_options(const ExperimentConfig& c, const std::string& suite, int scenes, int threads) {
   RolloutOptions ro;
   ro.suite = suite;
   ro.scenes = scenes;
   ro.seeds = c.eval_seeds;
   ro.max_steps = c.max_steps;
-  ro.threads = c.threads;
+  ro.threads = threads;
   return ro;
 }
 
@@ -513,7 +545,7 @@ void pretrain_base(Experiment& x, const std::string& enc) {
   const std::string base = c.out + "/base_" + enc + ".safetensors";
   x.bases[enc] = base;
   const train::PretrainOptions po = pretrain_options(x, enc);
-  RolloutOptions curve = rollout_options(c, base_suite(c), c.curve_scenes);
+  RolloutOptions curve = rollout_options(c, base_suite(c), c.curve_scenes, c.threads);
   curve.seeds = {0};
   const nlohmann::json options = {{"pretrain", po.to_json()},
                                   {"curve", c.curve_every > 0 ? curve.to_json() : nlohmann::json()},
@@ -533,10 +565,10 @@ void pretrain_base(Experiment& x, const std::string& enc) {
 }
 
 // the base on its own pretraining tasks: whether it learned them says how to read the adaptation table
-void evaluate_base(Experiment& x, const std::string& enc) {
+void evaluate_base(Experiment& x, const std::string& enc, int threads) {
   const auto& c = x.c;
   const std::string base = x.bases.at(enc), base_eval = c.out + "/base_" + enc + "_eval.json";
-  RolloutOptions ro = rollout_options(c, base_suite(c), c.scenes);
+  RolloutOptions ro = rollout_options(c, base_suite(c), c.scenes, threads);
   ro.videos = 1;
   ro.video_dir = c.out + "/base_" + enc + "_videos";
   x.stages.run("eval-base-" + enc, {{"rollout", ro.to_json()}, {"tasks", base_tasks(x)}}, {pretrain_stage(enc)}, [&] {
@@ -553,10 +585,10 @@ void evaluate_base(Experiment& x, const std::string& enc) {
 }
 
 // the base on the adaptation tasks before any adapting: a method's FWT above it is what the method learned
-void evaluate_zero_shot(Experiment& x, const std::string& enc) {
+void evaluate_zero_shot(Experiment& x, const std::string& enc, int threads) {
   const auto& c = x.c;
   const std::string base = x.bases.at(enc), out = c.out + "/base_" + enc + "_zero_shot.json";
-  RolloutOptions ro = rollout_options(c, c.suite, c.scenes);
+  RolloutOptions ro = rollout_options(c, c.suite, c.scenes, threads);
   const std::vector<int> tasks(x.adapt_tasks.begin(), x.adapt_tasks.end());
   x.stages.run("eval-zero-shot-" + enc, {{"rollout", ro.to_json()}, {"tasks", tasks}}, {pretrain_stage(enc)}, [&] {
     auto policy = model::Policy::load(base);
@@ -605,22 +637,24 @@ train::AdaptOptions adapt_options(const Experiment& x, const Run& r) {
   ao.optim.batch = c.adapt_batch;
   ao.meta_tasks = c.scenario == "S2" ? "pretrain" : "all";
   ao.run.seed = r.seed;
+  ao.run.threads = training_threads(c);
   return ao;
 }
 
 // 5. continual adaptation of the base with one method, demo count and seed
-void adapt_base(Experiment& x, const Run& r, const std::string& tag) {
-  const train::AdaptOptions ao = adapt_options(x, r);
+void adapt_base(Experiment& x, const Run& r, const std::string& tag, int threads) {
+  train::AdaptOptions ao = adapt_options(x, r);
+  ao.run.threads = threads;
   x.stages.run("adapt-" + tag, ao.to_json(), {pretrain_stage(r.encoder), features_stage(r.encoder)},
                [&] { train::adapt(ao); }, {r.dir});
 }
 
 // 6. the run's closed-loop evaluation after every saved epoch: its success record and transfer metrics
-MethodResults evaluate_adapted(Experiment& x, const Run& r, const std::string& tag) {
+MethodResults evaluate_adapted(Experiment& x, const Run& r, const std::string& tag, int threads) {
   const auto& c = x.c;
   const std::string eval_file = r.dir + "/eval.json";
   ContinualEvalOptions eo;
-  eo.rollout = rollout_options(c, c.suite, c.scenes);
+  eo.rollout = rollout_options(c, c.suite, c.scenes, threads);
   eo.rollout.videos = 2;
   eo.rollout.video_dir = r.dir + "/videos";
   x.stages.run("eval-" + tag, eo.to_json(), {"adapt-" + tag},
@@ -629,18 +663,81 @@ MethodResults evaluate_adapted(Experiment& x, const Run& r, const std::string& t
   return MethodResults::from_json(nlohmann::json::parse(read_text_file(eval_file)));
 }
 
-// 5 and 6 for every method, demo count and seed of the encoder
-void adapt_and_evaluate(Experiment& x, const std::string& enc) {
+std::string run_tag(const Run& r) {
+  return r.encoder + "-" + r.method + "-d" + std::to_string(r.demos) + "-s" + std::to_string(r.seed);
+}
+
+// How many of the encoder's independent stage chains run at once (`jobs`): one (the plan, and 1) or one per core
+int jobs_of(const Experiment& x) {
+  if (x.stages.plan) return 1;
+  return x.c.jobs > 0 ? x.c.jobs : resolve_threads(x.c.threads);
+}
+
+// the base's evaluations, the feature cache, then 5 and 6 for every method, demo count and seed of the encoder.
+// With several jobs the runs (the longest first: the whole-model methods) and the base's evaluations run at
+// once, one thread each, after the cache. Each job draws its dropout masks from a generator of its own and
+// every thread count is 1 throughout, so each stage computes what it computes alone
+void evaluate_and_adapt(Experiment& x, const std::string& enc) {
   const auto& c = x.c;
+  std::vector<Run> runs;
   for (auto demos : c.demo_counts)
     for (auto seed : c.seeds)
-      for (auto& method : c.methods) {
-        Run r{enc, method, demos, seed, run_dir(c, enc, method, demos, seed), {}};
-        const std::string tag = enc + "-" + method + "-d" + std::to_string(demos) + "-s" + std::to_string(seed);
-        adapt_base(x, r, tag);
-        r.results = evaluate_adapted(x, r, tag);
-        x.runs.push_back(r);
+      for (auto& method : c.methods)
+        runs.push_back({enc, method, demos, seed, run_dir(c, enc, method, demos, seed), {}});
+  const int jobs = jobs_of(x);
+  if (jobs <= 1) {
+    evaluate_base(x, enc, c.threads);
+    evaluate_zero_shot(x, enc, c.threads);
+    cache_base_features(x, enc);
+    for (auto& r : runs) {
+      adapt_base(x, r, run_tag(r), training_threads(c));
+      r.results = evaluate_adapted(x, r, run_tag(r), c.threads);
+    }
+    x.runs.insert(x.runs.end(), runs.begin(), runs.end());
+    return;
+  }
+  cache_base_features(x, enc);
+  x.base_evals[enc];  // filled by the jobs: no map insertion while they run
+  x.zero_shot[enc];
+  // (label, work; `failed`: another job failed, stop between stages)
+  using Chain = std::pair<std::string, std::function<void(const std::atomic<bool>& failed)>>;
+  std::vector<Chain> chains;
+  for (bool whole_model : {true, false})
+    for (auto& r : runs)
+      if (find_method(r.method).adapters != whole_model)
+        chains.push_back({run_tag(r), [&x, &r](const std::atomic<bool>& failed) {
+                            adapt_base(x, r, run_tag(r), 1);
+                            if (!failed) r.results = evaluate_adapted(x, r, run_tag(r), 1);
+                          }});
+  chains.push_back({"eval-base-" + enc, [&x, &enc](const std::atomic<bool>&) { evaluate_base(x, enc, 1); }});
+  chains.push_back({"eval-zero-shot-" + enc, [&x, &enc](const std::atomic<bool>&) { evaluate_zero_shot(x, enc, 1); }});
+  std::cerr << "omla experiment: " + std::to_string(chains.size()) + " stage chains of " + enc + ", " +
+                   std::to_string(std::min<size_t>(size_t(jobs), chains.size())) + " at once, one thread each\n";
+  // every thread count 1 while they run: torch's and OpenBLAS's are the process's, and BLAS results depend on
+  // them
+  const int torch_threads = torch::get_num_threads(), blas = blas_threads();
+  train::set_torch_threads(1);
+  std::atomic<bool> failed{false};
+  try {
+    parallel_for(0, int64_t(chains.size()), jobs, [&](int64_t i) {
+      if (failed) return;
+      model::ThreadGeneratorScope own_generator;
+      ProgressJob job(chains[size_t(i)].first);
+      try {
+        chains[size_t(i)].second(failed);
+      } catch (...) {
+        failed = true;
+        throw;
       }
+    });
+  } catch (...) {
+    torch::set_num_threads(torch_threads);
+    if (blas > 0) set_blas_threads(blas);
+    throw;
+  }
+  torch::set_num_threads(torch_threads);
+  if (blas > 0) set_blas_threads(blas);
+  x.runs.insert(x.runs.end(), runs.begin(), runs.end());
 }
 
 // a method's results with one encoder and demo count, averaged over training seeds
@@ -819,10 +916,7 @@ void run_stages(Experiment& x) {
   ingest_demos(x);
   for (auto& enc : x.c.encoders) {
     pretrain_base(x, enc);
-    evaluate_base(x, enc);
-    evaluate_zero_shot(x, enc);
-    cache_base_features(x, enc);
-    adapt_and_evaluate(x, enc);
+    evaluate_and_adapt(x, enc);
   }
 }
 
@@ -831,6 +925,17 @@ void run_stages(Experiment& x) {
 ExperimentReport run_experiment(const ExperimentConfig& c) {
   Experiment x = start_experiment(c, /*plan*/ false);
   run_stages(x);
+  // the stage times in plan order, whatever order jobs finished in
+  std::map<std::string, size_t> order;
+  for (const auto& k : experiment_stage_keys(c)) order.emplace(k.stage, order.size());
+  auto position = [&](const std::string& name) {
+    const std::string reused = " (reused)";
+    const bool r = name.size() > reused.size() && name.compare(name.size() - reused.size(), reused.size(), reused) == 0;
+    auto it = order.find(r ? name.substr(0, name.size() - reused.size()) : name);
+    return it == order.end() ? order.size() : it->second;
+  };
+  std::stable_sort(x.stages.seconds.begin(), x.stages.seconds.end(),
+                   [&](const auto& a, const auto& b) { return position(a.first) < position(b.first); });
   return write_experiment_report(x);
 }
 

@@ -54,7 +54,12 @@ struct ExperimentConfig {
   int scenes = 20;
   std::vector<uint64_t> eval_seeds = {0, 1, 2};
   int max_steps = 300;
-  int threads = 0;
+  int threads = 0;  // cores the stages use (0 = all); the training stages take omla pretrain's and adapt's default
+                    // (1, the fastest measured on 2 cores) unless it is set
+  // after pretraining and the feature cache, the stages of independent runs (each method and seed's adaptation
+  // and its evaluation, the base's evaluations) run this many at once, each on one thread (0 = one per core of
+  // `threads`; 1 = one after another, each with all of `threads`). Results are the same for any value
+  int jobs = 0;
   bool maps = true;  // the t-SNE figure (needs an omla run)
 
   nlohmann::json to_json() const;

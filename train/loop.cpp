@@ -11,6 +11,7 @@
 #include "core/progress.h"
 #include "core/random.h"
 #include "core/thread_pool.h"
+#include "model/dropout.h"
 
 namespace omla::train {
 
@@ -31,7 +32,7 @@ uint64_t stream_id(Stream stream, std::initializer_list<uint64_t> parts) {
 }
 
 void seed_torch_for_step(uint64_t seed, uint64_t stream, int64_t step) {
-  torch::manual_seed(mix64(seed ^ mix64(stream ^ mix64(uint64_t(step)))) >> 1);
+  model::seed_generator(mix64(seed ^ mix64(stream ^ mix64(uint64_t(step)))) >> 1);
 }
 
 void set_torch_threads(int threads) {

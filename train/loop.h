@@ -25,7 +25,8 @@ namespace omla::train {
 double cosine_lr(double lr, double lr_min, int64_t step, int64_t total);
 void set_lr(torch::optim::Optimizer& opt, double lr);
 
-// Seeds torch's global generator (dropout) for one optimizer step, so a resumed run draws the same.
+// Seeds the generator dropout draws from (torch's global one, or the thread's own: model::ThreadGeneratorScope) for
+// one optimizer step, so a resumed run draws the same.
 void seed_torch_for_step(uint64_t seed, uint64_t stream, int64_t step);
 // torch intra-op threads (set once per run).
 void set_torch_threads(int threads);

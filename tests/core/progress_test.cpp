@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <thread>
+
 namespace omla {
 
 TEST(Humanize, Numbers) {
@@ -24,6 +26,29 @@ TEST(Progress, CountsAndFinishes) {
   p.finish();
   p.finish();
   Progress::set_quiet(false);
+}
+
+// jobs that run at once label their lines, so that interleaved output still says whose each line is
+TEST(ProgressJob, LabelsItsThreadsLinesWhileItRuns) {
+  testing::internal::CaptureStderr();
+  std::thread a([] {
+    ProgressJob job("lora s0");
+    Progress("adapt", 4, "steps").finish();
+  });
+  a.join();
+  {
+    Progress("alone", 2, "steps").finish();  // this thread runs no job
+  }
+  const std::string out = testing::internal::GetCapturedStderr();
+  EXPECT_NE(out.find("[lora s0] adapt "), std::string::npos) << out;
+  EXPECT_NE(out.find("\nalone "), std::string::npos) << out;
+  EXPECT_EQ(out.find("] alone"), std::string::npos) << out;
+  EXPECT_EQ(ProgressJob::running(), 0);
+  {
+    ProgressJob one("one"), two("two");
+    EXPECT_EQ(ProgressJob::running(), 2);
+  }
+  EXPECT_EQ(ProgressJob::running(), 0);
 }
 
 }  // namespace omla

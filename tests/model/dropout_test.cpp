@@ -6,7 +6,10 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <atomic>
 #include <cmath>
+#include <thread>
+#include <vector>
 
 #include "core/check.h"
 
@@ -41,6 +44,43 @@ TEST(Dropout, ATorchSeedGivesTheSameMasks) {
   EXPECT_FALSE(torch::equal(a1, a2));  // each call draws a new key
   torch::manual_seed(8);
   EXPECT_FALSE(torch::equal(model::dropout(x, 0.1, true), a1));
+}
+
+TEST(Dropout, ThreadsWithGeneratorsOfTheirOwnDrawWhatEachDrawsAlone) {
+  auto x = torch::randn({29, 31});
+  const int draws = 20;
+  // alone: seeded through the default generator
+  auto alone = [&](uint64_t seed) {
+    seed_generator(seed);
+    std::vector<torch::Tensor> m;
+    for (int k = 0; k < draws; ++k) m.push_back(model::dropout(x, 0.2, true));
+    return m;
+  };
+  const auto alone_a = alone(3), alone_b = alone(4);
+  // at once, in strict turns: A seeds, B seeds, A draws, B draws, ..., so that without generators of their own
+  // each would draw from the other's seed
+  std::atomic<int> turn{0};
+  auto run = [&](int me, uint64_t seed, std::vector<torch::Tensor>& out) {
+    ThreadGeneratorScope own;
+    for (int k = 0; k <= draws; ++k) {
+      while (turn.load() != 2 * k + me) std::this_thread::yield();
+      if (k == 0) seed_generator(seed);
+      else out.push_back(model::dropout(x, 0.2, true));
+      ++turn;
+    }
+  };
+  std::vector<torch::Tensor> got_a, got_b;
+  std::thread ta(run, 0, 3, std::ref(got_a)), tb(run, 1, 4, std::ref(got_b));
+  ta.join();
+  tb.join();
+  ASSERT_EQ(got_a.size(), alone_a.size());
+  for (size_t k = 0; k < alone_a.size(); ++k) {
+    EXPECT_TRUE(torch::equal(got_a[k], alone_a[k])) << k;
+    EXPECT_TRUE(torch::equal(got_b[k], alone_b[k])) << k;
+  }
+  // the scope ended with its thread: this thread still draws from torch's default generator
+  torch::manual_seed(3);
+  EXPECT_TRUE(torch::equal(model::dropout(x, 0.2, true), alone_a[0]));
 }
 
 TEST(Dropout, MasksAreTheDefinitionsOnEveryCpuPath) {

@@ -168,6 +168,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"eval_seeds", {{0}, {"eval-"}}},
       {"max_steps", {100, {"pretrain-", "eval-"}}},
       {"threads", {1, {}}},   // results are the same for any thread count
+      {"jobs", {1, {}}},      // and for any number of stages run at once
       {"maps", {false, {}}},  // the report's figure only
   };
   const nlohmann::json settings = c.to_json();
@@ -289,6 +290,61 @@ TEST(Experiment, TinyPipelineRunsEndToEndAndIsReusedWhenRunAgain) {
   for (size_t i = 0; i < fourth.stage_seconds.size(); ++i) {
     const auto& stage = first.stage_seconds[i].first;
     EXPECT_EQ(fourth.stage_seconds[i].first, stage == "eval-base-A0" ? stage : stage + " (reused)");
+  }
+}
+
+}  // namespace omla::pipeline
+
+namespace omla::pipeline {
+
+// the stages of independent runs run at once (jobs) and compute exactly what they compute one after another:
+// the same adapters, byte for byte, and the same episodes
+TEST(Experiment, RunsAtOnceComputeWhatTheyComputeOneAfterAnother) {
+  Progress::set_quiet(true);
+  test::ScratchDir scratch("experiment_jobs");
+  const std::string one = scratch.path() + "/one", two = scratch.path() + "/two";
+  auto c = ExperimentConfig::from_json(nlohmann::json::parse(R"({"name": "tiny", "pretrain_demos": 3,
+      "demo_counts": [2], "pretrain_steps": 4, "epochs": 2, "save_every": 1, "meta_iterations": 3, "lora_rank": 4,
+      "scenes": 1, "eval_seeds": [0], "max_steps": 8, "methods": ["er", "lora", "omla"], "maps": false,
+      "threads": 1, "jobs": 1})"));
+  c.out = one;
+  run_experiment(c);
+  // the same demos, store, base and cache; only the stages after the cache run again, three at once
+  std::filesystem::copy(one, two, std::filesystem::copy_options::recursive);
+  std::filesystem::remove_all(two + "/runs");
+  for (const auto& e : std::filesystem::directory_iterator(two + "/stages")) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind("adapt-", 0) == 0 || name.rfind("eval-", 0) == 0) std::filesystem::remove(e.path());
+  }
+  c.out = two;
+  c.jobs = 3;
+  const auto report = run_experiment(c);
+  size_t ran = 0;
+  for (const auto& [stage, s] : report.stage_seconds) ran += stage.find("(reused)") == std::string::npos;
+  EXPECT_EQ(ran, 2u * 3u + 2u);  // adapt and eval of 3 methods, the base's two evaluations
+  size_t checkpoints = 0;
+  for (const auto& e : std::filesystem::recursive_directory_iterator(one + "/runs")) {
+    if (e.path().extension() != ".safetensors") continue;
+    const std::string rel = std::filesystem::relative(e.path(), one).string();
+    EXPECT_TRUE(read_text_file(one + "/" + rel) == read_text_file(two + "/" + rel)) << rel;
+    ++checkpoints;
+  }
+  EXPECT_GT(checkpoints, 10u);
+  for (const auto& e : std::filesystem::directory_iterator(one + "/runs")) {
+    const std::string run = e.path().filename().string();
+    auto a = nlohmann::json::parse(read_text_file(one + "/runs/" + run + "/eval.json"));
+    auto b = nlohmann::json::parse(read_text_file(two + "/runs/" + run + "/eval.json"));
+    EXPECT_EQ(a["record"], b["record"]) << run;
+    ASSERT_EQ(a["evaluations"].size(), b["evaluations"].size()) << run;
+    for (size_t i = 0; i < a["evaluations"].size(); ++i) {
+      EXPECT_EQ(a["evaluations"][i]["steps"], b["evaluations"][i]["steps"]) << run << " " << i;
+      EXPECT_EQ(a["evaluations"][i]["stages"], b["evaluations"][i]["stages"]) << run << " " << i;
+    }
+  }
+  for (const std::string f : {"/base_A0_eval.json", "/base_A0_zero_shot.json"}) {
+    auto a = nlohmann::json::parse(read_text_file(one + f)), b = nlohmann::json::parse(read_text_file(two + f));
+    EXPECT_EQ(a["summary"], b["summary"]) << f;
+    EXPECT_EQ(a["tasks"], b["tasks"]) << f;
   }
 }
 
