@@ -211,20 +211,22 @@ nlohmann::json ExperimentConfig::setting_from_text(const std::string& text) {
 ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
   // each built-in is the defaults plus these settings, read like a user's file
   static const std::map<std::string, const char*> builtins = {
-      // small and fast: a few minutes on 2 cores. A1 (ResNet + FiLM + spatial softmax: keypoints localise the
+      // small and fast: about 10 minutes on 2 cores. A1 (ResNet + FiLM + spatial softmax: keypoints localise the
       // instructed object far better than the small A0's 4x4 patches) with the grasp-point loss, frame-level
-      // (history 1: with 10 steps it copies the last motion); docs/train.md, "Recipes tried". It adapts from
-      // the cache: adapting from images (standard) learned nothing more on this weaker base and took 2-3 more
-      // minutes (docs/train.md, session 7). Both built-ins predict chunks of 5 actions (the `chunk` default; session 8)
-      // and read the gripper's position beside its joints (session 9: the action points from it to the target).
-      // 100 demos a pretraining task: at 1,500 steps the base gains from scenes, not steps (20 demos 0.18, 50
-      // 0.30, 100 0.40, 200 0.41; 20 demos at 3,000 steps 0.16: docs/train.md, session 11); ~1 more minute
+      // (history 1: with 10 steps it copies the last motion); docs/train.md, "Recipes tried". Both built-ins
+      // predict chunks of 5 actions (the `chunk` default; session 8) and read the gripper's position beside its
+      // joints (session 9: the action points from it to the target). 100 demos a pretraining task: at 1,500
+      // steps the base gains from scenes, not steps (20 demos 0.18, 50 0.30, 100 0.40, 200 0.41; 20 demos at
+      // 3,000 steps 0.16: docs/train.md, session 11); ~1 more minute. It adapts as the standard does, from
+      // images with the adapters on FiLM too: from the feature cache no method learned a tabletop-object task
+      // (0.00, sessions 11-13), from images ER and OMLA place new objects (docs/train.md, session 14); the
+      // methods' runs take ~2.5 more minutes, run two at once (jobs)
       {"quickstart", R"({"encoders": ["A1"], "history": 1, "goal_loss": 5, "pretrain_demos": 100, "proprio": [
                          "observation.state.joint", "observation.state.gripper", "observation.state.ee_pos"],
                          "demo_counts": [10], "pretrain_steps": 1500, "pretrain_batch": 64,
-                         "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 500, "curve_scenes": 2, "epochs": 6,
-                         "save_every": 3, "meta_iterations": 60, "lora_rank": 8, "scenes": 4, "eval_seeds": [0],
-                         "max_steps": 150})"},
+                         "pretrain_window": 1, "sequence_epochs": 5, "curve_every": 500, "curve_scenes": 2, "epochs": 20,
+                         "save_every": 10, "meta_iterations": 100, "adapt_scope": "all", "adapt_goal_loss": 1,
+                         "adapter_lr": 1e-3, "adapt_batch": 64, "scenes": 4, "eval_seeds": [0], "max_steps": 150})"},
       // the same recipe with enough training to compare the methods on closed-loop success: 200 demos a
       // pretraining task and 10,000 frame-level steps end to end from images (the best base measured, 0.61;
       // with 6,000 steps 200 demos gave no more than 100: docs/train.md, session 10), then the sequence part 3
@@ -352,7 +354,7 @@ struct Stages {
       for (const auto& o : outputs) std::filesystem::remove_all(o);
     auto t0 = std::chrono::steady_clock::now();
     fn();
-    double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     {
       std::lock_guard<std::mutex> lock(*mutex);
       seconds.push_back({stage, s});
@@ -418,7 +420,12 @@ struct Experiment {
   std::map<std::string, nlohmann::json> base_evals;  // encoder -> the base's results on its pretraining tasks
   std::map<std::string, nlohmann::json> zero_shot;   // encoder -> the base's results on the adaptation tasks
   std::vector<Run> runs;
+  std::chrono::steady_clock::time_point started = std::chrono::steady_clock::now();
 };
+
+double seconds_since(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+}
 
 // `plan`: only the stages' keys are derived; nothing is run or written
 Experiment start_experiment(const ExperimentConfig& c, bool plan) {
@@ -883,7 +890,9 @@ void add_stage_times(const Experiment& x, ReportInputs& in) {
     times.rows.push_back({s, fmt2(sec)});
     total += sec;
   }
-  times.rows.push_back({"**total**", fmt2(total)});
+  times.rows.push_back({"**sum of the stages**", fmt2(total)});
+  // jobs run stages at once: the wall time of this run is what a user waited (reused stages took none of it)
+  times.rows.push_back({"**this run, start to report (wall)**", fmt2(seconds_since(x.started))});
   in.extra_tables.push_back(times);
 }
 
@@ -908,6 +917,7 @@ ExperimentReport write_experiment_report(const Experiment& x) {
   rep.table = markdown_table(transfer_table(in.methods));
   rep.verdict = verdict(in.methods) + "\n" + base_line;
   rep.stage_seconds = x.stages.seconds;
+  rep.wall_seconds = seconds_since(x.started);
   return rep;
 }
 

@@ -58,7 +58,8 @@ struct ExperimentConfig {
                     // (1, the fastest measured on 2 cores) unless it is set
   // after pretraining and the feature cache, the stages of independent runs (each method and seed's adaptation
   // and its evaluation, the base's evaluations) run this many at once, each on one thread (0 = one per core of
-  // `threads`; 1 = one after another, each with all of `threads`). Results are the same for any value
+  // `threads`; 1 = one after another, each with all of `threads`). A job computes what its stages compute alone
+  // on one thread: at the default threads the results are the same for any value
   int jobs = 0;
   bool maps = true;  // the t-SNE figure (needs an omla run)
 
@@ -80,6 +81,7 @@ struct ExperimentReport {
   std::string verdict;
   std::vector<std::pair<std::string, double>>
       stage_seconds;  // (stage, wall seconds; a reused stage is named "<stage> (reused)" with what it took when it ran)
+  double wall_seconds = 0;  // this run from start to report: less than the stages' sum where jobs ran at once
 };
 
 // Runs (or continues) the experiment; throws omla::Error naming the stage and file on failure.

@@ -5,6 +5,7 @@
 
 #include "core/check.h"
 #include "core/file_io.h"
+#include "core/progress.h"
 #include "pipeline/experiment.h"
 #include "tools/cli.h"
 
@@ -84,6 +85,7 @@ OMLA_VERB(experiment, 80) {
     auto r = omla::pipeline::run_experiment(c);
     std::cout << "\n" << r.table << "\n" << r.verdict << "\n\nstage times:";
     for (auto& [stage, s] : r.stage_seconds) std::cout << "  " << stage << " " << int(s + 0.5) << "s";
+    std::cout << "\nwall time of this run: " << omla::humanize_seconds(r.wall_seconds);
     std::cout << "\n\nreport: " << r.report_md << "\n        " << r.report_html << "\n";
   });
 }

@@ -262,6 +262,10 @@ TEST(Experiment, TinyPipelineRunsEndToEndAndIsReusedWhenRunAgain) {
   EXPECT_NE(first.verdict.find("pretraining tasks"), std::string::npos);
   EXPECT_NE(read_text_file(first.report_md).find("The base policy on its pretraining tasks"), std::string::npos);
   auto second = run_experiment(c);
+  // the report gives this run's wall time beside the stages' sum: all reused, the second took less
+  EXPECT_NE(read_text_file(first.report_md).find("this run, start to report (wall)"), std::string::npos);
+  EXPECT_GT(first.wall_seconds, 0);
+  EXPECT_LT(second.wall_seconds, first.wall_seconds);
   ASSERT_EQ(second.stage_seconds.size(), first.stage_seconds.size());
   for (size_t i = 0; i < second.stage_seconds.size(); ++i) {
     // reused, and reported with the time it took when it ran
