@@ -674,6 +674,18 @@ std::string run_tag(const Run& r) {
   return r.encoder + "-" + r.method + "-d" + std::to_string(r.demos) + "-s" + std::to_string(r.seed);
 }
 
+// torch's and OpenBLAS's thread counts at 1 while it lives, then as they were
+struct OneThreadEach {
+  const int torch_threads = torch::get_num_threads(), blas = blas_threads();
+  OneThreadEach() { train::set_torch_threads(1); }
+  ~OneThreadEach() {
+    torch::set_num_threads(torch_threads);
+    if (blas > 0) set_blas_threads(blas);
+  }
+  OneThreadEach(const OneThreadEach&) = delete;
+  OneThreadEach& operator=(const OneThreadEach&) = delete;
+};
+
 // How many of the encoder's independent stage chains run at once (`jobs`): one (the plan, and 1) or one per core
 int jobs_of(const Experiment& x) {
   if (x.stages.plan) return 1;
@@ -722,28 +734,19 @@ void evaluate_and_adapt(Experiment& x, const std::string& enc) {
                    std::to_string(std::min<size_t>(size_t(jobs), chains.size())) + " at once, one thread each\n";
   // every thread count 1 while they run: torch's and OpenBLAS's are the process's, and BLAS results depend on
   // them
-  const int torch_threads = torch::get_num_threads(), blas = blas_threads();
-  train::set_torch_threads(1);
+  const OneThreadEach one_thread_each;
   std::atomic<bool> failed{false};
-  try {
-    parallel_for(0, int64_t(chains.size()), jobs, [&](int64_t i) {
-      if (failed) return;
-      model::ThreadGeneratorScope own_generator;
-      ProgressJob job(chains[size_t(i)].first);
-      try {
-        chains[size_t(i)].second(failed);
-      } catch (...) {
-        failed = true;
-        throw;
-      }
-    });
-  } catch (...) {
-    torch::set_num_threads(torch_threads);
-    if (blas > 0) set_blas_threads(blas);
-    throw;
-  }
-  torch::set_num_threads(torch_threads);
-  if (blas > 0) set_blas_threads(blas);
+  parallel_for(0, int64_t(chains.size()), jobs, [&](int64_t i) {
+    if (failed) return;
+    model::ThreadGeneratorScope own_generator;
+    ProgressJob job(chains[size_t(i)].first);
+    try {
+      chains[size_t(i)].second(failed);
+    } catch (...) {
+      failed = true;
+      throw;
+    }
+  });
   x.runs.insert(x.runs.end(), runs.begin(), runs.end());
 }
 
