@@ -692,61 +692,59 @@ int jobs_of(const Experiment& x) {
   return x.c.jobs > 0 ? x.c.jobs : resolve_threads(x.c.threads);
 }
 
-// the base's evaluations, the feature cache, then 5 and 6 for every method, demo count and seed of the encoder.
-// With several jobs the runs (the longest first: the whole-model methods) and the base's evaluations run at
-// once, one thread each, after the cache. Each job draws its dropout masks from a generator of its own and
-// every thread count is 1 throughout, so each stage computes what it computes alone
+// the feature cache, then the base's evaluations and 5 and 6 for every method, demo count and seed of the
+// encoder: one chain of stages each, in this order one after another. With several jobs they run at once, one
+// thread each, the longest first (the whole-model methods' runs, then the adapters', then the base's
+// evaluations). Each job draws its dropout masks from a generator of its own and every thread count is 1
+// throughout, so each stage computes what it computes alone
 void evaluate_and_adapt(Experiment& x, const std::string& enc) {
   const auto& c = x.c;
+  const int jobs = jobs_of(x);
+  const int eval_threads = jobs > 1 ? 1 : c.threads, train_threads = jobs > 1 ? 1 : training_threads(c);
+  cache_base_features(x, enc);
+  x.base_evals[enc];  // filled by the chains: no map insertion while jobs run
+  x.zero_shot[enc];
   std::vector<Run> runs;
   for (auto demos : c.demo_counts)
     for (auto seed : c.seeds)
       for (auto& method : c.methods)
         runs.push_back({enc, method, demos, seed, run_dir(c, enc, method, demos, seed), {}});
-  const int jobs = jobs_of(x);
-  if (jobs <= 1) {
-    evaluate_base(x, enc, c.threads);
-    evaluate_zero_shot(x, enc, c.threads);
-    cache_base_features(x, enc);
-    for (auto& r : runs) {
-      adapt_base(x, r, run_tag(r), training_threads(c));
-      r.results = evaluate_adapted(x, r, run_tag(r), c.threads);
-    }
-    x.runs.insert(x.runs.end(), runs.begin(), runs.end());
-    return;
-  }
-  cache_base_features(x, enc);
-  x.base_evals[enc];  // filled by the jobs: no map insertion while they run
-  x.zero_shot[enc];
-  // (label, work; `failed`: another job failed, stop between stages)
-  using Chain = std::pair<std::string, std::function<void(const std::atomic<bool>& failed)>>;
-  std::vector<Chain> chains;
-  for (bool whole_model : {true, false})
-    for (auto& r : runs)
-      if (find_method(r.method).adapters != whole_model)
-        chains.push_back({run_tag(r), [&x, &r](const std::atomic<bool>& failed) {
-                            adapt_base(x, r, run_tag(r), 1);
-                            if (!failed) r.results = evaluate_adapted(x, r, run_tag(r), 1);
-                          }});
-  chains.push_back({"eval-base-" + enc, [&x, &enc](const std::atomic<bool>&) { evaluate_base(x, enc, 1); }});
-  chains.push_back({"eval-zero-shot-" + enc, [&x, &enc](const std::atomic<bool>&) { evaluate_zero_shot(x, enc, 1); }});
-  std::cerr << "omla experiment: " + std::to_string(chains.size()) + " stage chains of " + enc + ", " +
-                   std::to_string(std::min<size_t>(size_t(jobs), chains.size())) + " at once, one thread each\n";
-  // every thread count 1 while they run: torch's and OpenBLAS's are the process's, and BLAS results depend on
-  // them
-  const OneThreadEach one_thread_each;
+  // `failed`: another job failed, stop between stages; `rank`: the longer, the lower
+  struct Chain {
+    std::string label;
+    int rank;
+    std::function<void(const std::atomic<bool>& failed)> run;
+  };
+  std::vector<Chain> chains = {
+      {"eval-base-" + enc, 2, [&](const std::atomic<bool>&) { evaluate_base(x, enc, eval_threads); }},
+      {"eval-zero-shot-" + enc, 2, [&](const std::atomic<bool>&) { evaluate_zero_shot(x, enc, eval_threads); }}};
+  for (auto& r : runs)
+    chains.push_back({run_tag(r), find_method(r.method).adapters ? 1 : 0, [&](const std::atomic<bool>& failed) {
+                        adapt_base(x, r, run_tag(r), train_threads);
+                        if (!failed) r.results = evaluate_adapted(x, r, run_tag(r), eval_threads);
+                      }});
   std::atomic<bool> failed{false};
-  parallel_for(0, int64_t(chains.size()), jobs, [&](int64_t i) {
-    if (failed) return;
-    model::ThreadGeneratorScope own_generator;
-    ProgressJob job(chains[size_t(i)].first);
-    try {
-      chains[size_t(i)].second(failed);
-    } catch (...) {
-      failed = true;
-      throw;
-    }
-  });
+  if (jobs <= 1) {
+    for (auto& chain : chains) chain.run(failed);
+  } else {
+    std::stable_sort(chains.begin(), chains.end(), [](const Chain& a, const Chain& b) { return a.rank < b.rank; });
+    std::cerr << "omla experiment: " + std::to_string(chains.size()) + " stage chains of " + enc + ", " +
+                     std::to_string(std::min<size_t>(size_t(jobs), chains.size())) + " at once, one thread each\n";
+    // every thread count 1 while they run: torch's and OpenBLAS's are the process's, and BLAS results depend
+    // on them
+    const OneThreadEach one_thread_each;
+    parallel_for(0, int64_t(chains.size()), jobs, [&](int64_t i) {
+      if (failed) return;
+      model::ThreadGeneratorScope own_generator;
+      ProgressJob job(chains[size_t(i)].label);
+      try {
+        chains[size_t(i)].run(failed);
+      } catch (...) {
+        failed = true;
+        throw;
+      }
+    });
+  }
   x.runs.insert(x.runs.end(), runs.begin(), runs.end());
 }
 
