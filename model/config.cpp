@@ -154,8 +154,8 @@ void PolicyConfig::validate() const {
                "A0 needs image_size divisible by 2 * patch_size = " << 2 * patch_size << ", got " << image_size);
   } else {
     positive(resnet_width, "resnet_width");
-    OMLA_CHECK(resnet_stride == 1 || resnet_stride == 2 || resnet_stride == 4, "resnet_stride",
-               "resnet_stride is 1, 2 or 4 (the stem's downsampling), got " << resnet_stride);
+    OMLA_CHECK(resnet_stride == 1 || resnet_stride == 2 || resnet_stride == 4 || resnet_stride == 8, "resnet_stride",
+               "resnet_stride is 1, 2, 4 or 8 (the stem's downsampling), got " << resnet_stride);
     OMLA_CHECK(image_size >= 16 && image_size % 8 == 0, "image_size",
                "A1 needs image_size >= 16 and divisible by 8, got " << image_size);
   }

@@ -53,7 +53,8 @@ struct PolicyConfig {
   // A1: ResNet-18 stem + layer1 (width) + layer2 (2*width), FiLM, spatial softmax (width keypoints)
   int resnet_width = 64;
   // A1: the stem's downsampling before layer1: 4 = ResNet's 7x7 stride-2 conv and 3x3 max-pool, 2 = the conv without
-  // the pool, 1 = a stride-1 conv (small objects keep their shape on a finer grid; layer1 costs 4x / 16x)
+  // the pool, 1 = a stride-1 conv (small objects keep their shape on a finer grid; layer1 costs 4x / 16x), 8 = a
+  // stride-4 conv and the pool (twice the pixels on layer1's grid of stride 4: 128 px costs what 64 px does)
   int resnet_stride = 4;
   // GMM head
   int gmm_modes = 5;

@@ -126,7 +126,9 @@ torch::Tensor BasicBlockImpl::forward(const torch::Tensor& x) {
 ResNetFilmEncoderImpl::ResNetFilmEncoderImpl(const PolicyConfig& c) : config(c) { reset(); }
 void ResNetFilmEncoderImpl::reset() {
   const int64_t w = config.resnet_width;
-  conv1 = register_module("conv1", torch::nn::Conv2d(conv_opts(3, w, 7, config.resnet_stride == 1 ? 1 : 2, 3)));
+  // the conv's stride: 1, 2, 2 (then the pool), 4 (then the pool)
+  const int64_t conv_stride = config.resnet_stride == 8 ? 4 : std::min(config.resnet_stride, 2);
+  conv1 = register_module("conv1", torch::nn::Conv2d(conv_opts(3, w, 7, conv_stride, 3)));
   bn1 = register_module("bn1", torch::nn::BatchNorm2d(w));
   blocks = register_module("blocks", torch::nn::ModuleList());
   blocks->push_back(BasicBlock(w, w, 1));
@@ -146,7 +148,7 @@ torch::Tensor ResNetFilmEncoderImpl::forward(const torch::Tensor& image, const t
                                              const LoraView* lora, int slot_base) {
   auto slot = [&](int i) { return slot_base < 0 ? -1 : slot_base + i; };
   auto h = torch::relu(bn1(conv(conv1, image)));
-  if (config.resnet_stride == 4) h = torch::max_pool2d(h, 3, 2, 1);
+  if (config.resnet_stride >= 4) h = torch::max_pool2d(h, 3, 2, 1);
   for (size_t i = 0; i < blocks->size(); ++i) {
     h = blocks[i]->as<BasicBlockImpl>()->forward(h);
     if (!film) continue;

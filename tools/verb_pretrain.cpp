@@ -30,8 +30,9 @@ OMLA_VERB(pretrain, 60) {
       cmd, "resnet-film", o->resnet_film,
       "A1: FiLM of the ResNet blocks by the task (--no-resnet-film: task-agnostic visual features)");
   cmd->add_option("--resnet-stride", o->resnet_stride,
-                  "A1: the stem's downsampling: 4 = conv stride 2 + max-pool (ResNet's), 2 = no pool, 1 = stride 1")
-      ->check(CLI::IsMember({1, 2, 4}));
+                  "A1: the stem's downsampling: 4 = conv stride 2 + max-pool (ResNet's), 2 = no pool, 1 = stride 1, "
+                  "8 = conv stride 4 + max-pool (for twice the image size at 4's cost)")
+      ->check(CLI::IsMember({1, 2, 4, 8}));
   cmd->add_option(
          "--resnet-width", o->resnet_width,
          "A1: layer 1's channels (layer 2 has twice, the keypoints as many; 0 = the preset's: 16 small, 64 paper)")

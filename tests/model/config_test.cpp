@@ -42,7 +42,7 @@ TEST(Config, JsonRoundTripAndValidation) {
   old.erase("resnet_stride");
   EXPECT_EQ(PolicyConfig::from_json(old).resnet_stride, 4);
   old["resnet_stride"] = 3;
-  expect_error([&] { PolicyConfig::from_json(old); }, "resnet_stride", "1, 2 or 4");
+  expect_error([&] { PolicyConfig::from_json(old); }, "resnet_stride", "1, 2, 4 or 8");
   auto l = LoraOptions::from_json(LoraOptions().rank(8).alpha(16).targets({"q", "k"}).to_json());
   EXPECT_EQ(l.rank(), 8);
   EXPECT_EQ(l.targets().size(), 2u);

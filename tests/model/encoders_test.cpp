@@ -81,8 +81,8 @@ TEST(Encoders, FilmMakesTheVisualFeaturesDependOnTheTask) {
 }
 
 TEST(Encoders, TheStemStrideKeepsTheWeightsAndChangesWhatTheyCompute) {
-  // the stride changes no parameter (a stride-4 encoder's weights load into a stride-2 or 1 one), only the grid
-  // the blocks and the keypoints run on: 16 x 16 (4), 32 x 32 (2), 64 x 64 (1) at 64 px before layer2
+  // the stride changes no parameter (a stride-4 encoder's weights load into a stride-8, 2 or 1 one), only the grid
+  // the blocks and the keypoints run on: 16 x 16 (4), 32 x 32 (2), 64 x 64 (1), 8 x 8 (8) at 64 px before layer2
   auto c = PolicyConfig::make("small", Encoder::A1);
   torch::manual_seed(4);
   ResNetFilmEncoder coarse(c);
@@ -90,7 +90,7 @@ TEST(Encoders, TheStemStrideKeepsTheWeightsAndChangesWhatTheyCompute) {
   auto image = torch::rand({2, 3, c.image_size, c.image_size});
   auto task = torch::randn({2, c.text_dim});
   auto reference = coarse->forward(image, task);
-  for (int stride : {1, 2}) {
+  for (int stride : {1, 2, 8}) {
     c.resnet_stride = stride;
     ResNetFilmEncoder fine(c);
     fine->eval();

@@ -86,7 +86,7 @@ TEST(Experiment, SettingsChangeFromTheCommandLineAndAreCheckedLikeAFile) {
   // the A1 stem's downsampling is a setting, checked by the policy's rule when the config is read
   EXPECT_EQ(q.with(ExperimentConfig::setting_from_text("resnet_stride=2")).resnet_stride, 2);
   test::expect_error([&] { q.with(ExperimentConfig::setting_from_text("resnet_stride=3")); }, "resnet_stride",
-                     "1, 2 or 4");
+                     "1, 2, 4 or 8");
 }
 
 TEST(Experiment, AWrongTypeNamesTheSettingAndWhatItTakes) {
