@@ -12,6 +12,7 @@
 #include "model/policy.h"
 #include "train/data.h"
 #include "train/loop.h"
+#include "train/prefetch.h"
 #include "train/train.h"
 
 namespace omla::train {
@@ -239,17 +240,28 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   LoopHooks phase1;
   double goal_value = 0;
   int64_t log_frames = 0;
+  // a step's windows and images, built one step ahead (Prefetch: the caches here are touched by its calls only)
+  struct StepBatch {
+    ImageBatch batch;
+    int64_t global_real = 0;  // real window steps of the global batch
+  };
+  Prefetch<StepBatch> batches(
+      [&](int64_t step) {
+        for (int64_t i = 0; i < B; ++i) {
+          int64_t g = step * B + i, epoch = g / N;
+          if (epoch != order_epoch) order = sampler.epoch_order(o.run.seed, order_epoch = epoch);
+          global[size_t(i)] = sampler.window(order[size_t(g % N)]);
+        }
+        sampler.pad_mask(global.data(), B, mask.data());
+        StepBatch sb;
+        for (auto m : mask) sb.global_real += m;
+        auto [b0, b1] = rank_slice(B, rank, world);
+        sb.batch = data.batch(global.data() + b0, b1 - b0);
+        return sb;
+      },
+      o.steps);
   phase1.loss = [&](int64_t step) {
-    for (int64_t i = 0; i < B; ++i) {
-      int64_t g = step * B + i, epoch = g / N;
-      if (epoch != order_epoch) order = sampler.epoch_order(o.run.seed, order_epoch = epoch);
-      global[size_t(i)] = sampler.window(order[size_t(g % N)]);
-    }
-    sampler.pad_mask(global.data(), B, mask.data());
-    int64_t global_real = 0;
-    for (auto m : mask) global_real += m;
-    auto [b0, b1] = rank_slice(B, rank, world);
-    auto batch = data.batch(global.data() + b0, b1 - b0);
+    auto [batch, global_real] = batches.get(step);
     Rng rng(o.run.seed, stream_id(Stream::kPretrainAugment, {uint64_t(step), uint64_t(rank)}));
     auto loss = image_batch_loss(policy, batch, aug, rng, o.goal_loss, &goal_value);
     loss = loss * (double(batch.pad.sum().item<int64_t>()) / double(global_real));
