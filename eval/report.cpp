@@ -174,7 +174,7 @@ std::string verdict(const std::vector<MethodResults>& methods) {
     s << " ER reaches " << fmt2(er->metrics.fwt_mean) << " FWT with BWT " << fmt2(er->metrics.bwt_mean)
       << (er->metrics.bwt_mean < 0 ? " (it forgets earlier tasks)." : ".");
   s << " Adapter methods measure BWT " << fmt2(omla->metrics.bwt_mean) << " (OMLA) and " << fmt2(lora->metrics.bwt_mean)
-    << " (LoRA) by re-evaluation.";
+    << " (LoRA): each task's kept adapter is the same file on the same base after every later task.";
   return s.str();
 }
 

@@ -251,6 +251,21 @@ TEST(Experiment, TinyPipelineRunsEndToEndAndIsReusedWhenRunAgain) {
       EXPECT_EQ(m["metrics"]["bwt_mean"], 0.0);
     }
     EXPECT_FALSE(m["evaluations"].empty());
+    // a kept adapter is the same file after every later task: its result is reused, not run again (the same
+    // checkpoint's learning evaluation); ER's kept policy changes with each task, so all of its evaluations run
+    for (auto& e : m["evaluations"]) {
+      const bool after = e["role"].get<std::string>().rfind("after task", 0) == 0;
+      EXPECT_EQ(e.value("reused", false), after && m["method"] != "er") << m["method"] << " " << e["role"];
+      if (!e.value("reused", false)) continue;
+      int found = 0;
+      for (auto& l : m["evaluations"])
+        if (l["role"] == "learning" && l["checkpoint"] == e["checkpoint"] && l["store_task"] == e["store_task"]) {
+          EXPECT_EQ(l["steps"], e["steps"]);
+          EXPECT_EQ(l["stages"], e["stages"]);
+          ++found;
+        }
+      EXPECT_EQ(found, 1) << e["checkpoint"];
+    }
   }
   EXPECT_NE(first.table.find("OMLA FWT"), std::string::npos);
   // pretraining tasks get pretrain_demos, the adaptation tasks only the demos adaptation reads
