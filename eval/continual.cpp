@@ -78,29 +78,25 @@ MethodResults evaluate_run(const std::string& run_dir, const ContinualEvalOption
   // a checkpoint is evaluated on a task once: evaluate_task is deterministic for its policy, task and options, so
   // an adapter kept for task j, on the same base, scenes and draws after every later task, gives the result it gave
   // (half of an adapter method's evaluations; ER's and SeqFT's policies change, so theirs all run)
-  struct Evaluated {
-    nlohmann::json result;  // TaskResult::to_json
-    double success = 0;
-  };
-  std::map<std::pair<std::string, int64_t>, Evaluated> evaluated;  // (checkpoint file, store task) ->
+  std::map<std::pair<std::string, int64_t>, nlohmann::json> evaluated;  // (checkpoint file, store task) -> to_json
   auto evaluate = [&](const std::string& file, int64_t store_task, int64_t epoch, const std::string& role) {
     int suite_task = suite_task_of(ro.suite, store->tasks()[size_t(store_task)]);
     auto it = evaluated.find({file, store_task});
     const bool again = it != evaluated.end();
-    if (!again) {
-      auto res = evaluate_task(policy_of(file), suite_task, ro);
-      it = evaluated.emplace(std::make_pair(file, store_task), Evaluated{res.to_json(), res.success_rate()}).first;
-    }
-    nlohmann::json e = it->second.result;
+    if (!again)
+      it = evaluated.emplace(std::make_pair(file, store_task), evaluate_task(policy_of(file), suite_task, ro).to_json())
+               .first;
+    nlohmann::json e = it->second;
+    const double success = e["success_rate"].get<double>();
     e["checkpoint"] = file;
     e["store_task"] = store_task;
     e["epoch"] = epoch;
     e["role"] = role;
     if (again) e["reused"] = true;  // the same checkpoint's result on this task, not run again
     r.evaluations.push_back(e);
-    std::cerr << r.method << ": task " << suite_task + 1 << " " << role << " epoch " << epoch << ": success "
-              << it->second.success << (again ? " (the same checkpoint as before: its result)" : "") << "\n";
-    return it->second.success;
+    std::cerr << r.method << ": task " << suite_task + 1 << " " << role << " epoch " << epoch << ": success " << success
+              << (again ? " (the same checkpoint as before: its result)" : "") << "\n";
+    return success;
   };
 
   const size_t K = tasks.size();
