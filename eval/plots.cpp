@@ -25,9 +25,11 @@ std::string esc(const std::string& s) {
   return o;
 }
 
+// whole numbers in full (step 12000, not 1.2e+04), the rest to 4 significant digits
 std::string num(double v) {
   char b[32];
-  std::snprintf(b, sizeof b, "%.4g", v);
+  if (v == std::round(v) && std::abs(v) < 1e9) std::snprintf(b, sizeof b, "%.0f", v);
+  else std::snprintf(b, sizeof b, "%.4g", v);
   return b;
 }
 

@@ -43,6 +43,15 @@ TEST(Plots, EpochAxesOfLineChartsShowNoFractionalEpochs) {
   EXPECT_NE(std::find(real.begin(), real.end(), "0.2"), real.end());
 }
 
+TEST(Plots, StepAxesShowWholeNumbersInFull) {
+  // a pretraining curve's steps reach 10,000 and more: "12000", never "1.2e+04"
+  Series s{"placed", {2000, 4000, 6000, 8000, 10000, 12000}, {0.1, 0.3, 0.25, 0.35, 0.5, 0.55}};
+  auto ticks = labels_at_y(svg_lines("The base", "optimizer step", "fraction", {s}), "338");
+  ASSERT_FALSE(ticks.empty());
+  for (auto& t : ticks) EXPECT_EQ(t.find('e'), std::string::npos) << "tick " << t;
+  EXPECT_NE(std::find(ticks.begin(), ticks.end(), "10000"), ticks.end());
+}
+
 TEST(Plots, BarsDrawErrorBarsWhereIntervalsAreGiven) {
   std::string with = svg_grouped_bars("FWT", {"ER", "LoRA"}, {"FWT"}, {{0.4, 0.5}}, "rate", 1.0, {{0.1, std::nan("")}});
   std::string without = svg_grouped_bars("FWT", {"ER", "LoRA"}, {"FWT"}, {{0.4, 0.5}}, "rate");
