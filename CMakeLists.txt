@@ -35,14 +35,6 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(PkgConfig REQUIRED)
 
-# the code version every run records beside its outputs
-execute_process(COMMAND git describe --always --dirty --abbrev=12
-                WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}
-                OUTPUT_VARIABLE OMLA_GIT_VERSION OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT OMLA_GIT_VERSION)
-  set(OMLA_GIT_VERSION "unknown")
-endif()
-
 include_directories(${CMAKE_CURRENT_SOURCE_DIR})
 
 # stages in pipeline order; a stage is built once its folder has a CMakeLists.txt
