@@ -336,6 +336,18 @@ void save_resolved_config(const CLI::App* verb, const std::string& dir, const st
   write_file_atomic(dir + "/" + name, resolved_config(verb));
 }
 
+void set_parse_error_format(CLI::App& app) {
+  app.failure_message([](const CLI::App* top, const CLI::Error& e) {
+    // the verb the error belongs to: the deepest subcommand the parser got to
+    std::string verb = top->get_name();
+    for (const CLI::App* at = top; !at->get_subcommands().empty();) {
+      at = at->get_subcommands().back();
+      verb += " " + at->get_name();
+    }
+    return "omla: error: " + std::string(e.what()) + " (" + verb + ")\nRun '" + verb + " --help' for its flags.\n";
+  });
+}
+
 bool quiet() { return g_quiet; }
 
 void set_quiet(bool q) {

@@ -61,6 +61,10 @@ void print_resolved_config(const CLI::App* verb);
 // Writes the resolved settings atomically to <dir>/<name> beside a run's outputs.
 void save_resolved_config(const CLI::App* verb, const std::string& dir, const std::string& name = "config.toml");
 
+// The command line's own errors (a missing required flag, an unknown flag, a bad value) printed as every other
+// error of omla, naming the verb: "omla: error: --out is required (omla pretrain)", then where its help is.
+void set_parse_error_format(CLI::App& app);
+
 // True when --quiet was given (no progress, no resolved-config print).
 bool quiet();
 void set_quiet(bool q);

@@ -40,6 +40,7 @@ int main(int argc, char** argv) {
     omla::formats::set_default_foreign_options(foreign);
   });
   omla::cli::add_verbs(app);
+  omla::cli::set_parse_error_format(app);
   try {
     auto args = omla::cli::expand_config(app, argc, argv);
     std::reverse(args.begin(), args.end());  // CLI11 takes a vector last argument first

@@ -479,4 +479,35 @@ TEST(Cli, SimRecordWithBagsSavesTheSettingsItRan) {
       << read_text_file(dir.path("log.txt"));
 }
 
+// the command line's own errors read as every other error: "omla: error: <what> (<verb>)", exit code non-zero
+TEST(Cli, ParseErrorsNameTheirVerbAsEveryError) {
+  formats::testing::ScratchDir dir("cli_parse_errors");
+  const std::string omla = "'" + std::string(OMLA_BINARY_DIR) + "/omla' ";
+  auto run = [&](const std::string& args, int* rc) {
+    *rc = std::system((omla + args + " > '" + dir.path("log.txt") + "' 2>&1").c_str());
+    return read_text_file(dir.path("log.txt"));
+  };
+  int rc = 0;
+  EXPECT_EQ(run("pretrain --store " + dir.path("s.zarr"), &rc),
+            "omla: error: --out is required (omla pretrain)\nRun 'omla pretrain --help' for its flags.\n");
+  EXPECT_NE(rc, 0);
+  std::string log = run("store synth --out " + dir.path("s.zarr") + " --bogus 3", &rc);
+  EXPECT_EQ(log.rfind("omla: error: ", 0), 0u) << log;
+  EXPECT_NE(log.find("--bogus"), std::string::npos) << log;
+  EXPECT_NE(log.find("(omla store synth)"), std::string::npos) << log;
+  EXPECT_NE(rc, 0);
+  log = run("pretrain --out x --store y --steps nine", &rc);
+  EXPECT_EQ(log.rfind("omla: error: ", 0), 0u) << log;
+  EXPECT_NE(log.find("--steps"), std::string::npos) << log;
+  EXPECT_NE(rc, 0);
+  log = run("no-such-verb", &rc);
+  EXPECT_EQ(log.rfind("omla: error: ", 0), 0u) << log;
+  EXPECT_NE(log.find("(omla)"), std::string::npos) << log;
+  EXPECT_NE(rc, 0);
+  // help is no error: it goes to stdout and exits 0
+  log = run("pretrain --help", &rc);
+  EXPECT_EQ(rc, 0);
+  EXPECT_EQ(log.find("omla: error"), std::string::npos) << log;
+}
+
 }  // namespace omla::cli
