@@ -64,6 +64,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"pretrain_lr", pretrain_lr},
           {"pretrain_batch", pretrain_batch},
           {"pretrain_window", pretrain_window},
+          {"pretrain_shift", pretrain_shift},
           {"sequence_epochs", sequence_epochs},
           {"sequence_lr", sequence_lr},
           {"curve_every", curve_every},
@@ -148,6 +149,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.pretrain_lr = merged["pretrain_lr"];
     c.pretrain_batch = merged["pretrain_batch"];
     c.pretrain_window = merged["pretrain_window"];
+    c.pretrain_shift = merged["pretrain_shift"];
     c.sequence_epochs = merged["sequence_epochs"];
     c.sequence_lr = merged["sequence_lr"];
     c.curve_every = merged["curve_every"];
@@ -185,6 +187,8 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   }
   OMLA_CHECK(c.threads >= 0, "threads", "threads is 0 (all cores) or more, got " << c.threads);
   OMLA_CHECK(c.jobs >= 0, "jobs", "jobs is 0 (one per core) or more, got " << c.jobs);
+  OMLA_CHECK(c.pretrain_shift >= 0, "pretrain_shift",
+             "pretrain_shift is 0 or more pixels of random shift, got " << c.pretrain_shift);
   OMLA_CHECK(c.chunk >= 1, "chunk", "chunk is at least 1 (actions predicted per step), got " << c.chunk);
   OMLA_CHECK(c.adapt_scope == "sequence" || c.adapt_scope == "all", "adapt_scope", "adapt_scope is sequence or all");
   OMLA_CHECK(c.scenario == "default" || c.scenario == "S1" || c.scenario == "S2", "scenario",
@@ -521,6 +525,7 @@ train::PretrainOptions pretrain_options(const Experiment& x, const std::string& 
   po.demos = c.pretrain_demos;
   po.steps = c.pretrain_steps;
   po.window = c.pretrain_window;
+  po.shift = c.pretrain_shift;
   po.optim.lr = c.pretrain_lr;
   po.optim.lr_min = c.pretrain_lr / 10;
   po.optim.cosine = true;

@@ -38,6 +38,7 @@ struct ExperimentConfig {
   double pretrain_lr = 1e-3;                     // AdamW, cosine to a tenth
   int pretrain_batch = 32;                       // phase 1 windows per step
   int pretrain_window = 0;                       // phase 1 steps per window (0 = the policy's history, 1 = frame-level)
+  int pretrain_shift = train::PretrainOptions().shift;  // phase 1 augmentation: random shift (pad + crop), pixels
   int64_t sequence_epochs = 0;                   // phase 2: epochs of the sequence part on the frozen per-frame tokens
   double sequence_lr = 0;                        // phase 2 lr (0 = pretrain_lr)
   int64_t curve_every = 0;  // the base's learning curve: closed-loop evaluation every n pretraining steps (0 = none)

@@ -87,6 +87,10 @@ TEST(Experiment, SettingsChangeFromTheCommandLineAndAreCheckedLikeAFile) {
   EXPECT_EQ(q.with(ExperimentConfig::setting_from_text("resnet_stride=2")).resnet_stride, 2);
   test::expect_error([&] { q.with(ExperimentConfig::setting_from_text("resnet_stride=3")); }, "resnet_stride",
                      "1, 2, 4 or 8");
+  // pretraining's random shift reaches omla pretrain's --shift; a negative one is named before any work
+  EXPECT_EQ(q.with(ExperimentConfig::setting_from_text("pretrain_shift=1")).pretrain_shift, 1);
+  test::expect_error([&] { q.with(ExperimentConfig::setting_from_text("pretrain_shift=-1")); }, "pretrain_shift",
+                     "0 or more pixels");
 }
 
 TEST(Experiment, AWrongTypeNamesTheSettingAndWhatItTakes) {
@@ -152,6 +156,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"pretrain_lr", {1e-4, {"pretrain-"}}},
       {"pretrain_batch", {8, {"pretrain-"}}},
       {"pretrain_window", {1, {"pretrain-"}}},
+      {"pretrain_shift", {1, {"pretrain-"}}},
       {"sequence_epochs", {2, {"pretrain-"}}},
       {"sequence_lr", {1e-4, {"pretrain-"}}},
       {"curve_every", {50, {"pretrain-"}}},
