@@ -36,9 +36,24 @@ class PolicyStep {
   torch::Tensor act(model::Policy& policy, const StepInputs& in, const torch::Tensor& task, Rng* rng);
 
  private:
+  friend std::vector<torch::Tensor> act_together(model::Policy&, const std::vector<PolicyStep*>&,
+                                                 const std::vector<StepInputs>&, const std::vector<torch::Tensor>&,
+                                                 const std::vector<Rng*>&);
+  // the action (A,) from this step's prediction (chunk * A,): the prediction itself, or the temporal ensemble
+  torch::Tensor finish(const model::Policy& policy, const torch::Tensor& prediction);
+
   std::deque<torch::Tensor> history_;  // (frame_tokens, D) per step, at most C
   std::deque<torch::Tensor> chunks_;   // (chunk, A) per step, the newest last, at most chunk
 };
+
+// PolicyStep::act for several episodes stepped together: one batched forward of the per-frame part and one of the
+// sequence part for all of them (what makes closed-loop evaluation cheap: a step at batch 1 is bound by per-op
+// overhead). steps[i] is episode i's state, in[i] its inputs (batch 1), tasks[i] its task (E), rngs[i] its sampler
+// (null = the mode); the histories must be equally long (episodes started together). Returns each one's action (A,),
+// equal to its own PolicyStep::act up to float rounding (a batch sums in another order); with one episode, exactly.
+std::vector<torch::Tensor> act_together(model::Policy& policy, const std::vector<PolicyStep*>& steps,
+                                        const std::vector<StepInputs>& in, const std::vector<torch::Tensor>& tasks,
+                                        const std::vector<Rng*>& rngs);
 
 // ACT's temporal ensembling: the chunks predicted at the last n steps (oldest first, each (chunk, A), n <= chunk)
 // each hold a prediction for this step (the chunk made i steps ago at its row i); their mean with weight

@@ -27,7 +27,11 @@ struct RolloutOptions {
   int scenes = 20;                          // unseen initial scenes per seed
   std::vector<uint64_t> seeds = {0, 1, 2};  // evaluation seeds: scenes and action sampling differ per seed
   int max_steps = 300;                      // step limit of an episode
-  int threads = 0;                          // parallel episodes (0 = all cores); torch runs 1 thread each
+  int threads = 0;                          // parallel workers (0 = all cores); torch runs 1 thread each
+  // episodes of a task a worker steps together, with one batched policy forward per step (a forward at batch 1 is
+  // bound by per-op overhead); results differ from batch 1's by float rounding only, so 1 gives exactly what a
+  // policy server (one episode per connection) gives
+  int batch = 10;
   bool sample = true;                       // sample the GMM (LIBERO) or take its most likely mode's mean
   int sim_image_size = 128;                 // render size; images are resized (area) to the policy's size
   model::TextEncoderOptions text;           // task embeddings (dim = the policy's text_dim)
@@ -88,7 +92,7 @@ class Controller {
   // The action (A,) for this step's observation (in the action convention of the training data).
   virtual std::vector<double> act(const sim::Observation& obs) = 0;
 };
-// Makes one controller per parallel worker.
+// Makes one controller per episode a worker runs at once.
 using ControllerFactory = std::function<std::unique_ptr<Controller>()>;
 
 // In-process controllers: each gets its own copy of `policy` (and its active adapter, if any), its
@@ -108,13 +112,16 @@ EpisodeOutcome run_scene(const model::Policy& policy, int task, uint64_t env_see
                          uint64_t sample_seed = 0);
 
 // Runs scenes x seeds episodes of `task` with `policy` (its active adapter, if any; use a merged
-// policy for speed), in parallel. Deterministic for the options (results do not depend on threads).
+// policy for speed), in parallel: groups of options.batch consecutive episodes, each group stepped together by one
+// worker. Deterministic for the options (results do not depend on threads).
 TaskResult evaluate_task(const model::Policy& policy, int task, const RolloutOptions& options);
 
-// evaluate_task with each episode's actions from `controllers` (one per worker), e.g. a policy server's.
+// evaluate_task with each episode's actions from `controllers` (one per episode of a group: options.batch per
+// worker), e.g. a policy server's.
 TaskResult evaluate_task(const ControllerFactory& controllers, int task, const RolloutOptions& options);
 
-// evaluate_task for each of `tasks` (0-based suite tasks), in order.
+// evaluate_task for each of `tasks` (0-based suite tasks), in order; the workers share all tasks' groups (a task's
+// result is the one evaluate_task gives it).
 std::vector<TaskResult> evaluate_tasks(const model::Policy& policy, const std::vector<int>& tasks,
                                        const RolloutOptions& options);
 

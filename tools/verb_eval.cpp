@@ -83,6 +83,10 @@ OMLA_VERB(eval, 70) {
   cmd->add_option("--seeds", a->rollout.seeds, "evaluation seeds");
   cmd->add_option("--max-steps", a->rollout.max_steps, "step limit per episode")->check(omla::cli::AtLeast(1));
   cmd->add_option("--threads", a->rollout.threads, "parallel episodes (0 = all cores)")->check(omla::cli::AtLeast(0));
+  cmd->add_option("--batch", a->rollout.batch,
+                  "episodes a worker steps together, one batched policy forward per step (1 = one at a time: "
+                  "exactly a policy server's results)")
+      ->check(omla::cli::AtLeast(1));
   cmd->add_flag("!--mode", a->rollout.sample, "act with the most likely mode's mean instead of sampling the GMM");
   cmd->add_option("--sim-image-size", a->rollout.sim_image_size, "render size before resizing to the policy's")
       ->check(CLI::Range(16, 1024));
@@ -105,7 +109,13 @@ OMLA_VERB(eval, 70) {
     omla::cli::print_resolved_config(cmd);
     const auto store_tasks = omla::cli::task_indices(a->tasks, "--tasks");
     const std::vector<int> tasks(store_tasks.begin(), store_tasks.end());
-    if (!a->server.empty()) return eval_through_server(*a, tasks, a->rollout, a->out);
+    if (!a->server.empty()) {
+      // the server answers each connection's episode on its own: one episode per connection, no batch to form
+      OMLA_CHECK(cmd->count("--batch") == 0 || a->rollout.batch == 1, "--batch",
+                 "a policy server steps each episode on its own connection: drop --batch with --server");
+      a->rollout.batch = 1;
+      return eval_through_server(*a, tasks, a->rollout, a->out);
+    }
     OMLA_CHECK(!a->base.empty(), "--base", "the base checkpoint to evaluate is required (or --server ws://host:port)");
     auto policy = load_policy(a->base, a->adapter, a->device);
     nlohmann::json out = {{"base", a->base}, {"adapter", a->adapter}, {"tasks", nlohmann::json::array()}};

@@ -122,5 +122,63 @@ TEST(PolicyStep, WithoutChunkingTheActionIsTheLastStepsMode) {
   EXPECT_EQ(step.steps(), 1);
 }
 
+TEST(PolicyStep, EpisodesActingTogetherGetTheirOwnActions) {
+  const int k = 3;
+  auto c = tiny_chunk_config(k);
+  model::Policy policy(c, torch::kCPU, torch::kFloat32, 7);
+  policy.eval();
+  torch::NoGradGuard no_grad;
+  const int n = 3;
+  std::vector<torch::Tensor> tasks;
+  for (int i = 0; i < n; ++i) tasks.push_back(torch::randn({c.text_dim}));
+  for (bool sample : {false, true}) {
+    std::vector<PolicyStep> alone(n), together(n);
+    std::vector<Rng> alone_rngs, together_rngs;
+    for (int i = 0; i < n; ++i) {
+      alone_rngs.emplace_back(5, uint64_t(i));
+      together_rngs.emplace_back(5, uint64_t(i));
+    }
+    for (int t = 0; t < 4; ++t) {
+      std::vector<StepInputs> inputs;
+      std::vector<PolicyStep*> steps;
+      std::vector<Rng*> rngs;
+      for (int i = 0; i < n; ++i) {
+        inputs.push_back(random_inputs(c, uint64_t(100 * t + i)));
+        steps.push_back(&together[size_t(i)]);
+        rngs.push_back(sample ? &together_rngs[size_t(i)] : nullptr);
+      }
+      auto actions = act_together(policy, steps, inputs, tasks, rngs);
+      ASSERT_EQ(actions.size(), size_t(n));
+      for (int i = 0; i < n; ++i) {
+        auto want = alone[size_t(i)].act(policy, inputs[size_t(i)], tasks[size_t(i)],
+                                         sample ? &alone_rngs[size_t(i)] : nullptr);
+        // the same action as the episode's own step, up to the batch's float rounding
+        EXPECT_TRUE(torch::allclose(actions[size_t(i)], want, 1e-4, 1e-5))
+            << "episode " << i << " step " << t << (sample ? " sampling" : " mode");
+      }
+    }
+    // episodes differ: their inputs and tasks do
+    EXPECT_FALSE(torch::allclose(together[0].act(policy, random_inputs(c, 1), tasks[0], nullptr),
+                                 together[1].act(policy, random_inputs(c, 2), tasks[1], nullptr)));
+  }
+  // one episode alone is exactly its own step
+  PolicyStep a, b;
+  auto in = random_inputs(c, 9);
+  EXPECT_TRUE(
+      torch::equal(act_together(policy, {&a}, {in}, {tasks[0]}, {nullptr})[0], b.act(policy, in, tasks[0], nullptr)));
+  // episodes stepped together started together
+  PolicyStep fresh;
+  expect_error(
+      [&] {
+        act_together(policy, {&a, &fresh}, {in, in}, {tasks[0], tasks[1]}, {nullptr, nullptr});
+      },
+      "policy step", "equally long histories");
+  expect_error(
+      [&] {
+        act_together(policy, {&a}, {in, in}, {tasks[0]}, {nullptr});
+      },
+      "policy step", "one input, task and sampler per episode");
+}
+
 }  // namespace
 }  // namespace omla::eval

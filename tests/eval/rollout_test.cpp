@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <map>
+
 #include "core/check.h"
 #include "core/progress.h"
 #include "core/thread_pool.h"
@@ -29,9 +32,16 @@ TEST(Rollout, DeterministicWhateverTheThreadCount) {
   auto one = evaluate_task(policy, 5, o);
   o.threads = 2;
   auto two = evaluate_task(policy, 5, o);
+  // groups of 3 and 1 episodes, each group on a worker of its own
+  o.batch = 3;
+  auto grouped = evaluate_task(policy, 5, o);
+  o.threads = 1;
+  EXPECT_EQ(grouped.steps, evaluate_task(policy, 5, o).steps);
+  EXPECT_EQ(grouped.stages, evaluate_task(policy, 5, o).stages);
   ASSERT_EQ(one.successes.size(), 4u);
   EXPECT_EQ(one.successes, two.successes);
   EXPECT_EQ(one.steps, two.steps);
+  EXPECT_EQ(one.steps, grouped.steps);
   for (int s : one.steps) EXPECT_EQ(s, 12);  // an untrained policy does not finish the task in 12 steps
   EXPECT_EQ(one.success_rate(), 0.0);
   EXPECT_GT(last_steps_per_second(), 0.0);
@@ -59,6 +69,75 @@ TEST(Rollout, LeavesBlasThreadsAsItFoundThem) {
   EXPECT_EQ(blas_threads(), 1);
   EXPECT_EQ(one.steps, two.steps);
   set_blas_threads(before);
+}
+
+namespace {
+// replays the expert's actions of each evaluation scene: its episodes succeed, each after its own number of steps
+class ReplayController : public Controller {
+ public:
+  explicit ReplayController(const std::map<uint64_t, std::vector<std::vector<double>>>* actions) : actions_(actions) {}
+  void start_episode(const std::string&, uint64_t seed, uint64_t stream) override {
+    episode_ = &actions_->at(seed * 1000 + stream / 1000003u);
+    t_ = 0;
+  }
+  std::vector<double> act(const sim::Observation&) override {
+    return episode_->at(std::min(t_++, episode_->size() - 1));
+  }
+
+ private:
+  const std::map<uint64_t, std::vector<std::vector<double>>>* actions_;
+  const std::vector<std::vector<double>>* episode_ = nullptr;
+  size_t t_ = 0;
+};
+}  // namespace
+
+TEST(Rollout, EpisodesSteppedTogetherEachEndOnTheirOwn) {
+  Progress::set_quiet(true);
+  RolloutOptions o;
+  o.scenes = 3;
+  o.seeds = {0, 1};
+  o.max_steps = 150;
+  o.sim_image_size = 32;
+  const int task = 2;
+  // the expert's actions and episode length in every scene, recorded alone
+  const auto& suite = sim::get_suite(o.suite);
+  sim::EnvOptions eo;
+  eo.render = false;
+  eo.max_steps = o.max_steps;
+  sim::Env env(suite, eo);
+  std::map<uint64_t, std::vector<std::vector<double>>> actions;  // seed * 1000 + scene -> (steps, A)
+  std::vector<int> expert_steps;                                 // (seeds, scenes)
+  for (uint64_t seed : o.seeds)
+    for (int scene = 0; scene < o.scenes; ++scene) {
+      env.reset(task, scene_seed(seed, scene));
+      sim::Expert expert(env);
+      auto& episode = actions[seed * 1000 + uint64_t(scene)];
+      while (!env.done()) {
+        const auto a = expert.act(env);
+        episode.emplace_back(a.begin(), a.end());
+        if (env.step(episode.back()).done) break;
+      }
+      expert_steps.push_back(int(episode.size()));
+    }
+  ASSERT_NE(*std::min_element(expert_steps.begin(), expert_steps.end()),
+            *std::max_element(expert_steps.begin(), expert_steps.end()))
+      << "the scenes should take different numbers of steps";
+  ControllerFactory replay = [&actions] { return std::make_unique<ReplayController>(&actions); };
+  // one episode at a time, then in groups of 4 and 2 (the group's episodes end at different steps), on 1 and 2 workers
+  std::vector<TaskResult> results;
+  for (int batch : {1, 4})
+    for (int threads : {1, 2}) {
+      o.batch = batch;
+      o.threads = threads;
+      results.push_back(evaluate_task(replay, task, o));
+    }
+  for (auto& r : results) {
+    EXPECT_EQ(r.successes, std::vector<uint8_t>(6, 1));
+    EXPECT_EQ(r.steps, expert_steps);
+    EXPECT_EQ(r.stages, std::vector<uint8_t>(6, uint8_t(Stage::kPlaced)));
+  }
+  o.batch = 0;
+  EXPECT_THROW(evaluate_task(replay, task, o), Error);
 }
 
 TEST(Rollout, EvaluationScenesAreNeverTrainingScenes) {

@@ -19,6 +19,7 @@ eval::RolloutOptions small_rollout(bool sample) {
   o.seeds = {0};
   o.max_steps = 15;
   o.threads = 2;
+  o.batch = 1;  // in process one episode at a time, as the server steps them: exactly the same arithmetic
   o.sample = sample;
   o.sim_image_size = 32;
   return o;

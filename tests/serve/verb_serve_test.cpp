@@ -77,7 +77,8 @@ TEST(VerbServe, EvalThroughTheServerGivesTheInProcessResultsAndSigtermExitsZero)
     return exit_status(pid);
   };
   ASSERT_EQ(eval({"--server", url}, dir.path("remote.json")), 0) << slurp(dir.path("remote.json.log"));
-  ASSERT_EQ(eval({"--base", base}, dir.path("local.json")), 0) << slurp(dir.path("local.json.log"));
+  // in process one episode at a time (--batch 1), as the server steps them: the same arithmetic
+  ASSERT_EQ(eval({"--base", base, "--batch", "1"}, dir.path("local.json")), 0) << slurp(dir.path("local.json.log"));
   auto remote = nlohmann::json::parse(read_text_file(dir.path("remote.json")));
   auto local = nlohmann::json::parse(read_text_file(dir.path("local.json")));
   ASSERT_EQ(remote["tasks"].size(), 1u);
@@ -87,6 +88,11 @@ TEST(VerbServe, EvalThroughTheServerGivesTheInProcessResultsAndSigtermExitsZero)
   // --server with --base is refused naming the flag
   EXPECT_EQ(eval({"--server", url, "--base", base}, dir.path("both.json")), 1);
   EXPECT_NE(slurp(dir.path("both.json.log")).find("--server"), std::string::npos);
+  // and so is a batch: the server steps each episode on its own connection
+  EXPECT_EQ(eval({"--server", url, "--batch", "4"}, dir.path("batch.json")), 1);
+  EXPECT_NE(slurp(dir.path("batch.json.log")).find("omla: error: a policy server steps each episode on its own"),
+            std::string::npos)
+      << slurp(dir.path("batch.json.log"));
 
   ::kill(server, SIGTERM);
   EXPECT_EQ(exit_status(server), 0) << slurp(log);
