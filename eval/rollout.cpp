@@ -489,10 +489,8 @@ EpisodeOutcome run_scene(const model::Policy& base, int task, uint64_t env_seed,
 
 std::vector<TaskResult> evaluate_tasks(const model::Policy& base, const std::vector<int>& tasks,
                                        const RolloutOptions& o) {
-  for (int t : tasks) checked_suite(t, o);
   auto embeddings = task_embeddings(base, o);
-  return evaluate_groups(
-      [&] { return std::make_unique<PolicyGroup>(base, embeddings, o.sample, std::max(1, o.batch)); }, tasks, o);
+  return evaluate_groups([&] { return std::make_unique<PolicyGroup>(base, embeddings, o.sample, o.batch); }, tasks, o);
 }
 
 TaskResult evaluate_task(const model::Policy& base, int task, const RolloutOptions& o) {
@@ -500,8 +498,7 @@ TaskResult evaluate_task(const model::Policy& base, int task, const RolloutOptio
 }
 
 TaskResult evaluate_task(const ControllerFactory& controllers, int task, const RolloutOptions& o) {
-  return evaluate_groups([&] { return std::make_unique<ControllerGroup>(controllers, std::max(1, o.batch)); }, {task},
-                         o)[0];
+  return evaluate_groups([&] { return std::make_unique<ControllerGroup>(controllers, o.batch); }, {task}, o)[0];
 }
 
 }  // namespace omla::eval
