@@ -82,7 +82,8 @@ std::pair<std::string, Kind> obs_key(const std::string& name) {
                                                             {"ee_ori", "observation.state.ee_ori"},
                                                             {"robot0_eef_quat", "observation.state.ee_quat"},
                                                             {"robot0_joint_vel", "observation.state.joint_vel"},
-                                                            {"object", "observation.state.object"}};
+                                                            {"object", "observation.state.object"},
+                                                            {"object_states", "observation.state.objects"}};
   auto it = lowdim.find(name);
   if (it != lowdim.end()) return {it->second, Kind::lowdim};
   if (ends_with(name, "_depth")) return {"observation.depth." + base_name(name, "_depth"), Kind::depth};

@@ -140,6 +140,7 @@ void PolicyConfig::validate() const {
   positive(chunk, "chunk");
   OMLA_CHECK(chunk_decay >= 0, "chunk_decay", "chunk_decay must be at least 0, got " << chunk_decay);
   OMLA_CHECK(dropout >= 0 && dropout < 1, "dropout", "dropout must be in [0, 1), got " << dropout);
+  OMLA_CHECK(object_head >= 0, "object_head", "object_head must be at least 0, got " << object_head);
   OMLA_CHECK(min_std > 0, "min_std", "min_std must be positive, got " << min_std);
   OMLA_CHECK(embed % 2 == 0, "embed", "embed must be even (sinusoidal position encoding), got " << embed);
   if (encoder == Encoder::A0) {
@@ -177,7 +178,7 @@ int PolicyConfig::head_dim() const { return chunk * action_dim; }
   X(image_size) X(cameras) X(proprio_dim) X(action_dim) X(text_dim) X(embed) X(history) X(temporal_layers)   \
   X(temporal_heads) X(temporal_head_dim) X(temporal_mlp) X(dropout) X(proprio_hidden) X(patch_stem_channels) \
   X(patch_size) X(spatial_embed) X(spatial_layers) X(spatial_heads) X(spatial_head_dim) X(spatial_mlp)       \
-  X(text_film) X(goal_head) X(resnet_film) X(resnet_width) X(resnet_stride) X(gmm_modes) X(head_hidden)      \
+  X(text_film) X(goal_head) X(object_head) X(resnet_film) X(resnet_width) X(resnet_stride) X(gmm_modes) X(head_hidden)      \
   X(head_layers) X(min_std) X(chunk) X(chunk_decay)
 // clang-format on
 

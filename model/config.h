@@ -48,6 +48,7 @@ struct PolicyConfig {
   int spatial_mlp = 256;
   bool text_film = false;   // A0: FiLM of every patch token by the task (language-conditioned patches)
   bool goal_head = false;   // a head f_ve -> the grasp point (3), trained as pretraining's auxiliary loss
+  int object_head = 0;      // a head f_ve -> positions (object_head, 3) of every object, an auxiliary loss (0: none)
   bool resnet_film = true;  // A1: FiLM of the ResNet blocks by the task; false: task-agnostic visual features (the
                             // task enters the sequence part only, where adapters can re-select for a new task)
   // A1: ResNet-18 stem + layer1 (width) + layer2 (2*width), FiLM, spatial softmax (width keypoints)

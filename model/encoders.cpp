@@ -189,6 +189,11 @@ void PerFrameEncoderImpl::reset() {
   goal_mlp = config.goal_head && agnostic
                  ? register_module("goal_mlp", Mlp(config.visual_dim() + config.text_dim, 256, 3))
                  : nullptr;
+  // every object, not only the instructed one: features that keep the objects a task does not name are what a
+  // new task's adapters can select from
+  objects = config.object_head > 0
+                ? register_module("objects", torch::nn::Linear(config.visual_dim(), 3 * config.object_head))
+                : nullptr;
   proprio_mean = register_buffer("proprio_mean", torch::zeros({config.proprio_dim}));
   proprio_std = register_buffer("proprio_std", torch::ones({config.proprio_dim}));
   task_mean = register_buffer("task_mean", torch::zeros({config.text_dim}));
@@ -235,6 +240,11 @@ torch::nn::Linear PerFrameEncoderImpl::slot_linear(int slot) {
 torch::TensorOptions PerFrameEncoderImpl::tensor_options() const {
   const auto& p = proprio->fc1->weight;
   return torch::TensorOptions().dtype(p.dtype()).device(p.device());
+}
+
+torch::Tensor PerFrameEncoderImpl::predict_objects(const torch::Tensor& visual) {
+  OMLA_CHECK(objects, "object_head", "this policy has no object-position head (pretrain with --object-loss)");
+  return objects(visual).view({visual.size(0), config.object_head, 3});
 }
 
 torch::Tensor PerFrameEncoderImpl::predict_goal(const torch::Tensor& visual, const torch::Tensor& task_in) {

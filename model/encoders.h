@@ -108,6 +108,8 @@ class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
   torch::TensorOptions tensor_options() const;    // the dtype and device of this module's parameters
   // The standardised grasp point (N, 3) from f_ve (N, F) and the raw task embedding (N, E) (config.goal_head).
   torch::Tensor predict_goal(const torch::Tensor& visual, const torch::Tensor& task);
+  // Every object's standardised position (N, object_head, 3) from f_ve (N, F) (config.object_head).
+  torch::Tensor predict_objects(const torch::Tensor& visual);
 
   PolicyConfig config;
   ViltEncoder vilt{nullptr};               // A0
@@ -115,6 +117,7 @@ class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
   Mlp proprio{nullptr};                    // proprio_dim -> proprio_hidden -> D
   torch::nn::Linear goal{nullptr};  // F -> 3: the standardised grasp point from f_ve (config.goal_head; training only)
   Mlp goal_mlp{nullptr};       // F + E -> 3: the same from f_ve and the task, when f_ve is task-agnostic (!resnet_film)
+  torch::nn::Linear objects{nullptr};  // F -> object_head * 3: every object's position (training only)
   torch::Tensor proprio_mean;  // (proprio_dim,) subtracted before the MLP (buffer; the demos' mean)
   torch::Tensor proprio_std;   // (proprio_dim,) divided by after it (buffer; the demos' std, floored)
   torch::Tensor task_mean;     // (text_dim,) subtracted from the task embedding (buffer; see standardize_task)

@@ -57,6 +57,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"chunk", chunk},
           {"proprio", proprio},
           {"goal_loss", goal_loss},
+          {"object_loss", object_loss},
           {"text_film", text_film},
           {"resnet_stride", resnet_stride},
           {"pretrain_demos", pretrain_demos},
@@ -142,6 +143,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.chunk = merged["chunk"];
     c.proprio = merged["proprio"].get<std::vector<std::string>>();
     c.goal_loss = merged["goal_loss"];
+    c.object_loss = merged["object_loss"];
     c.text_film = merged["text_film"];
     c.resnet_stride = merged["resnet_stride"];
     c.pretrain_demos = merged["pretrain_demos"];
@@ -519,6 +521,7 @@ train::PretrainOptions pretrain_options(const Experiment& x, const std::string& 
   po.chunk = c.chunk;
   po.proprio = c.proprio;
   po.goal_loss = c.goal_loss;
+  po.object_loss = c.object_loss;
   po.text_film = c.text_film;
   po.resnet_stride = enc == "A1" ? c.resnet_stride : 4;  // A0 has no ResNet stem: its stage stays the same
   po.tasks = x.pretrain_tasks;

@@ -31,6 +31,7 @@ struct ExperimentConfig {
   int chunk = train::PretrainOptions().chunk;    // actions predicted per step, executed temporally ensembled
   std::vector<std::string> proprio = train::PretrainOptions().proprio;  // the store columns of the proprio input
   double goal_loss = 0;                          // weight of pretraining's auxiliary grasp-point loss (0 = none)
+  double object_loss = 0;  // weight of pretraining's auxiliary loss on every object's position (0 = none)
   bool text_film = false;                        // A0: FiLM of the patch tokens by the task
   int resnet_stride = 4;                         // A1: the stem's downsampling, 1, 2 or 4 (PolicyConfig)
   int64_t pretrain_demos = 20;                   // demos per pretraining task

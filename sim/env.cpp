@@ -261,6 +261,17 @@ std::array<double, 3> Env::object_center(int i) const {
   return {p[0], p[1], p[2]};
 }
 
+std::vector<double> Env::object_states() const {
+  const size_t n = obj_body_.size();
+  std::vector<double> out(n * 4, 0.0);
+  for (size_t i = 0; i < n; ++i) {
+    auto c = object_center(int(i));
+    std::copy(c.begin(), c.end(), out.begin() + ptrdiff_t(i * 4));
+    out[i * 4 + 3] = i < scene_.active.size() && scene_.active[i] ? 1.0 : 0.0;
+  }
+  return out;
+}
+
 double Env::object_yaw(int i) const { return quat_yaw(d_->xquat + 4 * obj_body_.at(i)); }
 
 std::array<double, 3> Env::object_velocity(int i) const {

@@ -104,6 +104,8 @@ class Env {
   std::array<double, 3> object_pos(int object) const;     // body origin = centre of the object's bottom face
   std::array<double, 3> object_center(int object) const;  // centre of mass (right for a tipped-over object too)
   double object_yaw(int object) const;
+  // Every suite object's object_center and 1 when it is on the table, 0 when parked (n_objects, 4).
+  std::vector<double> object_states() const;
   std::array<double, 3> object_velocity(int object) const;
   std::array<double, 3> bowl_pos() const;
   std::array<double, 3> tcp_pos() const;

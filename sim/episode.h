@@ -31,6 +31,7 @@ struct Episode {
   std::vector<double> ee_pos;              // (T, 3) grasp point
   std::vector<double> ee_ori;              // (T, 3) axis-angle
   std::vector<double> ee_quat;             // (T, 4) w, x, y, z
+  std::vector<double> object_states;       // (T, n_objects, 4) each suite object's centre and 1 on the table, else 0
   std::vector<double> actions;             // (T, 7) in [-1, 1] (as clipped by the env)
   std::vector<double> states;              // (T, state_dim) qpos then qvel
   std::vector<uint8_t> rewards;            // (T,) 1 where the step ended in success

@@ -82,6 +82,11 @@ void LiberoWriter::add_demo(const Episode& e) {
   w.write_f64("obs/ee_states", {T, 6}, ee_states.data());
   w.write_f64("obs/ee_pos", {T, 3}, e.ee_pos.data());
   w.write_f64("obs/ee_ori", {T, 3}, e.ee_ori.data());
+  // our suite's own column: where every object is and whether it is on the table (pretraining's object loss)
+  if (!e.object_states.empty()) {
+    OMLA_CHECK(e.object_states.size() % (T * 4) == 0, w.path(), "object states do not match (T, n_objects, 4)");
+    w.write_f64("obs/object_states", {T, uint64_t(e.object_states.size() / T)}, e.object_states.data());
+  }
   w.write_f64("actions", {T, 7}, e.actions.data());
   w.write_f64("states", {T, uint64_t(e.state_dim)}, e.states.data());
   // robot_states as LIBERO: gripper_states (2), ee_pos (3), ee_quat (4)

@@ -17,6 +17,9 @@
 
 namespace omla::sim {
 
+// what a demo file holds: 2 added obs/object_states (a stage that reads demos of version 1 records them again)
+constexpr int kDemoColumnsVersion = 2;
+
 nlohmann::json RecordOptions::to_json() const {
   const EnvOptions& e = env;
   const ExpertOptions& x = expert;
@@ -26,6 +29,7 @@ nlohmann::json RecordOptions::to_json() const {
           {"threads", threads},
           {"gzip", gzip},
           {"write_hdf5", write_hdf5},
+          {"columns", kDemoColumnsVersion},
           {"env",
            {{"width", e.width},
             {"height", e.height},
@@ -74,6 +78,7 @@ Episode run_expert_episode(Env& env, int task, uint64_t seed, const ExpertOption
     append(e.ee_pos, obs.ee_pos);
     append(e.ee_ori, obs.ee_ori);
     append(e.ee_quat, obs.ee_quat);
+    append(e.object_states, env.object_states());
     append(e.actions, action);
     append(e.states, env.state());
     StepResult r = env.step(action);

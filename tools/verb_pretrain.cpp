@@ -43,6 +43,13 @@ OMLA_VERB(pretrain, 60) {
                   "phase 1: weight of the auxiliary grasp-point loss on the visual features (0 = none)")
       ->check(omla::cli::AtLeast(0.0));
   cmd->add_option("--goal-key", o->goal_key, "gripper position column the grasp points are read from");
+  cmd->add_option("--object-loss", o->object_loss,
+                  "phase 1: weight of the auxiliary loss on every object's position from the visual features (0 = "
+                  "none; needs --object-key)")
+      ->check(omla::cli::AtLeast(0.0));
+  cmd->add_option("--object-key", o->object_key,
+                  "column of every object's position and presence (objects x (x, y, z, 1 in the scene or 0) per step; "
+                  "our simulator's demos hold it)");
   cmd->add_option("--init", o->init,
                   "start from this checkpoint: its sizes, weights and statistics (--preset/--encoder are ignored)");
   cmd->add_option("--train-only", o->train_only,

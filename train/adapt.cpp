@@ -126,7 +126,8 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
   spec.torch_stream = stream_id(Stream::kFinetuneTorch, {uint64_t(task), uint64_t(rank_)});
   spec.dist = dist_.get();
   LoopHooks hooks;
-  double goal_value = 0;
+  AuxiliaryLosses aux;
+  aux.goal_weight = o_.goal_loss;
   hooks.before = [&](int64_t) { return !stop_now(); };
   hooks.loss = [&](int64_t s) {
     const int64_t epoch = s / spe, pos = s % spe;
@@ -153,7 +154,7 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
     } else {
       auto b = images_->batch(global.data() + b0, b1 - b0);
       Rng rng(o_.run.seed, stream_id(Stream::kFinetuneAugment, {uint64_t(task), uint64_t(s), uint64_t(rank_)}));
-      loss = image_batch_loss(*base_, b, aug, rng, o_.goal_loss, &goal_value, adapters_ ? &adapter_ : nullptr);
+      loss = image_batch_loss(*base_, b, aug, rng, aux, adapters_ ? &adapter_ : nullptr);
       loss = loss * (double(b.pad.sum().item<int64_t>()) / double(global_real));
     }
     if (global_step_ == o_.run.inject_nan_at_step) loss = loss * std::nan("");
@@ -164,7 +165,7 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
     line["step"] = s + 1;
     line["global_step"] = global_step_ + 1;
     line["epoch"] = s / spe + 1;
-    line["goal_mse"] = goal_value;
+    line["goal_mse"] = aux.goal_mse;
   };
   hooks.note = [&](int64_t s, const nlohmann::json&) { return "ep:" + std::to_string(s / spe + 1); };
   hooks.after = [&](int64_t s, const StepResult&) {

@@ -251,6 +251,43 @@ int64_t ImageData::use_grasp_goals(const std::string& position_key, int gripper_
   return count;
 }
 
+int64_t ImageData::use_object_positions(const std::string& objects_key, const std::vector<int64_t>& episodes) {
+  int64_t width = 0;
+  auto states = read_floats(store_, objects_key, &width);
+  OMLA_CHECK(width >= 4 && width % 4 == 0, objects_key,
+             "object states need 4 values per object and step (x, y, z, in the scene), the column has " << width);
+  const int64_t N = store_.num_steps(), O = width / 4;
+  auto present = [&](int64_t i) { return states[size_t(i * 4 + 3)] > 0.5f; };  // i = step * O + object
+  // one mean and scale per axis over every object: the objects keep their places relative to each other
+  double sum[3] = {0, 0, 0}, sq[3] = {0, 0, 0};
+  int64_t count = 0;
+  for (auto e : episodes)
+    for (int64_t i = store_.episode_start(e) * O; i < (store_.episode_start(e) + store_.episode_length(e)) * O; ++i) {
+      if (!present(i)) continue;
+      for (int k = 0; k < 3; ++k) {
+        sum[k] += states[size_t(i * 4 + k)];
+        sq[k] += double(states[size_t(i * 4 + k)]) * states[size_t(i * 4 + k)];
+      }
+      ++count;
+    }
+  OMLA_CHECK(count > 0, objects_key, "no object is in the scene of any training frame");
+  float mean[3], inv_std[3];
+  for (int k = 0; k < 3; ++k) {
+    mean[k] = float(sum[k] / double(count));
+    inv_std[k] =
+        float(1.0 / std::max(1e-3, std::sqrt(std::max(0.0, sq[k] / double(count) - double(mean[k]) * mean[k]))));
+  }
+  objects_.assign(size_t(N * O * 3), 0.f);
+  objects_valid_.assign(size_t(N * O), 0);
+  for (int64_t i = 0; i < N * O; ++i) {
+    if (!present(i)) continue;
+    for (int k = 0; k < 3; ++k) objects_[size_t(i * 3 + k)] = (states[size_t(i * 4 + k)] - mean[k]) * inv_std[k];
+    objects_valid_[size_t(i)] = 1;
+  }
+  object_count_ = O;
+  return O;
+}
+
 ImageBatch ImageData::batch(const formats::Window* w, int64_t n) const {
   const int64_t C = all_.spec().length, S = image_size_;
   ImageBatch b;
@@ -297,6 +334,16 @@ ImageBatch ImageData::batch(const formats::Window* w, int64_t n) const {
     for (int64_t k = 0; k < N; ++k) {
       std::copy_n(goals_.data() + uniq[size_t(k)] * 3, 3, b.goal.data_ptr<float>() + k * 3);
       b.goal_valid.data_ptr<bool>()[k] = goal_valid_[size_t(uniq[size_t(k)])] != 0;
+    }
+  }
+  if (!objects_.empty()) {
+    const int64_t O = object_count_;
+    b.objects = torch::empty({N, O, 3}, torch::kFloat32);
+    b.objects_valid = torch::empty({N, O}, torch::kBool);
+    for (int64_t k = 0; k < N; ++k) {
+      std::copy_n(objects_.data() + uniq[size_t(k)] * O * 3, O * 3, b.objects.data_ptr<float>() + k * O * 3);
+      for (int64_t o = 0; o < O; ++o)
+        b.objects_valid.data_ptr<bool>()[k * O + o] = objects_valid_[size_t(uniq[size_t(k)] * O + o)] != 0;
     }
   }
   b.actions = torch::empty({n, C, action_dim_}, torch::kFloat32);
@@ -396,16 +443,33 @@ torch::Tensor grasp_point_loss(model::Policy& policy, const ImageBatch& batch, c
   return (goal - batch.goal.to(device).index({valid})).pow(2).mean();
 }
 
+torch::Tensor object_position_loss(model::Policy& policy, const ImageBatch& batch, const torch::Tensor& visual) {
+  if (!batch.objects_valid.defined() || !batch.objects_valid.any().item<bool>()) return {};
+  const auto device = visual.device();
+  auto valid = batch.objects_valid.to(device);
+  auto predicted = policy.frame()->predict_objects(visual);  // (N, O, 3)
+  OMLA_CHECK(
+      predicted.size(1) == batch.objects.size(1), "object_head",
+      "the policy's object head predicts " << predicted.size(1) << " objects, the store has " << batch.objects.size(1));
+  return (predicted.index({valid}) - batch.objects.to(device).index({valid})).pow(2).mean();
+}
+
 torch::Tensor image_batch_loss(model::Policy& policy, const ImageBatch& batch, const model::AugmentOptions& augment,
-                               Rng& rng, double goal_weight, double* goal_mse, const model::Adapter* adapter) {
+                               Rng& rng, AuxiliaryLosses& aux, const model::Adapter* adapter) {
   torch::Tensor visual;  // (N, F)
-  auto g = forward_images(policy, batch, &augment, rng, goal_weight > 0 ? &visual : nullptr, adapter);
+  const bool want_visual = aux.goal_weight > 0 || aux.object_weight > 0;
+  auto g = forward_images(policy, batch, &augment, rng, want_visual ? &visual : nullptr, adapter);
   const auto device = policy.frame()->tensor_options().device();
   auto loss = model::bc_loss(g, batch.actions.to(device), batch.pad.to(device));
-  *goal_mse = 0;
-  if (auto goal = goal_weight > 0 ? grasp_point_loss(policy, batch, visual) : torch::Tensor(); goal.defined()) {
-    *goal_mse = goal.item<double>();
-    loss = loss + goal_weight * goal;
+  aux.goal_mse = aux.object_mse = 0;
+  if (auto goal = aux.goal_weight > 0 ? grasp_point_loss(policy, batch, visual) : torch::Tensor(); goal.defined()) {
+    aux.goal_mse = goal.item<double>();
+    loss = loss + aux.goal_weight * goal;
+  }
+  if (auto objects = aux.object_weight > 0 ? object_position_loss(policy, batch, visual) : torch::Tensor();
+      objects.defined()) {
+    aux.object_mse = objects.item<double>();
+    loss = loss + aux.object_weight * objects;
   }
   return loss;
 }

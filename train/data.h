@@ -87,6 +87,8 @@ struct ImageBatch {
   torch::Tensor pad;                  // (B, C) bool
   torch::Tensor goal;                 // (N, 3) standardised grasp point of each frame's episode (with use_grasp_goals)
   torch::Tensor goal_valid;           // (N,) bool: the frame comes before the grasp (the target is still where it lies)
+  torch::Tensor objects;              // (N, O, 3) standardised position of every object (with use_object_positions)
+  torch::Tensor objects_valid;        // (N, O) bool: the object is in the frame's scene
   int64_t windows = 0, steps = 0;     // B, C
   int64_t frames() const { return proprio.size(0); }
 };
@@ -103,6 +105,10 @@ class ImageData {
   // at that grasp (the first 3 values of `position_key`), standardised over `episodes`: where the demo went to
   // pick the target, an auxiliary target for the visual encoder. Returns the frames labelled.
   int64_t use_grasp_goals(const std::string& position_key, int gripper_dim, const std::vector<int64_t>& episodes);
+  // Labels every frame with the positions (O, 3) of `objects_key` (O x 4 values per step: x, y, z and 1 where the
+  // object is in the scene, 0 where not), each axis standardised over `episodes`: where every object lies, the one
+  // a task names and the others, an auxiliary target for the visual encoder. Returns O.
+  int64_t use_object_positions(const std::string& objects_key, const std::vector<int64_t>& episodes);
 
  private:
   const formats::EpisodeStore& store_;
@@ -112,6 +118,9 @@ class ImageData {
   std::vector<float> actions_;                // (steps, chunk * A): a step's own action first
   std::vector<float> goals_;                  // (steps, 3) standardised grasp points, empty without use_grasp_goals
   std::vector<uint8_t> goal_valid_;           // (steps,)
+  std::vector<float> objects_;                // (steps, O, 3) standardised, 0 where not valid; empty without
+  std::vector<uint8_t> objects_valid_;        // (steps, O)
+  int64_t object_count_ = 0;                  // O
   int64_t proprio_dim_ = 0, action_dim_ = 0;  // action_dim_: chunk * A
   int64_t chunk_ = 1;
   int image_size_;
@@ -136,14 +145,25 @@ model::GmmParams forward_images(model::Policy& policy, const ImageBatch& batch, 
 int64_t enable_grasp_goals(ImageData& data, const formats::EpisodeStore& store, const model::ActionSpec& spec,
                            const std::string& goal_key, const std::vector<int64_t>& episodes);
 
+// The object-position loss: the MSE of the policy's object head on the batch's frames' f_ve `visual` (N, F)
+// against every object's standardised position, over the objects in each frame's scene; undefined when none is.
+torch::Tensor object_position_loss(model::Policy& policy, const ImageBatch& batch, const torch::Tensor& visual);
+
 // The grasp-point loss: the MSE of the policy's grasp-point head on the batch's frames' f_ve `visual` (N, F)
 // against their standardised grasp points, over the frames before a grasp; undefined when the batch has none.
 torch::Tensor grasp_point_loss(model::Policy& policy, const ImageBatch& batch, const torch::Tensor& visual);
 
-// The loss of an image batch, pretraining's and fine-tuning's: the BC NLL of forward_images (augmented) plus
-// goal_weight x grasp_point_loss when goal_weight > 0 and the batch has labelled frames; `goal_mse` receives the
-// latter's value (0 without).
+// The weights of the auxiliary losses on f_ve (0 = off), and the values they took on the last batch.
+struct AuxiliaryLosses {
+  double goal_weight = 0;    // grasp_point_loss
+  double object_weight = 0;  // object_position_loss
+  double goal_mse = 0;       // (output) 0 when off or unlabelled
+  double object_mse = 0;     // (output)
+};
+
+// The loss of an image batch, pretraining's and fine-tuning's: the BC NLL of forward_images (augmented) plus each
+// auxiliary loss of `aux` whose weight is positive, on the frames the batch labels; their values go to `aux`.
 torch::Tensor image_batch_loss(model::Policy& policy, const ImageBatch& batch, const model::AugmentOptions& augment,
-                               Rng& rng, double goal_weight, double* goal_mse, const model::Adapter* adapter = nullptr);
+                               Rng& rng, AuxiliaryLosses& aux, const model::Adapter* adapter = nullptr);
 
 }  // namespace omla::train

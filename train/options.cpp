@@ -44,6 +44,8 @@ nlohmann::json PretrainOptions::to_json() const {
           {"eval_every", eval_every},
           {"goal_loss", goal_loss},
           {"goal_key", goal_key},
+          {"object_loss", object_loss},
+          {"object_key", object_key},
           {"init", init},
           {"train_only", train_only},
           {"jitter", jitter},

@@ -69,6 +69,8 @@ struct PretrainOptions {
   int64_t eval_every = 0;  // closed-loop evaluation of the base every n steps of either phase (0 = never; needs a hook)
   double goal_loss = 0;    // phase 1: weight of the grasp-point loss on f_ve (0 = none; ImageData::use_grasp_goals)
   std::string goal_key = "observation.state.ee_pos";  // the gripper position column the grasp points come from
+  double object_loss = 0;  // phase 1: weight of the object-position loss on f_ve (0 = none; use_object_positions)
+  std::string object_key = "observation.state.objects";  // per step and object: x, y, z, 1 when in the scene
   std::string init;                     // start from this checkpoint (its sizes, weights and statistics); "" = fresh
   std::vector<std::string> train_only;  // phase 1 trains only parameters whose name contains one of these ("" = all)
   double jitter = 0.3;                  // colour jitter

@@ -80,6 +80,11 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   auto store = formats::EpisodeStore::open(o.store);
   auto device = model::parse_device(o.run.device);
   OMLA_CHECK(o.goal_loss >= 0, "--goal-loss", "the grasp-point loss weight must be at least 0, got " << o.goal_loss);
+  OMLA_CHECK(o.object_loss >= 0, "--object-loss",
+             "the object-position loss weight must be at least 0, got " << o.object_loss);
+  const formats::FeatureSpec* object_column = o.object_loss > 0 ? store->spec().find(o.object_key) : nullptr;
+  OMLA_CHECK(o.object_loss == 0 || object_column != nullptr, "--object-key",
+             "the store has no column '" << o.object_key << "' of object positions (use --object-loss 0)");
   // --init: fine-tune a checkpoint; its sizes and its action, proprio and task statistics are kept
   auto fresh_config = [&] {
     auto c = model::PolicyConfig::make(o.preset, model::parse_encoder(o.encoder));
@@ -92,6 +97,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     if (o.image_size > 0) c.image_size = o.image_size;
     c.chunk = o.chunk;
     c.goal_head = o.goal_loss > 0;
+    c.object_head = object_column ? int(formats::proprio_width(*store, {o.object_key}) / 4) : 0;
     c.proprio_keys = o.proprio;
     c.proprio_dim = formats::proprio_width(*store, o.proprio);
     return c;
@@ -102,6 +108,8 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   const model::PolicyConfig config = policy.config();
   OMLA_CHECK(o.goal_loss == 0 || config.goal_head, "--goal-loss",
              "the --init checkpoint " << o.init << " has no grasp-point head");
+  OMLA_CHECK(o.object_loss == 0 || config.object_head > 0, "--object-loss",
+             "the --init checkpoint " << o.init << " has no object-position head");
   OMLA_CHECK(
       o.window >= 0 && o.window <= config.history, "--window",
       "a training window has 1 to " << config.history << " steps (0 = " << config.history << "), got " << o.window);
@@ -135,6 +143,14 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     if (lead)
       std::cerr << "pretrain: grasp-point loss on " << labelled << " frames before a grasp (weight " << o.goal_loss
                 << ")\n";
+  }
+  if (o.object_loss > 0) {
+    int64_t objects = data.use_object_positions(o.object_key, episodes);
+    OMLA_CHECK(
+        objects == config.object_head, "--object-key",
+        "'" << o.object_key << "' holds " << objects << " objects, the policy's head predicts " << config.object_head);
+    if (lead)
+      std::cerr << "pretrain: object-position loss on " << objects << " objects (weight " << o.object_loss << ")\n";
   }
   // what tells the pretraining tasks apart, at unit scale (the shared words of the instructions cancel)
   if (fresh) policy.set_task_stats(task_embeddings.index_select(0, torch::tensor(o.tasks, torch::kLong)));
@@ -238,7 +254,9 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   images.torch_stream = stream_id(Stream::kPretrainTorch, {uint64_t(rank)});
   images.dist = dist.get();
   LoopHooks phase1;
-  double goal_value = 0;
+  AuxiliaryLosses aux;
+  aux.goal_weight = o.goal_loss;
+  aux.object_weight = o.object_loss;
   int64_t log_frames = 0;
   // a step's windows and images, built one step ahead (Prefetch: the caches here are touched by its calls only)
   struct StepBatch {
@@ -263,7 +281,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   phase1.loss = [&](int64_t step) {
     auto [batch, global_real] = batches.get(step);
     Rng rng(o.run.seed, stream_id(Stream::kPretrainAugment, {uint64_t(step), uint64_t(rank)}));
-    auto loss = image_batch_loss(policy, batch, aug, rng, o.goal_loss, &goal_value);
+    auto loss = image_batch_loss(policy, batch, aug, rng, aux);
     loss = loss * (double(batch.pad.sum().item<int64_t>()) / double(global_real));
     if (step == o.run.inject_nan_at_step) loss = loss * std::numeric_limits<double>::quiet_NaN();
     report.frames += batch.frames();
@@ -274,14 +292,17 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   phase1.log = [&](int64_t step, double dt, nlohmann::json& line) {
     line["step"] = step + 1;
     line["epoch"] = double((step + 1) * B) / double(N);
-    line["goal_mse"] = goal_value;
+    line["goal_mse"] = aux.goal_mse;
+    if (o.object_loss > 0) line["object_mse"] = aux.object_mse;
     line["frames_per_s"] = dt > 0 ? double(log_frames * world) / dt : 0.0;
     line["seconds"] = since(t0);
     log_frames = 0;
   };
   phase1.note = [&](int64_t step, const nlohmann::json&) {
-    char note[64];
-    std::snprintf(note, sizeof note, "step:%s goal:%.3f", humanize(double(step + 1)).c_str(), goal_value);
+    char note[80];
+    int n = std::snprintf(note, sizeof note, "step:%s goal:%.3f", humanize(double(step + 1)).c_str(), aux.goal_mse);
+    if (o.object_loss > 0 && n > 0 && size_t(n) < sizeof note)
+      std::snprintf(note + n, sizeof note - size_t(n), " objects:%.3f", aux.object_mse);
     return std::string(note);
   };
   phase1.after = [&](int64_t step, const StepResult& r) {

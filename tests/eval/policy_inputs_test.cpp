@@ -4,9 +4,12 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "core/progress.h"
+#include "core/run_layout.h"
 #include "eval/rollout.h"
 #include "formats/episode_store.h"
 #include "ingest/libero_ingest.h"
@@ -67,6 +70,7 @@ TEST(PolicyInputs, AReplayedDemoGivesTheStoreRowsExactly) {
   ee_cfg.proprio_keys = {"observation.state.ee_pos", "observation.state.gripper"};
   ee_cfg.proprio_dim = 5;
   auto actions = store->array("action").read_all_as<float>(1);
+  auto objects = store->array("observation.state.objects").read_all_as<float>(1);  // (steps, 10 x 4)
   std::vector<uint8_t> agent(size_t(S * S * 3)), hand(size_t(S * S * 3));
   sim::Env env(sim::get_suite("tabletop-object"));
   for (int64_t e = 0; e < 2; ++e) {
@@ -90,6 +94,11 @@ TEST(PolicyInputs, AReplayedDemoGivesTheStoreRowsExactly) {
       for (int k = 0; k < 3; ++k)
         ASSERT_EQ(ee.proprio[0][k].item<float>(), ee_pos[size_t(row * 3 + k)]) << "step " << t;
       for (int k = 0; k < 2; ++k) ASSERT_EQ(ee.proprio[0][3 + k].item<float>(), gripper[size_t(row * 2 + k)]);
+      // every object where the replay has it (pretraining's object-position labels)
+      auto states = env.object_states();
+      ASSERT_EQ(int64_t(states.size()) * store->num_steps(), int64_t(objects.size()));
+      for (size_t k = 0; k < states.size(); ++k)
+        ASSERT_EQ(objects[size_t(row) * states.size() + k], float(states[k])) << "step " << t << " value " << k;
       // the store holds the demo's actions (as float32); the demo's own actions replay it exactly
       std::vector<double> a(ep.actions.begin() + t * 7, ep.actions.begin() + t * 7 + 7);
       for (int k = 0; k < 7; ++k) ASSERT_EQ(actions[size_t(row * 7 + k)], float(a[size_t(k)])) << "step " << t;
@@ -189,6 +198,42 @@ TEST(PolicyInputs, NoActionDimensionTakesMostOfTheGradientOnTheDemos) {
                                                     << " of the gradient (shares:" << shares.str() << ")";
   EXPECT_EQ(norms[3], 0.0);  // fixed dimensions give none
   EXPECT_EQ(norms[4], 0.0);
+}
+
+// the simulator's demos carry every object's position: pretraining's object loss fits a head for all 10
+TEST(PolicyInputs, TheObjectLossLearnsWhereEveryObjectOfTheSuiteIs) {
+  const auto& d = demos();
+  train::PretrainOptions po;
+  po.store = d.store;
+  po.out = d.dir.path("objects.safetensors");
+  po.encoder = "A1";
+  po.history = 1;
+  po.tasks = {0, 1, 2};
+  po.steps = 60;
+  po.optim.lr = 1e-3;
+  po.optim.batch = 16;
+  po.object_loss = 1;
+  po.run.threads = 1;
+  po.run.log_every = 10;
+  train::pretrain(po);
+  auto policy = model::Policy::load(po.out);
+  EXPECT_EQ(policy.config().object_head, 10);
+  std::vector<double> mse;
+  std::ifstream metrics(pretrain_layout(po.out).metrics());
+  for (std::string line; std::getline(metrics, line);) {
+    auto j = nlohmann::json::parse(line);
+    if (j.contains("object_mse")) mse.push_back(j["object_mse"].get<double>());
+  }
+  ASSERT_GE(mse.size(), 5u);
+  // standardised positions start at about their variance (1) and fall as the encoder learns them
+  EXPECT_GT(mse.front(), 0.5);
+  EXPECT_LT(mse.back(), 0.8 * mse.front());
+  // a store without the column is named
+  auto plain = po;
+  plain.out = d.dir.path("objects_bad.safetensors");
+  plain.object_key = "observation.state.objects_of_the_lab";
+  test::expect_error([&] { train::pretrain(plain); }, "--object-key",
+                     "no column 'observation.state.objects_of_the_lab'");
 }
 
 }  // namespace omla::eval

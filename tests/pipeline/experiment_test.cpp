@@ -149,6 +149,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"chunk", {10, {"pretrain-"}}},
       {"proprio", {{"observation.state.joint", "observation.state.ee_pos"}, {"pretrain-"}}},
       {"goal_loss", {1.0, {"pretrain-"}}},
+      {"object_loss", {1.0, {"pretrain-"}}},
       {"text_film", {true, {"pretrain-"}}},
       {"resnet_stride", {2, {}}},  // A1's stem: this config pretrains A0 only
       {"pretrain_demos", {30, {"demos-", "pretrain-", "adapt-"}}},

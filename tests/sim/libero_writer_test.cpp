@@ -136,6 +136,9 @@ TEST(LiberoWriter, RecordsReadableLiberoLayout) {
     EXPECT_EQ(dims_of(obs, "ee_states"), (std::vector<hsize_t>{T, 6}));
     EXPECT_EQ(dims_of(obs, "ee_pos"), (std::vector<hsize_t>{T, 3}));
     EXPECT_EQ(dims_of(obs, "ee_ori"), (std::vector<hsize_t>{T, 3}));
+    const hsize_t objects = hsize_t(suite.objects.size());
+    EXPECT_EQ(dims_of(obs, "object_states"), (std::vector<hsize_t>{T, objects * 4}));
+    EXPECT_EQ(read_all<double>(obs, "object_states", H5T_NATIVE_DOUBLE, T * objects * 4), e.object_states);
     EXPECT_EQ(dims_of(demo, "actions", &cls, &bytes), (std::vector<hsize_t>{T, 7}));
     EXPECT_EQ(cls, H5T_FLOAT);
     EXPECT_EQ(bytes, 8u);

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <nlohmann/json.hpp>
 
 #include "core/progress.h"
@@ -42,6 +43,29 @@ TEST(Recorder, AnEpisodeHoldsOneRowOfEachArrayPerStepAndEndsAtItsLastStep) {
   EXPECT_EQ(e.joint_states.size(), T * 7);
   EXPECT_EQ(e.ee_pos.size(), T * 3);
   EXPECT_EQ(e.ee_quat.size(), T * 4);
+  // every suite object's centre and whether it is on the table: the scene's 5 of the suite's 10, the target among
+  // them, where the simulator has them
+  const size_t objects = env.suite().objects.size();
+  ASSERT_EQ(e.object_states.size(), T * objects * 4);
+  Env fresh_scene("tabletop-object", eo);
+  fresh_scene.reset(2, train_seed(5));
+  for (size_t t = 0; t < T; ++t) {
+    int on_table = 0;
+    for (size_t i = 0; i < objects; ++i) {
+      const double* s = e.object_states.data() + (t * objects + i) * 4;
+      EXPECT_EQ(s[3], fresh_scene.scene().active[i] ? 1.0 : 0.0) << t << " " << i;
+      on_table += s[3] > 0.5;
+      if (s[3] > 0.5) {
+        EXPECT_LT(std::abs(s[0]), 1.0) << "an object on the table lies near the robot";
+      }
+    }
+    EXPECT_EQ(on_table, env.suite().objects_per_scene) << t;
+    EXPECT_EQ(e.object_states[(t * objects + size_t(env.suite().tasks[2].target)) * 4 + 3], 1.0);
+  }
+  for (size_t i = 0; i < objects; ++i) {
+    auto c = fresh_scene.object_center(int(i));
+    for (int k = 0; k < 3; ++k) EXPECT_DOUBLE_EQ(e.object_states[i * 4 + size_t(k)], c[size_t(k)]) << i;
+  }
   EXPECT_TRUE(e.agentview_rgb.empty());  // render off
   for (size_t t = 0; t < T; ++t) {
     EXPECT_DOUBLE_EQ(e.timestamps[t], double(t) / eo.control_hz) << t;
