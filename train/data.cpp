@@ -205,6 +205,36 @@ std::pair<std::vector<float>, std::vector<float>> ImageData::proprio_stats(const
   return {mean, sd};
 }
 
+namespace {
+
+// The mean and 1 / std (the std floored at 1e-3) of each of 3 axes over the valid entries of `episodes`' steps,
+// `per_step` entries a step: entry i is values[i * stride + 0..2], counted where valid[i]. Returns their number.
+int64_t measure_axes(const formats::EpisodeStore& store, const std::vector<int64_t>& episodes, int64_t per_step,
+                     const float* values, int64_t stride, const uint8_t* valid, float mean[3], float inv_std[3]) {
+  double sum[3] = {0, 0, 0}, sq[3] = {0, 0, 0};
+  int64_t count = 0;
+  for (auto e : episodes)
+    for (int64_t i = store.episode_start(e) * per_step,
+                 end = (store.episode_start(e) + store.episode_length(e)) * per_step;
+         i < end; ++i) {
+      if (!valid[i]) continue;
+      for (int k = 0; k < 3; ++k) {
+        const double v = values[i * stride + k];
+        sum[k] += v;
+        sq[k] += v * v;
+      }
+      ++count;
+    }
+  for (int k = 0; k < 3 && count > 0; ++k) {
+    mean[k] = float(sum[k] / double(count));
+    inv_std[k] =
+        float(1.0 / std::max(1e-3, std::sqrt(std::max(0.0, sq[k] / double(count) - double(mean[k]) * mean[k]))));
+  }
+  return count;
+}
+
+}  // namespace
+
 int64_t ImageData::use_grasp_goals(const std::string& position_key, int gripper_dim,
                                    const std::vector<int64_t>& episodes) {
   int64_t pd = 0;
@@ -228,24 +258,9 @@ int64_t ImageData::use_grasp_goals(const std::string& position_key, int gripper_
     }
   }
   // standardised over the training episodes' labelled frames
-  double sum[3] = {0, 0, 0}, sq[3] = {0, 0, 0};
-  int64_t count = 0;
-  for (auto e : episodes)
-    for (int64_t r = store_.episode_start(e); r < store_.episode_start(e) + store_.episode_length(e); ++r) {
-      if (!goal_valid_[size_t(r)]) continue;
-      for (int k = 0; k < 3; ++k) {
-        sum[k] += goals_[size_t(r * 3 + k)];
-        sq[k] += double(goals_[size_t(r * 3 + k)]) * goals_[size_t(r * 3 + k)];
-      }
-      ++count;
-    }
-  OMLA_CHECK(count > 0, "--goal-loss", "no training frame comes before a grasp (action[" << gripper_dim << "] > 0)");
   float mean[3], inv_std[3];
-  for (int k = 0; k < 3; ++k) {
-    mean[k] = float(sum[k] / double(count));
-    inv_std[k] =
-        float(1.0 / std::max(1e-3, std::sqrt(std::max(0.0, sq[k] / double(count) - double(mean[k]) * mean[k]))));
-  }
+  const int64_t count = measure_axes(store_, episodes, 1, goals_.data(), 3, goal_valid_.data(), mean, inv_std);
+  OMLA_CHECK(count > 0, "--goal-loss", "no training frame comes before a grasp (action[" << gripper_dim << "] > 0)");
   for (int64_t r = 0; r < N; ++r)
     for (int k = 0; k < 3; ++k) goals_[size_t(r * 3 + k)] = (goals_[size_t(r * 3 + k)] - mean[k]) * inv_std[k];
   return count;
@@ -257,33 +272,16 @@ int64_t ImageData::use_object_positions(const std::string& objects_key, const st
   OMLA_CHECK(width >= 4 && width % 4 == 0, objects_key,
              "object states need 4 values per object and step (x, y, z, in the scene), the column has " << width);
   const int64_t N = store_.num_steps(), O = width / 4;
-  auto present = [&](int64_t i) { return states[size_t(i * 4 + 3)] > 0.5f; };  // i = step * O + object
+  objects_valid_.assign(size_t(N * O), 0);  // entry i = step * O + object
+  for (int64_t i = 0; i < N * O; ++i) objects_valid_[size_t(i)] = states[size_t(i * 4 + 3)] > 0.5f;
   // one mean and scale per axis over every object: the objects keep their places relative to each other
-  double sum[3] = {0, 0, 0}, sq[3] = {0, 0, 0};
-  int64_t count = 0;
-  for (auto e : episodes)
-    for (int64_t i = store_.episode_start(e) * O; i < (store_.episode_start(e) + store_.episode_length(e)) * O; ++i) {
-      if (!present(i)) continue;
-      for (int k = 0; k < 3; ++k) {
-        sum[k] += states[size_t(i * 4 + k)];
-        sq[k] += double(states[size_t(i * 4 + k)]) * states[size_t(i * 4 + k)];
-      }
-      ++count;
-    }
-  OMLA_CHECK(count > 0, objects_key, "no object is in the scene of any training frame");
   float mean[3], inv_std[3];
-  for (int k = 0; k < 3; ++k) {
-    mean[k] = float(sum[k] / double(count));
-    inv_std[k] =
-        float(1.0 / std::max(1e-3, std::sqrt(std::max(0.0, sq[k] / double(count) - double(mean[k]) * mean[k]))));
-  }
+  const int64_t count = measure_axes(store_, episodes, O, states.data(), 4, objects_valid_.data(), mean, inv_std);
+  OMLA_CHECK(count > 0, objects_key, "no object is in the scene of any training frame");
   objects_.assign(size_t(N * O * 3), 0.f);
-  objects_valid_.assign(size_t(N * O), 0);
-  for (int64_t i = 0; i < N * O; ++i) {
-    if (!present(i)) continue;
-    for (int k = 0; k < 3; ++k) objects_[size_t(i * 3 + k)] = (states[size_t(i * 4 + k)] - mean[k]) * inv_std[k];
-    objects_valid_[size_t(i)] = 1;
-  }
+  for (int64_t i = 0; i < N * O; ++i)
+    if (objects_valid_[size_t(i)])
+      for (int k = 0; k < 3; ++k) objects_[size_t(i * 3 + k)] = (states[size_t(i * 4 + k)] - mean[k]) * inv_std[k];
   object_count_ = O;
   return O;
 }
