@@ -108,7 +108,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   const model::PolicyConfig config = policy.config();
   OMLA_CHECK(o.goal_loss == 0 || config.goal_head, "--goal-loss",
              "the --init checkpoint " << o.init << " has no grasp-point head");
-  OMLA_CHECK(o.object_loss == 0 || config.object_head > 0, "--object-loss",
+  OMLA_CHECK(o.object_loss == 0 || fresh || config.object_head > 0, "--object-loss",
              "the --init checkpoint " << o.init << " has no object-position head");
   OMLA_CHECK(
       o.window >= 0 && o.window <= config.history, "--window",
