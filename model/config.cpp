@@ -141,6 +141,12 @@ void PolicyConfig::validate() const {
   OMLA_CHECK(chunk_decay >= 0, "chunk_decay", "chunk_decay must be at least 0, got " << chunk_decay);
   OMLA_CHECK(dropout >= 0 && dropout < 1, "dropout", "dropout must be in [0, 1), got " << dropout);
   OMLA_CHECK(object_head >= 0, "object_head", "object_head must be at least 0, got " << object_head);
+  OMLA_CHECK(object_keypoints >= 0, "object_keypoints",
+             "object_keypoints must be at least 0, got " << object_keypoints);
+  OMLA_CHECK(object_keypoints == 0 || encoder == Encoder::A1, "object_keypoints",
+             "object keypoints are A1's (a ResNet feature map); A0 has none");
+  OMLA_CHECK(object_keypoints == 0 || object_head > 0, "object_keypoints",
+             "object keypoints feed the object head: object_head must be positive");
   OMLA_CHECK(min_std > 0, "min_std", "min_std must be positive, got " << min_std);
   OMLA_CHECK(embed % 2 == 0, "embed", "embed must be even (sinusoidal position encoding), got " << embed);
   if (encoder == Encoder::A0) {
@@ -170,6 +176,9 @@ int PolicyConfig::image_tokens() const { return encoder == Encoder::A0 ? 1 : cam
 int PolicyConfig::frame_tokens() const { return image_tokens() + 1; }
 int PolicyConfig::step_tokens() const { return 2 + frame_tokens(); }
 int PolicyConfig::visual_dim() const { return image_tokens() * embed; }
+int PolicyConfig::object_input_dim() const {
+  return object_keypoints > 0 ? cameras * 2 * object_keypoints : visual_dim();
+}
 int PolicyConfig::head_dim() const { return chunk * action_dim; }
 
 // the fields every JSON copy of a config holds (clang-format reflows this macro differently on every pass)
@@ -178,7 +187,7 @@ int PolicyConfig::head_dim() const { return chunk * action_dim; }
   X(image_size) X(cameras) X(proprio_dim) X(action_dim) X(text_dim) X(embed) X(history) X(temporal_layers)   \
   X(temporal_heads) X(temporal_head_dim) X(temporal_mlp) X(dropout) X(proprio_hidden) X(patch_stem_channels) \
   X(patch_size) X(spatial_embed) X(spatial_layers) X(spatial_heads) X(spatial_head_dim) X(spatial_mlp)       \
-  X(text_film) X(goal_head) X(object_head) X(resnet_film) X(resnet_width) X(resnet_stride) X(gmm_modes) X(head_hidden)      \
+  X(text_film) X(goal_head) X(object_head) X(object_keypoints) X(resnet_film) X(resnet_width) X(resnet_stride) X(gmm_modes) X(head_hidden)      \
   X(head_layers) X(min_std) X(chunk) X(chunk_decay)
 // clang-format on
 

@@ -49,6 +49,9 @@ struct PolicyConfig {
   bool text_film = false;   // A0: FiLM of every patch token by the task (language-conditioned patches)
   bool goal_head = false;   // a head f_ve -> the grasp point (3), trained as pretraining's auxiliary loss
   int object_head = 0;      // a head f_ve -> positions (object_head, 3) of every object, an auxiliary loss (0: none)
+  // A1: the object head reads keypoints of its own, this many a camera from the last feature map (spatial softmax),
+  // instead of f_ve: the ResNet learns every object while the task's keypoints stay free (0: it reads f_ve)
+  int object_keypoints = 0;
   bool resnet_film = true;  // A1: FiLM of the ResNet blocks by the task; false: task-agnostic visual features (the
                             // task enters the sequence part only, where adapters can re-select for a new task)
   // A1: ResNet-18 stem + layer1 (width) + layer2 (2*width), FiLM, spatial softmax (width keypoints)
@@ -76,6 +79,7 @@ struct PolicyConfig {
   int frame_tokens() const;        // per-frame tokens cached for the sequence part: image tokens + 1 proprio
   int step_tokens() const;         // tokens per step in the temporal transformer: [ACT, task] + frame tokens
   int visual_dim() const;          // F, size of f_ve = image_tokens() * embed
+  int object_input_dim() const;    // what the object head reads: F, or 2 * object_keypoints a camera
   int head_dim() const;            // what the head predicts per step: chunk * action_dim
 
   nlohmann::json to_json() const;

@@ -142,10 +142,28 @@ void ResNetFilmEncoderImpl::reset() {
     film = nullptr;
   }
   keypoints = register_module("keypoints", torch::nn::Conv2d(torch::nn::Conv2dOptions(2 * w, w, 1)));
+  object_keypoints =
+      config.object_keypoints > 0
+          ? register_module("object_keypoints",
+                            torch::nn::Conv2d(torch::nn::Conv2dOptions(2 * w, config.object_keypoints, 1)))
+          : nullptr;
   out = register_module("out", torch::nn::Linear(2 * w, config.embed));
 }
+
+namespace {
+// each channel's softmax over the grid, then its expected (x, y) in [-1, 1]: (N, K, h, w) -> (N, 2K)
+torch::Tensor spatial_soft_argmax(const torch::Tensor& f) {
+  const int64_t n = f.size(0), k = f.size(1), hh = f.size(2), ww = f.size(3);
+  auto attn = torch::softmax(f.flatten(2), -1).view({n, k, hh, ww});
+  auto ys = torch::linspace(-1, 1, hh, f.options()).view({1, 1, hh, 1});
+  auto xs = torch::linspace(-1, 1, ww, f.options()).view({1, 1, 1, ww});
+  auto ex = (attn * xs).sum({2, 3}), ey = (attn * ys).sum({2, 3});  // (N, K)
+  return torch::stack({ex, ey}, -1).view({n, 2 * k});
+}
+}  // namespace
+
 torch::Tensor ResNetFilmEncoderImpl::forward(const torch::Tensor& image, const torch::Tensor& task,
-                                             const LoraView* lora, int slot_base) {
+                                             const LoraView* lora, int slot_base, torch::Tensor* object_points) {
   auto slot = [&](int i) { return slot_base < 0 ? -1 : slot_base + i; };
   auto h = torch::relu(bn1(conv(conv1, image)));
   if (config.resnet_stride >= 4) h = torch::max_pool2d(h, 3, 2, 1);
@@ -157,14 +175,10 @@ torch::Tensor ResNetFilmEncoderImpl::forward(const torch::Tensor& image, const t
     auto parts = gb.chunk(2, 1);
     h = (1 + parts[0].unsqueeze(-1).unsqueeze(-1)) * h + parts[1].unsqueeze(-1).unsqueeze(-1);
   }
-  auto f = conv(keypoints, h);  // (N, K, h, w)
-  const int64_t n = f.size(0), k = f.size(1), hh = f.size(2), ww = f.size(3);
-  auto attn = torch::softmax(f.flatten(2), -1).view({n, k, hh, ww});
-  auto ys = torch::linspace(-1, 1, hh, f.options()).view({1, 1, hh, 1});
-  auto xs = torch::linspace(-1, 1, ww, f.options()).view({1, 1, 1, ww});
-  auto ex = (attn * xs).sum({2, 3}), ey = (attn * ys).sum({2, 3});  // (N, K)
-  auto kp = torch::stack({ex, ey}, -1).view({n, 2 * k});            // (N, 2K)
-  return lora_linear(kp, out, slot(4), lora);                       // (N, D)
+  // the object keypoints read the same map; their loss reaches the blocks, not the task's keypoints
+  if (object_points && object_keypoints) *object_points = spatial_soft_argmax(conv(object_keypoints, h));
+  auto kp = spatial_soft_argmax(conv(keypoints, h));  // (N, 2K)
+  return lora_linear(kp, out, slot(4), lora);         // (N, D)
 }
 
 // ---- the per-frame part -------------------------------------------------------------------------
@@ -192,7 +206,7 @@ void PerFrameEncoderImpl::reset() {
   // every object, not only the instructed one: features that keep the objects a task does not name are what a
   // new task's adapters can select from
   objects = config.object_head > 0
-                ? register_module("objects", torch::nn::Linear(config.visual_dim(), 3 * config.object_head))
+                ? register_module("objects", torch::nn::Linear(config.object_input_dim(), 3 * config.object_head))
                 : nullptr;
   proprio_mean = register_buffer("proprio_mean", torch::zeros({config.proprio_dim}));
   proprio_std = register_buffer("proprio_std", torch::ones({config.proprio_dim}));
@@ -242,9 +256,11 @@ torch::TensorOptions PerFrameEncoderImpl::tensor_options() const {
   return torch::TensorOptions().dtype(p.dtype()).device(p.device());
 }
 
-torch::Tensor PerFrameEncoderImpl::predict_objects(const torch::Tensor& visual) {
+torch::Tensor PerFrameEncoderImpl::predict_objects(const torch::Tensor& object_input) {
   OMLA_CHECK(objects, "object_head", "this policy has no object-position head (pretrain with --object-loss)");
-  return objects(visual).view({visual.size(0), config.object_head, 3});
+  OMLA_CHECK(object_input.dim() == 2 && object_input.size(1) == config.object_input_dim(), "object_head",
+             "the object head reads (N, " << config.object_input_dim() << "), got " << shape_str(object_input));
+  return objects(object_input).view({object_input.size(0), config.object_head, 3});
 }
 
 torch::Tensor PerFrameEncoderImpl::predict_goal(const torch::Tensor& visual, const torch::Tensor& task_in) {
@@ -282,19 +298,22 @@ FrameFeatures PerFrameEncoderImpl::forward(const std::vector<torch::Tensor>& ima
   if (lora)
     OMLA_CHECK(lora->slot_to_param.size() == slots_.size() && lora->params, "adapter",
                "adapter binding does not belong to this per-frame part");
-  torch::Tensor img_tokens;  // (N, image_tokens, D)
+  torch::Tensor img_tokens;    // (N, image_tokens, D)
+  torch::Tensor object_input;  // (N, cameras * 2 K_o) with object keypoints
   if (config.encoder == Encoder::A0) {
     img_tokens = vilt->forward(imgs, task, lora, 0);
   } else {
-    std::vector<torch::Tensor> per_cam;
+    std::vector<torch::Tensor> per_cam, object_points(size_t(config.cameras));
     for (int c = 0; c < config.cameras; ++c)
-      per_cam.push_back(
-          resnets[c]->as<ResNetFilmEncoderImpl>()->forward(imgs[c], task, lora, camera_slot_base_[size_t(c)]));
+      per_cam.push_back(resnets[c]->as<ResNetFilmEncoderImpl>()->forward(
+          imgs[c], task, lora, camera_slot_base_[size_t(c)], objects ? &object_points[size_t(c)] : nullptr));
     img_tokens = torch::stack(per_cam, 1);
+    if (objects && config.object_keypoints > 0) object_input = torch::cat(object_points, 1);
   }
   FrameFeatures f;
   f.tokens = torch::cat({img_tokens, proprio->forward(prop).unsqueeze(1)}, 1);
   f.visual = img_tokens.flatten(1);
+  f.object_input = object_input.defined() ? object_input : f.visual;
   return f;
 }
 

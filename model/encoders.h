@@ -15,6 +15,7 @@ namespace omla::model {
 struct FrameFeatures {
   torch::Tensor tokens;  // (N, frame_tokens, D): image tokens, then the proprio token (the sequence part's input)
   torch::Tensor visual;  // (N, F = visual_dim): f_ve, the image tokens flattened (nearest-neighbour anchors)
+  torch::Tensor object_input;  // (N, object_input_dim): what the object head reads (f_ve, or its own keypoints)
 };
 
 // One camera's images as the network's input: uint8 (N, H, W, 3) RGB 0..255 (the store's layout) becomes
@@ -77,10 +78,12 @@ class ResNetFilmEncoderImpl : public torch::nn::Cloneable<ResNetFilmEncoderImpl>
   explicit ResNetFilmEncoderImpl(const PolicyConfig& c);
   void reset() override;
   // (N,3,H,W), (N,E) -> (N, D); `lora` adapts the FiLM generators (slots slot_base + 0..3) and out (+ 4).
+  // `object_points`, when given and config.object_keypoints > 0, receives the object keypoints (N, 2 K_o).
   torch::Tensor forward(const torch::Tensor& image, const torch::Tensor& task, const LoraView* lora = nullptr,
-                        int slot_base = -1);
+                        int slot_base = -1, torch::Tensor* object_points = nullptr);
   PolicyConfig config;
   torch::nn::Conv2d conv1{nullptr}, keypoints{nullptr};
+  torch::nn::Conv2d object_keypoints{nullptr};  // 2 width -> K_o: the object head's own (config.object_keypoints)
   torch::nn::BatchNorm2d bn1{nullptr};
   torch::nn::ModuleList blocks{nullptr};  // of BasicBlock (4)
   torch::nn::ModuleList film{nullptr};    // of Linear E -> 2 * channels (4)
@@ -108,8 +111,8 @@ class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
   torch::TensorOptions tensor_options() const;    // the dtype and device of this module's parameters
   // The standardised grasp point (N, 3) from f_ve (N, F) and the raw task embedding (N, E) (config.goal_head).
   torch::Tensor predict_goal(const torch::Tensor& visual, const torch::Tensor& task);
-  // Every object's standardised position (N, object_head, 3) from f_ve (N, F) (config.object_head).
-  torch::Tensor predict_objects(const torch::Tensor& visual);
+  // Every object's standardised position (N, object_head, 3) from FrameFeatures::object_input (config.object_head).
+  torch::Tensor predict_objects(const torch::Tensor& object_input);
 
   PolicyConfig config;
   ViltEncoder vilt{nullptr};               // A0
@@ -117,7 +120,7 @@ class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
   Mlp proprio{nullptr};                    // proprio_dim -> proprio_hidden -> D
   torch::nn::Linear goal{nullptr};  // F -> 3: the standardised grasp point from f_ve (config.goal_head; training only)
   Mlp goal_mlp{nullptr};       // F + E -> 3: the same from f_ve and the task, when f_ve is task-agnostic (!resnet_film)
-  torch::nn::Linear objects{nullptr};  // F -> object_head * 3: every object's position (training only)
+  torch::nn::Linear objects{nullptr};  // object_input_dim -> object_head * 3: every object's position (training only)
   torch::Tensor proprio_mean;  // (proprio_dim,) subtracted before the MLP (buffer; the demos' mean)
   torch::Tensor proprio_std;   // (proprio_dim,) divided by after it (buffer; the demos' std, floored)
   torch::Tensor task_mean;     // (text_dim,) subtracted from the task embedding (buffer; see standardize_task)

@@ -59,7 +59,9 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"goal_loss", goal_loss},
           {"object_loss", object_loss},
           {"text_film", text_film},
+          {"object_keypoints", object_keypoints},
           {"resnet_stride", resnet_stride},
+          {"resnet_width", resnet_width},
           {"pretrain_demos", pretrain_demos},
           {"pretrain_steps", pretrain_steps},
           {"pretrain_lr", pretrain_lr},
@@ -145,7 +147,9 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.goal_loss = merged["goal_loss"];
     c.object_loss = merged["object_loss"];
     c.text_film = merged["text_film"];
+    c.object_keypoints = merged["object_keypoints"];
     c.resnet_stride = merged["resnet_stride"];
+    c.resnet_width = merged["resnet_width"];
     c.pretrain_demos = merged["pretrain_demos"];
     c.pretrain_steps = merged["pretrain_steps"];
     c.pretrain_lr = merged["pretrain_lr"];
@@ -185,8 +189,14 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     auto policy = model::PolicyConfig::make(c.preset, model::parse_encoder(e));
     if (c.image_size > 0) policy.image_size = c.image_size;
     policy.resnet_stride = c.resnet_stride;
+    if (c.resnet_width > 0) policy.resnet_width = c.resnet_width;
     policy.validate();
   }
+  OMLA_CHECK(c.resnet_width >= 0, "resnet_width",
+             "resnet_width is 0 (the preset's) or more channels, got " << c.resnet_width);
+  OMLA_CHECK(
+      c.object_keypoints >= 0, "object_keypoints",
+      "object_keypoints is 0 (the object head reads f_ve) or more keypoints a camera, got " << c.object_keypoints);
   OMLA_CHECK(c.threads >= 0, "threads", "threads is 0 (all cores) or more, got " << c.threads);
   OMLA_CHECK(c.jobs >= 0, "jobs", "jobs is 0 (one per core) or more, got " << c.jobs);
   OMLA_CHECK(c.pretrain_shift >= 0, "pretrain_shift",
@@ -523,7 +533,10 @@ train::PretrainOptions pretrain_options(const Experiment& x, const std::string& 
   po.goal_loss = c.goal_loss;
   po.object_loss = c.object_loss;
   po.text_film = c.text_film;
-  po.resnet_stride = enc == "A1" ? c.resnet_stride : 4;  // A0 has no ResNet stem: its stage stays the same
+  // A0 has no ResNet: its stage stays the same
+  po.resnet_stride = enc == "A1" ? c.resnet_stride : 4;
+  po.resnet_width = enc == "A1" ? c.resnet_width : 0;
+  po.object_keypoints = enc == "A1" && c.object_loss > 0 ? c.object_keypoints : 0;
   po.tasks = x.pretrain_tasks;
   po.demos = c.pretrain_demos;
   po.steps = c.pretrain_steps;

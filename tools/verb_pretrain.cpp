@@ -50,6 +50,10 @@ OMLA_VERB(pretrain, 60) {
   cmd->add_option("--object-key", o->object_key,
                   "column of every object's position and presence (objects x (x, y, z, 1 in the scene or 0) per step; "
                   "our simulator's demos hold it)");
+  cmd->add_option("--object-keypoints", o->object_keypoints,
+                  "A1: the object-position head reads this many keypoints of its own a camera from the ResNet's last "
+                  "map, so the task's keypoints need not follow every object (0 = it reads the visual features)")
+      ->check(omla::cli::AtLeast(0));
   cmd->add_option("--init", o->init,
                   "start from this checkpoint: its sizes, weights and statistics (--preset/--encoder are ignored)");
   cmd->add_option("--train-only", o->train_only,

@@ -402,7 +402,7 @@ features::FeatureCache encode_episodes(model::Policy& policy, const formats::Epi
 }
 
 model::GmmParams forward_images(model::Policy& policy, const ImageBatch& b, const model::AugmentOptions* augment,
-                                Rng& rng, torch::Tensor* visual, const model::Adapter* adapter) {
+                                Rng& rng, model::FrameFeatures* frames, const model::Adapter* adapter) {
   const auto& cfg = policy.config();
   auto opts = policy.frame()->tensor_options();
   std::vector<torch::Tensor> cams;
@@ -413,7 +413,7 @@ model::GmmParams forward_images(model::Policy& policy, const ImageBatch& b, cons
   }
   auto f = adapter ? policy.encode_frames(cams, b.proprio.to(opts), b.frame_task.to(opts), *adapter, adapter->params())
                    : policy.encode_frames(cams, b.proprio.to(opts), b.frame_task.to(opts));
-  if (visual) *visual = f.visual;
+  if (frames) *frames = f;
   auto tokens = f.tokens.index_select(0, b.frame_index.to(opts.device()))
                     .view({b.windows, b.steps, cfg.frame_tokens(), cfg.embed});
   if (adapter)
@@ -441,11 +441,11 @@ torch::Tensor grasp_point_loss(model::Policy& policy, const ImageBatch& batch, c
   return (goal - batch.goal.to(device).index({valid})).pow(2).mean();
 }
 
-torch::Tensor object_position_loss(model::Policy& policy, const ImageBatch& batch, const torch::Tensor& visual) {
+torch::Tensor object_position_loss(model::Policy& policy, const ImageBatch& batch, const torch::Tensor& object_input) {
   if (!batch.objects_valid.defined() || !batch.objects_valid.any().item<bool>()) return {};
-  const auto device = visual.device();
+  const auto device = object_input.device();
   auto valid = batch.objects_valid.to(device);
-  auto predicted = policy.frame()->predict_objects(visual);  // (N, O, 3)
+  auto predicted = policy.frame()->predict_objects(object_input);  // (N, O, 3)
   OMLA_CHECK(
       predicted.size(1) == batch.objects.size(1), "object_head",
       "the policy's object head predicts " << predicted.size(1) << " objects, the store has " << batch.objects.size(1));
@@ -454,17 +454,18 @@ torch::Tensor object_position_loss(model::Policy& policy, const ImageBatch& batc
 
 torch::Tensor image_batch_loss(model::Policy& policy, const ImageBatch& batch, const model::AugmentOptions& augment,
                                Rng& rng, AuxiliaryLosses& aux, const model::Adapter* adapter) {
-  torch::Tensor visual;  // (N, F)
-  const bool want_visual = aux.goal_weight > 0 || aux.object_weight > 0;
-  auto g = forward_images(policy, batch, &augment, rng, want_visual ? &visual : nullptr, adapter);
+  model::FrameFeatures frames;  // of the batch's distinct frames
+  const bool want_frames = aux.goal_weight > 0 || aux.object_weight > 0;
+  auto g = forward_images(policy, batch, &augment, rng, want_frames ? &frames : nullptr, adapter);
   const auto device = policy.frame()->tensor_options().device();
   auto loss = model::bc_loss(g, batch.actions.to(device), batch.pad.to(device));
   aux.goal_mse = aux.object_mse = 0;
-  if (auto goal = aux.goal_weight > 0 ? grasp_point_loss(policy, batch, visual) : torch::Tensor(); goal.defined()) {
+  if (auto goal = aux.goal_weight > 0 ? grasp_point_loss(policy, batch, frames.visual) : torch::Tensor();
+      goal.defined()) {
     aux.goal_mse = goal.item<double>();
     loss = loss + aux.goal_weight * goal;
   }
-  if (auto objects = aux.object_weight > 0 ? object_position_loss(policy, batch, visual) : torch::Tensor();
+  if (auto objects = aux.object_weight > 0 ? object_position_loss(policy, batch, frames.object_input) : torch::Tensor();
       objects.defined()) {
     aux.object_mse = objects.item<double>();
     loss = loss + aux.object_weight * objects;

@@ -134,10 +134,12 @@ features::FeatureCache encode_episodes(model::Policy& policy, const formats::Epi
                                        const ImageData& frames, const std::vector<int64_t>& episodes, int64_t batch);
 
 // The whole policy on an image batch: augment (when `augment`), encode the distinct frames once, then the
-// sequence part on the windows. Returns GMM params (B, C, K, A); `visual`, when given, receives the distinct
-// frames' visual features f_ve (N, F). With `adapter`, both parts run adapted by its own params() (trainable).
+// sequence part on the windows. Returns GMM params (B, C, K, A); `frames`, when given, receives the distinct
+// frames' per-frame features (f_ve, the object head's input). With `adapter`, both parts run adapted by its own
+// params() (trainable).
 model::GmmParams forward_images(model::Policy& policy, const ImageBatch& batch, const model::AugmentOptions* augment,
-                                Rng& rng, torch::Tensor* visual = nullptr, const model::Adapter* adapter = nullptr);
+                                Rng& rng, model::FrameFeatures* frames = nullptr,
+                                const model::Adapter* adapter = nullptr);
 
 // Turns on the grasp-point labels of `data` (ImageData::use_grasp_goals) for the `--goal-loss` of pretrain and
 // adapt: the gripper is the last binary dimension of `spec`; `episodes` give the standardisation. Checks the
@@ -145,9 +147,10 @@ model::GmmParams forward_images(model::Policy& policy, const ImageBatch& batch, 
 int64_t enable_grasp_goals(ImageData& data, const formats::EpisodeStore& store, const model::ActionSpec& spec,
                            const std::string& goal_key, const std::vector<int64_t>& episodes);
 
-// The object-position loss: the MSE of the policy's object head on the batch's frames' f_ve `visual` (N, F)
-// against every object's standardised position, over the objects in each frame's scene; undefined when none is.
-torch::Tensor object_position_loss(model::Policy& policy, const ImageBatch& batch, const torch::Tensor& visual);
+// The object-position loss: the MSE of the policy's object head on the batch's frames' FrameFeatures::object_input
+// (N, object_input_dim) against every object's standardised position, over the objects in each frame's scene;
+// undefined when none is.
+torch::Tensor object_position_loss(model::Policy& policy, const ImageBatch& batch, const torch::Tensor& object_input);
 
 // The grasp-point loss: the MSE of the policy's grasp-point head on the batch's frames' f_ve `visual` (N, F)
 // against their standardised grasp points, over the frames before a grasp; undefined when the batch has none.

@@ -46,6 +46,7 @@ nlohmann::json PretrainOptions::to_json() const {
           {"goal_key", goal_key},
           {"object_loss", object_loss},
           {"object_key", object_key},
+          {"object_keypoints", object_keypoints},
           {"init", init},
           {"train_only", train_only},
           {"jitter", jitter},

@@ -85,6 +85,10 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   const formats::FeatureSpec* object_column = o.object_loss > 0 ? store->spec().find(o.object_key) : nullptr;
   OMLA_CHECK(o.object_loss == 0 || object_column != nullptr, "--object-key",
              "the store has no column '" << o.object_key << "' of object positions (use --object-loss 0)");
+  OMLA_CHECK(o.object_keypoints == 0 || o.object_loss > 0, "--object-keypoints",
+             "the object keypoints feed the object-position head: they need --object-loss");
+  OMLA_CHECK(o.object_keypoints == 0 || o.encoder == "A1" || !o.init.empty(), "--object-keypoints",
+             "object keypoints are A1's (a ResNet feature map), not " << o.encoder << "'s");
   // --init: fine-tune a checkpoint; its sizes and its action, proprio and task statistics are kept
   auto fresh_config = [&] {
     auto c = model::PolicyConfig::make(o.preset, model::parse_encoder(o.encoder));
@@ -98,6 +102,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     c.chunk = o.chunk;
     c.goal_head = o.goal_loss > 0;
     c.object_head = object_column ? int(formats::proprio_width(*store, {o.object_key}) / 4) : 0;
+    c.object_keypoints = c.object_head > 0 ? o.object_keypoints : 0;
     c.proprio_keys = o.proprio;
     c.proprio_dim = formats::proprio_width(*store, o.proprio);
     return c;
@@ -110,6 +115,9 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
              "the --init checkpoint " << o.init << " has no grasp-point head");
   OMLA_CHECK(o.object_loss == 0 || fresh || config.object_head > 0, "--object-loss",
              "the --init checkpoint " << o.init << " has no object-position head");
+  OMLA_CHECK(o.object_keypoints == 0 || fresh || config.object_keypoints == o.object_keypoints, "--object-keypoints",
+             "the --init checkpoint " << o.init << "'s object head reads " << config.object_keypoints
+                                      << " keypoints a camera, not " << o.object_keypoints);
   OMLA_CHECK(
       o.window >= 0 && o.window <= config.history, "--window",
       "a training window has 1 to " << config.history << " steps (0 = " << config.history << "), got " << o.window);

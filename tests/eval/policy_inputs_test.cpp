@@ -215,19 +215,33 @@ TEST(PolicyInputs, TheObjectLossLearnsWhereEveryObjectOfTheSuiteIs) {
   po.object_loss = 1;
   po.run.threads = 1;
   po.run.log_every = 10;
-  train::pretrain(po);
-  auto policy = model::Policy::load(po.out);
-  EXPECT_EQ(policy.config().object_head, 10);
-  std::vector<double> mse;
-  std::ifstream metrics(pretrain_layout(po.out).metrics());
-  for (std::string line; std::getline(metrics, line);) {
-    auto j = nlohmann::json::parse(line);
-    if (j.contains("object_mse")) mse.push_back(j["object_mse"].get<double>());
+  // on f_ve, and on the head's own keypoints
+  for (int own : {0, 8}) {
+    po.object_keypoints = own;
+    po.out = d.dir.path("objects" + std::to_string(own) + ".safetensors");
+    train::pretrain(po);
+    auto policy = model::Policy::load(po.out);
+    EXPECT_EQ(policy.config().object_head, 10);
+    EXPECT_EQ(policy.config().object_keypoints, own);
+    std::vector<double> mse;
+    std::ifstream metrics(pretrain_layout(po.out).metrics());
+    for (std::string line; std::getline(metrics, line);) {
+      auto j = nlohmann::json::parse(line);
+      if (j.contains("object_mse")) mse.push_back(j["object_mse"].get<double>());
+    }
+    ASSERT_GE(mse.size(), 5u);
+    // standardised positions start at about their variance (1) and fall as the encoder learns them
+    EXPECT_GT(mse.front(), 0.5) << own;
+    EXPECT_LT(mse.back(), 0.8 * mse.front()) << own;
   }
-  ASSERT_GE(mse.size(), 5u);
-  // standardised positions start at about their variance (1) and fall as the encoder learns them
-  EXPECT_GT(mse.front(), 0.5);
-  EXPECT_LT(mse.back(), 0.8 * mse.front());
+  // the keypoints feed the object head, and only A1 has them
+  auto no_loss = po;
+  no_loss.object_loss = 0;
+  test::expect_error([&] { train::pretrain(no_loss); }, "--object-keypoints", "need --object-loss");
+  auto a0 = po;
+  a0.encoder = "A0";
+  test::expect_error([&] { train::pretrain(a0); }, "--object-keypoints", "A1's");
+  po.object_keypoints = 0;
   // a store without the column is named
   auto plain = po;
   plain.out = d.dir.path("objects_bad.safetensors");

@@ -43,6 +43,21 @@ TEST(Config, JsonRoundTripAndValidation) {
   EXPECT_EQ(PolicyConfig::from_json(old).resnet_stride, 4);
   old["resnet_stride"] = 3;
   expect_error([&] { PolicyConfig::from_json(old); }, "resnet_stride", "1, 2, 4 or 8");
+  // the object head's own keypoints: a checkpoint from before them reads f_ve; A1's only, and for an object head
+  auto objects = c;
+  objects.object_head = 10;
+  objects.object_keypoints = 8;
+  EXPECT_EQ(PolicyConfig::from_json(objects.to_json()).object_keypoints, 8);
+  EXPECT_EQ(objects.object_input_dim(), 2 * 2 * 8);
+  old = objects.to_json();
+  old.erase("object_keypoints");
+  EXPECT_EQ(PolicyConfig::from_json(old).object_input_dim(), objects.visual_dim());
+  old["object_keypoints"] = 8;
+  old["object_head"] = 0;
+  expect_error([&] { PolicyConfig::from_json(old); }, "object_keypoints", "object_head must be positive");
+  old["object_head"] = 10;
+  old["encoder"] = "A0";
+  expect_error([&] { PolicyConfig::from_json(old); }, "object_keypoints", "A0 has none");
   auto l = LoraOptions::from_json(LoraOptions().rank(8).alpha(16).targets({"q", "k"}).to_json());
   EXPECT_EQ(l.rank(), 8);
   EXPECT_EQ(l.targets().size(), 2u);

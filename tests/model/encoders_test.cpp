@@ -108,5 +108,38 @@ TEST(Encoders, TheStemStrideKeepsTheWeightsAndChangesWhatTheyCompute) {
   }
 }
 
+TEST(Encoders, TheObjectKeypointsTrainTheBlocksAndLeaveTheTasksKeypointsAlone) {
+  // the object head on keypoints of its own: its loss reaches the ResNet's blocks and its own keypoint conv, not
+  // the task's keypoints or the visual output; on f_ve (object_keypoints 0) it reaches both
+  for (int own : {8, 0}) {
+    auto c = PolicyConfig::make("small", Encoder::A1);
+    c.object_head = 10;
+    c.object_keypoints = own;
+    torch::manual_seed(5);
+    PerFrameEncoder f(c);
+    const int64_t n = 3;
+    std::vector<torch::Tensor> images;
+    for (int cam = 0; cam < c.cameras; ++cam) images.push_back(torch::rand({n, 3, c.image_size, c.image_size}));
+    auto frames = f->forward(images, torch::randn({n, c.proprio_dim}), torch::randn({n, c.text_dim}));
+    ASSERT_EQ(frames.object_input.sizes(), (std::vector<int64_t>{n, c.object_input_dim()})) << own;
+    if (own > 0) {
+      EXPECT_EQ(c.object_input_dim(), c.cameras * 2 * own);
+      EXPECT_LE(frames.object_input.abs().max().item<float>(), 1.f);  // expected (x, y) on the grid
+    } else {
+      EXPECT_TRUE(frames.object_input.is_same(frames.visual));
+    }
+    f->predict_objects(frames.object_input).pow(2).sum().backward();
+    auto* r = f->resnets[0]->as<ResNetFilmEncoderImpl>();
+    auto reached = [](const torch::Tensor& p) { return p.grad().defined() && p.grad().abs().sum().item<float>() > 0; };
+    EXPECT_TRUE(reached(r->conv1->weight)) << own;
+    EXPECT_TRUE(reached(r->blocks[3]->as<BasicBlockImpl>()->conv2->weight)) << own;
+    EXPECT_EQ(reached(r->keypoints->weight), own == 0) << own;
+    EXPECT_EQ(reached(r->out->weight), own == 0) << own;
+    if (own > 0) EXPECT_TRUE(reached(r->object_keypoints->weight));
+    // the head reads its own input only
+    EXPECT_THROW(f->predict_objects(torch::zeros({n, c.object_input_dim() + 1})), Error);
+  }
+}
+
 }  // namespace
 }  // namespace omla::model

@@ -87,6 +87,10 @@ TEST(Experiment, SettingsChangeFromTheCommandLineAndAreCheckedLikeAFile) {
   EXPECT_EQ(q.with(ExperimentConfig::setting_from_text("resnet_stride=2")).resnet_stride, 2);
   test::expect_error([&] { q.with(ExperimentConfig::setting_from_text("resnet_stride=3")); }, "resnet_stride",
                      "1, 2, 4 or 8");
+  test::expect_error([&] { q.with(ExperimentConfig::setting_from_text("resnet_width=-1")); }, "resnet_width",
+                     "0 (the preset's)");
+  test::expect_error([&] { q.with(ExperimentConfig::setting_from_text("object_keypoints=-2")); }, "object_keypoints",
+                     "0 (the object head reads f_ve)");
   // pretraining's random shift reaches omla pretrain's --shift; a negative one is named before any work
   EXPECT_EQ(q.with(ExperimentConfig::setting_from_text("pretrain_shift=1")).pretrain_shift, 1);
   test::expect_error([&] { q.with(ExperimentConfig::setting_from_text("pretrain_shift=-1")); }, "pretrain_shift",
@@ -151,7 +155,9 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"goal_loss", {1.0, {"pretrain-"}}},
       {"object_loss", {1.0, {"pretrain-"}}},
       {"text_film", {true, {"pretrain-"}}},
-      {"resnet_stride", {2, {}}},  // A1's stem: this config pretrains A0 only
+      {"resnet_stride", {2, {}}},     // A1's stem: this config pretrains A0 only
+      {"resnet_width", {32, {}}},     // A1's too
+      {"object_keypoints", {8, {}}},  // A1's, and only with an object loss
       {"pretrain_demos", {30, {"demos-", "pretrain-", "adapt-"}}},
       {"pretrain_steps", {10, {"pretrain-"}}},
       {"pretrain_lr", {1e-4, {"pretrain-"}}},
@@ -220,6 +226,22 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
   const auto k_both = keys_by_stage(both), k_finer = keys_by_stage(finer);
   EXPECT_EQ(k_both.at("pretrain-A0"), k_finer.at("pretrain-A0"));
   EXPECT_NE(k_both.at("pretrain-A1"), k_finer.at("pretrain-A1"));
+  // so does A1's width; the object head's own keypoints only where an object loss trains them
+  auto wider = both;
+  wider.resnet_width = 32;
+  const auto k_wider = keys_by_stage(wider);
+  EXPECT_EQ(k_both.at("pretrain-A0"), k_wider.at("pretrain-A0"));
+  EXPECT_NE(k_both.at("pretrain-A1"), k_wider.at("pretrain-A1"));
+  auto points = both;
+  points.object_keypoints = 8;
+  EXPECT_EQ(k_both.at("pretrain-A1"), keys_by_stage(points).at("pretrain-A1"));
+  auto objects = both;
+  objects.object_loss = 5;
+  auto object_points = objects;
+  object_points.object_keypoints = 8;
+  const auto k_objects = keys_by_stage(objects), k_object_points = keys_by_stage(object_points);
+  EXPECT_EQ(k_objects.at("pretrain-A0"), k_object_points.at("pretrain-A0"));
+  EXPECT_NE(k_objects.at("pretrain-A1"), k_object_points.at("pretrain-A1"));
 }
 
 }  // namespace omla::pipeline
