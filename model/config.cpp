@@ -147,6 +147,10 @@ void PolicyConfig::validate() const {
              "object keypoints are A1's (a ResNet feature map); A0 has none");
   OMLA_CHECK(object_keypoints == 0 || object_head > 0, "object_keypoints",
              "object keypoints feed the object head: object_head must be positive");
+  OMLA_CHECK(object_cameras >= 0 && object_cameras <= cameras, "object_cameras",
+             "object_cameras is 0 (all) to cameras = " << cameras << ", got " << object_cameras);
+  OMLA_CHECK(object_cameras == 0 || encoder == Encoder::A1, "object_cameras",
+             "A0's image token holds every camera: object_cameras must be 0");
   OMLA_CHECK(min_std > 0, "min_std", "min_std must be positive, got " << min_std);
   OMLA_CHECK(embed % 2 == 0, "embed", "embed must be even (sinusoidal position encoding), got " << embed);
   if (encoder == Encoder::A0) {
@@ -176,8 +180,10 @@ int PolicyConfig::image_tokens() const { return encoder == Encoder::A0 ? 1 : cam
 int PolicyConfig::frame_tokens() const { return image_tokens() + 1; }
 int PolicyConfig::step_tokens() const { return 2 + frame_tokens(); }
 int PolicyConfig::visual_dim() const { return image_tokens() * embed; }
+int PolicyConfig::object_head_cameras() const { return object_cameras > 0 ? object_cameras : cameras; }
 int PolicyConfig::object_input_dim() const {
-  return object_keypoints > 0 ? cameras * 2 * object_keypoints : visual_dim();
+  if (encoder == Encoder::A0) return visual_dim();
+  return object_head_cameras() * (object_keypoints > 0 ? 2 * object_keypoints : embed);
 }
 int PolicyConfig::head_dim() const { return chunk * action_dim; }
 
@@ -187,7 +193,7 @@ int PolicyConfig::head_dim() const { return chunk * action_dim; }
   X(image_size) X(cameras) X(proprio_dim) X(action_dim) X(text_dim) X(embed) X(history) X(temporal_layers)   \
   X(temporal_heads) X(temporal_head_dim) X(temporal_mlp) X(dropout) X(proprio_hidden) X(patch_stem_channels) \
   X(patch_size) X(spatial_embed) X(spatial_layers) X(spatial_heads) X(spatial_head_dim) X(spatial_mlp)       \
-  X(text_film) X(goal_head) X(object_head) X(object_keypoints) X(resnet_film) X(resnet_width) X(resnet_stride) X(gmm_modes) X(head_hidden)      \
+  X(text_film) X(goal_head) X(object_head) X(object_keypoints) X(object_cameras) X(resnet_film) X(resnet_width) X(resnet_stride) X(gmm_modes) X(head_hidden)      \
   X(head_layers) X(min_std) X(chunk) X(chunk_decay)
 // clang-format on
 

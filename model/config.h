@@ -52,6 +52,8 @@ struct PolicyConfig {
   // A1: the object head reads keypoints of its own, this many a camera from the last feature map (spatial softmax),
   // instead of f_ve: the ResNet learns every object while the task's keypoints stay free (0: it reads f_ve)
   int object_keypoints = 0;
+  // A1: the object head reads the first this many cameras only (0 = all): an eye-in-hand view sees few objects
+  int object_cameras = 0;
   bool resnet_film = true;  // A1: FiLM of the ResNet blocks by the task; false: task-agnostic visual features (the
                             // task enters the sequence part only, where adapters can re-select for a new task)
   // A1: ResNet-18 stem + layer1 (width) + layer2 (2*width), FiLM, spatial softmax (width keypoints)
@@ -79,7 +81,8 @@ struct PolicyConfig {
   int frame_tokens() const;        // per-frame tokens cached for the sequence part: image tokens + 1 proprio
   int step_tokens() const;         // tokens per step in the temporal transformer: [ACT, task] + frame tokens
   int visual_dim() const;          // F, size of f_ve = image_tokens() * embed
-  int object_input_dim() const;    // what the object head reads: F, or 2 * object_keypoints a camera
+  int object_input_dim() const;    // what the object head reads: D or 2 * object_keypoints a camera it reads (A0: F)
+  int object_head_cameras() const;  // the cameras the object head reads: object_cameras, or all
   int head_dim() const;            // what the head predicts per step: chunk * action_dim
 
   nlohmann::json to_json() const;

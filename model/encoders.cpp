@@ -123,7 +123,10 @@ torch::Tensor BasicBlockImpl::forward(const torch::Tensor& x) {
   return torch::relu(h + s);
 }
 
-ResNetFilmEncoderImpl::ResNetFilmEncoderImpl(const PolicyConfig& c) : config(c) { reset(); }
+ResNetFilmEncoderImpl::ResNetFilmEncoderImpl(const PolicyConfig& c, bool object_points)
+    : config(c), with_object_points(object_points) {
+  reset();
+}
 void ResNetFilmEncoderImpl::reset() {
   const int64_t w = config.resnet_width;
   // the conv's stride: 1, 2, 2 (then the pool), 4 (then the pool)
@@ -143,7 +146,7 @@ void ResNetFilmEncoderImpl::reset() {
   }
   keypoints = register_module("keypoints", torch::nn::Conv2d(torch::nn::Conv2dOptions(2 * w, w, 1)));
   object_keypoints =
-      config.object_keypoints > 0
+      config.object_keypoints > 0 && with_object_points
           ? register_module("object_keypoints",
                             torch::nn::Conv2d(torch::nn::Conv2dOptions(2 * w, config.object_keypoints, 1)))
           : nullptr;
@@ -194,7 +197,8 @@ void PerFrameEncoderImpl::reset() {
   } else {
     vilt = nullptr;
     resnets = register_module("resnets", torch::nn::ModuleList());
-    for (int c = 0; c < config.cameras; ++c) resnets->push_back(ResNetFilmEncoder(config));
+    for (int c = 0; c < config.cameras; ++c)
+      resnets->push_back(ResNetFilmEncoder(config, c < config.object_head_cameras()));
   }
   proprio = register_module("proprio", Mlp(config.proprio_dim, config.proprio_hidden, config.embed));
   // task-agnostic features hold every object: which one is the target takes the task, and a product (an MLP)
@@ -308,7 +312,11 @@ FrameFeatures PerFrameEncoderImpl::forward(const std::vector<torch::Tensor>& ima
       per_cam.push_back(resnets[c]->as<ResNetFilmEncoderImpl>()->forward(
           imgs[c], task, lora, camera_slot_base_[size_t(c)], objects ? &object_points[size_t(c)] : nullptr));
     img_tokens = torch::stack(per_cam, 1);
-    if (objects && config.object_keypoints > 0) object_input = torch::cat(object_points, 1);
+    // the object head's cameras: the first object_head_cameras()
+    const int64_t seen = config.object_head_cameras();
+    if (objects && config.object_keypoints > 0)
+      object_input = torch::cat(std::vector<torch::Tensor>(object_points.begin(), object_points.begin() + seen), 1);
+    else if (objects && seen < config.cameras) object_input = img_tokens.narrow(1, 0, seen).flatten(1);
   }
   FrameFeatures f;
   f.tokens = torch::cat({img_tokens, proprio->forward(prop).unsqueeze(1)}, 1);

@@ -75,13 +75,15 @@ TORCH_MODULE(BasicBlock);
 // task embedding after each of the 4 blocks, 1x1 conv to `width` keypoints, spatial softmax, Linear to D.
 class ResNetFilmEncoderImpl : public torch::nn::Cloneable<ResNetFilmEncoderImpl> {
  public:
-  explicit ResNetFilmEncoderImpl(const PolicyConfig& c);
+  // `object_points`: this camera has the object keypoints (config.object_keypoints > 0) that the object head reads
+  explicit ResNetFilmEncoderImpl(const PolicyConfig& c, bool object_points = true);
   void reset() override;
   // (N,3,H,W), (N,E) -> (N, D); `lora` adapts the FiLM generators (slots slot_base + 0..3) and out (+ 4).
-  // `object_points`, when given and config.object_keypoints > 0, receives the object keypoints (N, 2 K_o).
+  // `object_points`, when given and this camera has object keypoints, receives them (N, 2 K_o).
   torch::Tensor forward(const torch::Tensor& image, const torch::Tensor& task, const LoraView* lora = nullptr,
                         int slot_base = -1, torch::Tensor* object_points = nullptr);
   PolicyConfig config;
+  bool with_object_points;
   torch::nn::Conv2d conv1{nullptr}, keypoints{nullptr};
   torch::nn::Conv2d object_keypoints{nullptr};  // 2 width -> K_o: the object head's own (config.object_keypoints)
   torch::nn::BatchNorm2d bn1{nullptr};

@@ -60,6 +60,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"object_loss", object_loss},
           {"text_film", text_film},
           {"object_keypoints", object_keypoints},
+          {"object_cameras", object_cameras},
           {"resnet_stride", resnet_stride},
           {"resnet_width", resnet_width},
           {"pretrain_demos", pretrain_demos},
@@ -148,6 +149,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.object_loss = merged["object_loss"];
     c.text_film = merged["text_film"];
     c.object_keypoints = merged["object_keypoints"];
+    c.object_cameras = merged["object_cameras"];
     c.resnet_stride = merged["resnet_stride"];
     c.resnet_width = merged["resnet_width"];
     c.pretrain_demos = merged["pretrain_demos"];
@@ -197,6 +199,8 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   OMLA_CHECK(
       c.object_keypoints >= 0, "object_keypoints",
       "object_keypoints is 0 (the object head reads f_ve) or more keypoints a camera, got " << c.object_keypoints);
+  OMLA_CHECK(c.object_cameras >= 0, "object_cameras",
+             "object_cameras is 0 (the object head reads every camera) or more, got " << c.object_cameras);
   OMLA_CHECK(c.threads >= 0, "threads", "threads is 0 (all cores) or more, got " << c.threads);
   OMLA_CHECK(c.jobs >= 0, "jobs", "jobs is 0 (one per core) or more, got " << c.jobs);
   OMLA_CHECK(c.pretrain_shift >= 0, "pretrain_shift",
@@ -537,6 +541,7 @@ train::PretrainOptions pretrain_options(const Experiment& x, const std::string& 
   po.resnet_stride = enc == "A1" ? c.resnet_stride : 4;
   po.resnet_width = enc == "A1" ? c.resnet_width : 0;
   po.object_keypoints = enc == "A1" && c.object_loss > 0 ? c.object_keypoints : 0;
+  po.object_cameras = enc == "A1" && c.object_loss > 0 ? c.object_cameras : 0;
   po.tasks = x.pretrain_tasks;
   po.demos = c.pretrain_demos;
   po.steps = c.pretrain_steps;

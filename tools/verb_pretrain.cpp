@@ -54,6 +54,10 @@ OMLA_VERB(pretrain, 60) {
                   "A1: the object-position head reads this many keypoints of its own a camera from the ResNet's last "
                   "map, so the task's keypoints need not follow every object (0 = it reads the visual features)")
       ->check(omla::cli::AtLeast(0));
+  cmd->add_option("--object-cameras", o->object_cameras,
+                  "A1: the object-position head reads the first this many cameras only (0 = all; 1 = the agent view, "
+                  "not the eye in hand, which sees few of the objects)")
+      ->check(omla::cli::AtLeast(0));
   cmd->add_option("--init", o->init,
                   "start from this checkpoint: its sizes, weights and statistics (--preset/--encoder are ignored)");
   cmd->add_option("--train-only", o->train_only,

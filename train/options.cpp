@@ -47,6 +47,7 @@ nlohmann::json PretrainOptions::to_json() const {
           {"object_loss", object_loss},
           {"object_key", object_key},
           {"object_keypoints", object_keypoints},
+          {"object_cameras", object_cameras},
           {"init", init},
           {"train_only", train_only},
           {"jitter", jitter},

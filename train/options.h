@@ -72,6 +72,7 @@ struct PretrainOptions {
   double object_loss = 0;  // phase 1: weight of the object-position loss on f_ve (0 = none; use_object_positions)
   std::string object_key = "observation.state.objects";  // per step and object: x, y, z, 1 when in the scene
   int object_keypoints = 0;             // A1: the object head reads this many keypoints of its own a camera (0 = f_ve)
+  int object_cameras = 0;               // A1: the object head reads the first this many cameras (0 = all)
   std::string init;                     // start from this checkpoint (its sizes, weights and statistics); "" = fresh
   std::vector<std::string> train_only;  // phase 1 trains only parameters whose name contains one of these ("" = all)
   double jitter = 0.3;                  // colour jitter

@@ -89,6 +89,10 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
              "the object keypoints feed the object-position head: they need --object-loss");
   OMLA_CHECK(o.object_keypoints == 0 || o.encoder == "A1" || !o.init.empty(), "--object-keypoints",
              "object keypoints are A1's (a ResNet feature map), not " << o.encoder << "'s");
+  OMLA_CHECK(o.object_cameras == 0 || o.object_loss > 0, "--object-cameras",
+             "the cameras the object-position head reads need --object-loss");
+  OMLA_CHECK(o.object_cameras == 0 || o.encoder == "A1" || !o.init.empty(), "--object-cameras",
+             "A0's image token holds every camera: the object head reads them all");
   // --init: fine-tune a checkpoint; its sizes and its action, proprio and task statistics are kept
   auto fresh_config = [&] {
     auto c = model::PolicyConfig::make(o.preset, model::parse_encoder(o.encoder));
@@ -103,6 +107,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     c.goal_head = o.goal_loss > 0;
     c.object_head = object_column ? int(formats::proprio_width(*store, {o.object_key}) / 4) : 0;
     c.object_keypoints = c.object_head > 0 ? o.object_keypoints : 0;
+    c.object_cameras = c.object_head > 0 ? o.object_cameras : 0;
     c.proprio_keys = o.proprio;
     c.proprio_dim = formats::proprio_width(*store, o.proprio);
     return c;
@@ -118,6 +123,9 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   OMLA_CHECK(o.object_keypoints == 0 || fresh || config.object_keypoints == o.object_keypoints, "--object-keypoints",
              "the --init checkpoint " << o.init << "'s object head reads " << config.object_keypoints
                                       << " keypoints a camera, not " << o.object_keypoints);
+  OMLA_CHECK(o.object_cameras == 0 || fresh || config.object_cameras == o.object_cameras, "--object-cameras",
+             "the --init checkpoint " << o.init << "'s object head reads " << config.object_head_cameras()
+                                      << " cameras, not " << o.object_cameras);
   OMLA_CHECK(
       o.window >= 0 && o.window <= config.history, "--window",
       "a training window has 1 to " << config.history << " steps (0 = " << config.history << "), got " << o.window);

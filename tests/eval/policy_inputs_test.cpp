@@ -241,6 +241,10 @@ TEST(PolicyInputs, TheObjectLossLearnsWhereEveryObjectOfTheSuiteIs) {
   auto a0 = po;
   a0.encoder = "A0";
   test::expect_error([&] { train::pretrain(a0); }, "--object-keypoints", "A1's");
+  auto a0_cameras = a0;
+  a0_cameras.object_keypoints = 0;
+  a0_cameras.object_cameras = 1;
+  test::expect_error([&] { train::pretrain(a0_cameras); }, "--object-cameras", "reads them all");
   po.object_keypoints = 0;
   // a store without the column is named
   auto plain = po;

@@ -58,6 +58,12 @@ TEST(Config, JsonRoundTripAndValidation) {
   old["object_head"] = 10;
   old["encoder"] = "A0";
   expect_error([&] { PolicyConfig::from_json(old); }, "object_keypoints", "A0 has none");
+  // the cameras the object head reads: the first object_cameras, A1's only
+  objects.object_cameras = 1;
+  EXPECT_EQ(PolicyConfig::from_json(objects.to_json()).object_input_dim(), 2 * 8);
+  old = objects.to_json();
+  old["object_cameras"] = 3;
+  expect_error([&] { PolicyConfig::from_json(old); }, "object_cameras", "0 (all) to cameras = 2");
   auto l = LoraOptions::from_json(LoraOptions().rank(8).alpha(16).targets({"q", "k"}).to_json());
   EXPECT_EQ(l.rank(), 8);
   EXPECT_EQ(l.targets().size(), 2u);

@@ -141,5 +141,33 @@ TEST(Encoders, TheObjectKeypointsTrainTheBlocksAndLeaveTheTasksKeypointsAlone) {
   }
 }
 
+TEST(Encoders, AnObjectHeadOnTheAgentViewLeavesTheEyeInHandAlone) {
+  // object_cameras 1: the head reads the first camera only, with its own keypoints or on f_ve; the eye-in-hand
+  // ResNet gets no object keypoints and none of the loss
+  for (int own : {8, 0}) {
+    auto c = PolicyConfig::make("small", Encoder::A1);
+    c.object_head = 10;
+    c.object_keypoints = own;
+    c.object_cameras = 1;
+    torch::manual_seed(6);
+    PerFrameEncoder f(c);
+    const int64_t n = 2;
+    std::vector<torch::Tensor> images;
+    for (int cam = 0; cam < c.cameras; ++cam) images.push_back(torch::rand({n, 3, c.image_size, c.image_size}));
+    auto frames = f->forward(images, torch::randn({n, c.proprio_dim}), torch::randn({n, c.text_dim}));
+    EXPECT_EQ(c.object_input_dim(), own > 0 ? 2 * own : c.embed);
+    ASSERT_EQ(frames.object_input.sizes(), (std::vector<int64_t>{n, c.object_input_dim()})) << own;
+    if (own == 0) EXPECT_TRUE(torch::equal(frames.object_input, frames.tokens.select(1, 0)));
+    f->predict_objects(frames.object_input).pow(2).sum().backward();
+    auto* agent = f->resnets[0]->as<ResNetFilmEncoderImpl>();
+    auto* wrist = f->resnets[1]->as<ResNetFilmEncoderImpl>();
+    EXPECT_FALSE(wrist->object_keypoints);
+    EXPECT_EQ(bool(agent->object_keypoints), own > 0);
+    auto reached = [](const torch::Tensor& p) { return p.grad().defined() && p.grad().abs().sum().item<float>() > 0; };
+    EXPECT_TRUE(reached(agent->conv1->weight)) << own;
+    EXPECT_FALSE(reached(wrist->conv1->weight)) << own;
+  }
+}
+
 }  // namespace
 }  // namespace omla::model

@@ -158,6 +158,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"resnet_stride", {2, {}}},     // A1's stem: this config pretrains A0 only
       {"resnet_width", {32, {}}},     // A1's too
       {"object_keypoints", {8, {}}},  // A1's, and only with an object loss
+      {"object_cameras", {1, {}}},    // the same
       {"pretrain_demos", {30, {"demos-", "pretrain-", "adapt-"}}},
       {"pretrain_steps", {10, {"pretrain-"}}},
       {"pretrain_lr", {1e-4, {"pretrain-"}}},
@@ -242,6 +243,9 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
   const auto k_objects = keys_by_stage(objects), k_object_points = keys_by_stage(object_points);
   EXPECT_EQ(k_objects.at("pretrain-A0"), k_object_points.at("pretrain-A0"));
   EXPECT_NE(k_objects.at("pretrain-A1"), k_object_points.at("pretrain-A1"));
+  auto agent_view = objects;
+  agent_view.object_cameras = 1;
+  EXPECT_NE(k_objects.at("pretrain-A1"), keys_by_stage(agent_view).at("pretrain-A1"));
 }
 
 }  // namespace omla::pipeline
