@@ -303,7 +303,7 @@ FrameFeatures PerFrameEncoderImpl::forward(const std::vector<torch::Tensor>& ima
     OMLA_CHECK(lora->slot_to_param.size() == slots_.size() && lora->params, "adapter",
                "adapter binding does not belong to this per-frame part");
   torch::Tensor img_tokens;    // (N, image_tokens, D)
-  torch::Tensor object_input;  // (N, cameras * 2 K_o) with object keypoints
+  torch::Tensor object_input;  // (N, object_input_dim) where the object head reads other than all of f_ve
   if (config.encoder == Encoder::A0) {
     img_tokens = vilt->forward(imgs, task, lora, 0);
   } else {

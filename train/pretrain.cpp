@@ -87,12 +87,12 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
              "the store has no column '" << o.object_key << "' of object positions (use --object-loss 0)");
   OMLA_CHECK(o.object_keypoints == 0 || o.object_loss > 0, "--object-keypoints",
              "the object keypoints feed the object-position head: they need --object-loss");
-  OMLA_CHECK(o.object_keypoints == 0 || o.encoder == "A1" || !o.init.empty(), "--object-keypoints",
-             "object keypoints are A1's (a ResNet feature map), not " << o.encoder << "'s");
+  OMLA_CHECK(o.object_keypoints == 0 || !o.init.empty() || model::parse_encoder(o.encoder) == model::Encoder::A1,
+             "--object-keypoints", "object keypoints are A1's (a ResNet feature map), not " << o.encoder << "'s");
   OMLA_CHECK(o.object_cameras == 0 || o.object_loss > 0, "--object-cameras",
              "the cameras the object-position head reads need --object-loss");
-  OMLA_CHECK(o.object_cameras == 0 || o.encoder == "A1" || !o.init.empty(), "--object-cameras",
-             "A0's image token holds every camera: the object head reads them all");
+  OMLA_CHECK(o.object_cameras == 0 || !o.init.empty() || model::parse_encoder(o.encoder) == model::Encoder::A1,
+             "--object-cameras", "A0's image token holds every camera: the object head reads them all");
   // --init: fine-tune a checkpoint; its sizes and its action, proprio and task statistics are kept
   auto fresh_config = [&] {
     auto c = model::PolicyConfig::make(o.preset, model::parse_encoder(o.encoder));
