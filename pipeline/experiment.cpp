@@ -192,6 +192,12 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     if (c.image_size > 0) policy.image_size = c.image_size;
     policy.resnet_stride = c.resnet_stride;
     if (c.resnet_width > 0) policy.resnet_width = c.resnet_width;
+    // the object head's settings, as pretraining will set them (its object count comes with the store)
+    if (policy.encoder == model::Encoder::A1 && c.object_loss > 0) {
+      policy.object_head = 1;
+      policy.object_keypoints = c.object_keypoints;
+      policy.object_cameras = c.object_cameras;
+    }
     policy.validate();
   }
   OMLA_CHECK(c.resnet_width >= 0, "resnet_width",

@@ -91,6 +91,12 @@ TEST(Experiment, SettingsChangeFromTheCommandLineAndAreCheckedLikeAFile) {
                      "0 (the preset's)");
   test::expect_error([&] { q.with(ExperimentConfig::setting_from_text("object_keypoints=-2")); }, "object_keypoints",
                      "0 (the object head reads f_ve)");
+  // more cameras than the policy has is named before any work, where an object loss uses them
+  test::expect_error(
+      [&] {
+        q.with({{"object_loss", 5}, {"object_cameras", 3}});
+      },
+      "object_cameras", "0 (all) to cameras = 2");
   // pretraining's random shift reaches omla pretrain's --shift; a negative one is named before any work
   EXPECT_EQ(q.with(ExperimentConfig::setting_from_text("pretrain_shift=1")).pretrain_shift, 1);
   test::expect_error([&] { q.with(ExperimentConfig::setting_from_text("pretrain_shift=-1")); }, "pretrain_shift",
