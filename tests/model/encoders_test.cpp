@@ -108,6 +108,17 @@ TEST(Encoders, TheStemStrideKeepsTheWeightsAndChangesWhatTheyCompute) {
   }
 }
 
+// n frames of random images, proprio and task through the per-frame part
+FrameFeatures random_frames(PerFrameEncoder& f, int64_t n) {
+  const auto& c = f->config;
+  std::vector<torch::Tensor> images;
+  for (int cam = 0; cam < c.cameras; ++cam) images.push_back(torch::rand({n, 3, c.image_size, c.image_size}));
+  return f->forward(images, torch::randn({n, c.proprio_dim}), torch::randn({n, c.text_dim}));
+}
+
+// a backward pass reached p: its gradient is defined and not all zero
+bool gradient_reached(const torch::Tensor& p) { return p.grad().defined() && p.grad().abs().sum().item<float>() > 0; }
+
 TEST(Encoders, TheObjectKeypointsTrainTheBlocksAndLeaveTheTasksKeypointsAlone) {
   // the object head on keypoints of its own: its loss reaches the ResNet's blocks and its own keypoint conv, not
   // the task's keypoints or the visual output; on f_ve (object_keypoints 0) it reaches both
@@ -118,9 +129,7 @@ TEST(Encoders, TheObjectKeypointsTrainTheBlocksAndLeaveTheTasksKeypointsAlone) {
     torch::manual_seed(5);
     PerFrameEncoder f(c);
     const int64_t n = 3;
-    std::vector<torch::Tensor> images;
-    for (int cam = 0; cam < c.cameras; ++cam) images.push_back(torch::rand({n, 3, c.image_size, c.image_size}));
-    auto frames = f->forward(images, torch::randn({n, c.proprio_dim}), torch::randn({n, c.text_dim}));
+    auto frames = random_frames(f, n);
     ASSERT_EQ(frames.object_input.sizes(), (std::vector<int64_t>{n, c.object_input_dim()})) << own;
     if (own > 0) {
       EXPECT_EQ(c.object_input_dim(), c.cameras * 2 * own);
@@ -130,12 +139,11 @@ TEST(Encoders, TheObjectKeypointsTrainTheBlocksAndLeaveTheTasksKeypointsAlone) {
     }
     f->predict_objects(frames.object_input).pow(2).sum().backward();
     auto* r = f->resnets[0]->as<ResNetFilmEncoderImpl>();
-    auto reached = [](const torch::Tensor& p) { return p.grad().defined() && p.grad().abs().sum().item<float>() > 0; };
-    EXPECT_TRUE(reached(r->conv1->weight)) << own;
-    EXPECT_TRUE(reached(r->blocks[3]->as<BasicBlockImpl>()->conv2->weight)) << own;
-    EXPECT_EQ(reached(r->keypoints->weight), own == 0) << own;
-    EXPECT_EQ(reached(r->out->weight), own == 0) << own;
-    if (own > 0) EXPECT_TRUE(reached(r->object_keypoints->weight));
+    EXPECT_TRUE(gradient_reached(r->conv1->weight)) << own;
+    EXPECT_TRUE(gradient_reached(r->blocks[3]->as<BasicBlockImpl>()->conv2->weight)) << own;
+    EXPECT_EQ(gradient_reached(r->keypoints->weight), own == 0) << own;
+    EXPECT_EQ(gradient_reached(r->out->weight), own == 0) << own;
+    if (own > 0) EXPECT_TRUE(gradient_reached(r->object_keypoints->weight));
     // the head reads its own input only
     EXPECT_THROW(f->predict_objects(torch::zeros({n, c.object_input_dim() + 1})), Error);
   }
@@ -152,9 +160,7 @@ TEST(Encoders, AnObjectHeadOnTheAgentViewLeavesTheEyeInHandAlone) {
     torch::manual_seed(6);
     PerFrameEncoder f(c);
     const int64_t n = 2;
-    std::vector<torch::Tensor> images;
-    for (int cam = 0; cam < c.cameras; ++cam) images.push_back(torch::rand({n, 3, c.image_size, c.image_size}));
-    auto frames = f->forward(images, torch::randn({n, c.proprio_dim}), torch::randn({n, c.text_dim}));
+    auto frames = random_frames(f, n);
     EXPECT_EQ(c.object_input_dim(), own > 0 ? 2 * own : c.embed);
     ASSERT_EQ(frames.object_input.sizes(), (std::vector<int64_t>{n, c.object_input_dim()})) << own;
     if (own == 0) EXPECT_TRUE(torch::equal(frames.object_input, frames.tokens.select(1, 0)));
@@ -163,9 +169,8 @@ TEST(Encoders, AnObjectHeadOnTheAgentViewLeavesTheEyeInHandAlone) {
     auto* wrist = f->resnets[1]->as<ResNetFilmEncoderImpl>();
     EXPECT_FALSE(wrist->object_keypoints);
     EXPECT_EQ(bool(agent->object_keypoints), own > 0);
-    auto reached = [](const torch::Tensor& p) { return p.grad().defined() && p.grad().abs().sum().item<float>() > 0; };
-    EXPECT_TRUE(reached(agent->conv1->weight)) << own;
-    EXPECT_FALSE(reached(wrist->conv1->weight)) << own;
+    EXPECT_TRUE(gradient_reached(agent->conv1->weight)) << own;
+    EXPECT_FALSE(gradient_reached(wrist->conv1->weight)) << own;
   }
 }
 

@@ -226,32 +226,31 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
   EXPECT_EQ(inputs_of("adapt-A0-omla-d20-s0"), std::vector<std::string>({"pretrain-A0", "features-A0"}));
   EXPECT_EQ(inputs_of("eval-A0-omla-d20-s0"), std::vector<std::string>({"adapt-A0-omla-d20-s0"}));
   // A1's stem stride re-runs A1's pretraining (and what reads it), not A0's
+  auto expect_a1_pretraining_only = [&](const ExperimentConfig& from, const ExperimentConfig& to) {
+    const auto k_from = keys_by_stage(from), k_to = keys_by_stage(to);
+    EXPECT_EQ(k_from.at("pretrain-A0"), k_to.at("pretrain-A0"));
+    EXPECT_NE(k_from.at("pretrain-A1"), k_to.at("pretrain-A1"));
+  };
   auto both = c;
   both.encoders = {"A0", "A1"};
   auto finer = both;
   finer.resnet_stride = 2;
-  const auto k_both = keys_by_stage(both), k_finer = keys_by_stage(finer);
-  EXPECT_EQ(k_both.at("pretrain-A0"), k_finer.at("pretrain-A0"));
-  EXPECT_NE(k_both.at("pretrain-A1"), k_finer.at("pretrain-A1"));
+  expect_a1_pretraining_only(both, finer);
   // so does A1's width; the object head's own keypoints only where an object loss trains them
   auto wider = both;
   wider.resnet_width = 32;
-  const auto k_wider = keys_by_stage(wider);
-  EXPECT_EQ(k_both.at("pretrain-A0"), k_wider.at("pretrain-A0"));
-  EXPECT_NE(k_both.at("pretrain-A1"), k_wider.at("pretrain-A1"));
+  expect_a1_pretraining_only(both, wider);
   auto points = both;
   points.object_keypoints = 8;
-  EXPECT_EQ(k_both.at("pretrain-A1"), keys_by_stage(points).at("pretrain-A1"));
+  EXPECT_EQ(keys_by_stage(both).at("pretrain-A1"), keys_by_stage(points).at("pretrain-A1"));
   auto objects = both;
   objects.object_loss = 5;
   auto object_points = objects;
   object_points.object_keypoints = 8;
-  const auto k_objects = keys_by_stage(objects), k_object_points = keys_by_stage(object_points);
-  EXPECT_EQ(k_objects.at("pretrain-A0"), k_object_points.at("pretrain-A0"));
-  EXPECT_NE(k_objects.at("pretrain-A1"), k_object_points.at("pretrain-A1"));
+  expect_a1_pretraining_only(objects, object_points);
   auto agent_view = objects;
   agent_view.object_cameras = 1;
-  EXPECT_NE(k_objects.at("pretrain-A1"), keys_by_stage(agent_view).at("pretrain-A1"));
+  EXPECT_NE(keys_by_stage(objects).at("pretrain-A1"), keys_by_stage(agent_view).at("pretrain-A1"));
 }
 
 }  // namespace omla::pipeline
