@@ -15,8 +15,9 @@ bool set_blas_threads(int threads);
 // OpenBLAS's thread count, or -1 when the BLAS is not OpenBLAS.
 int blas_threads();
 
-// Runs fn(i) for i in [begin, end) on `threads` threads (dynamic scheduling, chunks of `grain`).
-// The first exception thrown by any fn is rethrown in the caller after all workers stop.
+// Runs fn(i) for i in [begin, end) on up to `threads` threads, the caller's among them (dynamic scheduling,
+// chunks of `grain`; the helpers are kept for later calls). Items must not wait for one another: the caller
+// may run them all. The first exception thrown by any fn is rethrown in the caller after all workers stop.
 void parallel_for(int64_t begin, int64_t end, int threads, const std::function<void(int64_t)>& fn, int64_t grain = 1);
 
 }  // namespace omla
