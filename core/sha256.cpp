@@ -1,5 +1,6 @@
 #include "core/sha256.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
 #include <vector>
@@ -164,13 +165,15 @@ std::string sha256_hex(const void* data, size_t size) {
 
 std::string sha256_hex(const std::string& s) { return sha256_hex(s.data(), s.size()); }
 
-std::string sha256_file(const std::string& path) {
+std::string sha256_file(const std::string& path, uint64_t max_bytes) {
   FILE* f = std::fopen(path.c_str(), "rb");
   OMLA_CHECK(f != nullptr, path, "cannot open file for hashing");
   Sha256 s;
   std::vector<uint8_t> buf(1 << 20);
   size_t n;
-  while ((n = std::fread(buf.data(), 1, buf.size(), f)) > 0) s.update(buf.data(), n);
+  for (uint64_t left = max_bytes;
+       left > 0 && (n = std::fread(buf.data(), 1, size_t(std::min<uint64_t>(buf.size(), left)), f)) > 0; left -= n)
+    s.update(buf.data(), n);
   bool bad = std::ferror(f) != 0;
   std::fclose(f);
   OMLA_CHECK(!bad, path, "read error while hashing");

@@ -25,7 +25,7 @@ class Sha256 {
 
 std::string sha256_hex(const void* data, size_t size);
 std::string sha256_hex(const std::string& s);
-// Hash of a whole file, streamed in 1 MiB pieces; throws naming the path.
-std::string sha256_file(const std::string& path);
+// Hash of a whole file (or of its first max_bytes), streamed in 1 MiB pieces; throws naming the path.
+std::string sha256_file(const std::string& path, uint64_t max_bytes = UINT64_MAX);
 
 }  // namespace omla

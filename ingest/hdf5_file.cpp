@@ -175,6 +175,13 @@ void H5File::read_raw(const std::string& dataset, int64_t mem_type, void* dst, s
 
 template <typename T>
 std::vector<T> H5File::read(const std::string& dataset) const {
+  std::vector<T> out;
+  read(dataset, out);
+  return out;
+}
+
+template <typename T>
+void H5File::read(const std::string& dataset, std::vector<T>& out) const {
   // the lock covers the type names too: H5T_NATIVE_* expand to an H5open() call, which takes libhdf5's own
   // lock; a fork (attrs_json) while another thread held it left the child waiting on it forever (gdb: the
   // child in H5TS_mutex_lock; H5File.AThreadReadingBesideAForkingOneNeverHangs hung about once in 300 runs)
@@ -182,7 +189,7 @@ std::vector<T> H5File::read(const std::string& dataset) const {
   auto dims = shape(dataset);
   size_t n = 1;
   for (auto d : dims) n *= size_t(d);
-  std::vector<T> out(n);
+  out.resize(n);
   hid_t mt;
   if constexpr (std::is_same_v<T, uint8_t>) mt = H5T_NATIVE_UINT8;
   else if constexpr (std::is_same_v<T, uint16_t>) mt = H5T_NATIVE_UINT16;
@@ -195,7 +202,6 @@ std::vector<T> H5File::read(const std::string& dataset) const {
     OMLA_CHECK(t.kind == 'u' || t.kind == 'i' || t.kind == 'f', path_, "dataset " << dataset << " is not numeric");
     read_raw(dataset, mt, out.data(), n * sizeof(T));
   }
-  return out;
 }
 
 template std::vector<uint8_t> H5File::read<uint8_t>(const std::string&) const;
@@ -203,6 +209,11 @@ template std::vector<uint16_t> H5File::read<uint16_t>(const std::string&) const;
 template std::vector<float> H5File::read<float>(const std::string&) const;
 template std::vector<double> H5File::read<double>(const std::string&) const;
 template std::vector<int64_t> H5File::read<int64_t>(const std::string&) const;
+template void H5File::read<uint8_t>(const std::string&, std::vector<uint8_t>&) const;
+template void H5File::read<uint16_t>(const std::string&, std::vector<uint16_t>&) const;
+template void H5File::read<float>(const std::string&, std::vector<float>&) const;
+template void H5File::read<double>(const std::string&, std::vector<double>&) const;
+template void H5File::read<int64_t>(const std::string&, std::vector<int64_t>&) const;
 
 std::optional<std::string> H5File::string_attr(const std::string& object, const std::string& name) const {
   if (!exists(object)) return std::nullopt;

@@ -34,6 +34,10 @@ class H5File {
   // Reads the whole dataset converted to T (uint8_t, uint16_t, float, double, int64_t).
   template <typename T>
   std::vector<T> read(const std::string& dataset) const;
+  // The same into `out`, resized to fit: a vector reused for datasets of one size is neither reallocated nor
+  // zeroed again (a reader of many demos touches no fresh pages).
+  template <typename T>
+  void read(const std::string& dataset, std::vector<T>& out) const;
   // A string attribute (fixed or variable length) of an object, or nullopt when absent.
   std::optional<std::string> string_attr(const std::string& object, const std::string& name) const;
   // Every attribute of an object as JSON (strings, numbers, small arrays).

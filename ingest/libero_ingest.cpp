@@ -50,6 +50,10 @@ nlohmann::json LiberoOptions::to_json() const {
 
 namespace {
 
+// a source's first bytes hashed apart ("sha256_head"): two files of one size that differ there are told apart
+// without waiting for the whole file's hash
+constexpr uint64_t kHeadHashBytes = 1 << 20;
+
 enum class Kind { image, depth, lowdim, reward, done };
 
 // One store column and where it comes from in a demo group.
@@ -225,30 +229,36 @@ struct Demo {
   std::map<std::string, std::vector<uint8_t>> bytes;  // key -> (steps, *shape) of the feature dtype
 };
 
-template <typename T>
-std::vector<uint8_t> as_bytes(const std::vector<T>& v) {
-  std::vector<uint8_t> b(v.size() * sizeof(T));
-  if (!v.empty()) std::memcpy(b.data(), v.data(), b.size());
-  return b;
-}
-
 // Resizes (area) and flips (vertical) T frames of (H, W, C) elements of type T: the one preprocessing of
 // policy inputs (formats/image_preprocess.h), frame by frame.
 template <typename T>
-std::vector<uint8_t> convert_frames(const std::vector<T>& src, int64_t steps, const std::vector<int64_t>& shape,
-                                    bool flip, int out_size) {
+void convert_frames(const std::vector<T>& src, int64_t steps, const std::vector<int64_t>& shape, bool flip,
+                    int out_size, std::vector<uint8_t>& out) {
   int H = int(shape[0]), W = int(shape[1]), C = shape.size() > 2 ? int(shape[2]) : 1;
   int oh = out_size > 0 ? out_size : H, ow = out_size > 0 ? out_size : W;
-  std::vector<uint8_t> out(size_t(steps) * size_t(oh) * size_t(ow) * size_t(C) * sizeof(T));
+  out.resize(size_t(steps) * size_t(oh) * size_t(ow) * size_t(C) * sizeof(T));
   size_t in_frame = size_t(H) * size_t(W) * size_t(C), out_frame = size_t(oh) * size_t(ow) * size_t(C);
   for (int64_t t = 0; t < steps; ++t)
     formats::preprocess_frame(src.data() + size_t(t) * in_frame, H, W, C,
                               reinterpret_cast<T*>(out.data()) + size_t(t) * out_frame, oh, ow, flip);
-  return out;
 }
 
-Demo read_demo(const H5File& f, const std::string& demo, const std::vector<Column>& cols, bool flip, int image_size) {
-  Demo d;
+template <typename T>
+void copy_bytes(const std::vector<T>& v, std::vector<uint8_t>& out) {
+  out.resize(v.size() * sizeof(T));
+  if (!v.empty()) std::memcpy(out.data(), v.data(), out.size());
+}
+
+// A reader's buffers of the datasets as read, kept from one demo to the next (with the demos' own buffers,
+// handed back by DemoPipeline::recycle): a demo of the size of the last one allocates and zeroes nothing
+struct ReadScratch {
+  std::vector<uint8_t> u8;
+  std::vector<float> f32;
+};
+
+// Reads one demo into `d`, reusing its buffers and `scratch`.
+void read_demo(const H5File& f, const std::string& demo, const std::vector<Column>& cols, bool flip, int image_size,
+               Demo& d, ReadScratch& scratch) {
   d.name = demo;
   const std::string g = "data/" + demo;
   // the step count: the obs (first obs column), else the actions
@@ -277,24 +287,27 @@ Demo read_demo(const H5File& f, const std::string& demo, const std::vector<Colum
       case Kind::image: {
         OMLA_CHECK(type.kind == 'u' && type.size == 1 && c.file_shape.size() == 3, f.path(),
                    "dataset " << ds << " is not a (T, H, W, C) uint8 image array");
-        d.bytes[c.key] = convert_frames(f.read<uint8_t>(ds), d.steps, c.file_shape, flip, image_size);
+        f.read(ds, scratch.u8);
+        convert_frames(scratch.u8, d.steps, c.file_shape, flip, image_size, d.bytes[c.key]);
         break;
       }
       case Kind::depth: {
         OMLA_CHECK(c.file_shape.size() >= 2, f.path(), "dataset " << ds << " is not a (T, H, W[, 1]) depth array");
-        d.bytes[c.key] = convert_frames(f.read<float>(ds), d.steps, c.file_shape, flip, image_size);
+        f.read(ds, scratch.f32);
+        convert_frames(scratch.f32, d.steps, c.file_shape, flip, image_size, d.bytes[c.key]);
         break;
       }
       case Kind::lowdim:
       case Kind::reward:
-        d.bytes[c.key] = as_bytes(f.read<float>(ds));
+        f.read(ds, scratch.f32);
+        copy_bytes(scratch.f32, d.bytes[c.key]);
         break;
       case Kind::done:
-        d.bytes[c.key] = as_bytes(f.read<uint8_t>(ds));
+        f.read(ds, scratch.u8);
+        copy_bytes(scratch.u8, d.bytes[c.key]);
         break;
     }
   }
-  return d;
 }
 
 // The first low-dim value of a demo that is not finite or beyond `max_abs` (0 = no limit), named by dataset,
@@ -335,7 +348,9 @@ nlohmann::json parse_json_or_string(const std::optional<std::string>& s) {
   }
 }
 
-// Reads demos on a second thread while the caller appends: a bounded queue of converted demos.
+// Reads demos on a second thread while the caller appends: a bounded queue of converted demos. The caller hands
+// each demo back (recycle) once appended, and the reader fills it again: the buffers move between the two
+// threads instead of being freed by one and allocated afresh, page by page, by the other.
 class DemoPipeline {
  public:
   DemoPipeline(const H5File& f, std::vector<std::string> demos, std::vector<Column> cols, bool flip, int size,
@@ -355,7 +370,9 @@ class DemoPipeline {
   std::optional<Demo> next() {
     if (!threaded_) {
       if (next_ >= demos_.size()) return std::nullopt;
-      return read_demo(f_, demos_[next_++], cols_, flip_, size_);
+      Demo d = take_free();
+      read_demo(f_, demos_[next_++], cols_, flip_, size_, d, scratch_);
+      return d;
     }
     std::unique_lock<std::mutex> l(m_);
     cv_.wait(l, [&] { return !queue_.empty() || done_ || error_; });
@@ -366,12 +383,26 @@ class DemoPipeline {
     cv_.notify_all();
     return d;
   }
+  // Gives a demo's buffers back for a later one.
+  void recycle(Demo&& d) {
+    std::lock_guard<std::mutex> l(m_);
+    free_.push_back(std::move(d));
+  }
 
  private:
+  Demo take_free() {
+    std::lock_guard<std::mutex> l(m_);
+    if (free_.empty()) return Demo{};
+    Demo d = std::move(free_.back());
+    free_.pop_back();
+    return d;
+  }
+
   void run() {
     try {
       for (auto& name : demos_) {
-        Demo d = read_demo(f_, name, cols_, flip_, size_);
+        Demo d = take_free();
+        read_demo(f_, name, cols_, flip_, size_, d, scratch_);
         std::unique_lock<std::mutex> l(m_);
         cv_.wait(l, [&] { return queue_.size() < 2 || stop_; });
         if (stop_) return;
@@ -394,10 +425,12 @@ class DemoPipeline {
   int size_;
   bool threaded_;
   size_t next_ = 0;
+  ReadScratch scratch_;  // the reader's (one reader at a time: this thread, or the caller's)
   std::thread worker_;
   std::mutex m_;
   std::condition_variable cv_;
   std::deque<Demo> queue_;
+  std::vector<Demo> free_;  // handed back, to be filled again
   bool done_ = false, stop_ = false;
   std::exception_ptr error_;
 };
@@ -476,14 +509,20 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
   for (auto& path : files) {
     IngestFileReport fr;
     fr.path = path;
-    // the content hash runs beside the conversion; it is awaited first only when a known source has
-    // this file's size (a re-run), so new files do not pay for hashing before their conversion
-    auto hashing = std::async(std::launch::async, [path] { return sha256_file(path); });
+    // the content hash runs beside the conversion (with --threads 1 after it, on the one thread); it is awaited
+    // first only when a known source has this file's size and the same first MiB (a re-run), so new files do not
+    // pay for hashing before their conversion, even beside others of the same size (a suite's files often are)
+    const bool hash_beside = o.threads > 1;
+    auto hashing =
+        std::async(hash_beside ? std::launch::async : std::launch::deferred, [path] { return sha256_file(path); });
     std::string sha;
     const uint64_t size = file_size(path);
+    const std::string head = sha256_file(path, kHeadHashBytes);
     bool maybe_known = false;
     if (writer)
-      for (auto& src : writer->sources()) maybe_known = maybe_known || src.value("size", uint64_t(0)) == size;
+      for (auto& src : writer->sources())
+        maybe_known = maybe_known || (src.value("size", uint64_t(0)) == size &&
+                                      src.value("sha256_head", head) == head);  // older stores: size alone
     if (maybe_known) sha = hashing.get();
     if (maybe_known && writer->find_source(sha)) {
       fr.skipped = true;
@@ -563,6 +602,7 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
       nlohmann::json prov = {{"path", fs::absolute(path).string()},
                              {"size", file_size(path)},
                              {"sha256", sha},
+                             {"sha256_head", head},
                              {"converter", "omla ingest libero"},
                              {"converter_version", omla::version()},
                              {"task", task},
@@ -601,6 +641,7 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
           OMLA_CHECK(o.skip_bad_demos, path, bad << " (--skip-bad-demos leaves such demos out and reports them)");
           fr.bad_demos.push_back(bad);
           progress.advance();
+          pipe.recycle(std::move(*d));
           continue;
         }
         formats::EpisodeData ep(d->steps);
@@ -613,6 +654,7 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
         fr.episodes++;
         fr.steps += d->steps;
         progress.advance();
+        pipe.recycle(std::move(*d));
       }
       progress.finish();
       OMLA_CHECK(fr.episodes > 0, path,
@@ -628,7 +670,7 @@ IngestReport ingest_libero(const std::vector<std::string>& inputs, const std::st
       writer->commit();
     } catch (...) {
       writer->rollback();
-      if (hashing.valid()) hashing.wait();
+      if (hash_beside && hashing.valid()) hashing.wait();
       throw;
     }
     fr.task = writer->tasks()[size_t(writer->sources().back().value("task", int64_t(0)))];

@@ -59,7 +59,8 @@ OMLA_VERB(ingest, 20) {
   lib->add_option("--fps", la->o.fps, "control rate of the demos")->capture_default_str();
   omla::cli::add_bool_flag(lib, "depth", la->o.depth, "ingest *_depth observations when present");
   lib->add_option("--threads", la->o.threads,
-                  "1 = sequential; 2 = a reader thread overlaps HDF5 reads with store writes")
+                  "1 = sequential (one thread, the source hash included); 2 = a reader thread overlaps HDF5 reads with "
+                  "store writes, the hash and the chunks' compression run beside")
       ->capture_default_str()
       ->check(omla::cli::Between(1, 2));
   lib->add_option("--max-abs", la->o.max_abs,

@@ -5,6 +5,9 @@
 #include <algorithm>
 #include <string>
 
+#include "core/file_io.h"
+#include "tests/scratch_dir.h"
+
 namespace omla {
 
 TEST(Sha256, KnownVectors) {
@@ -43,6 +46,19 @@ TEST(Sha256, IncrementalEqualsOneShot) {
     s.update(text.substr(split));
     EXPECT_EQ(s.hex_digest(), sha256_hex(text)) << split;
   }
+}
+
+// the ingest's re-run check hashes a file's first MiB apart: a limit hashes exactly that prefix, and a limit past
+// the end the whole file
+TEST(Sha256, AFilesFirstBytesHashAsThatPrefix) {
+  test::ScratchDir dir{"sha256_file"};
+  std::string b((size_t(5) << 19) + 123, '\0');  // 2.5 MiB and a bit: pieces of 1 MiB, then a partial one
+  for (size_t i = 0; i < b.size(); ++i) b[i] = char((i * 31 + i / 7) % 253);
+  write_file_atomic(dir.path("f"), b);
+  for (uint64_t limit : {uint64_t(0), uint64_t(1), uint64_t(1) << 20, (uint64_t(1) << 20) + 5, uint64_t(b.size())})
+    EXPECT_EQ(sha256_file(dir.path("f"), limit), sha256_hex(b.substr(0, size_t(limit)))) << limit;
+  EXPECT_EQ(sha256_file(dir.path("f"), uint64_t(b.size()) * 3), sha256_hex(b));
+  EXPECT_EQ(sha256_file(dir.path("f")), sha256_hex(b));
 }
 
 }  // namespace omla

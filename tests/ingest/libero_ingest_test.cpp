@@ -10,6 +10,7 @@
 #include <thread>
 
 #include "core/file_io.h"
+#include "core/sha256.h"
 #include "formats/episode_store.h"
 #include "record/libero_synth.h"
 #include "test_util.h"
@@ -90,6 +91,39 @@ TEST(LiberoIngest, RerunAddsNothingAndANewFileAppendsOnlyItsEpisodes) {
   auto s = formats::EpisodeStore::open(dir / "store");
   EXPECT_EQ(s->num_episodes(), 6);
   EXPECT_EQ(s->tasks().size(), 2u);
+}
+
+// a suite's files often share one size: each source keeps the hash of its first MiB, which tells such files apart
+// before their whole hash is known; a re-run is still found, in a store written before that field too
+TEST(LiberoIngest, FilesOfOneSizeAreToldApartAndReRunsStillSkip) {
+  TempDir dir("libero-same-size");
+  const std::string a = dir / "a_demo.hdf5", b = dir / "b_demo.hdf5", c = dir / "c_demo.hdf5";
+  record::write_synthetic_libero_file(a, small("task a", 1));
+  record::write_synthetic_libero_file(b, small("task b", 2));
+  record::write_synthetic_libero_file(c, small("task c", 3));
+  ASSERT_EQ(file_size(a), file_size(b));
+  ASSERT_EQ(file_size(a), file_size(c));
+  EXPECT_EQ(ingest_libero({a, b}, dir / "store", {}).episodes, 6);
+  auto attrs_of = [&] { return nlohmann::json::parse(read_text_file(dir / "store/.zattrs")); };
+  auto sources = attrs_of()["omla"]["sources"];
+  ASSERT_EQ(sources.size(), 2u);
+  EXPECT_EQ(sources[0]["sha256_head"], sha256_file(a, 1 << 20));
+  EXPECT_EQ(sources[1]["sha256_head"], sha256_file(b, 1 << 20));
+  EXPECT_NE(sources[0]["sha256_head"], sources[1]["sha256_head"]);
+  IngestReport again = ingest_libero({b, a}, dir / "store", {});
+  EXPECT_EQ(again.episodes, 0);
+  ASSERT_EQ(again.files.size(), 2u);
+  EXPECT_TRUE(again.files[0].skipped && again.files[1].skipped);
+  // a store of an older omla: sources without the field; the size alone sends the file to the whole hash
+  auto attrs = attrs_of();
+  for (auto& src : attrs["omla"]["sources"]) src.erase("sha256_head");
+  write_file_atomic(dir / "store/.zattrs", attrs.dump());
+  IngestReport old = ingest_libero({a, c}, dir / "store", {});
+  ASSERT_EQ(old.files.size(), 2u);
+  EXPECT_TRUE(old.files[0].skipped);
+  EXPECT_FALSE(old.files[1].skipped);
+  EXPECT_EQ(old.episodes, 3);
+  EXPECT_EQ(formats::EpisodeStore::open(dir / "store")->num_episodes(), 9);
 }
 
 TEST(LiberoIngest, KeepConventionResizeSelectAndFallbackInstruction) {
