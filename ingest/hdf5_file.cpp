@@ -5,6 +5,7 @@
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
+#include <zlib.h>
 
 #include <cerrno>
 #include <chrono>
@@ -14,6 +15,7 @@
 #include "core/check.h"
 #include "core/file_io.h"
 #include "core/hdf5_lock.h"
+#include "core/thread_pool.h"
 
 namespace omla::ingest {
 
@@ -180,28 +182,103 @@ std::vector<T> H5File::read(const std::string& dataset) const {
   return out;
 }
 
-template <typename T>
-void H5File::read(const std::string& dataset, std::vector<T>& out) const {
-  // the lock covers the type names too: H5T_NATIVE_* expand to an H5open() call, which takes libhdf5's own
-  // lock; a fork (attrs_json) while another thread held it left the child waiting on it forever (gdb: the
-  // child in H5TS_mutex_lock; H5File.AThreadReadingBesideAForkingOneNeverHangs hung about once in 300 runs)
-  Hdf5Lock lock(hdf5_mutex());
-  auto dims = shape(dataset);
-  size_t n = 1;
-  for (auto d : dims) n *= size_t(d);
-  out.resize(n);
-  hid_t mt;
-  if constexpr (std::is_same_v<T, uint8_t>) mt = H5T_NATIVE_UINT8;
-  else if constexpr (std::is_same_v<T, uint16_t>) mt = H5T_NATIVE_UINT16;
-  else if constexpr (std::is_same_v<T, float>) mt = H5T_NATIVE_FLOAT;
-  else if constexpr (std::is_same_v<T, double>) mt = H5T_NATIVE_DOUBLE;
-  else if constexpr (std::is_same_v<T, int64_t>) mt = H5T_NATIVE_INT64;
-  else static_assert(sizeof(T) == 0, "unsupported type");
-  if (n > 0) {
-    H5Type t = type(dataset);
-    OMLA_CHECK(t.kind == 'u' || t.kind == 'i' || t.kind == 'f', path_, "dataset " << dataset << " is not numeric");
-    read_raw(dataset, mt, out.data(), n * sizeof(T));
+bool H5File::read_deflated(const std::string& dataset, int64_t mem_type, void* dst, size_t bytes, int threads) const {
+  // the raw chunks are read under the lock (copies from the page cache), inflated outside it in parallel
+  std::vector<std::vector<uint8_t>> raw;
+  std::vector<uint32_t> masks;
+  size_t chunk_bytes = 0, row_bytes = 0;
+  int64_t rows = 0, chunk_rows = 0;
+  {
+    Hdf5Lock lock(hdf5_mutex());
+    Handle d(H5Dopen2(hid_t(id_), dataset.c_str(), H5P_DEFAULT), H5Dclose);
+    if (d < 0) return false;
+    Handle dcpl(H5Dget_create_plist(d), H5Pclose);
+    if (dcpl < 0 || H5Pget_layout(dcpl) != H5D_CHUNKED || H5Pget_nfilters(dcpl) != 1) return false;
+    unsigned flags = 0, config = 0;
+    size_t nvalues = 4;
+    unsigned values[4];
+    char name[32];
+    if (H5Pget_filter2(dcpl, 0, &flags, &nvalues, values, sizeof name, name, &config) != H5Z_FILTER_DEFLATE)
+      return false;
+    Handle ftype(H5Dget_type(d), H5Tclose);
+    if (ftype < 0 || H5Tequal(ftype, hid_t(mem_type)) <= 0) return false;
+    Handle space(H5Dget_space(d), H5Sclose);
+    const int rank = space < 0 ? -1 : H5Sget_simple_extent_ndims(space);
+    if (rank < 1 || rank > 8) return false;
+    hsize_t dims[8], cdims[8];
+    if (H5Sget_simple_extent_dims(space, dims, nullptr) != rank || H5Pget_chunk(dcpl, rank, cdims) != rank)
+      return false;
+    row_bytes = H5Tget_size(ftype);
+    for (int i = 1; i < rank; ++i) {
+      if (cdims[i] != dims[i]) return false;  // chunks of whole rows only
+      row_bytes *= size_t(dims[i]);
+    }
+    rows = int64_t(dims[0]);
+    chunk_rows = int64_t(cdims[0]);
+    chunk_bytes = size_t(chunk_rows) * row_bytes;
+    if (size_t(rows) * row_bytes != bytes || chunk_rows < 1) return false;
+    const int64_t n = (rows + chunk_rows - 1) / chunk_rows;
+    raw.resize(size_t(n));
+    masks.resize(size_t(n));
+    for (int64_t c = 0; c < n; ++c) {
+      hsize_t offset[8] = {hsize_t(c * chunk_rows)};
+      hsize_t stored = 0;
+      // a chunk never written holds the fill value: libhdf5 knows it, so it reads this dataset
+      if (H5Dget_chunk_storage_size(d, offset, &stored) < 0 || stored == 0) return false;
+      raw[size_t(c)].resize(size_t(stored));
+      OMLA_CHECK(H5Dread_chunk(d, H5P_DEFAULT, offset, &masks[size_t(c)], raw[size_t(c)].data()) >= 0, path_,
+                 "cannot read chunk " << c << " of dataset " << dataset << " (truncated or corrupt file?)");
+    }
   }
+  uint8_t* out = static_cast<uint8_t*>(dst);
+  parallel_for(0, int64_t(raw.size()), threads, [&](int64_t c) {
+    const auto& src = raw[size_t(c)];
+    const size_t valid = size_t(std::min(chunk_rows, rows - c * chunk_rows)) * row_bytes;
+    uint8_t* to = out + size_t(c * chunk_rows) * row_bytes;
+    // the filter mask's bit 0 set: libhdf5 stored this chunk without its deflate filter
+    if (masks[size_t(c)] & 1u) {
+      OMLA_CHECK(src.size() >= valid, path_, "chunk " << c << " of dataset " << dataset << " is truncated");
+      std::memcpy(to, src.data(), valid);
+      return;
+    }
+    // the last chunk may hold rows past the end: inflate it aside and keep the rows that exist
+    std::vector<uint8_t> aside(valid < chunk_bytes ? chunk_bytes : 0);
+    uLongf got = uLongf(chunk_bytes);
+    const int rc = uncompress(aside.empty() ? to : aside.data(), &got, src.data(), uLong(src.size()));
+    OMLA_CHECK(rc == Z_OK && size_t(got) == chunk_bytes, path_,
+               "chunk " << c << " of dataset " << dataset << " does not inflate to its " << chunk_bytes
+                        << " bytes (zlib " << rc << "; corrupt file?)");
+    if (!aside.empty()) std::memcpy(to, aside.data(), valid);
+  });
+  return true;
+}
+
+template <typename T>
+void H5File::read(const std::string& dataset, std::vector<T>& out, int threads) const {
+  size_t n = 1;
+  hid_t mt;
+  {
+    // the lock covers the type names too: H5T_NATIVE_* expand to an H5open() call, which takes libhdf5's own
+    // lock; a fork (attrs_json) while another thread held it left the child waiting on it forever (gdb: the
+    // child in H5TS_mutex_lock; H5File.AThreadReadingBesideAForkingOneNeverHangs hung about once in 300 runs)
+    Hdf5Lock lock(hdf5_mutex());
+    for (auto d : shape(dataset)) n *= size_t(d);
+    if constexpr (std::is_same_v<T, uint8_t>) mt = H5T_NATIVE_UINT8;
+    else if constexpr (std::is_same_v<T, uint16_t>) mt = H5T_NATIVE_UINT16;
+    else if constexpr (std::is_same_v<T, float>) mt = H5T_NATIVE_FLOAT;
+    else if constexpr (std::is_same_v<T, double>) mt = H5T_NATIVE_DOUBLE;
+    else if constexpr (std::is_same_v<T, int64_t>) mt = H5T_NATIVE_INT64;
+    else static_assert(sizeof(T) == 0, "unsupported type");
+    if (n > 0) {
+      H5Type t = type(dataset);
+      OMLA_CHECK(t.kind == 'u' || t.kind == 'i' || t.kind == 'f', path_, "dataset " << dataset << " is not numeric");
+    }
+  }
+  out.resize(n);
+  if (n == 0) return;
+  // the chunks inflate outside the lock (read_deflated takes it for the raw reads only)
+  if (threads > 1 && read_deflated(dataset, mt, out.data(), n * sizeof(T), threads)) return;
+  read_raw(dataset, mt, out.data(), n * sizeof(T));
 }
 
 template std::vector<uint8_t> H5File::read<uint8_t>(const std::string&) const;
@@ -209,11 +286,11 @@ template std::vector<uint16_t> H5File::read<uint16_t>(const std::string&) const;
 template std::vector<float> H5File::read<float>(const std::string&) const;
 template std::vector<double> H5File::read<double>(const std::string&) const;
 template std::vector<int64_t> H5File::read<int64_t>(const std::string&) const;
-template void H5File::read<uint8_t>(const std::string&, std::vector<uint8_t>&) const;
-template void H5File::read<uint16_t>(const std::string&, std::vector<uint16_t>&) const;
-template void H5File::read<float>(const std::string&, std::vector<float>&) const;
-template void H5File::read<double>(const std::string&, std::vector<double>&) const;
-template void H5File::read<int64_t>(const std::string&, std::vector<int64_t>&) const;
+template void H5File::read<uint8_t>(const std::string&, std::vector<uint8_t>&, int) const;
+template void H5File::read<uint16_t>(const std::string&, std::vector<uint16_t>&, int) const;
+template void H5File::read<float>(const std::string&, std::vector<float>&, int) const;
+template void H5File::read<double>(const std::string&, std::vector<double>&, int) const;
+template void H5File::read<int64_t>(const std::string&, std::vector<int64_t>&, int) const;
 
 std::optional<std::string> H5File::string_attr(const std::string& object, const std::string& name) const {
   if (!exists(object)) return std::nullopt;

@@ -35,9 +35,11 @@ class H5File {
   template <typename T>
   std::vector<T> read(const std::string& dataset) const;
   // The same into `out`, resized to fit: a vector reused for datasets of one size is neither reallocated nor
-  // zeroed again (a reader of many demos touches no fresh pages).
+  // zeroed again (a reader of many demos touches no fresh pages). With `threads` > 1 a dataset stored as gzip
+  // (deflate) chunks of whole rows, of T itself, is inflated on that many threads outside libhdf5's lock;
+  // any other layout, filter or type conversion is read by libhdf5. The values are the same either way.
   template <typename T>
-  void read(const std::string& dataset, std::vector<T>& out) const;
+  void read(const std::string& dataset, std::vector<T>& out, int threads = 1) const;
   // A string attribute (fixed or variable length) of an object, or nullopt when absent.
   std::optional<std::string> string_attr(const std::string& object, const std::string& name) const;
   // Every attribute of an object as JSON (strings, numbers, small arrays).
@@ -47,6 +49,8 @@ class H5File {
 
  private:
   void read_raw(const std::string& dataset, int64_t mem_type, void* dst, size_t bytes) const;
+  // The deflate path of read(): false, having read nothing, where it does not apply.
+  bool read_deflated(const std::string& dataset, int64_t mem_type, void* dst, size_t bytes, int threads) const;
   std::string path_;
   int64_t id_ = -1;
 };

@@ -256,9 +256,9 @@ struct ReadScratch {
   std::vector<float> f32;
 };
 
-// Reads one demo into `d`, reusing its buffers and `scratch`.
+// Reads one demo into `d`, reusing its buffers and `scratch`; gzip'd images inflate on `threads` threads.
 void read_demo(const H5File& f, const std::string& demo, const std::vector<Column>& cols, bool flip, int image_size,
-               Demo& d, ReadScratch& scratch) {
+               int threads, Demo& d, ReadScratch& scratch) {
   d.name = demo;
   const std::string g = "data/" + demo;
   // the step count: the obs (first obs column), else the actions
@@ -287,13 +287,13 @@ void read_demo(const H5File& f, const std::string& demo, const std::vector<Colum
       case Kind::image: {
         OMLA_CHECK(type.kind == 'u' && type.size == 1 && c.file_shape.size() == 3, f.path(),
                    "dataset " << ds << " is not a (T, H, W, C) uint8 image array");
-        f.read(ds, scratch.u8);
+        f.read(ds, scratch.u8, threads);
         convert_frames(scratch.u8, d.steps, c.file_shape, flip, image_size, d.bytes[c.key]);
         break;
       }
       case Kind::depth: {
         OMLA_CHECK(c.file_shape.size() >= 2, f.path(), "dataset " << ds << " is not a (T, H, W[, 1]) depth array");
-        f.read(ds, scratch.f32);
+        f.read(ds, scratch.f32, threads);
         convert_frames(scratch.f32, d.steps, c.file_shape, flip, image_size, d.bytes[c.key]);
         break;
       }
@@ -371,7 +371,7 @@ class DemoPipeline {
     if (!threaded_) {
       if (next_ >= demos_.size()) return std::nullopt;
       Demo d = take_free();
-      read_demo(f_, demos_[next_++], cols_, flip_, size_, d, scratch_);
+      read_demo(f_, demos_[next_++], cols_, flip_, size_, 1, d, scratch_);
       return d;
     }
     std::unique_lock<std::mutex> l(m_);
@@ -402,7 +402,9 @@ class DemoPipeline {
     try {
       for (auto& name : demos_) {
         Demo d = take_free();
-        read_demo(f_, name, cols_, flip_, size_, d, scratch_);
+        // the encoders are busy on both cores, but libhdf5 is serial: inflating under its lock made this thread
+        // the one the others waited for (gzip'd demos: 1.35 of 2 cores busy)
+        read_demo(f_, name, cols_, flip_, size_, 2, d, scratch_);
         std::unique_lock<std::mutex> l(m_);
         cv_.wait(l, [&] { return queue_.size() < 2 || stop_; });
         if (stop_) return;

@@ -56,7 +56,7 @@ double run_python(const std::string& script, const std::string& out, const std::
 int main(int argc, char** argv) {
   std::string dir = (fs::temp_directory_path() / "omla-ingest-bench").string();
   int demos = 50, steps = 150, tasks = 2, rs_frames = 60;
-  bool skip_python = false;
+  bool skip_python = false, gzip = false;
   omla::bench::Cli cli(argc, argv, "ingest_bench",
                        "LIBERO HDF5 -> store beside an h5py + zarr-python converter; RealSense stages");
   cli.app.add_option("--dir", dir, "scratch folder (removed at the end)");
@@ -65,6 +65,7 @@ int main(int argc, char** argv) {
   cli.app.add_option("--tasks", tasks, "task files");
   cli.app.add_option("--rs-frames", rs_frames, "RealSense frames");
   cli.app.add_flag("--skip-python", skip_python, "do not run the Python converter");
+  cli.app.add_flag("--gzip", gzip, "gzip the inputs' images (chunked by frame, level 4, as LIBERO's are)");
   cli.parse();
   const bool python = !skip_python;
   try {
@@ -86,13 +87,15 @@ int main(int argc, char** argv) {
       o.image_size = 128;
       o.seed = uint64_t(t + 1);
       o.instruction = "synthetic task " + std::to_string(t);
+      o.compress = gzip;
       files.push_back(dir + "/task" + std::to_string(t) + "_demo.hdf5");
       write_synthetic_libero_file(files.back(), o);
     }
     uint64_t in_bytes = 0;
     for (auto& f : files) in_bytes += fs::file_size(f);
-    std::printf("inputs            : %d tasks x %d demos x %d steps, two 128x128 cameras, %s HDF5 (made in %.1f s)\n",
-                tasks, demos, steps, omla::humanize_bytes(double(in_bytes)).c_str(), now() - t0);
+    std::printf("inputs            : %d tasks x %d demos x %d steps, two 128x128 cameras, %s HDF5%s (made in %.1f s)\n",
+                tasks, demos, steps, omla::humanize_bytes(double(in_bytes)).c_str(), gzip ? ", images gzip'd" : "",
+                now() - t0);
     const double total_steps = double(tasks) * demos * steps;
     // warm the page cache the same way for both converters
     for (auto& f : files) {

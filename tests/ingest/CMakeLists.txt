@@ -1,6 +1,11 @@
 omla_add_test(ingest_test
   SOURCES hdf5_file_test.cpp libero_ingest_test.cpp realsense_ingest_test.cpp zarr_ingest_test.cpp
   LIBS omla_ingest)
+# hdf5_file_test writes chunked, filtered datasets itself (the layouts LIBERO's and h5py's files have)
+find_package(HDF5 REQUIRED COMPONENTS C)
+target_include_directories(ingest_test SYSTEM PRIVATE ${HDF5_C_INCLUDE_DIRS} ${HDF5_INCLUDE_DIRS})
+target_compile_definitions(ingest_test PRIVATE ${HDF5_C_DEFINITIONS} ${HDF5_DEFINITIONS})
+target_link_libraries(ingest_test PRIVATE ${HDF5_C_LIBRARIES} ${HDF5_LIBRARIES})
 # fuzz targets of the parsers of user files (cmake/OmlaHelpers.cmake: omla_add_fuzz; tools/fuzz runs them for minutes)
 omla_add_fuzz(hdf5_fuzz SOURCES hdf5_fuzz.cpp LIBS omla_ingest)
 # inputs the fuzzers found crashing, replayed in every run: a non-UTF-8 attribute (JSON could not hold it),
