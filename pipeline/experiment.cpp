@@ -684,8 +684,11 @@ train::AdaptOptions adapt_options(const Experiment& x, const Run& r) {
 void adapt_base(Experiment& x, const Run& r, const std::string& tag, int threads) {
   train::AdaptOptions ao = adapt_options(x, r);
   ao.run.threads = threads;
-  x.stages.run("adapt-" + tag, ao.to_json(), {pretrain_stage(r.encoder), features_stage(r.encoder)},
-               [&] { train::adapt(ao); }, {r.dir});
+  // a method that does not meta-learn never reads the meta-learning settings: a change of them keeps its runs
+  nlohmann::json key = ao.to_json();
+  if (!find_method(r.method).meta_learns) key.erase("meta");
+  x.stages.run("adapt-" + tag, key, {pretrain_stage(r.encoder), features_stage(r.encoder)}, [&] { train::adapt(ao); },
+               {r.dir});
 }
 
 // 6. the run's closed-loop evaluation after every saved epoch: its success record and transfer metrics

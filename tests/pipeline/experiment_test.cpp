@@ -177,7 +177,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"curve_scenes", {2, {"pretrain-"}}},
       {"epochs", {3, {"adapt-"}}},
       {"save_every", {1, {"adapt-"}}},
-      {"meta_iterations", {5, {"adapt-"}}},
+      {"meta_iterations", {5, {"adapt-A0-omla"}}},  // OMLA's only: er and lora never meta-learn
       {"lora_rank", {4, {"adapt-"}}},
       {"adapt_scope", {"all", {"adapt-"}}},
       {"adapt_goal_loss", {0.5, {"adapt-"}}},
