@@ -8,6 +8,7 @@
 #include <deque>
 #include <exception>
 #include <mutex>
+#include <system_error>
 #include <thread>
 #include <vector>
 
@@ -73,14 +74,24 @@ class HelperPool {
     return *pool;
   }
 
+  int made() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return made_;
+  }
+
   void run(Job& job, int helpers) {
     {
       std::lock_guard<std::mutex> lock(mutex_);
       job.wanted = helpers;
       queue_.push_back(&job);
       for (int spawn = helpers - idle_ - starting_; spawn > 0; --spawn) {
+        try {
+          std::thread([this] { serve(); }).detach();
+        } catch (const std::system_error&) {
+          break;  // no more threads to be had: the caller and the helpers there are do the work
+        }
         ++starting_;
-        std::thread([this] { serve(); }).detach();
+        ++made_;
       }
     }
     wake_.notify_all();
@@ -118,9 +129,12 @@ class HelperPool {
   std::deque<Job*> queue_;  // jobs that may take more helpers
   int idle_ = 0;            // helpers waiting for a job
   int starting_ = 0;        // helpers created that have not begun to wait yet
+  int made_ = 0;            // helpers created in all
 };
 
 }  // namespace
+
+int parallel_for_helpers() { return HelperPool::instance().made(); }
 
 void parallel_for(int64_t begin, int64_t end, int threads, const std::function<void(int64_t)>& fn, int64_t grain) {
   if (end <= begin) return;

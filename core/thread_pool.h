@@ -19,5 +19,7 @@ int blas_threads();
 // chunks of `grain`; the helpers are kept for later calls). Items must not wait for one another: the caller
 // may run them all. The first exception thrown by any fn is rethrown in the caller after all workers stop.
 void parallel_for(int64_t begin, int64_t end, int threads, const std::function<void(int64_t)>& fn, int64_t grain = 1);
+// How many helper threads parallel_for has made so far (they are kept: the most ever wanted at once).
+int parallel_for_helpers();
 
 }  // namespace omla
