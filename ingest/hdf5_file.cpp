@@ -215,8 +215,10 @@ bool H5File::read_deflated(const std::string& dataset, int64_t mem_type, void* d
     }
     rows = int64_t(dims[0]);
     chunk_rows = int64_t(cdims[0]);
+    // chunks longer than the dataset (an extendible one's) are libhdf5's to read
+    if (size_t(rows) * row_bytes != bytes || chunk_rows < 1 || chunk_rows > rows) return false;
     chunk_bytes = size_t(chunk_rows) * row_bytes;
-    if (size_t(rows) * row_bytes != bytes || chunk_rows < 1) return false;
+    const uint64_t file_bytes = file_size(path_);
     const int64_t n = (rows + chunk_rows - 1) / chunk_rows;
     raw.resize(size_t(n));
     masks.resize(size_t(n));
@@ -225,6 +227,10 @@ bool H5File::read_deflated(const std::string& dataset, int64_t mem_type, void* d
       hsize_t stored = 0;
       // a chunk never written holds the fill value: libhdf5 knows it, so it reads this dataset
       if (H5Dget_chunk_storage_size(d, offset, &stored) < 0 || stored == 0) return false;
+      OMLA_CHECK(stored <= file_bytes, path_,
+                 "chunk " << c << " of dataset " << dataset << " claims " << stored
+                          << " bytes, more than the file holds"
+                          << " (corrupt file?)");
       raw[size_t(c)].resize(size_t(stored));
       OMLA_CHECK(H5Dread_chunk(d, H5P_DEFAULT, offset, &masks[size_t(c)], raw[size_t(c)].data()) >= 0, path_,
                  "cannot read chunk " << c << " of dataset " << dataset << " (truncated or corrupt file?)");

@@ -47,6 +47,11 @@ void walk(const H5File& f, const std::string& group, int depth) {
     if (n > (1 << 16)) continue;  // keep runs small
     H5Type t = f.type(p);
     if (t.kind == 'f' || t.kind == 'i' || t.kind == 'u') (void)f.read<float>(p);
+    // the ingest's own inflation of deflated chunks (on two threads), beside libhdf5's
+    if (t.kind == 'u' && t.size == 1) {
+      std::vector<uint8_t> bytes;
+      f.read(p, bytes, 2);
+    }
   }
 }
 
