@@ -165,25 +165,9 @@ H5Type H5File::type(const std::string& dataset) const {
   return out;
 }
 
-void H5File::read_raw(const std::string& dataset, int64_t mem_type, void* dst, size_t bytes) const {
-  Hdf5Lock lock(hdf5_mutex());
-  Handle d(H5Dopen2(hid_t(id_), dataset.c_str(), H5P_DEFAULT), H5Dclose);
-  OMLA_CHECK(d >= 0, path_, "cannot open dataset " << dataset << " (corrupt file?)");
-  herr_t rc = H5Dread(d, hid_t(mem_type), H5S_ALL, H5S_ALL, H5P_DEFAULT, dst);
-  OMLA_CHECK(rc >= 0, path_,
-             "cannot read dataset " << dataset << ": truncated or corrupt data, or a type that does not convert");
-  (void)bytes;
-}
-
-template <typename T>
-std::vector<T> H5File::read(const std::string& dataset) const {
-  std::vector<T> out;
-  read(dataset, out);
-  return out;
-}
-
-bool H5File::read_deflated(const std::string& dataset, int64_t mem_type, void* dst, size_t bytes, int threads) const {
-  // the raw chunks are read under the lock (copies from the page cache), inflated outside it in parallel
+void H5File::read_raw(const std::string& dataset, int64_t mem_type, void* dst, size_t bytes, int threads) const {
+  // deflated chunks of whole rows are read raw under the lock (copies from the page cache) and inflated outside
+  // it in parallel; everything else is libhdf5's H5Dread, under the lock
   std::vector<std::vector<uint8_t>> raw;
   std::vector<uint32_t> masks;
   size_t chunk_bytes = 0, row_bytes = 0;
@@ -191,49 +175,59 @@ bool H5File::read_deflated(const std::string& dataset, int64_t mem_type, void* d
   {
     Hdf5Lock lock(hdf5_mutex());
     Handle d(H5Dopen2(hid_t(id_), dataset.c_str(), H5P_DEFAULT), H5Dclose);
-    if (d < 0) return false;
-    Handle dcpl(H5Dget_create_plist(d), H5Pclose);
-    if (dcpl < 0 || H5Pget_layout(dcpl) != H5D_CHUNKED || H5Pget_nfilters(dcpl) != 1) return false;
-    unsigned flags = 0, config = 0;
-    size_t nvalues = 4;
-    unsigned values[4];
-    char name[32];
-    if (H5Pget_filter2(dcpl, 0, &flags, &nvalues, values, sizeof name, name, &config) != H5Z_FILTER_DEFLATE)
-      return false;
-    Handle ftype(H5Dget_type(d), H5Tclose);
-    if (ftype < 0 || H5Tequal(ftype, hid_t(mem_type)) <= 0) return false;
-    Handle space(H5Dget_space(d), H5Sclose);
-    const int rank = space < 0 ? -1 : H5Sget_simple_extent_ndims(space);
-    if (rank < 1 || rank > 8) return false;
-    hsize_t dims[8], cdims[8];
-    if (H5Sget_simple_extent_dims(space, dims, nullptr) != rank || H5Pget_chunk(dcpl, rank, cdims) != rank)
-      return false;
-    row_bytes = H5Tget_size(ftype);
-    for (int i = 1; i < rank; ++i) {
-      if (cdims[i] != dims[i]) return false;  // chunks of whole rows only
-      row_bytes *= size_t(dims[i]);
-    }
-    rows = int64_t(dims[0]);
-    chunk_rows = int64_t(cdims[0]);
-    // chunks longer than the dataset (an extendible one's) are libhdf5's to read
-    if (size_t(rows) * row_bytes != bytes || chunk_rows < 1 || chunk_rows > rows) return false;
-    chunk_bytes = size_t(chunk_rows) * row_bytes;
-    const uint64_t file_bytes = file_size(path_);
-    const int64_t n = (rows + chunk_rows - 1) / chunk_rows;
-    raw.resize(size_t(n));
-    masks.resize(size_t(n));
-    for (int64_t c = 0; c < n; ++c) {
-      hsize_t offset[8] = {hsize_t(c * chunk_rows)};
-      hsize_t stored = 0;
-      // a chunk never written holds the fill value: libhdf5 knows it, so it reads this dataset
-      if (H5Dget_chunk_storage_size(d, offset, &stored) < 0 || stored == 0) return false;
-      OMLA_CHECK(stored <= file_bytes, path_,
-                 "chunk " << c << " of dataset " << dataset << " claims " << stored
-                          << " bytes, more than the file holds"
-                          << " (corrupt file?)");
-      raw[size_t(c)].resize(size_t(stored));
-      OMLA_CHECK(H5Dread_chunk(d, H5P_DEFAULT, offset, &masks[size_t(c)], raw[size_t(c)].data()) >= 0, path_,
-                 "cannot read chunk " << c << " of dataset " << dataset << " (truncated or corrupt file?)");
+    OMLA_CHECK(d >= 0, path_, "cannot open dataset " << dataset << " (corrupt file?)");
+    // the chunk layout, when this dataset's chunks can be inflated here: false leaves it to H5Dread
+    auto deflated_rows = [&] {
+      if (threads <= 1) return false;
+      Handle dcpl(H5Dget_create_plist(d), H5Pclose);
+      if (dcpl < 0 || H5Pget_layout(dcpl) != H5D_CHUNKED || H5Pget_nfilters(dcpl) != 1) return false;
+      unsigned flags = 0, config = 0;
+      size_t nvalues = 4;
+      unsigned values[4];
+      char name[32];
+      if (H5Pget_filter2(dcpl, 0, &flags, &nvalues, values, sizeof name, name, &config) != H5Z_FILTER_DEFLATE)
+        return false;
+      Handle ftype(H5Dget_type(d), H5Tclose);
+      if (ftype < 0 || H5Tequal(ftype, hid_t(mem_type)) <= 0) return false;
+      Handle space(H5Dget_space(d), H5Sclose);
+      const int rank = space < 0 ? -1 : H5Sget_simple_extent_ndims(space);
+      if (rank < 1 || rank > 8) return false;
+      hsize_t dims[8], cdims[8];
+      if (H5Sget_simple_extent_dims(space, dims, nullptr) != rank || H5Pget_chunk(dcpl, rank, cdims) != rank)
+        return false;
+      row_bytes = H5Tget_size(ftype);
+      for (int i = 1; i < rank; ++i) {
+        if (cdims[i] != dims[i]) return false;  // chunks of whole rows only
+        row_bytes *= size_t(dims[i]);
+      }
+      rows = int64_t(dims[0]);
+      chunk_rows = int64_t(cdims[0]);
+      // chunks longer than the dataset (an extendible one's) are libhdf5's to read
+      if (size_t(rows) * row_bytes != bytes || chunk_rows < 1 || chunk_rows > rows) return false;
+      chunk_bytes = size_t(chunk_rows) * row_bytes;
+      const uint64_t file_bytes = file_size(path_);
+      const int64_t n = (rows + chunk_rows - 1) / chunk_rows;
+      raw.resize(size_t(n));
+      masks.resize(size_t(n));
+      for (int64_t c = 0; c < n; ++c) {
+        hsize_t offset[8] = {hsize_t(c * chunk_rows)};
+        hsize_t stored = 0;
+        // a chunk never written holds the fill value: libhdf5 knows it, so it reads this dataset
+        if (H5Dget_chunk_storage_size(d, offset, &stored) < 0 || stored == 0) return false;
+        OMLA_CHECK(stored <= file_bytes, path_,
+                   "chunk " << c << " of dataset " << dataset << " claims " << stored
+                            << " bytes, more than the file holds (corrupt file?)");
+        raw[size_t(c)].resize(size_t(stored));
+        OMLA_CHECK(H5Dread_chunk(d, H5P_DEFAULT, offset, &masks[size_t(c)], raw[size_t(c)].data()) >= 0, path_,
+                   "cannot read chunk " << c << " of dataset " << dataset << " (truncated or corrupt file?)");
+      }
+      return true;
+    };
+    if (!deflated_rows()) {
+      herr_t rc = H5Dread(d, hid_t(mem_type), H5S_ALL, H5S_ALL, H5P_DEFAULT, dst);
+      OMLA_CHECK(rc >= 0, path_,
+                 "cannot read dataset " << dataset << ": truncated or corrupt data, or a type that does not convert");
+      return;
     }
   }
   uint8_t* out = static_cast<uint8_t*>(dst);
@@ -256,7 +250,13 @@ bool H5File::read_deflated(const std::string& dataset, int64_t mem_type, void* d
                         << " bytes (zlib " << rc << "; corrupt file?)");
     if (!aside.empty()) std::memcpy(to, aside.data(), valid);
   });
-  return true;
+}
+
+template <typename T>
+std::vector<T> H5File::read(const std::string& dataset) const {
+  std::vector<T> out;
+  read(dataset, out);
+  return out;
 }
 
 template <typename T>
@@ -282,9 +282,7 @@ void H5File::read(const std::string& dataset, std::vector<T>& out, int threads) 
   }
   out.resize(n);
   if (n == 0) return;
-  // the chunks inflate outside the lock (read_deflated takes it for the raw reads only)
-  if (threads > 1 && read_deflated(dataset, mt, out.data(), n * sizeof(T), threads)) return;
-  read_raw(dataset, mt, out.data(), n * sizeof(T));
+  read_raw(dataset, mt, out.data(), n * sizeof(T), threads);
 }
 
 template std::vector<uint8_t> H5File::read<uint8_t>(const std::string&) const;

@@ -48,9 +48,8 @@ class H5File {
   std::vector<std::string> read_strings(const std::string& dataset) const;
 
  private:
-  void read_raw(const std::string& dataset, int64_t mem_type, void* dst, size_t bytes) const;
-  // The deflate path of read(): false, having read nothing, where it does not apply.
-  bool read_deflated(const std::string& dataset, int64_t mem_type, void* dst, size_t bytes, int threads) const;
+  // The dataset's `bytes` at `dst` as `mem_type`; deflated chunks of whole rows inflate on `threads` threads.
+  void read_raw(const std::string& dataset, int64_t mem_type, void* dst, size_t bytes, int threads) const;
   std::string path_;
   int64_t id_ = -1;
 };
