@@ -69,6 +69,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"pretrain_batch", pretrain_batch},
           {"pretrain_window", pretrain_window},
           {"pretrain_shift", pretrain_shift},
+          {"pretrain_ema", pretrain_ema},
           {"sequence_epochs", sequence_epochs},
           {"sequence_lr", sequence_lr},
           {"curve_every", curve_every},
@@ -81,6 +82,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"adapt_goal_loss", adapt_goal_loss},
           {"adapter_lr", adapter_lr},
           {"adapt_batch", adapt_batch},
+          {"adapt_ema", adapt_ema},
           {"scenes", scenes},
           {"eval_seeds", eval_seeds},
           {"max_steps", max_steps},
@@ -158,6 +160,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.pretrain_batch = merged["pretrain_batch"];
     c.pretrain_window = merged["pretrain_window"];
     c.pretrain_shift = merged["pretrain_shift"];
+    c.pretrain_ema = merged["pretrain_ema"];
     c.sequence_epochs = merged["sequence_epochs"];
     c.sequence_lr = merged["sequence_lr"];
     c.curve_every = merged["curve_every"];
@@ -170,6 +173,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.adapt_goal_loss = merged["adapt_goal_loss"];
     c.adapter_lr = merged["adapter_lr"];
     c.adapt_batch = merged["adapt_batch"];
+    c.adapt_ema = merged["adapt_ema"];
     c.scenes = merged["scenes"];
     c.eval_seeds = merged["eval_seeds"].get<std::vector<uint64_t>>();
     c.max_steps = merged["max_steps"];
@@ -211,6 +215,10 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   OMLA_CHECK(c.jobs >= 0, "jobs", "jobs is 0 (one per core) or more, got " << c.jobs);
   OMLA_CHECK(c.pretrain_shift >= 0, "pretrain_shift",
              "pretrain_shift is 0 or more pixels of random shift, got " << c.pretrain_shift);
+  OMLA_CHECK(c.pretrain_ema >= 0 && c.pretrain_ema < 1, "pretrain_ema",
+             "pretrain_ema is 0 (off) to below 1 (the weight average's decay), got " << c.pretrain_ema);
+  OMLA_CHECK(c.adapt_ema >= 0 && c.adapt_ema < 1, "adapt_ema",
+             "adapt_ema is 0 (off) to below 1 (the weight average's decay), got " << c.adapt_ema);
   OMLA_CHECK(c.chunk >= 1, "chunk", "chunk is at least 1 (actions predicted per step), got " << c.chunk);
   OMLA_CHECK(c.adapt_scope == "sequence" || c.adapt_scope == "all", "adapt_scope", "adapt_scope is sequence or all");
   OMLA_CHECK(c.scenario == "default" || c.scenario == "S1" || c.scenario == "S2", "scenario",
@@ -553,6 +561,7 @@ train::PretrainOptions pretrain_options(const Experiment& x, const std::string& 
   po.steps = c.pretrain_steps;
   po.window = c.pretrain_window;
   po.shift = c.pretrain_shift;
+  po.optim.ema = c.pretrain_ema;
   po.optim.lr = c.pretrain_lr;
   po.optim.lr_min = c.pretrain_lr / 10;
   po.optim.cosine = true;
@@ -674,6 +683,7 @@ train::AdaptOptions adapt_options(const Experiment& x, const Run& r) {
   ao.goal_loss = c.adapt_goal_loss;
   ao.optim.lr = find_method(r.method).adapters ? c.adapter_lr : 0;  // whole-model methods keep their own rate
   ao.optim.batch = c.adapt_batch;
+  ao.optim.ema = c.adapt_ema;
   ao.meta_tasks = c.scenario == "S2" ? "pretrain" : "all";
   ao.run.seed = r.seed;
   ao.run.threads = training_threads(c);

@@ -43,6 +43,7 @@ struct ExperimentConfig {
   int pretrain_batch = 32;                       // phase 1 windows per step
   int pretrain_window = 0;                       // phase 1 steps per window (0 = the policy's history, 1 = frame-level)
   int pretrain_shift = train::PretrainOptions().shift;  // phase 1 augmentation: random shift (pad + crop), pixels
+  double pretrain_ema = 0;  // both phases: the base is the weights' moving average of this decay (0 = the last step's)
   int64_t sequence_epochs = 0;                   // phase 2: epochs of the sequence part on the frozen per-frame tokens
   double sequence_lr = 0;                        // phase 2 lr (0 = pretrain_lr)
   int64_t curve_every = 0;  // the base's learning curve: closed-loop evaluation every n pretraining steps (0 = none)
@@ -55,6 +56,8 @@ struct ExperimentConfig {
   double adapt_goal_loss = 0;                   // adapt_scope all: weight of the grasp-point loss while adapting
   double adapter_lr = 0;                        // the adapter methods' fine-tuning rate (0 = adapt's default, 3e-4)
   int adapt_batch = 32;                         // fine-tuning windows per step
+  double adapt_ema =
+      0;  // fine-tuning: each task's epoch files hold the weights' moving average of this decay (0 = off)
   // evaluation
   int scenes = 20;
   std::vector<uint64_t> eval_seeds = {0, 1, 2};

@@ -23,7 +23,7 @@ inline void add_run_flags(CLI::App* v, omla::train::RunOptions& r) {
   v->add_option("--explode-grad-norm", r.explode_grad_norm, "stop when the gradient norm exceeds this");
 }
 
-// --lr --lr-min --cosine/--no-cosine --weight-decay --batch --grad-clip of one training phase
+// --lr --lr-min --cosine/--no-cosine --weight-decay --batch --grad-clip --ema of one training phase
 inline void add_optim_flags(CLI::App* v, omla::train::OptimOptions& o, const char* lr_help) {
   // checked here, in words, before libtorch sees them (it rejects a bad rate with a backtrace)
   v->add_option("--lr", o.lr, lr_help)->check(AtLeast(0));
@@ -32,6 +32,10 @@ inline void add_optim_flags(CLI::App* v, omla::train::OptimOptions& o, const cha
   v->add_option("--weight-decay", o.weight_decay, "AdamW weight decay")->check(AtLeast(0));
   v->add_option("--batch", o.batch, "windows per step (global over ranks)")->check(AtLeast(1));
   v->add_option("--grad-clip", o.grad_clip, "max gradient norm (0 = none)")->check(AtLeast(0));
+  v->add_option("--ema", o.ema,
+                "evaluate and save the weights' exponential moving average of this decay, e.g. 0.999 (0 = the last "
+                "step's weights)")
+      ->check(Between(0, 0.999999));
 }
 
 // The values of the LoRA flags (--rank --alpha --lora-dropout --targets), defaulting to model::LoraOptions's.

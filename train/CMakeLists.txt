@@ -3,6 +3,7 @@ add_library(omla_train
   options.cpp
   data.cpp
   loop.cpp
+  weight_average.cpp
   distributed.cpp
   meta.cpp
   pretrain.cpp

@@ -44,7 +44,8 @@ nlohmann::json AdaptRun::counters(int64_t ki, const std::string& phase, int64_t 
           {"tasks_done", tasks_done_}};
 }
 
-void AdaptRun::save(const nlohmann::json& c, const std::vector<torch::optim::Optimizer*>& opts, bool with_adapter) {
+void AdaptRun::save(const nlohmann::json& c, const std::vector<torch::optim::Optimizer*>& opts, bool with_adapter,
+                    const WeightAverage* average) {
   if (!lead_) return;
   ResumeState s;
   s.counters = c;
@@ -58,6 +59,7 @@ void AdaptRun::save(const nlohmann::json& c, const std::vector<torch::optim::Opt
   } else {
     s.tensors = base_->state();
   }
+  if (average) average->save_to(s.tensors);
   save_state(layout_.state_file(), s, opts);
 }
 
@@ -112,6 +114,14 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
   std::vector<torch::Tensor> params = adapters_ ? adapter_.params() : trainable_model_params();
   torch::optim::AdamW opt(params, torch::optim::AdamWOptions(lr0).weight_decay(o_.optim.weight_decay));
   if (load_opt) load_optimizers(layout_.state_file(), {&opt});
+  // the epoch files hold the task's weight average (--ema): of the adapter, or of the whole policy (its batch norms'
+  // statistics too); a task resumed inside its fine-tuning takes its average back from the state
+  model::NamedTensors averaged;
+  if (adapters_)
+    for (size_t i = 0; i < params.size(); ++i)
+      averaged.emplace_back("adapter." + std::to_string(i), params[i].detach());
+  WeightAverage average(adapters_ ? averaged : base_->state(), o_.optim.ema);
+  if (average.enabled() && start > 0) average.restore(resume_, layout_.state_file());
   method_->start_finetune(*this, task);
   base_->train();
   // a frozen per-frame part keeps its batch-norm statistics (adapters never change the base)
@@ -173,8 +183,13 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
     ++global_step_;
     ++report_.steps;
     const bool epoch_end = pos + 1 == spe;
-    if (epoch_end && ((epoch + 1) % std::max<int64_t>(1, o_.save_every) == 0 || epoch + 1 == o_.epochs))
+    average.update(s);
+    // the task ends on its average: its final file and what the next task goes on from (ER's and SeqFT's model)
+    if (s + 1 == total) average.commit();
+    if (epoch_end && ((epoch + 1) % std::max<int64_t>(1, o_.save_every) == 0 || epoch + 1 == o_.epochs)) {
+      AveragedWeights in_file(average);
       write_epoch_file(task, layout_.epoch_file(task, epoch + 1, adapters_));
+    }
     if (s + 1 == total) {
       // the task is done: its final file, then the state of the next task
       write_epoch_file(task, layout_.final_file(task));
@@ -183,7 +198,7 @@ bool AdaptRun::run_finetune(int64_t ki, int64_t task, int64_t start, bool load_o
       write_run_json();
       save(counters(ki + 1, method_->first_phase(), 0), {}, /*with_adapter*/ false);
     } else if (epoch_end || (s + 1) % o_.run.checkpoint_every == 0) {
-      save(counters(ki, "finetune", s + 1), {&opt});
+      save(counters(ki, "finetune", s + 1), {&opt}, true, &average);
     }
     return true;
   };
@@ -205,6 +220,7 @@ AdaptReport AdaptRun::run() {
   OMLA_CHECK(!o.out.empty(), "--out", "name the run folder");
   OMLA_CHECK(!o.tasks.empty(), "--tasks", "no adaptation task");
   OMLA_CHECK(o.optim.batch > 0 && o.epochs > 0, "--batch", "batch and epochs must be > 0");
+  WeightAverage::check_decay(o.optim.ema);
   OMLA_CHECK(o.meta.meta_batch > 0 && o.meta.iterations >= 0, "--meta-batch", "meta batch must be > 0");
   adapters_ = method_->trains_adapters();
   const double lr0 = finetune_lr(o.optim, adapters_);

@@ -18,6 +18,7 @@
 #include "train/loop.h"
 #include "train/method.h"
 #include "train/train.h"
+#include "train/weight_average.h"
 
 namespace omla::train {
 
@@ -34,8 +35,9 @@ class AdaptRun {
   // services of the loop, for the methods' phases
   // the counters a checkpoint records: task index ki of options.tasks, its phase and step
   nlohmann::json counters(int64_t ki, const std::string& phase, int64_t step) const;
-  void save(const nlohmann::json& counters, const std::vector<torch::optim::Optimizer*>& opts,
-            bool with_adapter = true);
+  // `average`: the fine-tuning's weight average, saved beside the weights (null: none)
+  void save(const nlohmann::json& counters, const std::vector<torch::optim::Optimizer*>& opts, bool with_adapter = true,
+            const WeightAverage* average = nullptr);
   bool stop_now() const { return o_.run.stop_after_steps > 0 && report_.steps >= o_.run.stop_after_steps; }
   void write_epoch_file(int64_t task, const std::string& path);
 

@@ -7,8 +7,8 @@
 namespace omla::train {
 
 nlohmann::json OptimOptions::to_json() const {
-  return {{"lr", lr},       {"lr_min", lr_min},      {"cosine", cosine}, {"weight_decay", weight_decay},
-          {"batch", batch}, {"grad_clip", grad_clip}};
+  return {{"lr", lr},       {"lr_min", lr_min},       {"cosine", cosine}, {"weight_decay", weight_decay},
+          {"batch", batch}, {"grad_clip", grad_clip}, {"ema", ema}};
 }
 
 nlohmann::json RunOptions::to_json() const {

@@ -26,6 +26,8 @@ struct OptimOptions {
   double weight_decay = 1e-4;
   int batch = 32;          // windows per optimizer step (global, over all ranks)
   double grad_clip = 100;  // max total gradient norm (0 = no clipping)
+  double ema = 0;  // the run evaluates and saves its weights' moving average of this decay (train::WeightAverage;
+                   // 0 = the last step's weights)
   nlohmann::json to_json() const;
 };
 

@@ -14,6 +14,7 @@
 #include "train/loop.h"
 #include "train/prefetch.h"
 #include "train/train.h"
+#include "train/weight_average.h"
 
 namespace omla::train {
 
@@ -71,6 +72,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
       !o.optim.cosine || o.optim.lr_min <= o.optim.lr, "--lr-min",
       "the cosine schedule ends at --lr-min " << o.optim.lr_min << ", above --lr " << o.optim.lr << " (it would rise)");
   OMLA_CHECK(o.optim.grad_clip >= 0, "--grad-clip", "must be at least 0 (0 = no clipping), got " << o.optim.grad_clip);
+  WeightAverage::check_decay(o.optim.ema);
   set_torch_threads(o.run.threads);
   auto dist = Distributed::from_env();
   const int rank = dist ? dist->rank() : 0, world = dist ? dist->world() : 1;
@@ -207,6 +209,9 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
       else load_optimizers(layout.state_file(), {&opt});
     }
   }
+  // phase 1's average of the whole policy (the live weights' start, or the resumed phase 1's average)
+  WeightAverage average(policy.state(), o.optim.ema);
+  if (average.enabled() && start > 0 && seq_start == 0) average.restore(st, layout.state_file());
   PretrainReport report;
   if (start >= o.steps && seq_start >= seq_total && path_exists(o.out)) {
     report.already_done = true;
@@ -220,7 +225,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     write_file_atomic(layout.run_json(), run.dump(2) + "\n");
   }
   MetricsLog metrics(layout.metrics(), lead, metrics_bytes);
-  auto save = [&](int64_t step, int64_t seq_step, torch::optim::Optimizer& optimizer) {
+  auto save = [&](int64_t step, int64_t seq_step, torch::optim::Optimizer& optimizer, const WeightAverage& avg) {
     if (!lead) return;
     ResumeState s;
     s.counters = {{"kind", "pretrain"},
@@ -229,16 +234,23 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
                   {"metrics_bytes", metrics.bytes()},
                   {"optimizers", 1}};
     s.tensors = policy.state();
+    avg.save_to(s.tensors);
     save_state(layout.state_file(), s, {&optimizer});
   };
   // the learning curve: the caller's closed-loop evaluation of the current base
-  auto evaluate = [&](int64_t global_step, bool last) {
+  auto evaluate = [&](int64_t global_step, bool last, WeightAverage* avg) {
     if (!hooks.evaluate || !lead) return;
     if (!last && (o.eval_every <= 0 || global_step % o.eval_every != 0)) return;
     if (last && !report.curve.empty() && report.curve.back().value("step", int64_t(-1)) == global_step) return;
     const bool frame_training = policy.frame()->is_training(), seq_training = policy.sequence()->is_training();
     policy.eval();
-    nlohmann::json line = hooks.evaluate(policy);
+    nlohmann::json line;
+    if (avg) {
+      AveragedWeights averaged(*avg);
+      line = hooks.evaluate(policy);
+    } else {
+      line = hooks.evaluate(policy);
+    }
     policy.frame()->train(frame_training);
     policy.sequence()->train(seq_training);
     if (frame_training) freeze_frozen_batch_norms(policy);
@@ -324,14 +336,19 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   phase1.after = [&](int64_t step, const StepResult& r) {
     report.steps++;
     report.final_loss = r.loss;
-    if (lead && o.save_every > 0 && (step + 1) % o.save_every == 0)
+    average.update(step);
+    if (lead && o.save_every > 0 && (step + 1) % o.save_every == 0) {
+      AveragedWeights averaged(average);
       policy.save(o.out + ".step_" + std::to_string(step + 1) + ".safetensors");
+    }
     // the curve's point first, so the state saved at this step covers its metrics line
-    evaluate(step + 1, false);
-    if ((step + 1) % o.run.checkpoint_every == 0 || step + 1 == o.steps) save(step + 1, 0, opt);
+    evaluate(step + 1, false, &average);
+    if ((step + 1) % o.run.checkpoint_every == 0 || step + 1 == o.steps) save(step + 1, 0, opt, average);
     return !stop_here(report.steps, step + 1 < o.steps || seq_total > 0);
   };
   if (!run_loop(images, opt, params, metrics, progress, phase1)) return report;
+  // phase 2 reads the averaged per-frame part (a phase 2 resumed has it already: then the average is the live)
+  average.commit();
 
   // phase 2: the per-frame part frozen, the sequence part trained many epochs on its tokens (25x cheaper a window)
   if (seq_start < seq_total) {
@@ -342,6 +359,8 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     policy.frame()->eval();
     policy.sequence()->train();
     for (auto& t : seq_params) t.set_requires_grad(true);
+    WeightAverage seq_average(model::module_state(*policy.sequence(), "sequence."), o.optim.ema);
+    if (seq_average.enabled() && seq_start > 0) seq_average.restore(st, layout.state_file());
     const int64_t NS = seq_sampler.num_windows();
     std::vector<int64_t> seq_order;  // phase 2's own epoch order (not phase 1's sampler)
     int64_t seq_order_epoch = -1;
@@ -378,15 +397,17 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     phase2.after = [&](int64_t k, const StepResult& r) {
       report.sequence_steps++;
       report.final_loss = r.loss;
-      evaluate(o.steps + k + 1, false);
-      if ((k + 1) % o.run.checkpoint_every == 0 || k + 1 == seq_total) save(o.steps, k + 1, seq_opt);
+      seq_average.update(k);
+      evaluate(o.steps + k + 1, false, &seq_average);
+      if ((k + 1) % o.run.checkpoint_every == 0 || k + 1 == seq_total) save(o.steps, k + 1, seq_opt, seq_average);
       return !stop_here(report.steps + report.sequence_steps, k + 1 < seq_total);
     };
     if (!run_loop(tokens, seq_opt, seq_params, metrics, progress, phase2)) return report;
+    seq_average.commit();
   }
   progress.finish();
   policy.eval();
-  evaluate(o.steps + seq_total, true);
+  evaluate(o.steps + seq_total, true, nullptr);
   if (lead) policy.save(o.out);
   if (dist) dist->barrier();
   report.checksum = policy.checksum();

@@ -171,6 +171,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"pretrain_batch", {8, {"pretrain-"}}},
       {"pretrain_window", {1, {"pretrain-"}}},
       {"pretrain_shift", {1, {"pretrain-"}}},
+      {"pretrain_ema", {0.99, {"pretrain-"}}},
       {"sequence_epochs", {2, {"pretrain-"}}},
       {"sequence_lr", {1e-4, {"pretrain-"}}},
       {"curve_every", {50, {"pretrain-"}}},
@@ -183,6 +184,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"adapt_goal_loss", {0.5, {"adapt-"}}},
       {"adapter_lr", {1e-3, {"adapt-A0-omla"}}},  // the adapter methods only (er keeps its own rate)
       {"adapt_batch", {16, {"adapt-"}}},
+      {"adapt_ema", {0.99, {"adapt-"}}},
       {"scenes", {3, {"eval-"}}},
       {"eval_seeds", {{0}, {"eval-"}}},
       {"max_steps", {100, {"pretrain-", "eval-"}}},

@@ -7,12 +7,14 @@
 
 #include <chrono>
 #include <fstream>
+#include <map>
 #include <thread>
 
 #include "core/check.h"
 #include "core/methods.h"
 #include "core/sha256.h"
 #include "model/checkpoint.h"
+#include "tests/expect_error.h"
 #include "tests/train/train_test_util.h"
 #include "train/loop.h"
 
@@ -329,6 +331,60 @@ TEST(Adapt, KilledAndResumedEqualsUninterrupted) {
   ASSERT_EQ(wait_for(spawn(adapt_args(o))), 0);
   EXPECT_EQ(bytes(RunLayout(full.out).final_file(2)), bytes(L.final_file(2)));
   EXPECT_EQ(count_lines(RunLayout(full.out).metrics()), count_lines(L.metrics()));
+}
+
+// --ema: a task's epoch files and its end hold the moving average of its fine-tuning's weights, and a run stopped
+// inside fine-tuning resumes to the same files
+TEST(Adapt, EpochFilesHoldTheWeightsMovingAverageAndResumeExactly) {
+  TinyRun run("ema");
+  // ER with one step an epoch: the plain run's epoch files are its live weights after every step, from the base
+  auto plain = run.options("er", "er_plain");
+  plain.tasks = {2};
+  plain.epochs = 4;
+  plain.optim.batch = 64;
+  auto averaged = plain;
+  averaged.out = run.dir.path("er_ema");
+  averaged.optim.ema = 0.15;
+  adapt(plain);
+  adapt(averaged);
+  RunLayout P(plain.out), A(averaged.out);
+  std::map<std::string, torch::Tensor> expect;
+  for (auto& [name, t] : model::Policy::load(run.base).state()) expect[name] = t.clone();
+  for (int64_t step = 0; step < plain.epochs; ++step) {
+    ASSERT_TRUE(path_exists(P.epoch_file(2, step + 1, false))) << "one step an epoch";
+    const double d = std::min(averaged.optim.ema, double(1 + step) / double(10 + step));
+    for (auto& [name, t] : model::Policy::load(P.epoch_file(2, step + 1, false)).state())
+      if (t.is_floating_point()) expect[name] = d * expect[name] + (1 - d) * t;
+    for (auto& [name, t] : model::Policy::load(A.epoch_file(2, step + 1, false)).state())
+      if (t.is_floating_point())
+        EXPECT_TRUE(torch::allclose(t, expect[name], 1e-5, 1e-6)) << name << " after step " << step + 1;
+  }
+  EXPECT_NE(bytes(P.final_file(2)), bytes(A.final_file(2)));
+  EXPECT_EQ(bytes(A.final_file(2)), bytes(A.epoch_file(2, 4, false)));
+  // the adapters' average and the whole model's, stopped inside fine-tuning and resumed
+  for (std::string method : {"lora", "er"}) {
+    auto full = run.options(method, method + "_ema_full");
+    full.optim.ema = 0.5;
+    adapt(full);
+    auto unaveraged = run.options(method, method + "_ema_plain");
+    adapt(unaveraged);
+    auto o = run.options(method, method + "_ema_resumed");
+    o.optim.ema = 0.5;
+    for (int64_t stop : {1, 2, 3}) {
+      o.run.stop_after_steps = stop;
+      if (!adapt(o).stopped) break;
+    }
+    o.run.stop_after_steps = -1;
+    adapt(o);
+    RunLayout F(full.out), R(o.out), L(unaveraged.out);
+    for (int64_t t : {2, 3}) {
+      EXPECT_EQ(bytes(F.final_file(t)), bytes(R.final_file(t))) << method << " task " << t;
+      EXPECT_NE(bytes(F.final_file(t)), bytes(L.final_file(t))) << method << " task " << t;
+    }
+  }
+  auto bad = plain;
+  bad.optim.ema = 1;
+  omla::test::expect_error([&] { adapt(bad); }, "--ema", "below 1");
 }
 
 TEST(Adapt, NanOrExplosionStopsTheRunNamingTheStep) {

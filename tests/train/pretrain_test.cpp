@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <map>
+
 #include "core/check.h"
 #include "formats/synthetic_store.h"
 #include "tests/expect_error.h"
@@ -232,6 +234,78 @@ TEST(Pretrain, TwoPhasesWithALearningCurveResumeExactly) {
   bad = o;
   bad.sequence_batch = 0;
   EXPECT_THROW(pretrain(bad), Error);
+}
+
+// --ema: the base, the step files and the curve's points are the moving average of the live weights (which the
+// average leaves as they are), and a run stopped anywhere, in either phase, resumes to the same base
+TEST(Pretrain, TheBaseIsTheWeightsMovingAverageAndResumesExactly) {
+  TinyRun run("ema");
+  auto live = quick(run, "live.safetensors");
+  live.save_every = 1;
+  pretrain(live);
+  auto o = quick(run, "ema.safetensors");
+  o.optim.ema = 0.2;
+  o.save_every = 2;
+  o.eval_every = 2;
+  std::vector<std::string> seen;
+  PretrainHooks hooks;
+  hooks.evaluate = [&](const model::Policy& p) {
+    seen.push_back(p.checksum());
+    return nlohmann::json{{"success", 0.0}};
+  };
+  auto r = pretrain(o, hooks);
+  // the average replayed over the live run's step files, from the seed's initial weights
+  auto ema = model::Policy::load(o.out);
+  model::Policy init(ema.config(), torch::kCPU, torch::kFloat32, o.run.seed);
+  std::map<std::string, torch::Tensor> expect;
+  for (auto& [name, t] : init.state()) expect[name] = t.clone();
+  for (int64_t step = 0; step < o.steps; ++step) {
+    auto at = model::Policy::load(live.out + ".step_" + std::to_string(step + 1) + ".safetensors");
+    const double d = std::min(o.optim.ema, double(1 + step) / double(10 + step));
+    for (auto& [name, t] : at.state())
+      if (t.is_floating_point()) expect[name] = d * expect[name] + (1 - d) * t;
+  }
+  auto live_base = model::Policy::load(live.out);
+  int compared = 0;
+  for (auto& item : ema.frame()->named_parameters()) {
+    EXPECT_TRUE(torch::allclose(item.value(), expect["frame." + item.key()], 1e-5, 1e-6)) << item.key();
+    ++compared;
+  }
+  EXPECT_GT(compared, 10);
+  EXPECT_NE(ema.checksum(), live_base.checksum());
+  // the curve saw what the step files hold: the average at that step
+  ASSERT_EQ(seen.size(), 3u);
+  EXPECT_EQ(seen[0], model::Policy::load(o.out + ".step_2.safetensors").checksum());
+  EXPECT_EQ(seen[2], r.checksum);
+  // stopped and resumed in phase 1
+  auto b = o;
+  b.out = run.dir.path("ema_b.safetensors");
+  b.run.stop_after_steps = 3;
+  EXPECT_TRUE(pretrain(b, hooks).stopped);
+  b.run.stop_after_steps = -1;
+  EXPECT_EQ(pretrain(b, hooks).checksum, r.checksum);
+  // two phases: stopped at the boundary and inside phase 2
+  auto two = quick(run, "ema_two.safetensors");
+  two.window = 1;
+  two.sequence_epochs = 2;
+  two.sequence_batch = 16;
+  two.optim.ema = 0.2;
+  auto full = pretrain(two);
+  auto plain = two;
+  plain.out = run.dir.path("plain_two.safetensors");
+  plain.optim.ema = 0;
+  EXPECT_NE(pretrain(plain).checksum, full.checksum);
+  for (int stop : {6, 7, 9}) {
+    auto c = two;
+    c.out = run.dir.path("ema_two_" + std::to_string(stop) + ".safetensors");
+    c.run.stop_after_steps = stop;
+    EXPECT_TRUE(pretrain(c).stopped);
+    c.run.stop_after_steps = -1;
+    EXPECT_EQ(pretrain(c).checksum, full.checksum) << "stopped after " << stop;
+  }
+  auto bad = o;
+  bad.optim.ema = 1;
+  omla::test::expect_error([&] { pretrain(bad); }, "--ema", "below 1");
 }
 
 TEST(Pretrain, MeasuresEachActionDimensionsKindAndRangeOnTheDemos) {
