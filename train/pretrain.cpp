@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 #include <iostream>
+#include <optional>
 
 #include "core/check.h"
 #include "core/file_io.h"
@@ -245,10 +246,9 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     const bool frame_training = policy.frame()->is_training(), seq_training = policy.sequence()->is_training();
     policy.eval();
     nlohmann::json line;
-    if (avg) {
-      AveragedWeights averaged(*avg);
-      line = hooks.evaluate(policy);
-    } else {
+    {
+      std::optional<AveragedWeights> averaged;
+      if (avg) averaged.emplace(*avg);
       line = hooks.evaluate(policy);
     }
     policy.frame()->train(frame_training);
