@@ -56,8 +56,7 @@ struct ExperimentConfig {
   double adapt_goal_loss = 0;                   // adapt_scope all: weight of the grasp-point loss while adapting
   double adapter_lr = 0;                        // the adapter methods' fine-tuning rate (0 = adapt's default, 3e-4)
   int adapt_batch = 32;                         // fine-tuning windows per step
-  double adapt_ema =
-      0;  // fine-tuning: each task's epoch files hold the weights' moving average of this decay (0 = off)
+  double adapt_ema = 0;  // fine-tuning: a task's epoch files are the weights' moving average of this decay (0 = off)
   // evaluation
   int scenes = 20;
   std::vector<uint64_t> eval_seeds = {0, 1, 2};
