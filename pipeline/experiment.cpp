@@ -34,6 +34,7 @@
 #include "sim/suite.h"
 #include "train/loop.h"
 #include "train/train.h"
+#include "train/weight_average.h"
 
 namespace omla::pipeline {
 
@@ -215,10 +216,8 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   OMLA_CHECK(c.jobs >= 0, "jobs", "jobs is 0 (one per core) or more, got " << c.jobs);
   OMLA_CHECK(c.pretrain_shift >= 0, "pretrain_shift",
              "pretrain_shift is 0 or more pixels of random shift, got " << c.pretrain_shift);
-  OMLA_CHECK(c.pretrain_ema >= 0 && c.pretrain_ema < 1, "pretrain_ema",
-             "pretrain_ema is 0 (off) to below 1 (the weight average's decay), got " << c.pretrain_ema);
-  OMLA_CHECK(c.adapt_ema >= 0 && c.adapt_ema < 1, "adapt_ema",
-             "adapt_ema is 0 (off) to below 1 (the weight average's decay), got " << c.adapt_ema);
+  train::WeightAverage::check_decay(c.pretrain_ema, "pretrain_ema");
+  train::WeightAverage::check_decay(c.adapt_ema, "adapt_ema");
   OMLA_CHECK(c.chunk >= 1, "chunk", "chunk is at least 1 (actions predicted per step), got " << c.chunk);
   OMLA_CHECK(c.adapt_scope == "sequence" || c.adapt_scope == "all", "adapt_scope", "adapt_scope is sequence or all");
   OMLA_CHECK(c.scenario == "default" || c.scenario == "S1" || c.scenario == "S2", "scenario",

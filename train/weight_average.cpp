@@ -7,8 +7,8 @@
 
 namespace omla::train {
 
-void WeightAverage::check_decay(double decay) {
-  OMLA_CHECK(decay >= 0 && decay < 1, "--ema", "the weight average's decay is 0 (off) to below 1, got " << decay);
+void WeightAverage::check_decay(double decay, const char* setting) {
+  OMLA_CHECK(decay >= 0 && decay < 1, setting, "the weight average's decay is 0 (off) to below 1, got " << decay);
 }
 
 WeightAverage::WeightAverage(const model::NamedTensors& live, double decay) : decay_(decay) {

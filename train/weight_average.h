@@ -18,8 +18,8 @@ class WeightAverage {
   // Averages the floating tensors of `live` (detached views of the model's own storage, as Policy::state() gives)
   // with `decay` in [0, 1); 0 = off (every call does nothing). The average starts at the live values.
   WeightAverage(const model::NamedTensors& live, double decay);
-  // Throws naming --ema unless 0 <= decay < 1 (the verbs check it before any work).
-  static void check_decay(double decay);
+  // Throws naming `setting` unless 0 <= decay < 1 (the verbs and the experiment check it before any work).
+  static void check_decay(double decay, const char* setting = "--ema");
   bool enabled() const { return decay_ > 0; }
   // After optimizer step `step` (0-based): average += (1 - d) (live - average), d = min(decay, (1 + step) / (10 +
   // step)), so the first steps' random init does not linger.
