@@ -54,6 +54,10 @@ struct PolicyConfig {
   int object_keypoints = 0;
   // A1: the object head reads the first this many cameras only (0 = all): an eye-in-hand view sees few objects
   int object_cameras = 0;
+  // the grasp point as one of the object head's objects, picked by the task (a softmax over a Linear of it, an
+  // adaptable slot), and fed to the proprio token: a new task's adapters then only pick which object (goal_head and
+  // object_head needed)
+  bool goal_select = false;
   bool resnet_film = true;  // A1: FiLM of the ResNet blocks by the task; false: task-agnostic visual features (the
                             // task enters the sequence part only, where adapters can re-select for a new task)
   // A1: ResNet-18 stem + layer1 (width) + layer2 (2*width), FiLM, spatial softmax (width keypoints)

@@ -200,13 +200,30 @@ void PerFrameEncoderImpl::reset() {
     for (int c = 0; c < config.cameras; ++c)
       resnets->push_back(ResNetFilmEncoder(config, c < config.object_head_cameras()));
   }
-  proprio = register_module("proprio", Mlp(config.proprio_dim, config.proprio_hidden, config.embed));
+  // with goal_select the proprio token also reads the grasp point: the sequence part learns to move to it
+  proprio = register_module(
+      "proprio", Mlp(config.proprio_dim + (config.goal_select ? 3 : 0), config.proprio_hidden, config.embed));
   // task-agnostic features hold every object: which one is the target takes the task, and a product (an MLP)
-  const bool agnostic = config.encoder == Encoder::A1 && !config.resnet_film;
-  goal = config.goal_head && !agnostic ? register_module("goal", torch::nn::Linear(config.visual_dim(), 3)) : nullptr;
+  const bool agnostic = config.encoder == Encoder::A1 && !config.resnet_film && !config.goal_select;
+  goal = config.goal_head && !agnostic
+             ? register_module("goal", torch::nn::Linear(config.goal_select ? 3 : config.visual_dim(), 3))
+             : nullptr;
   goal_mlp = config.goal_head && agnostic
                  ? register_module("goal_mlp", Mlp(config.visual_dim() + config.text_dim, 256, 3))
                  : nullptr;
+  // the task picks one of the objects the object head sees: a new task's adapters learn a choice, not a detector
+  select =
+      config.goal_select ? register_module("select", torch::nn::Linear(config.text_dim, config.object_head)) : nullptr;
+  if (select) {
+    // the choice starts uniform and the picked position starts as the grasp point (both standardised, alike in x
+    // and y): the grasp-point loss then favours the object that lies where the grasp is from the first step,
+    // instead of settling early on a random one
+    torch::NoGradGuard no_grad;
+    select->weight.zero_();
+    select->bias.zero_();
+    goal->weight.copy_(torch::eye(3));
+    goal->bias.zero_();
+  }
   // every object, not only the instructed one: features that keep the objects a task does not name are what a
   // new task's adapters can select from
   objects = config.object_head > 0
@@ -239,6 +256,11 @@ void PerFrameEncoderImpl::reset() {
       add_slot(p + "out", "visual_out", c, -1);
     }
   }
+  select_slot_ = -1;
+  if (select) {
+    add_slot("frame.select", "select", kSelect, -1);
+    select_slot_ = int(slots_.size()) - 1;
+  }
 }
 
 int PerFrameEncoderImpl::slot_index(const std::string& name) const {
@@ -250,6 +272,7 @@ int PerFrameEncoderImpl::slot_index(const std::string& name) const {
 torch::nn::Linear PerFrameEncoderImpl::slot_linear(int slot) {
   OMLA_CHECK(slot >= 0 && slot < static_cast<int>(slot_places_.size()), "slot", "no per-frame slot " << slot);
   const SlotPlace& at = slot_places_[size_t(slot)];
+  if (at.camera == kSelect) return select;
   if (at.camera < 0) return at.film >= 0 ? vilt->film : vilt->out;
   auto* r = resnets[at.camera]->as<ResNetFilmEncoderImpl>();
   return at.film >= 0 ? torch::nn::Linear(r->film->ptr<torch::nn::LinearImpl>(size_t(at.film))) : r->out;
@@ -269,9 +292,25 @@ torch::Tensor PerFrameEncoderImpl::predict_objects(const torch::Tensor& object_i
 
 torch::Tensor PerFrameEncoderImpl::predict_goal(const torch::Tensor& visual, const torch::Tensor& task_in) {
   OMLA_CHECK(goal || goal_mlp, "goal_head", "this policy has no grasp-point head (pretrain with --goal-loss)");
+  OMLA_CHECK(!select, "goal_head", "with goal_select the grasp point is FrameFeatures::goal (it reads the objects)");
   if (goal) return goal(visual);
   auto task = standardize_task(task_in.to(tensor_options()), task_mean, task_scale);
   return goal_mlp(torch::cat({visual, task}, 1));
+}
+
+torch::Tensor PerFrameEncoderImpl::choice_of(const torch::Tensor& task, const LoraView* lora) {
+  // the logits centred and divided by sqrt(their variance across the objects + 1): small ones (a fresh head) stay
+  // as they are, so the choice starts near uniform; large ones are bounded (at most 0.998 on one object), so that
+  // a new task's choice (near a pretraining task's) never saturates and its gradient lives
+  auto logits = lora_linear(task, select, select_slot_, lora);  // (N, O)
+  return torch::softmax(kSelectSharpness * torch::layer_norm(logits, {logits.size(1)}, {}, {}, 1.0), 1);
+}
+
+torch::Tensor PerFrameEncoderImpl::object_choice(const torch::Tensor& task_in) {
+  OMLA_CHECK(select, "goal_select", "this policy picks no object (pretrain with --goal-select)");
+  OMLA_CHECK(task_in.dim() == 2 && task_in.size(1) == config.text_dim, "task",
+             "task embeddings must be (N, " << config.text_dim << "), got " << shape_str(task_in));
+  return choice_of(standardize_task(task_in.to(tensor_options()), task_mean, task_scale), nullptr);
 }
 
 FrameFeatures PerFrameEncoderImpl::forward(const std::vector<torch::Tensor>& images, const torch::Tensor& proprio_in,
@@ -319,9 +358,19 @@ FrameFeatures PerFrameEncoderImpl::forward(const std::vector<torch::Tensor>& ima
     else if (objects && seen < config.cameras) object_input = img_tokens.narrow(1, 0, seen).flatten(1);
   }
   FrameFeatures f;
-  f.tokens = torch::cat({img_tokens, proprio->forward(prop).unsqueeze(1)}, 1);
   f.visual = img_tokens.flatten(1);
   f.object_input = object_input.defined() ? object_input : f.visual;
+  if (select) {
+    // the objects weighted by the task's choice, then mapped to a grasp point. The objects enter detached: the
+    // grasp-point loss trains the choice, and cannot make an object the scene lacks (its position unsupervised)
+    // into a second grasp-point head. The proprio token reads the grasp point detached too: the actions learn to
+    // go there, and leave where it is to the grasp-point loss
+    auto choice = choice_of(task, lora);                                                    // (N, O)
+    auto picked = (choice.unsqueeze(2) * predict_objects(f.object_input).detach()).sum(1);  // (N, 3)
+    f.goal = goal(picked);                                                                  // (N, 3)
+    prop = torch::cat({prop, f.goal.detach()}, 1);
+  }
+  f.tokens = torch::cat({img_tokens, proprio->forward(prop).unsqueeze(1)}, 1);
   return f;
 }
 

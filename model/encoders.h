@@ -16,6 +16,7 @@ struct FrameFeatures {
   torch::Tensor tokens;  // (N, frame_tokens, D): image tokens, then the proprio token (the sequence part's input)
   torch::Tensor visual;  // (N, F = visual_dim): f_ve, the image tokens flattened (nearest-neighbour anchors)
   torch::Tensor object_input;  // (N, object_input_dim): what the object head reads (f_ve, or its own keypoints)
+  torch::Tensor goal;  // (N, 3): the standardised grasp point the proprio token read (goal_select), else undefined
 };
 
 // One camera's images as the network's input: uint8 (N, H, W, 3) RGB 0..255 (the store's layout) becomes
@@ -105,14 +106,18 @@ class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
                         const torch::Tensor& task, const LoraView* lora = nullptr);
   // The adaptable linears, in slot order: per A1 camera c its FiLM generators "frame.resnets.<c>.film.<i>"
   // (kind film, i = 0..3) and its output "frame.resnets.<c>.out" (kind visual_out); A0 "frame.vilt.film"
-  // (when text_film) and "frame.vilt.out". Adapting them from images lets a new task's words steer the visual
-  // features, which a frozen per-frame part (the feature cache) cannot.
+  // (when text_film) and "frame.vilt.out"; with goal_select last "frame.select" (kind select). Adapting them from
+  // images lets a new task's words steer the visual features, which a frozen per-frame part (the feature cache)
+  // cannot.
   const std::vector<LoraSlot>& slots() const { return slots_; }
   int slot_index(const std::string& name) const;  // -1 when there is no such slot
   torch::nn::Linear slot_linear(int slot);        // the base linear of a slot
   torch::TensorOptions tensor_options() const;    // the dtype and device of this module's parameters
-  // The standardised grasp point (N, 3) from f_ve (N, F) and the raw task embedding (N, E) (config.goal_head).
+  // The standardised grasp point (N, 3) from f_ve (N, F) and the raw task embedding (N, E) (config.goal_head;
+  // with goal_select FrameFeatures::goal holds it).
   torch::Tensor predict_goal(const torch::Tensor& visual, const torch::Tensor& task);
+  // goal_select: the weights (N, object_head) the raw task embeddings (N, E) give each object (the base's choice).
+  torch::Tensor object_choice(const torch::Tensor& task);
   // Every object's standardised position (N, object_head, 3) from FrameFeatures::object_input (config.object_head).
   torch::Tensor predict_objects(const torch::Tensor& object_input);
 
@@ -120,7 +125,9 @@ class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
   ViltEncoder vilt{nullptr};               // A0
   torch::nn::ModuleList resnets{nullptr};  // A1: of ResNetFilmEncoder, one per camera
   Mlp proprio{nullptr};                    // proprio_dim -> proprio_hidden -> D
-  torch::nn::Linear goal{nullptr};  // F -> 3: the standardised grasp point from f_ve (config.goal_head; training only)
+  torch::nn::Linear goal{nullptr};  // F -> 3: the standardised grasp point from f_ve (config.goal_head; training only);
+                                    // goal_select: 3 -> 3, from the picked object's position to the grasp point
+  torch::nn::Linear select{nullptr};  // E -> object_head: which object the task names, softmax weights (goal_select)
   Mlp goal_mlp{nullptr};       // F + E -> 3: the same from f_ve and the task, when f_ve is task-agnostic (!resnet_film)
   torch::nn::Linear objects{nullptr};  // object_input_dim -> object_head * 3: every object's position (training only)
   torch::Tensor proprio_mean;  // (proprio_dim,) subtracted before the MLP (buffer; the demos' mean)
@@ -131,11 +138,15 @@ class PerFrameEncoderImpl : public torch::nn::Cloneable<PerFrameEncoderImpl> {
  private:
   std::vector<LoraSlot> slots_;
   struct SlotPlace {
-    int camera;  // A1's camera, -1 = A0's spatial transformer
+    int camera;  // A1's camera, -1 = A0's spatial transformer, kSelect = the goal's object selection
     int film;    // its FiLM generator, -1 = its out
   };
+  torch::Tensor choice_of(const torch::Tensor& task, const LoraView* lora);  // standardised task (N, E) -> (N, O)
+  static constexpr int kSelect = -2;
+  static constexpr double kSelectSharpness = 2.5;  // goal_select: the standardised logits' scale
   std::vector<SlotPlace> slot_places_;  // (slots,) where each slot's base linear is
   std::vector<int> camera_slot_base_;   // A1: each camera's first slot
+  int select_slot_ = -1;                // goal_select: the selection's slot
 };
 TORCH_MODULE(PerFrameEncoder);
 

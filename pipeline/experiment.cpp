@@ -62,6 +62,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"text_film", text_film},
           {"object_keypoints", object_keypoints},
           {"object_cameras", object_cameras},
+          {"goal_select", goal_select},
           {"resnet_stride", resnet_stride},
           {"resnet_width", resnet_width},
           {"pretrain_demos", pretrain_demos},
@@ -153,6 +154,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.text_film = merged["text_film"];
     c.object_keypoints = merged["object_keypoints"];
     c.object_cameras = merged["object_cameras"];
+    c.goal_select = merged["goal_select"];
     c.resnet_stride = merged["resnet_stride"];
     c.resnet_width = merged["resnet_width"];
     c.pretrain_demos = merged["pretrain_demos"];
@@ -555,6 +557,7 @@ train::PretrainOptions pretrain_options(const Experiment& x, const std::string& 
   po.resnet_width = enc == "A1" ? c.resnet_width : 0;
   po.object_keypoints = enc == "A1" && c.object_loss > 0 ? c.object_keypoints : 0;
   po.object_cameras = enc == "A1" && c.object_loss > 0 ? c.object_cameras : 0;
+  po.goal_select = c.goal_select && c.goal_loss > 0 && c.object_loss > 0;
   po.tasks = x.pretrain_tasks;
   po.demos = c.pretrain_demos;
   po.steps = c.pretrain_steps;

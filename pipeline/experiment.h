@@ -35,6 +35,8 @@ struct ExperimentConfig {
   bool text_film = false;                        // A0: FiLM of the patch tokens by the task
   int object_keypoints = 0;  // A1: keypoints of the object head's own a camera (0: it reads f_ve; PolicyConfig)
   int object_cameras = 0;    // A1: the object head reads the first this many cameras (0: all; PolicyConfig)
+  bool goal_select = false;  // the grasp point picked among the object head's objects, read by the proprio token
+                             // (PolicyConfig::goal_select; only where goal_loss and object_loss train both heads)
   int resnet_stride = 4;     // A1: the stem's downsampling, 1, 2, 4 or 8 (PolicyConfig)
   int resnet_width = 0;      // A1: layer 1's channels (0 = the preset's: 16 small, 64 paper)
   int64_t pretrain_demos = 20;                   // demos per pretraining task

@@ -58,6 +58,9 @@ OMLA_VERB(pretrain, 60) {
                   "A1: the object-position head reads the first this many cameras only (0 = all; 1 = the agent view, "
                   "not the eye in hand, which sees few of the objects)")
       ->check(omla::cli::AtLeast(0));
+  cmd->add_flag("--goal-select", o->goal_select,
+                "the grasp point is one of the object head's objects, picked by the task, and the proprio token reads "
+                "it: a new task's adapters then learn which object (needs --goal-loss and --object-loss)");
   cmd->add_option("--init", o->init,
                   "start from this checkpoint: its sizes, weights and statistics (--preset/--encoder are ignored)");
   cmd->add_option("--train-only", o->train_only,

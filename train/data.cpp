@@ -433,11 +433,14 @@ int64_t enable_grasp_goals(ImageData& data, const formats::EpisodeStore& store, 
   return data.use_grasp_goals(goal_key, int(binary.back()), episodes);
 }
 
-torch::Tensor grasp_point_loss(model::Policy& policy, const ImageBatch& batch, const torch::Tensor& visual) {
+torch::Tensor grasp_point_loss(model::Policy& policy, const ImageBatch& batch, const model::FrameFeatures& frames) {
   if (!batch.goal_valid.defined() || !batch.goal_valid.any().item<bool>()) return {};
-  const auto device = visual.device();
+  const auto device = frames.visual.device();
   auto valid = batch.goal_valid.to(device);
-  auto goal = policy.frame()->predict_goal(visual.index({valid}), batch.frame_task.to(device).index({valid}));
+  // goal_select: the forward picked it from the objects already
+  auto goal = frames.goal.defined() ? frames.goal.index({valid})
+                                    : policy.frame()->predict_goal(frames.visual.index({valid}),
+                                                                   batch.frame_task.to(device).index({valid}));
   return (goal - batch.goal.to(device).index({valid})).pow(2).mean();
 }
 
@@ -460,8 +463,7 @@ torch::Tensor image_batch_loss(model::Policy& policy, const ImageBatch& batch, c
   const auto device = policy.frame()->tensor_options().device();
   auto loss = model::bc_loss(g, batch.actions.to(device), batch.pad.to(device));
   aux.goal_mse = aux.object_mse = 0;
-  if (auto goal = aux.goal_weight > 0 ? grasp_point_loss(policy, batch, frames.visual) : torch::Tensor();
-      goal.defined()) {
+  if (auto goal = aux.goal_weight > 0 ? grasp_point_loss(policy, batch, frames) : torch::Tensor(); goal.defined()) {
     aux.goal_mse = goal.item<double>();
     loss = loss + aux.goal_weight * goal;
   }

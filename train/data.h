@@ -152,9 +152,10 @@ int64_t enable_grasp_goals(ImageData& data, const formats::EpisodeStore& store, 
 // undefined when none is.
 torch::Tensor object_position_loss(model::Policy& policy, const ImageBatch& batch, const torch::Tensor& object_input);
 
-// The grasp-point loss: the MSE of the policy's grasp-point head on the batch's frames' f_ve `visual` (N, F)
-// against their standardised grasp points, over the frames before a grasp; undefined when the batch has none.
-torch::Tensor grasp_point_loss(model::Policy& policy, const ImageBatch& batch, const torch::Tensor& visual);
+// The grasp-point loss: the MSE of the policy's grasp-point head (on the batch's frames' f_ve, or their
+// FrameFeatures::goal with goal_select) against their standardised grasp points, over the frames before a grasp;
+// undefined when the batch has none.
+torch::Tensor grasp_point_loss(model::Policy& policy, const ImageBatch& batch, const model::FrameFeatures& frames);
 
 // The weights of the auxiliary losses on f_ve (0 = off), and the values they took on the last batch.
 struct AuxiliaryLosses {

@@ -48,6 +48,7 @@ nlohmann::json PretrainOptions::to_json() const {
           {"object_key", object_key},
           {"object_keypoints", object_keypoints},
           {"object_cameras", object_cameras},
+          {"goal_select", goal_select},
           {"init", init},
           {"train_only", train_only},
           {"jitter", jitter},
@@ -100,7 +101,8 @@ model::LoraOptions adapter_lora_options(const AdaptOptions& o, const model::PerF
     for (const auto& s : frame.slots()) names_frame = names_frame || t == s.kind || t == s.name;
   if (o.scope != "all" || names_frame) return o.lora;
   // from images the new task's words can steer the visual features: the FiLM generators and the visual readout
-  for (const char* kind : {"film", "visual_out"}) {
+  // (and, with goal_select, which object the grasp point is)
+  for (const char* kind : {"film", "visual_out", "select"}) {
     bool has = false;
     for (const auto& s : frame.slots()) has = has || s.kind == kind;
     if (has) targets.push_back(kind);

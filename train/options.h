@@ -75,6 +75,8 @@ struct PretrainOptions {
   std::string object_key = "observation.state.objects";  // per step and object: x, y, z, 1 when in the scene
   int object_keypoints = 0;             // A1: the object head reads this many keypoints of its own a camera (0 = f_ve)
   int object_cameras = 0;               // A1: the object head reads the first this many cameras (0 = all)
+  bool goal_select = false;             // the grasp point picked among the object head's objects by the task, an
+                                        // input of the proprio token (PolicyConfig::goal_select; needs both losses)
   std::string init;                     // start from this checkpoint (its sizes, weights and statistics); "" = fresh
   std::vector<std::string> train_only;  // phase 1 trains only parameters whose name contains one of these ("" = all)
   double jitter = 0.3;                  // colour jitter

@@ -96,6 +96,9 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
              "the cameras the object-position head reads need --object-loss");
   OMLA_CHECK(o.object_cameras == 0 || !o.init.empty() || model::parse_encoder(o.encoder) == model::Encoder::A1,
              "--object-cameras", "A0's image token holds every camera: the object head reads them all");
+  OMLA_CHECK(!o.goal_select || !o.init.empty() || (o.goal_loss > 0 && o.object_loss > 0), "--goal-select",
+             "the grasp point is picked among the object head's objects: --goal-select needs --goal-loss and "
+             "--object-loss");
   // --init: fine-tune a checkpoint; its sizes and its action, proprio and task statistics are kept
   auto fresh_config = [&] {
     auto c = model::PolicyConfig::make(o.preset, model::parse_encoder(o.encoder));
@@ -111,6 +114,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     c.object_head = object_column ? int(formats::proprio_width(*store, {o.object_key}) / 4) : 0;
     c.object_keypoints = c.object_head > 0 ? o.object_keypoints : 0;
     c.object_cameras = c.object_head > 0 ? o.object_cameras : 0;
+    c.goal_select = o.goal_select;
     c.proprio_keys = o.proprio;
     c.proprio_dim = formats::proprio_width(*store, o.proprio);
     return c;
@@ -129,6 +133,8 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
   OMLA_CHECK(o.object_cameras == 0 || fresh || config.object_cameras == o.object_cameras, "--object-cameras",
              "the --init checkpoint " << o.init << "'s object head reads " << config.object_head_cameras()
                                       << " cameras, not " << o.object_cameras);
+  OMLA_CHECK(!o.goal_select || config.goal_select, "--goal-select",
+             "the --init checkpoint " << o.init << " reads no grasp point in its proprio token");
   OMLA_CHECK(
       o.window >= 0 && o.window <= config.history, "--window",
       "a training window has 1 to " << config.history << " steps (0 = " << config.history << "), got " << o.window);

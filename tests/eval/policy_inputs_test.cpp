@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -201,20 +202,29 @@ TEST(PolicyInputs, NoActionDimensionTakesMostOfTheGradientOnTheDemos) {
 }
 
 // the simulator's demos carry every object's position: pretraining's object loss fits a head for all 10
-TEST(PolicyInputs, TheObjectLossLearnsWhereEveryObjectOfTheSuiteIs) {
+namespace {
+// a frame-level A1 pretraining on the recorded demos with the object loss, logging every 10 steps
+train::PretrainOptions object_pretraining(const std::string& name, int64_t steps, double lr) {
   const auto& d = demos();
   train::PretrainOptions po;
   po.store = d.store;
-  po.out = d.dir.path("objects.safetensors");
+  po.out = d.dir.path(name);
   po.encoder = "A1";
   po.history = 1;
   po.tasks = {0, 1, 2};
-  po.steps = 60;
-  po.optim.lr = 1e-3;
+  po.steps = steps;
+  po.optim.lr = lr;
   po.optim.batch = 16;
   po.object_loss = 1;
   po.run.threads = 1;
   po.run.log_every = 10;
+  return po;
+}
+}  // namespace
+
+TEST(PolicyInputs, TheObjectLossLearnsWhereEveryObjectOfTheSuiteIs) {
+  const auto& d = demos();
+  auto po = object_pretraining("objects.safetensors", 60, 1e-3);
   // on f_ve, and on the head's own keypoints
   for (int own : {0, 8}) {
     po.object_keypoints = own;
@@ -252,6 +262,43 @@ TEST(PolicyInputs, TheObjectLossLearnsWhereEveryObjectOfTheSuiteIs) {
   plain.object_key = "observation.state.objects_of_the_lab";
   test::expect_error([&] { train::pretrain(plain); }, "--object-key",
                      "no column 'observation.state.objects_of_the_lab'");
+}
+
+// goal_select: the grasp point is one of the object head's objects, chosen by the task. Pretraining with both
+// losses teaches the choice: each task's weights settle on its own target (task t's target is object t)
+TEST(PolicyInputs, GoalSelectLearnsWhichObjectEachTaskNames) {
+  const auto& d = demos();
+  auto po = object_pretraining("goal_select.safetensors", 400, 3e-3);
+  po.goal_loss = 1;
+  po.object_keypoints = 8;
+  po.goal_select = true;
+  train::pretrain(po);
+  auto policy = model::Policy::load(po.out);
+  ASSERT_TRUE(policy.config().goal_select);
+  auto store = formats::EpisodeStore::open(d.store);
+  model::TextEncoderOptions text;
+  text.dim = policy.config().text_dim;
+  auto tasks = train::store_task_embeddings(*store, text);  // (store tasks, E)
+  auto& frame = *policy.frame();
+  torch::NoGradGuard no_grad;
+  auto choice = frame.object_choice(tasks);  // (tasks, 10)
+  for (int64_t t = 0; t < 3; ++t) {
+    EXPECT_EQ(choice[t].argmax().item<int64_t>(), t) << "task " << t + 1 << " chooses " << choice[t];
+    EXPECT_GT(choice[t][t].item<float>(), 0.4f) << "task " << t + 1;
+  }
+  // an adapter from images adapts the choice too
+  train::AdaptOptions ao;
+  ao.scope = "all";
+  auto targets = train::adapter_lora_options(ao, frame).targets();
+  EXPECT_NE(std::find(targets.begin(), targets.end(), "select"), targets.end());
+  auto adapter = policy.new_adapter(train::adapter_lora_options(ao, frame), 3);
+  const auto& names = adapter.slot_names();
+  EXPECT_NE(std::find(names.begin(), names.end(), "frame.select"), names.end());
+  // it needs both heads
+  auto no_objects = po;
+  no_objects.object_loss = 0;
+  no_objects.object_keypoints = 0;
+  test::expect_error([&] { train::pretrain(no_objects); }, "--goal-select", "needs --goal-loss and --object-loss");
 }
 
 }  // namespace omla::eval

@@ -174,5 +174,79 @@ TEST(Encoders, AnObjectHeadOnTheAgentViewLeavesTheEyeInHandAlone) {
   }
 }
 
+TEST(Encoders, GoalSelectPicksAnObjectByTheTaskAndTheProprioTokenReadsIt) {
+  auto c = PolicyConfig::make("small", Encoder::A1);
+  c.object_head = 10;
+  c.object_keypoints = 8;
+  c.goal_head = true;
+  c.goal_select = true;
+  torch::manual_seed(8);
+  PerFrameEncoder f(c);
+  // the selection is the last slot, adaptable like FiLM
+  ASSERT_EQ(f->slots().back().name, "frame.select");
+  EXPECT_EQ(f->slots().back().kind, "select");
+  EXPECT_EQ(f->slot_linear(int(f->slots().size()) - 1)->weight.data_ptr(), f->select->weight.data_ptr());
+  EXPECT_EQ(f->slots().back().in, c.text_dim);
+  EXPECT_EQ(f->slots().back().out, c.object_head);
+  EXPECT_EQ(f->proprio->fc1->weight.size(1), c.proprio_dim + 3);
+
+  // a task whose choice is object 6: the grasp point is the goal map of that object's predicted position (the
+  // choice's standardised logits keep 0.2% for the others)
+  const int64_t n = 3;
+  {
+    torch::NoGradGuard no_grad;
+    f->select->weight.zero_();
+    f->select->bias.zero_();
+    f->select->bias[6] = 100;
+  }
+  std::vector<torch::Tensor> images;
+  for (int cam = 0; cam < c.cameras; ++cam) images.push_back(torch::rand({n, 3, c.image_size, c.image_size}));
+  auto proprio = torch::randn({n, c.proprio_dim});
+  auto task = torch::randn({n, c.text_dim});
+  auto frames = f->forward(images, proprio, task);
+  ASSERT_EQ(frames.goal.sizes(), (std::vector<int64_t>{n, 3}));
+  auto choice = f->object_choice(task);
+  EXPECT_TRUE(torch::allclose(choice.sum(1), torch::ones({n})));
+  EXPECT_GT(choice.select(1, 6).min().item<float>(), 0.99f);
+  EXPECT_LT(choice.select(1, 6).max().item<float>(), 0.999f);  // never saturated
+  auto object6 = f->predict_objects(frames.object_input).select(1, 6);
+  EXPECT_TRUE(torch::allclose(frames.goal, f->goal(object6), 0, 0.02)) << frames.goal << f->goal(object6);
+  EXPECT_THROW(f->predict_goal(frames.visual, task), Error);  // the grasp point is FrameFeatures::goal
+
+  // the proprio token reads the grasp point; the image tokens do not
+  {
+    torch::NoGradGuard no_grad;
+    f->goal->bias.add_(1);
+  }
+  auto moved = f->forward(images, proprio, task);
+  EXPECT_TRUE(torch::equal(moved.visual, frames.visual));
+  EXPECT_FALSE(torch::allclose(moved.tokens.select(1, c.cameras), frames.tokens.select(1, c.cameras)));
+
+  // detached: the actions' gradient leaves the choice to the grasp-point loss
+  {
+    torch::NoGradGuard no_grad;
+    f->select->bias.zero_();
+  }
+  f->zero_grad();
+  f->forward(images, proprio, task).tokens.select(1, c.cameras).sum().backward();
+  EXPECT_FALSE(gradient_reached(f->select->weight));
+  EXPECT_FALSE(gradient_reached(f->objects->weight));
+  f->zero_grad();
+  // the grasp-point loss trains the choice and the map to a grasp point, not the object head (the object loss's)
+  f->forward(images, proprio, task).goal.pow(2).sum().backward();
+  EXPECT_TRUE(gradient_reached(f->select->weight));
+  EXPECT_TRUE(gradient_reached(f->goal->weight));
+  EXPECT_FALSE(gradient_reached(f->objects->weight));
+
+  // it needs both heads
+  auto no_objects = c;
+  no_objects.object_head = 0;
+  no_objects.object_keypoints = 0;
+  EXPECT_THROW(no_objects.validate(), Error);
+  auto no_goal = c;
+  no_goal.goal_head = false;
+  EXPECT_THROW(no_goal.validate(), Error);
+}
+
 }  // namespace
 }  // namespace omla::model

@@ -165,6 +165,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"resnet_width", {32, {}}},     // A1's too
       {"object_keypoints", {8, {}}},  // A1's, and only with an object loss
       {"object_cameras", {1, {}}},    // the same
+      {"goal_select", {true, {}}},    // only with a grasp-point and an object loss
       {"pretrain_demos", {30, {"demos-", "pretrain-", "adapt-"}}},
       {"pretrain_steps", {10, {"pretrain-"}}},
       {"pretrain_lr", {1e-4, {"pretrain-"}}},
@@ -253,6 +254,16 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
   auto agent_view = objects;
   agent_view.object_cameras = 1;
   EXPECT_NE(keys_by_stage(objects).at("pretrain-A1"), keys_by_stage(agent_view).at("pretrain-A1"));
+  // the grasp point picked among the objects: only where both heads are trained, and then every encoder's
+  auto select = objects;
+  select.goal_select = true;
+  EXPECT_EQ(keys_by_stage(objects), keys_by_stage(select));  // no grasp-point loss
+  auto goals = objects;
+  goals.goal_loss = 1;
+  auto goals_select = goals;
+  goals_select.goal_select = true;
+  EXPECT_NE(keys_by_stage(goals).at("pretrain-A0"), keys_by_stage(goals_select).at("pretrain-A0"));
+  EXPECT_NE(keys_by_stage(goals).at("pretrain-A1"), keys_by_stage(goals_select).at("pretrain-A1"));
 }
 
 }  // namespace omla::pipeline
