@@ -365,8 +365,8 @@ FrameFeatures PerFrameEncoderImpl::forward(const std::vector<torch::Tensor>& ima
     // grasp-point loss trains the choice, and cannot make an object the scene lacks (its position unsupervised)
     // into a second grasp-point head. The proprio token reads the grasp point detached too: the actions learn to
     // go there, and leave where it is to the grasp-point loss
-    auto choice = choice_of(task, lora);                                                    // (N, O)
-    auto picked = (choice.unsqueeze(2) * predict_objects(f.object_input).detach()).sum(1);  // (N, 3)
+    f.choice = choice_of(task, lora);                                                         // (N, O)
+    auto picked = (f.choice.unsqueeze(2) * predict_objects(f.object_input).detach()).sum(1);  // (N, 3)
     f.goal = goal(picked);                                                                  // (N, 3)
     prop = torch::cat({prop, f.goal.detach()}, 1);
   }

@@ -16,7 +16,8 @@ struct FrameFeatures {
   torch::Tensor tokens;  // (N, frame_tokens, D): image tokens, then the proprio token (the sequence part's input)
   torch::Tensor visual;  // (N, F = visual_dim): f_ve, the image tokens flattened (nearest-neighbour anchors)
   torch::Tensor object_input;  // (N, object_input_dim): what the object head reads (f_ve, or its own keypoints)
-  torch::Tensor goal;  // (N, 3): the standardised grasp point the proprio token read (goal_select), else undefined
+  torch::Tensor goal;    // (N, 3): the standardised grasp point the proprio token read (goal_select), else undefined
+  torch::Tensor choice;  // (N, O): the weight the task gives each object (goal_select), else undefined
 };
 
 // One camera's images as the network's input: uint8 (N, H, W, 3) RGB 0..255 (the store's layout) becomes

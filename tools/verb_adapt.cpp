@@ -81,6 +81,9 @@ OMLA_VERB(adapt, 61) {
                   "--scope all: weight of the grasp-point loss on f_ve (0 = none; the base needs "
                   "its grasp-point head, pretrain --goal-loss)");
   cmd->add_option("--goal-key", o->goal_key, "--scope all: the gripper position column the grasp points come from");
+  cmd->add_option("--object-key", o->object_key,
+                  "--scope all, a base pretrained with --goal-select: the object states that name the object each demo "
+                  "grasps (used where the store has the column)");
   cmd->add_option("--cameras", o->cameras, "--scope all: camera columns");
   cmd->add_option("--proprio", o->proprio, "--scope all: proprio columns (default: the base's)");
   const omla::train::PaperValues paper;

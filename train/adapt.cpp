@@ -273,7 +273,8 @@ AdaptReport AdaptRun::run() {
       for (auto t : o.pretrain_tasks.empty() ? o.tasks : o.pretrain_tasks)
         for (auto e : task_episodes(*store_, t, o.pretrain_tasks.empty() ? o.demos : o.pretrain_demos))
           episodes.push_back(e);
-      enable_grasp_goals(*images_, *store_, base_->action_spec(), o.goal_key, episodes);
+      enable_grasp_goals(*images_, *store_, base_->action_spec(), o.goal_key, episodes,
+                         cfg.goal_select ? o.object_key : "");
     }
   } else {
     OMLA_CHECK(o.goal_loss == 0, "--goal-loss",

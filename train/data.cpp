@@ -236,11 +236,28 @@ int64_t measure_axes(const formats::EpisodeStore& store, const std::vector<int64
 }  // namespace
 
 int64_t ImageData::use_grasp_goals(const std::string& position_key, int gripper_dim,
-                                   const std::vector<int64_t>& episodes) {
+                                   const std::vector<int64_t>& episodes, const std::string& objects_key) {
   int64_t pd = 0;
   auto pos = read_floats(store_, position_key, &pd);
   OMLA_CHECK(pd >= 3, position_key,
              "the grasp goals need a position column of at least 3 values per step, it has " << pd);
+  int64_t width = 0;
+  const auto states = objects_key.empty() ? std::vector<float>() : read_floats(store_, objects_key, &width);
+  OMLA_CHECK(objects_key.empty() || (width >= 4 && width % 4 == 0), objects_key,
+             "object states need 4 values per object and step (x, y, z, in the scene), the column has " << width);
+  goal_object_.assign(objects_key.empty() ? 0 : size_t(store_.num_steps()), -1);
+  // the object in the scene nearest the grasp point at the grasp (objects lie still until then)
+  auto grasped_object = [&](int64_t step) {
+    int64_t best = -1;
+    double best_d = 0;
+    for (int64_t o = 0; o < width / 4; ++o) {
+      const float* st = states.data() + (step * (width / 4) + o) * 4;
+      if (st[3] <= 0.5f) continue;
+      const double d = std::hypot(st[0] - pos[size_t(step * pd)], st[1] - pos[size_t(step * pd + 1)]);
+      if (best < 0 || d < best_d) best = o, best_d = d;
+    }
+    return best;
+  };
   OMLA_CHECK(gripper_dim >= 0 && gripper_dim < action_dim_ / chunk_, "action",
              "no gripper dimension " << gripper_dim << " in the actions");
   const int64_t N = store_.num_steps();
@@ -252,9 +269,11 @@ int64_t ImageData::use_grasp_goals(const std::string& position_key, int gripper_
     for (int64_t t = 0; t < len && grasp < 0; ++t)
       if (actions_[size_t((s0 + t) * action_dim_ + gripper_dim)] > 0) grasp = t;
     if (grasp < 0) continue;  // never closes: nothing to point at
+    const int64_t object = goal_object_.empty() ? -1 : grasped_object(s0 + grasp);
     for (int64_t t = 0; t <= grasp; ++t) {
       std::copy_n(pos.data() + (s0 + grasp) * pd, 3, goals_.data() + (s0 + t) * 3);
       goal_valid_[size_t(s0 + t)] = 1;
+      if (!goal_object_.empty()) goal_object_[size_t(s0 + t)] = object;
     }
   }
   // standardised over the training episodes' labelled frames
@@ -333,6 +352,10 @@ ImageBatch ImageData::batch(const formats::Window* w, int64_t n) const {
       std::copy_n(goals_.data() + uniq[size_t(k)] * 3, 3, b.goal.data_ptr<float>() + k * 3);
       b.goal_valid.data_ptr<bool>()[k] = goal_valid_[size_t(uniq[size_t(k)])] != 0;
     }
+  }
+  if (!goal_object_.empty()) {
+    b.goal_object = torch::empty({N}, torch::kInt64);
+    for (int64_t k = 0; k < N; ++k) b.goal_object.data_ptr<int64_t>()[k] = goal_object_[size_t(uniq[size_t(k)])];
   }
   if (!objects_.empty()) {
     const int64_t O = object_count_;
@@ -422,7 +445,8 @@ model::GmmParams forward_images(model::Policy& policy, const ImageBatch& b, cons
 }
 
 int64_t enable_grasp_goals(ImageData& data, const formats::EpisodeStore& store, const model::ActionSpec& spec,
-                           const std::string& goal_key, const std::vector<int64_t>& episodes) {
+                           const std::string& goal_key, const std::vector<int64_t>& episodes,
+                           const std::string& objects_key) {
   // the visual features learn where the instructed object lies from where each demo grasped: a dense,
   // noiseless target at every frame of the approach, where the actions say only which way to move
   auto binary = spec.dims(model::ActionSpec::kBinary);
@@ -430,7 +454,8 @@ int64_t enable_grasp_goals(ImageData& data, const formats::EpisodeStore& store, 
              "the grasp points need a gripper action (a binary dimension); the actions have none");
   OMLA_CHECK(store.spec().find(goal_key) != nullptr, "--goal-key",
              "the store has no column '" << goal_key << "' for the grasp points (use --goal-loss 0)");
-  return data.use_grasp_goals(goal_key, int(binary.back()), episodes);
+  const bool named = !objects_key.empty() && store.spec().find(objects_key) != nullptr;
+  return data.use_grasp_goals(goal_key, int(binary.back()), episodes, named ? objects_key : "");
 }
 
 torch::Tensor grasp_point_loss(model::Policy& policy, const ImageBatch& batch, const model::FrameFeatures& frames) {
@@ -441,7 +466,14 @@ torch::Tensor grasp_point_loss(model::Policy& policy, const ImageBatch& batch, c
   auto goal = frames.goal.defined() ? frames.goal.index({valid})
                                     : policy.frame()->predict_goal(frames.visual.index({valid}),
                                                                    batch.frame_task.to(device).index({valid}));
-  return (goal - batch.goal.to(device).index({valid})).pow(2).mean();
+  auto loss = (goal - batch.goal.to(device).index({valid})).pow(2).mean();
+  if (!frames.choice.defined() || !batch.goal_object.defined()) return loss;
+  // which object the instruction names, where the demos say: a word's object is learned from its class, not only
+  // from a regression through positions the object head may confuse
+  auto named = valid & (batch.goal_object.to(device) >= 0);
+  if (!named.any().item<bool>()) return loss;
+  auto target = batch.goal_object.to(device).index({named}).unsqueeze(1);
+  return loss - frames.choice.index({named}).gather(1, target).clamp_min(1e-12).log().mean();
 }
 
 torch::Tensor object_position_loss(model::Policy& policy, const ImageBatch& batch, const torch::Tensor& object_input) {

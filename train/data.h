@@ -87,6 +87,7 @@ struct ImageBatch {
   torch::Tensor pad;                  // (B, C) bool
   torch::Tensor goal;                 // (N, 3) standardised grasp point of each frame's episode (with use_grasp_goals)
   torch::Tensor goal_valid;           // (N,) bool: the frame comes before the grasp (the target is still where it lies)
+  torch::Tensor goal_object;          // (N,) int64: the object the frame's episode grasps, -1 unknown (use_grasp_goals)
   torch::Tensor objects;              // (N, O, 3) standardised position of every object (with use_object_positions)
   torch::Tensor objects_valid;        // (N, O) bool: the object is in the frame's scene
   int64_t windows = 0, steps = 0;     // B, C
@@ -103,8 +104,11 @@ class ImageData {
   std::pair<std::vector<float>, std::vector<float>> proprio_stats(const std::vector<int64_t>& episodes) const;
   // Labels every frame before its episode's first grasp (action[gripper_dim] > 0) with the gripper's position
   // at that grasp (the first 3 values of `position_key`), standardised over `episodes`: where the demo went to
-  // pick the target, an auxiliary target for the visual encoder. Returns the frames labelled.
-  int64_t use_grasp_goals(const std::string& position_key, int gripper_dim, const std::vector<int64_t>& episodes);
+  // pick the target, an auxiliary target for the visual encoder. With `objects_key` (O x 4 values per step, as
+  // use_object_positions reads) it also names the object each episode grasps: the one in the scene nearest (in x
+  // and y) to the grasp point at the grasp. Returns the frames labelled.
+  int64_t use_grasp_goals(const std::string& position_key, int gripper_dim, const std::vector<int64_t>& episodes,
+                          const std::string& objects_key = "");
   // Labels every frame with the positions (O, 3) of `objects_key` (O x 4 values per step: x, y, z and 1 where the
   // object is in the scene, 0 where not), each axis standardised over `episodes`: where every object lies, the one
   // a task names and the others, an auxiliary target for the visual encoder. Returns O.
@@ -118,6 +122,7 @@ class ImageData {
   std::vector<float> actions_;                // (steps, chunk * A): a step's own action first
   std::vector<float> goals_;                  // (steps, 3) standardised grasp points, empty without use_grasp_goals
   std::vector<uint8_t> goal_valid_;           // (steps,)
+  std::vector<int64_t> goal_object_;          // (steps,) the grasped object, -1 unknown; empty without objects_key
   std::vector<float> objects_;                // (steps, O, 3) standardised, 0 where not valid; empty without
   std::vector<uint8_t> objects_valid_;        // (steps, O)
   int64_t object_count_ = 0;                  // O
@@ -143,9 +148,11 @@ model::GmmParams forward_images(model::Policy& policy, const ImageBatch& batch, 
 
 // Turns on the grasp-point labels of `data` (ImageData::use_grasp_goals) for the `--goal-loss` of pretrain and
 // adapt: the gripper is the last binary dimension of `spec`; `episodes` give the standardisation. Checks the
-// store has `goal_key`, naming `flag`. Returns the number of labelled frames.
+// store has `goal_key`, naming `flag`. With `objects_key` and a store that has it, the frames also name the object
+// their episode grasps (for a goal_select policy's choice). Returns the number of labelled frames.
 int64_t enable_grasp_goals(ImageData& data, const formats::EpisodeStore& store, const model::ActionSpec& spec,
-                           const std::string& goal_key, const std::vector<int64_t>& episodes);
+                           const std::string& goal_key, const std::vector<int64_t>& episodes,
+                           const std::string& objects_key = "");
 
 // The object-position loss: the MSE of the policy's object head on the batch's frames' FrameFeatures::object_input
 // (N, object_input_dim) against every object's standardised position, over the objects in each frame's scene;
@@ -154,7 +161,8 @@ torch::Tensor object_position_loss(model::Policy& policy, const ImageBatch& batc
 
 // The grasp-point loss: the MSE of the policy's grasp-point head (on the batch's frames' f_ve, or their
 // FrameFeatures::goal with goal_select) against their standardised grasp points, over the frames before a grasp;
-// undefined when the batch has none.
+// with goal_select and known grasped objects (ImageBatch::goal_object) plus the choice's negative log-likelihood
+// of that object. Undefined when the batch has no frame before a grasp.
 torch::Tensor grasp_point_loss(model::Policy& policy, const ImageBatch& batch, const model::FrameFeatures& frames);
 
 // The weights of the auxiliary losses on f_ve (0 = off), and the values they took on the last batch.

@@ -89,6 +89,7 @@ nlohmann::json AdaptOptions::to_json() const {
           {"replay_batch", replay_batch},
           {"goal_loss", goal_loss},
           {"goal_key", goal_key},
+          {"object_key", object_key},
           {"cameras", cameras},
           {"proprio", proprio},
           {"run", run.to_json()}};

@@ -146,6 +146,8 @@ struct AdaptOptions {
   int replay_batch = 32;          // ER: replay windows per step (beside optim.batch new ones)
   double goal_loss = 0;           // scope all: weight of the grasp-point loss (pretrain --goal-loss)
   std::string goal_key = "observation.state.ee_pos";  // scope all: the gripper position column of the grasp points
+  // scope all, a goal_select base: the object states that name the object each demo grasps (where the store has them)
+  std::string object_key = "observation.state.objects";
   std::vector<std::string> cameras = default_camera_keys();  // scope all
   std::vector<std::string> proprio;  // scope all; empty: the base's (model::PolicyConfig::proprio_keys)
   RunOptions run;

@@ -164,7 +164,8 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     policy.set_proprio_stats(proprio_mean, proprio_std);
   }
   if (o.goal_loss > 0) {
-    int64_t labelled = enable_grasp_goals(data, *store, action_spec, o.goal_key, episodes);
+    int64_t labelled =
+        enable_grasp_goals(data, *store, action_spec, o.goal_key, episodes, config.goal_select ? o.object_key : "");
     if (lead)
       std::cerr << "pretrain: grasp-point loss on " << labelled << " frames before a grasp (weight " << o.goal_loss
                 << ")\n";

@@ -265,10 +265,12 @@ TEST(PolicyInputs, TheObjectLossLearnsWhereEveryObjectOfTheSuiteIs) {
 }
 
 // goal_select: the grasp point is one of the object head's objects, chosen by the task. Pretraining with both
-// losses teaches the choice: each task's weights settle on its own target (task t's target is object t)
+// losses teaches the choice (each task's weights settle on its own target: task t's is object t), and an adapter
+// from images teaches a new task's
 TEST(PolicyInputs, GoalSelectLearnsWhichObjectEachTaskNames) {
   const auto& d = demos();
-  auto po = object_pretraining("goal_select.safetensors", 400, 3e-3);
+  auto po = object_pretraining("goal_select.safetensors", 100, 3e-3);
+  po.tasks = {0, 1};
   po.goal_loss = 1;
   po.object_keypoints = 8;
   po.goal_select = true;
@@ -279,21 +281,56 @@ TEST(PolicyInputs, GoalSelectLearnsWhichObjectEachTaskNames) {
   model::TextEncoderOptions text;
   text.dim = policy.config().text_dim;
   auto tasks = train::store_task_embeddings(*store, text);  // (store tasks, E)
-  auto& frame = *policy.frame();
-  torch::NoGradGuard no_grad;
-  auto choice = frame.object_choice(tasks);  // (tasks, 10)
-  for (int64_t t = 0; t < 3; ++t) {
-    EXPECT_EQ(choice[t].argmax().item<int64_t>(), t) << "task " << t + 1 << " chooses " << choice[t];
-    EXPECT_GT(choice[t][t].item<float>(), 0.4f) << "task " << t + 1;
+  auto choice_of = [&](model::Policy& p, int64_t t) {
+    torch::NoGradGuard no_grad;
+    return p.frame()->object_choice(tasks.narrow(0, t, 1))[0];  // (10)
+  };
+  for (int64_t t = 0; t < 2; ++t) {
+    auto choice = choice_of(policy, t);
+    EXPECT_EQ(choice.argmax().item<int64_t>(), t) << "task " << t + 1 << " chooses " << choice;
+    EXPECT_GT(choice[t].item<float>(), 0.4f) << "task " << t + 1;
   }
-  // an adapter from images adapts the choice too
+  // the demos name the object each grasps: task t's target, at every frame before the grasp
+  const auto& cfg = policy.config();
+  train::ImageData data(*store, default_camera_keys(), cfg.proprio_keys, tasks, 1, 1, cfg.image_size, cfg.proprio_dim);
+  const int gripper = int(policy.action_spec().dims(model::ActionSpec::kBinary).back());
+  ASSERT_GT(data.use_grasp_goals("observation.state.ee_pos", gripper, {0, 1, 2, 3, 4, 5}, "observation.state.objects"),
+            0);
+  std::vector<formats::Window> w;
+  for (int64_t e = 0; e < store->num_episodes(); ++e) w.push_back({e, 0});
+  auto b = data.batch(w.data(), int64_t(w.size()));
+  for (int64_t k = 0; k < int64_t(w.size()); ++k)
+    EXPECT_EQ(b.goal_object[k].item<int64_t>(), store->episode_task(w[size_t(k)].episode)) << "episode " << k;
+
+  // a new task's adapter from images (the select slot among its targets) learns to pick the new target
   train::AdaptOptions ao;
+  ao.method = "lora";
+  ao.store = d.store;
+  ao.base = po.out;
+  ao.out = d.dir.path("goal_select_adapt");
+  ao.tasks = {2};
+  ao.pretrain_tasks = {0, 1};
+  ao.demos = 2;
   ao.scope = "all";
-  auto targets = train::adapter_lora_options(ao, frame).targets();
+  ao.goal_loss = 1;
+  ao.epochs = 20;
+  ao.save_every = 20;
+  ao.optim.lr = 3e-3;
+  ao.optim.batch = 16;
+  ao.run.threads = 1;
+  auto targets = train::adapter_lora_options(ao, *policy.frame()).targets();
   EXPECT_NE(std::find(targets.begin(), targets.end(), "select"), targets.end());
-  auto adapter = policy.new_adapter(train::adapter_lora_options(ao, frame), 3);
+  const double before = choice_of(policy, 2)[2].item<double>();
+  train::adapt(ao);
+  auto adapter = policy.load_adapter(RunLayout(ao.out).final_file(2));
   const auto& names = adapter.slot_names();
   EXPECT_NE(std::find(names.begin(), names.end(), "frame.select"), names.end());
+  auto adapted = policy.merged(adapter);
+  auto choice = choice_of(adapted, 2);
+  EXPECT_EQ(choice.argmax().item<int64_t>(), 2)
+      << "the new task chooses " << choice << " (the base gave its target " << before << ")";
+  EXPECT_GT(choice[2].item<double>(), std::max(0.4, before));
+
   // it needs both heads
   auto no_objects = po;
   no_objects.object_loss = 0;

@@ -206,6 +206,7 @@ TEST(Encoders, GoalSelectPicksAnObjectByTheTaskAndTheProprioTokenReadsIt) {
   auto frames = f->forward(images, proprio, task);
   ASSERT_EQ(frames.goal.sizes(), (std::vector<int64_t>{n, 3}));
   auto choice = f->object_choice(task);
+  EXPECT_TRUE(torch::allclose(frames.choice, choice));
   EXPECT_TRUE(torch::allclose(choice.sum(1), torch::ones({n})));
   EXPECT_GT(choice.select(1, 6).min().item<float>(), 0.99f);
   EXPECT_LT(choice.select(1, 6).max().item<float>(), 0.999f);  // never saturated

@@ -84,6 +84,14 @@ TEST(Data, GraspGoalsLabelTheFramesBeforeTheGraspWithItsPosition) {
   }
   EXPECT_NEAR(b.goal[7][0].item<float>(), (1 - 7.f / 3) / s, 1e-4);
   EXPECT_NEAR(b.goal[7][1].item<float>(), (12 - 32.f / 3) / s, 1e-4);
+  EXPECT_FALSE(b.goal_object.defined());  // no object states given
+  // with the object states each labelled frame names the object its episode grasps: the one in the scene nearest
+  // the grasp point (in episodes 0 and 2 the second object is parked, so the first), -1 elsewhere
+  EXPECT_EQ(data.use_grasp_goals("observation.state.ee_pos", 6, {0, 1, 2}, "observation.state.objects"), 6);
+  b = data.batch(w.data(), int64_t(w.size()));
+  ASSERT_EQ(b.goal_object.sizes(), (std::vector<int64_t>{9}));
+  for (int64_t k = 0; k < 9; ++k) EXPECT_EQ(b.goal_object[k].item<int64_t>(), valid[k] ? 0 : -1) << k;
+  EXPECT_THROW(data.use_grasp_goals("observation.state.ee_pos", 6, {0, 1, 2}, "observation.state.ee_pos"), Error);
   // bad inputs are named
   EXPECT_THROW(data.use_grasp_goals("observation.state.gripper", 6, {0, 1}), Error);  // 2 values per step
   EXPECT_THROW(data.use_grasp_goals("observation.state.ee_pos", 9, {0, 1}), Error);   // no such dimension
