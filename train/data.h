@@ -169,7 +169,7 @@ torch::Tensor grasp_point_loss(model::Policy& policy, const ImageBatch& batch, c
 struct AuxiliaryLosses {
   double goal_weight = 0;    // grasp_point_loss
   double object_weight = 0;  // object_position_loss
-  double goal_mse = 0;       // (output) 0 when off or unlabelled
+  double goal_mse = 0;       // (output) 0 when off or unlabelled; with goal_select it includes the choice's NLL
   double object_mse = 0;     // (output)
 };
 
