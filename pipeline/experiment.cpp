@@ -63,6 +63,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"object_keypoints", object_keypoints},
           {"object_cameras", object_cameras},
           {"goal_select", goal_select},
+          {"resnet_film", resnet_film},
           {"resnet_stride", resnet_stride},
           {"resnet_width", resnet_width},
           {"pretrain_demos", pretrain_demos},
@@ -155,6 +156,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.object_keypoints = merged["object_keypoints"];
     c.object_cameras = merged["object_cameras"];
     c.goal_select = merged["goal_select"];
+    c.resnet_film = merged["resnet_film"];
     c.resnet_stride = merged["resnet_stride"];
     c.resnet_width = merged["resnet_width"];
     c.pretrain_demos = merged["pretrain_demos"];
@@ -553,6 +555,7 @@ train::PretrainOptions pretrain_options(const Experiment& x, const std::string& 
   po.object_loss = c.object_loss;
   po.text_film = c.text_film;
   // A0 has no ResNet: its stage stays the same
+  po.resnet_film = enc == "A1" ? c.resnet_film : true;
   po.resnet_stride = enc == "A1" ? c.resnet_stride : 4;
   po.resnet_width = enc == "A1" ? c.resnet_width : 0;
   po.object_keypoints = enc == "A1" && c.object_loss > 0 ? c.object_keypoints : 0;

@@ -161,6 +161,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"goal_loss", {1.0, {"pretrain-"}}},
       {"object_loss", {1.0, {"pretrain-"}}},
       {"text_film", {true, {"pretrain-"}}},
+      {"resnet_film", {false, {}}},   // A1's FiLM: this config pretrains A0 only
       {"resnet_stride", {2, {}}},     // A1's stem: this config pretrains A0 only
       {"resnet_width", {32, {}}},     // A1's too
       {"object_keypoints", {8, {}}},  // A1's, and only with an object loss
@@ -239,6 +240,10 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
   auto finer = both;
   finer.resnet_stride = 2;
   expect_a1_pretraining_only(both, finer);
+  // and A1's FiLM
+  auto agnostic = both;
+  agnostic.resnet_film = false;
+  expect_a1_pretraining_only(both, agnostic);
   // so does A1's width; the object head's own keypoints only where an object loss trains them
   auto wider = both;
   wider.resnet_width = 32;
