@@ -153,6 +153,8 @@ void PolicyConfig::validate() const {
              "A0's image token holds every camera: object_cameras must be 0");
   OMLA_CHECK(!goal_select || (goal_head && object_head > 0), "goal_select",
              "goal_select picks the grasp point among the object head's objects: it needs goal_head and object_head");
+  OMLA_CHECK(task_token || goal_select || (encoder == Encoder::A0 ? text_film : resnet_film), "task_token",
+             "without its task token the policy reads the task through FiLM or goal_select only: enable one");
   OMLA_CHECK(min_std > 0, "min_std", "min_std must be positive, got " << min_std);
   OMLA_CHECK(embed % 2 == 0, "embed", "embed must be even (sinusoidal position encoding), got " << embed);
   if (encoder == Encoder::A0) {
@@ -195,7 +197,7 @@ int PolicyConfig::head_dim() const { return chunk * action_dim; }
   X(image_size) X(cameras) X(proprio_dim) X(action_dim) X(text_dim) X(embed) X(history) X(temporal_layers)   \
   X(temporal_heads) X(temporal_head_dim) X(temporal_mlp) X(dropout) X(proprio_hidden) X(patch_stem_channels) \
   X(patch_size) X(spatial_embed) X(spatial_layers) X(spatial_heads) X(spatial_head_dim) X(spatial_mlp)       \
-  X(text_film) X(goal_head) X(object_head) X(object_keypoints) X(object_cameras) X(goal_select) X(resnet_film) X(resnet_width) X(resnet_stride) X(gmm_modes) X(head_hidden)      \
+  X(text_film) X(goal_head) X(object_head) X(object_keypoints) X(object_cameras) X(goal_select) X(task_token) X(resnet_film) X(resnet_width) X(resnet_stride) X(gmm_modes) X(head_hidden)      \
   X(head_layers) X(min_std) X(chunk) X(chunk_decay)
 // clang-format on
 

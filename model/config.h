@@ -58,6 +58,9 @@ struct PolicyConfig {
   // adaptable slot), and fed to the proprio token: a new task's adapters then only pick which object (goal_head and
   // object_head needed)
   bool goal_select = false;
+  // the sequence part reads the task as a token; false: that token is a learned constant and the task enters through
+  // the per-frame part only (FiLM, goal_select's choice), so a new instruction meets no weights it never trained
+  bool task_token = true;
   bool resnet_film = true;  // A1: FiLM of the ResNet blocks by the task; false: task-agnostic visual features (the
                             // task enters the sequence part only, where adapters can re-select for a new task)
   // A1: ResNet-18 stem + layer1 (width) + layer2 (2*width), FiLM, spatial softmax (width keypoints)

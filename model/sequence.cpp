@@ -112,6 +112,8 @@ torch::Tensor SequencePolicyImpl::readout(const torch::Tensor& tokens_in, const 
   if (task.dim() == 1) task = task.unsqueeze(0).expand({b, config.text_dim});
 
   const int64_t s = config.step_tokens();
+  // without the task token its projection reads zeros: the token is the projection's bias, the same for every task
+  if (!config.task_token) task = torch::zeros_like(task);
   auto task_tok = lora_linear(task, task_proj, -1, nullptr).view({b, 1, 1, d}).expand({b, c, 1, d});
   auto act = act_token.view({1, 1, 1, d}).expand({b, c, 1, d});
   auto x = torch::cat({act, task_tok, tokens}, 2);  // (B, C, S, D)

@@ -63,6 +63,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"object_keypoints", object_keypoints},
           {"object_cameras", object_cameras},
           {"goal_select", goal_select},
+          {"task_token", task_token},
           {"resnet_film", resnet_film},
           {"resnet_stride", resnet_stride},
           {"resnet_width", resnet_width},
@@ -156,6 +157,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.object_keypoints = merged["object_keypoints"];
     c.object_cameras = merged["object_cameras"];
     c.goal_select = merged["goal_select"];
+    c.task_token = merged["task_token"];
     c.resnet_film = merged["resnet_film"];
     c.resnet_stride = merged["resnet_stride"];
     c.resnet_width = merged["resnet_width"];
@@ -201,11 +203,19 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     if (c.image_size > 0) policy.image_size = c.image_size;
     policy.resnet_stride = c.resnet_stride;
     if (c.resnet_width > 0) policy.resnet_width = c.resnet_width;
+    policy.text_film = c.text_film;
+    policy.resnet_film = c.resnet_film;
+    policy.task_token = c.task_token;
     // the object head's settings, as pretraining will set them (its object count comes with the store)
     if (policy.encoder == model::Encoder::A1 && c.object_loss > 0) {
       policy.object_head = 1;
       policy.object_keypoints = c.object_keypoints;
       policy.object_cameras = c.object_cameras;
+    }
+    if (c.goal_select && c.goal_loss > 0 && c.object_loss > 0) {
+      policy.goal_head = true;
+      policy.object_head = 1;
+      policy.goal_select = true;
     }
     policy.validate();
   }
@@ -556,6 +566,7 @@ train::PretrainOptions pretrain_options(const Experiment& x, const std::string& 
   po.text_film = c.text_film;
   // A0 has no ResNet: its stage stays the same
   po.resnet_film = enc == "A1" ? c.resnet_film : true;
+  po.task_token = c.task_token;
   po.resnet_stride = enc == "A1" ? c.resnet_stride : 4;
   po.resnet_width = enc == "A1" ? c.resnet_width : 0;
   po.object_keypoints = enc == "A1" && c.object_loss > 0 ? c.object_keypoints : 0;

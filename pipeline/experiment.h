@@ -37,6 +37,7 @@ struct ExperimentConfig {
   int object_cameras = 0;    // A1: the object head reads the first this many cameras (0: all; PolicyConfig)
   bool goal_select = false;  // the grasp point picked among the object head's objects, read by the proprio token
                              // (PolicyConfig::goal_select; only where goal_loss and object_loss train both heads)
+  bool task_token = true;    // the sequence part reads the task as a token (PolicyConfig::task_token)
   bool resnet_film = true;   // A1: FiLM of the ResNet blocks by the task; false: task-agnostic visual features
   int resnet_stride = 4;     // A1: the stem's downsampling, 1, 2, 4 or 8 (PolicyConfig)
   int resnet_width = 0;      // A1: layer 1's channels (0 = the preset's: 16 small, 64 paper)

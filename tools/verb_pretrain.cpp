@@ -29,6 +29,9 @@ OMLA_VERB(pretrain, 60) {
   omla::cli::add_bool_flag(
       cmd, "resnet-film", o->resnet_film,
       "A1: FiLM of the ResNet blocks by the task (--no-resnet-film: task-agnostic visual features)");
+  omla::cli::add_bool_flag(cmd, "task-token", o->task_token,
+                           "the sequence part reads the task as a token (--no-task-token: a constant token; the task "
+                           "enters through FiLM or --goal-select only)");
   cmd->add_option("--resnet-stride", o->resnet_stride,
                   "A1: the stem's downsampling: 4 = conv stride 2 + max-pool (ResNet's), 2 = no pool, 1 = stride 1, "
                   "8 = conv stride 4 + max-pool (for twice the image size at 4's cost)")

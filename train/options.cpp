@@ -27,6 +27,7 @@ nlohmann::json PretrainOptions::to_json() const {
           {"encoder", encoder},
           {"text_film", text_film},
           {"resnet_film", resnet_film},
+          {"task_token", task_token},
           {"resnet_stride", resnet_stride},
           {"resnet_width", resnet_width},
           {"history", history},

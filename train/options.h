@@ -53,6 +53,7 @@ struct PretrainOptions {
   std::string encoder = "A0";    // A0 (ViLT) or A1 (ResNet)
   bool text_film = false;        // A0: FiLM of the patch tokens by the task (PolicyConfig::text_film)
   bool resnet_film = true;       // A1: FiLM of the ResNet blocks by the task (PolicyConfig::resnet_film)
+  bool task_token = true;        // the sequence part reads the task as a token (PolicyConfig::task_token)
   int resnet_stride = 4;         // A1: the stem's downsampling, 1, 2, 4 or 8 (PolicyConfig::resnet_stride)
   int resnet_width = 0;          // A1: layer 1's channels (PolicyConfig::resnet_width; 0 = the preset's)
   int history = 0;               // steps the policy sees (PolicyConfig::history; 0 = the preset's 10)

@@ -104,6 +104,7 @@ PretrainReport pretrain(const PretrainOptions& o, const PretrainHooks& hooks) {
     auto c = model::PolicyConfig::make(o.preset, model::parse_encoder(o.encoder));
     c.text_film = o.text_film;
     c.resnet_film = o.resnet_film;
+    c.task_token = o.task_token;
     c.resnet_stride = o.resnet_stride;
     if (o.resnet_width > 0) c.resnet_width = o.resnet_width;
     if (o.history > 0) c.history = o.history;

@@ -64,6 +64,14 @@ TEST(Config, JsonRoundTripAndValidation) {
   old = objects.to_json();
   old["object_cameras"] = 3;
   expect_error([&] { PolicyConfig::from_json(old); }, "object_cameras", "0 (all) to cameras = 2");
+  // the sequence part's task token: a checkpoint from before the choice reads it; without it, A1 needs its FiLM
+  old = c.to_json();
+  old.erase("task_token");
+  EXPECT_TRUE(PolicyConfig::from_json(old).task_token);
+  old["task_token"] = false;
+  EXPECT_FALSE(PolicyConfig::from_json(old).task_token);
+  old["resnet_film"] = false;
+  expect_error([&] { PolicyConfig::from_json(old); }, "task_token", "FiLM or goal_select");
   auto l = LoraOptions::from_json(LoraOptions().rank(8).alpha(16).targets({"q", "k"}).to_json());
   EXPECT_EQ(l.rank(), 8);
   EXPECT_EQ(l.targets().size(), 2u);

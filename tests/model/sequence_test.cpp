@@ -64,6 +64,32 @@ TEST_F(Sequence, AStepsReadoutSeesNoLaterStepAndNoPaddedEarlierOne) {
   expect_error([&] { seq->readout(tokens.narrow(2, 0, 1), task); }, "tokens", "tokens must be (B, C,");
 }
 
+TEST_F(Sequence, WithoutItsTaskTokenNoTaskReachesTheReadout) {
+  torch::NoGradGuard no_grad;
+  auto blind = c;
+  blind.task_token = false;
+  blind.goal_head = true;  // the task must enter somewhere: goal_select's choice
+  blind.object_head = 2;
+  blind.goal_select = true;
+  SequencePolicy without(blind);
+  without->eval();
+  auto tokens = torch::randn({2, c.history, c.frame_tokens(), c.embed}, g);
+  auto task = torch::randn({2, c.text_dim}, g);
+  auto base = without->readout(tokens, task);
+  // any task, one seen in pretraining or a new one, gives the same readout: the token is the projection's bias
+  EXPECT_TRUE(torch::allclose(without->readout(tokens, task + 3 * torch::randn({2, c.text_dim}, g)), base));
+  EXPECT_TRUE(torch::allclose(without->readout(tokens, torch::zeros({c.text_dim})), base));
+  // the bias is still learned: it is part of the token
+  without->task_proj->bias.add_(torch::randn({c.embed}, g));  // not a constant: LayerNorm removes those
+  EXPECT_FALSE(torch::allclose(without->readout(tokens, task), base));
+  // the token goes only where the task has another way in
+  auto none = blind;
+  none.goal_select = false;
+  expect_error([&] { none.validate(); }, "task_token", "without its task token");
+  none.text_film = true;
+  none.validate();
+}
+
 TEST_F(Sequence, TheLossIsTheMeanNegativeLogLikelihoodOfTheRealSteps) {
   torch::NoGradGuard no_grad;
   auto tokens = torch::randn({2, c.history, c.frame_tokens(), c.embed}, g);

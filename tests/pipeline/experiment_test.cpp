@@ -138,6 +138,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
   c.out = "/tmp/omla_experiment_keys";
   c.methods = {"er", "omla"};
   c.curve_every = 100;  // the base's learning curve is a result of pretraining
+  c.text_film = true;   // so that the policy reads the task without its task token too
   const auto plan = experiment_stage_keys(c);
   const auto before = keys_by_stage(c);
   // every setting (a new one fails here until it is listed): a changed value, and the stages it changes
@@ -160,7 +161,8 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"proprio", {{"observation.state.joint", "observation.state.ee_pos"}, {"pretrain-"}}},
       {"goal_loss", {1.0, {"pretrain-"}}},
       {"object_loss", {1.0, {"pretrain-"}}},
-      {"text_film", {true, {"pretrain-"}}},
+      {"text_film", {false, {"pretrain-"}}},
+      {"task_token", {false, {"pretrain-"}}},
       {"resnet_film", {false, {}}},   // A1's FiLM: this config pretrains A0 only
       {"resnet_stride", {2, {}}},     // A1's stem: this config pretrains A0 only
       {"resnet_width", {32, {}}},     // A1's too
