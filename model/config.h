@@ -62,7 +62,7 @@ struct PolicyConfig {
   // the per-frame part only (FiLM, goal_select's choice), so a new instruction meets no weights it never trained
   bool task_token = true;
   bool resnet_film = true;  // A1: FiLM of the ResNet blocks by the task; false: task-agnostic visual features (the
-                            // task enters the sequence part only, where adapters can re-select for a new task)
+                            // task enters through the task token or goal_select's choice, where adapters re-select)
   // A1: ResNet-18 stem + layer1 (width) + layer2 (2*width), FiLM, spatial softmax (width keypoints)
   int resnet_width = 64;
   // A1: the stem's downsampling before layer1: 4 = ResNet's 7x7 stride-2 conv and 3x3 max-pool, 2 = the conv without

@@ -564,9 +564,9 @@ train::PretrainOptions pretrain_options(const Experiment& x, const std::string& 
   po.goal_loss = c.goal_loss;
   po.object_loss = c.object_loss;
   po.text_film = c.text_film;
+  po.task_token = c.task_token;
   // A0 has no ResNet: its stage stays the same
   po.resnet_film = enc == "A1" ? c.resnet_film : true;
-  po.task_token = c.task_token;
   po.resnet_stride = enc == "A1" ? c.resnet_stride : 4;
   po.resnet_width = enc == "A1" ? c.resnet_width : 0;
   po.object_keypoints = enc == "A1" && c.object_loss > 0 ? c.object_keypoints : 0;
