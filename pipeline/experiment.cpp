@@ -11,6 +11,7 @@
 #include <mutex>
 #include <set>
 #include <sstream>
+#include <utility>
 
 #include "core/check.h"
 #include "core/file_io.h"
@@ -119,6 +120,9 @@ void check_setting_type(const std::string& key, const nlohmann::json& given, con
       check_setting_type(key + "[" + std::to_string(i) + "]", given[i], like[0]);
 }
 
+// goal_select needs both heads it chooses between: without a goal or object loss the setting has no effect
+bool goal_select_applies(const ExperimentConfig& c) { return c.goal_select && c.goal_loss > 0 && c.object_loss > 0; }
+
 }  // namespace
 
 ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
@@ -212,7 +216,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
       policy.object_keypoints = c.object_keypoints;
       policy.object_cameras = c.object_cameras;
     }
-    if (c.goal_select && c.goal_loss > 0 && c.object_loss > 0) {
+    if (goal_select_applies(c)) {
       policy.goal_head = true;
       policy.object_head = 1;
       policy.goal_select = true;
@@ -255,7 +259,7 @@ nlohmann::json ExperimentConfig::setting_from_text(const std::string& text) {
   return {{text.substr(0, eq), v.is_discarded() ? nlohmann::json(value) : v}};
 }
 
-ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
+ExperimentConfig ExperimentConfig::builtin(const std::string& name, const nlohmann::json& changes) {
   // each built-in is the defaults plus these settings, read like a user's file
   static const std::map<std::string, const char*> builtins = {
       // small and fast: about 10 minutes on 2 cores. A1 (ResNet + FiLM + spatial softmax: keypoints localise the
@@ -292,10 +296,25 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
       {"paper",
        R"({"encoders": ["A0", "A1"], "demo_counts": [20, 10, 5], "pretrain_demos": 50, "pretrain_steps": 20000})"},
   };
+  // a built-in's recipe for one suite, over its settings above. The standard's on tabletop-object: the task only
+  // picks the object (goal_select), the visual features, the object head and the sequence part see no task
+  // (FiLM and the task token off), 400 demos a pretraining task (docs/train.md, sessions 23-24: FWT 0.21-0.24
+  // -> 0.42-0.43). Not on tabletop-spatial, whose target is one of two identical objects told apart by
+  // relations a task-agnostic object head cannot see
+  static const std::map<std::pair<std::string, std::string>, const char*> suite_recipes = {
+      {{"standard", "tabletop-object"},
+       R"({"object_loss": 5, "object_keypoints": 16, "pretrain_ema": 0.999, "goal_select": true,
+           "resnet_film": false, "task_token": false, "pretrain_demos": 400})"},
+  };
   auto it = builtins.find(name);
   OMLA_CHECK(it != builtins.end(), name,
              "unknown built-in experiment (quickstart, standard or paper), and no such config file");
+  OMLA_CHECK(changes.is_object(), "config", "settings to change are an object of settings");
   auto j = nlohmann::json::parse(it->second);
+  // the suite the run will have: the changes' (a wrong type is named by from_json below), else the default
+  std::string suite = ExperimentConfig().suite;
+  if (changes.contains("suite") && changes["suite"].is_string()) suite = changes["suite"].get<std::string>();
+  if (auto r = suite_recipes.find({name, suite}); r != suite_recipes.end()) j.update(nlohmann::json::parse(r->second));
   if (name == "paper") {  // one definition with `omla adapt --paper`
     const train::PaperValues paper;
     j["epochs"] = paper.epochs;
@@ -305,7 +324,8 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name) {
   }
   j["name"] = name;
   j["out"] = "out/" + name;
-  return from_json(j);
+  auto c = from_json(j);
+  return changes.empty() ? c : c.with(changes);
 }
 
 namespace {
@@ -571,7 +591,7 @@ train::PretrainOptions pretrain_options(const Experiment& x, const std::string& 
   po.resnet_width = enc == "A1" ? c.resnet_width : 0;
   po.object_keypoints = enc == "A1" && c.object_loss > 0 ? c.object_keypoints : 0;
   po.object_cameras = enc == "A1" && c.object_loss > 0 ? c.object_cameras : 0;
-  po.goal_select = c.goal_select && c.goal_loss > 0 && c.object_loss > 0;
+  po.goal_select = goal_select_applies(c);
   po.tasks = x.pretrain_tasks;
   po.demos = c.pretrain_demos;
   po.steps = c.pretrain_steps;

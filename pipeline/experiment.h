@@ -82,8 +82,9 @@ struct ExperimentConfig {
   // as a string (suite=tabletop-spatial).
   static nlohmann::json setting_from_text(const std::string& key_equals_value);
   // Built-in configurations: "quickstart" (small, minutes), "standard" (small, about an hour on 2 cores)
-  // and "paper" (the paper's protocol on our suite).
-  static ExperimentConfig builtin(const std::string& name);
+  // and "paper" (the paper's protocol on our suite), with `changes`' keys replaced (`--set`). A built-in may
+  // carry a recipe for one suite: it applies where the changes leave the suite as that one.
+  static ExperimentConfig builtin(const std::string& name, const nlohmann::json& changes = nlohmann::json::object());
 };
 
 struct ExperimentReport {

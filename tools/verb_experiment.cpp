@@ -65,17 +65,18 @@ OMLA_VERB(experiment, 80) {
   cmd->add_flag("--print-config", a->print_config, "print the resolved settings as JSON and exit");
   cmd->callback([a] {
     omla::pipeline::ExperimentConfig c;
+    nlohmann::json changes = nlohmann::json::object();
+    for (auto& kv : a->set) changes.update(omla::pipeline::ExperimentConfig::setting_from_text(kv));
     // a built-in name wins over a folder of that name (`omla experiment standard` beside out folder standard/)
     std::error_code ec;
     if (std::filesystem::is_regular_file(a->config, ec)) {
       c = omla::pipeline::ExperimentConfig::from_json(read_config_file(a->config));
       if (c.out == omla::pipeline::ExperimentConfig().out) c.out = "out/" + c.name;
+      if (!changes.empty()) c = c.with(changes);
     } else {
-      c = omla::pipeline::ExperimentConfig::builtin(a->config);
+      // the built-in's recipe for the suite the changes name
+      c = omla::pipeline::ExperimentConfig::builtin(a->config, changes);
     }
-    nlohmann::json changes = nlohmann::json::object();
-    for (auto& kv : a->set) changes.update(omla::pipeline::ExperimentConfig::setting_from_text(kv));
-    if (!changes.empty()) c = c.with(changes);
     if (!a->out.empty()) c.out = a->out;
     if (a->print_config) {
       std::cout << c.to_json().dump(2) << "\n";

@@ -58,6 +58,50 @@ TEST(Experiment, ConfigsParseWithDefaultsAndRejectMistakes) {
   EXPECT_EQ(ExperimentConfig::from_json(nlohmann::json::parse(R"({"image_size": 96})")).image_size, 96);
 }
 
+// the standard's tabletop-object recipe applies to that suite only: on tabletop-spatial the standard is the
+// settings it had before, and a user's change wins over the recipe
+TEST(Experiment, TheStandardCarriesItsObjectRecipeOnItsSuiteOnly) {
+  const ExperimentConfig defaults;
+  auto object = ExperimentConfig::builtin("standard");
+  EXPECT_EQ(object.suite, "tabletop-object");
+  EXPECT_TRUE(object.goal_select);
+  EXPECT_FALSE(object.resnet_film);
+  EXPECT_FALSE(object.task_token);
+  EXPECT_EQ(object.pretrain_demos, 400);
+  EXPECT_DOUBLE_EQ(object.object_loss, 5);
+  EXPECT_EQ(object.object_keypoints, 16);
+  EXPECT_DOUBLE_EQ(object.pretrain_ema, 0.999);
+  auto spatial = ExperimentConfig::builtin("standard", {{"suite", "tabletop-spatial"}});
+  EXPECT_EQ(spatial.suite, "tabletop-spatial");
+  EXPECT_EQ(spatial.goal_select, defaults.goal_select);
+  EXPECT_EQ(spatial.resnet_film, defaults.resnet_film);
+  EXPECT_EQ(spatial.task_token, defaults.task_token);
+  EXPECT_EQ(spatial.pretrain_demos, 200);
+  EXPECT_DOUBLE_EQ(spatial.object_loss, defaults.object_loss);
+  EXPECT_EQ(spatial.object_keypoints, defaults.object_keypoints);
+  EXPECT_DOUBLE_EQ(spatial.pretrain_ema, defaults.pretrain_ema);
+  // every other setting is the same in both
+  const std::set<std::string> recipe = {"suite",       "goal_select",  "resnet_film",      "task_token",
+                                        "object_loss", "pretrain_ema", "object_keypoints", "pretrain_demos"};
+  auto o = object.to_json(), s = spatial.to_json();
+  for (auto it = o.begin(); it != o.end(); ++it)
+    if (!recipe.count(it.key())) EXPECT_EQ(it.value(), s[it.key()]) << it.key();
+  auto changed = ExperimentConfig::builtin("standard", {{"pretrain_demos", 200}, {"task_token", true}});
+  EXPECT_EQ(changed.pretrain_demos, 200);
+  EXPECT_TRUE(changed.task_token);
+  EXPECT_TRUE(changed.goal_select);
+  // without goal_select nothing would read the task: the change is refused, not run
+  test::expect_error(
+      [] {
+        ExperimentConfig::builtin("standard", {{"goal_select", false}});
+      },
+      "task_token", "reads the task through FiLM or goal_select only");
+  // the other built-ins carry no recipe
+  EXPECT_EQ(ExperimentConfig::builtin("quickstart").to_json(),
+            ExperimentConfig::builtin("quickstart", {{"suite", "tabletop-object"}}).to_json());
+  test::expect_error([] { ExperimentConfig::builtin("standard", {{"suite", 3}}); }, "suite", "expected a string");
+}
+
 // a value of the wrong type names its setting (and the list element) and says what it takes
 TEST(Experiment, SettingsChangeFromTheCommandLineAndAreCheckedLikeAFile) {
   auto q = ExperimentConfig::builtin("quickstart");
