@@ -259,6 +259,21 @@ nlohmann::json ExperimentConfig::setting_from_text(const std::string& text) {
   return {{text.substr(0, eq), v.is_discarded() ? nlohmann::json(value) : v}};
 }
 
+nlohmann::json ExperimentConfig::builtin_recipe(const std::string& name, const std::string& suite) {
+  // a built-in's recipe for one suite, over its settings (builtin, below). The standard's on tabletop-object: the task
+  // only picks the object (goal_select), the visual features, the object head and the sequence part see no task (FiLM
+  // and the task token off), 400 demos a pretraining task (docs/train.md, sessions 23-24: FWT 0.21-0.24
+  // -> 0.42-0.43). Not on tabletop-spatial, whose target is one of two identical objects told apart by
+  // relations a task-agnostic object head cannot see
+  static const std::map<std::pair<std::string, std::string>, const char*> suite_recipes = {
+      {{"standard", "tabletop-object"},
+       R"({"object_loss": 5, "object_keypoints": 16, "pretrain_ema": 0.999, "goal_select": true,
+           "resnet_film": false, "task_token": false, "pretrain_demos": 400})"},
+  };
+  auto r = suite_recipes.find({name, suite});
+  return r == suite_recipes.end() ? nlohmann::json::object() : nlohmann::json::parse(r->second);
+}
+
 ExperimentConfig ExperimentConfig::builtin(const std::string& name, const nlohmann::json& changes) {
   // each built-in is the defaults plus these settings, read like a user's file
   static const std::map<std::string, const char*> builtins = {
@@ -296,16 +311,6 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name, const nlohma
       {"paper",
        R"({"encoders": ["A0", "A1"], "demo_counts": [20, 10, 5], "pretrain_demos": 50, "pretrain_steps": 20000})"},
   };
-  // a built-in's recipe for one suite, over its settings above. The standard's on tabletop-object: the task only
-  // picks the object (goal_select), the visual features, the object head and the sequence part see no task
-  // (FiLM and the task token off), 400 demos a pretraining task (docs/train.md, sessions 23-24: FWT 0.21-0.24
-  // -> 0.42-0.43). Not on tabletop-spatial, whose target is one of two identical objects told apart by
-  // relations a task-agnostic object head cannot see
-  static const std::map<std::pair<std::string, std::string>, const char*> suite_recipes = {
-      {{"standard", "tabletop-object"},
-       R"({"object_loss": 5, "object_keypoints": 16, "pretrain_ema": 0.999, "goal_select": true,
-           "resnet_film": false, "task_token": false, "pretrain_demos": 400})"},
-  };
   auto it = builtins.find(name);
   OMLA_CHECK(it != builtins.end(), name,
              "unknown built-in experiment (quickstart, standard or paper), and no such config file");
@@ -314,7 +319,7 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name, const nlohma
   // the suite the run will have: the changes' (a wrong type is named by from_json below), else the default
   std::string suite = ExperimentConfig().suite;
   if (changes.contains("suite") && changes["suite"].is_string()) suite = changes["suite"].get<std::string>();
-  if (auto r = suite_recipes.find({name, suite}); r != suite_recipes.end()) j.update(nlohmann::json::parse(r->second));
+  j.update(builtin_recipe(name, suite));
   if (name == "paper") {  // one definition with `omla adapt --paper`
     const train::PaperValues paper;
     j["epochs"] = paper.epochs;

@@ -85,6 +85,8 @@ struct ExperimentConfig {
   // and "paper" (the paper's protocol on our suite), with `changes`' keys replaced (`--set`). A built-in may
   // carry a recipe for one suite: it applies where the changes leave the suite as that one.
   static ExperimentConfig builtin(const std::string& name, const nlohmann::json& changes = nlohmann::json::object());
+  // The settings built-in `name` sets for `suite` over its own (an empty object where it carries no recipe for it).
+  static nlohmann::json builtin_recipe(const std::string& name, const std::string& suite);
 };
 
 struct ExperimentReport {

@@ -82,7 +82,16 @@ OMLA_VERB(experiment, 80) {
       std::cout << c.to_json().dump(2) << "\n";
       return;
     }
-    if (!omla::cli::quiet()) std::cerr << "# omla experiment: resolved settings\n" << c.to_json().dump(2) << "\n";
+    if (!omla::cli::quiet()) {
+      // which of the settings below a built-in's recipe for this suite set, where the user did not
+      if (!std::filesystem::is_regular_file(a->config, ec)) {
+        auto recipe = omla::pipeline::ExperimentConfig::builtin_recipe(a->config, c.suite);
+        if (!recipe.empty())
+          std::cerr << "# omla experiment: " << a->config << "'s recipe for " << c.suite
+                    << " (a --set change wins): " << recipe.dump() << "\n";
+      }
+      std::cerr << "# omla experiment: resolved settings\n" << c.to_json().dump(2) << "\n";
+    }
     auto r = omla::pipeline::run_experiment(c);
     std::cout << "\n" << r.table << "\n" << r.verdict << "\n\nstage times:";
     for (auto& [stage, s] : r.stage_seconds) std::cout << "  " << stage << " " << int(s + 0.5) << "s";

@@ -96,6 +96,12 @@ TEST(Experiment, TheStandardCarriesItsObjectRecipeOnItsSuiteOnly) {
         ExperimentConfig::builtin("standard", {{"goal_select", false}});
       },
       "task_token", "reads the task through FiLM or goal_select only");
+  // the recipe is what builtin_recipe says, and nothing on another suite or built-in
+  const auto object_recipe = ExperimentConfig::builtin_recipe("standard", "tabletop-object");
+  EXPECT_EQ(object_recipe.size(), recipe.size() - 1);  // every recipe key but the suite
+  for (auto it = object_recipe.begin(); it != object_recipe.end(); ++it) EXPECT_EQ(o[it.key()], it.value()) << it.key();
+  EXPECT_TRUE(ExperimentConfig::builtin_recipe("standard", "tabletop-spatial").empty());
+  EXPECT_TRUE(ExperimentConfig::builtin_recipe("quickstart", "tabletop-object").empty());
   // the other built-ins carry no recipe
   EXPECT_EQ(ExperimentConfig::builtin("quickstart").to_json(),
             ExperimentConfig::builtin("quickstart", {{"suite", "tabletop-object"}}).to_json());

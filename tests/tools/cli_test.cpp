@@ -56,6 +56,13 @@ std::string write(const formats::testing::ScratchDir& dir, const std::string& na
   return p;
 }
 
+// the omla binary with `args`: its stdout and stderr together, its exit status in *rc
+std::string run_omla(const formats::testing::ScratchDir& dir, const std::string& args, int* rc) {
+  const std::string omla = "'" + std::string(OMLA_BINARY_DIR) + "/omla' ";
+  *rc = std::system((omla + args + " > '" + dir.path("log.txt") + "' 2>&1").c_str());
+  return read_text_file(dir.path("log.txt"));
+}
+
 }  // namespace
 
 TEST(Cli, ConfigSettingsBecomeFlagsAndTheCommandLineWins) {
@@ -482,11 +489,7 @@ TEST(Cli, SimRecordWithBagsSavesTheSettingsItRan) {
 // the command line's own errors read as every other error: "omla: error: <what> (<verb>)", exit code non-zero
 TEST(Cli, ParseErrorsNameTheirVerbAsEveryError) {
   formats::testing::ScratchDir dir("cli_parse_errors");
-  const std::string omla = "'" + std::string(OMLA_BINARY_DIR) + "/omla' ";
-  auto run = [&](const std::string& args, int* rc) {
-    *rc = std::system((omla + args + " > '" + dir.path("log.txt") + "' 2>&1").c_str());
-    return read_text_file(dir.path("log.txt"));
-  };
+  auto run = [&](const std::string& args, int* rc) { return run_omla(dir, args, rc); };
   int rc = 0;
   EXPECT_EQ(run("pretrain --store " + dir.path("s.zarr"), &rc),
             "omla: error: --out is required (omla pretrain)\nRun 'omla pretrain --help' for its flags.\n");
@@ -508,6 +511,32 @@ TEST(Cli, ParseErrorsNameTheirVerbAsEveryError) {
   log = run("pretrain --help", &rc);
   EXPECT_EQ(rc, 0);
   EXPECT_EQ(log.find("omla: error"), std::string::npos) << log;
+}
+
+// `omla experiment standard` resolves its tabletop-object recipe from the suite that --set names
+TEST(Cli, TheStandardsRecipeFollowsTheSuiteTheCommandLineNames) {
+  formats::testing::ScratchDir dir("cli_standard_recipe");
+  auto run = [&](const std::string& args, int* rc) { return run_omla(dir, args, rc); };
+  int rc = 0;
+  auto object = nlohmann::json::parse(run("experiment standard --print-config", &rc));
+  EXPECT_EQ(rc, 0);
+  EXPECT_EQ(object["goal_select"], true);
+  EXPECT_EQ(object["task_token"], false);
+  EXPECT_EQ(object["pretrain_demos"], 400);
+  auto spatial = nlohmann::json::parse(run("experiment standard --set suite=tabletop-spatial --print-config", &rc));
+  EXPECT_EQ(rc, 0);
+  EXPECT_EQ(spatial["goal_select"], false);
+  EXPECT_EQ(spatial["task_token"], true);
+  EXPECT_EQ(spatial["pretrain_demos"], 200);
+  // a user's change wins over the recipe; one that leaves nothing to read the task is refused
+  auto changed = nlohmann::json::parse(run("experiment standard --set pretrain_demos=50 --print-config", &rc));
+  EXPECT_EQ(changed["pretrain_demos"], 50);
+  EXPECT_EQ(changed["goal_select"], true);
+  const std::string log = run("experiment standard --set goal_select=false --print-config", &rc);
+  EXPECT_NE(rc, 0);
+  EXPECT_EQ(log,
+            "omla: error: without its task token the policy reads the task through FiLM or goal_select only: "
+            "enable one (task_token)\n");
 }
 
 }  // namespace omla::cli
