@@ -69,7 +69,8 @@ OMLA_VERB(experiment, 80) {
     for (auto& kv : a->set) changes.update(omla::pipeline::ExperimentConfig::setting_from_text(kv));
     // a built-in name wins over a folder of that name (`omla experiment standard` beside out folder standard/)
     std::error_code ec;
-    if (std::filesystem::is_regular_file(a->config, ec)) {
+    const bool from_file = std::filesystem::is_regular_file(a->config, ec);
+    if (from_file) {
       c = omla::pipeline::ExperimentConfig::from_json(read_config_file(a->config));
       if (c.out == omla::pipeline::ExperimentConfig().out) c.out = "out/" + c.name;
       if (!changes.empty()) c = c.with(changes);
@@ -84,7 +85,7 @@ OMLA_VERB(experiment, 80) {
     }
     if (!omla::cli::quiet()) {
       // which of the settings below a built-in's recipe for this suite set, where the user did not
-      if (!std::filesystem::is_regular_file(a->config, ec)) {
+      if (!from_file) {
         auto recipe = omla::pipeline::ExperimentConfig::builtin_recipe(a->config, c.suite);
         if (!recipe.empty())
           std::cerr << "# omla experiment: " << a->config << "'s recipe for " << c.suite
