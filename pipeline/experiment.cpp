@@ -314,7 +314,6 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name, const nlohma
   auto it = builtins.find(name);
   OMLA_CHECK(it != builtins.end(), name,
              "unknown built-in experiment (quickstart, standard or paper), and no such config file");
-  OMLA_CHECK(changes.is_object(), "config", "settings to change are an object of settings");
   auto j = nlohmann::json::parse(it->second);
   // the suite the run will have: the changes' (a wrong type is named by from_json below), else the default
   std::string suite = ExperimentConfig().suite;
@@ -329,8 +328,8 @@ ExperimentConfig ExperimentConfig::builtin(const std::string& name, const nlohma
   }
   j["name"] = name;
   j["out"] = "out/" + name;
-  auto c = from_json(j);
-  return changes.empty() ? c : c.with(changes);
+  // with() checks the changes as a file's settings
+  return from_json(j).with(changes);
 }
 
 namespace {

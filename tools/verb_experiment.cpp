@@ -84,7 +84,7 @@ OMLA_VERB(experiment, 80) {
       return;
     }
     if (!omla::cli::quiet()) {
-      // which of the settings below a built-in's recipe for this suite set, where the user did not
+      // the settings a built-in's recipe for this suite sets (a --set change of one wins: the resolved ones below)
       if (!from_file) {
         auto recipe = omla::pipeline::ExperimentConfig::builtin_recipe(a->config, c.suite);
         if (!recipe.empty())
