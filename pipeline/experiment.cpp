@@ -69,6 +69,7 @@ nlohmann::json ExperimentConfig::to_json() const {
           {"resnet_stride", resnet_stride},
           {"resnet_width", resnet_width},
           {"pretrain_demos", pretrain_demos},
+          {"demo_slip", demo_slip},
           {"pretrain_steps", pretrain_steps},
           {"pretrain_lr", pretrain_lr},
           {"pretrain_batch", pretrain_batch},
@@ -166,6 +167,7 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
     c.resnet_stride = merged["resnet_stride"];
     c.resnet_width = merged["resnet_width"];
     c.pretrain_demos = merged["pretrain_demos"];
+    c.demo_slip = merged["demo_slip"];
     c.pretrain_steps = merged["pretrain_steps"];
     c.pretrain_lr = merged["pretrain_lr"];
     c.pretrain_batch = merged["pretrain_batch"];
@@ -231,6 +233,30 @@ ExperimentConfig ExperimentConfig::from_json(const nlohmann::json& j) {
   OMLA_CHECK(c.object_cameras >= 0, "object_cameras",
              "object_cameras is 0 (the object head reads every camera) or more, got " << c.object_cameras);
   OMLA_CHECK(c.threads >= 0, "threads", "threads is 0 (all cores) or more, got " << c.threads);
+  // counts and rates: a value below its least would reach a stage as a nonsense size
+  const std::pair<const char*, std::pair<double, double>> least[] = {
+      {"pretrain_demos", {double(c.pretrain_demos), 1}},
+      {"pretrain_steps", {double(c.pretrain_steps), 1}},
+      {"pretrain_batch", {double(c.pretrain_batch), 1}},
+      {"pretrain_window", {double(c.pretrain_window), 0}},
+      {"sequence_epochs", {double(c.sequence_epochs), 0}},
+      {"sequence_lr", {c.sequence_lr, 0}},
+      {"curve_every", {double(c.curve_every), 0}},
+      {"curve_scenes", {double(c.curve_scenes), 1}},
+      {"epochs", {double(c.epochs), 1}},
+      {"save_every", {double(c.save_every), 0}},
+      {"meta_iterations", {double(c.meta_iterations), 0}},
+      {"lora_rank", {double(c.lora_rank), 1}},
+      {"adapter_lr", {c.adapter_lr, 0}},
+      {"adapt_batch", {double(c.adapt_batch), 1}},
+      {"scenes", {double(c.scenes), 1}},
+      {"max_steps", {double(c.max_steps), 1}}};
+  for (const auto& [field, v] : least)
+    OMLA_CHECK(v.first >= v.second, field, field << " is at least " << v.second << ", got " << v.first);
+  for (auto n : c.demo_counts) OMLA_CHECK(n >= 1, "demo_counts", "every demo count is 1 or more, got " << n);
+  OMLA_CHECK(c.pretrain_lr > 0, "pretrain_lr", "pretrain_lr is positive, got " << c.pretrain_lr);
+  OMLA_CHECK(!c.eval_seeds.empty(), "eval_seeds", "eval_seeds needs at least one seed");
+  OMLA_CHECK(c.demo_slip >= 0 && c.demo_slip <= 1, "demo_slip", "demo_slip is a fraction 0-1, got " << c.demo_slip);
   OMLA_CHECK(c.jobs >= 0, "jobs", "jobs is 0 (one per core) or more, got " << c.jobs);
   OMLA_CHECK(c.pretrain_shift >= 0, "pretrain_shift",
              "pretrain_shift is 0 or more pixels of random shift, got " << c.pretrain_shift);
@@ -539,6 +565,7 @@ void record_suite(Experiment& x, const sim::SuiteSpec& s, const std::vector<int>
   }
   sim::RecordOptions ro;
   ro.threads = x.c.threads;
+  ro.expert.slip_rate = x.c.demo_slip;
   x.demo_stages.push_back("demos-" + s.name);
   x.stages.run(x.demo_stages.back(),
                {{"suite", s.name}, {"tasks", tasks}, {"demos_per_task", counts}, {"record", ro.to_json()}}, {}, [&] {

@@ -42,6 +42,9 @@ struct ExperimentConfig {
   int resnet_stride = 4;     // A1: the stem's downsampling, 1, 2, 4 or 8 (PolicyConfig)
   int resnet_width = 0;      // A1: layer 1's channels (0 = the preset's: 16 small, 64 paper)
   int64_t pretrain_demos = 20;                   // demos per pretraining task
+  // fraction of the recorded demos whose target slips out of the fingers once and is grasped again
+  // (sim::ExpertOptions::slip_rate): demos of the recovery after a missed grasp
+  double demo_slip = 0;
   int64_t pretrain_steps = 1500;                 // phase 1: end to end from images
   double pretrain_lr = 1e-3;                     // AdamW, cosine to a tenth
   int pretrain_batch = 32;                       // phase 1 windows per step

@@ -256,6 +256,23 @@ std::array<double, 3> Env::object_pos(int i) const {
   return {p[0], p[1], p[2]};
 }
 
+void Env::move_object(int i, double x, double y) {
+  OMLA_CHECK(task_ >= 0, "object", "move_object() before reset(): start an episode first");
+  OMLA_CHECK(i >= 0 && i < int(obj_qadr_.size()), "object",
+             "object " << i << " out of range 0-" << obj_qadr_.size() - 1);
+  OMLA_CHECK(std::isfinite(x) && std::isfinite(y), "object", "the new position is not finite");
+  const double yaw = object_yaw(i);
+  auto r = yaw_quat(yaw);
+  double* q = d_->qpos + obj_qadr_[size_t(i)];
+  q[0] = x;
+  q[1] = y;
+  q[2] = 0.0005;
+  for (int k = 0; k < 4; ++k) q[3 + k] = r[k];
+  const int dof = m_->jnt_dofadr[m_->body_jntadr[obj_body_.at(i)]];
+  for (int k = 0; k < 6; ++k) d_->qvel[dof + k] = 0;
+  mj_forward(m_, d_);
+}
+
 std::array<double, 3> Env::object_center(int i) const {
   const double* p = d_->xipos + 3 * obj_body_.at(i);
   return {p[0], p[1], p[2]};

@@ -111,6 +111,8 @@ class Env {
   std::array<double, 3> tcp_pos() const;
   double tcp_yaw() const;
   double finger_gap() const;               // jaw gap (m), 2 * kFingerOpen when open
+  // Sets an object down at (x, y) on the table, at rest with its yaw kept (a slip out of the fingers).
+  void move_object(int object, double x, double y);
   bool gripper_touches(int object) const;  // any finger or palm contact with the object
   bool success() const;                    // target in the bowl, at rest, gripper open and not touching it
 

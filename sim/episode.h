@@ -15,6 +15,7 @@ struct Episode {
   int task = 0;
   uint64_t seed = 0;
   bool success = false;
+  bool slipped = false;       // the target slipped out of the fingers once (ExpertOptions::slip_rate); not in the files
   int height = 0, width = 0;  // image size of both cameras
   int state_dim = 0;          // nq + nv
   double control_hz = 20;

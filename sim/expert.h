@@ -24,6 +24,12 @@ struct ExpertOptions {
   int max_extra_wait = 4;         // extra steps drawn in [0, max_extra_wait] at each wait (grasp, release)
   int max_retries = 2;            // re-grasps after a failed lift
   int target = -1;                // the object to pick: -1 = the task's target (another: a confused policy, for tests)
+  // fraction of demos in which the target slips out of the closed fingers once, at the first lift (set down
+  // slip_distance aside), so the demo shows the expert's check and its re-grasp: the recovery a policy needs
+  // after a missed grasp, which a precise expert otherwise never shows (0 = none; the demos' labels stay the
+  // expert's own actions)
+  double slip_rate = 0;
+  double slip_distance = 0.06;  // (m) how far aside the target lands (clear of the fingers and the palm)
 };
 
 class Expert {

@@ -12,8 +12,10 @@
 #include "core/check.h"
 #include "core/file_io.h"
 #include "core/progress.h"
+#include "core/random.h"
 #include "core/thread_pool.h"
 #include "sim/libero_writer.h"
+#include "sim/shapes.h"
 
 namespace omla::sim {
 
@@ -23,32 +25,75 @@ constexpr int kDemoColumnsVersion = 2;
 nlohmann::json RecordOptions::to_json() const {
   const EnvOptions& e = env;
   const ExpertOptions& x = expert;
-  return {{"demos", demos},
-          {"first_seed", first_seed},
-          {"max_failures", max_failures},
-          {"threads", threads},
-          {"gzip", gzip},
-          {"write_hdf5", write_hdf5},
-          {"columns", kDemoColumnsVersion},
-          {"env",
-           {{"width", e.width},
-            {"height", e.height},
-            {"depth", e.depth},
-            {"render", e.render},
-            {"max_steps", e.max_steps},
-            {"control_hz", e.control_hz},
-            {"timestep", e.timestep},
-            {"multisamples", e.multisamples},
-            {"max_translation", e.max_translation},
-            {"max_yaw", e.max_yaw}}},
-          {"expert",
-           {{"waypoint_noise", x.waypoint_noise},
-            {"action_noise", x.action_noise},
-            {"max_extra_wait", x.max_extra_wait},
-            {"max_retries", x.max_retries},
-            {"target", x.target},
-            {"version", kExpertVersion}}}};
+  nlohmann::json j = {{"demos", demos},
+                      {"first_seed", first_seed},
+                      {"max_failures", max_failures},
+                      {"threads", threads},
+                      {"gzip", gzip},
+                      {"write_hdf5", write_hdf5},
+                      {"columns", kDemoColumnsVersion},
+                      {"env",
+                       {{"width", e.width},
+                        {"height", e.height},
+                        {"depth", e.depth},
+                        {"render", e.render},
+                        {"max_steps", e.max_steps},
+                        {"control_hz", e.control_hz},
+                        {"timestep", e.timestep},
+                        {"multisamples", e.multisamples},
+                        {"max_translation", e.max_translation},
+                        {"max_yaw", e.max_yaw}}},
+                      {"expert",
+                       {{"waypoint_noise", x.waypoint_noise},
+                        {"action_noise", x.action_noise},
+                        {"max_extra_wait", x.max_extra_wait},
+                        {"max_retries", x.max_retries},
+                        {"target", x.target},
+                        {"version", kExpertVersion}}}};
+  // only when on, so the stages of demos recorded before the setting existed keep their keys
+  if (x.slip_rate > 0) {
+    j["expert"]["slip_rate"] = x.slip_rate;
+    j["expert"]["slip_distance"] = x.slip_distance;
+  }
+  return j;
 }
+
+namespace {
+
+// the salt of the slip draw's stream, apart from the scene's and the expert's
+constexpr uint64_t kSlipStream = 0x534c4950ull;
+constexpr double kSlipPi = 3.14159265358979323846;
+
+// Where a slipped target lands: slip_distance aside, across the fingers' closing axis (never under a finger),
+// inside the region scenes place objects in, clear of the bowl and of every other object.
+// False when no direction is clear (the demo then goes on without a slip).
+bool slip_spot(const Env& env, int target, double distance, double* x, double* y) {
+  const auto o = env.object_pos(target);
+  const double yaw = env.tcp_yaw();
+  const auto bowl = env.bowl_pos();
+  const SuiteSpec& suite = env.suite();
+  // first across the fingers' closing axis (it lies along the gripper's yaw), then the diagonals; never along it
+  const double turns[] = {0, 1, 0.25, -0.25, 0.75, -0.75};
+  for (double turn : turns) {
+    const double a = yaw + kSlipPi / 2 + turn * kSlipPi;
+    const double px = o[0] + distance * std::cos(a), py = o[1] + distance * std::sin(a);
+    bool ok = px > -0.17 && px < 0.17 && py > -0.24 && py < 0.06 && std::hypot(px - bowl[0], py - bowl[1]) > 0.16;
+    for (size_t j = 0; ok && j < suite.objects.size(); ++j) {
+      if (int(j) == target || !env.scene().active[j]) continue;
+      const auto q = env.object_pos(int(j));
+      ok = std::hypot(px - q[0], py - q[1]) >
+           shape_radius(suite.objects[j].shape) + shape_radius(suite.objects[size_t(target)].shape) + 0.01;
+    }
+    if (ok) {
+      *x = px;
+      *y = py;
+      return true;
+    }
+  }
+  return false;
+}
+
+}  // namespace
 
 Episode run_expert_episode(Env& env, int task, uint64_t seed, const ExpertOptions& options) {
   Episode e;
@@ -60,10 +105,18 @@ Episode run_expert_episode(Env& env, int task, uint64_t seed, const ExpertOption
   e.control_hz = env.options().control_hz;
   e.agentview_intrinsics = env.intrinsics(kAgentView);
   e.eye_in_hand_intrinsics = env.intrinsics(kEyeInHand);
+  OMLA_CHECK(options.slip_rate >= 0 && options.slip_rate <= 1, "slip_rate",
+             "slip_rate is a fraction 0-1, got " << options.slip_rate);
+  OMLA_CHECK(options.slip_distance > 0 && options.slip_distance <= 0.1, "slip_distance",
+             "slip_distance is 0-0.1 m, got " << options.slip_distance);
   Observation obs = env.reset(task, seed);
   Expert expert(env, options);
+  const int target = options.target >= 0 ? options.target : env.suite().tasks.at(size_t(task)).target;
+  Rng slip_draw(seed, kSlipStream + uint64_t(task));
+  bool slip = options.slip_rate > 0 && slip_draw.uniform() < options.slip_rate;
   auto append = [](auto& dst, const auto& src) { dst.insert(dst.end(), src.begin(), src.end()); };
   for (;;) {
+    const Expert::Phase before = expert.phase();
     auto action = expert.act(env);
     for (auto& a : action) a = std::clamp(a, -1.0, 1.0);
     // the observation before the action, then the action
@@ -81,6 +134,16 @@ Episode run_expert_episode(Env& env, int task, uint64_t seed, const ExpertOption
     append(e.object_states, env.object_states());
     append(e.actions, action);
     append(e.states, env.state());
+    // the slip (after this step's observation is kept): as the closed fingers start to lift, the target is set down
+    // aside, so the lift comes up empty
+    if (slip && before == Expert::Phase::kClose && expert.phase() == Expert::Phase::kLift) {
+      double x = 0, y = 0;
+      if (slip_spot(env, target, options.slip_distance, &x, &y)) {
+        env.move_object(target, x, y);
+        e.slipped = true;
+      }
+      slip = false;
+    }
     StepResult r = env.step(action);
     e.rewards.push_back(r.success ? 1 : 0);
     e.dones.push_back(r.done ? 1 : 0);
@@ -168,6 +231,7 @@ RecordStats record_task(const SuiteSpec& suite, int task, const RecordOptions& o
         if (writer) writer->add_demo(e);
         if (sink) sink(spec, e);
         stats.demos++;
+        stats.slipped += e.slipped ? 1 : 0;
         stats.steps += e.steps();
         progress.advance(1);
       } else {

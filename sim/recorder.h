@@ -32,6 +32,7 @@ struct RecordStats {
   int demos = 0;       // kept (successful) demos
   int attempts = 0;    // seeds tried
   int failures = 0;    // expert failures (not saved)
+  int slipped = 0;     // kept demos whose target slipped once and was grasped again (ExpertOptions::slip_rate)
   int64_t steps = 0;   // control steps of the kept demos
   double seconds = 0;  // wall time
   std::string path;    // the HDF5 file written (empty when write_hdf5 is false)

@@ -36,6 +36,10 @@ void add_expert_flags(CLI::App* cmd, sim::ExpertOptions& expert) {
       ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--waypoint-noise", expert.waypoint_noise, "uniform +- noise on grasp and release points (m)")
       ->check(CLI::Range(0.0, 0.02));
+  cmd->add_option("--slip-rate", expert.slip_rate,
+                  "fraction of demos whose target slips out of the fingers once at the lift and is grasped again "
+                  "(recoveries after a missed grasp)")
+      ->check(CLI::Range(0.0, 1.0));
 }
 
 void add_env_flags(CLI::App* cmd, sim::EnvOptions& env) {
@@ -114,8 +118,8 @@ OMLA_VERB(sim, 30) {
       steps += s.steps;
       seconds += s.seconds;
       if (!cli::quiet())
-        std::fprintf(stderr, "task %2d : %d demos, %d failed of %d seeds, %lld steps, %.1f s -> %s\n", t + 1, s.demos,
-                     s.failures, s.attempts, (long long)s.steps, s.seconds, s.path.c_str());
+        std::fprintf(stderr, "task %2d : %d demos (%d with a slip), %d failed of %d seeds, %lld steps, %.1f s -> %s\n",
+                     t + 1, s.demos, s.slipped, s.failures, s.attempts, (long long)s.steps, s.seconds, s.path.c_str());
     }
     std::printf("recorded %lld demos (%lld steps) of %zu tasks in %.1f s (%.2f demos/s) to %s\n", (long long)demos,
                 (long long)steps, tasks.size(), seconds, seconds > 0 ? demos / seconds : 0.0, flags->out.c_str());

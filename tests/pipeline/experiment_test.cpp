@@ -52,6 +52,15 @@ TEST(Experiment, ConfigsParseWithDefaultsAndRejectMistakes) {
                      "got -8");
   test::expect_error([] { ExperimentConfig::from_json(nlohmann::json::parse(R"({"encoders": ["A2"]})")); }, "encoder",
                      "unknown encoder 'A2'");
+  // counts and rates out of their range are refused before any stage runs
+  test::expect_error([] { ExperimentConfig::from_json(nlohmann::json::parse(R"({"pretrain_demos": -5})")); },
+                     "pretrain_demos", "got -5");
+  test::expect_error([] { ExperimentConfig::from_json(nlohmann::json::parse(R"({"demo_counts": [20, 0]})")); },
+                     "demo_counts", "got 0");
+  test::expect_error([] { ExperimentConfig::from_json(nlohmann::json::parse(R"({"scenes": 0})")); }, "scenes", "got 0");
+  test::expect_error([] { ExperimentConfig::from_json(nlohmann::json::parse(R"({"demo_slip": 2})")); }, "demo_slip",
+                     "got 2");
+  for (const char* name : {"quickstart", "standard", "paper"}) EXPECT_NO_THROW(ExperimentConfig::builtin(name));
   EXPECT_EQ(
       ExperimentConfig::from_json(nlohmann::json::parse(R"({"encoders": ["A0", "A1"], "image_size": 80})")).image_size,
       80);
@@ -220,6 +229,7 @@ TEST(Experiment, ChangingAnySettingReRunsItsStagesAndTheStagesAfterThemAndNothin
       {"object_cameras", {1, {}}},    // the same
       {"goal_select", {true, {}}},    // only with a grasp-point and an object loss
       {"pretrain_demos", {30, {"demos-", "pretrain-", "adapt-"}}},
+      {"demo_slip", {0.25, {"demos-"}}},
       {"pretrain_steps", {10, {"pretrain-"}}},
       {"pretrain_lr", {1e-4, {"pretrain-"}}},
       {"pretrain_batch", {8, {"pretrain-"}}},

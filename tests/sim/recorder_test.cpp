@@ -159,6 +159,61 @@ TEST(Recorder, TheSavedOptionsHoldEveryEnvAndExpertSetting) {
   EXPECT_EQ(j["env"]["max_yaw"], 0.25);
   EXPECT_EQ(j["expert"]["action_noise"], 0.125);
   EXPECT_EQ(j["expert"]["version"], kExpertVersion);  // demos of another expert are other data
+  // the slip is saved when on, and only then (stages of demos recorded without it keep their keys)
+  EXPECT_FALSE(j["expert"].contains("slip_rate"));
+  o.expert.slip_rate = 0.25;
+  EXPECT_EQ(o.to_json()["expert"]["slip_rate"], 0.25);
+  EXPECT_EQ(o.to_json()["expert"]["slip_distance"], o.expert.slip_distance);
+}
+
+// a slip demo: the target jumps aside once, as the closed fingers start to lift, the lift comes up empty and the
+// expert grasps it again where it lies; the demo still succeeds, and the steps before the slip are the plain demo's
+TEST(Recorder, ASlipSetsTheTargetAsideOnceAndTheExpertGraspsItAgain) {
+  EnvOptions eo;
+  eo.render = false;
+  Env env("tabletop-object", eo);
+  ExpertOptions slip;
+  slip.slip_rate = 1;
+  int slipped = 0;
+  for (uint64_t seed : {train_seed(1), train_seed(2), train_seed(3)}) {
+    const int task = int(seed % 5);
+    const Episode plain = run_expert_episode(env, task, seed);
+    const Episode e = run_expert_episode(env, task, seed, slip);
+    EXPECT_FALSE(plain.slipped);
+    ASSERT_TRUE(plain.success);
+    if (!e.slipped) continue;  // no clear spot beside the target in this scene
+    ++slipped;
+    EXPECT_TRUE(e.success) << "seed " << seed;
+    EXPECT_GT(e.steps(), plain.steps()) << "the re-grasp takes steps";
+    // the target's jumps between consecutive steps: one of slip_distance, none elsewhere above 1 cm
+    const size_t objects = env.suite().objects.size(), target = size_t(env.suite().tasks[size_t(task)].target);
+    auto at = [&](size_t t, int k) { return e.object_states[(t * objects + target) * 4 + size_t(k)]; };
+    int jumps = 0;
+    size_t first_jump = 0;
+    for (size_t t = 1; t < size_t(e.steps()); ++t) {
+      const double d = std::hypot(at(t, 0) - at(t - 1, 0), at(t, 1) - at(t - 1, 1));
+      if (d > 0.8 * slip.slip_distance && at(t, 2) < 0.03) {
+        if (jumps++ == 0) first_jump = t;
+      }
+    }
+    EXPECT_EQ(jumps, 1) << "seed " << seed;
+    // the lift comes up empty: the target stays on the table for a while after it
+    for (size_t t = first_jump; t < first_jump + 10 && t < size_t(e.steps()); ++t)
+      EXPECT_LT(at(t, 2), 0.03) << "seed " << seed << " step " << t;
+    // up to the slip the demo is the plain one
+    ASSERT_GT(first_jump, 0u);
+    for (size_t i = 0; i < first_jump * kActionDim; ++i) ASSERT_EQ(e.actions[i], plain.actions[i]) << i;
+  }
+  EXPECT_GE(slipped, 2) << "most scenes have room beside the target";
+  // the rate is a fraction of the demos
+  RecordOptions o = fast_options(10);
+  o.expert.slip_rate = 0.5;
+  RecordStats st = record_task(get_suite("tabletop-object"), 1, o, "");
+  EXPECT_GT(st.slipped, 0);
+  EXPECT_LT(st.slipped, 10);
+  ExpertOptions bad;
+  bad.slip_rate = 1.5;
+  expect_error([&] { run_expert_episode(env, 0, train_seed(1), bad); }, "slip_rate", "got 1.5");
 }
 
 }  // namespace omla::sim
