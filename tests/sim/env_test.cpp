@@ -127,6 +127,34 @@ TEST(Env, BadActionsAreClearErrors) {
   EXPECT_THROW(Env("tabletop-object", bad), Error);
 }
 
+// a slip's move: the object lands where asked, on the table, at rest, its yaw kept; a bad object is an error
+TEST(Env, MoveObjectSetsItDownWhereAskedAtRest) {
+  EnvOptions o;
+  o.render = false;
+  Env env("tabletop-object", o);
+  EXPECT_THROW(env.move_object(0, 0, 0), Error);  // before reset
+  env.reset(2, 7);
+  const int target = env.suite().tasks[2].target;
+  const double yaw = env.object_yaw(target);
+  env.move_object(target, 0.05, -0.1);
+  auto p = env.object_pos(target);
+  EXPECT_NEAR(p[0], 0.05, 1e-9);
+  EXPECT_NEAR(p[1], -0.1, 1e-9);
+  EXPECT_NEAR(env.object_yaw(target), yaw, 1e-9);
+  for (double v : env.object_velocity(target)) EXPECT_EQ(v, 0.0);
+  for (int k = 0; k < 10; ++k) env.step(kOpen);
+  p = env.object_pos(target);
+  EXPECT_NEAR(p[0], 0.05, 2e-3) << "it lies still on the table";
+  EXPECT_LT(p[2], 0.01);
+  try {
+    env.move_object(99, 0, 0);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.subject(), "object");
+  }
+  EXPECT_THROW(env.move_object(target, std::nan(""), 0), Error);
+}
+
 TEST(Env, StepLimitEndsTheEpisode) {
   EnvOptions o;
   o.render = false;
