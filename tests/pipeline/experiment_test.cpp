@@ -80,6 +80,7 @@ TEST(Experiment, TheStandardCarriesItsObjectRecipeOnItsSuiteOnly) {
   EXPECT_DOUBLE_EQ(object.object_loss, 5);
   EXPECT_EQ(object.object_keypoints, 16);
   EXPECT_DOUBLE_EQ(object.pretrain_ema, 0.999);
+  EXPECT_DOUBLE_EQ(object.demo_slip, 0.25);
   auto spatial = ExperimentConfig::builtin("standard", {{"suite", "tabletop-spatial"}});
   EXPECT_EQ(spatial.suite, "tabletop-spatial");
   EXPECT_EQ(spatial.goal_select, defaults.goal_select);
@@ -89,9 +90,11 @@ TEST(Experiment, TheStandardCarriesItsObjectRecipeOnItsSuiteOnly) {
   EXPECT_DOUBLE_EQ(spatial.object_loss, defaults.object_loss);
   EXPECT_EQ(spatial.object_keypoints, defaults.object_keypoints);
   EXPECT_DOUBLE_EQ(spatial.pretrain_ema, defaults.pretrain_ema);
+  EXPECT_DOUBLE_EQ(spatial.demo_slip, defaults.demo_slip);
   // every other setting is the same in both
   const std::set<std::string> recipe = {"suite",       "goal_select",  "resnet_film",      "task_token",
-                                        "object_loss", "pretrain_ema", "object_keypoints", "pretrain_demos"};
+                                        "object_loss", "pretrain_ema", "object_keypoints", "pretrain_demos",
+                                        "demo_slip"};
   auto o = object.to_json(), s = spatial.to_json();
   for (auto it = o.begin(); it != o.end(); ++it)
     if (!recipe.count(it.key())) EXPECT_EQ(it.value(), s[it.key()]) << it.key();

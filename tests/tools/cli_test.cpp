@@ -523,11 +523,13 @@ TEST(Cli, TheStandardsRecipeFollowsTheSuiteTheCommandLineNames) {
   EXPECT_EQ(object["goal_select"], true);
   EXPECT_EQ(object["task_token"], false);
   EXPECT_EQ(object["pretrain_demos"], 400);
+  EXPECT_EQ(object["demo_slip"], 0.25);
   auto spatial = nlohmann::json::parse(run("experiment standard --set suite=tabletop-spatial --print-config", &rc));
   EXPECT_EQ(rc, 0);
   EXPECT_EQ(spatial["goal_select"], false);
   EXPECT_EQ(spatial["task_token"], true);
   EXPECT_EQ(spatial["pretrain_demos"], 200);
+  EXPECT_EQ(spatial["demo_slip"], 0.0);
   // a user's change wins over the recipe; one that leaves nothing to read the task is refused
   auto changed = nlohmann::json::parse(run("experiment standard --set pretrain_demos=50 --print-config", &rc));
   EXPECT_EQ(changed["pretrain_demos"], 50);
