@@ -65,7 +65,7 @@ constexpr uint64_t kSlipStream = 0x534c4950ull;
 constexpr double kSlipPi = 3.14159265358979323846;
 
 // Where a slipped target lands: slip_distance aside, across the fingers' closing axis (never under a finger),
-// inside the region scenes place objects in, clear of the bowl and of every other object.
+// within 1 cm of the region scenes place objects in (kObjectRegion), clear of the bowl and of every other object.
 // False when no direction is clear (the demo then goes on without a slip).
 bool slip_spot(const Env& env, int target, double distance, double* x, double* y) {
   const auto o = env.object_pos(target);
@@ -77,7 +77,10 @@ bool slip_spot(const Env& env, int target, double distance, double* x, double* y
   for (double turn : turns) {
     const double a = yaw + kSlipPi / 2 + turn * kSlipPi;
     const double px = o[0] + distance * std::cos(a), py = o[1] + distance * std::sin(a);
-    bool ok = px > -0.17 && px < 0.17 && py > -0.24 && py < 0.06 && std::hypot(px - bowl[0], py - bowl[1]) > 0.16;
+    const TableRegion& r = kObjectRegion;
+    constexpr double margin = 0.01;
+    bool ok = px > r.x_lo - margin && px < r.x_hi + margin && py > r.y_lo - margin && py < r.y_hi + margin &&
+              std::hypot(px - bowl[0], py - bowl[1]) > kObjectBowlClearance - margin;
     for (size_t j = 0; ok && j < suite.objects.size(); ++j) {
       if (int(j) == target || !env.scene().active[j]) continue;
       const auto q = env.object_pos(int(j));

@@ -251,8 +251,9 @@ Scene sample_scene(const SuiteSpec& suite, int task, uint64_t seed) {
       for (int tries = 0;; ++tries) {
         OMLA_CHECK(tries < 10000, suite.name,
                    "could not place the objects of task " << task + 1 << " for seed " << seed);
-        p = {uniform(rng, -0.16, 0.16), uniform(rng, -0.23, 0.05), yaw()};
-        bool ok = std::hypot(p.x - sc.bowl.x, p.y - sc.bowl.y) > 0.17;
+        const TableRegion& r = kObjectRegion;
+        p = {uniform(rng, r.x_lo, r.x_hi), uniform(rng, r.y_lo, r.y_hi), yaw()};
+        bool ok = std::hypot(p.x - sc.bowl.x, p.y - sc.bowl.y) > kObjectBowlClearance;
         for (auto& q : placed) ok = ok && std::hypot(p.x - q.x, p.y - q.y) > 0.10;
         if (ok) break;
       }

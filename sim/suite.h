@@ -90,4 +90,11 @@ constexpr double kBowlHeight = 0.045;
 constexpr double kBowlFloor = 0.008;
 constexpr double kRobotBaseX = -0.55;
 
+// Where tabletop-object's scenes place the objects' centres (m), and their least distance from the bowl's centre.
+struct TableRegion {
+  double x_lo, x_hi, y_lo, y_hi;
+};
+constexpr TableRegion kObjectRegion = {-0.16, 0.16, -0.23, 0.05};
+constexpr double kObjectBowlClearance = 0.17;
+
 }  // namespace omla::sim
