@@ -290,11 +290,12 @@ nlohmann::json ExperimentConfig::builtin_recipe(const std::string& name, const s
   // only picks the object (goal_select), the visual features, the object head and the sequence part see no task (FiLM
   // and the task token off), 400 demos a pretraining task (docs/train.md, sessions 23-24: FWT 0.21-0.24
   // -> 0.42-0.43), a quarter of the demos with a slip and a re-grasp (session 25: FWT 0.42-0.43 -> 0.47-0.48,
-  // ER 0.13 -> 0.25). Not on tabletop-spatial, whose target is one of two identical objects told apart by
-  // relations a task-agnostic object head cannot see
+  // ER 0.13 -> 0.25), 64 object keypoints a camera for the ten objects' positions (session 26: the base 0.60 ->
+  // 0.90 over three eval seeds; 16 were too few to place ten objects). Not on tabletop-spatial, whose target is
+  // one of two identical objects told apart by relations a task-agnostic object head cannot see
   static const std::map<std::pair<std::string, std::string>, const char*> suite_recipes = {
       {{"standard", "tabletop-object"},
-       R"({"object_loss": 5, "object_keypoints": 16, "pretrain_ema": 0.999, "goal_select": true,
+       R"({"object_loss": 5, "object_keypoints": 64, "pretrain_ema": 0.999, "goal_select": true,
            "resnet_film": false, "task_token": false, "pretrain_demos": 400, "demo_slip": 0.25})"},
   };
   auto r = suite_recipes.find({name, suite});

@@ -78,7 +78,7 @@ TEST(Experiment, TheStandardCarriesItsObjectRecipeOnItsSuiteOnly) {
   EXPECT_FALSE(object.task_token);
   EXPECT_EQ(object.pretrain_demos, 400);
   EXPECT_DOUBLE_EQ(object.object_loss, 5);
-  EXPECT_EQ(object.object_keypoints, 16);
+  EXPECT_EQ(object.object_keypoints, 64);
   EXPECT_DOUBLE_EQ(object.pretrain_ema, 0.999);
   EXPECT_DOUBLE_EQ(object.demo_slip, 0.25);
   auto spatial = ExperimentConfig::builtin("standard", {{"suite", "tabletop-spatial"}});
