@@ -15,6 +15,7 @@ add_library(omla_model
   config.cpp
   modules.cpp
   batched_matmul.cpp
+  layer_norm.cpp
   dropout.cpp
   encoders.cpp
   sequence.cpp

@@ -10,6 +10,7 @@
 #include "core/check.h"
 #include "model/batched_matmul.h"
 #include "model/dropout.h"
+#include "model/layer_norm.h"
 
 namespace omla::model {
 
@@ -167,32 +168,40 @@ torch::Tensor TransformerLayerImpl::forward(const torch::Tensor& x, const torch:
   const double p = options.dropout();
   const bool train = is_training() && p > 0;
 
-  auto qkv =
-      qkv_projection(*this, ln1(x), sb, lora).view({b, l, 3, h, dh}).permute({2, 0, 3, 1, 4});  // (3, B, H, L, dh)
+  auto qkv = qkv_projection(*this, layer_norm(x, ln1), sb, lora)
+                 .view({b, l, 3, h, dh})
+                 .permute({2, 0, 3, 1, 4});  // (3, B, H, L, dh)
   auto heads = qkv.unbind(0);
+  // over more than 8 keys, the keys padded to whole vectors of 8 (masked out): ATen's softmax and its backward run
+  // 2.3x and 4x slower over rows of 50 than of 56, since a row's tail goes through a scalar copy
+  const int64_t lp = l > 8 && l % 8 ? (l + 7) / 8 * 8 : l;
   auto qh = heads[0].reshape({b * h, l, dh});
-  auto kt = heads[1].reshape({b * h, l, dh}).transpose(1, 2);  // (B*H, dh, L)
+  auto kh = lp == l ? heads[1] : torch::constant_pad_nd(heads[1], {0, 0, 0, lp - l});
+  auto kt = kh.reshape({b * h, lp, dh}).transpose(1, 2);  // (B*H, dh, Lp)
   auto vh = heads[2].reshape({b * h, l, dh});
   const double inv_sqrt_dh = 1.0 / std::sqrt(static_cast<double>(dh));
   flops_add(2 * 2 * b * h * l * l * dh);
-  torch::Tensor scores;  // (B*H, L, L)
-  if (allowed.defined()) {
+  auto scores = batched_matmul(qh, kt, inv_sqrt_dh);  // (B*H, L, Lp)
+  if (allowed.defined() || lp > l) {
     // the mask as an additive bias (0 or -inf) on the scaled product: one add instead of a masked fill
-    auto bias = torch::zeros(allowed.sizes(), x.options())
-                    .masked_fill_(allowed.logical_not(), -std::numeric_limits<double>::infinity());
-    bias = allowed.size(0) == 1 ? bias.view({l, l}) : bias.expand({b, h, l, l}).reshape({b * h, l, l});
-    scores = batched_matmul(qh, kt, inv_sqrt_dh) + bias;
-  } else {
-    scores = batched_matmul(qh, kt, inv_sqrt_dh);
+    const auto minus_inf = -std::numeric_limits<double>::infinity();
+    const int64_t mb = allowed.defined() ? allowed.size(0) : 1;
+    auto bias = allowed.defined()
+                    ? torch::zeros(allowed.sizes(), x.options()).masked_fill_(allowed.logical_not(), minus_inf)
+                    : torch::zeros({1, 1, l, l}, x.options());
+    if (lp > l) bias = torch::constant_pad_nd(bias, {0, lp - l}, minus_inf);  // (B or 1, 1, L, Lp)
+    bias = mb == 1 ? bias.view({l, lp}) : bias.expand({b, h, l, lp}).reshape({b * h, l, lp});
+    scores = scores + bias;
   }
   auto attn = torch::softmax(scores, -1);
+  if (lp > l) attn = attn.narrow(2, 0, l);  // (B*H, L, L), rows Lp apart
   if (train) attn = model::dropout(attn, p, true);
   auto ctx = batched_matmul(attn, vh).view({b, h, l, dh}).transpose(1, 2).reshape({b, l, h * dh});  // (B, L, H*dh)
   auto y = lora_linear(ctx, out, slot(3), lora);
   if (train) y = model::dropout(y, p, true);
   auto xr = x + y;
 
-  auto f = torch::gelu(lora_linear(ln2(xr), ff1, slot(4), lora));
+  auto f = torch::gelu(lora_linear(layer_norm(xr, ln2), ff1, slot(4), lora));
   if (train) f = model::dropout(f, p, true);
   f = lora_linear(f, ff2, slot(5), lora);
   if (train) f = model::dropout(f, p, true);
