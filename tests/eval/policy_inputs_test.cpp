@@ -349,7 +349,9 @@ TEST(PolicyInputs, APolicyFitToOneDemoReproducesItInItsOwnScene) {
   po.out = d.dir.path("one_demo.safetensors");
   po.tasks = {0};
   po.demos = 1;
-  po.steps = 1000;
+  // 2,000 steps: short of them the fit's closed-loop outcome turned on float rounding. Session 27's layer
+  // norm kernel left 1,000 and 1,500 steps short of placing (carried, grasped); 1,250, 1,750, 2,000 and 2,500 place
+  po.steps = 2000;
   po.history = 1;  // the built-in recipe: frame-level (with 10 steps of history it copies the last motion)
   // one action per step: the train/eval consistency this checks, at a cost CI affords. With the default chunk
   // of 5 the same fit needs 3,000 steps (2,000 do not reach the target; docs/train.md, session 8)
